@@ -1,0 +1,12 @@
+# The `mocap` command: a dispatcher (mocap.c) and one small app per subcommand.
+# Apps use only the public API of libmocap.
+add_executable(mocap_app
+  mocap.c
+  app.c
+  cmd_simulate.c
+  cmd_inspect.c
+  cmd_demo.c)
+set_target_properties(mocap_app PROPERTIES OUTPUT_NAME mocap RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+target_link_libraries(mocap_app PRIVATE mocap ${MOCAP_LIBM})
+target_compile_options(mocap_app PRIVATE ${MOCAP_WARNINGS})
+install(TARGETS mocap_app RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,2 @@
+/* mocap.c: placeholder dispatcher. */
+int main(void) { return 0; }

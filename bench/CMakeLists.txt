@@ -1,0 +1,1 @@
+# Benchmarks: print tables; never run as tests (docs/benchmarks.md).

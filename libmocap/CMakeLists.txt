@@ -1,0 +1,51 @@
+# The library. Sources are grouped by module; see docs/architecture.md for
+# which module may include which.
+set(MOCAP_SOURCES
+  src/core/status.c
+  src/core/quat.c
+  src/core/vec3.c
+  src/core/util.c
+  src/io/atomic.c
+  src/io/body.c
+  src/io/table.c
+  src/io/recording.c
+  src/preint/preint.c
+  src/sim/rng.c
+  src/sim/gait.c
+  src/sim/sim.c
+  src/eval/angles.c
+)
+add_library(mocap ${MOCAP_SOURCES})
+add_library(mocap::mocap ALIAS mocap)
+set_target_properties(mocap PROPERTIES
+  C_VISIBILITY_PRESET hidden
+  CXX_VISIBILITY_PRESET hidden
+  VISIBILITY_INLINES_HIDDEN ON
+  VERSION ${PROJECT_VERSION}
+  SOVERSION ${PROJECT_VERSION_MAJOR}
+  POSITION_INDEPENDENT_CODE ON)
+target_compile_definitions(mocap PRIVATE MOCAP_BUILDING_LIBRARY)
+target_compile_options(mocap PRIVATE ${MOCAP_WARNINGS})
+target_include_directories(mocap
+  PUBLIC  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+          $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(mocap PRIVATE cjson ${MOCAP_LIBM})
+
+install(TARGETS mocap EXPORT mocapTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY include/mocap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT mocapTargets NAMESPACE mocap:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mocap)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/mocapConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/mocapConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mocap)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/mocapConfigVersion.cmake
+  COMPATIBILITY SameMajorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/mocapConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/mocapConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mocap)
+configure_file(${PROJECT_SOURCE_DIR}/cmake/mocap.pc.in ${CMAKE_CURRENT_BINARY_DIR}/mocap.pc @ONLY)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/mocap.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

@@ -1,0 +1,104 @@
+/* body.h: the biomechanical model (body file).
+ *
+ * A body is a tree of segments connected by joints, with IMUs (sensors) on
+ * segments. It is read from a JSON body file (docs/formats.md):
+ *
+ *   { "name": "...",
+ *     "segments": [ {"name": "pelvis"}, ... ],
+ *     "joints": [ {"name": "r_knee", "parent": "r_upper_leg", "child": "r_lower_leg",
+ *                  "parent_offset": [0,0,-0.45], "child_offset": [0,0,0],
+ *                  "type": "hinge", "axis": [0,1,0]} ],
+ *     "sensors": [ {"name": "r_lower_leg_imu", "segment": "r_lower_leg",
+ *                   "offset": [0.03,0,-0.2], "orientation": [w,x,y,z]} ] }
+ *
+ * Frames: segment frames have x anterior, y left, z up in the neutral pose.
+ * Offsets are in metres in the named segment's frame. A sensor's orientation is
+ * q^{BS} (sensor-frame vectors to segment frame), Hamilton [w,x,y,z].
+ * Extra fields are allowed and ignored.
+ *
+ * Validation: unique names; known segments; joints form a tree rooted at one
+ * segment (every other segment is the child of exactly one joint, no cycles,
+ * all connected); hinge joints have a non-zero axis (normalised on load);
+ * quaternions are unit within MOCAP_BODY_UNIT_TOL; every sensor on a segment.
+ *
+ * Ownership: mocap_body_load allocates the body; mocap_body_destroy frees it
+ * and sets the pointer to NULL (NULL is a no-op). The body keeps no pointer to
+ * the caller's data. */
+#ifndef MOCAP_BODY_H
+#define MOCAP_BODY_H
+
+#include <stddef.h>
+#include "mocap/export.h"
+#include "mocap/status.h"
+
+MOCAP_BEGIN_DECLS
+
+/* How far from unit norm a quaternion in a body file may be. */
+#define MOCAP_BODY_UNIT_TOL 1e-6
+
+typedef enum mocap_joint_type { MOCAP_JOINT_BALL = 0, MOCAP_JOINT_HINGE = 1 } mocap_joint_type;
+
+typedef struct mocap_segment {
+  char *name;
+  int parent_joint;   /* index of the joint whose child this is; -1 for the root */
+} mocap_segment;
+
+typedef struct mocap_joint {
+  char *name;
+  int parent;                /* segment index */
+  int child;                 /* segment index */
+  double parent_offset[3];   /* joint centre in the parent frame, m */
+  double child_offset[3];    /* joint centre in the child frame, m */
+  mocap_joint_type type;
+  double axis[3];            /* hinge axis (unit) in both segment frames; 0 for ball */
+} mocap_joint;
+
+typedef struct mocap_sensor {
+  char *name;
+  int segment;               /* segment index */
+  double offset[3];          /* sensor origin in the segment frame, m */
+  double q_bs[4];            /* q^{BS}, unit, [w,x,y,z] */
+} mocap_sensor;
+
+typedef struct mocap_body {
+  char *name;
+  char *path;                /* the file it was read from, or NULL */
+  size_t n_segments, n_joints, n_sensors;
+  mocap_segment *segments;
+  mocap_joint *joints;
+  mocap_sensor *sensors;
+  int root;                  /* root segment index */
+  int *joint_order;          /* n_joints joint indices, parents before children */
+} mocap_body;
+
+/* Reads and validates a body file. On failure returns a negative status,
+ * fills err with "<path>: <field>: <what is wrong>" (with ":<line>" for JSON
+ * syntax errors) and leaves *out NULL. */
+MOCAP_API int mocap_body_load(const char *path, mocap_body **out, mocap_error *err);
+
+/* The same from JSON text in memory; name is used in messages (may be NULL). */
+MOCAP_API int mocap_body_parse(const char *json, const char *name, mocap_body **out,
+                               mocap_error *err);
+
+/* Writes a body file (atomically: a temporary file renamed into place). */
+MOCAP_API int mocap_body_save(const mocap_body *body, const char *path, mocap_error *err);
+
+/* A deep copy (for calibration, which edits offsets and orientations). */
+MOCAP_API int mocap_body_copy(const mocap_body *body, mocap_body **out);
+
+MOCAP_API void mocap_body_destroy(mocap_body **body);
+
+/* Index of the named segment / joint / sensor, or -1. */
+MOCAP_API int mocap_body_find_segment(const mocap_body *body, const char *name);
+MOCAP_API int mocap_body_find_joint(const mocap_body *body, const char *name);
+MOCAP_API int mocap_body_find_sensor(const mocap_body *body, const char *name);
+
+/* Forward kinematics: given each segment's orientation q^{LB} ([n_segments][4])
+ * and the root segment's position, fills every segment's position
+ * ([n_segments][3]) so that all joints are exactly connected. */
+MOCAP_API void mocap_body_forward_kinematics(const mocap_body *body, const double *seg_quat,
+                                             const double root_pos[3], double *seg_pos);
+
+MOCAP_END_DECLS
+
+#endif

@@ -1,0 +1,19 @@
+/* mocap.h: the umbrella header of libmocap. Include this, or the module
+ * headers you need. */
+#ifndef MOCAP_MOCAP_H
+#define MOCAP_MOCAP_H
+
+#include "mocap/export.h"
+#include "mocap/status.h"
+#include "mocap/vec3.h"
+#include "mocap/quat.h"
+#include "mocap/body.h"
+#include "mocap/table.h"
+#include "mocap/recording.h"
+#include "mocap/preint.h"
+#include "mocap/sim.h"
+#include "mocap/angles.h"
+
+#define MOCAP_VERSION_STRING "0.1.0"
+
+#endif

@@ -1,0 +1,1 @@
+/* angles.c: to be implemented. */

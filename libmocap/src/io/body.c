@@ -1,0 +1,1 @@
+/* body.c: to be implemented. */

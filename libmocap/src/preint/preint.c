@@ -1,0 +1,1 @@
+/* preint.c: to be implemented. */

@@ -1,0 +1,1 @@
+/* gait.c: to be implemented. */

@@ -1,0 +1,1 @@
+/* rng.c: to be implemented. */

@@ -1,0 +1,27 @@
+# One Check suite per module (tests/test_<module>.c), each registered in CTest.
+# Tests that need ../shared/data skip with a message when it is absent.
+set(MOCAP_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The shared folder with real data")
+
+add_library(mocap_testutil STATIC test_util.c)
+target_include_directories(mocap_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(mocap_testutil PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
+target_compile_options(mocap_testutil PRIVATE ${MOCAP_WARNINGS})
+target_compile_definitions(mocap_testutil PUBLIC
+  MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  MOCAP_SHARED_DIR="${MOCAP_SHARED_DIR}"
+  MOCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
+  MOCAP_APP="$<TARGET_FILE:mocap_app>")
+
+set(MOCAP_TEST_MODULES core body table recording preint sim angles apps)
+foreach(m IN LISTS MOCAP_TEST_MODULES)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
+    add_executable(test_${m} test_${m}.c)
+    target_link_libraries(test_${m} PRIVATE mocap_testutil)
+    # Tests may use the library's internal headers (white-box).
+    target_include_directories(test_${m} PRIVATE ${PROJECT_SOURCE_DIR}/libmocap/src)
+    target_compile_options(test_${m} PRIVATE ${MOCAP_WARNINGS})
+    add_test(NAME ${m} COMMAND test_${m})
+    set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240")
+  endif()
+endforeach()
+add_dependencies(mocap_testutil mocap_app)

@@ -1,0 +1,90 @@
+/* test_util.c: helpers shared by the Check suites. */
+#define _POSIX_C_SOURCE 200809L
+#include "test_util.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+char *tu_mkdtemp(void) {
+  const char *base = getenv("TMPDIR");
+  if (!base || !*base) base = "/tmp";
+  char *p = malloc(strlen(base) + 32);
+  sprintf(p, "%s/mocap-test-XXXXXX", base);
+  if (!mkdtemp(p)) {
+    free(p);
+    return NULL;
+  }
+  return p;
+}
+
+char *tu_path(const char *dir, const char *name) {
+  char *p = malloc(strlen(dir) + strlen(name) + 2);
+  sprintf(p, "%s/%s", dir, name);
+  return p;
+}
+
+int tu_write_file(const char *path, const char *text) {
+  FILE *f = fopen(path, "w");
+  if (!f) return -1;
+  size_t n = strlen(text);
+  int ok = fwrite(text, 1, n, f) == n;
+  return (fclose(f) == 0 && ok) ? 0 : -1;
+}
+
+char *tu_read_file(const char *path) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return NULL;
+  fseek(f, 0, SEEK_END);
+  long n = ftell(f);
+  fseek(f, 0, SEEK_SET);
+  char *s = malloc((size_t)n + 1);
+  size_t got = fread(s, 1, (size_t)n, f);
+  s[got] = '\0';
+  fclose(f);
+  return s;
+}
+
+int tu_exists(const char *path) {
+  struct stat st;
+  return stat(path, &st) == 0;
+}
+
+int tu_run(const char *cmd, char **err_out) {
+  char errpath[] = "/tmp/mocap-test-stderr-XXXXXX";
+  int fd = mkstemp(errpath);
+  if (fd < 0) return -1;
+  close(fd);
+  size_t n = strlen(cmd) + strlen(errpath) + 16;
+  char *full = malloc(n);
+  snprintf(full, n, "%s 2>%s", cmd, errpath);
+  int st = system(full);
+  free(full);
+  if (err_out) *err_out = tu_read_file(errpath);
+  remove(errpath);
+  if (st == -1 || !WIFEXITED(st)) return -1;
+  return WEXITSTATUS(st);
+}
+
+char *tu_src(const char *rel) { return tu_path(MOCAP_SOURCE_DIR, rel); }
+
+const char *tu_shared_dir(void) {
+  const char *env = getenv("MOCAP_SHARED_DIR");
+  const char *d = (env && *env) ? env : MOCAP_SHARED_DIR;
+  static char buf[4096];
+  snprintf(buf, sizeof buf, "%s/data", d);
+  if (!tu_exists(buf)) return NULL;
+  snprintf(buf, sizeof buf, "%s", d);
+  return buf;
+}
+
+int tu_run_suite(Suite *s) {
+  SRunner *sr = srunner_create(s);
+  srunner_run_all(sr, CK_NORMAL);
+  int failed = srunner_ntests_failed(sr);
+  srunner_free(sr);
+  return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
