@@ -8,5 +8,9 @@ add_executable(mocap_app
   cmd_demo.c)
 set_target_properties(mocap_app PROPERTIES OUTPUT_NAME mocap RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 target_link_libraries(mocap_app PRIVATE mocap ${MOCAP_LIBM})
+target_compile_definitions(mocap_app PRIVATE
+  MOCAP_SOURCE_MODELS_DIR="${PROJECT_SOURCE_DIR}/models"
+  MOCAP_INSTALL_MODELS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/mocap/models")
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/mocap/models)
 target_compile_options(mocap_app PRIVATE ${MOCAP_WARNINGS})
 install(TARGETS mocap_app RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

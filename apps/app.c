@@ -1,1 +1,122 @@
-/* app.c */
+/* app.c: shared helpers of the mocap subcommands. */
+#define _POSIX_C_SOURCE 200809L
+#include "app.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#ifndef MOCAP_SOURCE_MODELS_DIR
+#define MOCAP_SOURCE_MODELS_DIR ""
+#endif
+#ifndef MOCAP_INSTALL_MODELS_DIR
+#define MOCAP_INSTALL_MODELS_DIR ""
+#endif
+
+int app_verbosity = 1;
+
+int app_fail(const mocap_error *err) {
+  fprintf(stderr, "mocap: %s\n", err && err->msg[0] ? err->msg : "unknown error");
+  return APP_EXIT_INPUT;
+}
+
+int app_failf(const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  fputs("mocap: ", stderr);
+  vfprintf(stderr, fmt, ap);
+  fputc('\n', stderr);
+  va_end(ap);
+  return APP_EXIT_INPUT;
+}
+
+int app_usage(const char *cmd, const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  fprintf(stderr, "mocap %s: ", cmd);
+  vfprintf(stderr, fmt, ap);
+  fprintf(stderr, " (try 'mocap %s --help')\n", cmd);
+  va_end(ap);
+  return APP_EXIT_USAGE;
+}
+
+void app_info(const char *fmt, ...) {
+  if (app_verbosity < 1) return;
+  va_list ap;
+  va_start(ap, fmt);
+  vfprintf(stdout, fmt, ap);
+  va_end(ap);
+  fflush(stdout);
+}
+
+int app_parse_double(const char *s, double *out) {
+  if (!s || !*s) return -1;
+  char *end;
+  errno = 0;
+  double v = strtod(s, &end);
+  if (*end || errno || !isfinite(v)) return -1;
+  *out = v;
+  return 0;
+}
+
+int app_parse_u64(const char *s, unsigned long long *out) {
+  if (!s || !*s || *s == '-') return -1;
+  char *end;
+  errno = 0;
+  unsigned long long v = strtoull(s, &end, 10);
+  if (*end || errno) return -1;
+  *out = v;
+  return 0;
+}
+
+int app_mkdir_p(const char *path, mocap_error *err) {
+  char buf[4096];
+  if (!path || !*path || strlen(path) >= sizeof buf)
+    return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "bad directory name");
+  strcpy(buf, path);
+  for (char *p = buf + 1; *p; ++p) {
+    if (*p != '/') continue;
+    *p = '\0';
+    if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+      return mocap_error_set(err, MOCAP_E_IO, buf, 0, "cannot create directory: %s", strerror(errno));
+    *p = '/';
+  }
+  if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+    return mocap_error_set(err, MOCAP_E_IO, buf, 0, "cannot create directory: %s", strerror(errno));
+  struct stat st;
+  if (stat(buf, &st) != 0 || !S_ISDIR(st.st_mode))
+    return mocap_error_set(err, MOCAP_E_IO, buf, 0, "not a directory");
+  return MOCAP_OK;
+}
+
+static int file_exists(const char *p) {
+  struct stat st;
+  return stat(p, &st) == 0 && S_ISREG(st.st_mode);
+}
+
+const char *app_model_path(const char *name) {
+  static char buf[4096];
+  if (!name || file_exists(name) || strchr(name, '/')) return name;
+  const char *dirs[3] = {getenv("MOCAP_MODELS"), MOCAP_SOURCE_MODELS_DIR, MOCAP_INSTALL_MODELS_DIR};
+  const char *ext = strstr(name, ".json") ? "" : ".json";
+  for (int i = 0; i < 3; ++i) {
+    if (!dirs[i] || !*dirs[i]) continue;
+    snprintf(buf, sizeof buf, "%s/%s%s", dirs[i], name, ext);
+    if (file_exists(buf)) return buf;
+  }
+  return name;
+}
+
+mocap_body *app_load_body(const char *name_or_path) {
+  mocap_body *body = NULL;
+  mocap_error err;
+  mocap_error_clear(&err);
+  if (mocap_body_load(app_model_path(name_or_path), &body, &err) != MOCAP_OK) {
+    app_fail(&err);
+    return NULL;
+  }
+  return body;
+}

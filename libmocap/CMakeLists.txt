@@ -10,6 +10,7 @@ set(MOCAP_SOURCES
   src/io/table.c
   src/io/recording.c
   src/preint/preint.c
+  src/preint/chain.c
   src/sim/rng.c
   src/sim/gait.c
   src/sim/sim.c

@@ -24,4 +24,15 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
     set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240")
   endif()
 endforeach()
-add_dependencies(mocap_testutil mocap_app)
+# Only the app smoke tests need the mocap executable built first.
+if(TARGET test_apps)
+  add_dependencies(test_apps mocap_app)
+endif()
+
+# The install test: install into a scratch prefix and build a consumer against
+# it (not in a sanitizer build, whose static library needs the sanitizer runtime).
+if(NOT MOCAP_SANITIZE)
+add_test(NAME install COMMAND ${CMAKE_COMMAND} -DBIN=${PROJECT_BINARY_DIR} -DSRC=${PROJECT_SOURCE_DIR}
+         -DWORK=${CMAKE_CURRENT_BINARY_DIR}/install-test -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
+set_tests_properties(install PROPERTIES TIMEOUT 300)
+endif()

@@ -32,6 +32,9 @@
 
 MOCAP_BEGIN_DECLS
 
+/* |g^L| used by the dynamics, m/s^2 (the contract: g^L = [0, 0, -9.81]). */
+#define MOCAP_PREINT_GRAVITY 9.81
+
 /* How far from a whole number f_imu / f_opt may be. */
 #define MOCAP_PREINT_RATIO_TOL 1e-9
 
@@ -83,6 +86,14 @@ MOCAP_API void mocap_preint_correct(const mocap_preint_interval *iv, const doubl
                                     double dq[4], double dv[3], double dp[3]);
 
 MOCAP_API void mocap_preint_destroy(mocap_preint **p);
+
+/* Dead reckoning: chains the increments from an initial state (p0, v0, q0 in
+ * L, q0 = q^{LS}) with the dynamics above, g^L = [0, 0, -MOCAP_PREINT_GRAVITY].
+ * Fills pos [n_intervals+1][3], vel [n_intervals+1][3] and quat
+ * [n_intervals+1][4] (any may be NULL). This is the sensor-alone baseline that
+ * drifts; the estimator removes the drift. */
+MOCAP_API void mocap_preint_chain(const mocap_preint *p, const double p0[3], const double v0[3],
+                                  const double q0[4], double *pos, double *vel, double *quat);
 
 MOCAP_END_DECLS
 

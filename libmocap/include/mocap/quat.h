@@ -13,6 +13,10 @@
 
 MOCAP_BEGIN_DECLS
 
+#define MOCAP_PI 3.14159265358979323846
+#define MOCAP_DEG2RAD (MOCAP_PI / 180.0)
+#define MOCAP_RAD2DEG (180.0 / MOCAP_PI)
+
 MOCAP_API void mocap_quat_identity(double q[4]);
 /* out = a (x) b; out may alias a or b. */
 MOCAP_API void mocap_quat_mul(const double a[4], const double b[4], double out[4]);

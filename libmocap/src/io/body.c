@@ -1,1 +1,737 @@
-/* body.c: to be implemented. */
+/* body.c: the body file (biomechanical model): JSON parsing and validation,
+ * writing, copying, name look-up and forward kinematics.
+ *
+ * The file format and its frames are described in mocap/body.h and
+ * docs/models.md. Errors are reported as "<file>[:<line>]: <field path>: <what
+ * is wrong>", e.g. "m.json: joints[2] (r_knee).child: unknown segment 'x'".
+ * Structural faults (wrong JSON type, missing field, wrong array length) return
+ * MOCAP_E_PARSE; semantic faults (unknown or duplicate names, a joint graph that
+ * is not a tree, a bad axis or quaternion) return MOCAP_E_MODEL. */
+#define _POSIX_C_SOURCE 200809L
+#include "mocap/body.h"
+
+#include <cjson/cJSON.h>
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/util.h"
+#include "io/atomic.h"
+#include "mocap/quat.h"
+#include "mocap/vec3.h"
+
+/* Below this norm a hinge axis has no direction. */
+#define BODY_AXIS_MIN_NORM 1e-12
+/* How many characters of the text after a JSON syntax error to quote. */
+#define BODY_SNIPPET_LEN 20
+/* Room for a field path such as "joints[12] (r_knee)". */
+#define BODY_FIELD_MAX 192
+
+/* ---------------------------------------------------------------- destroy */
+
+static void body_free(mocap_body *b) {
+  if (!b) return;
+  if (b->segments)
+    for (size_t i = 0; i < b->n_segments; ++i) free(b->segments[i].name);
+  if (b->joints)
+    for (size_t i = 0; i < b->n_joints; ++i) free(b->joints[i].name);
+  if (b->sensors)
+    for (size_t i = 0; i < b->n_sensors; ++i) free(b->sensors[i].name);
+  free(b->segments);
+  free(b->joints);
+  free(b->sensors);
+  free(b->joint_order);
+  free(b->name);
+  free(b->path);
+  free(b);
+}
+
+void mocap_body_destroy(mocap_body **body) {
+  if (!body || !*body) return;
+  body_free(*body);
+  *body = NULL;
+}
+
+/* ------------------------------------------------------------------ parse */
+
+typedef struct parse_ctx {
+  const char *file; /* for messages; may be NULL */
+  mocap_error *err;
+} parse_ctx;
+
+/* "<file>: <field>: <what>" and returns status. */
+static int fail(const parse_ctx *c, int status, const char *field, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+
+static int fail(const parse_ctx *c, int status, const char *field, const char *fmt, ...) {
+  char what[MOCAP_ERROR_MAX];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(what, sizeof what, fmt, ap);
+  va_end(ap);
+  if (field && *field) return mocap_error_set(c->err, status, c->file, 0, "%s: %s", field, what);
+  return mocap_error_set(c->err, status, c->file, 0, "%s", what);
+}
+
+static const char *json_type_name(const cJSON *v) {
+  if (!v) return "nothing";
+  if (cJSON_IsString(v)) return "a string";
+  if (cJSON_IsNumber(v)) return "a number";
+  if (cJSON_IsBool(v)) return "a boolean";
+  if (cJSON_IsNull(v)) return "null";
+  if (cJSON_IsArray(v)) return "an array";
+  if (cJSON_IsObject(v)) return "an object";
+  return "an unknown value";
+}
+
+/* Builds "<prefix>.<key>" into out. */
+static void field_join(char *out, size_t n, const char *prefix, const char *key) {
+  if (prefix && *prefix)
+    snprintf(out, n, "%s.%s", prefix, key);
+  else
+    snprintf(out, n, "%s", key);
+}
+
+/* A required non-empty string member, duplicated into *out. */
+static int get_name(const parse_ctx *c, const cJSON *obj, const char *key, const char *prefix,
+                    char **out) {
+  char f[BODY_FIELD_MAX + 32];
+  field_join(f, sizeof f, prefix, key);
+  const cJSON *v = cJSON_GetObjectItemCaseSensitive(obj, key);
+  if (!v) return fail(c, MOCAP_E_PARSE, f, "missing");
+  if (!cJSON_IsString(v) || !v->valuestring)
+    return fail(c, MOCAP_E_PARSE, f, "expected a string, found %s", json_type_name(v));
+  if (!v->valuestring[0]) return fail(c, MOCAP_E_PARSE, f, "empty name");
+  *out = mocap__strdup(v->valuestring);
+  if (!*out) return fail(c, MOCAP_E_NOMEM, f, "out of memory");
+  return MOCAP_OK;
+}
+
+/* A required string member, borrowed from the JSON tree. */
+static int get_string_ref(const parse_ctx *c, const cJSON *obj, const char *key,
+                          const char *prefix, const char **out) {
+  char f[BODY_FIELD_MAX + 32];
+  field_join(f, sizeof f, prefix, key);
+  const cJSON *v = cJSON_GetObjectItemCaseSensitive(obj, key);
+  if (!v) return fail(c, MOCAP_E_PARSE, f, "missing");
+  if (!cJSON_IsString(v) || !v->valuestring)
+    return fail(c, MOCAP_E_PARSE, f, "expected a string, found %s", json_type_name(v));
+  *out = v->valuestring;
+  return MOCAP_OK;
+}
+
+/* A required array of exactly n finite numbers. */
+static int get_numbers(const parse_ctx *c, const cJSON *obj, const char *key, const char *prefix,
+                       int n, double *out) {
+  char f[BODY_FIELD_MAX + 32];
+  field_join(f, sizeof f, prefix, key);
+  const cJSON *v = cJSON_GetObjectItemCaseSensitive(obj, key);
+  if (!v) return fail(c, MOCAP_E_PARSE, f, "missing");
+  if (!cJSON_IsArray(v))
+    return fail(c, MOCAP_E_PARSE, f, "expected an array of %d numbers, found %s", n,
+                json_type_name(v));
+  int len = cJSON_GetArraySize(v);
+  if (len != n)
+    return fail(c, MOCAP_E_PARSE, f, "expected an array of %d numbers, found %d element%s", n,
+                len, len == 1 ? "" : "s");
+  int i = 0;
+  const cJSON *e;
+  cJSON_ArrayForEach(e, v) {
+    if (!cJSON_IsNumber(e))
+      return fail(c, MOCAP_E_PARSE, f, "element %d: expected a number, found %s", i,
+                  json_type_name(e));
+    if (!isfinite(e->valuedouble))
+      return fail(c, MOCAP_E_PARSE, f, "element %d: not a finite number", i);
+    out[i++] = e->valuedouble;
+  }
+  return MOCAP_OK;
+}
+
+/* A required member that is an array; its length in *n. */
+static int get_array(const parse_ctx *c, const cJSON *root, const char *key, const cJSON **arr,
+                     size_t *n) {
+  const cJSON *v = cJSON_GetObjectItemCaseSensitive(root, key);
+  if (!v) return fail(c, MOCAP_E_PARSE, key, "missing");
+  if (!cJSON_IsArray(v))
+    return fail(c, MOCAP_E_PARSE, key, "expected an array, found %s", json_type_name(v));
+  int len = cJSON_GetArraySize(v);
+  *arr = v;
+  *n = len < 0 ? 0 : (size_t)len;
+  return MOCAP_OK;
+}
+
+static int find_segment_n(const mocap_segment *s, size_t n, const char *name) {
+  for (size_t i = 0; i < n; ++i)
+    if (strcmp(s[i].name, name) == 0) return (int)i;
+  return -1;
+}
+
+/* The element's field path: "joints[2] (r_knee)" or "joints[2]" before the
+ * name is known. */
+static void item_field(char *out, size_t n, const char *list, size_t i, const char *name) {
+  if (name)
+    snprintf(out, n, "%s[%zu] (%s)", list, i, name);
+  else
+    snprintf(out, n, "%s[%zu]", list, i);
+}
+
+/* "<item>.name: duplicate name 'x' (also <list>[k])". */
+static int dup_name(const parse_ctx *c, const char *item, const char *name, const char *list,
+                    size_t k) {
+  char f[BODY_FIELD_MAX + 32];
+  field_join(f, sizeof f, item, "name");
+  return fail(c, MOCAP_E_MODEL, f, "duplicate name '%s' (also %s[%zu])", name, list, k);
+}
+
+static int parse_segments(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
+  size_t i = 0;
+  const cJSON *e;
+  char f[BODY_FIELD_MAX];
+  cJSON_ArrayForEach(e, arr) {
+    item_field(f, sizeof f, "segments", i, NULL);
+    if (!cJSON_IsObject(e))
+      return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
+    int rc = get_name(c, e, "name", f, &b->segments[i].name);
+    if (rc) return rc;
+    b->segments[i].parent_joint = -1;
+    b->n_segments = i + 1; /* so a failure frees what was built */
+    for (size_t k = 0; k < i; ++k)
+      if (strcmp(b->segments[k].name, b->segments[i].name) == 0)
+        return dup_name(c, f, b->segments[i].name, "segments", k);
+    ++i;
+  }
+  return MOCAP_OK;
+}
+
+/* Looks up a segment named by a string member. */
+static int get_segment_ref(const parse_ctx *c, const cJSON *obj, const char *key,
+                           const char *prefix, const mocap_body *b, int *out) {
+  const char *s = NULL;
+  int rc = get_string_ref(c, obj, key, prefix, &s);
+  if (rc) return rc;
+  *out = find_segment_n(b->segments, b->n_segments, s);
+  if (*out < 0) {
+    char f[BODY_FIELD_MAX + 32];
+    field_join(f, sizeof f, prefix, key);
+    return fail(c, MOCAP_E_MODEL, f, "unknown segment '%s'", s);
+  }
+  return MOCAP_OK;
+}
+
+static int parse_joints(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
+  size_t i = 0;
+  const cJSON *e;
+  char f[BODY_FIELD_MAX];
+  cJSON_ArrayForEach(e, arr) {
+    mocap_joint *j = &b->joints[i];
+    item_field(f, sizeof f, "joints", i, NULL);
+    if (!cJSON_IsObject(e))
+      return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
+    int rc = get_name(c, e, "name", f, &j->name);
+    if (rc) return rc;
+    b->n_joints = i + 1;
+    item_field(f, sizeof f, "joints", i, j->name);
+    for (size_t k = 0; k < i; ++k)
+      if (strcmp(b->joints[k].name, j->name) == 0)
+        return dup_name(c, f, j->name, "joints", k);
+    if ((rc = get_segment_ref(c, e, "parent", f, b, &j->parent))) return rc;
+    if ((rc = get_segment_ref(c, e, "child", f, b, &j->child))) return rc;
+    if ((rc = get_numbers(c, e, "parent_offset", f, 3, j->parent_offset))) return rc;
+    if ((rc = get_numbers(c, e, "child_offset", f, 3, j->child_offset))) return rc;
+
+    const char *type = NULL;
+    if ((rc = get_string_ref(c, e, "type", f, &type))) return rc;
+    char ff[BODY_FIELD_MAX + 32];
+    if (strcmp(type, "ball") == 0) {
+      j->type = MOCAP_JOINT_BALL;
+      j->axis[0] = j->axis[1] = j->axis[2] = 0.0; /* a ball joint's axis is ignored */
+    } else if (strcmp(type, "hinge") == 0) {
+      j->type = MOCAP_JOINT_HINGE;
+      field_join(ff, sizeof ff, f, "axis");
+      if (!cJSON_GetObjectItemCaseSensitive(e, "axis"))
+        return fail(c, MOCAP_E_MODEL, ff, "a hinge joint needs an axis");
+      if ((rc = get_numbers(c, e, "axis", f, 3, j->axis))) return rc;
+      double n = mocap_vec3_norm(j->axis);
+      if (!(n >= BODY_AXIS_MIN_NORM))
+        return fail(c, MOCAP_E_MODEL, ff, "zero vector: a hinge axis needs a direction");
+      mocap_vec3_scale(j->axis, 1.0 / n, j->axis);
+    } else {
+      field_join(ff, sizeof ff, f, "type");
+      return fail(c, MOCAP_E_MODEL, ff, "unknown joint type '%s' (expected \"ball\" or \"hinge\")",
+                  type);
+    }
+    ++i;
+  }
+  return MOCAP_OK;
+}
+
+static int parse_sensors(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
+  size_t i = 0;
+  const cJSON *e;
+  char f[BODY_FIELD_MAX];
+  cJSON_ArrayForEach(e, arr) {
+    mocap_sensor *s = &b->sensors[i];
+    item_field(f, sizeof f, "sensors", i, NULL);
+    if (!cJSON_IsObject(e))
+      return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
+    int rc = get_name(c, e, "name", f, &s->name);
+    if (rc) return rc;
+    b->n_sensors = i + 1;
+    item_field(f, sizeof f, "sensors", i, s->name);
+    for (size_t k = 0; k < i; ++k)
+      if (strcmp(b->sensors[k].name, s->name) == 0)
+        return dup_name(c, f, s->name, "sensors", k);
+    if ((rc = get_segment_ref(c, e, "segment", f, b, &s->segment))) return rc;
+    if ((rc = get_numbers(c, e, "offset", f, 3, s->offset))) return rc;
+    if ((rc = get_numbers(c, e, "orientation", f, 4, s->q_bs))) return rc;
+    double n = sqrt(s->q_bs[0] * s->q_bs[0] + s->q_bs[1] * s->q_bs[1] +
+                    s->q_bs[2] * s->q_bs[2] + s->q_bs[3] * s->q_bs[3]);
+    if (!(fabs(n - 1.0) <= MOCAP_BODY_UNIT_TOL)) {
+      char ff[BODY_FIELD_MAX + 32];
+      field_join(ff, sizeof ff, f, "orientation");
+      return fail(c, MOCAP_E_MODEL, ff, "quaternion is not unit (norm %.7f, tolerance %g)", n,
+                  MOCAP_BODY_UNIT_TOL);
+    }
+    /* Within tolerance: make it exactly unit so later maths need not care. */
+    for (int k = 0; k < 4; ++k) s->q_bs[k] /= n;
+    ++i;
+  }
+  return MOCAP_OK;
+}
+
+/* Appends "'name'" to a list "a, b and c" being built in out (size n). */
+static void list_append(char *out, size_t n, const char *name, size_t index, size_t total) {
+  size_t len = strlen(out);
+  if (len + 1 >= n) return;
+  const char *sep = index == 0 ? "" : (index + 1 == total ? " and " : ", ");
+  snprintf(out + len, n - len, "%s'%s'", sep, name);
+}
+
+/* Checks that the joints form a tree, finds the root and a parents-first joint
+ * order (breadth first from the root, in file order at each level). */
+static int build_tree(const parse_ctx *c, mocap_body *b) {
+  size_t ns = b->n_segments, nj = b->n_joints;
+  char list[MOCAP_ERROR_MAX];
+  int rc = MOCAP_OK;
+  int *has_child = mocap__calloc(ns, sizeof *has_child);
+  int *reached = mocap__calloc(ns, sizeof *reached);
+  int *queue = mocap__calloc(ns, sizeof *queue);
+  b->joint_order = mocap__calloc(nj, sizeof *b->joint_order);
+  if (!has_child || !reached || !queue || !b->joint_order) {
+    rc = fail(c, MOCAP_E_NOMEM, NULL, "out of memory");
+    goto done;
+  }
+
+  for (size_t k = 0; k < nj; ++k) {
+    const mocap_joint *j = &b->joints[k];
+    if (j->parent == j->child) {
+      rc = fail(c, MOCAP_E_MODEL, "joints",
+                "the joint graph is not a tree: cycle through '%s' (joints[%zu] (%s) connects it "
+                "to itself)",
+                b->segments[j->child].name, k, j->name);
+      goto done;
+    }
+    mocap_segment *s = &b->segments[j->child];
+    if (s->parent_joint >= 0) {
+      rc = fail(c, MOCAP_E_MODEL, "joints",
+                "segment '%s' is the child of two joints (joints[%d] (%s) and joints[%zu] (%s))",
+                s->name, s->parent_joint, b->joints[s->parent_joint].name, k, j->name);
+      goto done;
+    }
+    s->parent_joint = (int)k;
+    has_child[j->parent] = 1;
+  }
+
+  /* Roots are segments that are no joint's child. A root in no joint at all is
+   * an isolated segment; two roots with children are two separate trees. */
+  size_t n_roots = 0, n_isolated = 0, n_tree_roots = 0;
+  int root = -1;
+  for (size_t i = 0; i < ns; ++i) {
+    if (b->segments[i].parent_joint >= 0) continue;
+    ++n_roots;
+    if (has_child[i]) {
+      ++n_tree_roots;
+      if (root < 0) root = (int)i;
+    } else {
+      ++n_isolated;
+    }
+  }
+  if (ns > 1 && nj == 0) {
+    rc = fail(c, MOCAP_E_MODEL, "joints",
+              "empty, but the body has %zu segments (only a one-segment body may have no joints)",
+              ns);
+    goto done;
+  }
+  if (ns == 1) root = 0;
+  if (n_tree_roots > 1) {
+    list[0] = '\0';
+    size_t k = 0;
+    for (size_t i = 0; i < ns; ++i)
+      if (b->segments[i].parent_joint < 0 && has_child[i])
+        list_append(list, sizeof list, b->segments[i].name, k++, n_tree_roots);
+    rc = fail(c, MOCAP_E_MODEL, "joints", "more than one root segment (%s)", list);
+    goto done;
+  }
+  if (ns > 1 && n_isolated > 0 && root >= 0) {
+    list[0] = '\0';
+    size_t k = 0;
+    for (size_t i = 0; i < ns; ++i)
+      if (b->segments[i].parent_joint < 0 && !has_child[i])
+        list_append(list, sizeof list, b->segments[i].name, k++, n_isolated);
+    rc = fail(c, MOCAP_E_MODEL, "joints", "segment%s %s %s not connected to the root '%s'",
+              n_isolated > 1 ? "s" : "", list, n_isolated > 1 ? "are" : "is",
+              b->segments[root].name);
+    goto done;
+  }
+
+  /* Breadth first from the root; whatever is not reached hangs below a cycle. */
+  size_t head = 0, tail = 0, n_order = 0;
+  if (root >= 0) {
+    queue[tail++] = root;
+    reached[root] = 1;
+  }
+  while (head < tail) {
+    int s = queue[head++];
+    for (size_t k = 0; k < nj; ++k) {
+      const mocap_joint *j = &b->joints[k];
+      if (j->parent != s || reached[j->child]) continue;
+      reached[j->child] = 1;
+      queue[tail++] = j->child;
+      b->joint_order[n_order++] = (int)k;
+    }
+  }
+  if (tail < ns) {
+    /* Follow parents up from an unreached segment until one repeats: that one
+     * lies on a cycle (every unreached segment has exactly one parent). */
+    int s = -1;
+    for (size_t i = 0; i < ns && s < 0; ++i)
+      if (!reached[i] && b->segments[i].parent_joint >= 0) s = (int)i;
+    memset(has_child, 0, ns * sizeof *has_child); /* reused as "visited" */
+    while (!has_child[s]) {
+      has_child[s] = 1;
+      s = b->joints[b->segments[s].parent_joint].parent;
+    }
+    list[0] = '\0';
+    int t = s;
+    size_t len = 0;
+    do {
+      len = strlen(list);
+      snprintf(list + len, sizeof list - len, "%s'%s'", len ? " -> " : "", b->segments[t].name);
+      t = b->joints[b->segments[t].parent_joint].parent;
+    } while (t != s && strlen(list) + 1 < sizeof list);
+    len = strlen(list);
+    snprintf(list + len, sizeof list - len, " -> '%s'", b->segments[s].name);
+    rc = fail(c, MOCAP_E_MODEL, "joints",
+              "the joint graph is not a tree: cycle through '%s' (child to parent: %s)",
+              b->segments[s].name, list);
+    goto done;
+  }
+  b->root = root;
+
+done:
+  free(has_child);
+  free(reached);
+  free(queue);
+  return rc;
+}
+
+/* Line (1-based) of position pos in text. */
+static long line_of(const char *text, const char *pos) {
+  long line = 1;
+  for (const char *p = text; p < pos && *p; ++p)
+    if (*p == '\n') ++line;
+  return line;
+}
+
+static int syntax_error(const parse_ctx *c, const char *json, const char *pos) {
+  if (!pos) pos = json;
+  long line = line_of(json, pos);
+  char snip[BODY_SNIPPET_LEN + 1];
+  size_t n = 0;
+  while (n < BODY_SNIPPET_LEN && pos[n] && pos[n] != '\n' && pos[n] != '\r') {
+    snip[n] = pos[n];
+    ++n;
+  }
+  snip[n] = '\0';
+  if (n == 0)
+    return mocap_error_set(c->err, MOCAP_E_PARSE, c->file, line,
+                           "JSON syntax error near the end of the input");
+  return mocap_error_set(c->err, MOCAP_E_PARSE, c->file, line, "JSON syntax error near '%s'",
+                         snip);
+}
+
+static int parse_tree(const parse_ctx *c, const cJSON *root, mocap_body *b) {
+  int rc;
+  if (!cJSON_IsObject(root))
+    return fail(c, MOCAP_E_PARSE, NULL, "expected a JSON object at the top level, found %s",
+                json_type_name(root));
+  if ((rc = get_name(c, root, "name", NULL, &b->name))) return rc;
+
+  const cJSON *segs, *joints, *sensors;
+  size_t ns, nj, nn;
+  if ((rc = get_array(c, root, "segments", &segs, &ns))) return rc;
+  if ((rc = get_array(c, root, "joints", &joints, &nj))) return rc;
+  if ((rc = get_array(c, root, "sensors", &sensors, &nn))) return rc;
+  if (ns == 0) return fail(c, MOCAP_E_MODEL, "segments", "empty: a body needs a segment");
+
+  /* Counts stay 0 until elements are filled, so a failure frees only names
+   * that were set. */
+  b->segments = mocap__calloc(ns, sizeof *b->segments);
+  b->joints = mocap__calloc(nj, sizeof *b->joints);
+  b->sensors = mocap__calloc(nn, sizeof *b->sensors);
+  if (!b->segments || !b->joints || !b->sensors)
+    return fail(c, MOCAP_E_NOMEM, NULL, "out of memory");
+  if ((rc = parse_segments(c, segs, b))) return rc;
+  if ((rc = parse_joints(c, joints, b))) return rc;
+  if ((rc = parse_sensors(c, sensors, b))) return rc;
+  return build_tree(c, b);
+}
+
+int mocap_body_parse(const char *json, const char *name, mocap_body **out, mocap_error *err) {
+  parse_ctx c = {name, err};
+  if (!out) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "no output pointer");
+  *out = NULL;
+  if (!json) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "no JSON text");
+
+  const char *end = NULL;
+  cJSON *root = cJSON_ParseWithOpts(json, &end, 1);
+  if (!root) return syntax_error(&c, json, end);
+
+  mocap_body *b = calloc(1, sizeof *b);
+  int rc = b ? MOCAP_OK : fail(&c, MOCAP_E_NOMEM, NULL, "out of memory");
+  if (!rc) rc = parse_tree(&c, root, b);
+  if (!rc && name) {
+    b->path = mocap__strdup(name);
+    if (!b->path) rc = fail(&c, MOCAP_E_NOMEM, NULL, "out of memory");
+  }
+  cJSON_Delete(root);
+  if (rc) {
+    body_free(b);
+    return rc;
+  }
+  *out = b;
+  return MOCAP_OK;
+}
+
+int mocap_body_load(const char *path, mocap_body **out, mocap_error *err) {
+  if (!out) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "no output pointer");
+  *out = NULL;
+  if (!path) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "no body file path");
+  FILE *fp = fopen(path, "rb");
+  if (!fp) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot read: %s", strerror(errno));
+
+  /* Read in chunks rather than trusting ftell, so pipes and /proc work too. */
+  size_t cap = 1 << 14, len = 0;
+  char *text = malloc(cap);
+  int rc = text ? MOCAP_OK : mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+  while (!rc) {
+    if (len + 1 >= cap) {
+      char *t = cap < ((size_t)-1) / 2 ? realloc(text, cap * 2) : NULL;
+      if (!t) {
+        rc = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+        break;
+      }
+      text = t;
+      cap *= 2;
+    }
+    size_t got = fread(text + len, 1, cap - len - 1, fp);
+    len += got;
+    if (got == 0) {
+      if (ferror(fp)) rc = mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot read: read error");
+      break;
+    }
+  }
+  fclose(fp);
+  if (!rc) {
+    text[len] = '\0';
+    if (strlen(text) != len)
+      rc = mocap_error_set(err, MOCAP_E_PARSE, path, line_of(text, text + strlen(text)),
+                           "NUL byte in the file");
+  }
+  if (!rc) rc = mocap_body_parse(text, path, out, err);
+  free(text);
+  return rc;
+}
+
+/* ------------------------------------------------------------------- save */
+
+static void put_string(FILE *fp, const char *s) {
+  fputc('"', fp);
+  for (const unsigned char *p = (const unsigned char *)s; *p; ++p) {
+    if (*p == '"' || *p == '\\')
+      fprintf(fp, "\\%c", *p);
+    else if (*p < 0x20)
+      fprintf(fp, "\\u%04x", *p);
+    else
+      fputc(*p, fp);
+  }
+  fputc('"', fp);
+}
+
+/* The shortest of %.15g, %.16g, %.17g that reads back to the same double, so
+ * a round trip is exact and common values stay readable. */
+static void put_number(FILE *fp, double v) {
+  char buf[40];
+  for (int prec = 15; prec <= 17; ++prec) {
+    snprintf(buf, sizeof buf, "%.*g", prec, v);
+    if (strtod(buf, NULL) == v) break;
+  }
+  fputs(buf, fp);
+}
+
+static void put_numbers(FILE *fp, const double *v, int n) {
+  fputc('[', fp);
+  for (int i = 0; i < n; ++i) {
+    if (i) fputs(", ", fp);
+    put_number(fp, v[i]);
+  }
+  fputc(']', fp);
+}
+
+int mocap_body_save(const mocap_body *body, const char *path, mocap_error *err) {
+  if (!body) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "no body to save");
+  mocap__atomic_file f;
+  int rc = mocap__atomic_open(&f, path, err);
+  if (rc) return rc;
+  FILE *fp = f.fp;
+  fputs("{\n  \"name\": ", fp);
+  put_string(fp, body->name ? body->name : "");
+  fputs(",\n  \"segments\": [", fp);
+  for (size_t i = 0; i < body->n_segments; ++i) {
+    fputs(i ? ",\n    {\"name\": " : "\n    {\"name\": ", fp);
+    put_string(fp, body->segments[i].name);
+    fputc('}', fp);
+  }
+  fputs(body->n_segments ? "\n  ],\n  \"joints\": [" : "],\n  \"joints\": [", fp);
+  for (size_t i = 0; i < body->n_joints; ++i) {
+    const mocap_joint *j = &body->joints[i];
+    fputs(i ? ",\n    {\"name\": " : "\n    {\"name\": ", fp);
+    put_string(fp, j->name);
+    fputs(", \"parent\": ", fp);
+    put_string(fp, body->segments[j->parent].name);
+    fputs(", \"child\": ", fp);
+    put_string(fp, body->segments[j->child].name);
+    fputs(",\n     \"parent_offset\": ", fp);
+    put_numbers(fp, j->parent_offset, 3);
+    fputs(", \"child_offset\": ", fp);
+    put_numbers(fp, j->child_offset, 3);
+    fputs(",\n     \"type\": ", fp);
+    put_string(fp, j->type == MOCAP_JOINT_HINGE ? "hinge" : "ball");
+    if (j->type == MOCAP_JOINT_HINGE) {
+      fputs(", \"axis\": ", fp);
+      put_numbers(fp, j->axis, 3);
+    }
+    fputc('}', fp);
+  }
+  fputs(body->n_joints ? "\n  ],\n  \"sensors\": [" : "],\n  \"sensors\": [", fp);
+  for (size_t i = 0; i < body->n_sensors; ++i) {
+    const mocap_sensor *s = &body->sensors[i];
+    fputs(i ? ",\n    {\"name\": " : "\n    {\"name\": ", fp);
+    put_string(fp, s->name);
+    fputs(", \"segment\": ", fp);
+    put_string(fp, body->segments[s->segment].name);
+    fputs(",\n     \"offset\": ", fp);
+    put_numbers(fp, s->offset, 3);
+    fputs(", \"orientation\": ", fp);
+    put_numbers(fp, s->q_bs, 4);
+    fputc('}', fp);
+  }
+  fputs(body->n_sensors ? "\n  ]\n}\n" : "]\n}\n", fp);
+  return mocap__atomic_commit(&f, err);
+}
+
+/* ------------------------------------------------------------------- copy */
+
+int mocap_body_copy(const mocap_body *body, mocap_body **out) {
+  if (!out) return MOCAP_E_INVALID;
+  *out = NULL;
+  if (!body) return MOCAP_E_INVALID;
+  mocap_body *b = calloc(1, sizeof *b);
+  if (!b) return MOCAP_E_NOMEM;
+  b->root = body->root;
+  b->name = mocap__strdup(body->name);
+  b->path = mocap__strdup(body->path);
+  b->segments = mocap__calloc(body->n_segments, sizeof *b->segments);
+  b->joints = mocap__calloc(body->n_joints, sizeof *b->joints);
+  b->sensors = mocap__calloc(body->n_sensors, sizeof *b->sensors);
+  b->joint_order = mocap__calloc(body->n_joints, sizeof *b->joint_order);
+  int bad = (body->name && !b->name) || (body->path && !b->path) || !b->segments || !b->joints ||
+            !b->sensors || !b->joint_order;
+  /* Each count grows with its copied elements, so body_free frees exactly
+   * what was duplicated if a later allocation fails. */
+  for (size_t i = 0; !bad && i < body->n_segments; ++i) {
+    b->segments[i] = body->segments[i];
+    b->segments[i].name = mocap__strdup(body->segments[i].name);
+    b->n_segments = i + 1;
+    bad = !b->segments[i].name;
+  }
+  for (size_t i = 0; !bad && i < body->n_joints; ++i) {
+    b->joints[i] = body->joints[i];
+    b->joints[i].name = mocap__strdup(body->joints[i].name);
+    b->joint_order[i] = body->joint_order[i];
+    b->n_joints = i + 1;
+    bad = !b->joints[i].name;
+  }
+  for (size_t i = 0; !bad && i < body->n_sensors; ++i) {
+    b->sensors[i] = body->sensors[i];
+    b->sensors[i].name = mocap__strdup(body->sensors[i].name);
+    b->n_sensors = i + 1;
+    bad = !b->sensors[i].name;
+  }
+  if (bad) {
+    body_free(b);
+    return MOCAP_E_NOMEM;
+  }
+  *out = b;
+  return MOCAP_OK;
+}
+
+/* ----------------------------------------------------------------- lookup */
+
+int mocap_body_find_segment(const mocap_body *body, const char *name) {
+  if (!body || !name) return -1;
+  return find_segment_n(body->segments, body->n_segments, name);
+}
+
+int mocap_body_find_joint(const mocap_body *body, const char *name) {
+  if (!body || !name) return -1;
+  for (size_t i = 0; i < body->n_joints; ++i)
+    if (strcmp(body->joints[i].name, name) == 0) return (int)i;
+  return -1;
+}
+
+int mocap_body_find_sensor(const mocap_body *body, const char *name) {
+  if (!body || !name) return -1;
+  for (size_t i = 0; i < body->n_sensors; ++i)
+    if (strcmp(body->sensors[i].name, name) == 0) return (int)i;
+  return -1;
+}
+
+/* ------------------------------------------------------ forward kinematics */
+
+/* For each joint j (parent P, child C) in parents-first order, the joint
+ * centre must coincide in L (constraint (3)):
+ *   p^L_C = p^L_P + R(q^{LP}) r_j^P - R(q^{LC}) r_j^C. */
+void mocap_body_forward_kinematics(const mocap_body *body, const double *seg_quat,
+                                   const double root_pos[3], double *seg_pos) {
+  if (!body || !seg_quat || !root_pos || !seg_pos || body->root < 0) return;
+  double *pr = seg_pos + 3 * body->root;
+  pr[0] = root_pos[0];
+  pr[1] = root_pos[1];
+  pr[2] = root_pos[2];
+  for (size_t k = 0; k < body->n_joints; ++k) {
+    const mocap_joint *j = &body->joints[body->joint_order[k]];
+    double a[3], b[3];
+    mocap_quat_rotate(seg_quat + 4 * j->parent, j->parent_offset, a);
+    mocap_quat_rotate(seg_quat + 4 * j->child, j->child_offset, b);
+    const double *pp = seg_pos + 3 * j->parent;
+    double *pc = seg_pos + 3 * j->child;
+    for (int i = 0; i < 3; ++i) pc[i] = pp[i] + a[i] - b[i];
+  }
+}

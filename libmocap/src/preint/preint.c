@@ -1,1 +1,362 @@
-/* preint.c: to be implemented. */
+/* preint.c: strapdown pre-integration of one IMU's gyroscope and accelerometer
+ * samples into per-interval increments dq, dv, dp with bias Jacobians and
+ * covariance (contract in mocap/preint.h, method in docs/preintegration.md).
+ *
+ * Frames: everything is in S_t, the sensor frame at the start of the interval.
+ * Quaternions are Hamilton [w,x,y,z]; dq = q^{S_t S_tau}. Units: rad/s, m/s^2,
+ * s, m/s, m. Gravity never enters here; the dynamics add it. */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/util.h"
+#include "mocap/preint.h"
+#include "mocap/quat.h"
+#include "mocap/vec3.h"
+
+/* Defaults of mocap_preint_options: a common IMU rate and the paper's 10 Hz
+ * optimisation rate; no bias, no covariance. */
+#define MOCAP__PREINT_DEFAULT_IMU_RATE_HZ 100.0
+#define MOCAP__PREINT_DEFAULT_OPT_RATE_HZ 10.0
+/* Largest k accepted, far beyond any real IMU/optimisation ratio; it keeps the
+ * conversion of the ratio to size_t safe. */
+#define MOCAP__PREINT_MAX_RATIO 1e12
+
+mocap_preint_options mocap_preint_options_default(void) {
+  mocap_preint_options o;
+  memset(&o, 0, sizeof o);
+  o.imu_rate_hz = MOCAP__PREINT_DEFAULT_IMU_RATE_HZ;
+  o.opt_rate_hz = MOCAP__PREINT_DEFAULT_OPT_RATE_HZ;
+  return o;
+}
+
+int mocap_preint_options_validate(const mocap_preint_options *opt, mocap_error *err) {
+  if (!opt) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "preint options: NULL");
+  if (!(isfinite(opt->imu_rate_hz) && opt->imu_rate_hz > 0.0))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "preint options: imu_rate_hz must be finite and > 0 (got %g)",
+                           opt->imu_rate_hz);
+  if (!(isfinite(opt->opt_rate_hz) && opt->opt_rate_hz > 0.0))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "preint options: opt_rate_hz must be finite and > 0 (got %g)",
+                           opt->opt_rate_hz);
+  for (int i = 0; i < 3; ++i)
+    if (!isfinite(opt->gyro_bias[i]))
+      return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                             "preint options: gyro_bias[%d] must be finite (got %g)", i,
+                             opt->gyro_bias[i]);
+  if (!(isfinite(opt->gyro_noise_density) && opt->gyro_noise_density >= 0.0))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "preint options: gyro_noise_density must be finite and >= 0 (got %g)",
+                           opt->gyro_noise_density);
+  if (!(isfinite(opt->acc_noise_density) && opt->acc_noise_density >= 0.0))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "preint options: acc_noise_density must be finite and >= 0 (got %g)",
+                           opt->acc_noise_density);
+  return MOCAP_OK;
+}
+
+size_t mocap_preint_ratio(double imu_rate_hz, double opt_rate_hz, mocap_error *err) {
+  if (!(isfinite(imu_rate_hz) && imu_rate_hz > 0.0) ||
+      !(isfinite(opt_rate_hz) && opt_rate_hz > 0.0)) {
+    mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                    "IMU rate %g Hz and optimisation rate %g Hz must both be finite and > 0",
+                    imu_rate_hz, opt_rate_hz);
+    return 0;
+  }
+  double r = imu_rate_hz / opt_rate_hz, k = floor(r + 0.5);
+  if (k < 1.0 || k > MOCAP__PREINT_MAX_RATIO || fabs(r - k) > MOCAP_PREINT_RATIO_TOL * r) {
+    mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                    "optimisation rate %g Hz does not divide the IMU rate %g Hz: "
+                    "T = k/f_imu needs a whole k (got %g)",
+                    opt_rate_hz, imu_rate_hz, r);
+    return 0;
+  }
+  return (size_t)k;
+}
+
+static const char *axis_name(int a) { return a == 0 ? "x" : a == 1 ? "y" : "z"; }
+
+/* First non-finite value of the data, reported with its sample and axis. */
+static int check_finite(const double *gyr, const double *acc, size_t n, mocap_error *err) {
+  for (size_t i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) {
+      double g = gyr[3 * i + a], f = acc[3 * i + a];
+      if (!isfinite(g))
+        return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "sample %zu: gyroscope %s is %s",
+                               i, axis_name(a), isnan(g) ? "NaN" : "infinite");
+      if (!isfinite(f))
+        return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                               "sample %zu: accelerometer %s is %s", i, axis_name(a),
+                               isnan(f) ? "NaN" : "infinite");
+    }
+  return MOCAP_OK;
+}
+
+/* Value at t_j + h/2 of the polynomial through the (up to) 4 samples nearest
+ * to that point: the centred cubic (-1, 9, 9, -1)/16 inside the recording,
+ * shifted stencils at its ends (lower degree only if n < 4). x is [n][3]. */
+static void midpoint_value(const double *x, size_t n, size_t j, double out[3]) {
+  size_t m = n < 4 ? n : 4, s;
+  if (j < 1)
+    s = 0;
+  else if (j + 2 >= n)
+    s = n - m;
+  else
+    s = j - 1;
+  double w[4], xe = (double)j + 0.5;
+  for (size_t a = 0; a < m; ++a) {
+    double num = 1.0, den = 1.0, xa = (double)(s + a);
+    for (size_t b = 0; b < m; ++b) {
+      if (b == a) continue;
+      double xb = (double)(s + b);
+      num *= xe - xb;
+      den *= xa - xb;
+    }
+    w[a] = num / den;
+  }
+  for (int c = 0; c < 3; ++c) {
+    double v = 0.0;
+    for (size_t a = 0; a < m; ++a) v += w[a] * x[3 * (s + a) + c];
+    out[c] = v;
+  }
+}
+
+/* The strapdown state in S_t and its time derivative:
+ *   dq' = 0.5 dq (x) [0, wb],  dv' = R(dq) f,  dp' = dv
+ * with wb the bias-corrected rate. */
+typedef struct {
+  double q[4], v[3], p[3];
+} strap_state;
+
+static void strap_deriv(const strap_state *y, const double wb[3], const double f[3],
+                        strap_state *d) {
+  double om[4] = {0.0, wb[0], wb[1], wb[2]}, qn[4];
+  mocap_quat_mul(y->q, om, d->q);
+  for (int i = 0; i < 4; ++i) d->q[i] *= 0.5;
+  /* RK4 stages leave the unit sphere by O(h^2); rotating by the normalised
+   * quaternion keeps R a rotation, the exact solution is unaffected. */
+  memcpy(qn, y->q, sizeof qn);
+  mocap_quat_normalize(qn);
+  mocap_quat_rotate(qn, f, d->v);
+  memcpy(d->p, y->v, sizeof d->p);
+}
+
+static void strap_axpy(const strap_state *y, double s, const strap_state *d, strap_state *out) {
+  for (int i = 0; i < 4; ++i) out->q[i] = y->q[i] + s * d->q[i];
+  for (int i = 0; i < 3; ++i) {
+    out->v[i] = y->v[i] + s * d->v[i];
+    out->p[i] = y->p[i] + s * d->p[i];
+  }
+}
+
+/* One classical RK4 step of length h; inputs at the start (0), midpoint (m)
+ * and end (1) of the step. */
+static void strap_rk4(strap_state *y, double h, const double w0[3], const double f0[3],
+                      const double wm[3], const double fm[3], const double w1[3],
+                      const double f1[3]) {
+  strap_state k1, k2, k3, k4, t;
+  strap_deriv(y, w0, f0, &k1);
+  strap_axpy(y, 0.5 * h, &k1, &t);
+  strap_deriv(&t, wm, fm, &k2);
+  strap_axpy(y, 0.5 * h, &k2, &t);
+  strap_deriv(&t, wm, fm, &k3);
+  strap_axpy(y, h, &k3, &t);
+  strap_deriv(&t, w1, f1, &k4);
+  for (int i = 0; i < 4; ++i)
+    y->q[i] += h / 6.0 * (k1.q[i] + 2.0 * k2.q[i] + 2.0 * k3.q[i] + k4.q[i]);
+  for (int i = 0; i < 3; ++i) {
+    y->v[i] += h / 6.0 * (k1.v[i] + 2.0 * k2.v[i] + 2.0 * k3.v[i] + k4.v[i]);
+    y->p[i] += h / 6.0 * (k1.p[i] + 2.0 * k2.p[i] + 2.0 * k3.p[i] + k4.p[i]);
+  }
+  mocap_quat_normalize(y->q);
+}
+
+/* P <- A P A^T + Q for the 9x9 error-state covariance [dtheta, dv, dp]. */
+static void cov_propagate(double P[81], const double A[81], const double Q[81]) {
+  double AP[81];
+  for (int i = 0; i < 9; ++i)
+    for (int j = 0; j < 9; ++j) {
+      double s = 0.0;
+      for (int l = 0; l < 9; ++l) s += A[9 * i + l] * P[9 * l + j];
+      AP[9 * i + j] = s;
+    }
+  for (int i = 0; i < 9; ++i)
+    for (int j = 0; j < 9; ++j) {
+      double s = Q[9 * i + j];
+      for (int l = 0; l < 9; ++l) s += AP[9 * i + l] * A[9 * j + l];
+      P[9 * i + j] = s;
+    }
+}
+
+/* Writes the 3x3 block M at block position (bi, bj) of a 9x9 matrix. */
+static void put_block(double A[81], int bi, int bj, const double M[9]) {
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) A[9 * (3 * bi + r) + 3 * bj + c] = M[3 * r + c];
+}
+
+/* Integrates samples [i0, i0+k] (global indices into gyr/acc of n samples)
+ * into one interval. */
+static void integrate_interval(const mocap_preint_options *opt, const double *gyr,
+                               const double *acc, size_t n, size_t i0, size_t k, int with_cov,
+                               mocap_preint_interval *iv) {
+  const double h = 1.0 / opt->imu_rate_hz, *b = opt->gyro_bias;
+  const double sg2 = opt->gyro_noise_density * opt->gyro_noise_density;
+  const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
+  strap_state y;
+  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0}, A[81], Q[81];
+
+  memset(iv, 0, sizeof *iv);
+  mocap_quat_identity(y.q);
+  memset(y.v, 0, sizeof y.v);
+  memset(y.p, 0, sizeof y.p);
+
+  for (size_t j = i0; j < i0 + k; ++j) {
+    double w0[3], w1[3], wm[3], fm[3];
+    const double *f0 = acc + 3 * j, *f1 = acc + 3 * (j + 1);
+    midpoint_value(gyr, n, j, wm);
+    midpoint_value(acc, n, j, fm);
+    for (int c = 0; c < 3; ++c) {
+      w0[c] = gyr[3 * j + c] - b[c];
+      w1[c] = gyr[3 * (j + 1) + c] - b[c];
+      wm[c] -= b[c];
+    }
+
+    /* Linearised error and bias propagation over the step (Forster et al.
+     * 2017, appendix), with the rotation and J_q taken at the step midpoint:
+     * that makes the update a midpoint rule, second order in h, where the
+     * step-start form of the paper is first order. */
+    double phi[3], phih[3], E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], qh[4], qm[4], Rm[9];
+    double ax[9], M[9], Jqm[9], T1[9];
+    mocap_vec3_scale(wm, h, phi);
+    mocap_vec3_scale(wm, 0.5 * h, phih);
+    mocap_quat_exp(phi, qh);
+    mocap_quat_to_rotmat(qh, E);
+    mocap_quat_exp(phih, qh);
+    mocap_quat_to_rotmat(qh, Eh);
+    mocap_quat_mul(y.q, qh, qm);
+    mocap_quat_to_rotmat(qm, Rm); /* dR at the step midpoint */
+    mocap_mat3_transpose(E, EtT);
+    mocap_mat3_transpose(Eh, EhT);
+    mocap_so3_right_jacobian(phi, Jr);
+    mocap_so3_right_jacobian(phih, Jrh);
+    mocap_mat3_skew(fm, ax);
+    mocap_mat3_mul(Rm, ax, M); /* dR_mid [a]x */
+
+    /* J_q at the midpoint: Exp(w h/2)^T J_q - Jr(w h/2) h/2. */
+    mocap_mat3_mul(EhT, Jq, Jqm);
+    for (int i = 0; i < 9; ++i) Jqm[i] -= 0.5 * h * Jrh[i];
+    mocap_mat3_mul(M, Jqm, T1); /* dR_mid [a]x J_q,mid */
+    /* J_p uses the old J_v, so it is updated first. */
+    for (int i = 0; i < 9; ++i) {
+      Jp[i] += h * Jv[i] - 0.5 * h * h * T1[i];
+      Jv[i] -= h * T1[i];
+    }
+    mocap_mat3_mul(EtT, Jq, T1);
+    for (int i = 0; i < 9; ++i) Jq[i] = T1[i] - h * Jr[i];
+
+    if (with_cov) {
+      /* A = [E^T 0 0; -h M Eh^T I 0; -h^2/2 M Eh^T hI I]; noise Q from the
+       * discrete densities sigma^2/h on Jr h (gyro) and [0; R h; R h^2/2]
+       * (accelerometer), which for isotropic noise drops R. */
+      double MEh[9], B[9], I3[9], hI[9];
+      memset(A, 0, sizeof A);
+      memset(Q, 0, sizeof Q);
+      mocap_mat3_identity(I3);
+      mocap_mat3_mul(M, EhT, MEh);
+      put_block(A, 0, 0, EtT);
+      for (int i = 0; i < 9; ++i) B[i] = -h * MEh[i];
+      put_block(A, 1, 0, B);
+      for (int i = 0; i < 9; ++i) B[i] = -0.5 * h * h * MEh[i];
+      put_block(A, 2, 0, B);
+      put_block(A, 1, 1, I3);
+      for (int i = 0; i < 9; ++i) hI[i] = h * I3[i];
+      put_block(A, 2, 1, hI);
+      put_block(A, 2, 2, I3);
+      double JrT[9], JJ[9];
+      mocap_mat3_transpose(Jr, JrT);
+      mocap_mat3_mul(Jr, JrT, JJ);
+      for (int i = 0; i < 9; ++i) B[i] = sg2 * h * JJ[i];
+      put_block(Q, 0, 0, B);
+      for (int i = 0; i < 3; ++i) {
+        Q[9 * (3 + i) + 3 + i] = sa2 * h;
+        Q[9 * (3 + i) + 6 + i] = Q[9 * (6 + i) + 3 + i] = 0.5 * sa2 * h * h;
+        Q[9 * (6 + i) + 6 + i] = 0.25 * sa2 * h * h * h;
+      }
+      cov_propagate(P, A, Q);
+    }
+
+    strap_rk4(&y, h, w0, f0, wm, fm, w1, f1);
+  }
+
+  iv->dt = (double)k * h;
+  memcpy(iv->dq, y.q, sizeof iv->dq);
+  if (iv->dq[0] < 0.0)
+    for (int i = 0; i < 4; ++i) iv->dq[i] = -iv->dq[i];
+  memcpy(iv->dv, y.v, sizeof iv->dv);
+  memcpy(iv->dp, y.p, sizeof iv->dp);
+  memcpy(iv->J_q, Jq, sizeof Jq);
+  memcpy(iv->J_v, Jv, sizeof Jv);
+  memcpy(iv->J_p, Jp, sizeof Jp);
+  if (with_cov)
+    for (int i = 0; i < 9; ++i)
+      for (int j = 0; j < 9; ++j) iv->cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
+}
+
+int mocap_preint_compute(const mocap_preint_options *opt, const double *gyr,
+                         const double *acc, size_t n_samples, mocap_preint **out,
+                         mocap_error *err) {
+  if (out) *out = NULL;
+  if (!opt || !gyr || !acc || !out)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "mocap_preint_compute: options, gyr, acc and out must not be NULL");
+  int st = mocap_preint_options_validate(opt, err);
+  if (st != MOCAP_OK) return st;
+  size_t k = mocap_preint_ratio(opt->imu_rate_hz, opt->opt_rate_hz, err);
+  if (k == 0) return MOCAP_E_INVALID;
+  if (n_samples < k + 1)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "recording too short: %zu samples, one interval needs %zu",
+                           n_samples, k + 1);
+  st = check_finite(gyr, acc, n_samples, err);
+  if (st != MOCAP_OK) return st;
+
+  size_t n_iv = (n_samples - 1) / k;
+  mocap_preint *p = mocap__calloc(1, sizeof *p);
+  if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
+  p->iv = mocap__calloc(n_iv, sizeof *p->iv);
+  if (!p->iv) {
+    free(p);
+    return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0,
+                           "pre-integration: out of memory for %zu intervals", n_iv);
+  }
+  p->k = k;
+  p->n_intervals = n_iv;
+  memcpy(p->bias_lin, opt->gyro_bias, sizeof p->bias_lin);
+  int with_cov = opt->gyro_noise_density > 0.0 && opt->acc_noise_density > 0.0;
+  for (size_t i = 0; i < n_iv; ++i)
+    integrate_interval(opt, gyr, acc, n_samples, i * k, k, with_cov, &p->iv[i]);
+  *out = p;
+  return MOCAP_OK;
+}
+
+void mocap_preint_correct(const mocap_preint_interval *iv, const double db[3], double dq[4],
+                          double dv[3], double dp[3]) {
+  double phi[3], e[4], t[3];
+  mocap_mat3_mulv(iv->J_q, db, phi);
+  mocap_quat_exp(phi, e);
+  mocap_quat_mul(iv->dq, e, dq);
+  mocap_quat_normalize(dq);
+  mocap_mat3_mulv(iv->J_v, db, t);
+  mocap_vec3_add(iv->dv, t, dv);
+  mocap_mat3_mulv(iv->J_p, db, t);
+  mocap_vec3_add(iv->dp, t, dp);
+}
+
+void mocap_preint_destroy(mocap_preint **p) {
+  if (!p || !*p) return;
+  free((*p)->iv);
+  free(*p);
+  *p = NULL;
+}

@@ -1,0 +1,48 @@
+/* app.h: what the mocap subcommands share: error reporting in the one-line
+ * format of the contract, strict number parsing, directories, model lookup.
+ * Apps use only the public libmocap API plus this file. */
+#ifndef MOCAP_APP_H
+#define MOCAP_APP_H
+
+#include <stdio.h>
+#include <mocap/mocap.h>
+
+/* Exit statuses of every subcommand. */
+enum { APP_EXIT_OK = 0, APP_EXIT_INPUT = 1, APP_EXIT_USAGE = 2, APP_EXIT_NOT_CONVERGED = 3 };
+
+/* Verbosity set by -q (0) / default (1) / -v (2). */
+extern int app_verbosity;
+
+/* A subcommand: argv[0] is the subcommand name. */
+typedef int (*app_main_fn)(int argc, char **argv);
+
+/* Prints "mocap: <err->msg>" and returns APP_EXIT_INPUT. */
+int app_fail(const mocap_error *err);
+/* Prints "mocap: <fmt...>" and returns APP_EXIT_INPUT. */
+int app_failf(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+/* Prints "mocap <cmd>: <fmt...>" and a hint to --help; returns APP_EXIT_USAGE. */
+int app_usage(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* Informational output on stdout, suppressed by -q. */
+void app_info(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+
+/* Strict parsers for option values: the whole string must be a finite number.
+ * Return 0 on success. */
+int app_parse_double(const char *s, double *out);
+int app_parse_u64(const char *s, unsigned long long *out);
+
+/* mkdir -p; fills err on failure. */
+int app_mkdir_p(const char *path, mocap_error *err);
+
+/* Resolves a body argument: an existing path is used as is; a bare name such
+ * as "lower_body" is looked up in $MOCAP_MODELS, the source tree's models/ and
+ * the installed share/mocap/models. Returns a static buffer. */
+const char *app_model_path(const char *name_or_path);
+
+/* Loads a body, printing the error; returns NULL on failure. */
+mocap_body *app_load_body(const char *name_or_path);
+
+/* The getopt_long loop of every subcommand handles these in the same way. */
+#define APP_COMMON_LONGOPTS \
+  {"help", no_argument, 0, 'h'}, {"quiet", no_argument, 0, 'q'}, {"verbose", no_argument, 0, 'v'}
+
+#endif

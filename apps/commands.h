@@ -1,0 +1,16 @@
+/* commands.h: the table of mocap subcommands. One line here and one
+ * cmd_<name>.c file add a subcommand. */
+#ifndef MOCAP_COMMANDS_H
+#define MOCAP_COMMANDS_H
+
+/* X(name, function, one-line summary) */
+#define APP_COMMAND_TABLE(X)                                                         \
+  X(demo, cmd_demo, "the main job: simulate a walk with the bundled model and process it") \
+  X(simulate, cmd_simulate, "simulate a recording and its ground truth")              \
+  X(inspect, cmd_inspect, "print what a body file and a recording contain")
+
+#define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);
+APP_COMMAND_TABLE(APP__DECLARE)
+#undef APP__DECLARE
+
+#endif

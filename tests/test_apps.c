@@ -1,0 +1,142 @@
+/* test_apps.c: the mocap command as a user runs it: exit statuses, the
+ * one-line error format, and the outputs of each subcommand. */
+#define _POSIX_C_SOURCE 200809L
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mocap/mocap.h>
+
+#include "test_util.h"
+
+static char cmd[8192];
+
+static int run(char **err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static int run(char **err, const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  int n = snprintf(cmd, sizeof cmd, "%s ", MOCAP_APP);
+  vsnprintf(cmd + n, sizeof cmd - (size_t)n, fmt, ap);
+  va_end(ap);
+  return tu_run(cmd, err);
+}
+
+/* The error contract: exactly one line on stderr, starting "mocap: ". */
+static void assert_one_line_error(const char *err, const char *needle) {
+  ck_assert_ptr_nonnull(err);
+  ck_assert_msg(strncmp(err, "mocap", 5) == 0, "stderr '%s' does not start with mocap", err);
+  const char *nl = strchr(err, '\n');
+  ck_assert_msg(nl && nl[1] == '\0', "stderr is not one line: '%s'", err);
+  if (needle) ck_assert_msg(strstr(err, needle), "stderr '%s' lacks '%s'", err, needle);
+}
+
+START_TEST(test_help_and_usage) {
+  char *err = NULL;
+  ck_assert_int_eq(run(NULL, "help >/dev/null"), 0);
+  ck_assert_int_eq(run(NULL, "simulate --help >/dev/null"), 0);
+  ck_assert_int_eq(run(NULL, "help inspect >/dev/null"), 0);
+  ck_assert_int_eq(run(&err, "no-such-command"), 2);
+  assert_one_line_error(err, "unknown command 'no-such-command'");
+  free(err);
+  ck_assert_int_eq(run(&err, "simulate --out /tmp/x"), 2);
+  assert_one_line_error(err, "--body is required");
+  free(err);
+  ck_assert_int_eq(run(&err, "simulate --body lower_body --out /tmp/x --duration abc"), 2);
+  assert_one_line_error(err, "--duration");
+  free(err);
+  ck_assert_int_eq(run(&err, "simulate --body lower_body --out /tmp/x --motion fly"), 2);
+  assert_one_line_error(err, "unknown motion 'fly'");
+  free(err);
+  ck_assert_int_eq(run(&err, "simulate --bogus"), 2);
+  assert_one_line_error(err, "unknown option '--bogus'");
+  free(err);
+  ck_assert_int_eq(run(&err, ""), 2);
+  free(err);
+}
+END_TEST
+
+START_TEST(test_simulate_and_inspect) {
+  char *dir = tu_mkdtemp(), *err = NULL;
+  ck_assert_int_eq(run(&err, "simulate -q --body lower_body --motion walk --duration 4 --imu-rate 60 --seed 3 --out %s",
+                       dir), 0);
+  free(err);
+  const char *files[] = {"sub-sim_task-walk_tracksys-imu_motion.tsv", "sub-sim_task-walk_tracksys-imu_channels.tsv",
+                         "sub-sim_task-walk_tracksys-imu_motion.json", "truth_segments.tsv",
+                         "truth_joint_angles.tsv", "truth_sensors.tsv"};
+  for (size_t i = 0; i < sizeof files / sizeof files[0]; ++i) {
+    char *p = tu_path(dir, files[i]);
+    ck_assert_msg(tu_exists(p), "missing %s", p);
+    free(p);
+  }
+  char *rec = tu_path(dir, "sub-sim_task-walk_tracksys-imu_motion.tsv");
+  ck_assert_int_eq(run(&err, "inspect --body lower_body %s > %s/inspect.txt", rec, dir), 0);
+  free(err);
+  char *ip = tu_path(dir, "inspect.txt"), *txt = tu_read_file(ip);
+  ck_assert_ptr_nonnull(strstr(txt, "r_knee"));
+  ck_assert_ptr_nonnull(strstr(txt, "60 Hz"));
+  ck_assert_ptr_nonnull(strstr(txt, "every sensor of the body is present"));
+  free(txt);
+  free(ip);
+  /* The joint-angle truth has the contract's header. */
+  char *jp = tu_path(dir, "truth_joint_angles.tsv"), *ja = tu_read_file(jp);
+  ck_assert_msg(strncmp(ja, "time\tr_hip.flexion\tr_hip.abduction\tr_hip.rotation", 48) == 0, "header: %.80s", ja);
+  free(ja);
+  free(jp);
+  free(rec);
+  free(dir);
+}
+END_TEST
+
+START_TEST(test_bad_inputs) {
+  char *dir = tu_mkdtemp(), *err = NULL;
+  /* A body file with a defect: one line naming the file and the field, exit 1. */
+  char *bp = tu_path(dir, "bad_body.json");
+  tu_write_file(bp, "{\"name\":\"b\",\"segments\":[{\"name\":\"a\"},{\"name\":\"b\"}],"
+                    "\"joints\":[{\"name\":\"j\",\"parent\":\"a\",\"child\":\"nope\",\"parent_offset\":[0,0,0],"
+                    "\"child_offset\":[0,0,0],\"type\":\"ball\"}],\"sensors\":[]}");
+  ck_assert_int_eq(run(&err, "simulate --body %s --out %s/o", bp, dir), 1);
+  assert_one_line_error(err, "bad_body.json");
+  ck_assert_ptr_nonnull(strstr(err, "nope"));
+  free(err);
+  /* A missing recording: exit 1, names the file. */
+  ck_assert_int_eq(run(&err, "inspect %s/none_motion.tsv", dir), 1);
+  assert_one_line_error(err, "none_motion.tsv");
+  free(err);
+  /* An optimisation rate that does not divide the IMU rate. */
+  ck_assert_int_eq(run(&err, "demo -q --out %s/d --duration 3 --rate 7", dir), 2);
+  assert_one_line_error(err, "7");
+  free(err);
+  /* An output folder that cannot be made: exit 1, nothing half-written. */
+  ck_assert_int_eq(run(&err, "simulate -q --body lower_body --duration 3 --out /proc/forbidden/x"), 1);
+  assert_one_line_error(err, "/proc/forbidden");
+  free(err);
+  free(bp);
+  free(dir);
+}
+END_TEST
+
+START_TEST(test_demo) {
+  char *dir = tu_mkdtemp(), *err = NULL;
+  ck_assert_int_eq(run(&err, "demo --out %s/demo --duration 5 > %s/demo.txt", dir, dir), 0);
+  free(err);
+  char *p = tu_path(dir, "demo.txt"), *txt = tu_read_file(p);
+  ck_assert_ptr_nonnull(strstr(txt, "r_lower_leg_imu"));
+  ck_assert_ptr_nonnull(strstr(txt, "outputs:"));
+  free(txt);
+  free(p);
+  free(dir);
+}
+END_TEST
+
+int main(void) {
+  Suite *s = suite_create("apps");
+  TCase *tc = tcase_create("apps");
+  tcase_set_timeout(tc, 120);
+  tcase_add_test(tc, test_help_and_usage);
+  tcase_add_test(tc, test_simulate_and_inspect);
+  tcase_add_test(tc, test_bad_inputs);
+  tcase_add_test(tc, test_demo);
+  suite_add_tcase(s, tc);
+  return tu_run_suite(s);
+}
