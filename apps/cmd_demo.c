@@ -67,6 +67,7 @@ int cmd_demo(int argc, char **argv) {
   mocap_error err;
   mocap_error_clear(&err);
   if (mocap_sim_options_validate(&so, &err) != MOCAP_OK) return app_usage("demo", "%s", err.msg);
+  if (mocap_preint_ratio(so.imu_rate_hz, rate, &err) == 0) return app_usage("demo", "--rate: %s", err.msg);
   mocap_body *body = app_load_body(body_arg);
   if (!body) return APP_EXIT_INPUT;
   mocap_sim_result *res = NULL;
@@ -85,10 +86,10 @@ int cmd_demo(int argc, char **argv) {
     goto done;
   }
   const mocap_recording *rec = res->rec;
-  printf("libmocap demo: %s walking %.1f s, IMU %g Hz, noise mtw, seed %llu\n", body->name, so.duration_s,
+  app_info("libmocap demo: %s walking %.1f s, IMU %g Hz, noise mtw, seed %llu\n", body->name, so.duration_s,
          so.imu_rate_hz, (unsigned long long)so.seed);
-  printf("pre-integrated at %g Hz; dead reckoning of each sensor alone from the true initial state:\n", rate);
-  printf("  %-18s %9s %14s %14s\n", "sensor", "intervals", "orient. err deg", "position err m");
+  app_info("pre-integrated at %g Hz; dead reckoning of each sensor alone from the true initial state:\n", rate);
+  app_info("  %-18s %9s %14s %14s\n", "sensor", "intervals", "orient. err deg", "position err m");
   for (size_t s = 0; s < rec->n_sensors; ++s) {
     mocap_preint *pi = NULL;
     if (mocap_preint_compute(&po, MOCAP_REC_GYR(rec, s, 0), MOCAP_REC_ACC(rec, s, 0), rec->n_samples, &pi, &err) !=
@@ -104,13 +105,13 @@ int cmd_demo(int argc, char **argv) {
     double d[3];
     mocap_vec3_sub(&pos[3 * last], &res->sensor_pos[(k * ns + s) * 3], d);
     double ang = mocap_quat_angle_between(&quat[4 * last], &res->sensor_quat[(k * ns + s) * 4]);
-    printf("  %-18s %9zu %14.2f %14.2f\n", rec->sensor_names[s], pi->n_intervals, ang * 57.29577951308232,
+    app_info("  %-18s %9zu %14.2f %14.2f\n", rec->sensor_names[s], pi->n_intervals, ang * 57.29577951308232,
            mocap_vec3_norm(d));
     free(pos);
     free(quat);
     mocap_preint_destroy(&pi);
   }
-  printf("outputs: %s/%s_motion.tsv (recording), %s/truth_*.tsv (ground truth)\n", out, stem, out);
+  app_info("outputs: %s/%s_motion.tsv (recording), %s/truth_*.tsv (ground truth)\n", out, stem, out);
 done:
   mocap_sim_destroy(&res);
   mocap_body_destroy(&body);

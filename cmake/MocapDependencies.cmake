@@ -7,3 +7,8 @@ find_library(MOCAP_LIBM m)
 if(MOCAP_BUILD_TESTS)
   pkg_check_modules(CHECK REQUIRED IMPORTED_TARGET check)   # check
 endif()
+# CHOLMOD (libsuitesparse-dev): the Gauss-Newton solver's general sparse KKT
+# back end. The header is included as <suitesparse/cholmod.h>.
+find_library(MOCAP_CHOLMOD cholmod REQUIRED)
+find_library(MOCAP_SUITESPARSECONFIG suitesparseconfig REQUIRED)
+find_path(MOCAP_SUITESPARSE_INCLUDE suitesparse/cholmod.h REQUIRED)

@@ -11,6 +11,16 @@ set(MOCAP_SOURCES
   src/io/recording.c
   src/preint/preint.c
   src/preint/chain.c
+  src/problem/problem.c
+  src/problem/check.c
+  src/solvers/gn/kkt_cholmod.c
+  src/terms/dynamics.c
+  src/terms/placement.c
+  src/terms/hinge.c
+  src/terms/priors.c
+  src/terms/mean_acc.c
+  src/terms/joint.c
+  src/terms/rel_ori.c
   src/sim/rng.c
   src/sim/gait.c
   src/sim/sim.c
@@ -30,8 +40,8 @@ target_compile_options(mocap PRIVATE ${MOCAP_WARNINGS})
 target_include_directories(mocap
   PUBLIC  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
-  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(mocap PRIVATE cjson ${MOCAP_LIBM})
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${MOCAP_SUITESPARSE_INCLUDE})
+target_link_libraries(mocap PRIVATE cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${MOCAP_LIBM})
 
 install(TARGETS mocap EXPORT mocapTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

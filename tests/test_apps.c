@@ -51,7 +51,7 @@ START_TEST(test_help_and_usage) {
   ck_assert_int_eq(run(&err, "simulate --bogus"), 2);
   assert_one_line_error(err, "unknown option '--bogus'");
   free(err);
-  ck_assert_int_eq(run(&err, ""), 2);
+  ck_assert_int_eq(run(&err, "%s", ""), 2);
   free(err);
 }
 END_TEST

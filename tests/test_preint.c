@@ -32,6 +32,10 @@
 /* Static case. */
 #define TOL_STATIC_ABS 1e-12
 #define TOL_COV_REL 1e-9
+/* Propagated covariance against Monte Carlo: sampling error (~sqrt(2/N), 3%)
+ * plus the approximation of sampled white noise by a density. */
+#define TOL_MC_VAR_REL 0.1
+#define TOL_MC_CORR_ABS 0.1
 
 /* ---- the analytic trajectory ------------------------------------------ */
 
@@ -293,7 +297,7 @@ START_TEST(test_correct_second_order) {
   o.gyro_bias[0] = 0.01;
   mocap_preint *p0 = NULL;
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &p0, NULL), MOCAP_OK);
-  const double s[2] = {0.05, 0.025};
+  const double s[2] = {0.1, 0.05};
   double e[2][3], ch[2][3];
   for (int r = 0; r < 2; ++r) {
     double db[3];
@@ -356,8 +360,15 @@ START_TEST(test_static) {
       ck_assert_double_gt(iv->cov[9 * r + r], 0.0);
       for (int c = 0; c < 9; ++c) ck_assert_double_eq(iv->cov[9 * r + c], iv->cov[9 * c + r]);
     }
-    /* Static: J_q = -T I exactly, J_v = T^2/2 [f]x to first order in T. */
-    for (int e = 0; e < 9; ++e) ck_assert_double_eq_tol(iv->J_q[e], e % 4 == 0 ? -T : 0.0, 1e-12);
+    /* Static: J_q = -T I, J_v = [f]x T^2/2, J_p = [f]x T^3/6 (the bias
+     * error rotates the constant f linearly in time). */
+    double fx[9];
+    mocap_mat3_skew(f, fx);
+    for (int e = 0; e < 9; ++e) {
+      ck_assert_double_eq_tol(iv->J_q[e], e % 4 == 0 ? -T : 0.0, TOL_STATIC_ABS);
+      ck_assert_double_eq_tol(iv->J_v[e], fx[e] * T * T / 2.0, TOL_STATIC_ABS);
+      ck_assert_double_eq_tol(iv->J_p[e], fx[e] * T * T * T / 6.0, TOL_STATIC_ABS);
+    }
   }
   printf("preint: static case: max |increment - exact| %.2e, max rel err of cov(dtheta) %.2e\n",
          worst, worst_cov);
@@ -404,6 +415,78 @@ START_TEST(test_constant_rate) {
       ck_assert_double_eq_tol(pre->iv[i].J_q[e], -Jr[e] * pre->iv[i].dt, 1e-12);
   }
   mocap_preint_destroy(&pre);
+  free(gyr);
+  free(acc);
+}
+END_TEST
+
+/* Gaussian numbers for the Monte Carlo test: xorshift64* and Box-Muller. */
+static double mc_uniform(unsigned long long *st) {
+  *st ^= *st >> 12;
+  *st ^= *st << 25;
+  *st ^= *st >> 27;
+  return ((double)((*st * 2685821657736338717ULL) >> 11) + 0.5) / 9007199254740992.0;
+}
+
+static double mc_gauss(unsigned long long *st) {
+  double u = mc_uniform(st), v = mc_uniform(st);
+  return sqrt(-2.0 * log(u)) * cos(2.0 * PI * v);
+}
+
+/* The propagated covariance against the scatter of the increments when
+ * white noise of the given densities (per-sample variance sigma^2 f_imu) is
+ * added to the moving trajectory's samples. Case 0 makes the gyroscope noise
+ * dominate, so that its effect on dv and dp through the rotated specific force
+ * shows; case 1 the accelerometer noise. */
+static const double MC_NOISE[2][2] = {{0.1, 0.002}, {0.001, 0.05}};
+
+START_TEST(test_covariance_monte_carlo) {
+  const double f_imu = 100.0, f_opt = 10.0, sg = MC_NOISE[_i][0], sa = MC_NOISE[_i][1];
+  const size_t n = 11;
+  const int runs = 3000;
+  double *gyr, *acc, g[33], a[33];
+  make_samples(f_imu, n, &gyr, &acc);
+  mocap_preint_options o = opts(f_imu, f_opt);
+  o.gyro_noise_density = sg;
+  o.acc_noise_density = sa;
+  mocap_preint *p0 = NULL, *pn = NULL;
+  ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &p0, NULL), MOCAP_OK);
+  const mocap_preint_interval *iv = &p0->iv[0];
+  double S[81] = {0}, c0[4];
+  mocap_quat_conj(iv->dq, c0);
+  unsigned long long st = 0x9E3779B97F4A7C15ULL;
+  for (int r = 0; r < runs; ++r) {
+    for (size_t i = 0; i < 3 * n; ++i) {
+      g[i] = gyr[i] + sg * sqrt(f_imu) * mc_gauss(&st);
+      a[i] = acc[i] + sa * sqrt(f_imu) * mc_gauss(&st);
+    }
+    ck_assert_int_eq(mocap_preint_compute(&o, g, a, n, &pn, NULL), MOCAP_OK);
+    double e[9], d[4];
+    mocap_quat_mul(c0, pn->iv[0].dq, d);
+    mocap_quat_log(d, e);
+    for (int c = 0; c < 3; ++c) {
+      e[3 + c] = pn->iv[0].dv[c] - iv->dv[c];
+      e[6 + c] = pn->iv[0].dp[c] - iv->dp[c];
+    }
+    for (int i = 0; i < 81; ++i) S[i] += e[i / 9] * e[i % 9] / runs;
+    mocap_preint_destroy(&pn);
+  }
+  double worst_var = 0.0, worst_corr = 0.0;
+  for (int i = 0; i < 9; ++i) {
+    ck_assert_double_gt(iv->cov[10 * i], 0.0);
+    worst_var = fmax(worst_var, fabs(S[10 * i] / iv->cov[10 * i] - 1.0));
+    for (int j = 0; j < i; ++j) {
+      double ce = S[9 * i + j] / sqrt(S[10 * i] * S[10 * j]);
+      double cp = iv->cov[9 * i + j] / sqrt(iv->cov[10 * i] * iv->cov[10 * j]);
+      worst_corr = fmax(worst_corr, fabs(ce - cp));
+    }
+  }
+  printf("preint: covariance vs Monte Carlo (%d runs, T = 0.1 s, 100 Hz, sigma_g %g, "
+         "sigma_a %g): max rel err of variances %.3f, max abs err of correlations %.3f\n",
+         runs, sg, sa, worst_var, worst_corr);
+  ck_assert_double_le(worst_var, TOL_MC_VAR_REL);
+  ck_assert_double_le(worst_corr, TOL_MC_CORR_ABS);
+  mocap_preint_destroy(&p0);
   free(gyr);
   free(acc);
 }
@@ -503,6 +586,7 @@ static Suite *preint_suite(void) {
   tcase_add_test(tc, test_correct_second_order);
   tcase_add_test(tc, test_static);
   tcase_add_test(tc, test_constant_rate);
+  tcase_add_loop_test(tc, test_covariance_monte_carlo, 0, 2);
   tcase_add_test(tc, test_errors);
   suite_add_tcase(s, tc);
   return s;

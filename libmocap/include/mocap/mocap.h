@@ -13,6 +13,9 @@
 #include "mocap/preint.h"
 #include "mocap/sim.h"
 #include "mocap/angles.h"
+#include "mocap/problem.h"
+#include "mocap/terms.h"
+#include "mocap/gn.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 

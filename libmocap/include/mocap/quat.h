@@ -44,6 +44,10 @@ MOCAP_API void mocap_quat_plus(const double q[4], const double delta[3], double 
 /* The 4x3 row-major Jacobian of q (x) Exp(delta) with respect to delta at
  * delta = 0: 0.5 * [ -x -y -z ; w -z y ; z w -x ; -y x w ]. */
 MOCAP_API void mocap_quat_plus_jacobian(const double q[4], double J[12]);
+/* Lifts an m x 3 tangent Jacobian J_t (row-major) to an m x 4 ambient one,
+ * J_a = J_t * 4 plus_jacobian(q)^T, so that J_a * plus_jacobian(q) = J_t for a
+ * unit q (the form cost callbacks return, problem.h). */
+MOCAP_API void mocap_quat_lift_jacobian(const double q[4], const double *J_t, int m, double *J_a);
 /* Right Jacobian of SO(3), Jr(phi), and its inverse (row-major 3x3):
  * Exp(phi + d) ~= Exp(phi) Exp(Jr(phi) d). */
 MOCAP_API void mocap_so3_right_jacobian(const double phi[3], double J[9]);

@@ -177,3 +177,13 @@ void mocap_so3_right_jacobian_inv(const double phi[3], double J[9]) {
   mocap_mat3_mul(K, K, K2);
   for (int i = 0; i < 9; ++i) J[i] = (i % 4 == 0 ? 1.0 : 0.0) + 0.5 * K[i] + c * K2[i];
 }
+
+void mocap_quat_lift_jacobian(const double q[4], const double *Jt, int m, double *Ja) {
+  double P[12]; /* 3x4 = 4 plus_jacobian^T */
+  const double w = q[0], x = q[1], y = q[2], z = q[3];
+  const double r[12] = {-x, w, z, -y, -y, -z, w, x, -z, y, -x, w};
+  for (int i = 0; i < 12; ++i) P[i] = 2.0 * r[i];
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j < 4; ++j)
+      Ja[4 * i + j] = Jt[3 * i] * P[j] + Jt[3 * i + 1] * P[4 + j] + Jt[3 * i + 2] * P[8 + j];
+}

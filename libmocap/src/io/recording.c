@@ -1,1 +1,869 @@
-/* recording.c: to be implemented. */
+/* recording.c: Motion-BIDS recordings (<stem>_motion.tsv, _channels.tsv,
+ * _motion.json): the generic channel reader, the IMU recording reader (unit
+ * conversion to SI, body order) and the writer.
+ *
+ * Units after mocap_recording_load: accelerometer (specific force, sensor
+ * frame S) in m/s^2 ("g" is scaled by MOCAP_G0), gyroscope (angular rate of S,
+ * in S) in rad/s ("deg/s" is scaled by pi/180), magnetometer as a unit
+ * direction in S (any input unit; each sample is divided by its norm).
+ * Numbers are parsed by the shared TSV parser in table.c. */
+#define _POSIX_C_SOURCE 200809L
+#include "mocap/recording.h"
+
+#include <ctype.h>
+#include <errno.h>
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cjson/cJSON.h>
+
+#include "core/util.h"
+#include "io/atomic.h"
+#include "mocap/table.h"
+
+/* Defined in table.c (see the comment there). */
+int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char *const *names,
+                    const unsigned char *finite_only, const char *count_what, mocap_table **out,
+                    mocap_error *err);
+
+#define MOTION_SUFFIX "_motion.tsv"
+#define CHANNELS_SUFFIX "_channels.tsv"
+#define JSON_SUFFIX "_motion.json"
+/* Columns channels.tsv must have (Motion-BIDS REQUIRED columns). */
+static const char *const REQUIRED_COLS[5] = {"name", "component", "type", "tracked_point",
+                                              "units"};
+/* A magnetometer sample whose squared norm is this close to 1 is kept as is,
+ * so a written unit direction reads back bit-identical. */
+#define MAG_UNIT_TOL (4.0 * DBL_EPSILON)
+/* How many tracked points a "not in the recording" message lists. */
+#define LIST_MAX 8
+#define DEG_TO_RAD (3.14159265358979323846 / 180.0)
+
+enum { K_ACC = 0, K_GYR = 1, K_MAG = 2, N_KINDS = 3 };
+static const char *const KIND_TYPE[N_KINDS] = {"ACCEL", "GYRO", "MAGN"};
+static const char *const KIND_TAG[N_KINDS] = {"ACC", "GYR", "MAG"};
+static const char *const AXIS_NAME[3] = {"x", "y", "z"};
+
+/* ------------------------------------------------------------------ paths */
+
+static int ends_with(const char *s, const char *suffix) {
+  size_t n = strlen(s), m = strlen(suffix);
+  return n >= m && strcmp(s + n - m, suffix) == 0;
+}
+
+int mocap_recording_sidecars(const char *motion_tsv, char *channels, char *json, size_t cap,
+                             mocap_error *err) {
+  if (!motion_tsv) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "no recording path");
+  if (!ends_with(motion_tsv, MOTION_SUFFIX) || strlen(motion_tsv) == strlen(MOTION_SUFFIX))
+    return mocap_error_set(err, MOCAP_E_INVALID, motion_tsv, 0,
+                           "name must end in " MOTION_SUFFIX " (Motion-BIDS)");
+  size_t stem = strlen(motion_tsv) - strlen(MOTION_SUFFIX);
+  if (stem + strlen(CHANNELS_SUFFIX) + 1 > cap)
+    return mocap_error_set(err, MOCAP_E_INVALID, motion_tsv, 0, "path too long");
+  if (channels) snprintf(channels, cap, "%.*s%s", (int)stem, motion_tsv, CHANNELS_SUFFIX);
+  if (json) snprintf(json, cap, "%.*s%s", (int)stem, motion_tsv, JSON_SUFFIX);
+  return MOCAP_OK;
+}
+
+/* --------------------------------------------------------- small helpers */
+
+static int ieq(const char *a, const char *b) {
+  for (; *a && *b; ++a, ++b)
+    if (tolower((unsigned char)*a) != tolower((unsigned char)*b)) return 0;
+  return *a == *b;
+}
+
+static int kind_of(const char *type) {
+  for (int k = 0; k < N_KINDS; ++k)
+    if (ieq(type, KIND_TYPE[k])) return k;
+  return -1;
+}
+
+static int axis_of(const char *component) {
+  for (int a = 0; a < 3; ++a)
+    if (ieq(component, AXIS_NAME[a])) return a;
+  return -1;
+}
+
+/* Scale to SI of a unit spelling, or 0 if unknown. MAGN is direction only. */
+static double unit_scale(int kind, const char *u) {
+  static const char *const acc_si[] = {"m/s^2", "m/s2", "m/s/s", "m/s\xC2\xB2", "m s^-2", NULL};
+  static const char *const gyr_si[] = {"rad/s", "rad s^-1", NULL};
+  static const char *const gyr_deg[] = {"deg/s", "\xC2\xB0/s", "dps", "degree/s", NULL};
+  if (kind == K_MAG) return 1.0;
+  if (kind == K_ACC) {
+    for (int i = 0; acc_si[i]; ++i)
+      if (ieq(u, acc_si[i])) return 1.0;
+    if (ieq(u, "g")) return MOCAP_G0;
+    return 0.0;
+  }
+  for (int i = 0; gyr_si[i]; ++i)
+    if (ieq(u, gyr_si[i])) return 1.0;
+  for (int i = 0; gyr_deg[i]; ++i)
+    if (ieq(u, gyr_deg[i])) return DEG_TO_RAD;
+  return 0.0;
+}
+
+/* Reads a whole small file (the JSON sidecar). */
+static int read_text(const char *path, char **out, mocap_error *err) {
+  *out = NULL;
+  FILE *fp = fopen(path, "rb");
+  if (!fp)
+    return mocap_error_set(err, MOCAP_E_IO, path, 0, "%s",
+                           errno == ENOENT ? "missing" : strerror(errno));
+  size_t cap = 4096, n = 0;
+  char *buf = malloc(cap);
+  while (buf) {
+    n += fread(buf + n, 1, cap - 1 - n, fp);
+    if (n < cap - 1) break;
+    char *nb = realloc(buf, cap * 2);
+    if (!nb) {
+      free(buf);
+      buf = NULL;
+      break;
+    }
+    buf = nb;
+    cap *= 2;
+  }
+  int bad = ferror(fp);
+  fclose(fp);
+  if (!buf) return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+  if (bad) {
+    free(buf);
+    return mocap_error_set(err, MOCAP_E_IO, path, 0, "read error");
+  }
+  buf[n] = '\0';
+  *out = buf;
+  return MOCAP_OK;
+}
+
+/* ----------------------------------------------------------- channels.tsv */
+
+void mocap_channels_destroy(mocap_channels **ch) {
+  if (!ch || !*ch) return;
+  mocap_channels *c = *ch;
+  mocap__free_strings(c->name, c->name ? c->n_channels : 0);
+  mocap__free_strings(c->component, c->component ? c->n_channels : 0);
+  mocap__free_strings(c->type, c->type ? c->n_channels : 0);
+  mocap__free_strings(c->tracked_point, c->tracked_point ? c->n_channels : 0);
+  mocap__free_strings(c->units, c->units ? c->n_channels : 0);
+  free(c->data);
+  free(c);
+  *ch = NULL;
+}
+
+int mocap_channels_find(const mocap_channels *ch, const char *tracked_point, const char *type,
+                        const char *component) {
+  if (!ch) return -1;
+  for (size_t i = 0; i < ch->n_channels; ++i)
+    if ((!tracked_point || strcmp(ch->tracked_point[i], tracked_point) == 0) &&
+        (!type || ieq(ch->type[i], type)) && (!component || strcmp(ch->component[i], component) == 0))
+      return (int)i;
+  return -1;
+}
+
+/* Appends to a growing string array. */
+static int push_string(char ***arr, size_t n, size_t *cap, const char *s) {
+  if (n == *cap) {
+    size_t nc = *cap ? *cap * 2 : 64;
+    char **na = realloc(*arr, nc * sizeof *na);
+    if (!na) return MOCAP_E_NOMEM;
+    *arr = na;
+    *cap = nc;
+  }
+  (*arr)[n] = mocap__strdup(s);
+  return (*arr)[n] ? MOCAP_OK : MOCAP_E_NOMEM;
+}
+
+/* Everything known about a recording's channels while loading it. */
+typedef struct loaded {
+  mocap_channels *ch;
+  long *line;            /* channels.tsv line of each channel */
+  char *chan_path, *json_path;
+} loaded;
+
+static void loaded_free(loaded *L) {
+  mocap_channels_destroy(&L->ch);
+  free(L->line);
+  free(L->chan_path);
+  free(L->json_path);
+  memset(L, 0, sizeof *L);
+}
+
+/* Reads channels.tsv into L->ch (strings only) and L->line. Checks the
+ * required columns, the field count of each row and unique channel names. */
+static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *sf_line,
+                             mocap_error *err) {
+  FILE *fp = fopen(path, "rb");
+  if (!fp)
+    return mocap_error_set(err, MOCAP_E_IO, path, 0, "%s",
+                           errno == ENOENT ? "missing" : strerror(errno));
+  mocap_channels *ch = calloc(1, sizeof *ch);
+  char *line = NULL, **hdr = NULL;
+  size_t line_cap = 0, n_hdr = 0, hdr_cap = 0, cap[5] = {0}, line_cap_n = 0;
+  int col[5] = {-1, -1, -1, -1, -1}, sf = -1, st = MOCAP_OK;
+  long lineno = 0, blank_at = 0;
+  char ***dst[5];
+  char **fields = NULL;
+  ssize_t got;
+  *sf_col = NAN;
+  *sf_line = 0;
+  if (!ch) {
+    fclose(fp);
+    return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+  }
+  dst[0] = &ch->name;
+  dst[1] = &ch->component;
+  dst[2] = &ch->type;
+  dst[3] = &ch->tracked_point;
+  dst[4] = &ch->units;
+  while ((got = getline(&line, &line_cap, fp)) >= 0) {
+    ++lineno;
+    size_t len = (size_t)got;
+    while (len > 0 && (line[len - 1] == '\n' || line[len - 1] == '\r')) line[--len] = '\0';
+    char *text = line;
+    if (lineno == 1 && len >= 3 && memcmp(line, "\xEF\xBB\xBF", 3) == 0) text += 3, len -= 3;
+    if (len == 0) {
+      if (!blank_at) blank_at = lineno;
+      continue;
+    }
+    if (blank_at) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, blank_at, "empty line before more channels");
+      goto done;
+    }
+    /* Split in place on tabs. */
+    size_t nf = 1;
+    for (char *p = text; *p; ++p) nf += *p == '\t';
+    char **nfields = realloc(fields, nf * sizeof *nfields);
+    if (!nfields) {
+      st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
+      goto done;
+    }
+    fields = nfields;
+    fields[0] = text;
+    for (size_t i = 1; i < nf; ++i) {
+      char *tab = strchr(fields[i - 1], '\t');
+      *tab = '\0';
+      fields[i] = tab + 1;
+    }
+    for (size_t i = 0; i < nf; ++i) { /* trim the spaces some editors add */
+      while (*fields[i] == ' ') ++fields[i];
+      size_t n = strlen(fields[i]);
+      while (n > 0 && fields[i][n - 1] == ' ') fields[i][--n] = '\0';
+    }
+    if (!hdr) {
+      for (size_t i = 0; i < nf; ++i) {
+        if ((st = push_string(&hdr, n_hdr, &hdr_cap, fields[i]))) {
+          st = mocap_error_set(err, st, path, lineno, "out of memory");
+          goto done;
+        }
+        ++n_hdr;
+        for (int r = 0; r < 5; ++r)
+          if (strcmp(fields[i], REQUIRED_COLS[r]) == 0 && col[r] < 0) col[r] = (int)i;
+        if (strcmp(fields[i], "sampling_frequency") == 0) sf = (int)i;
+      }
+      for (int r = 0; r < 5; ++r)
+        if (col[r] < 0) {
+          st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "missing column '%s'", REQUIRED_COLS[r]);
+          goto done;
+        }
+      continue;
+    }
+    if (nf != n_hdr) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "%zu fields, expected %zu", nf, n_hdr);
+      goto done;
+    }
+    size_t c = ch->n_channels;
+    for (size_t d = 0; d < c; ++d)
+      if (strcmp(ch->name[d], fields[col[0]]) == 0) {
+        st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno,
+                             "duplicate channel name '%s' (also line %ld)", fields[col[0]],
+                             L->line[d]);
+        goto done;
+      }
+    for (int r = 0; r < 5; ++r) {
+      size_t capr = cap[r];
+      if ((st = push_string(dst[r], c, &capr, fields[col[r]]))) {
+        /* Keep every array at n_channels strings so destroy frees them all. */
+        for (int q = 0; q < r; ++q) free((*dst[q])[c]);
+        st = mocap_error_set(err, st, path, lineno, "out of memory");
+        goto done;
+      }
+      cap[r] = capr;
+    }
+    if (c == line_cap_n) {
+      size_t nc = line_cap_n ? line_cap_n * 2 : 64;
+      long *nl = realloc(L->line, nc * sizeof *nl);
+      if (!nl) {
+        st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
+        goto done;
+      }
+      L->line = nl;
+      line_cap_n = nc;
+    }
+    L->line[c] = lineno;
+    ch->n_channels = c + 1;
+    if (sf >= 0 && isnan(*sf_col)) { /* the first numeric per-channel rate, checked later */
+      char *end;
+      double v = strtod(fields[sf], &end);
+      if (end != fields[sf] && *end == '\0') {
+        *sf_col = v;
+        *sf_line = lineno;
+      }
+    }
+  }
+  if (!hdr) {
+    st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "empty file, no header");
+    goto done;
+  }
+  if (ch->n_channels == 0) st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "no channels");
+done:
+  free(fields);
+  free(line);
+  mocap__free_strings(hdr, n_hdr);
+  fclose(fp);
+  L->ch = ch;
+  return st;
+}
+
+/* The first line's column count, to tell "channels.tsv and motion.tsv
+ * disagree" from a ragged row. Returns 0 if the first line has no newline
+ * (a single truncated line is reported as ragged by the parser instead). */
+static size_t first_line_columns(const char *path, mocap_error *err, int *st) {
+  *st = MOCAP_OK;
+  FILE *fp = fopen(path, "rb");
+  if (!fp) {
+    *st = mocap_error_set(err, MOCAP_E_IO, path, 0, "%s",
+                          errno == ENOENT ? "missing" : strerror(errno));
+    return 0;
+  }
+  size_t k = 1;
+  int c, any = 0;
+  while ((c = getc(fp)) != EOF && c != '\n') {
+    k += c == '\t';
+    any = any || (c != '\r');
+  }
+  fclose(fp);
+  return (c == '\n' && any) ? k : 0;
+}
+
+/* Loads channels.tsv, motion.json and motion.tsv. */
+static int load_all(const char *motion_tsv, loaded *L, double *rate, mocap_error *err) {
+  memset(L, 0, sizeof *L);
+  int st;
+  if (!motion_tsv) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "no recording path");
+  size_t cap = strlen(motion_tsv) + 16;
+  L->chan_path = malloc(cap);
+  L->json_path = malloc(cap);
+  if (!L->chan_path || !L->json_path) {
+    loaded_free(L);
+    return mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+  }
+  if ((st = mocap_recording_sidecars(motion_tsv, L->chan_path, L->json_path, cap, err))) {
+    loaded_free(L);
+    return st;
+  }
+  /* The recording itself first, so a wrong path is reported as such rather
+   * than as a missing sidecar. */
+  FILE *probe = fopen(motion_tsv, "rb");
+  if (!probe) {
+    st = mocap_error_set(err, MOCAP_E_IO, motion_tsv, 0, "%s", errno == ENOENT ? "missing" : strerror(errno));
+    loaded_free(L);
+    return st;
+  }
+  fclose(probe);
+  double sf_col = NAN;
+  long sf_line = 0;
+  if ((st = read_channels_tsv(L->chan_path, L, &sf_col, &sf_line, err))) {
+    loaded_free(L);
+    return st;
+  }
+  mocap_channels *ch = L->ch;
+
+  /* motion.json: SamplingFrequency. */
+  char *text = NULL;
+  if ((st = read_text(L->json_path, &text, err))) {
+    loaded_free(L);
+    return st;
+  }
+  const char *end = NULL;
+  cJSON *root = cJSON_ParseWithOpts(text, &end, 0);
+  if (!root || !cJSON_IsObject(root)) {
+    long ln = 1;
+    if (!root && end)
+      for (const char *p = text; p < end && *p; ++p) ln += *p == '\n';
+    st = mocap_error_set(err, MOCAP_E_PARSE, L->json_path, root ? 0 : ln, "%s",
+                         root ? "not a JSON object" : "not valid JSON");
+    cJSON_Delete(root);
+    free(text);
+    loaded_free(L);
+    return st;
+  }
+  free(text);
+  const cJSON *sfj = cJSON_GetObjectItemCaseSensitive(root, "SamplingFrequency");
+  if (!sfj || !cJSON_IsNumber(sfj) || !(sfj->valuedouble > 0) || !isfinite(sfj->valuedouble)) {
+    st = mocap_error_set(err, MOCAP_E_PARSE, L->json_path, 0, "SamplingFrequency: %s",
+                         sfj ? "not a positive number" : "missing");
+    cJSON_Delete(root);
+    loaded_free(L);
+    return st;
+  }
+  *rate = sfj->valuedouble;
+  cJSON_Delete(root);
+  if (!isnan(sf_col) && sf_col != *rate) {
+    st = mocap_error_set(err, MOCAP_E_PARSE, L->chan_path, sf_line,
+                         "sampling_frequency %.17g differs from SamplingFrequency %.17g in %s",
+                         sf_col, *rate, L->json_path);
+    loaded_free(L);
+    return st;
+  }
+  ch->rate_hz = *rate;
+
+  /* motion.tsv: the channel count must match before any row is read. */
+  size_t k = first_line_columns(motion_tsv, err, &st);
+  if (st) {
+    loaded_free(L);
+    return st;
+  }
+  if (k && k != ch->n_channels) {
+    st = mocap_error_set(err, MOCAP_E_PARSE, L->chan_path, 0, "%zu channels but %s has %zu columns",
+                         ch->n_channels, motion_tsv, k);
+    loaded_free(L);
+    return st;
+  }
+  unsigned char *finite = malloc(ch->n_channels);
+  if (!finite) {
+    loaded_free(L);
+    return mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+  }
+  /* IMU channels must be real numbers; reference systems may mark missing
+   * samples "n/a" (BIDS), read as NaN. */
+  for (size_t c = 0; c < ch->n_channels; ++c) finite[c] = kind_of(ch->type[c]) >= 0;
+  mocap_table *t = NULL;
+  st = mocap__tsv_read(motion_tsv, 0, ch->n_channels, (const char *const *)ch->name, finite,
+                       "channels.tsv lists", &t, err);
+  free(finite);
+  if (st) {
+    loaded_free(L);
+    return st;
+  }
+  ch->n_samples = t->n_rows;
+  ch->data = t->data; /* take the parsed block, no copy */
+  t->data = NULL;
+  mocap_table_destroy(&t);
+  return MOCAP_OK;
+}
+
+int mocap_channels_load(const char *motion_tsv, mocap_channels **out, mocap_error *err) {
+  if (!out) return mocap_error_set(err, MOCAP_E_INVALID, motion_tsv, 0, "no output");
+  *out = NULL;
+  loaded L;
+  double rate;
+  int st = load_all(motion_tsv, &L, &rate, err);
+  if (st) return st;
+  *out = L.ch;
+  L.ch = NULL;
+  loaded_free(&L);
+  return MOCAP_OK;
+}
+
+/* -------------------------------------------------------------- recording */
+
+int mocap_recording_create(size_t n_sensors, size_t n_samples, double rate_hz,
+                           const char *const *sensor_names, int with_mag,
+                           mocap_recording **out) {
+  if (!out) return MOCAP_E_INVALID;
+  *out = NULL;
+  if ((n_sensors && !sensor_names) || !(rate_hz > 0) || !isfinite(rate_hz))
+    return MOCAP_E_INVALID;
+  if (n_sensors && n_samples > SIZE_MAX / 3 / sizeof(double) / n_sensors) return MOCAP_E_NOMEM;
+  mocap_recording *r = calloc(1, sizeof *r);
+  if (!r) return MOCAP_E_NOMEM;
+  size_t n = n_sensors * n_samples * 3;
+  r->rate_hz = rate_hz;
+  r->n_samples = n_samples;
+  r->n_sensors = n_sensors;
+  r->sensor_names = mocap__copy_strings(sensor_names, n_sensors);
+  r->acc = mocap__calloc(n, sizeof *r->acc);
+  r->gyr = mocap__calloc(n, sizeof *r->gyr);
+  if (with_mag) r->mag = mocap__calloc(n, sizeof *r->mag);
+  r->ignored = mocap__calloc(1, sizeof *r->ignored);
+  if (!r->sensor_names || !r->acc || !r->gyr || (with_mag && !r->mag) || !r->ignored) {
+    mocap_recording_destroy(&r);
+    return MOCAP_E_NOMEM;
+  }
+  *out = r;
+  return MOCAP_OK;
+}
+
+void mocap_recording_destroy(mocap_recording **rec) {
+  if (!rec || !*rec) return;
+  mocap_recording *r = *rec;
+  mocap__free_strings(r->sensor_names, r->sensor_names ? r->n_sensors : 0);
+  mocap__free_strings(r->ignored, r->ignored ? r->n_ignored : 0);
+  free(r->acc);
+  free(r->gyr);
+  free(r->mag);
+  free(r->path);
+  free(r);
+  *rec = NULL;
+}
+
+/* One tracked point's IMU columns while classifying channels. */
+typedef struct tpoint {
+  const char *name;
+  int col[N_KINDS][3];      /* channel index, -1 if absent */
+  double scale[N_KINDS][3]; /* to SI */
+  int used;
+} tpoint;
+
+static int kind_count(const tpoint *p, int kind) {
+  return (p->col[kind][0] >= 0) + (p->col[kind][1] >= 0) + (p->col[kind][2] >= 0);
+}
+
+/* An incomplete x/y/z triple is an error: "has x, y but no z". */
+static int check_triple(const tpoint *p, int kind, const char *chan_path, mocap_error *err) {
+  int n = kind_count(p, kind);
+  if (n == 0 || n == 3) return MOCAP_OK;
+  char have[16] = "", miss[16] = "";
+  for (int a = 0; a < 3; ++a) {
+    char *d = p->col[kind][a] >= 0 ? have : miss;
+    if (*d) strcat(d, ", ");
+    strcat(d, AXIS_NAME[a]);
+  }
+  return mocap_error_set(err, MOCAP_E_PARSE, chan_path, 0, "sensor '%s': %s has %s but no %s",
+                         p->name, KIND_TYPE[kind], have, miss);
+}
+
+int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_recording **out,
+                         mocap_error *err) {
+  if (!out) return mocap_error_set(err, MOCAP_E_INVALID, motion_tsv, 0, "no output");
+  *out = NULL;
+  loaded L;
+  double rate;
+  int st = load_all(motion_tsv, &L, &rate, err);
+  if (st) return st;
+  mocap_channels *ch = L.ch;
+  tpoint *tp = mocap__calloc(ch->n_channels, sizeof *tp);
+  size_t n_tp = 0, *pick = NULL, n_pick = 0;
+  mocap_recording *rec = NULL;
+  if (!tp) {
+    st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+    goto done;
+  }
+
+  /* Group the IMU channels by tracked point, in file order. */
+  for (size_t c = 0; c < ch->n_channels; ++c) {
+    const char *name = ch->tracked_point[c];
+    int kind = kind_of(ch->type[c]);
+    if (!*name || strcmp(name, "n/a") == 0) {
+      if (kind >= 0) {
+        st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c],
+                             "%s channel '%s' has no tracked_point", KIND_TYPE[kind], ch->name[c]);
+        goto done;
+      }
+      continue;
+    }
+    size_t i = 0;
+    while (i < n_tp && strcmp(tp[i].name, name) != 0) ++i;
+    if (i == n_tp) {
+      tp[n_tp].name = name;
+      for (int k = 0; k < N_KINDS; ++k)
+        for (int a = 0; a < 3; ++a) tp[n_tp].col[k][a] = -1;
+      ++n_tp;
+    }
+    if (kind < 0) continue;
+    int axis = axis_of(ch->component[c]);
+    if (axis < 0) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c],
+                           "component '%s' for %s (expected x, y or z)", ch->component[c],
+                           KIND_TYPE[kind]);
+      goto done;
+    }
+    double scale = unit_scale(kind, ch->units[c]);
+    if (scale == 0.0) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c],
+                           "unknown unit '%s' for %s (expected %s)", ch->units[c], KIND_TYPE[kind],
+                           kind == K_ACC ? "m/s^2 or g" : "rad/s or deg/s");
+      goto done;
+    }
+    if (tp[i].col[kind][axis] >= 0) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c],
+                           "duplicate channel: '%s' is %s %s of '%s' like '%s' (line %ld)",
+                           ch->name[c], KIND_TYPE[kind], AXIS_NAME[axis], name,
+                           ch->name[tp[i].col[kind][axis]], L.line[tp[i].col[kind][axis]]);
+      goto done;
+    }
+    tp[i].col[kind][axis] = (int)c;
+    tp[i].scale[kind][axis] = scale;
+  }
+
+  /* Choose the sensors: body order, or every point with ACCEL and GYRO. */
+  pick = mocap__calloc(body ? body->n_sensors : n_tp, sizeof *pick);
+  if (!pick) {
+    st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+    goto done;
+  }
+  if (body) {
+    const char *bname = body->name ? body->name : "?";
+    for (size_t s = 0; s < body->n_sensors; ++s) {
+      const char *sname = body->sensors[s].name;
+      size_t i = 0;
+      while (i < n_tp && strcmp(tp[i].name, sname) != 0) ++i;
+      if (i == n_tp) {
+        char list[256] = "";
+        for (size_t j = 0; j < n_tp && j < LIST_MAX; ++j) {
+          size_t used = strlen(list);
+          snprintf(list + used, sizeof list - used, "%s%s", j ? ", " : "", tp[j].name);
+        }
+        if (n_tp > LIST_MAX) strncat(list, ", ...", sizeof list - strlen(list) - 1);
+        st = mocap_error_set(err, MOCAP_E_PARSE, motion_tsv, 0,
+                             "sensor '%s' of body '%s' is not in the recording (tracked points: %s)",
+                             sname, bname, n_tp ? list : "none");
+        goto done;
+      }
+      for (int k = K_ACC; k <= K_GYR; ++k)
+        if (kind_count(&tp[i], k) == 0) {
+          st = mocap_error_set(err, MOCAP_E_PARSE, motion_tsv, 0,
+                               "sensor '%s' of body '%s' has no %s channels", sname, bname,
+                               KIND_TYPE[k]);
+          goto done;
+        }
+      pick[n_pick++] = i;
+      tp[i].used = 1;
+    }
+  } else {
+    for (size_t i = 0; i < n_tp; ++i)
+      if (kind_count(&tp[i], K_ACC) && kind_count(&tp[i], K_GYR)) {
+        pick[n_pick++] = i;
+        tp[i].used = 1;
+      }
+  }
+  if (n_pick == 0) {
+    st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, 0,
+                         "no tracked point has both ACCEL and GYRO channels");
+    goto done;
+  }
+  int with_mag = 1;
+  for (size_t j = 0; j < n_pick; ++j) {
+    const tpoint *p = &tp[pick[j]];
+    for (int k = 0; k < N_KINDS; ++k)
+      if ((st = check_triple(p, k, L.chan_path, err))) goto done;
+    /* One array for all sensors: magnetometer data only if every sensor has it. */
+    if (kind_count(p, K_MAG) != 3) with_mag = 0;
+  }
+
+  {
+    const char **names = mocap__calloc(n_pick, sizeof *names);
+    if (!names) {
+      st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+      goto done;
+    }
+    for (size_t j = 0; j < n_pick; ++j) names[j] = tp[pick[j]].name;
+    st = mocap_recording_create(n_pick, ch->n_samples, rate, names, with_mag, &rec);
+    free(names);
+    if (st) {
+      st = mocap_error_set(err, st, motion_tsv, 0, "out of memory");
+      goto done;
+    }
+  }
+  /* Ignored: tracked points in the file that are not returned. */
+  for (size_t i = 0; i < n_tp; ++i) {
+    if (tp[i].used) continue;
+    size_t cap = rec->n_ignored; /* grow one by one: few names */
+    char **ni = realloc(rec->ignored, (cap + 1) * sizeof *ni);
+    if (!ni || !(ni[cap] = mocap__strdup(tp[i].name))) {
+      if (ni) rec->ignored = ni;
+      st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+      goto done;
+    }
+    rec->ignored = ni;
+    rec->n_ignored = cap + 1;
+  }
+  rec->path = mocap__strdup(motion_tsv);
+  if (!rec->path) {
+    st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+    goto done;
+  }
+
+  /* Copy with unit conversion, row by row so each row of the row-major
+   * block is read from memory once. */
+  for (size_t k = 0; k < ch->n_samples; ++k) {
+    const double *row = ch->data + k * ch->n_channels;
+    for (size_t j = 0; j < n_pick; ++j) {
+      const tpoint *p = &tp[pick[j]];
+      double *dst[N_KINDS] = {MOCAP_REC_ACC(rec, j, k), MOCAP_REC_GYR(rec, j, k),
+                              rec->mag ? MOCAP_REC_MAG(rec, j, k) : NULL};
+      for (int kind = 0; kind < N_KINDS; ++kind) {
+        double *d = dst[kind];
+        if (!d) continue;
+        for (int a = 0; a < 3; ++a) d[a] = row[p->col[kind][a]] * p->scale[kind][a];
+        if (kind == K_MAG) {
+          double n2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+          if (!(n2 > 0) || !isfinite(n2)) {
+            st = mocap_error_set(err, MOCAP_E_PARSE, motion_tsv, (long)k + 1,
+                                 "sensor '%s': MAGN is %s", p->name,
+                                 n2 > 0 ? "too large to normalise" : "a zero vector");
+            goto done;
+          }
+          if (fabs(n2 - 1.0) > MAG_UNIT_TOL) {
+            double inv = 1.0 / sqrt(n2);
+            for (int a = 0; a < 3; ++a) d[a] *= inv;
+          }
+        } else if (!isfinite(d[0]) || !isfinite(d[1]) || !isfinite(d[2])) {
+          st = mocap_error_set(err, MOCAP_E_PARSE, motion_tsv, (long)k + 1,
+                               "sensor '%s': %s overflows after unit conversion", p->name,
+                               KIND_TYPE[kind]);
+          goto done;
+        }
+      }
+    }
+  }
+  *out = rec;
+  rec = NULL;
+done:
+  mocap_recording_destroy(&rec);
+  free(pick);
+  free(tp);
+  loaded_free(&L);
+  return st;
+}
+
+/* ---------------------------------------------------------------- writing */
+
+/* TaskName from a BIDS stem: the value of its task-<x> entity. */
+static void task_name(const char *stem, char *buf, size_t cap) {
+  const char *p = stem;
+  while ((p = strstr(p, "task-")) != NULL) {
+    if (p == stem || p[-1] == '_') {
+      p += 5;
+      size_t n = strcspn(p, "_");
+      if (n > 0) {
+        snprintf(buf, cap, "%.*s", (int)n, p);
+        return;
+      }
+    }
+    ++p;
+  }
+  snprintf(buf, cap, "unknown");
+}
+
+static int bad_field(const char *s) { return !s || !*s || strpbrk(s, "\t\r\n") != NULL; }
+
+int mocap_recording_write(const mocap_recording *rec, const char *dir, const char *stem,
+                          mocap_error *err) {
+  if (!rec || !dir || !stem)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "recording write: no recording, dir or stem");
+  /* Accept a stem given with its suffix, "<stem>_motion" or "<stem>_motion.tsv". */
+  size_t sl = strlen(stem);
+  if (ends_with(stem, MOTION_SUFFIX))
+    sl -= strlen(MOTION_SUFFIX);
+  else if (ends_with(stem, "_motion"))
+    sl -= strlen("_motion");
+  if (sl == 0 || memchr(stem, '/', sl))
+    return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "stem must be a non-empty file name");
+  if (!(rec->rate_hz > 0) || !isfinite(rec->rate_hz))
+    return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "rate_hz %g is not a positive number",
+                           rec->rate_hz);
+  for (size_t s = 0; s < rec->n_sensors; ++s) {
+    if (bad_field(rec->sensor_names[s]))
+      return mocap_error_set(err, MOCAP_E_INVALID, stem, 0,
+                             "sensor %zu: name is empty or contains a tab or newline", s + 1);
+    for (size_t q = 0; q < s; ++q)
+      if (strcmp(rec->sensor_names[s], rec->sensor_names[q]) == 0)
+        return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "duplicate sensor name '%s'",
+                               rec->sensor_names[s]);
+  }
+  if (rec->n_sensors == 0 || rec->n_samples == 0)
+    return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "recording has no %s",
+                           rec->n_sensors ? "samples" : "sensors");
+  int nk = rec->mag ? 3 : 2;
+  const double *src[3] = {rec->acc, rec->gyr, rec->mag};
+  for (size_t s = 0; s < rec->n_sensors; ++s)
+    for (int k = 0; k < nk; ++k) {
+      const double *v = src[k] + s * rec->n_samples * 3;
+      for (size_t i = 0; i < rec->n_samples * 3; ++i)
+        if (!isfinite(v[i]))
+          return mocap_error_set(err, MOCAP_E_INVALID, stem, 0,
+                                 "sensor '%s' sample %zu: %s is not finite", rec->sensor_names[s],
+                                 i / 3, KIND_TYPE[k]);
+    }
+
+  size_t plen = strlen(dir) + sl + 32;
+  char *path[3] = {malloc(plen), malloc(plen), malloc(plen)};
+  char task[256];
+  mocap__atomic_file f[3];
+  int st = MOCAP_OK, opened = 0;
+  char *json = NULL;
+  memset(f, 0, sizeof f);
+  if (!path[0] || !path[1] || !path[2]) {
+    st = mocap_error_set(err, MOCAP_E_NOMEM, stem, 0, "out of memory");
+    goto done;
+  }
+  snprintf(path[0], plen, "%s/%.*s%s", dir, (int)sl, stem, JSON_SUFFIX);
+  snprintf(path[1], plen, "%s/%.*s%s", dir, (int)sl, stem, CHANNELS_SUFFIX);
+  snprintf(path[2], plen, "%s/%.*s%s", dir, (int)sl, stem, MOTION_SUFFIX);
+  {
+    char stem_buf[256];
+    snprintf(stem_buf, sizeof stem_buf, "%.*s", (int)(sl < 255 ? sl : 255), stem);
+    task_name(stem_buf, task, sizeof task);
+  }
+  size_t n_ch = rec->n_sensors * 3 * (size_t)nk;
+
+  /* motion.json, built with cJSON so the task name is escaped. */
+  {
+    cJSON *o = cJSON_CreateObject();
+    int ok = o && cJSON_AddStringToObject(o, "TaskName", task) &&
+             cJSON_AddNumberToObject(o, "SamplingFrequency", rec->rate_hz) &&
+             cJSON_AddStringToObject(o, "TrackingSystemName", "libmocap") &&
+             cJSON_AddNumberToObject(o, "RecordingDuration", (double)rec->n_samples / rec->rate_hz) &&
+             cJSON_AddNumberToObject(o, "MotionChannelCount", (double)n_ch) &&
+             cJSON_AddNumberToObject(o, "ACCELChannelCount", (double)(3 * rec->n_sensors)) &&
+             cJSON_AddNumberToObject(o, "GYROChannelCount", (double)(3 * rec->n_sensors)) &&
+             cJSON_AddNumberToObject(o, "MAGNChannelCount", (double)(rec->mag ? 3 * rec->n_sensors : 0));
+    json = ok ? cJSON_Print(o) : NULL;
+    cJSON_Delete(o);
+    if (!json) {
+      st = mocap_error_set(err, MOCAP_E_NOMEM, path[0], 0, "out of memory");
+      goto done;
+    }
+  }
+  /* Write all three under temporary names, then rename motion.tsv last: a
+   * reader that finds the _motion.tsv finds its sidecars too. */
+  for (; opened < 3; ++opened)
+    if ((st = mocap__atomic_open(&f[opened], path[opened], err))) goto done;
+  fputs(json, f[0].fp);
+  fputc('\n', f[0].fp);
+
+  fputs("name\tcomponent\ttype\ttracked_point\tunits\tsampling_frequency\n", f[1].fp);
+  static const char *const units[3] = {"m/s^2", "rad/s", "arbitrary"};
+  for (size_t s = 0; s < rec->n_sensors; ++s)
+    for (int k = 0; k < nk; ++k)
+      for (int a = 0; a < 3; ++a)
+        fprintf(f[1].fp, "%s_%s_%s\t%s\t%s\t%s\t%s\t%.17g\n", rec->sensor_names[s], KIND_TAG[k],
+                AXIS_NAME[a], AXIS_NAME[a], KIND_TYPE[k], rec->sensor_names[s], units[k],
+                rec->rate_hz);
+
+  for (size_t i = 0; i < rec->n_samples; ++i) {
+    size_t c = 0;
+    for (size_t s = 0; s < rec->n_sensors; ++s)
+      for (int k = 0; k < nk; ++k) {
+        const double *v = src[k] + (s * rec->n_samples + i) * 3;
+        for (int a = 0; a < 3; ++a, ++c)
+          fprintf(f[2].fp, c + 1 < n_ch ? "%.17g\t" : "%.17g\n", v[a]);
+      }
+  }
+  for (int i = 0; i < 3; ++i) {
+    st = mocap__atomic_commit(&f[i], err);
+    if (st) goto done;
+  }
+done:
+  for (int i = 0; i < opened && i < 3; ++i) mocap__atomic_abort(&f[i]);
+  cJSON_free(json);
+  for (int i = 0; i < 3; ++i) free(path[i]);
+  return st;
+}

@@ -13,6 +13,7 @@
 #include "mocap/table.h"
 
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -121,6 +122,90 @@ int mocap_table_write(const mocap_table *t, const char *path, int precision, moc
   return mocap__atomic_commit(&f, err);
 }
 
+/* Exact powers of ten: 10^k is a double for k <= 22 and, since 5^27 < 2^64,
+ * an x87 long double for k <= 27. */
+static const double POW10[23] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,
+                                 1e8,  1e9,  1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+                                 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+#if FLT_EVAL_METHOD == 0 && defined(__x86_64__) && LDBL_MANT_DIG == 64
+#define TABLE_X87 1
+static const long double POW10L[28] = {
+    1e0L,  1e1L,  1e2L,  1e3L,  1e4L,  1e5L,  1e6L,  1e7L,  1e8L,  1e9L,
+    1e10L, 1e11L, 1e12L, 1e13L, 1e14L, 1e15L, 1e16L, 1e17L, 1e18L, 1e19L,
+    1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L, 1e26L, 1e27L};
+#endif
+
+/* strtod, correctly rounded, with fast exact paths for plain decimals (glibc
+ * strtod spends most of a large file's load time in multi-precision code).
+ * A decimal is m * 10^e with m < 10^19 read as an integer:
+ *  - m <= 2^53 and |e| <= 22: m and 10^|e| are exact doubles, so one IEEE
+ *    multiply or divide is the correctly rounded result (Clinger 1990);
+ *  - |e| <= 27 on x86-64: the same in 64-bit-mantissa long double, then
+ *    rounded to double. That double rounding can only go wrong when the long
+ *    double lands exactly on a midpoint between two doubles (low 11 mantissa
+ *    bits 0x400): then, and for everything else (nan, inf, hex, long
+ *    mantissas, big exponents), strtod decides. */
+static double parse_double(const char *p, char **endp) {
+#if FLT_EVAL_METHOD == 0
+  const char *s = p;
+  int neg = 0, nd = 0, e = 0, any = 0;
+  uint64_t m = 0;
+  if (*s == '-' || *s == '+') neg = *s++ == '-';
+  while (*s == '0') ++s, any = 1;
+  for (; (unsigned)(*s - '0') < 10; ++s, any = 1) {
+    if (nd == 19) goto slow;
+    m = m * 10 + (uint64_t)(*s - '0'), ++nd;
+  }
+  if (*s == '.') {
+    ++s;
+    if (nd == 0)
+      while (*s == '0') ++s, --e, any = 1;
+    for (; (unsigned)(*s - '0') < 10; ++s, any = 1) {
+      if (nd == 19) goto slow;
+      m = m * 10 + (uint64_t)(*s - '0'), ++nd, --e;
+    }
+  }
+  if (!any) goto slow;
+  if (*s == 'e' || *s == 'E') {
+    const char *q = s + 1;
+    int eneg = 0, x = 0;
+    if (*q == '-' || *q == '+') eneg = *q++ == '-';
+    if ((unsigned)(*q - '0') >= 10) goto slow;
+    for (; (unsigned)(*q - '0') < 10; ++q)
+      if (x < 100000) x = x * 10 + (*q - '0');
+    e += eneg ? -x : x;
+    s = q;
+  }
+  /* Anything but the end of a cell ("0x1p3", "1.5x") is strtod's call. */
+  if (*s != '\t' && *s != ' ' && *s != '\0') goto slow;
+  if (m == 0) {
+    *endp = (char *)s;
+    return neg ? -0.0 : 0.0;
+  }
+  if (m <= (UINT64_C(1) << 53) && e >= -22 && e <= 22) {
+    double v = (double)m;
+    v = e < 0 ? v / POW10[-e] : v * POW10[e];
+    *endp = (char *)s;
+    return neg ? -v : v;
+  }
+#ifdef TABLE_X87
+  if (e >= -27 && e <= 27) {
+    long double v = (long double)m;
+    v = e < 0 ? v / POW10L[-e] : v * POW10L[e];
+    uint64_t bits;
+    memcpy(&bits, &v, sizeof bits); /* the explicit 64-bit mantissa */
+    if ((bits & 0x7FF) != 0x400) {
+      double d = (double)v;
+      *endp = (char *)s;
+      return neg ? -d : d;
+    }
+  }
+#endif
+slow:
+#endif
+  return strtod(p, endp);
+}
+
 /* Strips "\n", "\r\n" (and a lone trailing "\r"); returns the new length. */
 static size_t strip_eol(char *line, size_t n) {
   while (n > 0 && (line[n - 1] == '\n' || line[n - 1] == '\r')) line[--n] = '\0';
@@ -154,7 +239,7 @@ static int parse_row(char *line, size_t n, double *row, const char *path, long l
     double v = 0.0;
     /* strtod would skip a tab and read the next cell, so test for an empty
      * cell before calling it. */
-    if (*p != '\t' && *p != '\0') v = strtod(p, &end);
+    if (*p != '\t' && *p != '\0') v = parse_double(p, &end);
     if (end == p && strncmp(p, "n/a", 3) == 0) {
       end = p + 3;
       v = NAN;

@@ -224,65 +224,104 @@ static void integrate_interval(const mocap_preint_options *opt, const double *gy
     }
 
     /* Linearised error and bias propagation over the step (Forster et al.
-     * 2017, appendix), with the rotation and J_q taken at the step midpoint:
-     * that makes the update a midpoint rule, second order in h, where the
-     * step-start form of the paper is first order. */
-    double phi[3], phih[3], E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], qh[4], qm[4], Rm[9];
-    double ax[9], M[9], Jqm[9], T1[9];
+     * 2017, appendix). J_q follows J_q' = -[w]x J_q - I, solved exactly for
+     * the midpoint rate held over the step:
+     *   J_q(s) = Exp(w s)^T J_q - Jr(w s) s,  s in {h/2, h}.
+     * J_v' = -dR [a]x J_q and J_p' = J_v are then integrated with the
+     * quadratic (Simpson-type) rule through s = 0, h/2, h:
+     *   J_v += h/6 (G0 + 4 Gm + G1),  J_p += h J_v,old + h^2/6 (G0 + 2 Gm),
+     *   G = -dR(s) [a(s)]x J_q(s).
+     * Forster's step-start form (G0 alone, J_p += h J_v - h^2/2 ...) is the
+     * rectangle rule: first order in h, several per cent off at 120 Hz; this
+     * one is second order (errors in docs/preintegration.md). */
+    double phi[3], phih[3], qe[4], qh[4], q1[4], qm[4];
+    double E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], R0[9], Rm[9], R1[9], ax[9];
+    double M0[9], Mm[9], M1[9], Jqm[9], Jq1[9], G0[9], Gm[9], G1[9];
     mocap_vec3_scale(wm, h, phi);
     mocap_vec3_scale(wm, 0.5 * h, phih);
-    mocap_quat_exp(phi, qh);
-    mocap_quat_to_rotmat(qh, E);
+    mocap_quat_exp(phi, qe);
+    mocap_quat_to_rotmat(qe, E);
     mocap_quat_exp(phih, qh);
     mocap_quat_to_rotmat(qh, Eh);
+    mocap_quat_to_rotmat(y.q, R0);
     mocap_quat_mul(y.q, qh, qm);
-    mocap_quat_to_rotmat(qm, Rm); /* dR at the step midpoint */
+    mocap_quat_to_rotmat(qm, Rm);
+    mocap_quat_mul(y.q, qe, q1);
+    mocap_quat_to_rotmat(q1, R1);
     mocap_mat3_transpose(E, EtT);
     mocap_mat3_transpose(Eh, EhT);
     mocap_so3_right_jacobian(phi, Jr);
     mocap_so3_right_jacobian(phih, Jrh);
+    /* M = dR [a]x at s = 0, h/2, h */
+    mocap_mat3_skew(f0, ax);
+    mocap_mat3_mul(R0, ax, M0);
     mocap_mat3_skew(fm, ax);
-    mocap_mat3_mul(Rm, ax, M); /* dR_mid [a]x */
+    mocap_mat3_mul(Rm, ax, Mm);
+    mocap_mat3_skew(f1, ax);
+    mocap_mat3_mul(R1, ax, M1);
 
-    /* J_q at the midpoint: Exp(w h/2)^T J_q - Jr(w h/2) h/2. */
     mocap_mat3_mul(EhT, Jq, Jqm);
-    for (int i = 0; i < 9; ++i) Jqm[i] -= 0.5 * h * Jrh[i];
-    mocap_mat3_mul(M, Jqm, T1); /* dR_mid [a]x J_q,mid */
+    mocap_mat3_mul(EtT, Jq, Jq1);
+    for (int i = 0; i < 9; ++i) {
+      Jqm[i] -= 0.5 * h * Jrh[i];
+      Jq1[i] -= h * Jr[i];
+    }
+    mocap_mat3_mul(M0, Jq, G0);
+    mocap_mat3_mul(Mm, Jqm, Gm);
+    mocap_mat3_mul(M1, Jq1, G1);
     /* J_p uses the old J_v, so it is updated first. */
     for (int i = 0; i < 9; ++i) {
-      Jp[i] += h * Jv[i] - 0.5 * h * h * T1[i];
-      Jv[i] -= h * T1[i];
+      Jp[i] += h * Jv[i] - h * h / 6.0 * (G0[i] + 2.0 * Gm[i]);
+      Jv[i] -= h / 6.0 * (G0[i] + 4.0 * Gm[i] + G1[i]);
     }
-    mocap_mat3_mul(EtT, Jq, T1);
-    for (int i = 0; i < 9; ++i) Jq[i] = T1[i] - h * Jr[i];
+    memcpy(Jq, Jq1, sizeof Jq);
 
     if (with_cov) {
-      /* A = [E^T 0 0; -h M Eh^T I 0; -h^2/2 M Eh^T hI I]; noise Q from the
-       * discrete densities sigma^2/h on Jr h (gyro) and [0; R h; R h^2/2]
-       * (accelerometer), which for isotropic noise drops R. */
-      double MEh[9], B[9], I3[9], hI[9];
+      /* The same linear map on the error state [dtheta, dv, dp]
+       * (dtheta(s) = Exp(w s)^T dtheta):
+       *   A = [E^T 0 0; Avt I 0; Apt hI I],
+       *   Avt = -h/6 (M0 + 4 Mm Eh^T + M1 E^T),  Apt = -h^2/6 (M0 + 2 Mm Eh^T),
+       * and noise Q = B_g B_g^T sigma_g^2/h + B_a B_a^T sigma_a^2/h from the
+       * discrete densities; B_a = [0; dR h; dR h^2/2], whose product does
+       * not depend on dR for isotropic noise. */
+      double MEh[9], ME[9], B[9], I3[9];
       memset(A, 0, sizeof A);
       memset(Q, 0, sizeof Q);
       mocap_mat3_identity(I3);
-      mocap_mat3_mul(M, EhT, MEh);
+      mocap_mat3_mul(Mm, EhT, MEh);
+      mocap_mat3_mul(M1, EtT, ME);
       put_block(A, 0, 0, EtT);
-      for (int i = 0; i < 9; ++i) B[i] = -h * MEh[i];
+      for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
       put_block(A, 1, 0, B);
-      for (int i = 0; i < 9; ++i) B[i] = -0.5 * h * h * MEh[i];
+      for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
       put_block(A, 2, 0, B);
       put_block(A, 1, 1, I3);
-      for (int i = 0; i < 9; ++i) hI[i] = h * I3[i];
-      put_block(A, 2, 1, hI);
+      for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
+      put_block(A, 2, 1, B);
       put_block(A, 2, 2, I3);
-      double JrT[9], JJ[9];
-      mocap_mat3_transpose(Jr, JrT);
-      mocap_mat3_mul(Jr, JrT, JJ);
-      for (int i = 0; i < 9; ++i) B[i] = sg2 * h * JJ[i];
-      put_block(Q, 0, 0, B);
+      /* Gyroscope noise eta (held over the step, variance sigma_g^2/h)
+       * grows dtheta(s) ~ s eta within the step and so already moves dv and
+       * dp in it: B_g = [Jr h; -Mm h^2/2; -Mm h^3/6]. Leaving those two
+       * blocks out (noise entering only at the step end) underestimates the
+       * dv and dp variances by 15-30% at k = 10. */
+      double Bg[27];
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+          Bg[3 * r + c] = h * Jr[3 * r + c];
+          Bg[3 * (3 + r) + c] = -0.5 * h * h * Mm[3 * r + c];
+          Bg[3 * (6 + r) + c] = -h * h * h / 6.0 * Mm[3 * r + c];
+        }
+      for (int r = 0; r < 9; ++r)
+        for (int c = 0; c < 9; ++c) {
+          double acc_g = 0.0;
+          for (int l = 0; l < 3; ++l) acc_g += Bg[3 * r + l] * Bg[3 * c + l];
+          Q[9 * r + c] = sg2 / h * acc_g;
+        }
       for (int i = 0; i < 3; ++i) {
-        Q[9 * (3 + i) + 3 + i] = sa2 * h;
-        Q[9 * (3 + i) + 6 + i] = Q[9 * (6 + i) + 3 + i] = 0.5 * sa2 * h * h;
-        Q[9 * (6 + i) + 6 + i] = 0.25 * sa2 * h * h * h;
+        Q[9 * (3 + i) + 3 + i] += sa2 * h;
+        Q[9 * (3 + i) + 6 + i] += 0.5 * sa2 * h * h;
+        Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
+        Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
       }
       cov_propagate(P, A, Q);
     }

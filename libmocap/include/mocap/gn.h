@@ -1,0 +1,107 @@
+/* gn.h: the hand-written infeasible-start Gauss-Newton solver (Boyd &
+ * Vandenberghe, Convex Optimization, section 10.3; Kok et al. 2014, eq. 7).
+ *
+ * Each iteration linearises the residuals and constraints at the current
+ * point and solves the KKT system of the Gauss-Newton model
+ *   [J^T J + mu I   A^T] [dx ]     [J^T r]
+ *   [A              0  ] [nu+] = - [c    ]
+ * then backtracks on the norm of the primal-dual residual
+ *   r_pd(x, nu) = ( J^T r + A^T nu ,  c )
+ * until it has fallen by the Armijo factor, and updates x [+] s dx (quaternion
+ * blocks on their manifold) and nu + s (nu+ - nu). It stops converged when
+ * the largest constraint violation is below constraint_tol and the largest
+ * step component below step_tol (docs/solver.md).
+ *
+ * Linear algebra: MOCAP_GN_RICCATI eliminates each stage's local variables
+ * (blocks that never appear in a term spanning two stages, and the
+ * constraints on them) and runs a block-tridiagonal (Riccati) recursion over
+ * the stage-coupled blocks with the global blocks as a border; it needs every
+ * term to touch at most two adjacent stages and every constraint to touch
+ * only local blocks of one stage. MOCAP_GN_CHOLMOD factorises the whole sparse
+ * KKT matrix (LDL^T) and takes any problem. AUTO picks RICCATI when the
+ * problem has that structure. Symbolic analysis and all workspace are done
+ * once, before the first iteration. */
+#ifndef MOCAP_GN_H
+#define MOCAP_GN_H
+
+#include <stddef.h>
+#include "mocap/export.h"
+#include "mocap/problem.h"
+#include "mocap/status.h"
+
+MOCAP_BEGIN_DECLS
+
+typedef enum mocap_gn_linear_solver {
+  MOCAP_GN_AUTO = 0,
+  MOCAP_GN_RICCATI,
+  MOCAP_GN_CHOLMOD
+} mocap_gn_linear_solver;
+
+#define MOCAP_GN_DEFAULT_MAX_ITERATIONS 50
+#define MOCAP_GN_DEFAULT_CONSTRAINT_TOL 1e-9  /* in the constraints' units (m) */
+#define MOCAP_GN_DEFAULT_STEP_TOL 1e-7        /* largest |dx| component (m, m/s, rad) */
+#define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-12   /* |cost change| / cost, with feasibility */
+#define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J */
+#define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
+#define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
+#define MOCAP_GN_DEFAULT_MAX_BACKTRACKS 30
+
+/* One line of the per-iteration log. */
+typedef struct mocap_gn_iteration {
+  int iteration;
+  double cost;                /* 1/2 sum rho(|r|^2) before the step */
+  double max_violation;       /* largest |c| before the step */
+  double pd_norm;             /* |r_pd| before the step */
+  double step_norm;           /* largest |dx| component of the full step */
+  double step_size;           /* s accepted by the line search */
+  double time_s;              /* wall time since the solve started */
+} mocap_gn_iteration;
+
+/* Called after every iteration; return non-zero to stop the solve. */
+typedef int (*mocap_gn_callback)(void *user, const mocap_gn_iteration *it);
+
+typedef struct mocap_gn_options {
+  int max_iterations;
+  double constraint_tol;
+  double step_tol;
+  double rel_cost_tol;
+  double damping;
+  double armijo;
+  double backtrack;
+  int max_backtracks;
+  mocap_gn_linear_solver linear_solver;
+  mocap_gn_callback callback;   /* may be NULL */
+  void *callback_user;
+} mocap_gn_options;
+
+MOCAP_API mocap_gn_options mocap_gn_options_default(void);
+MOCAP_API int mocap_gn_options_validate(const mocap_gn_options *opt, mocap_error *err);
+
+typedef struct mocap_gn_summary {
+  int status;                   /* MOCAP_OK converged, MOCAP_NOT_CONVERGED, ... */
+  int converged;
+  int iterations;
+  double initial_cost, final_cost;
+  double max_violation;         /* at the end */
+  double final_step_norm;
+  double wall_time_s;
+  double time_evaluate_s;       /* residuals, Jacobians and assembly */
+  double time_linear_s;         /* factorisation and solves */
+  mocap_gn_linear_solver linear_solver;  /* the one used */
+  size_t n_variables, n_residuals, n_constraints;
+  size_t workspace_bytes;       /* allocated once by the solver */
+  const char *message;          /* why it stopped, static text */
+} mocap_gn_summary;
+
+/* Solves the problem in place (the parameter blocks' memory is updated).
+ * Returns summary->status. MOCAP_NOT_CONVERGED still leaves the last iterate
+ * in the blocks. */
+MOCAP_API int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt, mocap_gn_summary *summary,
+                             mocap_error *err);
+
+/* "riccati", "cholmod", "auto" */
+MOCAP_API const char *mocap_gn_linear_solver_name(mocap_gn_linear_solver s);
+
+MOCAP_END_DECLS
+
+#endif

@@ -1,0 +1,51 @@
+/* problem_internal.h: the problem's storage, shared by the solvers (gn, ceres
+ * bridge) and the checker. Only solvers and problem/ include this. */
+#ifndef MOCAP__PROBLEM_INTERNAL_H
+#define MOCAP__PROBLEM_INTERNAL_H
+
+#include "mocap/problem.h"
+
+typedef struct mocap__block {
+  double *values;
+  int size, tsize;           /* ambient and tangent size */
+  mocap_block_type type;
+  int stage;
+  int constant;
+} mocap__block;
+
+typedef struct mocap__term {
+  mocap_cost_fn fn;
+  void *user;
+  int n_res;
+  int n_blocks;
+  size_t blocks_at;          /* offset into problem->term_blocks */
+  mocap_loss loss;
+} mocap__term;
+
+struct mocap_problem {
+  mocap__block *blocks;
+  size_t n_blocks, cap_blocks;
+  mocap__term *res, *con;
+  size_t n_res, cap_res, n_con, cap_con;
+  int *term_blocks;          /* block indices of all terms, pooled */
+  size_t n_term_blocks, cap_term_blocks;
+  size_t rows_res, rows_con; /* scalar counts */
+};
+
+static inline const int *mocap__term_blocks(const mocap_problem *p, const mocap__term *t) {
+  return p->term_blocks + t->blocks_at;
+}
+
+/* Evaluates one term: residuals r (n_res) and, if J_tan != NULL, the tangent
+ * Jacobian of each non-constant block into J_tan[i] (n_res x tsize,
+ * row-major; entries of constant blocks are left untouched and may be NULL).
+ * scratch must hold n_res * MOCAP_PROBLEM_MAX_BLOCK_SIZE doubles. Returns 1 on
+ * success. Robust losses are NOT applied here. */
+int mocap__term_eval(const mocap_problem *p, const mocap__term *t, double *r, double **J_tan, double *scratch);
+
+/* Applies a robust loss to a residual and its Jacobian rows in place, by the
+ * square-root-of-rho' rescaling (IRLS form, rho'' ignored), and returns
+ * rho(|r|^2). */
+double mocap__loss_apply(const mocap_loss *loss, double *r, int n, double **J, const int *cols, int n_blocks);
+
+#endif

@@ -1,0 +1,506 @@
+/* kkt_cholmod.c: the Gauss-Newton solver's general sparse KKT back end on
+ * CHOLMOD (simplicial LDL^T). It assembles, at the problem's current values,
+ *
+ *   K = [H + reg I   A^T  ]     rhs = -[g]     H = J^T J,  g = J^T r
+ *       [A          -eps I]            [c]     A = dc/dx
+ *
+ * (J, A in the tangent coordinates of layout.h; robust losses by the IRLS
+ * rescaling of problem_internal.h) and solves K [dx; nu] = rhs. The pattern of
+ * K, its symbolic analysis (fill-reducing ordering) and a map from every term's
+ * block (pair) to its place in K's value array are computed once, at create;
+ * solve only fills in numbers, factorises and solves.
+ *
+ * The matrix is stored as its upper triangle (stype = 1), column-compressed,
+ * sorted: variables first (block by block in the layout's order), then one
+ * column per constraint row. Column j of variable block b holds the rows of
+ * every lower-numbered neighbouring block a (sharing a residual term with b),
+ * in increasing order, followed by b's own rows up to j (the diagonal last);
+ * column n_var + i of constraint row i holds the variable rows of its term's
+ * free blocks, in increasing order, then its diagonal. So a block (a, b)
+ * occupies the same position ("rowpos") in every column of b, and one integer
+ * per block pair locates all of it.
+ *
+ * (choice) The quasi-definite matrix is factorised as LDL^T without pivoting,
+ * which is stable for any symmetric ordering only if the (1,1) block is
+ * positive definite. H is often only semidefinite (directions fixed by the
+ * constraints alone), so the factorised matrix also gets a tiny primal shift
+ * MOCAP__KKT_EPS on H's diagonal; two steps of iterative refinement against
+ * the unregularised K (eps = 0 and no shift, reg kept: it is a genuine
+ * Levenberg damping) remove both shifts to working accuracy.
+ *
+ * Allocation: everything is allocated at create except what CHOLMOD allocates
+ * inside the first cholmod_factorize (numeric factor, Common workspace) and
+ * the first cholmod_solve2 (its Y/E workspace); later solves reuse those. */
+#include <limits.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <suitesparse/cholmod.h>
+
+#include "solvers/gn/layout.h"
+
+/* Steps of iterative refinement after the regularised solve. */
+#define KKT_REFINE_STEPS 2
+/* The shift of H's diagonal in the factorised matrix only (see above). */
+#define KKT_PRIMAL_SHIFT MOCAP__KKT_EPS
+
+struct mocap__kkt_cholmod {
+  const mocap_problem *p;
+  const mocap__layout *L;
+  size_t n_var, n_con, n;
+  cholmod_common cc;
+  int cc_started;
+  cholmod_sparse *K;        /* pattern fixed at create; values refilled */
+  cholmod_factor *F;
+  cholmod_dense *B, *X, *Y, *E;
+  int *Kp;                  /* K->p */
+  double *Kx;               /* K->x */
+  /* Per residual term: nb * nb rowpos entries at res_map_at[t]; entry
+   * [i * nb + j] is the position of block i inside the columns of block j when
+   * var_off(i) <= var_off(j), else -1. Per constraint term: nb entries at
+   * con_map_at[t], the position of block i in its rows' columns (-1 if
+   * constant). */
+  int *res_map;
+  size_t *res_map_at;
+  int *con_map;
+  size_t *con_map_at;
+  double *J;                /* tangent Jacobians of one term, block after block */
+  double *scratch;          /* for mocap__term_eval */
+  double *r;                /* residuals of one term */
+  double *rhs, *sol, *res;  /* length n */
+};
+
+/* ---- pattern construction ---- */
+
+static int cmp_int(const void *a, const void *b) {
+  int x = *(const int *)a, y = *(const int *)b;
+  return (x > y) - (x < y);
+}
+
+/* Neighbour lists of the free blocks: for block b, the distinct free blocks a
+ * with var_off(a) < var_off(b) that share a residual term with it, sorted by
+ * index (which sorts them by offset, as the layout numbers blocks in order). */
+typedef struct nbr_lists {
+  size_t *at;   /* n_blocks + 1 */
+  int *idx;
+  int *len;     /* unique count per block */
+} nbr_lists;
+
+static void nbr_free(nbr_lists *N) {
+  free(N->at);
+  free(N->idx);
+  free(N->len);
+}
+
+static int nbr_build(const mocap_problem *p, const mocap__layout *L, nbr_lists *N) {
+  size_t nb = p->n_blocks;
+  N->at = calloc(nb + 1, sizeof *N->at);
+  N->len = calloc(nb ? nb : 1, sizeof *N->len);
+  N->idx = NULL;
+  if (!N->at || !N->len) return MOCAP_E_NOMEM;
+  for (size_t t = 0; t < p->n_res; ++t) {
+    const mocap__term *T = &p->res[t];
+    const int *bl = mocap__term_blocks(p, T);
+    for (int i = 0; i < T->n_blocks; ++i) {
+      if (L->var_off[bl[i]] < 0) continue;
+      for (int j = 0; j < T->n_blocks; ++j)
+        if (L->var_off[bl[j]] >= 0 && L->var_off[bl[j]] < L->var_off[bl[i]]) N->at[bl[i] + 1]++;
+    }
+  }
+  for (size_t b = 0; b < nb; ++b) N->at[b + 1] += N->at[b];
+  N->idx = malloc((N->at[nb] ? N->at[nb] : 1) * sizeof *N->idx);
+  size_t *fill = malloc((nb ? nb : 1) * sizeof *fill);
+  if (!N->idx || !fill) {
+    free(fill);
+    return MOCAP_E_NOMEM;
+  }
+  memcpy(fill, N->at, nb * sizeof *fill);
+  for (size_t t = 0; t < p->n_res; ++t) {
+    const mocap__term *T = &p->res[t];
+    const int *bl = mocap__term_blocks(p, T);
+    for (int i = 0; i < T->n_blocks; ++i) {
+      if (L->var_off[bl[i]] < 0) continue;
+      for (int j = 0; j < T->n_blocks; ++j)
+        if (L->var_off[bl[j]] >= 0 && L->var_off[bl[j]] < L->var_off[bl[i]]) N->idx[fill[bl[i]]++] = bl[j];
+    }
+  }
+  free(fill);
+  for (size_t b = 0; b < nb; ++b) {
+    int *v = N->idx + N->at[b];
+    size_t m = N->at[b + 1] - N->at[b], u = 0;
+    if (m > 1) qsort(v, m, sizeof *v, cmp_int);
+    for (size_t k = 0; k < m; ++k)
+      if (u == 0 || v[u - 1] != v[k]) v[u++] = v[k];
+    N->len[b] = (int)u;
+  }
+  return MOCAP_OK;
+}
+
+/* Position of block a in the columns of block b (a in b's list, or a == b). */
+static int nbr_rowpos(const mocap_problem *p, const nbr_lists *N, int a, int b) {
+  const int *v = N->idx + N->at[b];
+  int pos = 0;
+  for (int k = 0; k < N->len[b] && v[k] < a; ++k) pos += p->blocks[v[k]].tsize;
+  return pos;
+}
+
+static int kkt_fail(mocap__kkt_cholmod *k, nbr_lists *N, int status) {
+  if (N) nbr_free(N);
+  mocap__kkt_cholmod_destroy(&k);
+  return status;
+}
+
+int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_cholmod **out) {
+  if (!out) return MOCAP_E_INVALID;
+  *out = NULL;
+  if (!p || !L || !L->var_off || (p->n_con && !L->con_off)) return MOCAP_E_INVALID;
+  mocap__kkt_cholmod *k = calloc(1, sizeof *k);
+  if (!k) return MOCAP_E_NOMEM;
+  k->p = p;
+  k->L = L;
+  k->n_var = L->n_var;
+  k->n_con = L->n_con;
+  k->n = L->n_var + L->n_con;
+  /* CHOLMOD's int interface indexes with int, and so does layout.var_off. */
+  if (k->n >= (size_t)INT_MAX) return kkt_fail(k, NULL, MOCAP_E_NOMEM);
+
+  nbr_lists N = {0};
+  int st = nbr_build(p, L, &N);
+  if (st != MOCAP_OK) return kkt_fail(k, &N, st);
+
+  /* Column counts, in size_t so that an overflow of int can be detected. */
+  size_t nnz = 0, max_res = 1, max_J = 1;
+  for (size_t b = 0; b < p->n_blocks; ++b) {
+    if (L->var_off[b] < 0) continue;
+    size_t s = 0;
+    for (int q = 0; q < N.len[b]; ++q) s += (size_t)p->blocks[N.idx[N.at[b] + q]].tsize;
+    size_t ts = (size_t)p->blocks[b].tsize;
+    nnz += ts * s + ts * (ts + 1) / 2;
+  }
+  for (size_t t = 0; t < p->n_con; ++t) {
+    const mocap__term *T = &p->con[t];
+    const int *bl = mocap__term_blocks(p, T);
+    size_t s = 0;
+    for (int i = 0; i < T->n_blocks; ++i)
+      if (L->var_off[bl[i]] >= 0) s += (size_t)p->blocks[bl[i]].tsize;
+    nnz += (size_t)T->n_res * (s + 1);
+  }
+  if (nnz >= (size_t)INT_MAX) return kkt_fail(k, &N, MOCAP_E_NOMEM);
+
+  /* Sizes of the per-term scratch. */
+  size_t res_map_n = 0, con_map_n = 0;
+  for (size_t t = 0; t < p->n_res + p->n_con; ++t) {
+    const mocap__term *T = t < p->n_res ? &p->res[t] : &p->con[t - p->n_res];
+    const int *bl = mocap__term_blocks(p, T);
+    size_t ts = 0;
+    for (int i = 0; i < T->n_blocks; ++i) ts += (size_t)p->blocks[bl[i]].tsize;
+    if ((size_t)T->n_res > max_res) max_res = (size_t)T->n_res;
+    if ((size_t)T->n_res * ts > max_J) max_J = (size_t)T->n_res * ts;
+    if (t < p->n_res)
+      res_map_n += (size_t)T->n_blocks * (size_t)T->n_blocks;
+    else
+      con_map_n += (size_t)T->n_blocks;
+  }
+  k->res_map = malloc((res_map_n ? res_map_n : 1) * sizeof *k->res_map);
+  k->res_map_at = malloc((p->n_res ? p->n_res : 1) * sizeof *k->res_map_at);
+  k->con_map = malloc((con_map_n ? con_map_n : 1) * sizeof *k->con_map);
+  k->con_map_at = malloc((p->n_con ? p->n_con : 1) * sizeof *k->con_map_at);
+  k->J = malloc(max_J * sizeof *k->J);
+  k->scratch = malloc(max_res * MOCAP_PROBLEM_MAX_BLOCK_SIZE * sizeof *k->scratch);
+  k->r = malloc(max_res * sizeof *k->r);
+  k->rhs = malloc((k->n ? k->n : 1) * sizeof *k->rhs);
+  k->sol = malloc((k->n ? k->n : 1) * sizeof *k->sol);
+  k->res = malloc((k->n ? k->n : 1) * sizeof *k->res);
+  if (!k->res_map || !k->res_map_at || !k->con_map || !k->con_map_at || !k->J || !k->scratch || !k->r ||
+      !k->rhs || !k->sol || !k->res)
+    return kkt_fail(k, &N, MOCAP_E_NOMEM);
+
+  if (!cholmod_start(&k->cc)) return kkt_fail(k, &N, MOCAP_E_NOMEM);
+  k->cc_started = 1;
+  k->cc.print = 0;              /* the library never prints */
+  k->cc.final_ll = 0;           /* keep LDL^T: K is indefinite */
+  k->cc.supernodal = CHOLMOD_SIMPLICIAL; /* supernodal is LL^T only */
+
+  if (k->n == 0) {
+    /* Nothing to factorise; solve only evaluates the cost. */
+    nbr_free(&N);
+    *out = k;
+    return MOCAP_OK;
+  }
+
+  k->K = cholmod_allocate_sparse(k->n, k->n, nnz, 1, 1, 1, CHOLMOD_REAL, &k->cc);
+  if (!k->K) return kkt_fail(k, &N, MOCAP_E_NOMEM);
+  int *Kp = k->K->p, *Ki = k->K->i;
+  k->Kp = Kp;
+  k->Kx = k->K->x;
+
+  /* Fill the pattern: variable columns, then constraint columns. */
+  size_t pos = 0;
+  for (size_t b = 0; b < p->n_blocks; ++b) {
+    if (L->var_off[b] < 0) continue;
+    int off = L->var_off[b], ts = p->blocks[b].tsize;
+    for (int c = 0; c < ts; ++c) {
+      Kp[off + c] = (int)pos;
+      for (int q = 0; q < N.len[b]; ++q) {
+        int a = N.idx[N.at[b] + q];
+        for (int r = 0; r < p->blocks[a].tsize; ++r) Ki[pos++] = L->var_off[a] + r;
+      }
+      for (int r = 0; r <= c; ++r) Ki[pos++] = off + r;
+    }
+  }
+  /* Sorted free blocks of a constraint term, for its columns' rows. */
+  int sorted[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  size_t cm = 0;
+  for (size_t t = 0; t < p->n_con; ++t) {
+    const mocap__term *T = &p->con[t];
+    const int *bl = mocap__term_blocks(p, T);
+    int m = 0;
+    for (int i = 0; i < T->n_blocks; ++i)
+      if (L->var_off[bl[i]] >= 0) sorted[m++] = bl[i];
+    qsort(sorted, (size_t)m, sizeof *sorted, cmp_int);
+    k->con_map_at[t] = cm;
+    for (int i = 0; i < T->n_blocks; ++i) {
+      int rp = -1;
+      if (L->var_off[bl[i]] >= 0) {
+        rp = 0;
+        for (int q = 0; q < m && sorted[q] < bl[i]; ++q) rp += p->blocks[sorted[q]].tsize;
+      }
+      k->con_map[cm++] = rp;
+    }
+    for (int row = 0; row < T->n_res; ++row) {
+      size_t col = k->n_var + L->con_off[t] + (size_t)row;
+      Kp[col] = (int)pos;
+      for (int q = 0; q < m; ++q)
+        for (int r = 0; r < p->blocks[sorted[q]].tsize; ++r) Ki[pos++] = L->var_off[sorted[q]] + r;
+      Ki[pos++] = (int)col;
+    }
+  }
+  Kp[k->n] = (int)pos;
+
+  /* The residual terms' maps. */
+  size_t rm = 0;
+  for (size_t t = 0; t < p->n_res; ++t) {
+    const mocap__term *T = &p->res[t];
+    const int *bl = mocap__term_blocks(p, T);
+    int nb = T->n_blocks;
+    k->res_map_at[t] = rm;
+    for (int i = 0; i < nb; ++i)
+      for (int j = 0; j < nb; ++j) {
+        int oi = L->var_off[bl[i]], oj = L->var_off[bl[j]];
+        k->res_map[rm + (size_t)i * (size_t)nb + (size_t)j] =
+            (oi >= 0 && oj >= 0 && oi <= oj) ? nbr_rowpos(p, &N, bl[i], bl[j]) : -1;
+      }
+    rm += (size_t)nb * (size_t)nb;
+  }
+  nbr_free(&N);
+
+  /* Symbolic analysis once; the numeric values are filled in by solve. */
+  k->F = cholmod_analyze(k->K, &k->cc);
+  if (!k->F) return kkt_fail(k, NULL, k->cc.status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_E_INVALID);
+  k->B = cholmod_allocate_dense(k->n, 1, k->n, CHOLMOD_REAL, &k->cc);
+  k->X = cholmod_allocate_dense(k->n, 1, k->n, CHOLMOD_REAL, &k->cc);
+  if (!k->B || !k->X) return kkt_fail(k, NULL, MOCAP_E_NOMEM);
+  *out = k;
+  return MOCAP_OK;
+}
+
+void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **kp) {
+  if (!kp || !*kp) return;
+  mocap__kkt_cholmod *k = *kp;
+  if (k->cc_started) {
+    cholmod_free_sparse(&k->K, &k->cc);
+    cholmod_free_factor(&k->F, &k->cc);
+    cholmod_free_dense(&k->B, &k->cc);
+    cholmod_free_dense(&k->X, &k->cc);
+    cholmod_free_dense(&k->Y, &k->cc);
+    cholmod_free_dense(&k->E, &k->cc);
+    cholmod_finish(&k->cc);
+  }
+  free(k->res_map);
+  free(k->res_map_at);
+  free(k->con_map);
+  free(k->con_map_at);
+  free(k->J);
+  free(k->scratch);
+  free(k->r);
+  free(k->rhs);
+  free(k->sol);
+  free(k->res);
+  free(k);
+  *kp = NULL;
+}
+
+/* ---- numeric assembly and solve ---- */
+
+/* y = K0 x, K0 the unregularised KKT matrix: the stored upper triangle
+ * (symmetric) minus the primal shift and the -eps of the factorised matrix. */
+static void kkt_matvec(const mocap__kkt_cholmod *k, const double *x, double *y) {
+  const int *Kp = k->Kp, *Ki = k->K->i;
+  const double *Kx = k->Kx;
+  size_t n = k->n;
+  memset(y, 0, n * sizeof *y);
+  for (size_t j = 0; j < n; ++j) {
+    double xj = x[j], yj = 0.0;
+    int end = Kp[j + 1] - 1; /* the diagonal, last in its column */
+    for (int q = Kp[j]; q < end; ++q) {
+      int i = Ki[q];
+      y[i] += Kx[q] * xj;
+      yj += Kx[q] * x[i];
+    }
+    y[j] += yj + Kx[end] * xj;
+  }
+  for (size_t j = 0; j < k->n_var; ++j) y[j] -= KKT_PRIMAL_SHIFT * x[j];
+  for (size_t j = k->n_var; j < n; ++j) y[j] += MOCAP__KKT_EPS * x[j];
+}
+
+static int all_finite(const double *v, size_t n) {
+  for (size_t i = 0; i < n; ++i)
+    if (!isfinite(v[i])) return 0;
+  return 1;
+}
+
+/* Solves F z = B into k->X (workspace reused across calls). */
+static int kkt_backsolve(mocap__kkt_cholmod *k) {
+  return cholmod_solve2(CHOLMOD_A, k->F, k->B, NULL, &k->X, NULL, &k->Y, &k->E, &k->cc);
+}
+
+int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, double *nu, double *cost,
+                             double *max_violation) {
+  if (!k || (k->n_var && !dx) || (k->n_con && !nu) || !(reg >= 0.0) || !isfinite(reg)) return MOCAP_E_INVALID;
+  const mocap_problem *p = k->p;
+  const mocap__layout *L = k->L;
+  double *g = k->rhs, *cv = k->rhs + k->n_var; /* g then c; negated at the end */
+  double *Jb[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  double total = 0.0, viol = 0.0;
+  int finite = 1;
+
+  if (k->n) {
+    memset(k->Kx, 0, (size_t)k->Kp[k->n] * sizeof *k->Kx);
+    memset(k->rhs, 0, k->n * sizeof *k->rhs);
+  }
+
+  /* Residual terms: H += J^T J on the upper triangle, g += J^T r. */
+  for (size_t t = 0; t < p->n_res; ++t) {
+    const mocap__term *T = &p->res[t];
+    const int *bl = mocap__term_blocks(p, T);
+    int nb = T->n_blocks, m = T->n_res;
+    double *Jp = k->J;
+    for (int i = 0; i < nb; ++i) {
+      const mocap__block *B = &p->blocks[bl[i]];
+      cols[i] = B->tsize;
+      if (L->var_off[bl[i]] >= 0) {
+        Jb[i] = Jp;
+        Jp += (size_t)m * (size_t)B->tsize;
+      } else {
+        Jb[i] = NULL;
+      }
+    }
+    if (!mocap__term_eval(p, T, k->r, Jb, k->scratch)) return MOCAP_E_INVALID;
+    double s = mocap__loss_apply(&T->loss, k->r, m, Jb, cols, nb);
+    total += 0.5 * s;
+    if (!isfinite(s) || !all_finite(k->J, (size_t)(Jp - k->J))) {
+      finite = 0;
+      continue;
+    }
+    const int *map = k->res_map + k->res_map_at[t];
+    for (int j = 0; j < nb; ++j) {
+      int oj = L->var_off[bl[j]];
+      if (oj < 0) continue;
+      int tj = cols[j];
+      const double *Jj = Jb[j];
+      for (int c = 0; c < tj; ++c) {
+        double acc = 0.0;
+        for (int row = 0; row < m; ++row) acc += Jj[row * tj + c] * k->r[row];
+        g[oj + c] += acc;
+      }
+      for (int i = 0; i < nb; ++i) {
+        int rp = map[i * nb + j];
+        if (rp < 0) continue;
+        int ti = cols[i];
+        const double *Ji = Jb[i];
+        int diag = (i == j);
+        for (int c = 0; c < tj; ++c) {
+          double *col = k->Kx + k->Kp[oj + c] + rp;
+          int rmax = diag ? c + 1 : ti;
+          for (int row = 0; row < m; ++row) {
+            double v = Jj[row * tj + c];
+            if (v == 0.0) continue;
+            const double *Jr = Ji + row * ti;
+            for (int r = 0; r < rmax; ++r) col[r] += Jr[r] * v;
+          }
+        }
+      }
+    }
+  }
+
+  /* Constraint terms: c and A (stored as A^T in the constraint columns). */
+  for (size_t t = 0; t < p->n_con; ++t) {
+    const mocap__term *T = &p->con[t];
+    const int *bl = mocap__term_blocks(p, T);
+    int nb = T->n_blocks, m = T->n_res;
+    double *Jp = k->J;
+    for (int i = 0; i < nb; ++i) {
+      const mocap__block *B = &p->blocks[bl[i]];
+      cols[i] = B->tsize;
+      if (L->var_off[bl[i]] >= 0) {
+        Jb[i] = Jp;
+        Jp += (size_t)m * (size_t)B->tsize;
+      } else {
+        Jb[i] = NULL;
+      }
+    }
+    if (!mocap__term_eval(p, T, k->r, Jb, k->scratch)) return MOCAP_E_INVALID;
+    size_t row0 = L->con_off[t];
+    for (int row = 0; row < m; ++row) {
+      double v = k->r[row];
+      if (!isfinite(v)) finite = 0;
+      if (fabs(v) > viol || v != v) viol = fabs(v);
+      cv[row0 + (size_t)row] = v;
+    }
+    if (!all_finite(k->J, (size_t)(Jp - k->J))) {
+      finite = 0;
+      continue;
+    }
+    const int *map = k->con_map + k->con_map_at[t];
+    for (int i = 0; i < nb; ++i) {
+      if (map[i] < 0) continue;
+      int ti = cols[i];
+      for (int row = 0; row < m; ++row) {
+        double *col = k->Kx + k->Kp[k->n_var + row0 + (size_t)row] + map[i];
+        memcpy(col, Jb[i] + row * ti, (size_t)ti * sizeof *col);
+      }
+    }
+  }
+  if (cost) *cost = total;
+  if (max_violation) *max_violation = viol;
+  if (!finite || !isfinite(total) || !all_finite(k->rhs, k->n)) return MOCAP_NAN;
+  if (k->n == 0) return MOCAP_OK;
+
+  /* Regularise the diagonal of the factorised matrix. */
+  for (size_t j = 0; j < k->n_var; ++j) k->Kx[k->Kp[j + 1] - 1] += reg + KKT_PRIMAL_SHIFT;
+  for (size_t j = k->n_var; j < k->n; ++j) k->Kx[k->Kp[j + 1] - 1] = -MOCAP__KKT_EPS;
+  for (size_t j = 0; j < k->n; ++j) k->rhs[j] = -k->rhs[j];
+
+  if (!cholmod_factorize(k->K, k->F, &k->cc))
+    return k->cc.status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_SINGULAR;
+  if (k->cc.status != CHOLMOD_OK || k->F->minor < k->F->n) return MOCAP_SINGULAR;
+
+  double *Bx = k->B->x;
+  memcpy(Bx, k->rhs, k->n * sizeof *Bx);
+  if (!kkt_backsolve(k)) return MOCAP_SINGULAR;
+  memcpy(k->sol, k->X->x, k->n * sizeof *k->sol);
+  /* Iterative refinement against the unregularised K0: z += F^{-1} (b - K0 z). */
+  for (int it = 0; it < KKT_REFINE_STEPS; ++it) {
+    kkt_matvec(k, k->sol, k->res);
+    for (size_t j = 0; j < k->n; ++j) Bx[j] = k->rhs[j] - k->res[j];
+    if (!kkt_backsolve(k)) return MOCAP_SINGULAR;
+    const double *d = k->X->x;
+    for (size_t j = 0; j < k->n; ++j) k->sol[j] += d[j];
+  }
+  if (!all_finite(k->sol, k->n)) return MOCAP_NAN;
+  if (k->n_var) memcpy(dx, k->sol, k->n_var * sizeof *dx);
+  if (k->n_con) memcpy(nu, k->sol + k->n_var, k->n_con * sizeof *nu);
+  return MOCAP_OK;
+}

@@ -1,0 +1,21 @@
+/* riccati.h (internal): the structured KKT back end (gn.h, docs/solver.md).
+ * Same contract as the CHOLMOD back end in layout.h: assemble the
+ * Gauss-Newton model at the current values and solve
+ *   [H + reg I  A^T] [dx]     [g]
+ *   [A          0  ] [nu] = - [c]
+ * exactly (no regularisation of the constraint block). */
+#ifndef MOCAP__RICCATI_H
+#define MOCAP__RICCATI_H
+
+#include "solvers/gn/layout.h"
+
+typedef struct mocap__kkt_riccati mocap__kkt_riccati;
+
+/* MOCAP_E_UNSUPPORTED when the problem lacks the stage structure. */
+int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out);
+int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost,
+                             double *max_violation);
+size_t mocap__kkt_riccati_bytes(const mocap__kkt_riccati *k);
+void mocap__kkt_riccati_destroy(mocap__kkt_riccati **k);
+
+#endif
