@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 
 #ifndef MOCAP_SOURCE_MODELS_DIR
 #define MOCAP_SOURCE_MODELS_DIR ""
@@ -119,4 +120,10 @@ mocap_body *app_load_body(const char *name_or_path) {
     return NULL;
   }
   return body;
+}
+
+double app_now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }

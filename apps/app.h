@@ -30,6 +30,9 @@ void app_info(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 int app_parse_double(const char *s, double *out);
 int app_parse_u64(const char *s, unsigned long long *out);
 
+/* Monotonic wall clock, s. */
+double app_now(void);
+
 /* mkdir -p; fills err on failure. */
 int app_mkdir_p(const char *path, mocap_error *err);
 

@@ -7,7 +7,8 @@
 #define APP_COMMAND_TABLE(X)                                                         \
   X(demo, cmd_demo, "the main job: simulate a walk with the bundled model and process it") \
   X(simulate, cmd_simulate, "simulate a recording and its ground truth")              \
-  X(inspect, cmd_inspect, "print what a body file and a recording contain")
+  X(inspect, cmd_inspect, "print what a body file and a recording contain")            \
+  X(solve, cmd_solve, "estimate the motion from a recording (joint angles, poses)")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);
 APP_COMMAND_TABLE(APP__DECLARE)

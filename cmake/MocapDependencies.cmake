@@ -12,3 +12,7 @@ endif()
 find_library(MOCAP_CHOLMOD cholmod REQUIRED)
 find_library(MOCAP_SUITESPARSECONFIG suitesparseconfig REQUIRED)
 find_path(MOCAP_SUITESPARSE_INCLUDE suitesparse/cholmod.h REQUIRED)
+# Dense kernels of the structured Gauss-Newton back end (Fortran BLAS/LAPACK
+# interface: the packaged ATLAS or reference implementation).
+find_package(BLAS REQUIRED)
+find_package(LAPACK REQUIRED)

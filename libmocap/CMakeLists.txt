@@ -13,7 +13,12 @@ set(MOCAP_SOURCES
   src/preint/chain.c
   src/problem/problem.c
   src/problem/check.c
+  src/solvers/gn/layout.c
   src/solvers/gn/kkt_cholmod.c
+  src/solvers/gn/riccati.c
+  src/solvers/gn/gn.c
+  src/estimator/noise.c
+  src/estimator/estimator.c
   src/terms/dynamics.c
   src/terms/placement.c
   src/terms/hinge.c
@@ -41,7 +46,7 @@ target_include_directories(mocap
   PUBLIC  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${MOCAP_SUITESPARSE_INCLUDE})
-target_link_libraries(mocap PRIVATE cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${MOCAP_LIBM})
+target_link_libraries(mocap PRIVATE cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${LAPACK_LIBRARIES} ${BLAS_LIBRARIES} ${MOCAP_LIBM})
 
 install(TARGETS mocap EXPORT mocapTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -16,6 +16,7 @@
 #include "mocap/problem.h"
 #include "mocap/terms.h"
 #include "mocap/gn.h"
+#include "mocap/estimator.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 

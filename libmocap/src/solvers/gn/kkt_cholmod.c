@@ -44,6 +44,11 @@
 #define KKT_REFINE_STEPS 2
 /* The shift of H's diagonal in the factorised matrix only (see above). */
 #define KKT_PRIMAL_SHIFT MOCAP__KKT_EPS
+/* Largest accepted backward error of the refined solution (per block row, see
+ * solve): above it the system is singular in a way the regularisation only
+ * hid (for example redundant, inconsistent constraints), and solve reports
+ * MOCAP_SINGULAR. */
+#define KKT_BACKWARD_TOL 1e-6
 
 struct mocap__kkt_cholmod {
   const mocap_problem *p;
@@ -51,11 +56,14 @@ struct mocap__kkt_cholmod {
   size_t n_var, n_con, n;
   cholmod_common cc;
   int cc_started;
-  cholmod_sparse *K;        /* pattern fixed at create; values refilled */
-  cholmod_factor *F;
+  cholmod_sparse *K;        /* K in the layout's order; values refilled */
+  cholmod_sparse *Kperm;    /* P K P^T, what CHOLMOD factorises */
+  cholmod_factor *F;        /* of Kperm, in the natural ordering */
   cholmod_dense *B, *X, *Y, *E;
   int *Kp;                  /* K->p */
   double *Kx;               /* K->x */
+  int *pinv;                /* layout index -> permuted index */
+  int *newpos;              /* K->x position -> Kperm->x position */
   /* Per residual term: nb * nb rowpos entries at res_map_at[t]; entry
    * [i * nb + j] is the position of block i inside the columns of block j when
    * var_off(i) <= var_off(j), else -1. Per constraint term: nb entries at
@@ -66,6 +74,7 @@ struct mocap__kkt_cholmod {
   int *con_map;
   size_t *con_map_at;
   double *J;                /* tangent Jacobians of one term, block after block */
+  double *JT;               /* the same, each block column-major */
   double *scratch;          /* for mocap__term_eval */
   double *r;                /* residuals of one term */
   double *rhs, *sol, *res;  /* length n */
@@ -145,6 +154,73 @@ static int nbr_rowpos(const mocap_problem *p, const nbr_lists *N, int a, int b) 
   return pos;
 }
 
+/* The fill-reducing ordering P (CHOLMOD's default choice: AMD, or METIS when
+ * AMD fills in badly; postordered) is applied once here, to the pattern:
+ * Kperm = P K P^T is built explicitly with a map from K's entries to its own,
+ * and analysed again in the natural ordering. cholmod_factorize of an upper
+ * triangular matrix in a non-natural ordering otherwise transposes (and
+ * allocates) it twice on every call, measured at about a sixth of the time
+ * of a solve; in the natural ordering it factorises Kperm in place. */
+static int kkt_analyze(mocap__kkt_cholmod *k) {
+  cholmod_common *cc = &k->cc;
+  size_t n = k->n, nnz = (size_t)k->Kp[n];
+  cholmod_factor *F0 = cholmod_analyze(k->K, cc);
+  if (!F0) return cc->status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_E_INVALID;
+  k->pinv = malloc(n * sizeof *k->pinv);
+  k->newpos = malloc((nnz ? nnz : 1) * sizeof *k->newpos);
+  int *cnt = calloc(n + 1, sizeof *cnt);
+  int *R = malloc((nnz ? nnz : 1) * sizeof *R), *C = malloc((nnz ? nnz : 1) * sizeof *C);
+  int *byrow = malloc((nnz ? nnz : 1) * sizeof *byrow);
+  k->Kperm = cholmod_allocate_sparse(n, n, nnz, 1, 1, 1, CHOLMOD_REAL, cc);
+  int ok = k->pinv && k->newpos && cnt && R && C && byrow && k->Kperm;
+  if (ok) {
+    const int *perm = F0->Perm;
+    for (size_t i = 0; i < n; ++i) k->pinv[perm[i]] = (int)i;
+    const int *Kp = k->Kp, *Ki = k->K->i, *pinv = k->pinv;
+    /* Entry q = (i, j) of K goes to (R, C) = (min, max)(pinv i, pinv j). A
+     * counting sort by R, then a stable one by C, leaves every column of
+     * Kperm with sorted rows. */
+    for (size_t j = 0; j < n; ++j)
+      for (int q = Kp[j]; q < Kp[j + 1]; ++q) {
+        int u = pinv[Ki[q]], v = pinv[j];
+        R[q] = u < v ? u : v;
+        C[q] = u < v ? v : u;
+        cnt[R[q] + 1]++;
+      }
+    for (size_t i = 0; i < n; ++i) cnt[i + 1] += cnt[i];
+    for (size_t q = 0; q < nnz; ++q) byrow[cnt[R[q]]++] = (int)q;
+    int *Pp = k->Kperm->p, *Pi = k->Kperm->i;
+    memset(Pp, 0, (n + 1) * sizeof *Pp);
+    for (size_t q = 0; q < nnz; ++q) Pp[C[q] + 1]++;
+    for (size_t i = 0; i < n; ++i) Pp[i + 1] += Pp[i];
+    memcpy(cnt, Pp, n * sizeof *cnt); /* next free slot per column */
+    for (size_t e = 0; e < nnz; ++e) {
+      int q = byrow[e], at = cnt[C[q]]++;
+      Pi[at] = R[q];
+      k->newpos[q] = at;
+    }
+  }
+  cholmod_free_factor(&F0, cc);
+  free(cnt);
+  free(R);
+  free(C);
+  free(byrow);
+  if (!ok) return MOCAP_E_NOMEM;
+
+  /* Analyse Kperm in its own (natural) order. */
+  int nm = cc->nmethods, ord = cc->method[0].ordering, post = cc->postorder;
+  cc->nmethods = 1;
+  cc->method[0].ordering = CHOLMOD_NATURAL;
+  cc->postorder = 0;
+  k->F = cholmod_analyze(k->Kperm, cc);
+  cc->nmethods = nm;
+  cc->method[0].ordering = ord;
+  cc->postorder = post;
+  if (!k->F) return cc->status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_E_INVALID;
+  if (k->F->ordering != CHOLMOD_NATURAL) return MOCAP_E_INVALID;
+  return MOCAP_OK;
+}
+
 static int kkt_fail(mocap__kkt_cholmod *k, nbr_lists *N, int status) {
   if (N) nbr_free(N);
   mocap__kkt_cholmod_destroy(&k);
@@ -207,12 +283,13 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   k->con_map = malloc((con_map_n ? con_map_n : 1) * sizeof *k->con_map);
   k->con_map_at = malloc((p->n_con ? p->n_con : 1) * sizeof *k->con_map_at);
   k->J = malloc(max_J * sizeof *k->J);
+  k->JT = malloc(max_J * sizeof *k->JT);
   k->scratch = malloc(max_res * MOCAP_PROBLEM_MAX_BLOCK_SIZE * sizeof *k->scratch);
   k->r = malloc(max_res * sizeof *k->r);
   k->rhs = malloc((k->n ? k->n : 1) * sizeof *k->rhs);
   k->sol = malloc((k->n ? k->n : 1) * sizeof *k->sol);
   k->res = malloc((k->n ? k->n : 1) * sizeof *k->res);
-  if (!k->res_map || !k->res_map_at || !k->con_map || !k->con_map_at || !k->J || !k->scratch || !k->r ||
+  if (!k->res_map || !k->res_map_at || !k->con_map || !k->con_map_at || !k->J || !k->JT || !k->scratch || !k->r ||
       !k->rhs || !k->sol || !k->res)
     return kkt_fail(k, &N, MOCAP_E_NOMEM);
 
@@ -296,8 +373,8 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   nbr_free(&N);
 
   /* Symbolic analysis once; the numeric values are filled in by solve. */
-  k->F = cholmod_analyze(k->K, &k->cc);
-  if (!k->F) return kkt_fail(k, NULL, k->cc.status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_E_INVALID);
+  st = kkt_analyze(k);
+  if (st != MOCAP_OK) return kkt_fail(k, NULL, st);
   k->B = cholmod_allocate_dense(k->n, 1, k->n, CHOLMOD_REAL, &k->cc);
   k->X = cholmod_allocate_dense(k->n, 1, k->n, CHOLMOD_REAL, &k->cc);
   if (!k->B || !k->X) return kkt_fail(k, NULL, MOCAP_E_NOMEM);
@@ -310,6 +387,7 @@ void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **kp) {
   mocap__kkt_cholmod *k = *kp;
   if (k->cc_started) {
     cholmod_free_sparse(&k->K, &k->cc);
+    cholmod_free_sparse(&k->Kperm, &k->cc);
     cholmod_free_factor(&k->F, &k->cc);
     cholmod_free_dense(&k->B, &k->cc);
     cholmod_free_dense(&k->X, &k->cc);
@@ -317,11 +395,14 @@ void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **kp) {
     cholmod_free_dense(&k->E, &k->cc);
     cholmod_finish(&k->cc);
   }
+  free(k->pinv);
+  free(k->newpos);
   free(k->res_map);
   free(k->res_map_at);
   free(k->con_map);
   free(k->con_map_at);
   free(k->J);
+  free(k->JT);
   free(k->scratch);
   free(k->r);
   free(k->rhs);
@@ -354,6 +435,16 @@ static void kkt_matvec(const mocap__kkt_cholmod *k, const double *x, double *y) 
   for (size_t j = k->n_var; j < n; ++j) y[j] += MOCAP__KKT_EPS * x[j];
 }
 
+static inline double dot(const double *a, const double *b, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; ++i) s += a[i] * b[i];
+  return s;
+}
+
+/* max without the libm call (fmax also orders NaN, not needed here: the
+ * values are checked finite before). */
+#define KKT_MAX(a, b) ((a) > (b) ? (a) : (b))
+
 static int all_finite(const double *v, size_t n) {
   for (size_t i = 0; i < n; ++i)
     if (!isfinite(v[i])) return 0;
@@ -373,7 +464,7 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
   double *g = k->rhs, *cv = k->rhs + k->n_var; /* g then c; negated at the end */
   double *Jb[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
-  double total = 0.0, viol = 0.0;
+  double total = 0.0, viol = 0.0, an = 0.0; /* an: max |A_ij| */
   int finite = 1;
 
   if (k->n) {
@@ -404,32 +495,33 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
       finite = 0;
       continue;
     }
+    /* Column-major copies, so that every entry of J^T J and J^T r is one
+     * contiguous dot product. */
+    double *JT[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+    for (int i = 0; i < nb; ++i) {
+      JT[i] = NULL;
+      if (!Jb[i]) continue;
+      JT[i] = k->JT + (Jb[i] - k->J);
+      int ti = cols[i];
+      for (int row = 0; row < m; ++row)
+        for (int c = 0; c < ti; ++c) JT[i][c * m + row] = Jb[i][row * ti + c];
+    }
     const int *map = k->res_map + k->res_map_at[t];
     for (int j = 0; j < nb; ++j) {
       int oj = L->var_off[bl[j]];
       if (oj < 0) continue;
       int tj = cols[j];
-      const double *Jj = Jb[j];
-      for (int c = 0; c < tj; ++c) {
-        double acc = 0.0;
-        for (int row = 0; row < m; ++row) acc += Jj[row * tj + c] * k->r[row];
-        g[oj + c] += acc;
-      }
+      for (int c = 0; c < tj; ++c) g[oj + c] += dot(JT[j] + c * m, k->r, m);
       for (int i = 0; i < nb; ++i) {
         int rp = map[i * nb + j];
         if (rp < 0) continue;
         int ti = cols[i];
-        const double *Ji = Jb[i];
         int diag = (i == j);
         for (int c = 0; c < tj; ++c) {
           double *col = k->Kx + k->Kp[oj + c] + rp;
+          const double *a = JT[j] + c * m;
           int rmax = diag ? c + 1 : ti;
-          for (int row = 0; row < m; ++row) {
-            double v = Jj[row * tj + c];
-            if (v == 0.0) continue;
-            const double *Jr = Ji + row * ti;
-            for (int r = 0; r < rmax; ++r) col[r] += Jr[r] * v;
-          }
+          for (int r = 0; r < rmax; ++r) col[r] += dot(JT[i] + r * m, a, m);
         }
       }
     }
@@ -469,7 +561,11 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
       int ti = cols[i];
       for (int row = 0; row < m; ++row) {
         double *col = k->Kx + k->Kp[k->n_var + row0 + (size_t)row] + map[i];
-        memcpy(col, Jb[i] + row * ti, (size_t)ti * sizeof *col);
+        const double *a = Jb[i] + row * ti;
+        for (int c = 0; c < ti; ++c) {
+          col[c] = a[c];
+          an = KKT_MAX(an, fabs(a[c]));
+        }
       }
     }
   }
@@ -483,23 +579,55 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
   for (size_t j = k->n_var; j < k->n; ++j) k->Kx[k->Kp[j + 1] - 1] = -MOCAP__KKT_EPS;
   for (size_t j = 0; j < k->n; ++j) k->rhs[j] = -k->rhs[j];
 
-  if (!cholmod_factorize(k->K, k->F, &k->cc))
+  {
+    const int *np = k->newpos;
+    double *Px = k->Kperm->x;
+    for (int q = 0; q < k->Kp[k->n]; ++q) Px[np[q]] = k->Kx[q];
+  }
+  if (!cholmod_factorize(k->Kperm, k->F, &k->cc))
     return k->cc.status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_SINGULAR;
   if (k->cc.status != CHOLMOD_OK || k->F->minor < k->F->n) return MOCAP_SINGULAR;
 
   double *Bx = k->B->x;
-  memcpy(Bx, k->rhs, k->n * sizeof *Bx);
+  const int *pinv = k->pinv;
+  for (size_t j = 0; j < k->n; ++j) Bx[pinv[j]] = k->rhs[j];
   if (!kkt_backsolve(k)) return MOCAP_SINGULAR;
-  memcpy(k->sol, k->X->x, k->n * sizeof *k->sol);
+  {
+    const double *d = k->X->x;
+    for (size_t j = 0; j < k->n; ++j) k->sol[j] = d[pinv[j]];
+  }
   /* Iterative refinement against the unregularised K0: z += F^{-1} (b - K0 z). */
   for (int it = 0; it < KKT_REFINE_STEPS; ++it) {
     kkt_matvec(k, k->sol, k->res);
-    for (size_t j = 0; j < k->n; ++j) Bx[j] = k->rhs[j] - k->res[j];
+    for (size_t j = 0; j < k->n; ++j) Bx[pinv[j]] = k->rhs[j] - k->res[j];
     if (!kkt_backsolve(k)) return MOCAP_SINGULAR;
     const double *d = k->X->x;
-    for (size_t j = 0; j < k->n; ++j) k->sol[j] += d[j];
+    for (size_t j = 0; j < k->n; ++j) k->sol[j] += d[pinv[j]];
   }
   if (!all_finite(k->sol, k->n)) return MOCAP_NAN;
+  /* Backward error of the refined solution, per block row of K0: the
+   * constraint rows A dx = -c do not involve nu, so they are measured against
+   * |c| + |A| |dx| only; a nu blown up by the regularisation of an
+   * inconsistent system cannot hide their residual there. */
+  kkt_matvec(k, k->sol, k->res);
+  double rv = 0.0, rc = 0.0, gn = 0.0, cn = 0.0, dn = 0.0, zn = 0.0, kn = reg;
+  for (size_t j = 0; j < k->n; ++j) {
+    double e = fabs(k->rhs[j] - k->res[j]);
+    if (j < k->n_var) {
+      rv = KKT_MAX(rv, e);
+      gn = KKT_MAX(gn, fabs(k->rhs[j]));
+      dn = KKT_MAX(dn, fabs(k->sol[j]));
+    } else {
+      rc = KKT_MAX(rc, e);
+      cn = KKT_MAX(cn, fabs(k->rhs[j]));
+    }
+    zn = KKT_MAX(zn, fabs(k->sol[j]));
+  }
+  /* H + reg I is positive semidefinite, so its largest entry is on its
+   * diagonal (|h_ij| <= sqrt(h_ii h_jj)); A's was found during assembly. */
+  for (size_t j = 0; j < k->n_var; ++j) kn = KKT_MAX(kn, k->Kx[k->Kp[j + 1] - 1] - KKT_PRIMAL_SHIFT);
+  kn = KKT_MAX(kn, an);
+  if (rv > KKT_BACKWARD_TOL * (gn + kn * zn) || rc > KKT_BACKWARD_TOL * (cn + an * dn)) return MOCAP_SINGULAR;
   if (k->n_var) memcpy(dx, k->sol, k->n_var * sizeof *dx);
   if (k->n_con) memcpy(nu, k->sol + k->n_var, k->n_con * sizeof *nu);
   return MOCAP_OK;

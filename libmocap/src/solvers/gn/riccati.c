@@ -10,6 +10,7 @@
 #include "solvers/gn/riccati.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -401,7 +402,7 @@ int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, doub
     stage_t *s = &k->st[t];
     const int nx = s->nx, nl = s->nl, nc = s->nc;
     if (nl > 0) {
-      if (mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
+      if (mocap__chol(nl, s->Hll)) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "Hll stage %d\n", t); return MOCAP_SINGULAR; }
       mocap__trsm_lln(nl, nx, s->Hll, s->Hlx);   /* W  = L^-1 H_lx */
       mocap__trsm_lln(nl, nb, s->Hll, s->Hlb);   /* Wb = L^-1 H_lb */
       mocap__trsv(nl, s->Hll, s->gl, 0);         /* y_l = L^-1 (-g_l) */
@@ -418,7 +419,7 @@ int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, doub
         mocap__trsm_lln(nl, nc, s->Hll, s->V);
         memset(s->M, 0, (size_t)nc * (size_t)nc * sizeof *s->M);
         mocap__syrk_t(nc, nl, 1.0, s->V, s->M);
-        if (mocap__chol(nc, s->M)) return MOCAP_SINGULAR;
+        if (mocap__chol(nc, s->M)) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "M stage %d\n", t); return MOCAP_SINGULAR; }
         /* Z = L_M^-1 V^T W, Zb = L_M^-1 V^T Wb, z = L_M^-1 (V^T y_l + c). */
         memset(k->Z, 0, (size_t)nc * (size_t)nx * sizeof *k->Z);
         mocap__gemm_tn(nc, nx, nl, 1.0, s->V, s->Hlx, k->Z);
@@ -445,7 +446,8 @@ int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, doub
       mocap__gemm_tn(nx, nb, pv->nx, -1.0, pv->C, pv->Hxb, s->Hxb);
       mocap__gemv(pv->nx, nx, -1.0, pv->C, pv->gx, s->gx, 1);
     }
-    if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
+    if (getenv("MOCAP_DUMP") && t == S - 1) { FILE *df = fopen(getenv("MOCAP_DUMP"), "w"); for (int a = 0; a < nx * nx; ++a) fprintf(df, "%.17g\n", s->Hxx[a]); fclose(df); }
+    { int inf = mocap__chol(nx, s->Hxx); if (inf) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "D stage %d nx %d pivot %d\n", t, nx, inf); return MOCAP_SINGULAR; } }
     mocap__trsm_lln(nx, s->nxn, s->Hxx, s->C);  /* U_t = L_t^-1 C_t */
     mocap__trsm_lln(nx, nb, s->Hxx, s->Hxb);    /* E_t = L_t^-1 F_t */
     mocap__trsv(nx, s->Hxx, s->gx, 0);          /* y_t = L_t^-1 r_t */
@@ -454,7 +456,7 @@ int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, doub
   }
   /* Border. */
   if (nb > 0) {
-    if (mocap__chol(nb, k->Hbb)) return MOCAP_SINGULAR;
+    if (mocap__chol(nb, k->Hbb)) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "border\n"); return MOCAP_SINGULAR; }
     memcpy(k->db, k->gb, (size_t)nb * sizeof *k->db);
     mocap__trsv(nb, k->Hbb, k->db, 0);
     mocap__trsv(nb, k->Hbb, k->db, 1);

@@ -1,0 +1,156 @@
+/* noise.c: noise and tuning parameters of the estimator: defaults, JSON
+ * files (`mocap solve --noise FILE`), validation. */
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "io/atomic.h"
+#include "mocap/estimator.h"
+#include "mocap/quat.h"
+
+mocap_noise mocap_noise_default(void) {
+  mocap_noise n;
+  /* Sensor terms: Xsens MTw data sheet (gyroscope noise density
+   * 0.01 deg/s/sqrt(Hz), accelerometer 200 ug/sqrt(Hz)), the values the
+   * simulator's MTW model uses. */
+  n.gyro_density = 0.01 * MOCAP_DEG2RAD;
+  n.acc_density = 200e-6 * 9.81;
+  /* Model noise on top of the white sensor noise: the unmodelled
+   * accelerometer bias (~0.02 m/s^2 over T = 1/30 s gives ~7e-4 m/s) and
+   * vibration. Tuning values. */
+  n.dyn_q = 0.01 * MOCAP_DEG2RAD;
+  n.dyn_v = 2e-3;
+  n.dyn_p = 1e-4;
+  /* Soft tissue: the paper models the sensor moving a little on the bone;
+   * MTW wobble is ~1 deg and a few mm. Tuning values (the paper found the
+   * solution insensitive to them). */
+  n.placement_pos = 0.01;
+  n.placement_ori = 2.0 * MOCAP_DEG2RAD;
+  n.hinge = 0.02;
+  /* First orientation: inclination from gravity is good to a fraction of a
+   * degree; heading from the magnetometer only to several degrees. */
+  n.init_inclination = 1.0 * MOCAP_DEG2RAD;
+  n.init_heading = 10.0 * MOCAP_DEG2RAD;
+  n.init_pos = 0.01;
+  /* Every recording starts standing still (the simulator's contract, and the
+   * usual N-pose or T-pose of a real trial), so the first velocity is ~0. A
+   * constant velocity of the whole body is otherwise unobservable (a
+   * Galilean boost), and the KKT system singular in it. */
+  n.init_vel = 0.05;
+  /* MTw gyroscope bias stability: in-run bias ~0.2 deg/s; the prior is wide. */
+  n.gyro_bias = 1.0 * MOCAP_DEG2RAD;
+  /* Mean acceleration (section 4.2): our formulation, docs/model.md. */
+  n.mean_acc = 0.3;
+  n.mean_acc_dyn = 0.05;
+  n.mean_acc_tau = 2.0;
+  n.rel_ori = 20.0 * MOCAP_DEG2RAD;
+  return n;
+}
+
+#define NOISE_FIELDS(X)  \
+  X(gyro_density)        \
+  X(acc_density)         \
+  X(dyn_q)               \
+  X(dyn_v)               \
+  X(dyn_p)               \
+  X(placement_pos)       \
+  X(placement_ori)       \
+  X(hinge)               \
+  X(init_inclination)    \
+  X(init_heading)        \
+  X(init_pos)            \
+  X(init_vel)            \
+  X(gyro_bias)           \
+  X(mean_acc)            \
+  X(mean_acc_dyn)        \
+  X(mean_acc_tau)        \
+  X(rel_ori)
+
+int mocap_noise_validate(const mocap_noise *n, mocap_error *err) {
+#define CHECK(f)                                                                                  \
+  if (!(n->f > 0) || !isfinite(n->f))                                                             \
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "noise: %s must be a positive number (got %g)", #f, \
+                           n->f);
+  NOISE_FIELDS(CHECK)
+#undef CHECK
+  return MOCAP_OK;
+}
+
+int mocap_noise_load(const char *path, mocap_noise *out, mocap_error *err) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot read");
+  fseek(f, 0, SEEK_END);
+  long len = ftell(f);
+  fseek(f, 0, SEEK_SET);
+  char *text = malloc((size_t)(len > 0 ? len : 0) + 1);
+  if (!text) {
+    fclose(f);
+    return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+  }
+  size_t got = fread(text, 1, (size_t)(len > 0 ? len : 0), f);
+  text[got] = '\0';
+  fclose(f);
+  cJSON *root = cJSON_Parse(text);
+  if (!root) {
+    const char *ep = cJSON_GetErrorPtr();
+    long line = 1;
+    for (const char *c = text; ep && c < ep && *c; ++c) line += *c == '\n';
+    free(text);
+    return mocap_error_set(err, MOCAP_E_PARSE, path, line, "JSON syntax error");
+  }
+  free(text);
+  int st = MOCAP_OK;
+  mocap_noise n = mocap_noise_default();
+  if (!cJSON_IsObject(root)) {
+    st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "expected a JSON object of noise parameters");
+    goto done;
+  }
+  for (cJSON *it = root->child; it; it = it->next) {
+    int known = 0;
+#define FIELD(fname)                                                                                     \
+  if (!known && strcmp(it->string, #fname) == 0) {                                                       \
+    known = 1;                                                                                           \
+    if (!cJSON_IsNumber(it)) {                                                                           \
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "%s: expected a number", it->string);            \
+      goto done;                                                                                         \
+    }                                                                                                    \
+    n.fname = it->valuedouble;                                                                           \
+  }
+    NOISE_FIELDS(FIELD)
+#undef FIELD
+    /* Comments and provenance may ride along. */
+    if (!known && (it->string[0] == '_' || !strcmp(it->string, "source") || !strcmp(it->string, "comment")))
+      known = 1;
+    if (!known) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "%s: unknown noise parameter", it->string);
+      goto done;
+    }
+  }
+  if (mocap_noise_validate(&n, err) != MOCAP_OK) {
+    char msg[MOCAP_ERROR_MAX];
+    snprintf(msg, sizeof msg, "%s", err ? err->msg : "");
+    st = mocap_error_set(err, MOCAP_E_INVALID, path, 0, "%s", msg);
+    goto done;
+  }
+  *out = n;
+done:
+  cJSON_Delete(root);
+  return st;
+}
+
+int mocap_noise_save(const mocap_noise *n, const char *path, mocap_error *err) {
+  mocap__atomic_file f;
+  int st = mocap__atomic_open(&f, path, err);
+  if (st) return st;
+  fprintf(f.fp, "{\n");
+  int first = 1;
+#define OUT(fname)                                                   \
+  fprintf(f.fp, "%s  \"%s\": %.17g", first ? "" : ",\n", #fname, n->fname); \
+  first = 0;
+  NOISE_FIELDS(OUT)
+#undef OUT
+  fprintf(f.fp, "\n}\n");
+  return mocap__atomic_commit(&f, err);
+}

@@ -1,0 +1,293 @@
+/* gn.c: the infeasible-start Gauss-Newton iteration (gn.h). The linear
+ * algebra is a back end: riccati.c (structured) or kkt_cholmod.c (general);
+ * this file owns the iteration, the line search on the primal-dual residual,
+ * the manifold update and the stopping tests. All memory is allocated before
+ * the first iteration. */
+#define _POSIX_C_SOURCE 200809L
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "mocap/gn.h"
+#include "mocap/quat.h"
+#include "solvers/gn/layout.h"
+#include "solvers/gn/riccati.h"
+
+mocap_gn_options mocap_gn_options_default(void) {
+  mocap_gn_options o;
+  memset(&o, 0, sizeof o);
+  o.max_iterations = MOCAP_GN_DEFAULT_MAX_ITERATIONS;
+  o.constraint_tol = MOCAP_GN_DEFAULT_CONSTRAINT_TOL;
+  o.step_tol = MOCAP_GN_DEFAULT_STEP_TOL;
+  o.rel_cost_tol = MOCAP_GN_DEFAULT_REL_COST_TOL;
+  o.damping = MOCAP_GN_DEFAULT_DAMPING;
+  o.armijo = MOCAP_GN_DEFAULT_ARMIJO;
+  o.backtrack = MOCAP_GN_DEFAULT_BACKTRACK;
+  o.max_backtracks = MOCAP_GN_DEFAULT_MAX_BACKTRACKS;
+  o.linear_solver = MOCAP_GN_AUTO;
+  return o;
+}
+
+int mocap_gn_options_validate(const mocap_gn_options *o, mocap_error *err) {
+  if (!o) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: NULL");
+  if (o->max_iterations < 1) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: max_iterations must be >= 1 (got %d)", o->max_iterations);
+  if (!(o->constraint_tol > 0) || !isfinite(o->constraint_tol))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: constraint_tol must be > 0 (got %g)", o->constraint_tol);
+  if (!(o->step_tol > 0) || !isfinite(o->step_tol))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: step_tol must be > 0 (got %g)", o->step_tol);
+  if (!(o->rel_cost_tol >= 0)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: rel_cost_tol must be >= 0 (got %g)", o->rel_cost_tol);
+  if (!(o->damping >= 0) || !isfinite(o->damping))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: damping must be >= 0 (got %g)", o->damping);
+  if (!(o->armijo > 0 && o->armijo < 0.5)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: armijo must be in (0, 0.5) (got %g)", o->armijo);
+  if (!(o->backtrack > 0 && o->backtrack < 1)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: backtrack must be in (0, 1) (got %g)", o->backtrack);
+  if (o->max_backtracks < 0) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: max_backtracks must be >= 0");
+  if (o->linear_solver < MOCAP_GN_AUTO || o->linear_solver > MOCAP_GN_CHOLMOD)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: unknown linear solver %d", (int)o->linear_solver);
+  return MOCAP_OK;
+}
+
+const char *mocap_gn_linear_solver_name(mocap_gn_linear_solver s) {
+  switch (s) {
+    case MOCAP_GN_RICCATI: return "riccati";
+    case MOCAP_GN_CHOLMOD: return "cholmod";
+    default: return "auto";
+  }
+}
+
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+typedef struct {
+  const mocap_problem *p;
+  const mocap__layout *L;
+  double *grad;      /* n_var */
+  double *scratch;   /* term evaluation */
+  double *save;      /* ambient values of all blocks at the start of a step */
+  size_t *save_off;  /* per block offset into save */
+} ws_t;
+
+/* |r_pd(x, nu)| = |(J^T r + A^T nu, c)| at the current values. */
+static int pd_norm(ws_t *w, const double *nu, double *out) {
+  const mocap_problem *p = w->p;
+  memset(w->grad, 0, w->L->n_var * sizeof *w->grad);
+  double r[MOCAP_PROBLEM_MAX_RESIDUALS], *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS], csq = 0.0;
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  for (size_t n = 0; n < p->n_res + p->n_con; ++n) {
+    int is_con = n >= p->n_res;
+    const mocap__term *t = is_con ? &p->con[n - p->n_res] : &p->res[n];
+    const int *bl = mocap__term_blocks(p, t);
+    double *jm = w->scratch;
+    for (int i = 0; i < t->n_blocks; ++i) {
+      cols[i] = p->blocks[bl[i]].tsize;
+      J[i] = p->blocks[bl[i]].constant ? NULL : jm;
+      if (J[i]) jm += (size_t)t->n_res * (size_t)cols[i];
+    }
+    if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
+    const double *wt = r;
+    if (is_con) {
+      wt = nu + w->L->con_off[n - p->n_res];
+      for (int a = 0; a < t->n_res; ++a) csq += r[a] * r[a];
+    } else {
+      mocap__loss_apply(&t->loss, r, t->n_res, J, cols, t->n_blocks);
+    }
+    for (int i = 0; i < t->n_blocks; ++i) {
+      if (!J[i]) continue;
+      double *g = w->grad + w->L->var_off[bl[i]];
+      for (int b = 0; b < cols[i]; ++b) {
+        double s = 0.0;
+        for (int a = 0; a < t->n_res; ++a) s += J[i][a * cols[i] + b] * wt[a];
+        g[b] += s;
+      }
+    }
+  }
+  double gsq = 0.0;
+  for (size_t i = 0; i < w->L->n_var; ++i) gsq += w->grad[i] * w->grad[i];
+  *out = sqrt(gsq + csq);
+  return isfinite(*out) ? MOCAP_OK : MOCAP_NAN;
+}
+
+static void save_values(ws_t *w) {
+  const mocap_problem *p = w->p;
+  for (size_t i = 0; i < p->n_blocks; ++i)
+    memcpy(w->save + w->save_off[i], p->blocks[i].values, (size_t)p->blocks[i].size * sizeof(double));
+}
+
+/* x = x_saved [+] s dx on every free block. */
+static void retract(ws_t *w, const double *dx, double s) {
+  const mocap_problem *p = w->p;
+  for (size_t i = 0; i < p->n_blocks; ++i) {
+    const mocap__block *b = &p->blocks[i];
+    const double *x0 = w->save + w->save_off[i];
+    if (b->constant) continue;
+    const double *d = dx + w->L->var_off[i];
+    if (b->type == MOCAP_BLOCK_QUATERNION) {
+      double sd[3] = {s * d[0], s * d[1], s * d[2]};
+      mocap_quat_plus(x0, sd, b->values);
+      mocap_quat_normalize(b->values);
+    } else {
+      for (int k = 0; k < b->size; ++k) b->values[k] = x0[k] + s * d[k];
+    }
+  }
+}
+
+int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_summary *sum, mocap_error *err) {
+  mocap_gn_options opt = opt_in ? *opt_in : mocap_gn_options_default();
+  mocap_gn_summary local;
+  if (!sum) sum = &local;
+  memset(sum, 0, sizeof *sum);
+  sum->status = MOCAP_E_INVALID;
+  sum->message = "invalid arguments";
+  if (!p) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn: no problem");
+  int st = mocap_gn_options_validate(&opt, err);
+  if (st) return sum->status = st;
+  double t0 = now_s();
+  mocap__layout L = {0};
+  mocap__kkt_riccati *ric = NULL;
+  mocap__kkt_cholmod *chol = NULL;
+  ws_t w = {p, &L, NULL, NULL, NULL, NULL};
+  double *dx = NULL, *nu = NULL, *nu_new = NULL, *nu_try = NULL;
+  if ((st = mocap__layout_init(&L, p))) goto out_nomem;
+  sum->n_variables = L.n_var;
+  sum->n_residuals = p->rows_res;
+  sum->n_constraints = L.n_con;
+  if (opt.linear_solver != MOCAP_GN_CHOLMOD) {
+    st = mocap__kkt_riccati_create(p, &L, &ric);
+    if (st == MOCAP_E_UNSUPPORTED && opt.linear_solver == MOCAP_GN_AUTO) {
+      st = MOCAP_OK;
+    } else if (st) {
+      mocap_error_set(err, st, NULL, 0, "gn: %s",
+                      st == MOCAP_E_UNSUPPORTED ? "the problem has no stage structure for the Riccati solver"
+                                                : mocap_status_string(st));
+      goto out;
+    }
+  }
+  if (!ric) {
+    if ((st = mocap__kkt_cholmod_create(p, &L, &chol))) {
+      mocap_error_set(err, st, NULL, 0, "gn: cholmod: %s", mocap_status_string(st));
+      goto out;
+    }
+  }
+  sum->linear_solver = ric ? MOCAP_GN_RICCATI : MOCAP_GN_CHOLMOD;
+  size_t max_term = 0, n_amb = 0;
+  for (size_t n = 0; n < p->n_res + p->n_con; ++n) {
+    const mocap__term *t = n < p->n_res ? &p->res[n] : &p->con[n - p->n_res];
+    size_t need = (size_t)t->n_res * (size_t)(t->n_blocks * 4 + MOCAP_PROBLEM_MAX_BLOCK_SIZE + 1);
+    for (int i = 0; i < t->n_blocks; ++i) need += (size_t)t->n_res * (size_t)p->blocks[mocap__term_blocks(p, t)[i]].size;
+    if (need > max_term) max_term = need;
+  }
+  w.save_off = malloc((p->n_blocks + 1) * sizeof *w.save_off);
+  for (size_t i = 0; w.save_off && i < p->n_blocks; ++i) {
+    w.save_off[i] = n_amb;
+    n_amb += (size_t)p->blocks[i].size;
+  }
+  w.save = malloc((n_amb + 1) * sizeof *w.save);
+  w.grad = malloc((L.n_var + 1) * sizeof *w.grad);
+  w.scratch = malloc((max_term + 1) * sizeof *w.scratch);
+  dx = calloc(L.n_var + 1, sizeof *dx);
+  nu = calloc(L.n_con + 1, sizeof *nu);
+  nu_new = calloc(L.n_con + 1, sizeof *nu_new);
+  nu_try = calloc(L.n_con + 1, sizeof *nu_try);
+  if (!w.save_off || !w.save || !w.grad || !w.scratch || !dx || !nu || !nu_new || !nu_try) goto out_nomem;
+  sum->workspace_bytes = (n_amb + 2 * L.n_var + max_term + 3 * L.n_con) * sizeof(double) +
+                         (ric ? mocap__kkt_riccati_bytes(ric) : 0);
+
+  double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN;
+  double te = 0.0, tl = 0.0;
+  if ((st = pd_norm(&w, nu, &pd))) goto out_eval;
+  sum->status = MOCAP_NOT_CONVERGED;
+  sum->message = "iteration limit reached";
+  for (int it = 0; it < opt.max_iterations; ++it) {
+    double ta = now_s();
+    st = ric ? mocap__kkt_riccati_solve(ric, opt.damping, dx, nu_new, &cost, &viol)
+             : mocap__kkt_cholmod_solve(chol, opt.damping, dx, nu_new, &cost, &viol);
+    tl += now_s() - ta;
+    if (st) {
+      if (st == MOCAP_SINGULAR) mocap_error_set(err, st, NULL, 0, "gn: the KKT system is singular at iteration %d", it);
+      else goto out_eval;
+      goto out;
+    }
+    if (it == 0) sum->initial_cost = cost;
+    double step = 0.0;
+    for (size_t i = 0; i < L.n_var; ++i)
+      if (fabs(dx[i]) > step) step = fabs(dx[i]);
+    sum->iterations = it;
+    sum->final_step_norm = step;
+    if (viol <= opt.constraint_tol &&
+        (step <= opt.step_tol || fabs(prev_cost - cost) <= opt.rel_cost_tol * cost)) {
+      sum->converged = 1;
+      sum->status = MOCAP_OK;
+      sum->message = step <= opt.step_tol ? "step and constraint violation below tolerance"
+                                          : "cost change and constraint violation below tolerance";
+      break;
+    }
+    /* Backtracking on |r_pd| (Boyd & Vandenberghe, algorithm 10.2). */
+    double s = 1.0, pd_new = pd;
+    int accepted = 0;
+    ta = now_s();
+    save_values(&w);
+    for (int bt = 0; bt <= opt.max_backtracks; ++bt) {
+      retract(&w, dx, s);
+      for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu[i] + s * (nu_new[i] - nu[i]);
+      st = pd_norm(&w, nu_try, &pd_new);
+      if (st == MOCAP_OK && pd_new <= (1.0 - opt.armijo * s) * pd) {
+        accepted = 1;
+        break;
+      }
+      s *= opt.backtrack;
+    }
+    te += now_s() - ta;
+    if (!accepted) {
+      retract(&w, dx, 0.0); /* back to the start of the step */
+      sum->message = "line search failed to reduce the primal-dual residual";
+      if (viol <= opt.constraint_tol) {
+        sum->converged = 1;
+        sum->status = MOCAP_OK;
+        sum->message = "feasible; no further decrease of the primal-dual residual";
+      }
+      break;
+    }
+    memcpy(nu, nu_try, L.n_con * sizeof *nu);
+    pd = pd_new;
+    prev_cost = cost;
+    sum->iterations = it + 1;
+    if (opt.callback) {
+      mocap_gn_iteration log = {it, cost, viol, pd, step, s, now_s() - t0};
+      if (opt.callback(opt.callback_user, &log)) {
+        sum->message = "stopped by the callback";
+        break;
+      }
+    }
+  }
+  mocap_problem_evaluate(p, &sum->final_cost, &sum->max_violation);
+  sum->time_linear_s = tl;
+  sum->time_evaluate_s = te;
+  st = sum->status;
+  goto out;
+out_eval:
+  sum->status = st;
+  sum->message = st == MOCAP_NAN ? "a residual or Jacobian is not finite" : "a cost callback failed";
+  mocap_error_set(err, st, NULL, 0, "gn: %s", sum->message);
+  goto out;
+out_nomem:
+  st = MOCAP_E_NOMEM;
+  mocap_error_set(err, st, NULL, 0, "gn: out of memory");
+out:
+  sum->wall_time_s = now_s() - t0;
+  if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) sum->status = st;
+  mocap__kkt_riccati_destroy(&ric);
+  mocap__kkt_cholmod_destroy(&chol);
+  mocap__layout_free(&L);
+  free(w.save_off);
+  free(w.save);
+  free(w.grad);
+  free(w.scratch);
+  free(dx);
+  free(nu);
+  free(nu_new);
+  free(nu_try);
+  return sum->status;
+}
