@@ -32,8 +32,8 @@ static void help(void) {
 
 static int progress(void *user, const mocap_gn_iteration *it) {
   (void)user;
-  fprintf(stderr, "  iter %3d  cost %.6e  max |c| %.3e m  step %.3e  s %.3g  %.3f s\n", it->iteration, it->cost,
-          it->max_violation, it->step_norm, it->step_size, it->time_s);
+  fprintf(stderr, "  iter %3d%s cost %.9e  max |c| %.3e m  step %.3e  s %.3g  %.3f s\n", it->iteration,
+          it->chord ? "c" : " ", it->cost, it->max_violation, it->step_norm, it->step_size, it->time_s);
   return 0;
 }
 
@@ -46,14 +46,14 @@ static int write_summary(const char *path, const char *solver, const mocap_gn_su
   if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
   fprintf(f,
           "{\n  \"solver\": \"%s\",\n  \"linear_solver\": \"%s\",\n  \"converged\": %s,\n  \"status\": \"%s\",\n"
-          "  \"message\": \"%s\",\n  \"iterations\": %d,\n  \"initial_cost\": %.17g,\n  \"final_cost\": %.17g,\n"
+          "  \"message\": \"%s\",\n  \"iterations\": %d,\n  \"factorisations\": %d,\n  \"initial_cost\": %.17g,\n  \"final_cost\": %.17g,\n"
           "  \"max_constraint_violation\": %.17g,\n  \"wall_time_s\": %.6f,\n  \"setup_time_s\": %.6f,\n"
-          "  \"linear_time_s\": %.6f,\n  \"line_search_time_s\": %.6f,\n  \"variables\": %zu,\n  \"residuals\": %zu,\n"
+          "  \"assembly_time_s\": %.6f,\n  \"linear_time_s\": %.6f,\n  \"line_search_time_s\": %.6f,\n  \"variables\": %zu,\n  \"residuals\": %zu,\n"
           "  \"constraints\": %zu,\n  \"steps\": %zu,\n  \"rate_hz\": %.17g,\n  \"duration_s\": %.17g,\n"
           "  \"workspace_bytes\": %zu,\n  \"body\": \"%s\",\n  \"recording\": \"%s\"\n}\n",
           solver, mocap_gn_linear_solver_name(s->linear_solver), s->converged ? "true" : "false",
-          mocap_status_string(s->status), s->message ? s->message : "", s->iterations, s->initial_cost, s->final_cost,
-          s->max_violation, s->wall_time_s, setup_s, s->time_linear_s, s->time_evaluate_s, s->n_variables,
+          mocap_status_string(s->status), s->message ? s->message : "", s->iterations, s->factorisations, s->initial_cost, s->final_cost,
+          s->max_violation, s->wall_time_s, setup_s, s->time_evaluate_s, s->time_linear_s, s->time_line_search_s, s->n_variables,
           s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, body,
           rec);
   int bad = ferror(f);

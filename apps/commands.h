@@ -3,12 +3,14 @@
 #ifndef MOCAP_COMMANDS_H
 #define MOCAP_COMMANDS_H
 
-/* X(name, function, one-line summary) */
-#define APP_COMMAND_TABLE(X)                                                         \
-  X(demo, cmd_demo, "the main job: simulate a walk with the bundled model and process it") \
-  X(simulate, cmd_simulate, "simulate a recording and its ground truth")              \
-  X(inspect, cmd_inspect, "print what a body file and a recording contain")            \
-  X(solve, cmd_solve, "estimate the motion from a recording (joint angles, poses)")
+/* X("name", function, one-line summary). The name is a string literal, not a
+ * token, so a subcommand may have a hyphen in it. */
+#define APP_COMMAND_TABLE(X)                                                                     \
+  X("demo", cmd_demo, "the main job: simulate a walk with the bundled model and process it")     \
+  X("simulate", cmd_simulate, "simulate a recording and its ground truth")                       \
+  X("inspect", cmd_inspect, "print what a body file and a recording contain")                    \
+  X("solve", cmd_solve, "estimate the motion from a recording (joint angles, poses)")            \
+  X("check-jacobians", cmd_check_jacobians, "check every analytic Jacobian against differences")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);
 APP_COMMAND_TABLE(APP__DECLARE)

@@ -13,7 +13,7 @@ typedef struct {
 } command;
 
 static const command commands[] = {
-#define APP__ENTRY(name, fn, summary) {#name, fn, summary},
+#define APP__ENTRY(name, fn, summary) {name, fn, summary},
     APP_COMMAND_TABLE(APP__ENTRY)
 #undef APP__ENTRY
 };

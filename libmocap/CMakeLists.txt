@@ -30,6 +30,7 @@ set(MOCAP_SOURCES
   src/sim/gait.c
   src/sim/sim.c
   src/eval/angles.c
+  src/eval/compare.c
 )
 add_library(mocap ${MOCAP_SOURCES})
 add_library(mocap::mocap ALIAS mocap)

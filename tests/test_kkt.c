@@ -599,7 +599,7 @@ END_TEST
  * stage; n_stages blocks pairs. */
 static tprob *chain_problem(int n_stages, unsigned seed, int linear, int with_con) {
   unsigned s = seed;
-  tprob *tp = tp_new(2 * n_stages, 6 * n_stages);
+  tprob *tp = tp_new(2 * n_stages + 1, 6 * n_stages);
   for (int t = 0; t < n_stages; ++t) {
     int q = linear ? tp_euc(tp, &s, 3) : tp_quat(tp, &s);
     int x = tp_euc(tp, &s, 6);
@@ -627,6 +627,14 @@ static double now(void) {
 
 START_TEST(test_banded_against_dense) {
   tprob *tp = chain_problem(60, 77, 0, 1);
+  /* A global block (a bias, say), added last, in a term with every stage's
+   * orientation: its column is dense. */
+  unsigned s = 8;
+  int gb = tp_euc(tp, &s, 3);
+  for (int t = 0; t < 60; ++t) {
+    int b[2] = {2 * t, gb};
+    tp_lin(tp, &s, 0, 3, 2, b);
+  }
   double *z = check_against_dense(tp, 1e-6);
   free(z);
   tp_free(tp);

@@ -47,6 +47,7 @@ typedef struct mocap_noise {
   double init_pos;          /* m, first position of the root sensor */
   double init_vel;          /* m/s, first velocity of the root sensor (fixes the velocity gauge) */
   double gyro_bias;         /* rad/s, bias prior N(0, sigma^2) */
+  double gyro_bias_still;   /* rad/s, bias prior around the still-start estimate, when there is one */
   double mean_acc;          /* m/s^2, the mean acceleration is about zero */
   double mean_acc_dyn;      /* m/s^2, the low-pass defining the mean acceleration */
   double mean_acc_tau;      /* s, its time constant */

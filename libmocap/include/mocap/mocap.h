@@ -17,6 +17,7 @@
 #include "mocap/terms.h"
 #include "mocap/gn.h"
 #include "mocap/estimator.h"
+#include "mocap/compare.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 

@@ -5,6 +5,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "core/util.h"
@@ -32,6 +33,7 @@ struct mocap_estimator {
   mocap_preint **pi;         /* per sensor */
   double *q0;                /* per sensor first orientation [4] */
   double *bias0;             /* per sensor initial bias [3] */
+  char *still;               /* per sensor: the start was still */
   mocap_problem *problem;
   /* term user data */
   mocap_term_dynamics *dyn;  /* [N-1][ns] */
@@ -90,6 +92,7 @@ void mocap_estimator_destroy(mocap_estimator **ep) {
   free(e->x);
   free(e->q0);
   free(e->bias0);
+  free(e->still);
   free(e->dyn);
   free(e->ppos);
   free(e->pori);
@@ -174,7 +177,7 @@ static int check_sensor_data(const mocap_recording *rec, size_t s, mocap_error *
 /* The still window: initial bias = mean rate, and the mean specific force
  * and field direction for the first orientation. Without a still start, the
  * bias starts at zero and the first sample is used (the paper). */
-static void still_start(const mocap_recording *rec, size_t s, double still_s, double b[3], double f[3], double m[3]) {
+static int still_start(const mocap_recording *rec, size_t s, double still_s, double b[3], double f[3], double m[3]) {
   size_t n = (size_t)floor(still_s * rec->rate_hz);
   if (n > rec->n_samples) n = rec->n_samples;
   double mg[3] = {0, 0, 0}, mf[3] = {0, 0, 0}, mm[3] = {0, 0, 0};
@@ -197,6 +200,7 @@ static void still_start(const mocap_recording *rec, size_t s, double still_s, do
     memcpy(f, MOCAP_REC_ACC(rec, s, 0), 3 * sizeof *f);
     if (rec->mag) memcpy(m, MOCAP_REC_MAG(rec, s, 0), 3 * sizeof *m);
   }
+  return still;
 }
 
 /* The initial point (docs/model.md). */
@@ -321,11 +325,12 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
   e->pi = calloc(e->ns, sizeof *e->pi);
   e->q0 = calloc(e->ns * 4 + 1, sizeof *e->q0);
   e->bias0 = calloc(e->ns * 3 + 1, sizeof *e->bias0);
-  if (!e->pi || !e->q0 || !e->bias0) goto nomem;
+  e->still = calloc(e->ns + 1, 1);
+  if (!e->pi || !e->q0 || !e->bias0 || !e->still) goto nomem;
   /* Initial biases, first orientations, pre-integration at those biases. */
   for (size_t s = 0; s < e->ns; ++s) {
     double f[3], m[3] = {1, 0, 0};
-    still_start(rec, s, opt.still_s, e->bias0 + 3 * s, f, m);
+    e->still[s] = (char)still_start(rec, s, opt.still_s, e->bias0 + 3 * s, f, m);
     if (mocap_vec3_norm(f) < 1e-3) {
       st = mocap_error_set(err, MOCAP_E_MODEL, path, 0, "sensor '%s': no gravity in its first accelerometer sample",
                            rec->sensor_names[s]);
@@ -373,13 +378,23 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
      * expressed in the sensor frame of the right perturbation. */
     mocap_term_ori_prior *op = &e->oprior[s];
     memcpy(op->q0, e->q0 + 4 * s, sizeof op->q0);
-    double R[9], sh = rec->mag ? nz->init_heading : (s == (size_t)e->ma_sensor ? nz->init_heading : 1.0);
+    /* The root sensor's heading defines L's x axis (the gauge of the global
+     * heading, otherwise determined only by these priors), so its prior is
+     * as tight as the inclination's; the others' headings come from the
+     * magnetometer only to several degrees, and the motion does better. */
+    double R[9], sh = s == (size_t)e->ma_sensor ? nz->init_inclination : (rec->mag ? nz->init_heading : 1.0);
     mocap_quat_to_rotmat(op->q0, R);
     double d[3] = {1.0 / nz->init_inclination, 1.0 / nz->init_inclination, 1.0 / sh};
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) op->sqrt_info[3 * i + j] = d[i] * R[3 * i + j];
+    /* The paper's bias prior is N(0, sigma^2). A still start measures the
+     * bias directly (to ~0.01 deg/s in 1 s for MTw noise), so then the prior
+     * is centred there with the tighter gyro_bias_still (our choice). */
     e->bprior[s].n = 3;
-    for (int a = 0; a < 3; ++a) e->bprior[s].sigma[a] = nz->gyro_bias;
+    for (int a = 0; a < 3; ++a) {
+      e->bprior[s].mean[a] = e->still[s] ? e->bias0[3 * s + a] : 0.0;
+      e->bprior[s].sigma[a] = e->still[s] ? nz->gyro_bias_still : nz->gyro_bias;
+    }
     for (size_t t = 0; t + 1 < e->N; ++t) {
       mocap_term_dynamics *dt = &e->dyn[t * e->ns + s];
       dt->iv = &e->pi[s]->iv[t];

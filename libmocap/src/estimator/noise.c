@@ -41,6 +41,9 @@ mocap_noise mocap_noise_default(void) {
   n.init_vel = 0.05;
   /* MTw gyroscope bias stability: in-run bias ~0.2 deg/s; the prior is wide. */
   n.gyro_bias = 1.0 * MOCAP_DEG2RAD;
+  /* Around the mean rate of a still start: the white noise averages to
+   * ~0.01 deg/s over 1 s; the margin allows for bias drift over a trial. */
+  n.gyro_bias_still = 0.05 * MOCAP_DEG2RAD;
   /* Mean acceleration (section 4.2): our formulation, docs/model.md. */
   n.mean_acc = 0.3;
   n.mean_acc_dyn = 0.05;
@@ -63,6 +66,7 @@ mocap_noise mocap_noise_default(void) {
   X(init_pos)            \
   X(init_vel)            \
   X(gyro_bias)           \
+  X(gyro_bias_still)     \
   X(mean_acc)            \
   X(mean_acc_dyn)        \
   X(mean_acc_tau)        \

@@ -18,7 +18,13 @@
  * column n_var + i of constraint row i holds the variable rows of its term's
  * free blocks, in increasing order, then its diagonal. So a block (a, b)
  * occupies the same position ("rowpos") in every column of b, and one integer
- * per block pair locates all of it.
+ * per block pair locates all of it. CHOLMOD factorises a copy permuted by the
+ * fill-reducing ordering (kkt_analyze says why); K itself serves the
+ * assembly and the residuals of the iterative refinement.
+ *
+ * The back end keeps pointers to the problem and the layout: both must
+ * outlive it, and the problem's structure must not change after create (its
+ * values may: solve evaluates at the current ones).
  *
  * (choice) The quasi-definite matrix is factorised as LDL^T without pivoting,
  * which is stable for any symmetric ordering only if the (1,1) block is
@@ -29,8 +35,9 @@
  * Levenberg damping) remove both shifts to working accuracy.
  *
  * Allocation: everything is allocated at create except what CHOLMOD allocates
- * inside the first cholmod_factorize (numeric factor, Common workspace) and
- * the first cholmod_solve2 (its Y/E workspace); later solves reuse those. */
+ * inside the first cholmod_factorize (the numeric factor and the Common
+ * workspace); later factorisations reuse those, and the triangular solves
+ * are done here, on the factor, without workspace. */
 #include <limits.h>
 #include <math.h>
 #include <stdlib.h>
@@ -59,7 +66,7 @@ struct mocap__kkt_cholmod {
   cholmod_sparse *K;        /* K in the layout's order; values refilled */
   cholmod_sparse *Kperm;    /* P K P^T, what CHOLMOD factorises */
   cholmod_factor *F;        /* of Kperm, in the natural ordering */
-  cholmod_dense *B, *X, *Y, *E;
+  double *y;                /* length n: right-hand side / solution of F */
   int *Kp;                  /* K->p */
   double *Kx;               /* K->x */
   int *pinv;                /* layout index -> permuted index */
@@ -93,21 +100,26 @@ static int cmp_int(const void *a, const void *b) {
 typedef struct nbr_lists {
   size_t *at;   /* n_blocks + 1 */
   int *idx;
+  int *pre;     /* per entry: tangent rows of the entries before it */
   int *len;     /* unique count per block */
+  int *tot;     /* per block: tangent rows of all its entries */
 } nbr_lists;
 
 static void nbr_free(nbr_lists *N) {
   free(N->at);
   free(N->idx);
+  free(N->pre);
   free(N->len);
+  free(N->tot);
 }
 
 static int nbr_build(const mocap_problem *p, const mocap__layout *L, nbr_lists *N) {
   size_t nb = p->n_blocks;
   N->at = calloc(nb + 1, sizeof *N->at);
   N->len = calloc(nb ? nb : 1, sizeof *N->len);
-  N->idx = NULL;
-  if (!N->at || !N->len) return MOCAP_E_NOMEM;
+  N->tot = calloc(nb ? nb : 1, sizeof *N->tot);
+  N->idx = N->pre = NULL;
+  if (!N->at || !N->len || !N->tot) return MOCAP_E_NOMEM;
   for (size_t t = 0; t < p->n_res; ++t) {
     const mocap__term *T = &p->res[t];
     const int *bl = mocap__term_blocks(p, T);
@@ -119,8 +131,9 @@ static int nbr_build(const mocap_problem *p, const mocap__layout *L, nbr_lists *
   }
   for (size_t b = 0; b < nb; ++b) N->at[b + 1] += N->at[b];
   N->idx = malloc((N->at[nb] ? N->at[nb] : 1) * sizeof *N->idx);
+  N->pre = malloc((N->at[nb] ? N->at[nb] : 1) * sizeof *N->pre);
   size_t *fill = malloc((nb ? nb : 1) * sizeof *fill);
-  if (!N->idx || !fill) {
+  if (!N->idx || !N->pre || !fill) {
     free(fill);
     return MOCAP_E_NOMEM;
   }
@@ -142,16 +155,31 @@ static int nbr_build(const mocap_problem *p, const mocap__layout *L, nbr_lists *
     for (size_t k = 0; k < m; ++k)
       if (u == 0 || v[u - 1] != v[k]) v[u++] = v[k];
     N->len[b] = (int)u;
+    int *pre = N->pre + N->at[b], rows = 0;
+    for (size_t k = 0; k < u; ++k) {
+      pre[k] = rows;
+      rows += p->blocks[v[k]].tsize;
+    }
+    N->tot[b] = rows;
   }
   return MOCAP_OK;
 }
 
-/* Position of block a in the columns of block b (a in b's list, or a == b). */
-static int nbr_rowpos(const mocap_problem *p, const nbr_lists *N, int a, int b) {
+/* Position of block a in the columns of block b (a in b's list, or a == b:
+ * b's own rows come after all its neighbours'). Binary search, as a global
+ * block (a bias, say) can neighbour every stage. */
+static int nbr_rowpos(const nbr_lists *N, int a, int b) {
+  if (a == b) return N->tot[b];
   const int *v = N->idx + N->at[b];
-  int pos = 0;
-  for (int k = 0; k < N->len[b] && v[k] < a; ++k) pos += p->blocks[v[k]].tsize;
-  return pos;
+  int lo = 0, hi = N->len[b] - 1;
+  while (lo < hi) {
+    int mid = (lo + hi) / 2;
+    if (v[mid] < a)
+      lo = mid + 1;
+    else
+      hi = mid;
+  }
+  return N->pre[N->at[b] + (size_t)lo];
 }
 
 /* The fill-reducing ordering P (CHOLMOD's default choice: AMD, or METIS when
@@ -249,8 +277,7 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   size_t nnz = 0, max_res = 1, max_J = 1;
   for (size_t b = 0; b < p->n_blocks; ++b) {
     if (L->var_off[b] < 0) continue;
-    size_t s = 0;
-    for (int q = 0; q < N.len[b]; ++q) s += (size_t)p->blocks[N.idx[N.at[b] + q]].tsize;
+    size_t s = (size_t)N.tot[b];
     size_t ts = (size_t)p->blocks[b].tsize;
     nnz += ts * s + ts * (ts + 1) / 2;
   }
@@ -288,9 +315,10 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   k->r = malloc(max_res * sizeof *k->r);
   k->rhs = malloc((k->n ? k->n : 1) * sizeof *k->rhs);
   k->sol = malloc((k->n ? k->n : 1) * sizeof *k->sol);
+  k->y = malloc((k->n ? k->n : 1) * sizeof *k->y);
   k->res = malloc((k->n ? k->n : 1) * sizeof *k->res);
   if (!k->res_map || !k->res_map_at || !k->con_map || !k->con_map_at || !k->J || !k->JT || !k->scratch || !k->r ||
-      !k->rhs || !k->sol || !k->res)
+      !k->rhs || !k->sol || !k->y || !k->res)
     return kkt_fail(k, &N, MOCAP_E_NOMEM);
 
   if (!cholmod_start(&k->cc)) return kkt_fail(k, &N, MOCAP_E_NOMEM);
@@ -299,6 +327,21 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   k->cc.final_ll = 0;           /* keep LDL^T: K is indefinite */
   k->cc.supernodal = CHOLMOD_SIMPLICIAL; /* supernodal is LL^T only */
 
+  /* The residual terms' maps. */
+  size_t rm = 0;
+  for (size_t t = 0; t < p->n_res; ++t) {
+    const mocap__term *T = &p->res[t];
+    const int *bl = mocap__term_blocks(p, T);
+    int nb = T->n_blocks;
+    k->res_map_at[t] = rm;
+    for (int i = 0; i < nb; ++i)
+      for (int j = 0; j < nb; ++j) {
+        int oi = L->var_off[bl[i]], oj = L->var_off[bl[j]];
+        k->res_map[rm + (size_t)i * (size_t)nb + (size_t)j] =
+            (oi >= 0 && oj >= 0 && oi <= oj) ? nbr_rowpos(&N, bl[i], bl[j]) : -1;
+      }
+    rm += (size_t)nb * (size_t)nb;
+  }
   if (k->n == 0) {
     /* Nothing to factorise; solve only evaluates the cost. */
     nbr_free(&N);
@@ -320,7 +363,7 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
     for (int c = 0; c < ts; ++c) {
       Kp[off + c] = (int)pos;
       for (int q = 0; q < N.len[b]; ++q) {
-        int a = N.idx[N.at[b] + q];
+        int a = N.idx[N.at[b] + (size_t)q];
         for (int r = 0; r < p->blocks[a].tsize; ++r) Ki[pos++] = L->var_off[a] + r;
       }
       for (int r = 0; r <= c; ++r) Ki[pos++] = off + r;
@@ -355,29 +398,11 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   }
   Kp[k->n] = (int)pos;
 
-  /* The residual terms' maps. */
-  size_t rm = 0;
-  for (size_t t = 0; t < p->n_res; ++t) {
-    const mocap__term *T = &p->res[t];
-    const int *bl = mocap__term_blocks(p, T);
-    int nb = T->n_blocks;
-    k->res_map_at[t] = rm;
-    for (int i = 0; i < nb; ++i)
-      for (int j = 0; j < nb; ++j) {
-        int oi = L->var_off[bl[i]], oj = L->var_off[bl[j]];
-        k->res_map[rm + (size_t)i * (size_t)nb + (size_t)j] =
-            (oi >= 0 && oj >= 0 && oi <= oj) ? nbr_rowpos(p, &N, bl[i], bl[j]) : -1;
-      }
-    rm += (size_t)nb * (size_t)nb;
-  }
   nbr_free(&N);
 
   /* Symbolic analysis once; the numeric values are filled in by solve. */
   st = kkt_analyze(k);
   if (st != MOCAP_OK) return kkt_fail(k, NULL, st);
-  k->B = cholmod_allocate_dense(k->n, 1, k->n, CHOLMOD_REAL, &k->cc);
-  k->X = cholmod_allocate_dense(k->n, 1, k->n, CHOLMOD_REAL, &k->cc);
-  if (!k->B || !k->X) return kkt_fail(k, NULL, MOCAP_E_NOMEM);
   *out = k;
   return MOCAP_OK;
 }
@@ -389,10 +414,6 @@ void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **kp) {
     cholmod_free_sparse(&k->K, &k->cc);
     cholmod_free_sparse(&k->Kperm, &k->cc);
     cholmod_free_factor(&k->F, &k->cc);
-    cholmod_free_dense(&k->B, &k->cc);
-    cholmod_free_dense(&k->X, &k->cc);
-    cholmod_free_dense(&k->Y, &k->cc);
-    cholmod_free_dense(&k->E, &k->cc);
     cholmod_finish(&k->cc);
   }
   free(k->pinv);
@@ -407,6 +428,7 @@ void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **kp) {
   free(k->r);
   free(k->rhs);
   free(k->sol);
+  free(k->y);
   free(k->res);
   free(k);
   *kp = NULL;
@@ -451,9 +473,25 @@ static int all_finite(const double *v, size_t n) {
   return 1;
 }
 
-/* Solves F z = B into k->X (workspace reused across calls). */
-static int kkt_backsolve(mocap__kkt_cholmod *k) {
-  return cholmod_solve2(CHOLMOD_A, k->F, k->B, NULL, &k->X, NULL, &k->Y, &k->E, &k->cc);
+/* Solves L D L^T y = y in place with the simplicial factor, in its natural
+ * ordering (cholmod_core.h: column j of L holds the diagonal, here D(j), first,
+ * then the entries below it; nz[j] entries in all). This replaces
+ * cholmod_solve2, whose simplicial path in CHOLMOD 3 reshapes its Y workspace
+ * and so reallocates it on every call. */
+static void ldl_solve(const cholmod_factor *F, double *y) {
+  const int *Lp = F->p, *Li = F->i, *Lnz = F->nz;
+  const double *Lx = F->x;
+  int n = (int)F->n;
+  for (int j = 0; j < n; ++j) {
+    double yj = y[j];
+    for (int q = Lp[j] + 1; q < Lp[j] + Lnz[j]; ++q) y[Li[q]] -= Lx[q] * yj;
+  }
+  for (int j = 0; j < n; ++j) y[j] /= Lx[Lp[j]];
+  for (int j = n - 1; j >= 0; --j) {
+    double yj = y[j];
+    for (int q = Lp[j] + 1; q < Lp[j] + Lnz[j]; ++q) yj -= Lx[q] * y[Li[q]];
+    y[j] = yj;
+  }
 }
 
 int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, double *nu, double *cost,
@@ -587,22 +625,20 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
   if (!cholmod_factorize(k->Kperm, k->F, &k->cc))
     return k->cc.status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_SINGULAR;
   if (k->cc.status != CHOLMOD_OK || k->F->minor < k->F->n) return MOCAP_SINGULAR;
+  /* The settings at create ask for exactly this factor type. */
+  if (k->F->is_super || k->F->is_ll || k->F->xtype != CHOLMOD_REAL) return MOCAP_E_INVALID;
 
-  double *Bx = k->B->x;
+  double *y = k->y;
   const int *pinv = k->pinv;
-  for (size_t j = 0; j < k->n; ++j) Bx[pinv[j]] = k->rhs[j];
-  if (!kkt_backsolve(k)) return MOCAP_SINGULAR;
-  {
-    const double *d = k->X->x;
-    for (size_t j = 0; j < k->n; ++j) k->sol[j] = d[pinv[j]];
-  }
+  for (size_t j = 0; j < k->n; ++j) y[pinv[j]] = k->rhs[j];
+  ldl_solve(k->F, y);
+  for (size_t j = 0; j < k->n; ++j) k->sol[j] = y[pinv[j]];
   /* Iterative refinement against the unregularised K0: z += F^{-1} (b - K0 z). */
   for (int it = 0; it < KKT_REFINE_STEPS; ++it) {
     kkt_matvec(k, k->sol, k->res);
-    for (size_t j = 0; j < k->n; ++j) Bx[pinv[j]] = k->rhs[j] - k->res[j];
-    if (!kkt_backsolve(k)) return MOCAP_SINGULAR;
-    const double *d = k->X->x;
-    for (size_t j = 0; j < k->n; ++j) k->sol[j] += d[pinv[j]];
+    for (size_t j = 0; j < k->n; ++j) y[pinv[j]] = k->rhs[j] - k->res[j];
+    ldl_solve(k->F, y);
+    for (size_t j = 0; j < k->n; ++j) k->sol[j] += y[pinv[j]];
   }
   if (!all_finite(k->sol, k->n)) return MOCAP_NAN;
   /* Backward error of the refined solution, per block row of K0: the

@@ -5,14 +5,27 @@
  * range-space Schur complement (Cholesky of H_ll, then of A H_ll^-1 A^T), the
  * reduced block-tridiagonal system in x with border b is factorised by the
  * block Cholesky (Riccati) recursion, and the local variables and multipliers
- * are recovered stage by stage. All dense blocks are column-major and
- * allocated once at create. */
+ * are recovered stage by stage.
+ *
+ * Structure used beyond the stages (found at create, from which blocks share
+ * terms): the local variables touch only some coordinates of x_t (the
+ * sensors' positions and orientations, not their velocities), so H_lx is
+ * stored compressed to those columns; local blocks that share no term with
+ * the border skip the border updates; and the coupling C_t between x_t and
+ * x_{t+1} is block diagonal in practice, so U_t = L_t^-1 C_t is computed
+ * and used panel by panel from each panel's first structurally non-zero row
+ * (a "staircase"), which roughly halves the triangular solves.
+ *
+ * Factorisation and solve are separate passes, so a chord step reuses the
+ * last factorisation with a new right-hand side. All dense blocks are
+ * column-major and allocated once, at create. */
+#define _POSIX_C_SOURCE 200809L
 #include "solvers/gn/riccati.h"
 
 #include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "solvers/gn/dense.h"
 
@@ -20,11 +33,21 @@ enum { K_CONST = 0, K_X = 1, K_L = 2, K_B = 3 };
 
 typedef struct {
   int kind, stage, off, size; /* size = tangent size */
+  int lxoff;                  /* X blocks: offset in the stage's compressed H_lx columns, -1 if none */
 } slot_t;
 
 typedef struct {
-  int nx, nl, nc, nxn;        /* nxn = nx of stage t+1 (0 for the last) */
-  double *Hxx, *C, *Hll, *Hlx, *Hlb, *Hxb, *A, *V, *M, *gx, *gl, *c;
+  int c0, w, r0;              /* columns [c0, c0+w) of C_t, non-zero from row r0 */
+} panel_t;
+
+typedef struct {
+  int nx, nl, nc, nxn, nlx, has_lb, np;
+  int *lxmap;                 /* nlx: compressed column -> x coordinate */
+  panel_t *panel;             /* np panels of C_t */
+  /* matrix pool */
+  double *Hxx, *C, *Hll, *Hlx, *Hlb, *Hxb, *A, *V, *M;
+  /* right-hand-side pool */
+  double *gx, *gl, *c;
 } stage_t;
 
 struct mocap__kkt_riccati {
@@ -32,40 +55,53 @@ struct mocap__kkt_riccati {
   const mocap__layout *L;
   int S, nb;
   stage_t *st;
-  slot_t *slot;               /* per block */
-  int *res_order, *res_start; /* residuals grouped by assembly stage; S+1 groups, last = global */
-  int *con_order, *con_start; /* constraints grouped by stage */
-  int *con_row;               /* per constraint: first row within its stage */
-  double *Hbb, *gb, *db;      /* border */
-  double *pool;               /* all stage arrays */
-  size_t pool_len;
-  double *scratch;            /* term evaluation */
-  double *Z, *Zb, *tmp;       /* per-stage temporaries */
-  double *xsol;               /* dx of the coupled states, all stages */
-  size_t *xoff;               /* offset of stage t's x in xsol */
+  slot_t *slot;
+  int *con_order;             /* constraints (any order; assembly is by slot) */
+  int *con_stage, *con_row;
+  int *ibuf;                  /* lxmap and panels */
+  panel_t *pbuf;
+  double *Hbb, *gb, *db;
+  double *mpool, *rpool;      /* matrix and right-hand-side pools */
+  size_t mlen, rlen;
+  double *scratch, *tmp, *T1, *T2;
+  double *xsol;
+  size_t *xoff;
   size_t bytes;
+  int factored;
+  double t_asm, t_lin;
 };
 
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 size_t mocap__kkt_riccati_bytes(const mocap__kkt_riccati *k) { return k ? k->bytes : 0; }
+void mocap__kkt_riccati_times(const mocap__kkt_riccati *k, double *a, double *l) {
+  if (a) *a = k ? k->t_asm : 0.0;
+  if (l) *l = k ? k->t_lin : 0.0;
+}
 
 void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   if (!kp || !*kp) return;
   mocap__kkt_riccati *k = *kp;
   free(k->st);
   free(k->slot);
-  free(k->res_order);
-  free(k->res_start);
   free(k->con_order);
-  free(k->con_start);
+  free(k->con_stage);
   free(k->con_row);
+  free(k->ibuf);
+  free(k->pbuf);
   free(k->Hbb);
   free(k->gb);
   free(k->db);
-  free(k->pool);
+  free(k->mpool);
+  free(k->rpool);
   free(k->scratch);
-  free(k->Z);
-  free(k->Zb);
   free(k->tmp);
+  free(k->T1);
+  free(k->T2);
   free(k->xsol);
   free(k->xoff);
   free(k);
@@ -102,39 +138,29 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   k->p = p;
   k->L = L;
   k->S = S;
+  size_t nblk = p->n_blocks ? p->n_blocks : 1, ncon = p->n_con ? p->n_con : 1;
   k->st = calloc((size_t)S, sizeof *k->st);
-  k->slot = calloc(p->n_blocks ? p->n_blocks : 1, sizeof *k->slot);
-  k->res_start = calloc((size_t)S + 2, sizeof *k->res_start);
-  k->res_order = malloc((p->n_res ? p->n_res : 1) * sizeof *k->res_order);
-  k->con_start = calloc((size_t)S + 1, sizeof *k->con_start);
-  k->con_order = malloc((p->n_con ? p->n_con : 1) * sizeof *k->con_order);
-  k->con_row = malloc((p->n_con ? p->n_con : 1) * sizeof *k->con_row);
-  int *res_stage = malloc((p->n_res ? p->n_res : 1) * sizeof *res_stage);
-  int *con_stage = malloc((p->n_con ? p->n_con : 1) * sizeof *con_stage);
+  k->slot = calloc(nblk, sizeof *k->slot);
+  k->con_stage = malloc(ncon * sizeof *k->con_stage);
+  k->con_row = malloc(ncon * sizeof *k->con_row);
+  int *colr0 = NULL; /* per block: first coupled row of its column block in C_{stage-1} */
   int st = MOCAP_OK;
-  if (!k->st || !k->slot || !k->res_start || !k->res_order || !k->con_start || !k->con_order || !k->con_row ||
-      !res_stage || !con_stage) {
-    st = MOCAP_E_NOMEM;
-    goto fail;
-  }
-  /* 1. Which blocks are coupled: those in a residual spanning two stages. */
+  if (!k->st || !k->slot || !k->con_stage || !k->con_row) goto nomem;
   for (size_t i = 0; i < p->n_blocks; ++i) {
     const mocap__block *b = &p->blocks[i];
     k->slot[i].size = b->tsize;
     k->slot[i].stage = b->stage;
     k->slot[i].kind = b->constant ? K_CONST : (b->stage == MOCAP_STAGE_NONE ? K_B : K_L);
+    k->slot[i].lxoff = -1;
   }
+  /* 1. Coupled blocks: those in a residual spanning two stages. */
   for (size_t r = 0; r < p->n_res; ++r) {
     int lo = 0, hi = 0, g;
-    if (!term_stages(p, &p->res[r], &lo, &hi, &g)) {
-      res_stage[r] = S; /* global group */
-      continue;
-    }
+    if (!term_stages(p, &p->res[r], &lo, &hi, &g)) continue;
     if (hi - lo > 1) {
       st = MOCAP_E_UNSUPPORTED;
       goto fail;
     }
-    res_stage[r] = lo;
     if (hi > lo) {
       const int *bl = mocap__term_blocks(p, &p->res[r]);
       for (int i = 0; i < p->res[r].n_blocks; ++i)
@@ -154,7 +180,7 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
         st = MOCAP_E_UNSUPPORTED;
         goto fail;
       }
-    con_stage[c] = lo;
+    k->con_stage[c] = lo;
   }
   /* 3. Offsets within stages and the border. */
   for (size_t i = 0; i < p->n_blocks; ++i) {
@@ -170,38 +196,48 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
       k->nb += s->size;
     }
   }
-  /* 4. Group residuals and constraints by stage (counting sort). */
-  for (size_t r = 0; r < p->n_res; ++r) k->res_start[res_stage[r] + 1]++;
-  for (int t = 0; t < S + 1; ++t) k->res_start[t + 1] += k->res_start[t];
-  {
-    int *fill = calloc((size_t)S + 1, sizeof *fill);
-    if (!fill) {
-      st = MOCAP_E_NOMEM;
-      goto fail;
-    }
-    for (size_t r = 0; r < p->n_res; ++r)
-      k->res_order[k->res_start[res_stage[r]] + fill[res_stage[r]]++] = (int)r;
-    free(fill);
-  }
   for (size_t c = 0; c < p->n_con; ++c) {
-    stage_t *s = &k->st[con_stage[c]];
+    stage_t *s = &k->st[k->con_stage[c]];
     k->con_row[c] = s->nc;
     s->nc += p->con[c].n_res;
-    k->con_start[con_stage[c] + 1]++;
   }
-  for (int t = 0; t < S; ++t) k->con_start[t + 1] += k->con_start[t];
-  {
-    int *fill = calloc((size_t)S, sizeof *fill);
-    if (!fill) {
-      st = MOCAP_E_NOMEM;
-      goto fail;
+  /* 4. Which x blocks meet local blocks (compressed H_lx), which stages'
+   * local blocks meet the border, and the first row of each column block of
+   * C_t. */
+  colr0 = malloc(nblk * sizeof *colr0);
+  if (!colr0) goto nomem;
+  for (size_t i = 0; i < p->n_blocks; ++i) colr0[i] = -1;
+  char *meets_l = calloc(nblk, 1);
+  if (!meets_l) goto nomem;
+  for (size_t r = 0; r < p->n_res; ++r) {
+    const mocap__term *t = &p->res[r];
+    const int *bl = mocap__term_blocks(p, t);
+    int has_l = 0, has_b = 0, lstage = -1;
+    for (int i = 0; i < t->n_blocks; ++i) {
+      if (k->slot[bl[i]].kind == K_L) has_l = 1, lstage = k->slot[bl[i]].stage;
+      if (k->slot[bl[i]].kind == K_B) has_b = 1;
     }
-    for (size_t c = 0; c < p->n_con; ++c) k->con_order[k->con_start[con_stage[c]] + fill[con_stage[c]]++] = (int)c;
-    free(fill);
+    if (has_l && has_b) k->st[lstage].has_lb = 1;
+    for (int i = 0; i < t->n_blocks; ++i) {
+      const slot_t *si = &k->slot[bl[i]];
+      if (si->kind != K_X) continue;
+      if (has_l) meets_l[bl[i]] = 1;
+      for (int j = 0; j < t->n_blocks; ++j) {
+        const slot_t *sj = &k->slot[bl[j]];
+        if (sj->kind == K_X && sj->stage == si->stage + 1 && (colr0[bl[j]] < 0 || si->off < colr0[bl[j]]))
+          colr0[bl[j]] = si->off;
+      }
+    }
   }
-  /* 5. One pool for all stage arrays. */
-  size_t total = 0, max_nc = 0, max_nx = 0, nxsum = 0;
-  int nb = k->nb;
+  for (size_t i = 0; i < p->n_blocks; ++i) {
+    slot_t *s = &k->slot[i];
+    if (s->kind == K_X && meets_l[i]) {
+      s->lxoff = k->st[s->stage].nlx;
+      k->st[s->stage].nlx += s->size;
+    }
+  }
+  free(meets_l);
+  size_t n_lx = 0, max_nx = 0, max_nc = 0, max_nl = 0, max_nlx = 0, nxsum = 0, n_panels = 0;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
     if (s->nc > 0 && s->nl == 0) {
@@ -209,27 +245,99 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
       goto fail;
     }
     s->nxn = t + 1 < S ? k->st[t + 1].nx : 0;
-    size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
-    total += nx * nx + nx * (size_t)s->nxn + nl * nl + nl * nx + nl * (size_t)nb + nx * (size_t)nb + nc * nl +
-             nl * nc + nc * nc + nx + nl + nc;
-    if (nc > max_nc) max_nc = nc;
-    if (nx > max_nx) max_nx = nx;
-    nxsum += nx;
+    n_lx += (size_t)s->nlx;
+    if ((size_t)s->nx > max_nx) max_nx = (size_t)s->nx;
+    if ((size_t)s->nc > max_nc) max_nc = (size_t)s->nc;
+    if ((size_t)s->nl > max_nl) max_nl = (size_t)s->nl;
+    if ((size_t)s->nlx > max_nlx) max_nlx = (size_t)s->nlx;
+    nxsum += (size_t)s->nx;
   }
-  k->pool_len = total;
-  k->pool = malloc((total ? total : 1) * sizeof *k->pool);
+  /* Panels: runs of consecutive column blocks (of x_{t+1}) with the same
+   * first row, in column order (block order is offset order). */
+  k->ibuf = malloc((n_lx + 1) * sizeof *k->ibuf);
+  k->pbuf = malloc((p->n_blocks + 1) * sizeof *k->pbuf);
+  if (!k->ibuf || !k->pbuf) goto nomem;
+  {
+    int *ip = k->ibuf;
+    for (int t = 0; t < S; ++t) {
+      k->st[t].lxmap = ip;
+      ip += k->st[t].nlx;
+    }
+    for (size_t i = 0; i < p->n_blocks; ++i) {
+      const slot_t *s = &k->slot[i];
+      if (s->kind == K_X && s->lxoff >= 0)
+        for (int a = 0; a < s->size; ++a) k->st[s->stage].lxmap[s->lxoff + a] = s->off + a;
+    }
+    /* Count panels per stage t (columns are blocks of stage t+1). */
+    panel_t *pp = k->pbuf;
+    int cur_stage = -1;
+    for (size_t i = 0; i < p->n_blocks; ++i) {
+      const slot_t *s = &k->slot[i];
+      if (s->kind != K_X || s->stage == 0) continue;
+      stage_t *prev = &k->st[s->stage - 1];
+      if (s->stage != cur_stage) {
+        prev->panel = pp;
+        cur_stage = s->stage;
+      }
+      int r0 = colr0[i] < 0 ? prev->nx : colr0[i];
+      panel_t *last = prev->np ? &prev->panel[prev->np - 1] : NULL;
+      if (last && last->r0 == r0 && last->c0 + last->w == s->off) {
+        last->w += s->size;
+      } else {
+        pp->c0 = s->off;
+        pp->w = s->size;
+        pp->r0 = r0;
+        ++pp;
+        ++prev->np;
+        ++n_panels;
+      }
+    }
+    /* Blocks of one stage must be contiguous in block order for the panel
+     * bookkeeping above; otherwise fall back to one full panel per stage. */
+    int ok = 1;
+    for (int t = 0; t + 1 < S && ok; ++t) {
+      int w = 0;
+      for (int q = 0; q < k->st[t].np; ++q) w += k->st[t].panel[q].w;
+      if (w != k->st[t].nxn) ok = 0;
+    }
+    if (getenv("MOCAP_NO_PANELS")) ok = 0;
+    if (!ok) {
+      pp = k->pbuf;
+      for (int t = 0; t < S; ++t) {
+        k->st[t].panel = pp;
+        k->st[t].np = t + 1 < S ? 1 : 0;
+        if (t + 1 < S) {
+          pp->c0 = 0, pp->w = k->st[t].nxn, pp->r0 = 0;
+          ++pp;
+        }
+      }
+    }
+  }
+  /* 5. Pools. */
+  size_t nb = (size_t)k->nb, mlen = 0, rlen = 0;
+  for (int t = 0; t < S; ++t) {
+    stage_t *s = &k->st[t];
+    size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
+    mlen += nx * nx + nx * (size_t)s->nxn + nl * nl + nl * nlx + (s->has_lb ? nl * nb : 0) + nx * nb + nc * nl +
+            nl * nc + nc * nc;
+    rlen += nx + nl + nc;
+  }
+  k->mlen = mlen;
+  k->rlen = rlen;
+  k->mpool = malloc((mlen + 1) * sizeof *k->mpool);
+  k->rpool = malloc((rlen + 1) * sizeof *k->rpool);
   k->xoff = malloc((size_t)(S + 1) * sizeof *k->xoff);
   k->xsol = malloc((nxsum + 1) * sizeof *k->xsol);
-  size_t nbb = (size_t)nb;
-  k->Hbb = malloc((nbb * nbb + 1) * sizeof *k->Hbb);
-  k->gb = malloc((nbb + 1) * sizeof *k->gb);
-  k->db = malloc((nbb + 1) * sizeof *k->db);
-  k->Z = malloc((max_nc * max_nx + 1) * sizeof *k->Z);
-  k->Zb = malloc((max_nc * nbb + 1) * sizeof *k->Zb);
-  size_t max_l = 0;
-  for (int t = 0; t < S; ++t)
-    if ((size_t)k->st[t].nl > max_l) max_l = (size_t)k->st[t].nl;
-  k->tmp = malloc((max_l + max_nx + max_nc + nbb + 1) * sizeof *k->tmp);
+  k->Hbb = malloc((nb * nb + 1) * sizeof *k->Hbb);
+  k->gb = malloc((nb + 1) * sizeof *k->gb);
+  k->db = malloc((nb + 1) * sizeof *k->db);
+  size_t tsz = max_nlx * max_nlx;
+  if (max_nc * (max_nlx + nb) > tsz) tsz = max_nc * (max_nlx + nb);
+  if (max_nlx * nb > tsz) tsz = max_nlx * nb;
+  if (nb * nb > tsz) tsz = nb * nb;
+  k->T1 = malloc((tsz + 1) * sizeof *k->T1);
+  k->T2 = malloc((max_nc * (max_nlx + nb) + 1) * sizeof *k->T2);
+  k->tmp = malloc((max_nl + max_nx + 2 * max_nc + nb + 1) * sizeof *k->tmp);
   size_t max_term = 0;
   for (size_t r = 0; r < p->n_res + p->n_con; ++r) {
     const mocap__term *t = r < p->n_res ? &p->res[r] : &p->con[r - p->n_res];
@@ -238,41 +346,40 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     if (need > max_term) max_term = need;
   }
   k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
-  if (!k->pool || !k->xoff || !k->xsol || !k->Hbb || !k->gb || !k->db || !k->Z || !k->Zb || !k->tmp ||
-      !k->scratch) {
-    st = MOCAP_E_NOMEM;
-    goto fail;
-  }
-  double *q = k->pool;
+  if (!k->mpool || !k->rpool || !k->xoff || !k->xsol || !k->Hbb || !k->gb || !k->db || !k->T1 || !k->T2 || !k->tmp ||
+      !k->scratch)
+    goto nomem;
+  double *q = k->mpool, *g = k->rpool;
   size_t xo = 0;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
-    size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+    size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
     k->xoff[t] = xo;
     xo += nx;
     s->Hxx = q, q += nx * nx;
     s->C = q, q += nx * (size_t)s->nxn;
     s->Hll = q, q += nl * nl;
-    s->Hlx = q, q += nl * nx;
-    s->Hlb = q, q += nl * nbb;
-    s->Hxb = q, q += nx * nbb;
+    s->Hlx = q, q += nl * nlx;
+    s->Hlb = q, q += s->has_lb ? nl * nb : 0;
+    s->Hxb = q, q += nx * nb;
     s->A = q, q += nc * nl;
     s->V = q, q += nl * nc;
     s->M = q, q += nc * nc;
-    s->gx = q, q += nx;
-    s->gl = q, q += nl;
-    s->c = q, q += nc;
+    s->gx = g, g += nx;
+    s->gl = g, g += nl;
+    s->c = g, g += nc;
   }
   k->xoff[S] = xo;
-  k->bytes = (total + nxsum + nbb * nbb + 2 * nbb + max_nc * (max_nx + nbb) + max_l + max_nx + max_nc + nbb +
-              max_term) * sizeof(double);
-  free(res_stage);
-  free(con_stage);
+  k->bytes = (mlen + rlen + nxsum + nb * nb + 2 * nb + tsz + max_nc * (max_nlx + nb) + max_nl + max_nx +
+              2 * max_nc + nb + max_term) * sizeof(double) +
+             (n_lx + n_panels * 3) * sizeof(int);
+  free(colr0);
   *out = k;
   return MOCAP_OK;
+nomem:
+  st = MOCAP_E_NOMEM;
 fail:
-  free(res_stage);
-  free(con_stage);
+  free(colr0);
   mocap__kkt_riccati_destroy(&k);
   return st;
 }
@@ -294,22 +401,26 @@ static void add_jtr(double *g, int off, const double *J, int n, const double *r,
   for (int a = 0; a < n; ++a) {
     double s = 0.0;
     for (int i = 0; i < m; ++i) s += J[i * n + a] * r[i];
-    g[off + a] += s;
+    g[off + a] -= s; /* right-hand sides hold -g */
   }
 }
 
-/* Assembles H, g, A, c at the current values. */
-static int assemble(mocap__kkt_riccati *k, double reg, double *cost, double *viol) {
+/* Evaluates every term at the current values into the right-hand sides
+ * (-g, c) and, if with_matrix, H and A. */
+static int assemble(mocap__kkt_riccati *k, int with_matrix, double reg, double *cost, double *viol) {
   const mocap_problem *p = k->p;
-  memset(k->pool, 0, k->pool_len * sizeof *k->pool);
-  memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
+  if (with_matrix) {
+    memset(k->mpool, 0, k->mlen * sizeof *k->mpool);
+    memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
+  }
+  memset(k->rpool, 0, k->rlen * sizeof *k->rpool);
   memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
   double c_sum = 0.0, v_max = 0.0;
   double *r = k->scratch, *jmem = k->scratch + MOCAP_PROBLEM_MAX_RESIDUALS;
   double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   for (size_t n = 0; n < p->n_res; ++n) {
-    const mocap__term *t = &p->res[k->res_order[n]];
+    const mocap__term *t = &p->res[n];
     const int *bl = mocap__term_blocks(p, t);
     double *jm = jmem;
     for (int i = 0; i < t->n_blocks; ++i) {
@@ -319,53 +430,58 @@ static int assemble(mocap__kkt_riccati *k, double reg, double *cost, double *vio
     }
     if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
     c_sum += 0.5 * mocap__loss_apply(&t->loss, r, t->n_res, J, cols, t->n_blocks);
+    const int m = t->n_res;
     for (int i = 0; i < t->n_blocks; ++i) {
       const slot_t *si = &k->slot[bl[i]];
       if (si->kind == K_CONST) continue;
       stage_t *s = si->kind == K_B ? NULL : &k->st[si->stage];
-      if (si->kind == K_X) add_jtr(s->gx, si->off, J[i], si->size, r, t->n_res);
-      else if (si->kind == K_L) add_jtr(s->gl, si->off, J[i], si->size, r, t->n_res);
-      else add_jtr(k->gb, si->off, J[i], si->size, r, t->n_res);
+      if (si->kind == K_X) add_jtr(s->gx, si->off, J[i], si->size, r, m);
+      else if (si->kind == K_L) add_jtr(s->gl, si->off, J[i], si->size, r, m);
+      else add_jtr(k->gb, si->off, J[i], si->size, r, m);
+      if (!with_matrix) continue;
       for (int j = 0; j < t->n_blocks; ++j) {
         const slot_t *sj = &k->slot[bl[j]];
         if (sj->kind == K_CONST) continue;
         const double *Ji = J[i], *Jj = J[j];
-        int m = t->n_res;
         switch (si->kind * 4 + sj->kind) {
           case K_X * 4 + K_X:
-            if (si->stage == sj->stage) add_jtj(s->Hxx, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-            else if (si->stage + 1 == sj->stage) add_jtj(s->C, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+            if (si->stage == sj->stage) {
+              if (si->off >= sj->off) add_jtj(s->Hxx, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+            } else if (si->stage + 1 == sj->stage) {
+              add_jtj(s->C, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+            }
             break;
-          case K_L * 4 + K_L: add_jtj(s->Hll, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
-          case K_L * 4 + K_X: add_jtj(s->Hlx, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
+          case K_L * 4 + K_L:
+            if (si->off >= sj->off) add_jtj(s->Hll, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+            break;
+          case K_L * 4 + K_X: add_jtj(s->Hlx, s->nl, si->off, sj->lxoff, Ji, si->size, Jj, sj->size, m); break;
           case K_L * 4 + K_B: add_jtj(s->Hlb, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
           case K_X * 4 + K_B: add_jtj(s->Hxb, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
-          case K_B * 4 + K_B: add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
+          case K_B * 4 + K_B:
+            if (si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+            break;
           default: break; /* the transposed pairs are implied */
         }
       }
     }
   }
   for (size_t n = 0; n < p->n_con; ++n) {
-    int ci = k->con_order[n];
-    const mocap__term *t = &p->con[ci];
+    const mocap__term *t = &p->con[n];
     const int *bl = mocap__term_blocks(p, t);
     double *jm = jmem;
     for (int i = 0; i < t->n_blocks; ++i) {
       cols[i] = p->blocks[bl[i]].tsize;
-      J[i] = p->blocks[bl[i]].constant ? NULL : jm;
+      J[i] = (p->blocks[bl[i]].constant || !with_matrix) ? NULL : jm;
       if (J[i]) jm += (size_t)t->n_res * (size_t)cols[i];
     }
-    if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
-    int stage = k->slot[bl[0]].kind == K_CONST ? -1 : k->slot[bl[0]].stage;
-    for (int i = 1; stage < 0 && i < t->n_blocks; ++i)
-      if (k->slot[bl[i]].kind != K_CONST) stage = k->slot[bl[i]].stage;
-    stage_t *s = &k->st[stage];
-    int row0 = k->con_row[ci];
+    if (!mocap__term_eval(p, t, r, with_matrix ? J : NULL, jm)) return MOCAP_E_INVALID;
+    stage_t *s = &k->st[k->con_stage[n]];
+    int row0 = k->con_row[n];
     for (int a = 0; a < t->n_res; ++a) {
       s->c[row0 + a] = r[a];
       if (!(fabs(r[a]) <= v_max)) v_max = fabs(r[a]);
     }
+    if (!with_matrix) continue;
     for (int i = 0; i < t->n_blocks; ++i) {
       const slot_t *si = &k->slot[bl[i]];
       if (si->kind == K_CONST) continue;
@@ -374,121 +490,213 @@ static int assemble(mocap__kkt_riccati *k, double reg, double *cost, double *vio
           s->A[(size_t)(si->off + b) * (size_t)s->nc + (size_t)(row0 + a)] += J[i][a * si->size + b];
     }
   }
-  for (int t = 0; t < k->S; ++t) {
-    stage_t *s = &k->st[t];
-    for (int i = 0; i < s->nx; ++i) s->Hxx[(size_t)i * (size_t)s->nx + (size_t)i] += reg;
-    for (int i = 0; i < s->nl; ++i) s->Hll[(size_t)i * (size_t)s->nl + (size_t)i] += reg;
+  if (with_matrix) {
+    for (int t = 0; t < k->S; ++t) {
+      stage_t *s = &k->st[t];
+      for (int i = 0; i < s->nx; ++i) s->Hxx[(size_t)i * (size_t)s->nx + (size_t)i] += reg;
+      for (int i = 0; i < s->nl; ++i) s->Hll[(size_t)i * (size_t)s->nl + (size_t)i] += reg;
+    }
+    for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
   }
-  for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
   *cost = c_sum;
   *viol = v_max;
   return (isfinite(c_sum) && isfinite(v_max)) ? MOCAP_OK : MOCAP_NAN;
 }
 
-int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost,
-                             double *viol) {
-  int status = assemble(k, reg, cost, viol);
-  if (status != MOCAP_OK) return status;
-  const int S = k->S, nb = k->nb;
-  /* Right-hand sides: -g, -c. */
-  for (int i = 0; i < nb; ++i) k->gb[i] = -k->gb[i];
-  for (int t = 0; t < S; ++t) {
-    stage_t *s = &k->st[t];
-    for (int i = 0; i < s->nx; ++i) s->gx[i] = -s->gx[i];
-    for (int i = 0; i < s->nl; ++i) s->gl[i] = -s->gl[i];
+/* Hxx (lower) += alpha * T (nlx x nlx, lower) scattered through lxmap. */
+static void scatter_sym(stage_t *s, const double *T, double alpha) {
+  const int n = s->nlx, ld = s->nx;
+  for (int j = 0; j < n; ++j) {
+    double *col = s->Hxx + (size_t)s->lxmap[j] * (size_t)ld;
+    for (int i = j; i < n; ++i) col[s->lxmap[i]] += alpha * T[(size_t)j * (size_t)n + (size_t)i];
   }
-  /* Forward pass. */
+}
+
+/* Hxb rows lxmap += alpha * T (nlx x nb). */
+static void scatter_rows(stage_t *s, const double *T, int nb, double alpha) {
+  for (int j = 0; j < nb; ++j)
+    for (int i = 0; i < s->nlx; ++i)
+      s->Hxb[(size_t)j * (size_t)s->nx + (size_t)s->lxmap[i]] += alpha * T[(size_t)j * (size_t)s->nlx + (size_t)i];
+}
+
+/* The factorisation pass (matrix only). */
+static int factorise(mocap__kkt_riccati *k) {
+  const int S = k->S, nb = k->nb;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
-    const int nx = s->nx, nl = s->nl, nc = s->nc;
+    const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
     if (nl > 0) {
-      if (mocap__chol(nl, s->Hll)) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "Hll stage %d\n", t); return MOCAP_SINGULAR; }
-      mocap__trsm_lln(nl, nx, s->Hll, s->Hlx);   /* W  = L^-1 H_lx */
-      mocap__trsm_lln(nl, nb, s->Hll, s->Hlb);   /* Wb = L^-1 H_lb */
-      mocap__trsv(nl, s->Hll, s->gl, 0);         /* y_l = L^-1 (-g_l) */
-      /* S_x -= W^T W, F -= W^T Wb, Hbb -= Wb^T Wb; rhs -= W^T y_l. */
-      mocap__syrk_t(nx, nl, -1.0, s->Hlx, s->Hxx);
-      mocap__gemm_tn(nx, nb, nl, -1.0, s->Hlx, s->Hlb, s->Hxb);
-      mocap__syrk_t(nb, nl, -1.0, s->Hlb, k->Hbb);
-      mocap__gemv(nl, nx, -1.0, s->Hlx, s->gl, s->gx, 1);
-      mocap__gemv(nl, nb, -1.0, s->Hlb, s->gl, k->gb, 1);
+      if (mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
+      mocap__trsm_lln(nl, nlx, s->Hll, s->Hlx); /* W = L^-1 H_lx */
+      if (s->has_lb) mocap__trsm_lln(nl, nb, s->Hll, s->Hlb);
+      memset(k->T1, 0, (size_t)nlx * (size_t)nlx * sizeof *k->T1);
+      mocap__syrk_t(nlx, nl, 1.0, s->Hlx, k->T1);
+      scatter_sym(s, k->T1, -1.0);
+      if (s->has_lb) {
+        memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
+        mocap__gemm_tn(nlx, nb, nl, 1.0, s->Hlx, s->Hlb, k->T1);
+        scatter_rows(s, k->T1, nb, -1.0);
+        mocap__syrk_t(nb, nl, -1.0, s->Hlb, k->Hbb);
+      }
       if (nc > 0) {
-        /* V = L^-1 A^T, M = V^T V = L_M L_M^T. */
         for (int a = 0; a < nc; ++a)
           for (int b = 0; b < nl; ++b) s->V[(size_t)a * (size_t)nl + (size_t)b] = s->A[(size_t)b * (size_t)nc + (size_t)a];
         mocap__trsm_lln(nl, nc, s->Hll, s->V);
         memset(s->M, 0, (size_t)nc * (size_t)nc * sizeof *s->M);
         mocap__syrk_t(nc, nl, 1.0, s->V, s->M);
-        if (mocap__chol(nc, s->M)) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "M stage %d\n", t); return MOCAP_SINGULAR; }
-        /* Z = L_M^-1 V^T W, Zb = L_M^-1 V^T Wb, z = L_M^-1 (V^T y_l + c). */
-        memset(k->Z, 0, (size_t)nc * (size_t)nx * sizeof *k->Z);
-        mocap__gemm_tn(nc, nx, nl, 1.0, s->V, s->Hlx, k->Z);
-        mocap__trsm_lln(nc, nx, s->M, k->Z);
-        memset(k->Zb, 0, (size_t)nc * (size_t)nb * sizeof *k->Zb);
-        mocap__gemm_tn(nc, nb, nl, 1.0, s->V, s->Hlb, k->Zb);
-        mocap__trsm_lln(nc, nb, s->M, k->Zb);
-        double *z = k->tmp;
-        memcpy(z, s->c, (size_t)nc * sizeof *z);
-        mocap__gemv(nl, nc, 1.0, s->V, s->gl, z, 1);
-        mocap__trsv(nc, s->M, z, 0);
-        /* S_x += Z^T Z, F += Z^T Zb, Hbb += Zb^T Zb; rhs += Z^T z. */
-        mocap__syrk_t(nx, nc, 1.0, k->Z, s->Hxx);
-        mocap__gemm_tn(nx, nb, nc, 1.0, k->Z, k->Zb, s->Hxb);
-        mocap__syrk_t(nb, nc, 1.0, k->Zb, k->Hbb);
-        mocap__gemv(nc, nx, 1.0, k->Z, z, s->gx, 1);
-        mocap__gemv(nc, nb, 1.0, k->Zb, z, k->gb, 1);
+        if (mocap__chol(nc, s->M)) return MOCAP_SINGULAR;
+        /* Z = L_M^-1 V^T W (nc x nlx), Zb = L_M^-1 V^T Wb. */
+        double *Z = k->T2, *Zb = k->T2 + (size_t)nc * (size_t)nlx;
+        memset(Z, 0, (size_t)nc * (size_t)nlx * sizeof *Z);
+        mocap__gemm_tn(nc, nlx, nl, 1.0, s->V, s->Hlx, Z);
+        mocap__trsm_lln(nc, nlx, s->M, Z);
+        memset(k->T1, 0, (size_t)nlx * (size_t)nlx * sizeof *k->T1);
+        mocap__syrk_t(nlx, nc, 1.0, Z, k->T1);
+        scatter_sym(s, k->T1, 1.0);
+        if (s->has_lb) {
+          memset(Zb, 0, (size_t)nc * (size_t)nb * sizeof *Zb);
+          mocap__gemm_tn(nc, nb, nl, 1.0, s->V, s->Hlb, Zb);
+          mocap__trsm_lln(nc, nb, s->M, Zb);
+          memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
+          mocap__gemm_tn(nlx, nb, nc, 1.0, Z, Zb, k->T1);
+          scatter_rows(s, k->T1, nb, 1.0);
+          mocap__syrk_t(nb, nc, 1.0, Zb, k->Hbb);
+        }
       }
     }
     if (t > 0) {
-      stage_t *pv = &k->st[t - 1];
-      /* D_t -= U^T U, F_t -= U^T E, r_t -= U^T y (U = previous C, E = previous Hxb). */
-      mocap__syrk_t(nx, pv->nx, -1.0, pv->C, s->Hxx);
-      mocap__gemm_tn(nx, nb, pv->nx, -1.0, pv->C, pv->Hxb, s->Hxb);
-      mocap__gemv(pv->nx, nx, -1.0, pv->C, pv->gx, s->gx, 1);
+      /* D_t -= U^T U, F_t -= U^T E, panel by panel of the previous stage's U. */
+      const stage_t *pv = &k->st[t - 1];
+      const int ld = pv->nx;
+      for (int a = 0; a < pv->np; ++a) {
+        const panel_t *Pa = &pv->panel[a];
+        for (int b = 0; b <= a; ++b) {
+          const panel_t *Pb = &pv->panel[b];
+          int r = Pa->r0 > Pb->r0 ? Pa->r0 : Pb->r0, kk = ld - r;
+          if (kk <= 0) continue;
+          double *Dst = s->Hxx + (size_t)Pb->c0 * (size_t)nx + (size_t)Pa->c0;
+          const double *Ua = pv->C + (size_t)Pa->c0 * (size_t)ld + (size_t)r;
+          const double *Ub = pv->C + (size_t)Pb->c0 * (size_t)ld + (size_t)r;
+          const double m1 = -1.0, one = 1.0;
+          if (a == b) dsyrk_("L", "T", &Pa->w, &kk, &m1, Ua, &ld, &one, Dst, &nx);
+          else dgemm_("T", "N", &Pa->w, &Pb->w, &kk, &m1, Ua, &ld, Ub, &ld, &one, Dst, &nx);
+        }
+        int kk = ld - Pa->r0;
+        if (kk > 0 && nb > 0) {
+          const double m1 = -1.0, one = 1.0;
+          dgemm_("T", "N", &Pa->w, &nb, &kk, &m1, pv->C + (size_t)Pa->c0 * (size_t)ld + (size_t)Pa->r0, &ld,
+                 pv->Hxb + Pa->r0, &ld, &one, s->Hxb + Pa->c0, &nx);
+        }
+      }
     }
-    if (getenv("MOCAP_DUMP") && t == S - 1) { FILE *df = fopen(getenv("MOCAP_DUMP"), "w"); for (int a = 0; a < nx * nx; ++a) fprintf(df, "%.17g\n", s->Hxx[a]); fclose(df); }
-    { int inf = mocap__chol(nx, s->Hxx); if (inf) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "D stage %d nx %d pivot %d\n", t, nx, inf); return MOCAP_SINGULAR; } }
-    mocap__trsm_lln(nx, s->nxn, s->Hxx, s->C);  /* U_t = L_t^-1 C_t */
-    mocap__trsm_lln(nx, nb, s->Hxx, s->Hxb);    /* E_t = L_t^-1 F_t */
-    mocap__trsv(nx, s->Hxx, s->gx, 0);          /* y_t = L_t^-1 r_t */
+    if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
+    /* U_t = L_t^-1 C_t, each panel from its first non-zero row. */
+    for (int a = 0; a < s->np; ++a) {
+      const panel_t *Pa = &s->panel[a];
+      int m = nx - Pa->r0;
+      if (m <= 0) continue;
+      const double one = 1.0;
+      dtrsm_("L", "L", "N", "N", &m, &Pa->w, &one, s->Hxx + (size_t)Pa->r0 * (size_t)nx + (size_t)Pa->r0, &nx,
+             s->C + (size_t)Pa->c0 * (size_t)nx + (size_t)Pa->r0, &nx);
+    }
+    mocap__trsm_lln(nx, nb, s->Hxx, s->Hxb); /* E_t = L_t^-1 F_t */
     mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb);
+  }
+  if (nb > 0 && mocap__chol(nb, k->Hbb)) return MOCAP_SINGULAR;
+  return MOCAP_OK;
+}
+
+/* The solve pass: right-hand sides (-g_x, -g_l, c, -g_b) in place, the
+ * solution scattered to dx and nu. */
+static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
+  const int S = k->S, nb = k->nb;
+  double *w1 = k->tmp, *w2 = k->tmp + 2 * (k->tmp ? 0 : 0);
+  for (int t = 0; t < S; ++t) {
+    stage_t *s = &k->st[t];
+    const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
+    if (nl > 0) {
+      mocap__trsv(nl, s->Hll, s->gl, 0); /* y_l */
+      /* r_x[lx] -= W^T y_l; r_b -= Wb^T y_l. */
+      double *u = k->tmp; /* nlx (or nb) values */
+      memset(u, 0, (size_t)(nlx > nb ? nlx : nb) * sizeof *u);
+      mocap__gemv(nl, nlx, 1.0, s->Hlx, s->gl, u, 1);
+      for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
+      if (s->has_lb) mocap__gemv(nl, nb, -1.0, s->Hlb, s->gl, k->gb, 1);
+      if (nc > 0) {
+        /* z = L_M^-1 (V^T y_l + c); Z^T z = W^T V L_M^-T z. */
+        w1 = k->tmp + (nlx > nb ? nlx : nb);
+        w2 = w1 + nc;
+        memcpy(w1, s->c, (size_t)nc * sizeof *w1);
+        mocap__gemv(nl, nc, 1.0, s->V, s->gl, w1, 1);
+        mocap__trsv(nc, s->M, w1, 0);
+        mocap__trsv(nc, s->M, w1, 1);
+        memset(w2, 0, (size_t)nl * sizeof *w2);
+        mocap__gemv(nl, nc, 1.0, s->V, w1, w2, 0);
+        memset(u, 0, (size_t)nlx * sizeof *u);
+        mocap__gemv(nl, nlx, 1.0, s->Hlx, w2, u, 1);
+        for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] += u[i];
+        if (s->has_lb) mocap__gemv(nl, nb, 1.0, s->Hlb, w2, k->gb, 1);
+      }
+    }
+    if (t > 0) {
+      const stage_t *pv = &k->st[t - 1];
+      const int ld = pv->nx;
+      for (int a = 0; a < pv->np; ++a) {
+        const panel_t *Pa = &pv->panel[a];
+        int kk = ld - Pa->r0;
+        if (kk <= 0) continue;
+        const double m1 = -1.0, one = 1.0;
+        const int inc = 1;
+        dgemv_("T", &kk, &Pa->w, &m1, pv->C + (size_t)Pa->c0 * (size_t)ld + (size_t)Pa->r0, &ld, pv->gx + Pa->r0, &inc,
+               &one, s->gx + Pa->c0, &inc);
+      }
+    }
+    mocap__trsv(nx, s->Hxx, s->gx, 0);
     mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, k->gb, 1);
   }
-  /* Border. */
   if (nb > 0) {
-    if (mocap__chol(nb, k->Hbb)) { if (getenv("MOCAP_DEBUG")) fprintf(stderr, "border\n"); return MOCAP_SINGULAR; }
     memcpy(k->db, k->gb, (size_t)nb * sizeof *k->db);
     mocap__trsv(nb, k->Hbb, k->db, 0);
     mocap__trsv(nb, k->Hbb, k->db, 1);
   }
-  /* Backward pass: dx_t = L_t^-T (y_t - U_t dx_{t+1} - E_t db). */
   for (int t = S - 1; t >= 0; --t) {
     stage_t *s = &k->st[t];
     double *x = k->xsol + k->xoff[t];
     memcpy(x, s->gx, (size_t)s->nx * sizeof *x);
-    if (t + 1 < S) mocap__gemv(s->nx, s->nxn, -1.0, s->C, k->xsol + k->xoff[t + 1], x, 0);
+    if (t + 1 < S) {
+      const double *xn = k->xsol + k->xoff[t + 1];
+      for (int a = 0; a < s->np; ++a) {
+        const panel_t *Pa = &s->panel[a];
+        int m = s->nx - Pa->r0;
+        if (m <= 0) continue;
+        const double m1 = -1.0, one = 1.0;
+        const int inc = 1;
+        dgemv_("N", &m, &Pa->w, &m1, s->C + (size_t)Pa->c0 * (size_t)s->nx + (size_t)Pa->r0, &s->nx, xn + Pa->c0, &inc,
+               &one, x + Pa->r0, &inc);
+      }
+    }
     mocap__gemv(s->nx, nb, -1.0, s->Hxb, k->db, x, 0);
     mocap__trsv(s->nx, s->Hxx, x, 1);
   }
-  /* Local recovery: u = y_l - W dx - Wb db; nu = L_M^-T L_M^-1 (V^T u + c);
-   * dl = L^-T (u - V nu). Then scatter everything to the global layout. */
+  /* Local recovery: u = y_l - W dx[lx] - Wb db; nu = M^-1 (V^T u + c);
+   * dl = L^-T (u - V nu). */
   const mocap_problem *p = k->p;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
     const double *x = k->xsol + k->xoff[t];
-    if (s->nl > 0) {
-      double *u = s->gl;
-      mocap__gemv(s->nl, s->nx, -1.0, s->Hlx, x, u, 0);
-      mocap__gemv(s->nl, nb, -1.0, s->Hlb, k->db, u, 0);
-      if (s->nc > 0) {
-        double *z = s->c; /* reuse c as nu of this stage */
-        mocap__gemv(s->nl, s->nc, 1.0, s->V, u, z, 1);
-        mocap__trsv(s->nc, s->M, z, 0);
-        mocap__trsv(s->nc, s->M, z, 1);
-        mocap__gemv(s->nl, s->nc, -1.0, s->V, z, u, 0);
-      }
-      mocap__trsv(s->nl, s->Hll, u, 1);
+    if (s->nl == 0) continue;
+    double *u = s->gl, *xl = k->tmp;
+    for (int i = 0; i < s->nlx; ++i) xl[i] = x[s->lxmap[i]];
+    mocap__gemv(s->nl, s->nlx, -1.0, s->Hlx, xl, u, 0);
+    if (s->has_lb) mocap__gemv(s->nl, nb, -1.0, s->Hlb, k->db, u, 0);
+    if (s->nc > 0) {
+      double *z = s->c; /* c becomes this stage's multipliers */
+      mocap__gemv(s->nl, s->nc, 1.0, s->V, u, z, 1);
+      mocap__trsv(s->nc, s->M, z, 0);
+      mocap__trsv(s->nc, s->M, z, 1);
+      mocap__gemv(s->nl, s->nc, -1.0, s->V, z, u, 0);
     }
+    mocap__trsv(s->nl, s->Hll, u, 1);
   }
   for (size_t i = 0; i < p->n_blocks; ++i) {
     const slot_t *sl = &k->slot[i];
@@ -498,14 +706,37 @@ int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, doub
                                           : k->st[sl->stage].gl + sl->off;
     memcpy(dx + k->L->var_off[i], src, (size_t)sl->size * sizeof *dx);
   }
-  for (size_t c = 0; c < p->n_con; ++c) {
-    const int *bl = mocap__term_blocks(p, &p->con[c]);
-    int stage = -1;
-    for (int i = 0; i < p->con[c].n_blocks && stage < 0; ++i)
-      if (k->slot[bl[i]].kind != K_CONST) stage = k->slot[bl[i]].stage;
-    memcpy(nu + k->L->con_off[c], k->st[stage].c + k->con_row[c], (size_t)p->con[c].n_res * sizeof *nu);
-  }
+  for (size_t c = 0; c < p->n_con; ++c)
+    memcpy(nu + k->L->con_off[c], k->st[k->con_stage[c]].c + k->con_row[c], (size_t)p->con[c].n_res * sizeof *nu);
   for (size_t i = 0; i < k->L->n_var; ++i)
     if (!isfinite(dx[i])) return MOCAP_NAN;
   return MOCAP_OK;
+}
+
+int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost, double *viol) {
+  double t0 = now_s();
+  int st = assemble(k, 1, reg, cost, viol);
+  double t1 = now_s();
+  k->t_asm += t1 - t0;
+  if (st != MOCAP_OK) return st;
+  k->factored = 0;
+  st = factorise(k);
+  if (st == MOCAP_OK) {
+    k->factored = 1;
+    st = solve_rhs(k, dx, nu);
+  }
+  k->t_lin += now_s() - t1;
+  return st;
+}
+
+int mocap__kkt_riccati_resolve(mocap__kkt_riccati *k, double *dx, double *nu, double *cost, double *viol) {
+  if (!k->factored) return MOCAP_E_INVALID;
+  double t0 = now_s();
+  int st = assemble(k, 0, 0.0, cost, viol);
+  double t1 = now_s();
+  k->t_asm += t1 - t0;
+  if (st != MOCAP_OK) return st;
+  st = solve_rhs(k, dx, nu);
+  k->t_lin += now_s() - t1;
+  return st;
 }

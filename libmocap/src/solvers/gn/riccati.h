@@ -13,8 +13,15 @@ typedef struct mocap__kkt_riccati mocap__kkt_riccati;
 
 /* MOCAP_E_UNSUPPORTED when the problem lacks the stage structure. */
 int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out);
+/* A full step: assemble H, g, A, c, factorise, solve. */
 int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost,
                              double *max_violation);
+/* A chord step: assemble only g and c at the current values and solve with
+ * the factorisation of the last full step (the lagged Gauss-Newton matrix). */
+int mocap__kkt_riccati_resolve(mocap__kkt_riccati *k, double *dx, double *nu, double *cost, double *max_violation);
+/* Seconds spent so far assembling (term evaluations and J^T J) and in the
+ * dense factorisations and solves. */
+void mocap__kkt_riccati_times(const mocap__kkt_riccati *k, double *assemble_s, double *linear_s);
 size_t mocap__kkt_riccati_bytes(const mocap__kkt_riccati *k);
 void mocap__kkt_riccati_destroy(mocap__kkt_riccati **k);
 

@@ -1,0 +1,321 @@
+/* cmd_check_jacobians.c: `mocap check-jacobians`, every analytic Jacobian of
+ * the estimator's problem against central differences, at the initial point
+ * and at randomly perturbed points, summarised per term type. */
+#define _GNU_SOURCE
+#include <getopt.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "app.h"
+
+/* Perturbation scales: a random rotation vector of this standard deviation
+ * per axis for quaternion blocks (rad), a random offset for vectors (their
+ * units: m, m/s, rad/s, m/s^2). Small enough that the residuals stay of a
+ * size where central differences are accurate to ~1e-8, large enough to move
+ * every term away from its linearisation point. */
+#define CJ_PERTURB_ROT 0.05
+#define CJ_PERTURB_VEC 0.01
+#define CJ_DEFAULT_POINTS 3
+/* Without --rel-step, every term is also checked at this multiple of the
+ * default step, and the smaller error counts (check_point says why). */
+#define CJ_RETRY_FACTOR 10.0
+#define CJ_SIM_DURATION_S 4.0
+#define CJ_SIM_IMU_RATE_HZ 120.0
+
+static void help(void) {
+  printf(
+      "usage: mocap check-jacobians [options]\n\n"
+      "Checks every analytic Jacobian of the estimator's problem against central\n"
+      "differences (relative step %g), at the initial point and at N randomly\n"
+      "perturbed points, and prints the worst relative error per term type.\n\n"
+      "  --body FILE        body file or bundled model name (default lower_body)\n"
+      "  --recording FILE   Motion-BIDS recording (_motion.tsv); default: a %g s\n"
+      "                     simulated walk at %g Hz made in memory\n"
+      "  --rate HZ          optimisation rate (default %g)\n"
+      "  --points N         perturbed points besides the initial one (default %d)\n"
+      "  --seed S           seed of the simulation and the perturbations (default 1)\n"
+      "  --rel-step H       relative finite-difference step, only this one; by default\n"
+      "                     every term is checked at %g and at %g times it, and the\n"
+      "                     smaller error counts (round-off in heavily weighted rows)\n"
+      "  -q, -v             quiet, verbose\n\n"
+      "Exit status 0 if every relative error is <= %g, 1 otherwise.\n",
+      MOCAP_CHECK_REL_STEP, CJ_SIM_DURATION_S, CJ_SIM_IMU_RATE_HZ, MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, CJ_DEFAULT_POINTS,
+      MOCAP_CHECK_REL_STEP, CJ_RETRY_FACTOR, MOCAP_CHECK_TOL);
+}
+
+/* Term types, recognised by their callback. */
+typedef struct {
+  const char *name;
+  mocap_cost_fn fn;
+  int constraint;
+  size_t count;
+  double worst;
+  int worst_point;
+  int worst_term;
+  mocap_check_result res;
+} term_type;
+
+static term_type types[] = {
+    {.name = "dynamics (6)", .fn = mocap_term_dynamics_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "placement_pos (4a)", .fn = mocap_term_placement_pos_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "placement_ori (4b)", .fn = mocap_term_placement_ori_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "hinge (5)", .fn = mocap_term_hinge_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "ori_prior (4.1)", .fn = mocap_term_ori_prior_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "vec_prior", .fn = mocap_term_vec_prior_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "mean_acc (4.2)", .fn = mocap_term_mean_acc_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "rel_ori", .fn = mocap_term_rel_ori_eval, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "joint (3), constraint", .fn = mocap_term_joint_eval, .constraint = 1, .worst = -1, .worst_term = -1},
+    {.name = "other", .fn = NULL, .constraint = 0, .worst = -1, .worst_term = -1},
+};
+static const size_t n_types = sizeof types / sizeof types[0];
+
+static term_type *type_of(mocap_cost_fn fn, int constraint) {
+  for (size_t i = 0; i + 1 < n_types; ++i)
+    if (types[i].fn == fn && types[i].constraint == constraint) return &types[i];
+  return &types[n_types - 1];
+}
+
+/* splitmix64 and Box-Muller: a reproducible stream for the perturbations. */
+static uint64_t rng_state;
+static double rng_uniform(void) {
+  uint64_t z = (rng_state += 0x9E3779B97F4A7C15ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  z ^= z >> 31;
+  return ((double)(z >> 11) + 0.5) / 9007199254740992.0;
+}
+static double rng_normal(void) {
+  double u = rng_uniform(), v = rng_uniform();
+  return sqrt(-2.0 * log(u)) * cos(2.0 * MOCAP_PI * v);
+}
+
+/* Checks every term at the current values; updates the per-type worst.
+ * Returns 0, or -1 if a callback failed (reported). */
+static int check_point(const mocap_problem *p, int point, double rel_step, int retry) {
+  int nr = mocap_problem_num_residual_blocks(p), nc = mocap_problem_num_constraint_blocks(p);
+  for (int k = 0; k < nr + nc; ++k) {
+    mocap_term_info ti;
+    int is_con = k >= nr;
+    int st = is_con ? mocap_problem_constraint_info(p, k - nr, &ti) : mocap_problem_residual_info(p, k, &ti);
+    if (st != MOCAP_OK) return app_failf("check-jacobians: term %d: cannot read it (%s)", k, mocap_status_string(st)), -1;
+    double *params[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+    int sizes[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+    mocap_block_type btypes[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+    for (int b = 0; b < ti.n_blocks; ++b) {
+      mocap_block_info bi;
+      mocap_problem_block_info(p, ti.blocks[b], &bi);
+      params[b] = bi.values;
+      sizes[b] = bi.size;
+      btypes[b] = bi.type;
+    }
+    mocap_check_result r, r2;
+    if (mocap_check_cost(ti.fn, ti.user, ti.n_residuals, ti.n_blocks, sizes, btypes, params, rel_step, &r) != MOCAP_OK) {
+      app_failf("check-jacobians: term %d (%s) at point %d: the callback failed", k, type_of(ti.fn, is_con)->name,
+                point);
+      return -1;
+    }
+    /* Round-off in a central difference grows like eps |r| / h: in rows
+     * weighted by a large square-root information (the dynamics, S ~ 1e4)
+     * a small entry next to large ones can miss the tolerance at the
+     * default step although the Jacobian is right. A wrong Jacobian misses
+     * it at every step, so the smaller error of the two steps counts. */
+    if (retry &&
+        mocap_check_cost(ti.fn, ti.user, ti.n_residuals, ti.n_blocks, sizes, btypes, params,
+                         CJ_RETRY_FACTOR * rel_step, &r2) == MOCAP_OK &&
+        r2.max_rel_error < r.max_rel_error)
+      r = r2;
+    term_type *tt = type_of(ti.fn, is_con);
+    if (point == 0) tt->count++;
+    if (r.max_rel_error > tt->worst) {
+      tt->worst = r.max_rel_error;
+      tt->worst_point = point;
+      tt->worst_term = k;
+      tt->res = r;
+    }
+  }
+  return 0;
+}
+
+/* Moves every free block: quaternions by a random rotation (right
+ * perturbation, q (x) Exp(delta)), vectors by a random offset. */
+static void perturb(mocap_problem *p) {
+  int nb = mocap_problem_num_blocks(p);
+  for (int b = 0; b < nb; ++b) {
+    mocap_block_info bi;
+    if (mocap_problem_block_info(p, b, &bi) != MOCAP_OK || bi.constant) continue;
+    if (bi.type == MOCAP_BLOCK_QUATERNION) {
+      double d[3] = {CJ_PERTURB_ROT * rng_normal(), CJ_PERTURB_ROT * rng_normal(), CJ_PERTURB_ROT * rng_normal()};
+      mocap_quat_plus(bi.values, d, bi.values);
+      mocap_quat_normalize(bi.values);
+    } else {
+      for (int i = 0; i < bi.size; ++i) bi.values[i] += CJ_PERTURB_VEC * rng_normal();
+    }
+  }
+}
+
+/* Copies every block's values to or from buf (save = 1: to buf). */
+static void save_restore(mocap_problem *p, double *buf, int save) {
+  int nb = mocap_problem_num_blocks(p);
+  size_t off = 0;
+  for (int b = 0; b < nb; ++b) {
+    mocap_block_info bi;
+    if (mocap_problem_block_info(p, b, &bi) != MOCAP_OK) continue;
+    if (save) memcpy(buf + off, bi.values, (size_t)bi.size * sizeof *buf);
+    else memcpy(bi.values, buf + off, (size_t)bi.size * sizeof *buf);
+    off += (size_t)bi.size;
+  }
+}
+
+int cmd_check_jacobians(int argc, char **argv) {
+  static const struct option longopts[] = {{"body", required_argument, 0, 'b'},
+                                           {"recording", required_argument, 0, 'r'},
+                                           {"rate", required_argument, 0, 'R'},
+                                           {"points", required_argument, 0, 'p'},
+                                           {"seed", required_argument, 0, 's'},
+                                           {"rel-step", required_argument, 0, 'H'},
+                                           APP_COMMON_LONGOPTS,
+                                           {0, 0, 0, 0}};
+  const char *body_arg = "lower_body", *rec_arg = NULL;
+  mocap_estimator_options eo = mocap_estimator_options_default();
+  unsigned long long points = CJ_DEFAULT_POINTS, seed = 1;
+  double rel_step = MOCAP_CHECK_REL_STEP;
+  int retry = 1;
+  int c;
+  optind = 1;
+  opterr = 0;
+  while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
+    switch (c) {
+      case 'b': body_arg = optarg; break;
+      case 'r': rec_arg = optarg; break;
+      case 'R':
+        if (app_parse_double(optarg, &eo.rate_hz) || eo.rate_hz <= 0)
+          return app_usage("check-jacobians", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
+        break;
+      case 'p':
+        if (app_parse_u64(optarg, &points) || points > 1000)
+          return app_usage("check-jacobians", "--points: expected a whole number 0..1000, got '%s'", optarg);
+        break;
+      case 's':
+        if (app_parse_u64(optarg, &seed))
+          return app_usage("check-jacobians", "--seed: expected a whole number >= 0, got '%s'", optarg);
+        break;
+      case 'H':
+        if (app_parse_double(optarg, &rel_step) || !(rel_step > 0) || rel_step > 0.1)
+          return app_usage("check-jacobians", "--rel-step: expected a step in (0, 0.1], got '%s'", optarg);
+        retry = 0;
+        break;
+      case 'h': help(); return APP_EXIT_OK;
+      case 'q': app_verbosity = 0; break;
+      case 'v': app_verbosity = 2; break;
+      case ':': return app_usage("check-jacobians", "option '%s' needs a value", argv[optind - 1]);
+      default: return app_usage("check-jacobians", "unknown option '%s'", argv[optind - 1]);
+    }
+  }
+  if (optind < argc) return app_usage("check-jacobians", "unexpected argument '%s'", argv[optind]);
+
+  mocap_error err;
+  mocap_error_clear(&err);
+  if (mocap_estimator_options_validate(&eo, &err) != MOCAP_OK) return app_usage("check-jacobians", "%s", err.msg);
+  mocap_body *body = app_load_body(body_arg);
+  if (!body) return APP_EXIT_INPUT;
+  mocap_recording *rec = NULL;
+  mocap_sim_result *sim = NULL;
+  mocap_estimator *est = NULL;
+  double *saved = NULL;
+  int rc = APP_EXIT_OK;
+  const mocap_recording *use = NULL;
+  if (rec_arg) {
+    if (mocap_recording_load(rec_arg, body, &rec, &err) != MOCAP_OK) {
+      rc = app_fail(&err);
+      goto done;
+    }
+    use = rec;
+  } else {
+    mocap_sim_options so = mocap_sim_options_default();
+    so.motion = MOCAP_SIM_WALK;
+    so.duration_s = CJ_SIM_DURATION_S;
+    so.imu_rate_hz = CJ_SIM_IMU_RATE_HZ;
+    so.noise = MOCAP_SIM_NOISE_MTW;
+    so.seed = (uint64_t)seed;
+    if (mocap_sim_run(body, &so, &sim, &err) != MOCAP_OK) {
+      rc = app_fail(&err);
+      goto done;
+    }
+    use = sim->rec;
+  }
+  if (mocap_estimator_create(body, use, &eo, &est, &err) != MOCAP_OK) {
+    rc = app_fail(&err);
+    goto done;
+  }
+  mocap_problem *p = mocap_estimator_problem(est);
+  int nb = mocap_problem_num_blocks(p);
+  size_t total = 0;
+  for (int b = 0; b < nb; ++b) {
+    mocap_block_info bi;
+    if (mocap_problem_block_info(p, b, &bi) == MOCAP_OK) total += (size_t)bi.size;
+  }
+  saved = malloc((total + 1) * sizeof *saved);
+  if (!saved) {
+    rc = app_failf("check-jacobians: out of memory");
+    goto done;
+  }
+  save_restore(p, saved, 1);
+  rng_state = (uint64_t)seed ^ 0x6A09E667F3BCC909ULL;
+  app_info("checking %d residual and %d constraint blocks of %s (%zu steps at %g Hz) at %llu+1 points\n",
+           mocap_problem_num_residual_blocks(p), mocap_problem_num_constraint_blocks(p),
+           rec_arg ? rec_arg : "a simulated walk", mocap_estimator_num_steps(est), eo.rate_hz, points);
+  double overall = 0.0, single = 0.0;
+  for (unsigned long long k = 0; k <= points; ++k) {
+    if (k > 0) {
+      save_restore(p, saved, 0);
+      perturb(p);
+    }
+    /* The problem's own checker, at the one step; the verdict comes from
+     * the per-term checks below, which also give the per-type breakdown. */
+    mocap_check_result all;
+    int worst_term = -1;
+    if (mocap_problem_check_jacobians(p, rel_step, &all, &worst_term) != MOCAP_OK) {
+      rc = app_failf("check-jacobians: a callback failed at point %llu (term %d)", k, worst_term);
+      goto done;
+    }
+    if (all.max_rel_error > single) single = all.max_rel_error;
+    if (app_verbosity > 1)
+      app_info("point %llu: worst relative error %.3e (term %d)\n", k, all.max_rel_error, worst_term);
+    if (check_point(p, (int)k, rel_step, retry) != 0) {
+      rc = APP_EXIT_INPUT;
+      goto done;
+    }
+  }
+  save_restore(p, saved, 0);
+
+  app_info("%-24s %8s %14s %6s\n", "term", "count", "worst rel err", "point");
+  term_type *worst = NULL;
+  for (size_t i = 0; i < n_types; ++i) {
+    term_type *t = &types[i];
+    if (t->count == 0) continue;
+    app_info("%-24s %8zu %14.3e %6d\n", t->name, t->count, t->worst, t->worst_point);
+    if (!worst || t->worst > worst->worst) worst = t;
+  }
+  if (worst) overall = worst->worst;
+  if (app_verbosity > 1) app_info("worst at the single step %g (mocap_problem_check_jacobians): %.3e\n", rel_step, single);
+  if (overall > MOCAP_CHECK_TOL) {
+    rc = app_failf("check-jacobians: %s term %d at point %d: relative error %.3e > %g (block %d, row %d, column %d: "
+                   "analytic %.9g, numeric %.9g)",
+                   worst ? worst->name : "?", worst ? worst->worst_term : -1, worst ? worst->worst_point : -1, overall,
+                   MOCAP_CHECK_TOL, worst ? worst->res.worst_block : -1, worst ? worst->res.worst_row : -1,
+                   worst ? worst->res.worst_col : -1, worst ? worst->res.analytic : 0.0,
+                   worst ? worst->res.numeric : 0.0);
+  } else {
+    app_info("all Jacobians agree with central differences: worst relative error %.3e <= %g\n", overall,
+             MOCAP_CHECK_TOL);
+  }
+done:
+  free(saved);
+  mocap_estimator_destroy(&est);
+  mocap_sim_destroy(&sim);
+  mocap_recording_destroy(&rec);
+  mocap_body_destroy(&body);
+  return rc;
+}

@@ -1,0 +1,184 @@
+/* bench_solve.c: wall time and peak memory of the Gauss-Newton solve on
+ * simulated data (docs/benchmarks.md). Each case runs in a child process so
+ * its peak RSS is its own; times are medians over repetitions.
+ *
+ *   bench_solve [--reps N] [--body lower_body] [--linear-solver riccati|cholmod]
+ *               [--case paper|walk37|scaling|all]
+ *
+ * "paper": 7 sensors, 10 s, optimisation at 10 Hz (Kok et al. 2014, sec. 6);
+ * "walk37": 37 s walk at 30 Hz; "scaling": 10 s to 10 min at 30 Hz.
+ * The IMU rate is 60 Hz (the 30 Hz rate must divide it) unless --imu-rate. */
+#define _POSIX_C_SOURCE 200809L
+#include <mocap/mocap.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int cmp_d(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+typedef struct {
+  double setup, solve, assemble, linear, search;
+  int iterations, converged;
+  double peak_mb;
+  size_t steps, vars;
+} result;
+
+static const char *g_body = "lower_body";
+static double g_imu_rate = 60.0;
+static mocap_gn_linear_solver g_ls = MOCAP_GN_AUTO;
+
+static int run_case(double duration, double rate, int reps, result *out) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s/models/%s.json", MOCAP_SOURCE_DIR, g_body);
+  mocap_body *body = NULL;
+  mocap_error err;
+  if (mocap_body_load(path, &body, &err)) {
+    fprintf(stderr, "bench: %s\n", err.msg);
+    return 1;
+  }
+  mocap_sim_options so = mocap_sim_options_default();
+  so.duration_s = duration;
+  so.imu_rate_hz = g_imu_rate;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = 1;
+  mocap_sim_result *sim = NULL;
+  if (mocap_sim_run(body, &so, &sim, &err)) {
+    fprintf(stderr, "bench: %s\n", err.msg);
+    return 1;
+  }
+  double *ts = malloc((size_t)reps * sizeof *ts), *tv = malloc((size_t)reps * sizeof *tv);
+  double *ta = malloc((size_t)reps * sizeof *ta), *tl = malloc((size_t)reps * sizeof *tl);
+  double *tq = malloc((size_t)reps * sizeof *tq);
+  for (int r = 0; r < reps; ++r) {
+    mocap_estimator_options eo = mocap_estimator_options_default();
+    eo.rate_hz = rate;
+    mocap_estimator *e = NULL;
+    double t0 = now_s();
+    if (mocap_estimator_create(body, sim->rec, &eo, &e, &err)) {
+      fprintf(stderr, "bench: %s\n", err.msg);
+      return 1;
+    }
+    double t1 = now_s();
+    mocap_gn_options go = mocap_gn_options_default();
+    go.linear_solver = g_ls;
+    mocap_gn_summary sum;
+    int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
+    double t2 = now_s();
+    if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
+      fprintf(stderr, "bench: %s\n", err.msg);
+      return 1;
+    }
+    ts[r] = t1 - t0;
+    tv[r] = t2 - t1;
+    ta[r] = sum.time_evaluate_s;
+    tl[r] = sum.time_linear_s;
+    tq[r] = sum.time_line_search_s;
+    out->iterations = sum.iterations;
+    out->converged = sum.converged;
+    out->steps = mocap_estimator_num_steps(e);
+    out->vars = sum.n_variables;
+    mocap_estimator_destroy(&e);
+  }
+  qsort(ts, (size_t)reps, sizeof *ts, cmp_d);
+  qsort(tv, (size_t)reps, sizeof *tv, cmp_d);
+  qsort(ta, (size_t)reps, sizeof *ta, cmp_d);
+  qsort(tl, (size_t)reps, sizeof *tl, cmp_d);
+  qsort(tq, (size_t)reps, sizeof *tq, cmp_d);
+  out->setup = ts[reps / 2];
+  out->solve = tv[reps / 2];
+  out->assemble = ta[reps / 2];
+  out->linear = tl[reps / 2];
+  out->search = tq[reps / 2];
+  free(ts), free(tv), free(ta), free(tl), free(tq);
+  mocap_sim_destroy(&sim);
+  mocap_body_destroy(&body);
+  return 0;
+}
+
+/* Runs one case in a child; its result and peak RSS come back through a pipe. */
+static int child_case(double duration, double rate, int reps, result *out) {
+  int fd[2];
+  if (pipe(fd)) return 1;
+  pid_t pid = fork();
+  if (pid == 0) {
+    close(fd[0]);
+    result r;
+    memset(&r, 0, sizeof r);
+    int st = run_case(duration, rate, reps, &r);
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    r.peak_mb = (double)ru.ru_maxrss / 1024.0;
+    if (write(fd[1], &r, sizeof r) != (ssize_t)sizeof r) st = 1;
+    _exit(st);
+  }
+  close(fd[1]);
+  ssize_t got = read(fd[0], out, sizeof *out);
+  close(fd[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return (got == (ssize_t)sizeof *out && WIFEXITED(status) && WEXITSTATUS(status) == 0) ? 0 : 1;
+}
+
+static void header(void) {
+  printf("| case | duration s | rate Hz | steps | variables | iterations | setup ms | solve ms | total ms | assembly ms | linear ms | line search ms | ms/step/iter | peak MB |\n");
+  printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+}
+
+static void row(const char *name, double dur, double rate, const result *r) {
+  printf("| %s | %.0f | %.0f | %zu | %zu | %d%s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.4f | %.0f |\n", name, dur,
+         rate, r->steps, r->vars, r->iterations, r->converged ? "" : " (not converged)", 1e3 * r->setup, 1e3 * r->solve,
+         1e3 * (r->setup + r->solve), 1e3 * r->assemble, 1e3 * r->linear, 1e3 * r->search,
+         1e3 * r->solve / ((double)r->steps * (r->iterations + 1)), r->peak_mb);
+  fflush(stdout);
+}
+
+int main(int argc, char **argv) {
+  int reps = 5;
+  const char *which = "all";
+  for (int i = 1; i < argc; ++i) {
+    if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--case") && i + 1 < argc) which = argv[++i];
+    else if (!strcmp(argv[i], "--body") && i + 1 < argc) g_body = argv[++i];
+    else if (!strcmp(argv[i], "--imu-rate") && i + 1 < argc) g_imu_rate = atof(argv[++i]);
+    else if (!strcmp(argv[i], "--linear-solver") && i + 1 < argc) {
+      ++i;
+      g_ls = !strcmp(argv[i], "cholmod") ? MOCAP_GN_CHOLMOD : !strcmp(argv[i], "riccati") ? MOCAP_GN_RICCATI : MOCAP_GN_AUTO;
+    } else {
+      fprintf(stderr, "usage: bench_solve [--reps N] [--case paper|walk37|scaling|all] [--body NAME] [--imu-rate HZ] [--linear-solver riccati|cholmod]\n");
+      return 2;
+    }
+  }
+  if (reps < 1) reps = 1;
+  printf("libmocap bench_solve: body %s, IMU %g Hz, MTw noise, seed 1, linear solver %s, median of %d\n\n", g_body,
+         g_imu_rate, mocap_gn_linear_solver_name(g_ls), reps);
+  header();
+  result r;
+  int bad = 0;
+  if (!strcmp(which, "paper") || !strcmp(which, "all")) {
+    if (child_case(10, 10, reps, &r) == 0) row("paper (7 sensors, 10 s, 10 Hz)", 10, 10, &r); else bad = 1;
+  }
+  if (!strcmp(which, "walk37") || !strcmp(which, "all")) {
+    if (child_case(37, 30, reps, &r) == 0) row("walk 37 s at 30 Hz", 37, 30, &r); else bad = 1;
+  }
+  if (!strcmp(which, "scaling") || !strcmp(which, "all")) {
+    const double d[] = {10, 30, 60, 120, 300, 600};
+    for (size_t i = 0; i < sizeof d / sizeof d[0]; ++i) {
+      int rr = d[i] > 100 ? 1 : reps;
+      if (child_case(d[i], 30, rr, &r) == 0) row("scaling", d[i], 30, &r); else bad = 1;
+    }
+  }
+  return bad;
+}
