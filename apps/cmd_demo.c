@@ -1,7 +1,7 @@
 /* cmd_demo.c: `mocap demo`, the README's main job on the bundled default:
- * simulate a walk with the lower-body model, pre-integrate every sensor at the
- * optimisation rate, and report how far each sensor alone drifts by dead
- * reckoning, the drift the estimator exists to remove. */
+ * simulate a walk with the lower-body model, solve it with the Gauss-Newton
+ * estimator, and print the joint-angle errors against the simulator's truth
+ * (and, for contrast, those of integrating each gyroscope alone). */
 #define _GNU_SOURCE
 #include <getopt.h>
 #include <math.h>
@@ -12,11 +12,17 @@
 
 static void help(void) {
   printf(
-      "usage: mocap demo [--out DIR] [--duration S] [--rate HZ] [--seed N]\n\n"
+      "usage: mocap demo [--out DIR] [--duration S] [--rate HZ] [--seed N] [--body FILE]\n\n"
       "Simulates a walk of the bundled lower-body model (MTw-class noise), writes the\n"
-      "recording and its truth to DIR (default out/demo), pre-integrates every sensor\n"
-      "at the optimisation rate (default 30 Hz) and prints, per sensor, how far dead\n"
-      "reckoning from the true initial state drifts from the truth.\n");
+      "recording and its truth to DIR (default out/demo), solves it at the\n"
+      "optimisation rate (default 30 Hz) and prints the joint-angle errors of the\n"
+      "estimate, and of gyroscope-only integration, against the truth.\n");
+}
+
+static int write_table(mocap_table *t, const char *dir, const char *name, mocap_error *err) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s/%s", dir, name);
+  return mocap_table_write(t, path, 0, err);
 }
 
 int cmd_demo(int argc, char **argv) {
@@ -28,8 +34,8 @@ int cmd_demo(int argc, char **argv) {
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *out = "out/demo", *body_arg = "lower_body";
-  double rate = 30.0;
   mocap_sim_options so = mocap_sim_options_default();
+  mocap_estimator_options eo = mocap_estimator_options_default();
   so.motion = MOCAP_SIM_WALK;
   so.duration_s = 20.0;
   so.imu_rate_hz = 120.0;
@@ -48,7 +54,7 @@ int cmd_demo(int argc, char **argv) {
           return app_usage("demo", "--duration: expected seconds > 0, got '%s'", optarg);
         break;
       case 'r':
-        if (app_parse_double(optarg, &rate) || rate <= 0)
+        if (app_parse_double(optarg, &eo.rate_hz) || eo.rate_hz <= 0)
           return app_usage("demo", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
         break;
       case 's':
@@ -67,52 +73,90 @@ int cmd_demo(int argc, char **argv) {
   mocap_error err;
   mocap_error_clear(&err);
   if (mocap_sim_options_validate(&so, &err) != MOCAP_OK) return app_usage("demo", "%s", err.msg);
-  if (mocap_preint_ratio(so.imu_rate_hz, rate, &err) == 0) return app_usage("demo", "--rate: %s", err.msg);
+  if (mocap_preint_ratio(so.imu_rate_hz, eo.rate_hz, &err) == 0) return app_usage("demo", "--rate: %s", err.msg);
   mocap_body *body = app_load_body(body_arg);
   if (!body) return APP_EXIT_INPUT;
   mocap_sim_result *res = NULL;
+  mocap_estimator *est = NULL;
+  mocap_table *ja = NULL, *seg = NULL, *sen = NULL, *base = NULL, *truth = NULL;
+  mocap_compare_result *cmp = NULL, *cmp_base = NULL;
+  double *tq = NULL, *tt = NULL;
   int rc = APP_EXIT_OK;
   const char *stem = "sub-sim_task-walk_tracksys-imu";
   if (mocap_sim_run(body, &so, &res, &err) != MOCAP_OK || app_mkdir_p(out, &err) != MOCAP_OK ||
-      mocap_sim_write(res, body, out, stem, &err) != MOCAP_OK) {
+      mocap_sim_write(res, body, out, stem, &err) != MOCAP_OK ||
+      mocap_estimator_create(body, res->rec, &eo, &est, &err) != MOCAP_OK) {
     rc = app_fail(&err);
     goto done;
   }
-  mocap_preint_options po = mocap_preint_options_default();
-  po.imu_rate_hz = so.imu_rate_hz;
-  po.opt_rate_hz = rate;
-  if (mocap_preint_options_validate(&po, &err) != MOCAP_OK) {
-    rc = app_usage("demo", "%s", err.msg);
+  app_info("libmocap demo: %s walking %.1f s, IMU %g Hz, MTw-class noise, seed %llu; solving at %g Hz\n",
+           body->name, so.duration_s, so.imu_rate_hz, (unsigned long long)so.seed, eo.rate_hz);
+  mocap_gn_summary sum;
+  mocap_gn_options go = mocap_gn_options_default();
+  int st = mocap_gn_solve(mocap_estimator_problem(est), &go, &sum, &err);
+  if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
+    rc = app_fail(&err);
     goto done;
   }
-  const mocap_recording *rec = res->rec;
-  app_info("libmocap demo: %s walking %.1f s, IMU %g Hz, noise mtw, seed %llu\n", body->name, so.duration_s,
-         so.imu_rate_hz, (unsigned long long)so.seed);
-  app_info("pre-integrated at %g Hz; dead reckoning of each sensor alone from the true initial state:\n", rate);
-  app_info("  %-18s %9s %14s %14s\n", "sensor", "intervals", "orient. err deg", "position err m");
-  for (size_t s = 0; s < rec->n_sensors; ++s) {
-    mocap_preint *pi = NULL;
-    if (mocap_preint_compute(&po, MOCAP_REC_GYR(rec, s, 0), MOCAP_REC_ACC(rec, s, 0), rec->n_samples, &pi, &err) !=
-        MOCAP_OK) {
-      rc = app_fail(&err);
-      goto done;
-    }
-    size_t n = pi->n_intervals + 1, ns = res->n_sensors;
-    double *pos = malloc(n * 3 * sizeof *pos), *quat = malloc(n * 4 * sizeof *quat);
-    mocap_preint_chain(pi, &res->sensor_pos[3 * s], &res->sensor_vel[3 * s], &res->sensor_quat[4 * s], pos, NULL,
-                       quat);
-    size_t last = pi->n_intervals, k = last * pi->k;
-    double d[3];
-    mocap_vec3_sub(&pos[3 * last], &res->sensor_pos[(k * ns + s) * 3], d);
-    double ang = mocap_quat_angle_between(&quat[4 * last], &res->sensor_quat[(k * ns + s) * 4]);
-    app_info("  %-18s %9zu %14.2f %14.2f\n", rec->sensor_names[s], pi->n_intervals, ang * 57.29577951308232,
-           mocap_vec3_norm(d));
-    free(pos);
-    free(quat);
-    mocap_preint_destroy(&pi);
+  app_info("gn: %s in %d iterations, %.3f s; max joint gap %.1e m; %zu variables, %zu constraints\n",
+           sum.converged ? "converged" : "NOT converged", sum.iterations, sum.wall_time_s, sum.max_violation,
+           sum.n_variables, sum.n_constraints);
+  /* The truth joint angles at the optimisation steps. */
+  size_t N = mocap_estimator_num_steps(est), k = (size_t)llround(so.imu_rate_hz / eo.rate_hz);
+  tq = malloc(N * body->n_segments * 4 * sizeof *tq);
+  tt = malloc(N * sizeof *tt);
+  if (!tq || !tt) {
+    rc = app_failf("out of memory");
+    goto done;
   }
-  app_info("outputs: %s/%s_motion.tsv (recording), %s/truth_*.tsv (ground truth)\n", out, stem, out);
+  for (size_t t = 0; t < N; ++t) {
+    tt[t] = res->time[t * k];
+    memcpy(tq + t * body->n_segments * 4, res->seg_quat + t * k * body->n_segments * 4,
+           body->n_segments * 4 * sizeof *tq);
+  }
+  if (mocap_angles_table(body, N, tt, tq, &truth) || mocap_estimator_joint_angles(est, &ja) ||
+      mocap_estimator_segments(est, &seg) || mocap_estimator_sensors(est, &sen) ||
+      mocap_estimator_gyro_baseline(est, &base)) {
+    rc = app_failf("%s: cannot build the result tables", out);
+    goto done;
+  }
+  if (write_table(ja, out, "joint_angles.tsv", &err) || write_table(seg, out, "segments.tsv", &err) ||
+      write_table(sen, out, "sensors.tsv", &err) || write_table(base, out, "gyro_only_joint_angles.tsv", &err) ||
+      mocap_compare_angles(ja, truth, -INFINITY, INFINITY, &cmp, &err) ||
+      mocap_compare_angles(base, truth, -INFINITY, INFINITY, &cmp_base, &err)) {
+    rc = app_fail(&err);
+    goto done;
+  }
+  char path[4096];
+  snprintf(path, sizeof path, "%s/errors.tsv", out);
+  if (mocap_compare_write(cmp, path, &err)) {
+    rc = app_fail(&err);
+    goto done;
+  }
+  app_info("\njoint-angle error against the truth (deg):\n");
+  app_info("  %-10s %-10s %9s %9s   %s\n", "joint", "angle", "RMSE", "max", "gyro-only RMSE");
+  for (size_t i = 0; i < cmp->n_columns; ++i) {
+    double b = NAN;
+    for (size_t j = 0; j < cmp_base->n_columns; ++j)
+      if (!strcmp(cmp_base->joint[j], cmp->joint[i]) && !strcmp(cmp_base->angle[j], cmp->angle[i]))
+        b = cmp_base->rmse_deg[j];
+    app_info("  %-10s %-10s %9.2f %9.2f   %9.2f\n", cmp->joint[i], cmp->angle[i], cmp->rmse_deg[i], cmp->max_deg[i], b);
+  }
+  app_info("\noutputs: %s/ (recording %s_motion.tsv, truth_*.tsv, joint_angles.tsv, segments.tsv,\n"
+           "         sensors.tsv, gyro_only_joint_angles.tsv, errors.tsv)\n",
+           out, stem);
+  if (!sum.converged) rc = APP_EXIT_NOT_CONVERGED;
 done:
+  free(tq);
+  free(tt);
+  mocap_compare_result_destroy(&cmp);
+  mocap_compare_result_destroy(&cmp_base);
+  mocap_table_destroy(&ja);
+  mocap_table_destroy(&seg);
+  mocap_table_destroy(&sen);
+  mocap_table_destroy(&base);
+  mocap_table_destroy(&truth);
+  mocap_estimator_destroy(&est);
   mocap_sim_destroy(&res);
   mocap_body_destroy(&body);
   return rc;

@@ -30,7 +30,7 @@ static int cmp_d(const void *a, const void *b) {
 }
 
 typedef struct {
-  double setup, solve, assemble, linear, search;
+  double setup, solve, assemble, linear, search, gnsetup;
   int iterations, converged;
   double peak_mb;
   size_t steps, vars;
@@ -61,7 +61,7 @@ static int run_case(double duration, double rate, int reps, result *out) {
   }
   double *ts = malloc((size_t)reps * sizeof *ts), *tv = malloc((size_t)reps * sizeof *tv);
   double *ta = malloc((size_t)reps * sizeof *ta), *tl = malloc((size_t)reps * sizeof *tl);
-  double *tq = malloc((size_t)reps * sizeof *tq);
+  double *tq = malloc((size_t)reps * sizeof *tq), *tg = malloc((size_t)reps * sizeof *tg);
   for (int r = 0; r < reps; ++r) {
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.rate_hz = rate;
@@ -86,6 +86,7 @@ static int run_case(double duration, double rate, int reps, result *out) {
     ta[r] = sum.time_evaluate_s;
     tl[r] = sum.time_linear_s;
     tq[r] = sum.time_line_search_s;
+    tg[r] = sum.time_setup_s;
     out->iterations = sum.iterations;
     out->converged = sum.converged;
     out->steps = mocap_estimator_num_steps(e);
@@ -97,12 +98,14 @@ static int run_case(double duration, double rate, int reps, result *out) {
   qsort(ta, (size_t)reps, sizeof *ta, cmp_d);
   qsort(tl, (size_t)reps, sizeof *tl, cmp_d);
   qsort(tq, (size_t)reps, sizeof *tq, cmp_d);
+  qsort(tg, (size_t)reps, sizeof *tg, cmp_d);
   out->setup = ts[reps / 2];
   out->solve = tv[reps / 2];
   out->assemble = ta[reps / 2];
   out->linear = tl[reps / 2];
   out->search = tq[reps / 2];
-  free(ts), free(tv), free(ta), free(tl), free(tq);
+  out->gnsetup = tg[reps / 2];
+  free(ts), free(tv), free(ta), free(tl), free(tq), free(tg);
   mocap_sim_destroy(&sim);
   mocap_body_destroy(&body);
   return 0;
@@ -133,14 +136,14 @@ static int child_case(double duration, double rate, int reps, result *out) {
 }
 
 static void header(void) {
-  printf("| case | duration s | rate Hz | steps | variables | iterations | setup ms | solve ms | total ms | assembly ms | linear ms | line search ms | ms/step/iter | peak MB |\n");
-  printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  printf("| case | duration s | rate Hz | steps | variables | iterations | setup ms | solve ms | total ms | solver setup ms | assembly ms | linear ms | line search ms | ms/step/iter | peak MB |\n");
+  printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
 }
 
 static void row(const char *name, double dur, double rate, const result *r) {
-  printf("| %s | %.0f | %.0f | %zu | %zu | %d%s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.4f | %.0f |\n", name, dur,
+  printf("| %s | %.0f | %.0f | %zu | %zu | %d%s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.4f | %.0f |\n", name, dur,
          rate, r->steps, r->vars, r->iterations, r->converged ? "" : " (not converged)", 1e3 * r->setup, 1e3 * r->solve,
-         1e3 * (r->setup + r->solve), 1e3 * r->assemble, 1e3 * r->linear, 1e3 * r->search,
+         1e3 * (r->setup + r->solve), 1e3 * r->gnsetup, 1e3 * r->assemble, 1e3 * r->linear, 1e3 * r->search,
          1e3 * r->solve / ((double)r->steps * (r->iterations + 1)), r->peak_mb);
   fflush(stdout);
 }

@@ -7,6 +7,7 @@ cd "$(dirname "$0")/.."
 
 PACKAGES=(build-essential cmake pkg-config
           libceres-dev libgoogle-glog-dev libgflags-dev libeigen3-dev libsuitesparse-dev
+          libopenblas0-serial
           check libcjson-dev
           libplplot-dev plplot-driver-cairo
           parallel)

@@ -121,7 +121,8 @@ START_TEST(test_demo) {
   ck_assert_int_eq(run(&err, "demo --out %s/demo --duration 5 > %s/demo.txt", dir, dir), 0);
   free(err);
   char *p = tu_path(dir, "demo.txt"), *txt = tu_read_file(p);
-  ck_assert_ptr_nonnull(strstr(txt, "r_lower_leg_imu"));
+  ck_assert_ptr_nonnull(strstr(txt, "r_knee"));
+  ck_assert_ptr_nonnull(strstr(txt, "converged in"));
   ck_assert_ptr_nonnull(strstr(txt, "outputs:"));
   free(txt);
   free(p);

@@ -99,6 +99,7 @@ typedef struct mocap_gn_summary {
   double time_evaluate_s;       /* residuals, Jacobians and assembly of the KKT system */
   double time_linear_s;         /* factorisation and solves */
   double time_line_search_s;    /* evaluations of the primal-dual residual */
+  double time_setup_s;          /* structure analysis and workspace, before the first iteration */
   mocap_gn_linear_solver linear_solver;  /* the one used */
   size_t n_variables, n_residuals, n_constraints;
   size_t workspace_bytes;       /* allocated once by the solver */

@@ -209,6 +209,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN;
   double te = 0.0, tl = 0.0;
   if ((st = pd_norm(&w, nu, &pd, NULL, NULL))) goto out_eval;
+  sum->time_setup_s = now_s() - t0;
   sum->status = MOCAP_NOT_CONVERGED;
   sum->message = "iteration limit reached";
   int chord = 0, n_chord = 0;

@@ -56,7 +56,8 @@ struct mocap__kkt_riccati {
   int S, nb;
   stage_t *st;
   slot_t *slot;
-  int *con_order;             /* constraints (any order; assembly is by slot) */
+  int *res_order, *res_start; /* residuals grouped by first stage; group S = no stage (global) */
+  int *con_order, *con_start; /* constraints grouped by stage */
   int *con_stage, *con_row;
   int *ibuf;                  /* lxmap and panels */
   panel_t *pbuf;
@@ -89,6 +90,9 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->st);
   free(k->slot);
   free(k->con_order);
+  free(k->con_start);
+  free(k->res_order);
+  free(k->res_start);
   free(k->con_stage);
   free(k->con_row);
   free(k->ibuf);
@@ -143,9 +147,15 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   k->slot = calloc(nblk, sizeof *k->slot);
   k->con_stage = malloc(ncon * sizeof *k->con_stage);
   k->con_row = malloc(ncon * sizeof *k->con_row);
+  k->res_order = malloc((p->n_res ? p->n_res : 1) * sizeof *k->res_order);
+  k->res_start = calloc((size_t)S + 2, sizeof *k->res_start);
+  k->con_order = malloc(ncon * sizeof *k->con_order);
+  k->con_start = calloc((size_t)S + 1, sizeof *k->con_start);
   int *colr0 = NULL; /* per block: first coupled row of its column block in C_{stage-1} */
   int st = MOCAP_OK;
-  if (!k->st || !k->slot || !k->con_stage || !k->con_row) goto nomem;
+  if (!k->st || !k->slot || !k->con_stage || !k->con_row || !k->res_order || !k->res_start || !k->con_order ||
+      !k->con_start)
+    goto nomem;
   for (size_t i = 0; i < p->n_blocks; ++i) {
     const mocap__block *b = &p->blocks[i];
     k->slot[i].size = b->tsize;
@@ -201,6 +211,26 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     k->con_row[c] = s->nc;
     s->nc += p->con[c].n_res;
   }
+  /* Group residuals by their first stage and constraints by stage (counting
+   * sorts), so a stage can be assembled and factorised in one sweep. */
+  for (size_t r = 0; r < p->n_res; ++r) {
+    int lo = 0, hi = 0, g;
+    int grp = term_stages(p, &p->res[r], &lo, &hi, &g) ? lo : S;
+    k->res_start[grp + 1]++;
+  }
+  for (int t = 0; t <= S; ++t) k->res_start[t + 1] += k->res_start[t];
+  for (size_t r = 0; r < p->n_res; ++r) {
+    int lo = 0, hi = 0, g;
+    int grp = term_stages(p, &p->res[r], &lo, &hi, &g) ? lo : S;
+    k->res_order[k->res_start[grp]++] = (int)r;
+  }
+  for (int t = S; t > 0; --t) k->res_start[t] = k->res_start[t - 1];
+  k->res_start[0] = 0;
+  for (size_t c = 0; c < p->n_con; ++c) k->con_start[k->con_stage[c] + 1]++;
+  for (int t = 0; t < S; ++t) k->con_start[t + 1] += k->con_start[t];
+  for (size_t c = 0; c < p->n_con; ++c) k->con_order[k->con_start[k->con_stage[c]]++] = (int)c;
+  for (int t = S; t > 0; --t) k->con_start[t] = k->con_start[t - 1];
+  k->con_start[0] = 0;
   /* 4. Which x blocks meet local blocks (compressed H_lx), which stages'
    * local blocks meet the border, and the first row of each column block of
    * C_t. */
@@ -385,8 +415,24 @@ fail:
 }
 
 /* dest (column-major, leading dimension ld) at (ro, co) += Ji^T Jj, Ji m x ni,
- * Jj m x nj row-major. */
+ * Jj m x nj row-major. 3 x 3 blocks (positions, velocities, rotations) are
+ * the common case and get their own kernel. */
 static void add_jtj(double *dest, int ld, int ro, int co, const double *Ji, int ni, const double *Jj, int nj, int m) {
+  if (ni == 3 && nj == 3) {
+    double s00 = 0, s01 = 0, s02 = 0, s10 = 0, s11 = 0, s12 = 0, s20 = 0, s21 = 0, s22 = 0;
+    for (int r = 0; r < m; ++r) {
+      const double a0 = Ji[3 * r], a1 = Ji[3 * r + 1], a2 = Ji[3 * r + 2];
+      const double b0 = Jj[3 * r], b1 = Jj[3 * r + 1], b2 = Jj[3 * r + 2];
+      s00 += a0 * b0, s01 += a0 * b1, s02 += a0 * b2;
+      s10 += a1 * b0, s11 += a1 * b1, s12 += a1 * b2;
+      s20 += a2 * b0, s21 += a2 * b1, s22 += a2 * b2;
+    }
+    double *c0 = dest + (size_t)co * (size_t)ld + ro, *c1 = c0 + ld, *c2 = c1 + ld;
+    c0[0] += s00, c0[1] += s10, c0[2] += s20;
+    c1[0] += s01, c1[1] += s11, c1[2] += s21;
+    c2[0] += s02, c2[1] += s12, c2[2] += s22;
+    return;
+  }
   for (int b = 0; b < nj; ++b) {
     double *col = dest + (size_t)(co + b) * (size_t)ld + ro;
     for (int a = 0; a < ni; ++a) {
@@ -405,99 +451,119 @@ static void add_jtr(double *g, int off, const double *J, int n, const double *r,
   }
 }
 
-/* Evaluates every term at the current values into the right-hand sides
- * (-g, c) and, if with_matrix, H and A. */
-static int assemble(mocap__kkt_riccati *k, int with_matrix, double reg, double *cost, double *viol) {
-  const mocap_problem *p = k->p;
+/* Zeroes stage t's matrix blocks (contiguous in the pool) and right-hand sides. */
+static void zero_stage(mocap__kkt_riccati *k, int t, int with_matrix) {
+  stage_t *s = &k->st[t];
   if (with_matrix) {
-    memset(k->mpool, 0, k->mlen * sizeof *k->mpool);
-    memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
+    /* Only what assembly accumulates into and the factorisation reads: the
+     * lower triangles of the symmetric blocks, C from each panel's first row,
+     * and the rectangular blocks; V and M are overwritten. */
+    for (int j = 0; j < s->nx; ++j) memset(s->Hxx + (size_t)j * (size_t)s->nx + j, 0, (size_t)(s->nx - j) * sizeof(double));
+    for (int j = 0; j < s->nl; ++j) memset(s->Hll + (size_t)j * (size_t)s->nl + j, 0, (size_t)(s->nl - j) * sizeof(double));
+    for (int a = 0; a < s->np; ++a) {
+      const panel_t *P = &s->panel[a];
+      for (int j = P->c0; j < P->c0 + P->w; ++j)
+        memset(s->C + (size_t)j * (size_t)s->nx + P->r0, 0, (size_t)(s->nx - P->r0) * sizeof(double));
+    }
+    memset(s->Hlx, 0, (size_t)(s->V - s->Hlx) * sizeof(double)); /* Hlx, Hlb, Hxb, A */
   }
-  memset(k->rpool, 0, k->rlen * sizeof *k->rpool);
-  memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
-  double c_sum = 0.0, v_max = 0.0;
+  memset(s->gx, 0, (size_t)(s->c + s->nc - s->gx) * sizeof *s->gx);
+}
+
+/* Accumulates residual term n: -J^T r always, J^T J if with_matrix. */
+static int acc_residual(mocap__kkt_riccati *k, size_t n, int with_matrix, double *cost) {
+  const mocap_problem *p = k->p;
   double *r = k->scratch, *jmem = k->scratch + MOCAP_PROBLEM_MAX_RESIDUALS;
   double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
-  for (size_t n = 0; n < p->n_res; ++n) {
-    const mocap__term *t = &p->res[n];
-    const int *bl = mocap__term_blocks(p, t);
-    double *jm = jmem;
-    for (int i = 0; i < t->n_blocks; ++i) {
-      cols[i] = p->blocks[bl[i]].tsize;
-      J[i] = p->blocks[bl[i]].constant ? NULL : jm;
-      if (J[i]) jm += (size_t)t->n_res * (size_t)cols[i];
-    }
-    if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
-    c_sum += 0.5 * mocap__loss_apply(&t->loss, r, t->n_res, J, cols, t->n_blocks);
-    const int m = t->n_res;
-    for (int i = 0; i < t->n_blocks; ++i) {
-      const slot_t *si = &k->slot[bl[i]];
-      if (si->kind == K_CONST) continue;
-      stage_t *s = si->kind == K_B ? NULL : &k->st[si->stage];
-      if (si->kind == K_X) add_jtr(s->gx, si->off, J[i], si->size, r, m);
-      else if (si->kind == K_L) add_jtr(s->gl, si->off, J[i], si->size, r, m);
-      else add_jtr(k->gb, si->off, J[i], si->size, r, m);
-      if (!with_matrix) continue;
-      for (int j = 0; j < t->n_blocks; ++j) {
-        const slot_t *sj = &k->slot[bl[j]];
-        if (sj->kind == K_CONST) continue;
-        const double *Ji = J[i], *Jj = J[j];
-        switch (si->kind * 4 + sj->kind) {
-          case K_X * 4 + K_X:
-            if (si->stage == sj->stage) {
-              if (si->off >= sj->off) add_jtj(s->Hxx, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-            } else if (si->stage + 1 == sj->stage) {
-              add_jtj(s->C, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-            }
-            break;
-          case K_L * 4 + K_L:
-            if (si->off >= sj->off) add_jtj(s->Hll, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-            break;
-          case K_L * 4 + K_X: add_jtj(s->Hlx, s->nl, si->off, sj->lxoff, Ji, si->size, Jj, sj->size, m); break;
-          case K_L * 4 + K_B: add_jtj(s->Hlb, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
-          case K_X * 4 + K_B: add_jtj(s->Hxb, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
-          case K_B * 4 + K_B:
-            if (si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-            break;
-          default: break; /* the transposed pairs are implied */
-        }
+  const mocap__term *t = &p->res[n];
+  const int *bl = mocap__term_blocks(p, t);
+  double *jm = jmem;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    cols[i] = p->blocks[bl[i]].tsize;
+    J[i] = p->blocks[bl[i]].constant ? NULL : jm;
+    if (J[i]) jm += (size_t)t->n_res * (size_t)cols[i];
+  }
+  if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
+  *cost += 0.5 * mocap__loss_apply(&t->loss, r, t->n_res, J, cols, t->n_blocks);
+  const int m = t->n_res;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    const slot_t *si = &k->slot[bl[i]];
+    if (si->kind == K_CONST) continue;
+    stage_t *s = si->kind == K_B ? NULL : &k->st[si->stage];
+    if (si->kind == K_X) add_jtr(s->gx, si->off, J[i], si->size, r, m);
+    else if (si->kind == K_L) add_jtr(s->gl, si->off, J[i], si->size, r, m);
+    else add_jtr(k->gb, si->off, J[i], si->size, r, m);
+    if (!with_matrix) continue;
+    for (int j = 0; j < t->n_blocks; ++j) {
+      const slot_t *sj = &k->slot[bl[j]];
+      if (sj->kind == K_CONST) continue;
+      const double *Ji = J[i], *Jj = J[j];
+      switch (si->kind * 4 + sj->kind) {
+        case K_X * 4 + K_X:
+          if (si->stage == sj->stage) {
+            if (si->off >= sj->off) add_jtj(s->Hxx, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+          } else if (si->stage + 1 == sj->stage) {
+            add_jtj(s->C, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+          }
+          break;
+        case K_L * 4 + K_L:
+          if (si->off >= sj->off) add_jtj(s->Hll, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+          break;
+        case K_L * 4 + K_X: add_jtj(s->Hlx, s->nl, si->off, sj->lxoff, Ji, si->size, Jj, sj->size, m); break;
+        case K_L * 4 + K_B: add_jtj(s->Hlb, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
+        case K_X * 4 + K_B: add_jtj(s->Hxb, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
+        case K_B * 4 + K_B:
+          if (si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+          break;
+        default: break; /* the transposed pairs are implied */
       }
     }
   }
-  for (size_t n = 0; n < p->n_con; ++n) {
-    const mocap__term *t = &p->con[n];
-    const int *bl = mocap__term_blocks(p, t);
-    double *jm = jmem;
-    for (int i = 0; i < t->n_blocks; ++i) {
-      cols[i] = p->blocks[bl[i]].tsize;
-      J[i] = (p->blocks[bl[i]].constant || !with_matrix) ? NULL : jm;
-      if (J[i]) jm += (size_t)t->n_res * (size_t)cols[i];
-    }
-    if (!mocap__term_eval(p, t, r, with_matrix ? J : NULL, jm)) return MOCAP_E_INVALID;
-    stage_t *s = &k->st[k->con_stage[n]];
-    int row0 = k->con_row[n];
-    for (int a = 0; a < t->n_res; ++a) {
-      s->c[row0 + a] = r[a];
-      if (!(fabs(r[a]) <= v_max)) v_max = fabs(r[a]);
-    }
-    if (!with_matrix) continue;
-    for (int i = 0; i < t->n_blocks; ++i) {
-      const slot_t *si = &k->slot[bl[i]];
-      if (si->kind == K_CONST) continue;
-      for (int a = 0; a < t->n_res; ++a)
-        for (int b = 0; b < si->size; ++b)
-          s->A[(size_t)(si->off + b) * (size_t)s->nc + (size_t)(row0 + a)] += J[i][a * si->size + b];
-    }
+  return MOCAP_OK;
+}
+
+/* Accumulates constraint term n: c always, A if with_matrix. */
+static int acc_constraint(mocap__kkt_riccati *k, size_t n, int with_matrix, double *viol) {
+  const mocap_problem *p = k->p;
+  double *r = k->scratch, *jmem = k->scratch + MOCAP_PROBLEM_MAX_RESIDUALS;
+  double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  const mocap__term *t = &p->con[n];
+  const int *bl = mocap__term_blocks(p, t);
+  double *jm = jmem;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    J[i] = (p->blocks[bl[i]].constant || !with_matrix) ? NULL : jm;
+    if (J[i]) jm += (size_t)t->n_res * (size_t)p->blocks[bl[i]].tsize;
   }
-  if (with_matrix) {
-    for (int t = 0; t < k->S; ++t) {
-      stage_t *s = &k->st[t];
-      for (int i = 0; i < s->nx; ++i) s->Hxx[(size_t)i * (size_t)s->nx + (size_t)i] += reg;
-      for (int i = 0; i < s->nl; ++i) s->Hll[(size_t)i * (size_t)s->nl + (size_t)i] += reg;
-    }
-    for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
+  if (!mocap__term_eval(p, t, r, with_matrix ? J : NULL, jm)) return MOCAP_E_INVALID;
+  stage_t *s = &k->st[k->con_stage[n]];
+  int row0 = k->con_row[n];
+  for (int a = 0; a < t->n_res; ++a) {
+    s->c[row0 + a] = r[a];
+    if (!(fabs(r[a]) <= *viol)) *viol = fabs(r[a]);
   }
+  if (!with_matrix) return MOCAP_OK;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    const slot_t *si = &k->slot[bl[i]];
+    if (si->kind == K_CONST) continue;
+    for (int a = 0; a < t->n_res; ++a)
+      for (int b = 0; b < si->size; ++b)
+        s->A[(size_t)(si->off + b) * (size_t)s->nc + (size_t)(row0 + a)] += J[i][a * si->size + b];
+  }
+  return MOCAP_OK;
+}
+
+/* Right-hand sides only, all terms (the chord step). */
+static int assemble_rhs(mocap__kkt_riccati *k, double *cost, double *viol) {
+  const mocap_problem *p = k->p;
+  for (int t = 0; t < k->S; ++t) zero_stage(k, t, 0);
+  memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
+  double c_sum = 0.0, v_max = 0.0;
+  int st;
+  for (size_t n = 0; n < p->n_res; ++n)
+    if ((st = acc_residual(k, n, 0, &c_sum))) return st;
+  for (size_t n = 0; n < p->n_con; ++n)
+    if ((st = acc_constraint(k, n, 0, &v_max))) return st;
   *cost = c_sum;
   *viol = v_max;
   return (isfinite(c_sum) && isfinite(v_max)) ? MOCAP_OK : MOCAP_NAN;
@@ -519,11 +585,13 @@ static void scatter_rows(stage_t *s, const double *T, int nb, double alpha) {
       s->Hxb[(size_t)j * (size_t)s->nx + (size_t)s->lxmap[i]] += alpha * T[(size_t)j * (size_t)s->nlx + (size_t)i];
 }
 
-/* The factorisation pass (matrix only). */
-static int factorise(mocap__kkt_riccati *k) {
-  const int S = k->S, nb = k->nb;
-  for (int t = 0; t < S; ++t) {
+/* Factorises stage t (its blocks assembled, stage t-1 factorised). */
+static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
+  const int nb = k->nb;
+  {
     stage_t *s = &k->st[t];
+    for (int i = 0; i < s->nx; ++i) s->Hxx[(size_t)i * (size_t)s->nx + (size_t)i] += reg;
+    for (int i = 0; i < s->nl; ++i) s->Hll[(size_t)i * (size_t)s->nl + (size_t)i] += reg;
     const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
     if (nl > 0) {
       if (mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
@@ -602,7 +670,6 @@ static int factorise(mocap__kkt_riccati *k) {
     mocap__trsm_lln(nx, nb, s->Hxx, s->Hxb); /* E_t = L_t^-1 F_t */
     mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb);
   }
-  if (nb > 0 && mocap__chol(nb, k->Hbb)) return MOCAP_SINGULAR;
   return MOCAP_OK;
 }
 
@@ -713,26 +780,60 @@ static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
   return MOCAP_OK;
 }
 
+/* A full step in one sweep over the stages: assemble stage t (the terms
+ * whose first stage is t also reach into stage t+1) and factorise it while
+ * its blocks are still in cache; then the border; then the solve pass. */
 int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost, double *viol) {
-  double t0 = now_s();
-  int st = assemble(k, 1, reg, cost, viol);
-  double t1 = now_s();
-  k->t_asm += t1 - t0;
-  if (st != MOCAP_OK) return st;
+  const mocap_problem *p = k->p;
+  const int S = k->S;
+  double t_fact = 0.0, t0 = now_s();
+  int st = MOCAP_OK;
+  double c_sum = 0.0, v_max = 0.0;
   k->factored = 0;
-  st = factorise(k);
-  if (st == MOCAP_OK) {
-    k->factored = 1;
-    st = solve_rhs(k, dx, nu);
+  memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
+  memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
+  /* Global terms first: they touch only the border. */
+  for (int n = k->res_start[S]; n < k->res_start[S + 1]; ++n)
+    if ((st = acc_residual(k, (size_t)k->res_order[n], 1, &c_sum))) goto done;
+  zero_stage(k, 0, 1);
+  for (int t = 0; t < S; ++t) {
+    if (t + 1 < S) zero_stage(k, t + 1, 1);
+    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
+      if ((st = acc_residual(k, (size_t)k->res_order[n], 1, &c_sum))) goto done;
+    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n)
+      if ((st = acc_constraint(k, (size_t)k->con_order[n], 1, &v_max))) goto done;
+    double tf = now_s();
+    st = factor_stage(k, t, reg);
+    t_fact += now_s() - tf;
+    if (st) goto done;
   }
-  k->t_lin += now_s() - t1;
+  if (!isfinite(c_sum) || !isfinite(v_max)) {
+    st = MOCAP_NAN;
+    goto done;
+  }
+  {
+    double tf = now_s();
+    for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
+    if (k->nb > 0 && mocap__chol(k->nb, k->Hbb)) st = MOCAP_SINGULAR;
+    if (st == MOCAP_OK) {
+      k->factored = 1;
+      st = solve_rhs(k, dx, nu);
+    }
+    t_fact += now_s() - tf;
+  }
+done:
+  (void)p;
+  *cost = c_sum;
+  *viol = v_max;
+  k->t_lin += t_fact;
+  k->t_asm += now_s() - t0 - t_fact;
   return st;
 }
 
 int mocap__kkt_riccati_resolve(mocap__kkt_riccati *k, double *dx, double *nu, double *cost, double *viol) {
   if (!k->factored) return MOCAP_E_INVALID;
   double t0 = now_s();
-  int st = assemble(k, 0, 0.0, cost, viol);
+  int st = assemble_rhs(k, cost, viol);
   double t1 = now_s();
   k->t_asm += t1 - t0;
   if (st != MOCAP_OK) return st;
