@@ -25,9 +25,11 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
   endif()
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
-if(TARGET test_apps)
-  add_dependencies(test_apps mocap_app)
-endif()
+foreach(t test_apps test_gn test_estimator)
+  if(TARGET ${t})
+    add_dependencies(${t} mocap_app)
+  endif()
+endforeach()
 
 # The install test: install into a scratch prefix and build a consumer against
 # it (not in a sanitizer build, whose static library needs the sanitizer runtime).

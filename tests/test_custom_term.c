@@ -278,7 +278,7 @@ START_TEST(test_fit_unstaged) {
   mocap_error err;
   mocap_error_clear(&err);
   int st = mocap_gn_solve(p, &opt, &sum, &err);
-  ck_assert_msg(st == MOCAP_OK && sum.converged, "gn: %s (%s)", mocap_status_string(st), err.msg);
+  ck_assert_msg(st == MOCAP_OK && sum.converged, "gn: %s (%s; %s after %d iterations, violation %g)", mocap_status_string(st), err.msg, sum.message, sum.iterations, sum.max_violation);
   ck_assert_int_eq(sum.linear_solver, MOCAP_GN_CHOLMOD);
   ck_assert_double_lt(sum.final_cost, sum.initial_cost);
   ck_assert_double_le(sum.max_violation, opt.constraint_tol);
@@ -435,7 +435,7 @@ static void solve_circle(const mocap_loss *loss, double centre[2], double *radiu
   mocap_error err;
   mocap_error_clear(&err);
   int st = mocap_gn_solve(p, &opt, &sum, &err);
-  ck_assert_msg(st == MOCAP_OK && sum.converged, "gn: %s (%s)", mocap_status_string(st), err.msg);
+  ck_assert_msg(st == MOCAP_OK && sum.converged, "gn: %s (%s; %s after %d iterations, violation %g)", mocap_status_string(st), err.msg, sum.message, sum.iterations, sum.max_violation);
   mocap_problem_destroy(&p);
 }
 

@@ -77,11 +77,213 @@ START_TEST(test_riccati_matches_cholmod_first_step) {
 }
 END_TEST
 
+/* Copies every block's values, to restore a problem to its initial point. */
+static double *snapshot(mocap_problem *p, size_t *n_out) {
+  size_t n = 0;
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    n += (size_t)bi.size;
+  }
+  double *v = malloc(n * sizeof *v), *q = v;
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    memcpy(q, bi.values, (size_t)bi.size * sizeof *q);
+    q += bi.size;
+  }
+  *n_out = n;
+  return v;
+}
+
+static void restore(mocap_problem *p, const double *v) {
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    memcpy(bi.values, v, (size_t)bi.size * sizeof *v);
+    v += bi.size;
+  }
+}
+
+/* Largest difference between the problem's values and a snapshot. */
+static double max_diff(mocap_problem *p, const double *v) {
+  double m = 0.0;
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    double sgn = 1.0;
+    if (bi.type == MOCAP_BLOCK_QUATERNION) { /* q and -q are the same rotation */
+      double d = 0;
+      for (int i = 0; i < 4; ++i) d += bi.values[i] * v[i];
+      sgn = d < 0 ? -1.0 : 1.0;
+    }
+    for (int i = 0; i < bi.size; ++i) m = fmax(m, fabs(bi.values[i] - sgn * v[i]));
+    v += bi.size;
+  }
+  return m;
+}
+
+/* Agreement of two converged solutions (m, m/s, quaternion components). */
+#define TOL_SOLUTIONS 1e-5
+
+START_TEST(test_riccati_and_cholmod_same_solution) {
+  mocap_estimator *e = make_estimator(4.0, 60.0, 10.0, 3);
+  mocap_problem *p = mocap_estimator_problem(e);
+  size_t n;
+  double *x0 = snapshot(p, &n);
+  mocap_gn_options o = mocap_gn_options_default();
+  mocap_gn_summary s1, s2;
+  mocap_error err;
+  o.linear_solver = MOCAP_GN_CHOLMOD;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s2, &err), MOCAP_OK);
+  ck_assert_int_eq(s2.linear_solver, MOCAP_GN_CHOLMOD);
+  double *xc = snapshot(p, &n);
+  restore(p, x0);
+  o.linear_solver = MOCAP_GN_AUTO;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s1, &err), MOCAP_OK);
+  ck_assert_int_eq(s1.linear_solver, MOCAP_GN_RICCATI);
+  double d = max_diff(p, xc);
+  printf("riccati %d iterations cost %.9g, cholmod %d iterations cost %.9g, max value difference %.2e\n",
+         s1.iterations, s1.final_cost, s2.iterations, s2.final_cost, d);
+  ck_assert(s1.converged && s2.converged);
+  ck_assert_double_le(d, TOL_SOLUTIONS);
+  ck_assert_double_le(fabs(s1.final_cost - s2.final_cost), 1e-7 * s2.final_cost);
+  ck_assert_double_le(s1.max_violation, MOCAP_GN_DEFAULT_CONSTRAINT_TOL);
+  ck_assert_uint_eq(s1.n_variables, mocap_problem_num_variables(p));
+  ck_assert_uint_eq(s1.n_constraints, mocap_problem_num_constraints(p));
+  /* Chord steps (a lagged factorisation) reach the same point. */
+  restore(p, x0);
+  o.max_chord = 3;
+  mocap_gn_summary s3;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s3, &err), MOCAP_OK);
+  printf("with chord steps: %d iterations, %d factorisations, difference %.2e\n", s3.iterations, s3.factorisations,
+         max_diff(p, xc));
+  ck_assert_double_le(max_diff(p, xc), TOL_SOLUTIONS);
+  free(x0), free(xc);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
+START_TEST(test_constant_blocks_and_limits) {
+  mocap_estimator *e = make_estimator(3.0, 60.0, 10.0, 5);
+  mocap_problem *p = mocap_estimator_problem(e);
+  /* Hold every Euclidean global block (the biases) constant: no border. */
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    if (bi.stage == MOCAP_STAGE_NONE) mocap_problem_set_constant(p, b, 1);
+  }
+  size_t n;
+  double *x0 = snapshot(p, &n);
+  mocap_gn_options o = mocap_gn_options_default();
+  mocap_gn_summary s;
+  mocap_error err;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s, &err), MOCAP_OK);
+  ck_assert(s.converged);
+  /* The constant blocks did not move. */
+  const double *v = x0;
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    if (bi.constant)
+      for (int i = 0; i < bi.size; ++i) ck_assert_double_eq(bi.values[i], v[i]);
+    v += bi.size;
+  }
+  /* One iteration only: not converged, but the point moved and is reported. */
+  restore(p, x0);
+  o.max_iterations = 1;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s, &err), MOCAP_NOT_CONVERGED);
+  ck_assert(!s.converged);
+  ck_assert_int_eq(s.iterations, 1);
+  ck_assert_double_gt(max_diff(p, x0), 0.0);
+  ck_assert_double_lt(s.final_cost, s.initial_cost);
+  free(x0);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
+static int lin_cost(void *user, double **x, double *r, double **J) {
+  (void)user;
+  r[0] = x[0][0] - 1.0;
+  r[1] = x[0][1] + 2.0;
+  if (J && J[0]) {
+    J[0][0] = 1, J[0][1] = 0, J[0][2] = 0, J[0][3] = 1;
+  }
+  return 1;
+}
+
+START_TEST(test_options_and_unsupported) {
+  mocap_error err;
+  mocap_gn_options o = mocap_gn_options_default();
+  ck_assert_int_eq(mocap_gn_options_validate(&o, &err), MOCAP_OK);
+  mocap_gn_options bad[8];
+  for (int i = 0; i < 8; ++i) bad[i] = o;
+  bad[0].max_iterations = 0;
+  bad[1].constraint_tol = -1;
+  bad[2].step_tol = 0;
+  bad[3].damping = -1;
+  bad[4].armijo = 0.7;
+  bad[5].backtrack = 1.0;
+  bad[6].max_chord = -2;
+  bad[7].chord_ratio = 1.5;
+  const char *field[8] = {"max_iterations", "constraint_tol", "step_tol", "damping", "armijo", "backtrack", "max_chord", "chord_ratio"};
+  for (int i = 0; i < 8; ++i) {
+    ck_assert_int_eq(mocap_gn_options_validate(&bad[i], &err), MOCAP_E_INVALID);
+    ck_assert_msg(strstr(err.msg, field[i]), "'%s' lacks '%s'", err.msg, field[i]);
+  }
+  /* A problem without stages: RICCATI refuses with a message, AUTO falls back. */
+  mocap_problem *p = NULL;
+  ck_assert_int_eq(mocap_problem_create(&p), MOCAP_OK);
+  double x[2] = {0, 0};
+  int b = mocap_problem_add_block(p, x, 2, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
+  ck_assert_int_ge(mocap_problem_add_residual(p, lin_cost, NULL, 2, 1, &b, NULL), 0);
+  o.linear_solver = MOCAP_GN_RICCATI;
+  mocap_gn_summary s;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s, &err), MOCAP_E_UNSUPPORTED);
+  ck_assert_ptr_nonnull(strstr(err.msg, "stage"));
+  o.linear_solver = MOCAP_GN_AUTO;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s, &err), MOCAP_OK);
+  ck_assert_int_eq(s.linear_solver, MOCAP_GN_CHOLMOD);
+  /* Within the step tolerance: the damping mu = 1e-9 leaves 1e-9 of the first step. */
+  ck_assert_double_eq_tol(x[0], 1.0, 1e-8);
+  ck_assert_double_eq_tol(x[1], -2.0, 1e-8);
+  mocap_problem_destroy(&p);
+  ck_assert_ptr_null(p);
+  mocap_problem_destroy(&p); /* NULL is a no-op */
+}
+END_TEST
+
+START_TEST(test_solve_exit_status_not_converged) {
+  char *dir = tu_mkdtemp(), cmd[8192], *err = NULL;
+  snprintf(cmd, sizeof cmd, "%s simulate -q --body lower_body --duration 4 --imu-rate 60 --out %s/s", MOCAP_APP, dir);
+  ck_assert_int_eq(tu_run(cmd, NULL), 0);
+  snprintf(cmd, sizeof cmd,
+           "%s solve -q --body lower_body --recording %s/s/sub-sim_task-walk_tracksys-imu_motion.tsv --rate 10 "
+           "--max-iterations 1 --out %s/o",
+           MOCAP_APP, dir, dir);
+  ck_assert_int_eq(tu_run(cmd, &err), 3);
+  free(err);
+  char *p = tu_path(dir, "o/summary.json"), *txt = tu_read_file(p);
+  ck_assert_ptr_nonnull(txt);
+  ck_assert_ptr_nonnull(strstr(txt, "\"converged\": false"));
+  free(txt);
+  free(p);
+  p = tu_path(dir, "o/joint_angles.tsv");
+  ck_assert(tu_exists(p));
+  free(p);
+  free(dir);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("gn");
   TCase *tc = tcase_create("gn");
   tcase_set_timeout(tc, 120);
   tcase_add_test(tc, test_riccati_matches_cholmod_first_step);
+  tcase_add_test(tc, test_riccati_and_cholmod_same_solution);
+  tcase_add_test(tc, test_constant_blocks_and_limits);
+  tcase_add_test(tc, test_options_and_unsupported);
+  tcase_add_test(tc, test_solve_exit_status_not_converged);
   suite_add_tcase(s, tc);
   return tu_run_suite(s);
 }

@@ -49,6 +49,8 @@
 
 /* Steps of iterative refinement after the regularised solve. */
 #define KKT_REFINE_STEPS 2
+/* Refinement steps at most, when the backward error is slow to fall. */
+#define KKT_REFINE_MAX 20
 /* The shift of H's diagonal in the factorised matrix only (see above). */
 #define KKT_PRIMAL_SHIFT MOCAP__KKT_EPS
 /* Largest accepted backward error of the refined solution (per block row, see
@@ -58,6 +60,7 @@
 #define KKT_BACKWARD_TOL 1e-6
 
 struct mocap__kkt_cholmod {
+  double eps_dual; /* the dual shift of the last factorisation */
   const mocap_problem *p;
   const mocap__layout *L;
   size_t n_var, n_con, n;
@@ -454,7 +457,7 @@ static void kkt_matvec(const mocap__kkt_cholmod *k, const double *x, double *y) 
     y[j] += yj + Kx[end] * xj;
   }
   for (size_t j = 0; j < k->n_var; ++j) y[j] -= KKT_PRIMAL_SHIFT * x[j];
-  for (size_t j = k->n_var; j < n; ++j) y[j] += MOCAP__KKT_EPS * x[j];
+  for (size_t j = k->n_var; j < n; ++j) y[j] += k->eps_dual * x[j];
 }
 
 static inline double dot(const double *a, const double *b, int n) {
@@ -613,8 +616,9 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
   if (k->n == 0) return MOCAP_OK;
 
   /* Regularise the diagonal of the factorised matrix. */
+  k->eps_dual = MOCAP__KKT_EPS;
   for (size_t j = 0; j < k->n_var; ++j) k->Kx[k->Kp[j + 1] - 1] += reg + KKT_PRIMAL_SHIFT;
-  for (size_t j = k->n_var; j < k->n; ++j) k->Kx[k->Kp[j + 1] - 1] = -MOCAP__KKT_EPS;
+  for (size_t j = k->n_var; j < k->n; ++j) k->Kx[k->Kp[j + 1] - 1] = -k->eps_dual;
   for (size_t j = 0; j < k->n; ++j) k->rhs[j] = -k->rhs[j];
 
   {
@@ -633,37 +637,44 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
   for (size_t j = 0; j < k->n; ++j) y[pinv[j]] = k->rhs[j];
   ldl_solve(k->F, y);
   for (size_t j = 0; j < k->n; ++j) k->sol[j] = y[pinv[j]];
-  /* Iterative refinement against the unregularised K0: z += F^{-1} (b - K0 z). */
-  for (int it = 0; it < KKT_REFINE_STEPS; ++it) {
+  /* Iterative refinement against the unregularised K0, z += F^{-1} (b - K0 z),
+   * until the backward error below meets KKT_BACKWARD_TOL: each step shrinks
+   * the error of the shifted factorisation by about eps / (eps + A H^-1 A^T),
+   * so heavily weighted problems need more than the usual one or two. */
+  for (int it = 0;; ++it) {
+    if (!all_finite(k->sol, k->n)) return MOCAP_NAN;
+    /* Backward error of the refined solution, per block row of K0: the
+     * constraint rows A dx = -c do not involve nu, so they are measured against
+     * |c| + |A| |dx| only; a nu blown up by the regularisation of an
+     * inconsistent system cannot hide their residual there. */
     kkt_matvec(k, k->sol, k->res);
-    for (size_t j = 0; j < k->n; ++j) y[pinv[j]] = k->rhs[j] - k->res[j];
+    double rv = 0.0, rc = 0.0, gn = 0.0, cn = 0.0, dn = 0.0, zn = 0.0, kn = reg;
+    for (size_t j = 0; j < k->n; ++j) {
+      double e = fabs(k->rhs[j] - k->res[j]);
+      if (j < k->n_var) {
+        rv = KKT_MAX(rv, e);
+        gn = KKT_MAX(gn, fabs(k->rhs[j]));
+        dn = KKT_MAX(dn, fabs(k->sol[j]));
+      } else {
+        rc = KKT_MAX(rc, e);
+        cn = KKT_MAX(cn, fabs(k->rhs[j]));
+      }
+      zn = KKT_MAX(zn, fabs(k->sol[j]));
+    }
+    /* H + reg I is positive semidefinite, so its largest entry is on its
+     * diagonal (|h_ij| <= sqrt(h_ii h_jj)); A's was found during assembly. */
+    for (size_t j = 0; j < k->n_var; ++j) kn = KKT_MAX(kn, k->Kx[k->Kp[j + 1] - 1] - KKT_PRIMAL_SHIFT);
+    kn = KKT_MAX(kn, an);
+    int ok = !(rv > KKT_BACKWARD_TOL * (gn + kn * zn) || rc > KKT_BACKWARD_TOL * (cn + an * dn));
+    if ((ok && it >= KKT_REFINE_STEPS) || it >= KKT_REFINE_MAX) {
+      if (!ok) return MOCAP_SINGULAR;
+      break;
+    }
+    for (size_t j = 0; j < k->n; ++j) y[pinv[j]] = k->rhs[j] - k->res[j]; /* res = K0 z from above */
     ldl_solve(k->F, y);
     for (size_t j = 0; j < k->n; ++j) k->sol[j] += y[pinv[j]];
   }
-  if (!all_finite(k->sol, k->n)) return MOCAP_NAN;
-  /* Backward error of the refined solution, per block row of K0: the
-   * constraint rows A dx = -c do not involve nu, so they are measured against
-   * |c| + |A| |dx| only; a nu blown up by the regularisation of an
-   * inconsistent system cannot hide their residual there. */
-  kkt_matvec(k, k->sol, k->res);
-  double rv = 0.0, rc = 0.0, gn = 0.0, cn = 0.0, dn = 0.0, zn = 0.0, kn = reg;
-  for (size_t j = 0; j < k->n; ++j) {
-    double e = fabs(k->rhs[j] - k->res[j]);
-    if (j < k->n_var) {
-      rv = KKT_MAX(rv, e);
-      gn = KKT_MAX(gn, fabs(k->rhs[j]));
-      dn = KKT_MAX(dn, fabs(k->sol[j]));
-    } else {
-      rc = KKT_MAX(rc, e);
-      cn = KKT_MAX(cn, fabs(k->rhs[j]));
-    }
-    zn = KKT_MAX(zn, fabs(k->sol[j]));
-  }
-  /* H + reg I is positive semidefinite, so its largest entry is on its
-   * diagonal (|h_ij| <= sqrt(h_ii h_jj)); A's was found during assembly. */
-  for (size_t j = 0; j < k->n_var; ++j) kn = KKT_MAX(kn, k->Kx[k->Kp[j + 1] - 1] - KKT_PRIMAL_SHIFT);
-  kn = KKT_MAX(kn, an);
-  if (rv > KKT_BACKWARD_TOL * (gn + kn * zn) || rc > KKT_BACKWARD_TOL * (cn + an * dn)) return MOCAP_SINGULAR;
+
   if (k->n_var) memcpy(dx, k->sol, k->n_var * sizeof *dx);
   if (k->n_con) memcpy(nu, k->sol + k->n_var, k->n_con * sizeof *nu);
   return MOCAP_OK;
