@@ -11,10 +11,12 @@
  * terms): the local variables touch only some coordinates of x_t (the
  * sensors' positions and orientations, not their velocities), so H_lx is
  * stored compressed to those columns; local blocks that share no term with
- * the border skip the border updates; and the coupling C_t between x_t and
- * x_{t+1} is block diagonal in practice, so U_t = L_t^-1 C_t is computed
- * and used panel by panel from each panel's first structurally non-zero row
- * (a "staircase"), which roughly halves the triangular solves.
+ * the border skip the border updates. The coupling C_t of x_t to x_{t+1} and
+ * the border block F_t are stored side by side, [C_t | F_t], so one
+ * triangular solve gives [U_t | E_t] = L_t^-1 [C_t | F_t] and one symmetric
+ * rank-k update [U_t | E_t]^T [U_t | E_t] gives at once the Schur updates of
+ * D_{t+1}, F_{t+1} and the border (fewer, larger BLAS calls; docs/solver.md
+ * has the measurements).
  *
  * Factorisation and solve are separate passes, so a chord step reuses the
  * last factorisation with a new right-hand side. All dense blocks are
@@ -37,15 +39,10 @@ typedef struct {
 } slot_t;
 
 typedef struct {
-  int c0, w, r0;              /* columns [c0, c0+w) of C_t, non-zero from row r0 */
-} panel_t;
-
-typedef struct {
-  int nx, nl, nc, nxn, nlx, has_lb, np;
+  int nx, nl, nc, nxn, nlx, has_lb;
   int *lxmap;                 /* nlx: compressed column -> x coordinate */
-  panel_t *panel;             /* np panels of C_t */
-  /* matrix pool */
-  double *Hxx, *C, *Hll, *Hlx, *Hlb, *Hxb, *A, *V, *M;
+  /* matrix pool; C (nx x nxn) and Hxb (nx x nb) are adjacent: [C | F] */
+  double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
   double *gx, *gl, *c;
 } stage_t;
@@ -59,12 +56,11 @@ struct mocap__kkt_riccati {
   int *res_order, *res_start; /* residuals grouped by first stage; group S = no stage (global) */
   int *con_order, *con_start; /* constraints grouped by stage */
   int *con_stage, *con_row;
-  int *ibuf;                  /* lxmap and panels */
-  panel_t *pbuf;
+  int *ibuf;                  /* lxmap */
   double *Hbb, *gb, *db;
   double *mpool, *rpool;      /* matrix and right-hand-side pools */
   size_t mlen, rlen;
-  double *scratch, *tmp, *T1, *T2;
+  double *scratch, *tmp, *T1, *T2, *T3; /* T3: (nx+nb)^2 for [U E]^T [U E] */
   double *xsol;
   size_t *xoff;
   size_t bytes;
@@ -96,7 +92,6 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->con_stage);
   free(k->con_row);
   free(k->ibuf);
-  free(k->pbuf);
   free(k->Hbb);
   free(k->gb);
   free(k->db);
@@ -106,6 +101,7 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->tmp);
   free(k->T1);
   free(k->T2);
+  free(k->T3);
   free(k->xsol);
   free(k->xoff);
   free(k);
@@ -151,7 +147,6 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   k->res_start = calloc((size_t)S + 2, sizeof *k->res_start);
   k->con_order = malloc(ncon * sizeof *k->con_order);
   k->con_start = calloc((size_t)S + 1, sizeof *k->con_start);
-  int *colr0 = NULL; /* per block: first coupled row of its column block in C_{stage-1} */
   int st = MOCAP_OK;
   if (!k->st || !k->slot || !k->con_stage || !k->con_row || !k->res_order || !k->res_start || !k->con_order ||
       !k->con_start)
@@ -234,9 +229,6 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   /* 4. Which x blocks meet local blocks (compressed H_lx), which stages'
    * local blocks meet the border, and the first row of each column block of
    * C_t. */
-  colr0 = malloc(nblk * sizeof *colr0);
-  if (!colr0) goto nomem;
-  for (size_t i = 0; i < p->n_blocks; ++i) colr0[i] = -1;
   char *meets_l = calloc(nblk, 1);
   if (!meets_l) goto nomem;
   for (size_t r = 0; r < p->n_res; ++r) {
@@ -252,11 +244,6 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
       const slot_t *si = &k->slot[bl[i]];
       if (si->kind != K_X) continue;
       if (has_l) meets_l[bl[i]] = 1;
-      for (int j = 0; j < t->n_blocks; ++j) {
-        const slot_t *sj = &k->slot[bl[j]];
-        if (sj->kind == K_X && sj->stage == si->stage + 1 && (colr0[bl[j]] < 0 || si->off < colr0[bl[j]]))
-          colr0[bl[j]] = si->off;
-      }
     }
   }
   for (size_t i = 0; i < p->n_blocks; ++i) {
@@ -267,7 +254,7 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     }
   }
   free(meets_l);
-  size_t n_lx = 0, max_nx = 0, max_nc = 0, max_nl = 0, max_nlx = 0, nxsum = 0, n_panels = 0;
+  size_t n_lx = 0, max_nx = 0, max_nc = 0, max_nl = 0, max_nlx = 0, nxsum = 0;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
     if (s->nc > 0 && s->nl == 0) {
@@ -285,8 +272,7 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   /* Panels: runs of consecutive column blocks (of x_{t+1}) with the same
    * first row, in column order (block order is offset order). */
   k->ibuf = malloc((n_lx + 1) * sizeof *k->ibuf);
-  k->pbuf = malloc((p->n_blocks + 1) * sizeof *k->pbuf);
-  if (!k->ibuf || !k->pbuf) goto nomem;
+  if (!k->ibuf) goto nomem;
   {
     int *ip = k->ibuf;
     for (int t = 0; t < S; ++t) {
@@ -297,50 +283,6 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
       const slot_t *s = &k->slot[i];
       if (s->kind == K_X && s->lxoff >= 0)
         for (int a = 0; a < s->size; ++a) k->st[s->stage].lxmap[s->lxoff + a] = s->off + a;
-    }
-    /* Count panels per stage t (columns are blocks of stage t+1). */
-    panel_t *pp = k->pbuf;
-    int cur_stage = -1;
-    for (size_t i = 0; i < p->n_blocks; ++i) {
-      const slot_t *s = &k->slot[i];
-      if (s->kind != K_X || s->stage == 0) continue;
-      stage_t *prev = &k->st[s->stage - 1];
-      if (s->stage != cur_stage) {
-        prev->panel = pp;
-        cur_stage = s->stage;
-      }
-      int r0 = colr0[i] < 0 ? prev->nx : colr0[i];
-      panel_t *last = prev->np ? &prev->panel[prev->np - 1] : NULL;
-      if (last && last->r0 == r0 && last->c0 + last->w == s->off) {
-        last->w += s->size;
-      } else {
-        pp->c0 = s->off;
-        pp->w = s->size;
-        pp->r0 = r0;
-        ++pp;
-        ++prev->np;
-        ++n_panels;
-      }
-    }
-    /* Blocks of one stage must be contiguous in block order for the panel
-     * bookkeeping above; otherwise fall back to one full panel per stage. */
-    int ok = 1;
-    for (int t = 0; t + 1 < S && ok; ++t) {
-      int w = 0;
-      for (int q = 0; q < k->st[t].np; ++q) w += k->st[t].panel[q].w;
-      if (w != k->st[t].nxn) ok = 0;
-    }
-    if (getenv("MOCAP_NO_PANELS")) ok = 0;
-    if (!ok) {
-      pp = k->pbuf;
-      for (int t = 0; t < S; ++t) {
-        k->st[t].panel = pp;
-        k->st[t].np = t + 1 < S ? 1 : 0;
-        if (t + 1 < S) {
-          pp->c0 = 0, pp->w = k->st[t].nxn, pp->r0 = 0;
-          ++pp;
-        }
-      }
     }
   }
   /* 5. Pools. */
@@ -367,6 +309,7 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   if (nb * nb > tsz) tsz = nb * nb;
   k->T1 = malloc((tsz + 1) * sizeof *k->T1);
   k->T2 = malloc((max_nc * (max_nlx + nb) + 1) * sizeof *k->T2);
+  k->T3 = malloc(((max_nx + nb) * (max_nx + nb) + 1) * sizeof *k->T3);
   k->tmp = malloc((max_nl + max_nx + 2 * max_nc + nb + 1) * sizeof *k->tmp);
   size_t max_term = 0;
   for (size_t r = 0; r < p->n_res + p->n_con; ++r) {
@@ -376,7 +319,7 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     if (need > max_term) max_term = need;
   }
   k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
-  if (!k->mpool || !k->rpool || !k->xoff || !k->xsol || !k->Hbb || !k->gb || !k->db || !k->T1 || !k->T2 || !k->tmp ||
+  if (!k->mpool || !k->rpool || !k->xoff || !k->xsol || !k->Hbb || !k->gb || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp ||
       !k->scratch)
     goto nomem;
   double *q = k->mpool, *g = k->rpool;
@@ -388,10 +331,10 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     xo += nx;
     s->Hxx = q, q += nx * nx;
     s->C = q, q += nx * (size_t)s->nxn;
+    s->Hxb = q, q += nx * nb;
     s->Hll = q, q += nl * nl;
     s->Hlx = q, q += nl * nlx;
     s->Hlb = q, q += s->has_lb ? nl * nb : 0;
-    s->Hxb = q, q += nx * nb;
     s->A = q, q += nc * nl;
     s->V = q, q += nl * nc;
     s->M = q, q += nc * nc;
@@ -402,14 +345,12 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   k->xoff[S] = xo;
   k->bytes = (mlen + rlen + nxsum + nb * nb + 2 * nb + tsz + max_nc * (max_nlx + nb) + max_nl + max_nx +
               2 * max_nc + nb + max_term) * sizeof(double) +
-             (n_lx + n_panels * 3) * sizeof(int);
-  free(colr0);
+             n_lx * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
   *out = k;
   return MOCAP_OK;
 nomem:
   st = MOCAP_E_NOMEM;
 fail:
-  free(colr0);
   mocap__kkt_riccati_destroy(&k);
   return st;
 }
@@ -456,16 +397,12 @@ static void zero_stage(mocap__kkt_riccati *k, int t, int with_matrix) {
   stage_t *s = &k->st[t];
   if (with_matrix) {
     /* Only what assembly accumulates into and the factorisation reads: the
-     * lower triangles of the symmetric blocks, C from each panel's first row,
-     * and the rectangular blocks; V and M are overwritten. */
+     * lower triangles of the symmetric blocks and the rectangular blocks;
+     * V and M are overwritten. */
     for (int j = 0; j < s->nx; ++j) memset(s->Hxx + (size_t)j * (size_t)s->nx + j, 0, (size_t)(s->nx - j) * sizeof(double));
+    memset(s->C, 0, (size_t)(s->Hll - s->C) * sizeof(double)); /* C, Hxb */
     for (int j = 0; j < s->nl; ++j) memset(s->Hll + (size_t)j * (size_t)s->nl + j, 0, (size_t)(s->nl - j) * sizeof(double));
-    for (int a = 0; a < s->np; ++a) {
-      const panel_t *P = &s->panel[a];
-      for (int j = P->c0; j < P->c0 + P->w; ++j)
-        memset(s->C + (size_t)j * (size_t)s->nx + P->r0, 0, (size_t)(s->nx - P->r0) * sizeof(double));
-    }
-    memset(s->Hlx, 0, (size_t)(s->V - s->Hlx) * sizeof(double)); /* Hlx, Hlb, Hxb, A */
+    memset(s->Hlx, 0, (size_t)(s->V - s->Hlx) * sizeof(double)); /* Hlx, Hlb, A */
   }
   memset(s->gx, 0, (size_t)(s->c + s->nc - s->gx) * sizeof *s->gx);
 }
@@ -633,42 +570,27 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
       }
     }
     if (t > 0) {
-      /* D_t -= U^T U, F_t -= U^T E, panel by panel of the previous stage's U. */
+      /* [U E]^T [U E] of the previous stage: D_t -= U^T U, F_t -= U^T E and
+       * the border -= E^T E, from one symmetric rank-k update. */
       const stage_t *pv = &k->st[t - 1];
-      const int ld = pv->nx;
-      for (int a = 0; a < pv->np; ++a) {
-        const panel_t *Pa = &pv->panel[a];
-        for (int b = 0; b <= a; ++b) {
-          const panel_t *Pb = &pv->panel[b];
-          int r = Pa->r0 > Pb->r0 ? Pa->r0 : Pb->r0, kk = ld - r;
-          if (kk <= 0) continue;
-          double *Dst = s->Hxx + (size_t)Pb->c0 * (size_t)nx + (size_t)Pa->c0;
-          const double *Ua = pv->C + (size_t)Pa->c0 * (size_t)ld + (size_t)r;
-          const double *Ub = pv->C + (size_t)Pb->c0 * (size_t)ld + (size_t)r;
-          const double m1 = -1.0, one = 1.0;
-          if (a == b) dsyrk_("L", "T", &Pa->w, &kk, &m1, Ua, &ld, &one, Dst, &nx);
-          else dgemm_("T", "N", &Pa->w, &Pb->w, &kk, &m1, Ua, &ld, Ub, &ld, &one, Dst, &nx);
-        }
-        int kk = ld - Pa->r0;
-        if (kk > 0 && nb > 0) {
-          const double m1 = -1.0, one = 1.0;
-          dgemm_("T", "N", &Pa->w, &nb, &kk, &m1, pv->C + (size_t)Pa->c0 * (size_t)ld + (size_t)Pa->r0, &ld,
-                 pv->Hxb + Pa->r0, &ld, &one, s->Hxb + Pa->c0, &nx);
-        }
+      const int n2 = nx + nb, kk = pv->nx;
+      double *T = k->T3;
+      const double one = 1.0, zero = 0.0;
+      if (n2 > 0 && kk > 0) {
+        dsyrk_("L", "T", &n2, &kk, &one, pv->C, &kk, &zero, T, &n2);
+        for (int j = 0; j < nx; ++j)
+          for (int i = j; i < nx; ++i) s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
+        for (int j = 0; j < nb; ++j)
+          for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)i * (size_t)n2 + (size_t)(nx + j)];
+        for (int j = 0; j < nb; ++j)
+          for (int i = j; i < nb; ++i)
+            k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)(nx + j) * (size_t)n2 + (size_t)(nx + i)];
       }
     }
     if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
-    /* U_t = L_t^-1 C_t, each panel from its first non-zero row. */
-    for (int a = 0; a < s->np; ++a) {
-      const panel_t *Pa = &s->panel[a];
-      int m = nx - Pa->r0;
-      if (m <= 0) continue;
-      const double one = 1.0;
-      dtrsm_("L", "L", "N", "N", &m, &Pa->w, &one, s->Hxx + (size_t)Pa->r0 * (size_t)nx + (size_t)Pa->r0, &nx,
-             s->C + (size_t)Pa->c0 * (size_t)nx + (size_t)Pa->r0, &nx);
-    }
-    mocap__trsm_lln(nx, nb, s->Hxx, s->Hxb); /* E_t = L_t^-1 F_t */
-    mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb);
+    /* [U_t | E_t] = L_t^-1 [C_t | F_t] in one triangular solve. */
+    mocap__trsm_lln(nx, s->nxn + nb, s->Hxx, s->C);
+    if (t == k->S - 1) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
   }
   return MOCAP_OK;
 }
@@ -707,16 +629,7 @@ static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
     }
     if (t > 0) {
       const stage_t *pv = &k->st[t - 1];
-      const int ld = pv->nx;
-      for (int a = 0; a < pv->np; ++a) {
-        const panel_t *Pa = &pv->panel[a];
-        int kk = ld - Pa->r0;
-        if (kk <= 0) continue;
-        const double m1 = -1.0, one = 1.0;
-        const int inc = 1;
-        dgemv_("T", &kk, &Pa->w, &m1, pv->C + (size_t)Pa->c0 * (size_t)ld + (size_t)Pa->r0, &ld, pv->gx + Pa->r0, &inc,
-               &one, s->gx + Pa->c0, &inc);
-      }
+      mocap__gemv(pv->nx, nx, -1.0, pv->C, pv->gx, s->gx, 1); /* r_t -= U^T y_{t-1} */
     }
     mocap__trsv(nx, s->Hxx, s->gx, 0);
     mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, k->gb, 1);
@@ -730,18 +643,7 @@ static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
     stage_t *s = &k->st[t];
     double *x = k->xsol + k->xoff[t];
     memcpy(x, s->gx, (size_t)s->nx * sizeof *x);
-    if (t + 1 < S) {
-      const double *xn = k->xsol + k->xoff[t + 1];
-      for (int a = 0; a < s->np; ++a) {
-        const panel_t *Pa = &s->panel[a];
-        int m = s->nx - Pa->r0;
-        if (m <= 0) continue;
-        const double m1 = -1.0, one = 1.0;
-        const int inc = 1;
-        dgemv_("N", &m, &Pa->w, &m1, s->C + (size_t)Pa->c0 * (size_t)s->nx + (size_t)Pa->r0, &s->nx, xn + Pa->c0, &inc,
-               &one, x + Pa->r0, &inc);
-      }
-    }
+    if (t + 1 < S) mocap__gemv(s->nx, s->nxn, -1.0, s->C, k->xsol + k->xoff[t + 1], x, 0);
     mocap__gemv(s->nx, nb, -1.0, s->Hxb, k->db, x, 0);
     mocap__trsv(s->nx, s->Hxx, x, 1);
   }
