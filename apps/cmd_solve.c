@@ -32,8 +32,8 @@ static void help(void) {
 
 static int progress(void *user, const mocap_gn_iteration *it) {
   (void)user;
-  fprintf(stderr, "  iter %3d%s cost %.9e  max |c| %.3e m  step %.3e  s %.3g  %.3f s\n", it->iteration,
-          it->chord ? "c" : " ", it->cost, it->max_violation, it->step_norm, it->step_size, it->time_s);
+  fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  %.3f s\n", it->iteration, it->cost,
+          it->max_violation, it->step_norm, it->step_size, it->time_s);
   return 0;
 }
 

@@ -151,14 +151,6 @@ START_TEST(test_riccati_and_cholmod_same_solution) {
   ck_assert_double_le(s1.max_violation, MOCAP_GN_DEFAULT_CONSTRAINT_TOL);
   ck_assert_uint_eq(s1.n_variables, mocap_problem_num_variables(p));
   ck_assert_uint_eq(s1.n_constraints, mocap_problem_num_constraints(p));
-  /* Chord steps (a lagged factorisation) reach the same point. */
-  restore(p, x0);
-  o.max_chord = 3;
-  mocap_gn_summary s3;
-  ck_assert_int_eq(mocap_gn_solve(p, &o, &s3, &err), MOCAP_OK);
-  printf("with chord steps: %d iterations, %d factorisations, difference %.2e\n", s3.iterations, s3.factorisations,
-         max_diff(p, xc));
-  ck_assert_double_le(max_diff(p, xc), TOL_SOLUTIONS);
   free(x0), free(xc);
   mocap_estimator_destroy(&e);
 }
@@ -216,18 +208,16 @@ START_TEST(test_options_and_unsupported) {
   mocap_error err;
   mocap_gn_options o = mocap_gn_options_default();
   ck_assert_int_eq(mocap_gn_options_validate(&o, &err), MOCAP_OK);
-  mocap_gn_options bad[8];
-  for (int i = 0; i < 8; ++i) bad[i] = o;
+  mocap_gn_options bad[6];
+  for (int i = 0; i < 6; ++i) bad[i] = o;
   bad[0].max_iterations = 0;
   bad[1].constraint_tol = -1;
   bad[2].step_tol = 0;
   bad[3].damping = -1;
   bad[4].armijo = 0.7;
   bad[5].backtrack = 1.0;
-  bad[6].max_chord = -2;
-  bad[7].chord_ratio = 1.5;
-  const char *field[8] = {"max_iterations", "constraint_tol", "step_tol", "damping", "armijo", "backtrack", "max_chord", "chord_ratio"};
-  for (int i = 0; i < 8; ++i) {
+  const char *field[6] = {"max_iterations", "constraint_tol", "step_tol", "damping", "armijo", "backtrack"};
+  for (int i = 0; i < 6; ++i) {
     ck_assert_int_eq(mocap_gn_options_validate(&bad[i], &err), MOCAP_E_INVALID);
     ck_assert_msg(strstr(err.msg, field[i]), "'%s' lacks '%s'", err.msg, field[i]);
   }

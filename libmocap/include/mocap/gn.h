@@ -45,8 +45,6 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
 #define MOCAP_GN_DEFAULT_MAX_BACKTRACKS 30
-#define MOCAP_GN_DEFAULT_MAX_CHORD 0          /* consecutive chord steps at most */
-#define MOCAP_GN_DEFAULT_CHORD_RATIO 0.5      /* |r_pd| must fall at least this much per chord step */
 
 /* One line of the per-iteration log. */
 typedef struct mocap_gn_iteration {
@@ -56,7 +54,6 @@ typedef struct mocap_gn_iteration {
   double pd_norm;             /* |r_pd| before the step */
   double step_norm;           /* largest |dx| component of the full step */
   double step_size;           /* s accepted by the line search */
-  int chord;                  /* 1 if the step reused the last factorisation */
   double time_s;              /* wall time since the solve started */
 } mocap_gn_iteration;
 
@@ -73,13 +70,6 @@ typedef struct mocap_gn_options {
   double backtrack;
   int max_backtracks;
   mocap_gn_linear_solver linear_solver;
-  /* Chord steps (a lagged Gauss-Newton matrix): once a full step has been
-   * taken with s = 1 and cut |r_pd| by more than chord_ratio, the next steps
-   * reuse its factorisation with new right-hand sides, until one needs a
-   * shorter step, falls short of chord_ratio, or max_chord are done. Riccati
-   * back end only; 0 disables. */
-  int max_chord;
-  double chord_ratio;
   mocap_gn_callback callback;   /* may be NULL */
   void *callback_user;
 } mocap_gn_options;
@@ -91,14 +81,14 @@ typedef struct mocap_gn_summary {
   int status;                   /* MOCAP_OK converged, MOCAP_NOT_CONVERGED, ... */
   int converged;
   int iterations;
-  int factorisations;           /* full steps; the others were chord steps */
+  int factorisations;           /* KKT factorisations (with Riccati, one is at the last trial point) */
   double initial_cost, final_cost;
   double max_violation;         /* at the end */
   double final_step_norm;
   double wall_time_s;
   double time_evaluate_s;       /* residuals, Jacobians and assembly of the KKT system */
   double time_linear_s;         /* factorisation and solves */
-  double time_line_search_s;    /* evaluations of the primal-dual residual */
+  double time_line_search_s;    /* evaluations of the primal-dual residual outside an assembly */
   double time_setup_s;          /* structure analysis and workspace, before the first iteration */
   mocap_gn_linear_solver linear_solver;  /* the one used */
   size_t n_variables, n_residuals, n_constraints;

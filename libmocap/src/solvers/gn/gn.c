@@ -27,8 +27,6 @@ mocap_gn_options mocap_gn_options_default(void) {
   o.backtrack = MOCAP_GN_DEFAULT_BACKTRACK;
   o.max_backtracks = MOCAP_GN_DEFAULT_MAX_BACKTRACKS;
   o.linear_solver = MOCAP_GN_AUTO;
-  o.max_chord = MOCAP_GN_DEFAULT_MAX_CHORD;
-  o.chord_ratio = MOCAP_GN_DEFAULT_CHORD_RATIO;
   return o;
 }
 
@@ -45,9 +43,6 @@ int mocap_gn_options_validate(const mocap_gn_options *o, mocap_error *err) {
   if (!(o->armijo > 0 && o->armijo < 0.5)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: armijo must be in (0, 0.5) (got %g)", o->armijo);
   if (!(o->backtrack > 0 && o->backtrack < 1)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: backtrack must be in (0, 1) (got %g)", o->backtrack);
   if (o->max_backtracks < 0) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: max_backtracks must be >= 0");
-  if (o->max_chord < 0) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: max_chord must be >= 0 (got %d)", o->max_chord);
-  if (!(o->chord_ratio > 0 && o->chord_ratio < 1))
-    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: chord_ratio must be in (0, 1) (got %g)", o->chord_ratio);
   if (o->linear_solver < MOCAP_GN_AUTO || o->linear_solver > MOCAP_GN_CHOLMOD)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: unknown linear solver %d", (int)o->linear_solver);
   return MOCAP_OK;
@@ -208,18 +203,39 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
 
   double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN;
   double te = 0.0, tl = 0.0;
-  if ((st = pd_norm(&w, nu, &pd, NULL, NULL))) goto out_eval;
+  /* With the Riccati back end the factorisation of the next iteration is made
+   * at the line search's first trial point, whose primal-dual residual comes
+   * from the same assembly: when the full step is accepted (nearly always),
+   * no evaluation is spent on the line search. */
+  int have_factor = 0;
+  if (ric) {
+    st = mocap__kkt_riccati_factor(ric, opt.damping, &cost, &viol);
+    sum->factorisations++;
+    if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu, &pd);
+    if (st == MOCAP_SINGULAR) {
+      mocap_error_set(err, st, NULL, 0, "gn: the KKT system is singular at the initial point");
+      goto out;
+    }
+    if (st) goto out_eval;
+    have_factor = 1;
+  } else if ((st = pd_norm(&w, nu, &pd, &cost, &viol))) {
+    goto out_eval;
+  }
+  sum->initial_cost = cost;
   sum->time_setup_s = now_s() - t0;
   sum->status = MOCAP_NOT_CONVERGED;
   sum->message = "iteration limit reached";
-  int chord = 0, n_chord = 0;
   for (int it = 0; it < opt.max_iterations; ++it) {
     double ta = now_s();
-    if (chord) {
-      st = mocap__kkt_riccati_resolve(ric, dx, nu_new, &cost, &viol);
+    if (ric) {
+      if (!have_factor) {
+        st = mocap__kkt_riccati_factor(ric, opt.damping, &cost, &viol);
+        sum->factorisations++;
+      }
+      if (st == MOCAP_OK) st = mocap__kkt_riccati_step(ric, dx, nu_new);
+      have_factor = 0;
     } else {
-      st = ric ? mocap__kkt_riccati_solve(ric, opt.damping, dx, nu_new, &cost, &viol)
-               : mocap__kkt_cholmod_solve(chol, opt.damping, dx, nu_new, &cost, &viol);
+      st = mocap__kkt_cholmod_solve(chol, opt.damping, dx, nu_new, &cost, &viol);
       sum->factorisations++;
     }
     tl += now_s() - ta;
@@ -228,17 +244,11 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       else goto out_eval;
       goto out;
     }
-    if (it == 0) sum->initial_cost = cost;
     double step = 0.0;
     for (size_t i = 0; i < L.n_var; ++i)
       if (fabs(dx[i]) > step) step = fabs(dx[i]);
     sum->iterations = it;
     sum->final_step_norm = step;
-    if (getenv("MOCAP_DEBUG_STEP")) {
-      size_t bi = 0; double bm = 0;
-      for (size_t b = 0; b < p->n_blocks; ++b) { if (L.var_off[b] < 0) continue; for (int a = 0; a < p->blocks[b].tsize; ++a) if (fabs(dx[L.var_off[b] + a]) > bm) { bm = fabs(dx[L.var_off[b] + a]); bi = b; } }
-      fprintf(stderr, "   worst block %zu (stage %d, size %d) %.3e\n", bi, p->blocks[bi].stage, p->blocks[bi].size, bm);
-    }
     if (viol <= opt.constraint_tol &&
         (step <= opt.step_tol || fabs(prev_cost - cost) <= opt.rel_cost_tol * cost)) {
       sum->converged = 1;
@@ -250,25 +260,27 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     /* Backtracking on |r_pd| (Boyd & Vandenberghe, algorithm 10.2). */
     double s = 1.0, pd_new = pd, cost_new = cost, viol_new = viol;
     int accepted = 0;
-    ta = now_s();
     save_values(&w);
     for (int bt = 0; bt <= opt.max_backtracks; ++bt) {
       retract(&w, dx, s);
       for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu[i] + s * (nu_new[i] - nu[i]);
-      st = pd_norm(&w, nu_try, &pd_new, &cost_new, &viol_new);
+      if (ric && bt == 0) {
+        st = mocap__kkt_riccati_factor(ric, opt.damping, &cost_new, &viol_new);
+        sum->factorisations++;
+        if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
+        have_factor = st == MOCAP_OK;
+      } else {
+        ta = now_s();
+        st = pd_norm(&w, nu_try, &pd_new, &cost_new, &viol_new);
+        te += now_s() - ta;
+        have_factor = 0;
+      }
       if (st == MOCAP_OK && pd_new <= (1.0 - opt.armijo * s) * pd) {
         accepted = 1;
         break;
       }
-      if (chord) break; /* a chord step that does not descend: refactorise instead */
+      have_factor = 0;
       s *= opt.backtrack;
-    }
-    te += now_s() - ta;
-    if (!accepted && chord) {
-      retract(&w, dx, 0.0);
-      chord = 0;
-      n_chord = 0;
-      continue; /* the same iterate, now with a fresh factorisation */
     }
     if (!accepted) {
       retract(&w, dx, 0.0); /* back to the start of the step */
@@ -280,29 +292,19 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       }
       break;
     }
-    double ratio = pd > 0 ? pd_new / pd : 0.0;
-    int was_chord = chord;
     memcpy(nu, nu_try, L.n_con * sizeof *nu);
     pd = pd_new;
     prev_cost = cost;
     sum->iterations = it + 1;
-    /* Chord steps while the lagged matrix keeps cutting |r_pd| fast. */
-    if (ric && opt.max_chord > 0 && s == 1.0 && ratio <= opt.chord_ratio && n_chord < opt.max_chord) {
-      chord = 1;
-      n_chord += was_chord;
-    } else {
-      chord = 0;
-      n_chord = 0;
-    }
     if (opt.callback) {
-      mocap_gn_iteration log = {it, cost, viol, pd, step, s, was_chord, now_s() - t0};
+      mocap_gn_iteration log = {it, cost, viol, pd, step, s, now_s() - t0};
       if (opt.callback(opt.callback_user, &log)) {
         sum->message = "stopped by the callback";
         break;
       }
     }
-    /* Converged at the new point without another factorisation: feasible,
-     * and the step just taken (or the cost change it made) was small. */
+    /* Converged at the new point without another solve: feasible, and the
+     * step just taken (or the cost change it made) was small. */
     sum->final_step_norm = s * step;
     if (viol_new <= opt.constraint_tol &&
         (s * step <= opt.step_tol || fabs(cost - cost_new) <= opt.rel_cost_tol * cost_new)) {
@@ -312,8 +314,11 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
                                               : "cost change and constraint violation below tolerance";
       break;
     }
+    cost = cost_new;
+    viol = viol_new;
   }
   mocap_problem_evaluate(p, &sum->final_cost, &sum->max_violation);
+  (void)tl;
   if (ric) {
     mocap__kkt_riccati_times(ric, &sum->time_evaluate_s, &sum->time_linear_s);
   } else {

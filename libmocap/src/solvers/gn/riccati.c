@@ -18,9 +18,10 @@
  * D_{t+1}, F_{t+1} and the border (fewer, larger BLAS calls; docs/solver.md
  * has the measurements).
  *
- * Factorisation and solve are separate passes, so a chord step reuses the
- * last factorisation with a new right-hand side. All dense blocks are
- * column-major and allocated once, at create. */
+ * Factorisation and solve are separate passes: the solver factorises at a
+ * trial point of its line search, reads the primal-dual residual from that
+ * assembly, and, when the point is accepted, solves with the factorisation
+ * already made. All dense blocks are column-major and allocated once. */
 #define _POSIX_C_SOURCE 200809L
 #include "solvers/gn/riccati.h"
 
@@ -392,10 +393,10 @@ static void add_jtr(double *g, int off, const double *J, int n, const double *r,
   }
 }
 
-/* Zeroes stage t's matrix blocks (contiguous in the pool) and right-hand sides. */
-static void zero_stage(mocap__kkt_riccati *k, int t, int with_matrix) {
+/* Zeroes stage t's matrix blocks and right-hand sides. */
+static void zero_stage(mocap__kkt_riccati *k, int t) {
   stage_t *s = &k->st[t];
-  if (with_matrix) {
+  {
     /* Only what assembly accumulates into and the factorisation reads: the
      * lower triangles of the symmetric blocks and the rectangular blocks;
      * V and M are overwritten. */
@@ -407,8 +408,8 @@ static void zero_stage(mocap__kkt_riccati *k, int t, int with_matrix) {
   memset(s->gx, 0, (size_t)(s->c + s->nc - s->gx) * sizeof *s->gx);
 }
 
-/* Accumulates residual term n: -J^T r always, J^T J if with_matrix. */
-static int acc_residual(mocap__kkt_riccati *k, size_t n, int with_matrix, double *cost) {
+/* Accumulates residual term n: -J^T r and J^T J. */
+static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
   const mocap_problem *p = k->p;
   double *r = k->scratch, *jmem = k->scratch + MOCAP_PROBLEM_MAX_RESIDUALS;
   double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
@@ -431,7 +432,6 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, int with_matrix, double
     if (si->kind == K_X) add_jtr(s->gx, si->off, J[i], si->size, r, m);
     else if (si->kind == K_L) add_jtr(s->gl, si->off, J[i], si->size, r, m);
     else add_jtr(k->gb, si->off, J[i], si->size, r, m);
-    if (!with_matrix) continue;
     for (int j = 0; j < t->n_blocks; ++j) {
       const slot_t *sj = &k->slot[bl[j]];
       if (sj->kind == K_CONST) continue;
@@ -460,8 +460,8 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, int with_matrix, double
   return MOCAP_OK;
 }
 
-/* Accumulates constraint term n: c always, A if with_matrix. */
-static int acc_constraint(mocap__kkt_riccati *k, size_t n, int with_matrix, double *viol) {
+/* Accumulates constraint term n: c and A. */
+static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
   const mocap_problem *p = k->p;
   double *r = k->scratch, *jmem = k->scratch + MOCAP_PROBLEM_MAX_RESIDUALS;
   double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
@@ -469,17 +469,16 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, int with_matrix, doub
   const int *bl = mocap__term_blocks(p, t);
   double *jm = jmem;
   for (int i = 0; i < t->n_blocks; ++i) {
-    J[i] = (p->blocks[bl[i]].constant || !with_matrix) ? NULL : jm;
+    J[i] = p->blocks[bl[i]].constant ? NULL : jm;
     if (J[i]) jm += (size_t)t->n_res * (size_t)p->blocks[bl[i]].tsize;
   }
-  if (!mocap__term_eval(p, t, r, with_matrix ? J : NULL, jm)) return MOCAP_E_INVALID;
+  if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
   stage_t *s = &k->st[k->con_stage[n]];
   int row0 = k->con_row[n];
   for (int a = 0; a < t->n_res; ++a) {
     s->c[row0 + a] = r[a];
     if (!(fabs(r[a]) <= *viol)) *viol = fabs(r[a]);
   }
-  if (!with_matrix) return MOCAP_OK;
   for (int i = 0; i < t->n_blocks; ++i) {
     const slot_t *si = &k->slot[bl[i]];
     if (si->kind == K_CONST) continue;
@@ -488,22 +487,6 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, int with_matrix, doub
         s->A[(size_t)(si->off + b) * (size_t)s->nc + (size_t)(row0 + a)] += J[i][a * si->size + b];
   }
   return MOCAP_OK;
-}
-
-/* Right-hand sides only, all terms (the chord step). */
-static int assemble_rhs(mocap__kkt_riccati *k, double *cost, double *viol) {
-  const mocap_problem *p = k->p;
-  for (int t = 0; t < k->S; ++t) zero_stage(k, t, 0);
-  memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
-  double c_sum = 0.0, v_max = 0.0;
-  int st;
-  for (size_t n = 0; n < p->n_res; ++n)
-    if ((st = acc_residual(k, n, 0, &c_sum))) return st;
-  for (size_t n = 0; n < p->n_con; ++n)
-    if ((st = acc_constraint(k, n, 0, &v_max))) return st;
-  *cost = c_sum;
-  *viol = v_max;
-  return (isfinite(c_sum) && isfinite(v_max)) ? MOCAP_OK : MOCAP_NAN;
 }
 
 /* Hxx (lower) += alpha * T (nlx x nlx, lower) scattered through lxmap. */
@@ -682,11 +665,11 @@ static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
   return MOCAP_OK;
 }
 
-/* A full step in one sweep over the stages: assemble stage t (the terms
- * whose first stage is t also reach into stage t+1) and factorise it while
- * its blocks are still in cache; then the border; then the solve pass. */
-int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost, double *viol) {
-  const mocap_problem *p = k->p;
+/* Assembly and factorisation in one sweep over the stages: assemble stage t
+ * (the terms whose first stage is t also reach into stage t+1) and factorise
+ * it while its blocks are still in cache; then the border. The right-hand
+ * sides (-g, c) are kept for mocap__kkt_riccati_pd_norm and _step. */
+int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, double *viol) {
   const int S = k->S;
   double t_fact = 0.0, t0 = now_s();
   int st = MOCAP_OK;
@@ -696,14 +679,14 @@ int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, doub
   memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
   /* Global terms first: they touch only the border. */
   for (int n = k->res_start[S]; n < k->res_start[S + 1]; ++n)
-    if ((st = acc_residual(k, (size_t)k->res_order[n], 1, &c_sum))) goto done;
-  zero_stage(k, 0, 1);
+    if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
+  zero_stage(k, 0);
   for (int t = 0; t < S; ++t) {
-    if (t + 1 < S) zero_stage(k, t + 1, 1);
+    if (t + 1 < S) zero_stage(k, t + 1);
     for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
-      if ((st = acc_residual(k, (size_t)k->res_order[n], 1, &c_sum))) goto done;
+      if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
     for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n)
-      if ((st = acc_constraint(k, (size_t)k->con_order[n], 1, &v_max))) goto done;
+      if ((st = acc_constraint(k, (size_t)k->con_order[n], &v_max))) goto done;
     double tf = now_s();
     st = factor_stage(k, t, reg);
     t_fact += now_s() - tf;
@@ -717,14 +700,10 @@ int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, doub
     double tf = now_s();
     for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
     if (k->nb > 0 && mocap__chol(k->nb, k->Hbb)) st = MOCAP_SINGULAR;
-    if (st == MOCAP_OK) {
-      k->factored = 1;
-      st = solve_rhs(k, dx, nu);
-    }
+    if (st == MOCAP_OK) k->factored = 1;
     t_fact += now_s() - tf;
   }
 done:
-  (void)p;
   *cost = c_sum;
   *viol = v_max;
   k->t_lin += t_fact;
@@ -732,14 +711,43 @@ done:
   return st;
 }
 
-int mocap__kkt_riccati_resolve(mocap__kkt_riccati *k, double *dx, double *nu, double *cost, double *viol) {
+int mocap__kkt_riccati_pd_norm(const mocap__kkt_riccati *k, const double *nu, double *out) {
+  if (!k->factored) return MOCAP_E_INVALID;
+  const mocap_problem *p = k->p;
+  double sq = 0.0;
+  for (int i = 0; i < k->nb; ++i) sq += k->gb[i] * k->gb[i];
+  double *gl = k->tmp;
+  for (int t = 0; t < k->S; ++t) {
+    const stage_t *s = &k->st[t];
+    for (int i = 0; i < s->nx; ++i) sq += s->gx[i] * s->gx[i];
+    for (int i = 0; i < s->nc; ++i) sq += s->c[i] * s->c[i];
+    /* g_l + A^T nu (the right-hand side holds -g_l). */
+    for (int i = 0; i < s->nl; ++i) gl[i] = -s->gl[i];
+    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n) {
+      int c = k->con_order[n];
+      const double *nuc = nu + k->L->con_off[c];
+      for (int a = 0; a < p->con[c].n_res; ++a) {
+        int row = k->con_row[c] + a;
+        for (int j = 0; j < s->nl; ++j) gl[j] += s->A[(size_t)j * (size_t)s->nc + (size_t)row] * nuc[a];
+      }
+    }
+    for (int i = 0; i < s->nl; ++i) sq += gl[i] * gl[i];
+  }
+  *out = sqrt(sq);
+  return isfinite(*out) ? MOCAP_OK : MOCAP_NAN;
+}
+
+int mocap__kkt_riccati_step(mocap__kkt_riccati *k, double *dx, double *nu) {
   if (!k->factored) return MOCAP_E_INVALID;
   double t0 = now_s();
-  int st = assemble_rhs(k, cost, viol);
-  double t1 = now_s();
-  k->t_asm += t1 - t0;
-  if (st != MOCAP_OK) return st;
-  st = solve_rhs(k, dx, nu);
-  k->t_lin += now_s() - t1;
+  k->factored = 0; /* the pass consumes the right-hand sides */
+  int st = solve_rhs(k, dx, nu);
+  k->t_lin += now_s() - t0;
   return st;
 }
+
+int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost, double *viol) {
+  int st = mocap__kkt_riccati_factor(k, reg, cost, viol);
+  return st ? st : mocap__kkt_riccati_step(k, dx, nu);
+}
+

@@ -13,12 +13,16 @@ typedef struct mocap__kkt_riccati mocap__kkt_riccati;
 
 /* MOCAP_E_UNSUPPORTED when the problem lacks the stage structure. */
 int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out);
-/* A full step: assemble H, g, A, c, factorise, solve. */
+/* Assembles H, g, A, c at the current values and factorises; also returns
+ * the cost and the largest |c| there. */
+int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, double *max_violation);
+/* |(J^T r + A^T nu, c)| at the point of the last factorisation. */
+int mocap__kkt_riccati_pd_norm(const mocap__kkt_riccati *k, const double *nu, double *pd);
+/* Solves with the last factorisation (once per factorisation). */
+int mocap__kkt_riccati_step(mocap__kkt_riccati *k, double *dx, double *nu);
+/* factor + step. */
 int mocap__kkt_riccati_solve(mocap__kkt_riccati *k, double reg, double *dx, double *nu, double *cost,
                              double *max_violation);
-/* A chord step: assemble only g and c at the current values and solve with
- * the factorisation of the last full step (the lagged Gauss-Newton matrix). */
-int mocap__kkt_riccati_resolve(mocap__kkt_riccati *k, double *dx, double *nu, double *cost, double *max_violation);
 /* Seconds spent so far assembling (term evaluations and J^T J) and in the
  * dense factorisations and solves. */
 void mocap__kkt_riccati_times(const mocap__kkt_riccati *k, double *assemble_s, double *linear_s);
