@@ -23,11 +23,15 @@ static void help(void) {
       "  --no-mean-acc        drop the mean-acceleration model (section 4.2)\n"
       "  --init I             kinematic (default) | zero (the paper's)\n"
       "  --max-iterations N   (default %d)\n"
+      "  --step-tol X         stop when the last step's largest component is below X (default %g)\n"
+      "  --cost-tol X         ... or the cost changed by less than X relative (default %g)\n"
+      "  --constraint-tol X   and the joint gaps are below X m (default %g)\n"
       "  --out DIR            output folder (created)\n"
       "  -q, -v               quiet, verbose\n\n"
       "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json.\n"
       "Exit status 3 when the solver does not converge (outputs are still written).\n",
-      MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS);
+      MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS, MOCAP_GN_DEFAULT_STEP_TOL,
+      MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL);
 }
 
 static int progress(void *user, const mocap_gn_iteration *it) {
@@ -75,6 +79,9 @@ int cmd_solve(int argc, char **argv) {
                                            {"no-mean-acc", no_argument, 0, 'M'},
                                            {"init", required_argument, 0, 'i'},
                                            {"max-iterations", required_argument, 0, 'I'},
+                                           {"step-tol", required_argument, 0, 'T'},
+                                           {"cost-tol", required_argument, 0, 'C'},
+                                           {"constraint-tol", required_argument, 0, 'K'},
                                            {"out", required_argument, 0, 'o'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
@@ -116,6 +123,18 @@ int cmd_solve(int argc, char **argv) {
         if (app_parse_u64(optarg, &u) || u < 1 || u > 100000)
           return app_usage("solve", "--max-iterations: expected a whole number >= 1, got '%s'", optarg);
         go.max_iterations = (int)u;
+        break;
+      case 'T':
+        if (app_parse_double(optarg, &go.step_tol) || !(go.step_tol > 0))
+          return app_usage("solve", "--step-tol: expected a number > 0, got '%s'", optarg);
+        break;
+      case 'C':
+        if (app_parse_double(optarg, &go.rel_cost_tol) || go.rel_cost_tol < 0)
+          return app_usage("solve", "--cost-tol: expected a number >= 0, got '%s'", optarg);
+        break;
+      case 'K':
+        if (app_parse_double(optarg, &go.constraint_tol) || !(go.constraint_tol > 0))
+          return app_usage("solve", "--constraint-tol: expected a number > 0, got '%s'", optarg);
         break;
       case 'h': help(); return APP_EXIT_OK;
       case 'q': app_verbosity = 0; break;

@@ -2,7 +2,7 @@
  * (docs/accuracy.md). Prints markdown tables on stdout and nothing else;
  * progress and errors go to stderr.
  *
- *   bench_accuracy [--case walk37|drift|ablation|all] [--seed N]
+ *   bench_accuracy [--case walk37|drift|ablation|all] [--seed N] [--long-s S]
  *
  * Every case simulates in memory (mocap_sim_run, models/lower_body.json, MTw
  * noise, IMU 120 Hz), builds the estimator at 30 Hz and solves it with
@@ -20,7 +20,10 @@
  *           in the segment frame, insensitive to the unobservable heading).
  *
  * --seed N replaces the seed list (1, 2, 3 for walk37 and ablation; 1 for
- * drift and the long ablation) by N alone. */
+ * drift and the long ablation) by N alone. --long-s S sets the length of the
+ * long walk (default 300 s; whole minutes are used, the last minute is the
+ * last whole one). A run that fails is a table row saying why, and the exit
+ * status is then 1. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <mocap/mocap.h>
@@ -57,6 +60,7 @@ typedef struct run {
   mocap_table *est, *truth;  /* joint-angle tables at the optimisation steps */
   double t_setup, t_solve;
   size_t k;                  /* IMU samples per optimisation step */
+  char msg[MOCAP_ERROR_MAX + 64]; /* why the run failed, for the tables */
 } run;
 
 static void run_free(run *r) {
@@ -93,7 +97,8 @@ static int solve(mocap_sim_result *sim, int use_hinge, int use_mean_acc, run *r)
   eo.use_mean_acc = use_mean_acc;
   double t0 = now_s();
   if (mocap_estimator_create(g_body, sim->rec, &eo, &r->e, &err)) {
-    fprintf(stderr, "bench_accuracy: estimator: %s\n", err.msg);
+    snprintf(r->msg, sizeof r->msg, "estimator: %s", err.msg);
+    fprintf(stderr, "bench_accuracy: %s\n", r->msg);
     return 1;
   }
   double t1 = now_s();
@@ -104,7 +109,8 @@ static int solve(mocap_sim_result *sim, int use_hinge, int use_mean_acc, run *r)
   r->t_solve = t2 - t1;
   /* A solve that did not converge still leaves an estimate worth measuring. */
   if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
-    fprintf(stderr, "bench_accuracy: solve: %s (%s)\n", err.msg, mocap_status_string(st));
+    snprintf(r->msg, sizeof r->msg, "%s (%s, after %.1f s)", err.msg, mocap_status_string(st), r->t_solve);
+    fprintf(stderr, "bench_accuracy: %s\n", r->msg);
     return 1;
   }
   if (mocap_estimator_joint_angles(r->e, &r->est)) {
@@ -213,75 +219,112 @@ static int case_walk37(const unsigned *seeds, int ns) {
   run r[MAX_SEEDS];
   mocap_sim_result *sim[MAX_SEEDS] = {0};
   mocap_compare_result *c[MAX_SEEDS] = {0};
-  double tsim[MAX_SEEDS];
-  int bad = 0;
+  double tsim[MAX_SEEDS] = {0};
+  int ok[MAX_SEEDS] = {0}, n_ok = 0, first = -1;
   memset(r, 0, sizeof r);
-  for (int i = 0; i < ns && !bad; ++i) {
+  for (int i = 0; i < ns; ++i) {
     fprintf(stderr, "walk37: seed %u\n", seeds[i]);
-    bad = simulate(WALK_S, seeds[i], &sim[i], &tsim[i]) || solve(sim[i], 1, 1, &r[i]) ||
-          !(c[i] = compare(r[i].est, r[i].truth, -INFINITY, INFINITY));
+    if (simulate(WALK_S, seeds[i], &sim[i], &tsim[i])) {
+      snprintf(r[i].msg, sizeof r[i].msg, "simulation failed");
+      continue;
+    }
+    ok[i] = !solve(sim[i], 1, 1, &r[i]) && (c[i] = compare(r[i].est, r[i].truth, -INFINITY, INFINITY));
+    if (ok[i] && first < 0) first = i;
+    n_ok += ok[i];
   }
-  if (!bad) {
-    printf("### walk37: 37 s walk, IMU %.0f Hz, optimisation %.0f Hz, MTw noise\n\n", IMU_RATE_HZ, OPT_RATE_HZ);
-    printf("| seed | steps | converged | iterations | max joint gap m | final cost | sim s | setup s | solve s |\n");
-    printf("|---|---|---|---|---|---|---|---|---|\n");
-    for (int i = 0; i < ns; ++i)
+  printf("### walk37: %.0f s walk, IMU %.0f Hz, optimisation %.0f Hz, MTw noise\n\n", WALK_S, IMU_RATE_HZ, OPT_RATE_HZ);
+  printf("| seed | steps | converged | iterations | max joint gap m | final cost | sim s | setup s | solve s |\n");
+  printf("|---|---|---|---|---|---|---|---|---|\n");
+  for (int i = 0; i < ns; ++i) {
+    if (ok[i])
       printf("| %u | %zu | %s | %d | %.2e | %.6g | %.2f | %.2f | %.2f |\n", seeds[i], mocap_estimator_num_steps(r[i].e),
              yes(r[i].sum.converged), r[i].sum.iterations, r[i].sum.max_violation, r[i].sum.final_cost, tsim[i],
              r[i].t_setup, r[i].t_solve);
+    else
+      printf("| %u | | **failed**: %s | | | | %.2f | %.2f | %.2f |\n", seeds[i], r[i].msg, tsim[i], r[i].t_setup,
+             r[i].t_solve);
+  }
+  if (n_ok) {
     printf("\nJoint-angle error vs truth (deg), every optimisation step:\n\n| joint | angle |");
-    for (int i = 0; i < ns; ++i) printf(" RMSE s%u | max s%u |", seeds[i], seeds[i]);
+    for (int i = 0; i < ns; ++i)
+      if (ok[i]) printf(" RMSE s%u | max s%u |", seeds[i], seeds[i]);
     printf("\n|---|---|");
-    for (int i = 0; i < ns; ++i) printf("---|---|");
+    for (int i = 0; i < ns; ++i)
+      if (ok[i]) printf("---|---|");
     printf("\n");
-    for (size_t j = 0; j < c[0]->n_columns; ++j) {
-      printf("| %s | %s |", c[0]->joint[j], c[0]->angle[j]);
-      for (int i = 0; i < ns; ++i) printf(" %.2f | %.2f |", c[i]->rmse_deg[j], c[i]->max_deg[j]);
+    for (size_t j = 0; j < c[first]->n_columns; ++j) {
+      printf("| %s | %s |", c[first]->joint[j], c[first]->angle[j]);
+      for (int i = 0; i < ns; ++i)
+        if (ok[i]) printf(" %.2f | %.2f |", c[i]->rmse_deg[j], c[i]->max_deg[j]);
       printf("\n");
     }
     printf("| all | all |");
-    for (int i = 0; i < ns; ++i) printf(" %.2f | %.2f |", pooled_rmse(c[i], NULL, NULL), c[i]->worst_max_deg);
-    printf("\n\nTargets:\n\n");
-    for (int i = 0; i < ns; ++i) {
-      const mocap_compare_result *ci = c[i];
-      int conv = r[i].sum.converged, gap = r[i].sum.max_violation <= TARGET_GAP_M;
-      double kf = 0;
-      for (size_t j = 0; j < ci->n_columns; ++j)
-        if (strstr(ci->joint[j], "knee") && !strcmp(ci->angle[j], "flexion") && ci->rmse_deg[j] > kf)
-          kf = ci->rmse_deg[j];
-      int wm = ci->worst_max_column;
-      printf("- seed %u: %s converged (%d iterations)\n", seeds[i], pf(conv), r[i].sum.iterations);
-      printf("- seed %u: %s joint gaps %.2e m <= %g m\n", seeds[i], pf(gap), r[i].sum.max_violation, TARGET_GAP_M);
-      printf("- seed %u: %s knee flexion RMSE (worse knee) %.2f deg <= %g deg\n", seeds[i],
-             pf(kf <= TARGET_KNEE_FLEX_RMSE_DEG), kf, TARGET_KNEE_FLEX_RMSE_DEG);
-      printf("- seed %u: %s every angle's max error: worst %.2f deg (%s.%s) <= %g deg\n", seeds[i],
-             pf(ci->worst_max_deg <= TARGET_MAX_ERR_DEG), ci->worst_max_deg, ci->joint[wm], ci->angle[wm],
-             TARGET_MAX_ERR_DEG);
-    }
+    for (int i = 0; i < ns; ++i)
+      if (ok[i]) printf(" %.2f | %.2f |", pooled_rmse(c[i], NULL, NULL), c[i]->worst_max_deg);
     printf("\n");
-    fflush(stdout);
   }
+  printf("\nTargets:\n\n");
+  for (int i = 0; i < ns; ++i) {
+    if (!ok[i]) {
+      printf("- seed %u: FAIL no estimate (%s)\n", seeds[i], r[i].msg);
+      continue;
+    }
+    const mocap_compare_result *ci = c[i];
+    int conv = r[i].sum.converged, gap = r[i].sum.max_violation <= TARGET_GAP_M;
+    double kf = 0;
+    for (size_t j = 0; j < ci->n_columns; ++j)
+      if (strstr(ci->joint[j], "knee") && !strcmp(ci->angle[j], "flexion") && ci->rmse_deg[j] > kf) kf = ci->rmse_deg[j];
+    int wm = ci->worst_max_column;
+    printf("- seed %u: %s converged (%d iterations)\n", seeds[i], pf(conv), r[i].sum.iterations);
+    printf("- seed %u: %s joint gaps %.2e m <= %g m\n", seeds[i], pf(gap), r[i].sum.max_violation, TARGET_GAP_M);
+    printf("- seed %u: %s knee flexion RMSE (worse knee) %.2f deg <= %g deg\n", seeds[i],
+           pf(kf <= TARGET_KNEE_FLEX_RMSE_DEG), kf, TARGET_KNEE_FLEX_RMSE_DEG);
+    printf("- seed %u: %s every angle's max error: worst %.2f deg (%s.%s) <= %g deg\n", seeds[i],
+           pf(ci->worst_max_deg <= TARGET_MAX_ERR_DEG), ci->worst_max_deg, ci->joint[wm], ci->angle[wm],
+           TARGET_MAX_ERR_DEG);
+  }
+  printf("\n");
+  fflush(stdout);
   for (int i = 0; i < ns; ++i) {
     run_free(&r[i]);
     mocap_compare_result_destroy(&c[i]);
     mocap_sim_destroy(&sim[i]);
   }
-  return bad;
+  return n_ok != ns;
 }
 
 /* ---- drift ----------------------------------------------------------- */
 
-static int case_drift(unsigned seed) {
+#define MAX_MINUTES 60
+
+static int case_drift(double duration, unsigned seed) {
   mocap_sim_result *sim = NULL;
   run r;
   memset(&r, 0, sizeof r);
   mocap_table *base = NULL;
   double tsim = 0;
-  int n_min = (int)(LONG_S / MINUTE_S);
-  fprintf(stderr, "drift: seed %u, %.0f s\n", seed, LONG_S);
-  int bad = simulate(LONG_S, seed, &sim, &tsim) || solve(sim, 1, 1, &r);
-  if (!bad && mocap_estimator_gyro_baseline(r.e, &base)) bad = 1;
-  double est_all[8], est_kf[8], base_all[8], base_kf[8];
+  int n_min = (int)floor(duration / MINUTE_S + 1e-9);
+  if (n_min > MAX_MINUTES) n_min = MAX_MINUTES;
+  printf("### drift: %.0f s walk, seed %u\n\n", duration, seed);
+  fprintf(stderr, "drift: seed %u, %.0f s\n", seed, duration);
+  if (n_min < 2) {
+    printf("**not run**: the drift study needs at least two minutes (got %.0f s)\n\n", duration);
+    return 1;
+  }
+  int bad = simulate(duration, seed, &sim, &tsim);
+  if (bad) snprintf(r.msg, sizeof r.msg, "simulation failed");
+  else bad = solve(sim, 1, 1, &r);
+  printf("| seed | steps | converged | iterations | max joint gap m | sim s | setup s | solve s |\n");
+  printf("|---|---|---|---|---|---|---|---|\n");
+  if (bad) {
+    printf("| %u | | **failed**: %s | | | %.2f | %.2f | %.2f |\n\n", seed, r.msg, tsim, r.t_setup, r.t_solve);
+    printf("Targets:\n\n- FAIL no estimate of the %.0f s walk (%s)\n\n", duration, r.msg);
+  } else {
+    printf("| %u | %zu | %s | %d | %.2e | %.2f | %.2f | %.2f |\n\n", seed, mocap_estimator_num_steps(r.e),
+           yes(r.sum.converged), r.sum.iterations, r.sum.max_violation, tsim, r.t_setup, r.t_solve);
+    if (mocap_estimator_gyro_baseline(r.e, &base)) bad = 1;
+  }
+  double est_all[MAX_MINUTES], est_kf[MAX_MINUTES], base_all[MAX_MINUTES], base_kf[MAX_MINUTES];
   for (int m = 0; m < n_min && !bad; ++m) {
     mocap_compare_result *ce = compare(r.est, r.truth, m * MINUTE_S, window_end((m + 1) * MINUTE_S));
     mocap_compare_result *cb = compare(base, r.truth, m * MINUTE_S, window_end((m + 1) * MINUTE_S));
@@ -297,13 +340,9 @@ static int case_drift(unsigned seed) {
   }
   if (!bad) {
     int L = n_min - 1;
-    printf("### drift: %.0f s walk, seed %u\n\n", LONG_S, seed);
-    printf("| seed | steps | converged | iterations | max joint gap m | sim s | setup s | solve s |\n");
-    printf("|---|---|---|---|---|---|---|---|\n");
-    printf("| %u | %zu | %s | %d | %.2e | %.2f | %.2f | %.2f |\n\n", seed, mocap_estimator_num_steps(r.e),
-           yes(r.sum.converged), r.sum.iterations, r.sum.max_violation, tsim, r.t_setup, r.t_solve);
     printf("Joint-angle RMSE (deg) pooled over all joints and angles, and over both knee flexions:\n\n");
-    printf("| method | angles | first minute [0, 60) s | last minute [240, 300) s | ratio last/first |\n");
+    printf("| method | angles | first minute [0, 60) s | last minute [%.0f, %.0f) s | ratio last/first |\n",
+           L * MINUTE_S, n_min * MINUTE_S);
     printf("|---|---|---|---|---|\n");
     printf("| estimate | all | %.2f | %.2f | %.2f |\n", est_all[0], est_all[L], est_all[L] / est_all[0]);
     printf("| estimate | knee flexion | %.2f | %.2f | %.2f |\n", est_kf[0], est_kf[L], est_kf[L] / est_kf[0]);
@@ -321,13 +360,13 @@ static int case_drift(unsigned seed) {
            pf(est_all[L] / est_all[0] <= TARGET_DRIFT_RATIO), est_all[L] / est_all[0], TARGET_DRIFT_RATIO);
     printf("- %s estimate ratio last/first minute (knee flexion) %.2f <= %g\n",
            pf(est_kf[L] / est_kf[0] <= TARGET_DRIFT_RATIO), est_kf[L] / est_kf[0], TARGET_DRIFT_RATIO);
-    printf("\n");
-    fflush(stdout);
+    printf("- %s converged\n\n", pf(r.sum.converged));
   }
+  fflush(stdout);
   mocap_table_destroy(&base);
   run_free(&r);
   mocap_sim_destroy(&sim);
-  return bad;
+  return bad || !r.sum.converged;
 }
 
 /* ---- ablation -------------------------------------------------------- */
@@ -340,27 +379,32 @@ static const struct {
 
 static int ablation(double duration, const unsigned *seeds, int ns) {
   incl inc[N_CFG];
+  int n_ok[N_CFG] = {0};
   memset(inc, 0, sizeof inc);
   int bad = 0;
   size_t nseg = g_body->n_segments;
   printf("### ablation: %.0f s walk, seed%s", duration, ns > 1 ? "s" : "");
   for (int i = 0; i < ns; ++i) printf(" %u", seeds[i]);
-  printf("\n\n| seed | model | converged | iterations | max joint gap m | knee abduction RMSE | knee rotation RMSE "
+  printf("\n\nRMSE and max in deg over every optimisation step.\n\n"
+         "| seed | model | converged | iterations | max joint gap m | knee abduction RMSE | knee rotation RMSE "
          "| knee flexion RMSE | all angles RMSE | inclination RMSE | inclination max | setup s | solve s |\n");
   printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   fflush(stdout);
-  for (int i = 0; i < ns && !bad; ++i) {
+  for (int i = 0; i < ns; ++i) {
     mocap_sim_result *sim = NULL;
     double tsim;
     if (simulate(duration, seeds[i], &sim, &tsim)) {
+      printf("| %u | all | **simulation failed** | | | | | | | | | | |\n", seeds[i]);
       bad = 1;
-      break;
+      continue;
     }
-    for (int c = 0; c < N_CFG && !bad; ++c) {
+    for (int c = 0; c < N_CFG; ++c) {
       fprintf(stderr, "ablation: %.0f s, seed %u, %s\n", duration, seeds[i], g_cfg[c].name);
       run r;
       mocap_compare_result *cr = NULL;
       if (solve(sim, g_cfg[c].hinge, g_cfg[c].mean_acc, &r) || !(cr = compare(r.est, r.truth, -INFINITY, INFINITY))) {
+        printf("| %u | %s | **failed**: %s | | | | | | | | | %.2f | %.2f |\n", seeds[i], g_cfg[c].name, r.msg,
+               r.t_setup, r.t_solve);
         bad = 1;
       } else {
         incl one;
@@ -371,20 +415,20 @@ static int ablation(double duration, const unsigned *seeds, int ns) {
           inc[c].n[j] += one.n[j];
           if (one.mx[j] > inc[c].mx[j]) inc[c].mx[j] = one.mx[j];
         }
+        n_ok[c]++;
         double ir, im;
         incl_total(&one, nseg, &ir, &im);
         printf("| %u | %s | %s | %d | %.2e | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f |\n", seeds[i],
                g_cfg[c].name, yes(r.sum.converged), r.sum.iterations, r.sum.max_violation,
                pooled_rmse(cr, "knee", "abduction"), pooled_rmse(cr, "knee", "rotation"),
                pooled_rmse(cr, "knee", "flexion"), pooled_rmse(cr, NULL, NULL), ir, im, r.t_setup, r.t_solve);
-        fflush(stdout);
       }
+      fflush(stdout);
       mocap_compare_result_destroy(&cr);
       run_free(&r);
     }
     mocap_sim_destroy(&sim);
   }
-  if (bad) return 1;
   printf("\nSegment inclination error (deg): angle between R_true^T z and R_est^T z, RMSE / max over all steps%s:\n\n",
          ns > 1 ? " and seeds" : "");
   printf("| segment |");
@@ -394,25 +438,29 @@ static int ablation(double duration, const unsigned *seeds, int ns) {
   printf("\n");
   for (size_t j = 0; j < nseg && j < 16; ++j) {
     printf("| %s |", g_body->segments[j].name);
-    for (int c = 0; c < N_CFG; ++c)
-      printf(" %.2f | %.2f |", inc[c].n[j] ? sqrt(inc[c].ss[j] / (double)inc[c].n[j]) : NAN, inc[c].mx[j]);
+    for (int c = 0; c < N_CFG; ++c) {
+      if (n_ok[c]) printf(" %.2f | %.2f |", sqrt(inc[c].ss[j] / (double)inc[c].n[j]), inc[c].mx[j]);
+      else printf(" - | - |");
+    }
     printf("\n");
   }
   printf("| all |");
   for (int c = 0; c < N_CFG; ++c) {
     double ir, im;
     incl_total(&inc[c], nseg, &ir, &im);
-    printf(" %.2f | %.2f |", ir, im);
+    if (n_ok[c]) printf(" %.2f | %.2f |", ir, im);
+    else printf(" - | - |");
   }
   printf("\n\n");
   fflush(stdout);
-  return 0;
+  return bad;
 }
 
 int main(int argc, char **argv) {
   const char *which = "all";
   unsigned seeds[MAX_SEEDS] = {1, 2, 3}, long_seed = 1;
   int ns = MAX_SEEDS;
+  double long_s = LONG_S;
   for (int i = 1; i < argc; ++i) {
     if (!strcmp(argv[i], "--case") && i + 1 < argc) which = argv[++i];
     else if (!strcmp(argv[i], "--seed") && i + 1 < argc) {
@@ -420,14 +468,20 @@ int main(int argc, char **argv) {
       if (v < 0) v = 0;
       seeds[0] = long_seed = (unsigned)v;
       ns = 1;
+    } else if (!strcmp(argv[i], "--long-s") && i + 1 < argc) {
+      long_s = atof(argv[++i]);
     } else {
-      fprintf(stderr, "usage: bench_accuracy [--case walk37|drift|ablation|all] [--seed N]\n");
+      fprintf(stderr, "usage: bench_accuracy [--case walk37|drift|ablation|all] [--seed N] [--long-s S]\n");
       return 2;
     }
   }
   int all = !strcmp(which, "all");
   if (!all && strcmp(which, "walk37") && strcmp(which, "drift") && strcmp(which, "ablation")) {
     fprintf(stderr, "bench_accuracy: unknown case '%s' (walk37, drift, ablation, all)\n", which);
+    return 2;
+  }
+  if (!(long_s >= 2 * MINUTE_S) || long_s > MAX_MINUTES * MINUTE_S) {
+    fprintf(stderr, "bench_accuracy: --long-s must be in [%g, %g] s\n", 2 * MINUTE_S, MAX_MINUTES * MINUTE_S);
     return 2;
   }
   char path[4096];
@@ -444,10 +498,10 @@ int main(int argc, char **argv) {
   double t0 = now_s();
   int bad = 0;
   if (all || !strcmp(which, "walk37")) bad |= case_walk37(seeds, ns);
-  if (all || !strcmp(which, "drift")) bad |= case_drift(long_seed);
+  if (all || !strcmp(which, "drift")) bad |= case_drift(long_s, long_seed);
   if (all || !strcmp(which, "ablation")) {
     bad |= ablation(WALK_S, seeds, ns);
-    bad |= ablation(LONG_S, &long_seed, 1);
+    bad |= ablation(long_s, &long_seed, 1);
   }
   printf("Total wall time: %.1f s\n", now_s() - t0);
   mocap_body_destroy(&g_body);

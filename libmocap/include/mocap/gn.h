@@ -40,7 +40,7 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_MAX_ITERATIONS 50
 #define MOCAP_GN_DEFAULT_CONSTRAINT_TOL 1e-9  /* in the constraints' units (m) */
 #define MOCAP_GN_DEFAULT_STEP_TOL 1e-4        /* largest |dx| component (m, m/s, rad) of the last step */
-#define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-9    /* |cost change| / cost of the last step, with feasibility */
+#define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-8    /* |cost change| / cost of the last step, with feasibility */
 #define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J */
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */

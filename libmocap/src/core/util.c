@@ -1,5 +1,8 @@
 /* util.c: allocation helpers. */
+#define _DEFAULT_SOURCE
 #include "core/util.h"
+
+#include <sys/mman.h>
 
 #include <stdint.h>
 #include <stdlib.h>
@@ -36,4 +39,16 @@ char **mocap__copy_strings(const char *const *s, size_t n) {
     }
   }
   return d;
+}
+
+void *mocap__alloc_large(size_t bytes) {
+  const size_t huge = (size_t)2 << 20;
+  if (bytes < 2 * huge) return malloc(bytes ? bytes : 1);
+  void *p = NULL;
+  size_t rounded = (bytes + huge - 1) / huge * huge;
+  if (posix_memalign(&p, huge, rounded) != 0) return NULL;
+#ifdef MADV_HUGEPAGE
+  madvise(p, rounded, MADV_HUGEPAGE); /* a hint; failure is harmless */
+#endif
+  return p;
 }

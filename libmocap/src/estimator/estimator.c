@@ -226,8 +226,16 @@ static void initialise(mocap_estimator *e) {
     mocap_preint_chain(e->pi[s], zero, zero, e->q0 + 4 * s, NULL, NULL, chainq);
     for (size_t t = 0; t < N; ++t) memcpy(sensor_q(e, t, s), chainq + 4 * t, 4 * sizeof(double));
   }
+  /* The root sensor's position by dead reckoning from rest at the origin
+   * (the recording starts still): it drifts with the accelerometer bias, but
+   * starts the solver metres closer than the origin would on a walk. */
+  double *rootp = NULL;
+  if (e->ma_sensor >= 0) {
+    rootp = malloc(N * 3 * sizeof *rootp);
+    if (rootp) mocap_preint_chain(e->pi[e->ma_sensor], zero, zero, e->q0 + 4 * (size_t)e->ma_sensor, rootp, NULL, NULL);
+  }
   /* Segments from their first sensor; segments without one follow their
-   * parent. Positions by forward kinematics with the root at the origin. */
+   * parent. Positions by forward kinematics from the root. */
   for (size_t t = 0; t < N; ++t) {
     for (size_t j = 0; j < e->nseg; ++j) mocap_quat_identity(segq + 4 * j);
     char *done = calloc(e->nseg, 1);
@@ -248,6 +256,14 @@ static void initialise(mocap_estimator *e) {
     }
     free(done);
     double root[3] = {0, 0, 0};
+    if (rootp) {
+      /* root origin = sensor position - R^{LB} r_S^B */
+      const mocap_sensor *S = &B->sensors[e->ma_sensor];
+      double r[3];
+      mocap_quat_rotate(segq + 4 * S->segment, S->offset, r);
+      mocap_vec3_sub(rootp + 3 * t, r, root);
+      if (S->segment != B->root) memset(root, 0, sizeof root);
+    }
     mocap_body_forward_kinematics(B, segq, root, segp);
     for (size_t j = 0; j < e->nseg; ++j) {
       memcpy(seg_q(e, t, j), segq + 4 * j, 4 * sizeof(double));
@@ -268,6 +284,7 @@ static void initialise(mocap_estimator *e) {
       mocap_vec3_sub(sensor_p(e, b, s), sensor_p(e, a, s), d);
       mocap_vec3_scale(d, 1.0 / ((double)(b - a) * e->T), sensor_v(e, t, s));
     }
+  free(rootp);
 done:
   free(segq);
   free(segp);

@@ -201,7 +201,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   sum->workspace_bytes = (n_amb + 2 * L.n_var + max_term + 3 * L.n_con) * sizeof(double) +
                          (ric ? mocap__kkt_riccati_bytes(ric) : 0);
 
-  double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN;
+  double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN, prev_step = 0.0;
   double te = 0.0, tl = 0.0;
   /* With the Riccati back end the factorisation of the next iteration is made
    * at the line search's first trial point, whose primal-dual residual comes
@@ -257,14 +257,20 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
                                           : "cost change and constraint violation below tolerance";
       break;
     }
-    /* Backtracking on |r_pd| (Boyd & Vandenberghe, algorithm 10.2). */
+    /* Backtracking on |r_pd| (Boyd & Vandenberghe, algorithm 10.2). The
+     * first trial point is factorised for the next iteration, unless the
+     * convergence looks about to end there (the step fell so fast that, at
+     * the same rate, the next would be below step_tol): then a plain
+     * evaluation of r_pd is cheaper than a factorisation nobody would use. */
     double s = 1.0, pd_new = pd, cost_new = cost, viol_new = viol;
     int accepted = 0;
+    int last_likely = prev_step > 0 && step * step <= opt.step_tol * prev_step;
+    prev_step = step;
     save_values(&w);
     for (int bt = 0; bt <= opt.max_backtracks; ++bt) {
       retract(&w, dx, s);
       for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu[i] + s * (nu_new[i] - nu[i]);
-      if (ric && bt == 0) {
+      if (ric && bt == 0 && !last_likely) {
         st = mocap__kkt_riccati_factor(ric, opt.damping, &cost_new, &viol_new);
         sum->factorisations++;
         if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);

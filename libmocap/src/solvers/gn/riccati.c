@@ -30,6 +30,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/util.h"
 #include "solvers/gn/dense.h"
 
 enum { K_CONST = 0, K_X = 1, K_L = 2, K_B = 3 };
@@ -297,8 +298,8 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   }
   k->mlen = mlen;
   k->rlen = rlen;
-  k->mpool = malloc((mlen + 1) * sizeof *k->mpool);
-  k->rpool = malloc((rlen + 1) * sizeof *k->rpool);
+  k->mpool = mocap__alloc_large((mlen + 1) * sizeof *k->mpool);
+  k->rpool = mocap__alloc_large((rlen + 1) * sizeof *k->rpool);
   k->xoff = malloc((size_t)(S + 1) * sizeof *k->xoff);
   k->xsol = malloc((nxsum + 1) * sizeof *k->xsol);
   k->Hbb = malloc((nb * nb + 1) * sizeof *k->Hbb);
