@@ -26,12 +26,13 @@ static void help(void) {
       "  --step-tol X         stop when the last step's largest component is below X (default %g)\n"
       "  --cost-tol X         ... or the cost changed by less than X relative (default %g)\n"
       "  --constraint-tol X   and the joint gaps are below X m (default %g)\n"
+      "  --damping MU         Levenberg damping of the Gauss-Newton matrix (default %g)\n"
       "  --out DIR            output folder (created)\n"
       "  -q, -v               quiet, verbose\n\n"
       "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json.\n"
       "Exit status 3 when the solver does not converge (outputs are still written).\n",
       MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS, MOCAP_GN_DEFAULT_STEP_TOL,
-      MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL);
+      MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL, MOCAP_GN_DEFAULT_DAMPING);
 }
 
 static int progress(void *user, const mocap_gn_iteration *it) {
@@ -82,6 +83,7 @@ int cmd_solve(int argc, char **argv) {
                                            {"step-tol", required_argument, 0, 'T'},
                                            {"cost-tol", required_argument, 0, 'C'},
                                            {"constraint-tol", required_argument, 0, 'K'},
+                                           {"damping", required_argument, 0, 'D'},
                                            {"out", required_argument, 0, 'o'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
@@ -135,6 +137,10 @@ int cmd_solve(int argc, char **argv) {
       case 'K':
         if (app_parse_double(optarg, &go.constraint_tol) || !(go.constraint_tol > 0))
           return app_usage("solve", "--constraint-tol: expected a number > 0, got '%s'", optarg);
+        break;
+      case 'D':
+        if (app_parse_double(optarg, &go.damping) || go.damping < 0)
+          return app_usage("solve", "--damping: expected a number >= 0, got '%s'", optarg);
         break;
       case 'h': help(); return APP_EXIT_OK;
       case 'q': app_verbosity = 0; break;

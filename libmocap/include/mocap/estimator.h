@@ -70,6 +70,7 @@ typedef enum mocap_init_kind {
 #define MOCAP_ESTIMATOR_DEFAULT_RATE_HZ 30.0
 #define MOCAP_ESTIMATOR_DEFAULT_STILL_S 1.0   /* still window at the start for the initial bias and orientation */
 #define MOCAP_ESTIMATOR_STILL_GYRO_TOL 0.15   /* rad/s: max deviation from the mean rate to count as still */
+#define MOCAP_ESTIMATOR_DR_S 10.0            /* s of dead reckoning of the root in the initial point */
 
 typedef struct mocap_estimator_options {
   double rate_hz;           /* 1/T; must divide the IMU rate */

@@ -41,7 +41,8 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_CONSTRAINT_TOL 1e-9  /* in the constraints' units (m) */
 #define MOCAP_GN_DEFAULT_STEP_TOL 1e-4        /* largest |dx| component (m, m/s, rad) of the last step */
 #define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-8    /* |cost change| / cost of the last step, with feasibility */
-#define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J */
+#define MOCAP_GN_DEFAULT_DAMPING 1e-6         /* mu, Levenberg damping on J^T J */
+#define MOCAP_GN_DEFAULT_ROTATION_STEP_TOL 1e-6 /* rad: largest rotation step of quaternion blocks */
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
 #define MOCAP_GN_DEFAULT_MAX_BACKTRACKS 30
@@ -65,6 +66,11 @@ typedef struct mocap_gn_options {
   double constraint_tol;
   double step_tol;
   double rel_cost_tol;
+  /* Also converged, with feasibility, when no quaternion block rotates by
+   * more than this in a step (0 disables): an inertial-only problem has
+   * nearly flat directions in which the absolute positions drift over long
+   * recordings, and no orientation (hence no joint angle) depends on them. */
+  double rotation_step_tol;
   double damping;
   double armijo;
   double backtrack;

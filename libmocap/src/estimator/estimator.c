@@ -227,8 +227,11 @@ static void initialise(mocap_estimator *e) {
     for (size_t t = 0; t < N; ++t) memcpy(sensor_q(e, t, s), chainq + 4 * t, 4 * sizeof(double));
   }
   /* The root sensor's position by dead reckoning from rest at the origin
-   * (the recording starts still): it drifts with the accelerometer bias, but
-   * starts the solver metres closer than the origin would on a walk. */
+   * (the recording starts still), for the first MOCAP_ESTIMATOR_DR_S seconds
+   * and then held: over a few seconds it starts the solver metres closer to
+   * a walk than the origin would; over minutes its quadratic drift (gravity
+   * leaking through a fraction of a degree of tilt) would start it further
+   * away. */
   double *rootp = NULL;
   if (e->ma_sensor >= 0) {
     rootp = malloc(N * 3 * sizeof *rootp);
@@ -261,7 +264,8 @@ static void initialise(mocap_estimator *e) {
       const mocap_sensor *S = &B->sensors[e->ma_sensor];
       double r[3];
       mocap_quat_rotate(segq + 4 * S->segment, S->offset, r);
-      mocap_vec3_sub(rootp + 3 * t, r, root);
+      size_t tdr = (size_t)(MOCAP_ESTIMATOR_DR_S / e->T);
+      mocap_vec3_sub(rootp + 3 * (t < tdr ? t : tdr < N ? tdr : N - 1), r, root);
       if (S->segment != B->root) memset(root, 0, sizeof root);
     }
     mocap_body_forward_kinematics(B, segq, root, segp);

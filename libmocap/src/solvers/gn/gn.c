@@ -22,6 +22,7 @@ mocap_gn_options mocap_gn_options_default(void) {
   o.constraint_tol = MOCAP_GN_DEFAULT_CONSTRAINT_TOL;
   o.step_tol = MOCAP_GN_DEFAULT_STEP_TOL;
   o.rel_cost_tol = MOCAP_GN_DEFAULT_REL_COST_TOL;
+  o.rotation_step_tol = MOCAP_GN_DEFAULT_ROTATION_STEP_TOL;
   o.damping = MOCAP_GN_DEFAULT_DAMPING;
   o.armijo = MOCAP_GN_DEFAULT_ARMIJO;
   o.backtrack = MOCAP_GN_DEFAULT_BACKTRACK;
@@ -38,6 +39,7 @@ int mocap_gn_options_validate(const mocap_gn_options *o, mocap_error *err) {
   if (!(o->step_tol > 0) || !isfinite(o->step_tol))
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: step_tol must be > 0 (got %g)", o->step_tol);
   if (!(o->rel_cost_tol >= 0)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: rel_cost_tol must be >= 0 (got %g)", o->rel_cost_tol);
+  if (!(o->rotation_step_tol >= 0)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: rotation_step_tol must be >= 0 (got %g)", o->rotation_step_tol);
   if (!(o->damping >= 0) || !isfinite(o->damping))
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: damping must be >= 0 (got %g)", o->damping);
   if (!(o->armijo > 0 && o->armijo < 0.5)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: armijo must be in (0, 0.5) (got %g)", o->armijo);
@@ -244,17 +246,24 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       else goto out_eval;
       goto out;
     }
-    double step = 0.0;
+    double step = 0.0, rstep = 0.0;
     for (size_t i = 0; i < L.n_var; ++i)
       if (fabs(dx[i]) > step) step = fabs(dx[i]);
+    for (size_t b = 0; b < p->n_blocks; ++b)
+      if (L.var_off[b] >= 0 && p->blocks[b].type == MOCAP_BLOCK_QUATERNION) {
+        const double *d = dx + L.var_off[b];
+        double a = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        if (a > rstep) rstep = a;
+      }
     sum->iterations = it;
     sum->final_step_norm = step;
     if (viol <= opt.constraint_tol &&
-        (step <= opt.step_tol || fabs(prev_cost - cost) <= opt.rel_cost_tol * cost)) {
+        (step <= opt.step_tol || fabs(prev_cost - cost) <= opt.rel_cost_tol * cost || rstep <= opt.rotation_step_tol)) {
       sum->converged = 1;
       sum->status = MOCAP_OK;
       sum->message = step <= opt.step_tol ? "step and constraint violation below tolerance"
-                                          : "cost change and constraint violation below tolerance";
+                     : rstep <= opt.rotation_step_tol ? "rotation step and constraint violation below tolerance"
+                                                      : "cost change and constraint violation below tolerance";
       break;
     }
     /* Backtracking on |r_pd| (Boyd & Vandenberghe, algorithm 10.2). The
@@ -312,12 +321,13 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     /* Converged at the new point without another solve: feasible, and the
      * step just taken (or the cost change it made) was small. */
     sum->final_step_norm = s * step;
-    if (viol_new <= opt.constraint_tol &&
-        (s * step <= opt.step_tol || fabs(cost - cost_new) <= opt.rel_cost_tol * cost_new)) {
+    if (viol_new <= opt.constraint_tol && (s * step <= opt.step_tol || fabs(cost - cost_new) <= opt.rel_cost_tol * cost_new ||
+                                           s * rstep <= opt.rotation_step_tol)) {
       sum->converged = 1;
       sum->status = MOCAP_OK;
       sum->message = s * step <= opt.step_tol ? "step and constraint violation below tolerance"
-                                              : "cost change and constraint violation below tolerance";
+                     : s * rstep <= opt.rotation_step_tol ? "rotation step and constraint violation below tolerance"
+                                                          : "cost change and constraint violation below tolerance";
       break;
     }
     cost = cost_new;
