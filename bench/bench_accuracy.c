@@ -36,6 +36,10 @@
 #define OPT_RATE_HZ 30.0
 #define WALK_S 37.0
 #define LONG_S 300.0
+
+/* --max-iterations: long walks crawl along the unobservable position drift
+ * (docs/solver.md), so the long studies are run with a cap. */
+static int g_max_iter = MOCAP_GN_DEFAULT_MAX_ITERATIONS;
 #define MINUTE_S 60.0
 /* The targets. */
 #define TARGET_GAP_M 1e-6
@@ -103,6 +107,7 @@ static int solve(mocap_sim_result *sim, int use_hinge, int use_mean_acc, run *r)
   }
   double t1 = now_s();
   mocap_gn_options go = mocap_gn_options_default();
+  go.max_iterations = g_max_iter;
   int st = mocap_gn_solve(mocap_estimator_problem(r->e), &go, &r->sum, &err);
   double t2 = now_s();
   r->t_setup = t1 - t0;
@@ -470,6 +475,9 @@ int main(int argc, char **argv) {
       ns = 1;
     } else if (!strcmp(argv[i], "--long-s") && i + 1 < argc) {
       long_s = atof(argv[++i]);
+    } else if (!strcmp(argv[i], "--max-iterations") && i + 1 < argc) {
+      g_max_iter = atoi(argv[++i]);
+      if (g_max_iter < 1) g_max_iter = 1;
     } else {
       fprintf(stderr, "usage: bench_accuracy [--case walk37|drift|ablation|all] [--seed N] [--long-s S]\n");
       return 2;

@@ -41,7 +41,8 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_CONSTRAINT_TOL 1e-9  /* in the constraints' units (m) */
 #define MOCAP_GN_DEFAULT_STEP_TOL 1e-4        /* largest |dx| component (m, m/s, rad) of the last step */
 #define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-8    /* |cost change| / cost of the last step, with feasibility */
-#define MOCAP_GN_DEFAULT_DAMPING 1e-6         /* mu, Levenberg damping on J^T J */
+#define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J (raised when singular) */
+#define MOCAP_GN_MAX_DAMPING 1e-3             /* the damping is raised x100 per singular factorisation up to this */
 #define MOCAP_GN_DEFAULT_ROTATION_STEP_TOL 1e-6 /* rad: largest rotation step of quaternion blocks */
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
@@ -91,6 +92,7 @@ typedef struct mocap_gn_summary {
   double initial_cost, final_cost;
   double max_violation;         /* at the end */
   double final_step_norm;
+  double final_damping;         /* the damping in use at the end (raised if a factorisation was singular) */
   double wall_time_s;
   double time_evaluate_s;       /* residuals, Jacobians and assembly of the KKT system */
   double time_linear_s;         /* factorisation and solves */

@@ -142,6 +142,19 @@ static void retract(ws_t *w, const double *dx, double s) {
   }
 }
 
+/* A Riccati factorisation that, when a pivot fails (the problem is
+ * numerically singular in a weakly determined direction, such as the
+ * position drift of a long inertial-only recording), raises the Levenberg
+ * damping a hundredfold and tries again, up to MOCAP_GN_MAX_DAMPING. */
+static int factor_damped(mocap__kkt_riccati *ric, double *mu, double *cost, double *viol) {
+  int st = mocap__kkt_riccati_factor(ric, *mu, cost, viol);
+  while (st == MOCAP_SINGULAR && *mu < MOCAP_GN_MAX_DAMPING) {
+    *mu = fmin(MOCAP_GN_MAX_DAMPING, fmax(100.0 * *mu, 1e-12));
+    st = mocap__kkt_riccati_factor(ric, *mu, cost, viol);
+  }
+  return st;
+}
+
 int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_summary *sum, mocap_error *err) {
   mocap_gn_options opt = opt_in ? *opt_in : mocap_gn_options_default();
   mocap_gn_summary local;
@@ -203,7 +216,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   sum->workspace_bytes = (n_amb + 2 * L.n_var + max_term + 3 * L.n_con) * sizeof(double) +
                          (ric ? mocap__kkt_riccati_bytes(ric) : 0);
 
-  double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN, prev_step = 0.0;
+  double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN, prev_step = 0.0, mu = opt.damping;
   double te = 0.0, tl = 0.0;
   /* With the Riccati back end the factorisation of the next iteration is made
    * at the line search's first trial point, whose primal-dual residual comes
@@ -211,7 +224,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
    * no evaluation is spent on the line search. */
   int have_factor = 0;
   if (ric) {
-    st = mocap__kkt_riccati_factor(ric, opt.damping, &cost, &viol);
+    st = factor_damped(ric, &mu, &cost, &viol);
     sum->factorisations++;
     if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu, &pd);
     if (st == MOCAP_SINGULAR) {
@@ -231,13 +244,13 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     double ta = now_s();
     if (ric) {
       if (!have_factor) {
-        st = mocap__kkt_riccati_factor(ric, opt.damping, &cost, &viol);
+        st = factor_damped(ric, &mu, &cost, &viol);
         sum->factorisations++;
       }
       if (st == MOCAP_OK) st = mocap__kkt_riccati_step(ric, dx, nu_new);
       have_factor = 0;
     } else {
-      st = mocap__kkt_cholmod_solve(chol, opt.damping, dx, nu_new, &cost, &viol);
+      st = mocap__kkt_cholmod_solve(chol, mu, dx, nu_new, &cost, &viol);
       sum->factorisations++;
     }
     tl += now_s() - ta;
@@ -246,14 +259,16 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       else goto out_eval;
       goto out;
     }
-    double step = 0.0, rstep = 0.0;
+    double step = 0.0, rstep = INFINITY; /* no free quaternion: the rotation test never applies */
+    int any_quat = 0;
     for (size_t i = 0; i < L.n_var; ++i)
       if (fabs(dx[i]) > step) step = fabs(dx[i]);
     for (size_t b = 0; b < p->n_blocks; ++b)
       if (L.var_off[b] >= 0 && p->blocks[b].type == MOCAP_BLOCK_QUATERNION) {
         const double *d = dx + L.var_off[b];
         double a = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-        if (a > rstep) rstep = a;
+        if (!any_quat || a > rstep) rstep = a;
+        any_quat = 1;
       }
     sum->iterations = it;
     sum->final_step_norm = step;
@@ -280,7 +295,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       retract(&w, dx, s);
       for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu[i] + s * (nu_new[i] - nu[i]);
       if (ric && bt == 0 && !last_likely) {
-        st = mocap__kkt_riccati_factor(ric, opt.damping, &cost_new, &viol_new);
+        st = factor_damped(ric, &mu, &cost_new, &viol_new);
         sum->factorisations++;
         if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
         have_factor = st == MOCAP_OK;
@@ -333,6 +348,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     cost = cost_new;
     viol = viol_new;
   }
+  sum->final_damping = mu;
   mocap_problem_evaluate(p, &sum->final_cost, &sum->max_violation);
   (void)tl;
   if (ric) {
