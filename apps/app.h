@@ -48,4 +48,21 @@ mocap_body *app_load_body(const char *name_or_path);
 #define APP_COMMON_LONGOPTS \
   {"help", no_argument, 0, 'h'}, {"quiet", no_argument, 0, 'q'}, {"verbose", no_argument, 0, 'v'}
 
+/* The switch cases every subcommand's getopt_long loop shares: --help,
+ * -q, -v, a missing value, an unknown option. */
+#define APP_COMMON_CASES(cmd, help_fn)                                                  \
+  case 'h':                                                                           \
+    help_fn();                                                                        \
+    return APP_EXIT_OK;                                                               \
+  case 'q':                                                                           \
+    app_verbosity = 0;                                                                \
+    break;                                                                            \
+  case 'v':                                                                           \
+    app_verbosity = 2;                                                                \
+    break;                                                                            \
+  case ':':                                                                           \
+    return app_usage(cmd, "option '%s' needs a value", argv[optind - 1]);             \
+  default:                                                                            \
+    return app_usage(cmd, "unknown option '%s'", argv[optind - 1]);
+
 #endif

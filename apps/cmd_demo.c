@@ -61,11 +61,7 @@ int cmd_demo(int argc, char **argv) {
         if (app_parse_u64(optarg, &u)) return app_usage("demo", "--seed: expected a whole number, got '%s'", optarg);
         so.seed = (uint64_t)u;
         break;
-      case 'h': help(); return APP_EXIT_OK;
-      case 'q': app_verbosity = 0; break;
-      case 'v': app_verbosity = 2; break;
-      case ':': return app_usage("demo", "option '%s' needs a value", argv[optind - 1]);
-      default: return app_usage("demo", "unknown option '%s'", argv[optind - 1]);
+      APP_COMMON_CASES("demo", help)
     }
   }
   if (optind < argc) return app_usage("demo", "unexpected argument '%s'", argv[optind]);

@@ -91,11 +91,7 @@ int cmd_inspect(int argc, char **argv) {
   while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
     switch (c) {
       case 'b': body_arg = optarg; break;
-      case 'h': help(); return APP_EXIT_OK;
-      case 'q': app_verbosity = 0; break;
-      case 'v': app_verbosity = 2; break;
-      case ':': return app_usage("inspect", "option '%s' needs a value", argv[optind - 1]);
-      default: return app_usage("inspect", "unknown option '%s'", argv[optind - 1]);
+      APP_COMMON_CASES("inspect", help)
     }
   }
   if (argc - optind > 1) return app_usage("inspect", "expected at most one recording, got %d", argc - optind);

@@ -76,11 +76,7 @@ int cmd_simulate(int argc, char **argv) {
         else if (!strcmp(optarg, "none")) opt.noise = MOCAP_SIM_NOISE_NONE;
         else return app_usage("simulate", "--noise: unknown noise model '%s' (mtw, none)", optarg);
         break;
-      case 'h': help(); return APP_EXIT_OK;
-      case 'q': app_verbosity = 0; break;
-      case 'v': app_verbosity = 2; break;
-      case ':': return app_usage("simulate", "option '%s' needs a value", argv[optind - 1]);
-      default: return app_usage("simulate", "unknown option '%s'", argv[optind - 1]);
+      APP_COMMON_CASES("simulate", help)
     }
   }
   if (optind < argc) return app_usage("simulate", "unexpected argument '%s'", argv[optind]);

@@ -16,7 +16,8 @@ static void help(void) {
       "  --body FILE          body file or bundled model name\n"
       "  --recording FILE     Motion-BIDS recording (_motion.tsv)\n"
       "  --rate HZ            optimisation rate, must divide the IMU rate (default %g)\n"
-      "  --solver S           gn (default)\n"
+      "  --solver S           gn (default) | ceres-al | ceres-penalty (docs/ceres.md)\n"
+      "  --threads N          Ceres threads (ceres-* only; default 1)\n"
       "  --linear-solver L    auto | riccati | cholmod (gn only; default auto)\n"
       "  --noise FILE         noise parameters (JSON; docs/model.md), default MTw-class\n"
       "  --no-hinge           drop the hinge term (eq. 5)\n"
@@ -40,6 +41,51 @@ static int progress(void *user, const mocap_gn_iteration *it) {
   fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  %.3f s\n", it->iteration, it->cost,
           it->max_violation, it->step_norm, it->step_size, it->time_s);
   return 0;
+}
+
+static int ceres_progress(void *user, const mocap_ceres_iteration *it) {
+  (void)user;
+  fprintf(stderr, "  outer %2d  iter %3d  cost %.9e  |g| %.3e  step %.3e  %s  %.3f s\n", it->outer_iteration,
+          it->iteration, it->cost, it->gradient_max_norm, it->step_norm, it->step_is_successful ? "ok " : "rej",
+          it->time_s);
+  return 0;
+}
+
+/* summary.json of the Ceres solvers: the gn's fields where they apply, plus
+ * the outer (AL) iterations, the Ceres iterations in total and the final
+ * penalty weight. */
+static int write_ceres_summary(const char *path, const char *solver, const mocap_ceres_options *o,
+                               const mocap_ceres_summary *s, const mocap_estimator *e, double duration, double rate,
+                               double setup_s, const char *body, const char *rec, mocap_error *err) {
+  char tmp[4200];
+  snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
+  FILE *f = fopen(tmp, "w");
+  if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
+  char msg[MOCAP_CERES_MESSAGE_MAX];
+  size_t k = 0;
+  for (const char *m = s->message; *m && k + 1 < sizeof msg; ++m) /* JSON-safe */
+    msg[k++] = (*m == '"' || *m == '\\' || (unsigned char)*m < 0x20) ? ' ' : *m;
+  msg[k] = 0;
+  fprintf(f,
+          "{\n  \"solver\": \"%s\",\n  \"linear_solver\": \"%s\",\n  \"converged\": %s,\n  \"status\": \"%s\",\n"
+          "  \"message\": \"%s\",\n  \"iterations\": %d,\n  \"outer_iterations\": %d,\n  \"ceres_iterations\": %d,\n"
+          "  \"final_penalty\": %.17g,\n  \"initial_cost\": %.17g,\n  \"final_cost\": %.17g,\n"
+          "  \"max_constraint_violation\": %.17g,\n  \"wall_time_s\": %.6f,\n  \"setup_time_s\": %.6f,\n"
+          "  \"linear_time_s\": %.6f,\n  \"residual_time_s\": %.6f,\n  \"jacobian_time_s\": %.6f,\n"
+          "  \"preprocess_time_s\": %.6f,\n  \"threads\": %d,\n  \"ceres_version\": \"%s\",\n  \"variables\": %zu,\n"
+          "  \"residuals\": %zu,\n  \"constraints\": %zu,\n  \"steps\": %zu,\n  \"rate_hz\": %.17g,\n"
+          "  \"duration_s\": %.17g,\n  \"body\": \"%s\",\n  \"recording\": \"%s\"\n}\n",
+          solver, mocap_ceres_linear_solver_name(o->linear_solver), s->converged ? "true" : "false",
+          mocap_status_string(s->status), msg, s->iterations, s->outer_iterations, s->iterations, s->final_penalty,
+          s->initial_cost, s->final_cost, s->max_violation, s->wall_time_s, setup_s, s->time_linear_s,
+          s->time_residual_s, s->time_jacobian_s, s->time_preprocess_s, o->threads, mocap_ceres_version(),
+          s->n_variables, s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, body, rec);
+  int bad = ferror(f);
+  if (fclose(f) != 0 || bad || rename(tmp, path) != 0) {
+    remove(tmp);
+    return mocap_error_set(err, MOCAP_E_IO, path, 0, "write failed");
+  }
+  return MOCAP_OK;
 }
 
 static int write_summary(const char *path, const char *solver, const mocap_gn_summary *s, const mocap_estimator *e,
@@ -85,11 +131,13 @@ int cmd_solve(int argc, char **argv) {
                                            {"constraint-tol", required_argument, 0, 'K'},
                                            {"damping", required_argument, 0, 'D'},
                                            {"out", required_argument, 0, 'o'},
+                                           {"threads", required_argument, 0, 'j'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *solver = "gn", *noise_arg = NULL;
   mocap_estimator_options eo = mocap_estimator_options_default();
   mocap_gn_options go = mocap_gn_options_default();
+  mocap_ceres_options co = mocap_ceres_options_default();
   int c;
   optind = 1;
   opterr = 0;
@@ -105,8 +153,16 @@ int cmd_solve(int argc, char **argv) {
           return app_usage("solve", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
         break;
       case 's':
-        if (strcmp(optarg, "gn")) return app_usage("solve", "--solver: unknown solver '%s' (gn)", optarg);
+        if (!strcmp(optarg, "ceres-al")) co.constraints = MOCAP_CERES_AL;
+        else if (!strcmp(optarg, "ceres-penalty")) co.constraints = MOCAP_CERES_PENALTY;
+        else if (strcmp(optarg, "gn"))
+          return app_usage("solve", "--solver: unknown solver '%s' (gn, ceres-al, ceres-penalty)", optarg);
         solver = optarg;
+        break;
+      case 'j':
+        if (app_parse_u64(optarg, &u) || u < 1 || u > 1024)
+          return app_usage("solve", "--threads: expected a whole number >= 1, got '%s'", optarg);
+        co.threads = (int)u;
         break;
       case 'l':
         if (!strcmp(optarg, "auto")) go.linear_solver = MOCAP_GN_AUTO;
@@ -159,9 +215,16 @@ int cmd_solve(int argc, char **argv) {
   if (noise_arg && strcmp(noise_arg, "mtw") && mocap_noise_load(noise_arg, &eo.noise, &err) != MOCAP_OK)
     return app_fail(&err);
   if (mocap_estimator_options_validate(&eo, &err) != MOCAP_OK) return app_usage("solve", "%s", err.msg);
+  const int use_ceres = strcmp(solver, "gn") != 0;
   if ((app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1) {
     go.callback = progress;
+    co.callback = ceres_progress;
   }
+  /* The Ceres counterparts of the gn's limits; Ceres warnings with -v. */
+  co.max_iterations = go.max_iterations > 1 ? 4 * go.max_iterations : 1;
+  co.constraint_tol = go.constraint_tol;
+  co.verbosity = app_verbosity > 1 ? 1 : 0;
+  if (use_ceres && mocap_ceres_options_validate(&co, &err) != MOCAP_OK) return app_usage("solve", "%s", err.msg);
   mocap_body *body = app_load_body(body_arg);
   if (!body) return APP_EXIT_INPUT;
   mocap_recording *rec = NULL;
@@ -177,7 +240,19 @@ int cmd_solve(int argc, char **argv) {
     app_info("note: tracked point '%s' is not a sensor of the body; ignored\n", rec->ignored[i]);
   double setup = app_now() - t0;
   mocap_gn_summary sum;
-  int st = mocap_gn_solve(mocap_estimator_problem(est), &go, &sum, &err);
+  mocap_ceres_summary csum;
+  memset(&sum, 0, sizeof sum);
+  memset(&csum, 0, sizeof csum);
+  int st = use_ceres ? mocap_ceres_solve(mocap_estimator_problem(est), &co, &csum, &err)
+                     : mocap_gn_solve(mocap_estimator_problem(est), &go, &sum, &err);
+  if (use_ceres) { /* the fields the report below shares with gn */
+    sum.converged = csum.converged;
+    sum.iterations = csum.iterations;
+    sum.message = csum.message;
+    sum.final_cost = csum.final_cost;
+    sum.max_violation = csum.max_violation;
+    sum.wall_time_s = csum.wall_time_s;
+  }
   if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
     rc = app_fail(&err);
     goto done;
@@ -199,8 +274,10 @@ int cmd_solve(int argc, char **argv) {
     }
   }
   snprintf(path, sizeof path, "%s/summary.json", out);
-  if (write_summary(path, solver, &sum, est, duration, eo.rate_hz, setup, body->path ? body->path : body_arg, rec_arg,
-                    &err)) {
+  if (use_ceres ? write_ceres_summary(path, solver, &co, &csum, est, duration, eo.rate_hz, setup,
+                                      body->path ? body->path : body_arg, rec_arg, &err)
+                : write_summary(path, solver, &sum, est, duration, eo.rate_hz, setup, body->path ? body->path : body_arg,
+                                rec_arg, &err)) {
     rc = app_fail(&err);
     goto done;
   }

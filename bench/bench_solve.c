@@ -39,6 +39,7 @@ typedef struct {
 static const char *g_body = "lower_body";
 static double g_imu_rate = 60.0;
 static mocap_gn_linear_solver g_ls = MOCAP_GN_AUTO;
+static int g_max_iter = MOCAP_GN_DEFAULT_MAX_ITERATIONS;
 
 static int run_case(double duration, double rate, int reps, result *out) {
   char path[4096];
@@ -74,6 +75,7 @@ static int run_case(double duration, double rate, int reps, result *out) {
     double t1 = now_s();
     mocap_gn_options go = mocap_gn_options_default();
     go.linear_solver = g_ls;
+    go.max_iterations = g_max_iter;
     mocap_gn_summary sum;
     int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
     double t2 = now_s();
@@ -156,17 +158,18 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[i], "--case") && i + 1 < argc) which = argv[++i];
     else if (!strcmp(argv[i], "--body") && i + 1 < argc) g_body = argv[++i];
     else if (!strcmp(argv[i], "--imu-rate") && i + 1 < argc) g_imu_rate = atof(argv[++i]);
+    else if (!strcmp(argv[i], "--max-iterations") && i + 1 < argc) g_max_iter = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--linear-solver") && i + 1 < argc) {
       ++i;
       g_ls = !strcmp(argv[i], "cholmod") ? MOCAP_GN_CHOLMOD : !strcmp(argv[i], "riccati") ? MOCAP_GN_RICCATI : MOCAP_GN_AUTO;
     } else {
-      fprintf(stderr, "usage: bench_solve [--reps N] [--case paper|walk37|scaling|all] [--body NAME] [--imu-rate HZ] [--linear-solver riccati|cholmod]\n");
+      fprintf(stderr, "usage: bench_solve [--reps N] [--case paper|walk37|scaling|all] [--body NAME] [--imu-rate HZ] [--linear-solver riccati|cholmod] [--max-iterations N]\n");
       return 2;
     }
   }
   if (reps < 1) reps = 1;
-  printf("libmocap bench_solve: body %s, IMU %g Hz, MTw noise, seed 1, linear solver %s, median of %d\n\n", g_body,
-         g_imu_rate, mocap_gn_linear_solver_name(g_ls), reps);
+  printf("libmocap bench_solve: body %s, IMU %g Hz, MTw noise, seed 1, linear solver %s, median of %d, at most %d iterations\n\n",
+         g_body, g_imu_rate, mocap_gn_linear_solver_name(g_ls), reps, g_max_iter);
   header();
   result r;
   int bad = 0;

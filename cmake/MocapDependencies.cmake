@@ -16,3 +16,6 @@ find_path(MOCAP_SUITESPARSE_INCLUDE suitesparse/cholmod.h REQUIRED)
 # interface: the packaged ATLAS or reference implementation).
 find_package(BLAS REQUIRED)
 find_package(LAPACK REQUIRED)
+# Ceres Solver 2.1 (libceres-dev, with glog and gflags): the second solver
+# back end, behind the one C++ file src/solvers/ceres/bridge.cc.
+find_package(Ceres REQUIRED)

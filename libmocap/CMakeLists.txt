@@ -17,6 +17,8 @@ set(MOCAP_SOURCES
   src/solvers/gn/kkt_cholmod.c
   src/solvers/gn/riccati.c
   src/solvers/gn/gn.c
+  src/solvers/ceres/bridge.cc
+  src/solvers/ceres/constrained.c
   src/estimator/noise.c
   src/estimator/estimator.c
   src/terms/dynamics.c
@@ -26,6 +28,7 @@ set(MOCAP_SOURCES
   src/terms/mean_acc.c
   src/terms/joint.c
   src/terms/rel_ori.c
+  src/terms/rotation_error.c
   src/sim/rng.c
   src/sim/gait.c
   src/sim/sim.c
@@ -47,7 +50,7 @@ target_include_directories(mocap
   PUBLIC  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${MOCAP_SUITESPARSE_INCLUDE})
-target_link_libraries(mocap PRIVATE cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${LAPACK_LIBRARIES} ${BLAS_LIBRARIES} ${MOCAP_LIBM})
+target_link_libraries(mocap PRIVATE Ceres::ceres cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${LAPACK_LIBRARIES} ${BLAS_LIBRARIES} ${MOCAP_LIBM})
 
 install(TARGETS mocap EXPORT mocapTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -10,55 +10,35 @@
 
 #include "test_util.h"
 
-static char cmd[8192];
-
-static int run(char **err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static int run(char **err, const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  int n = snprintf(cmd, sizeof cmd, "%s ", MOCAP_APP);
-  vsnprintf(cmd + n, sizeof cmd - (size_t)n, fmt, ap);
-  va_end(ap);
-  return tu_run(cmd, err);
-}
-
-/* The error contract: exactly one line on stderr, starting "mocap: ". */
-static void assert_one_line_error(const char *err, const char *needle) {
-  ck_assert_ptr_nonnull(err);
-  ck_assert_msg(strncmp(err, "mocap", 5) == 0, "stderr '%s' does not start with mocap", err);
-  const char *nl = strchr(err, '\n');
-  ck_assert_msg(nl && nl[1] == '\0', "stderr is not one line: '%s'", err);
-  if (needle) ck_assert_msg(strstr(err, needle), "stderr '%s' lacks '%s'", err, needle);
-}
 
 START_TEST(test_help_and_usage) {
   char *err = NULL;
-  ck_assert_int_eq(run(NULL, "help >/dev/null"), 0);
-  ck_assert_int_eq(run(NULL, "simulate --help >/dev/null"), 0);
-  ck_assert_int_eq(run(NULL, "help inspect >/dev/null"), 0);
-  ck_assert_int_eq(run(&err, "no-such-command"), 2);
-  assert_one_line_error(err, "unknown command 'no-such-command'");
+  ck_assert_int_eq(tu_run_app(NULL, "help >/dev/null"), 0);
+  ck_assert_int_eq(tu_run_app(NULL, "simulate --help >/dev/null"), 0);
+  ck_assert_int_eq(tu_run_app(NULL, "help inspect >/dev/null"), 0);
+  ck_assert_int_eq(tu_run_app(&err, "no-such-command"), 2);
+  tu_assert_one_line_error(err, "unknown command 'no-such-command'");
   free(err);
-  ck_assert_int_eq(run(&err, "simulate --out /tmp/x"), 2);
-  assert_one_line_error(err, "--body is required");
+  ck_assert_int_eq(tu_run_app(&err, "simulate --out /tmp/x"), 2);
+  tu_assert_one_line_error(err, "--body is required");
   free(err);
-  ck_assert_int_eq(run(&err, "simulate --body lower_body --out /tmp/x --duration abc"), 2);
-  assert_one_line_error(err, "--duration");
+  ck_assert_int_eq(tu_run_app(&err, "simulate --body lower_body --out /tmp/x --duration abc"), 2);
+  tu_assert_one_line_error(err, "--duration");
   free(err);
-  ck_assert_int_eq(run(&err, "simulate --body lower_body --out /tmp/x --motion fly"), 2);
-  assert_one_line_error(err, "unknown motion 'fly'");
+  ck_assert_int_eq(tu_run_app(&err, "simulate --body lower_body --out /tmp/x --motion fly"), 2);
+  tu_assert_one_line_error(err, "unknown motion 'fly'");
   free(err);
-  ck_assert_int_eq(run(&err, "simulate --bogus"), 2);
-  assert_one_line_error(err, "unknown option '--bogus'");
+  ck_assert_int_eq(tu_run_app(&err, "simulate --bogus"), 2);
+  tu_assert_one_line_error(err, "unknown option '--bogus'");
   free(err);
-  ck_assert_int_eq(run(&err, "%s", ""), 2);
+  ck_assert_int_eq(tu_run_app(&err, "%s", ""), 2);
   free(err);
 }
 END_TEST
 
 START_TEST(test_simulate_and_inspect) {
   char *dir = tu_mkdtemp(), *err = NULL;
-  ck_assert_int_eq(run(&err, "simulate -q --body lower_body --motion walk --duration 4 --imu-rate 60 --seed 3 --out %s",
+  ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --motion walk --duration 4 --imu-rate 60 --seed 3 --out %s",
                        dir), 0);
   free(err);
   const char *files[] = {"sub-sim_task-walk_tracksys-imu_motion.tsv", "sub-sim_task-walk_tracksys-imu_channels.tsv",
@@ -70,7 +50,7 @@ START_TEST(test_simulate_and_inspect) {
     free(p);
   }
   char *rec = tu_path(dir, "sub-sim_task-walk_tracksys-imu_motion.tsv");
-  ck_assert_int_eq(run(&err, "inspect --body lower_body %s > %s/inspect.txt", rec, dir), 0);
+  ck_assert_int_eq(tu_run_app(&err, "inspect --body lower_body %s > %s/inspect.txt", rec, dir), 0);
   free(err);
   char *ip = tu_path(dir, "inspect.txt"), *txt = tu_read_file(ip);
   ck_assert_ptr_nonnull(strstr(txt, "r_knee"));
@@ -95,21 +75,21 @@ START_TEST(test_bad_inputs) {
   tu_write_file(bp, "{\"name\":\"b\",\"segments\":[{\"name\":\"a\"},{\"name\":\"b\"}],"
                     "\"joints\":[{\"name\":\"j\",\"parent\":\"a\",\"child\":\"nope\",\"parent_offset\":[0,0,0],"
                     "\"child_offset\":[0,0,0],\"type\":\"ball\"}],\"sensors\":[]}");
-  ck_assert_int_eq(run(&err, "simulate --body %s --out %s/o", bp, dir), 1);
-  assert_one_line_error(err, "bad_body.json");
+  ck_assert_int_eq(tu_run_app(&err, "simulate --body %s --out %s/o", bp, dir), 1);
+  tu_assert_one_line_error(err, "bad_body.json");
   ck_assert_ptr_nonnull(strstr(err, "nope"));
   free(err);
   /* A missing recording: exit 1, names the file. */
-  ck_assert_int_eq(run(&err, "inspect %s/none_motion.tsv", dir), 1);
-  assert_one_line_error(err, "none_motion.tsv");
+  ck_assert_int_eq(tu_run_app(&err, "inspect %s/none_motion.tsv", dir), 1);
+  tu_assert_one_line_error(err, "none_motion.tsv");
   free(err);
   /* An optimisation rate that does not divide the IMU rate. */
-  ck_assert_int_eq(run(&err, "demo -q --out %s/d --duration 3 --rate 7", dir), 2);
-  assert_one_line_error(err, "7");
+  ck_assert_int_eq(tu_run_app(&err, "demo -q --out %s/d --duration 3 --rate 7", dir), 2);
+  tu_assert_one_line_error(err, "7");
   free(err);
   /* An output folder that cannot be made: exit 1, nothing half-written. */
-  ck_assert_int_eq(run(&err, "simulate -q --body lower_body --duration 3 --out /proc/forbidden/x"), 1);
-  assert_one_line_error(err, "/proc/forbidden");
+  ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --duration 3 --out /proc/forbidden/x"), 1);
+  tu_assert_one_line_error(err, "/proc/forbidden");
   free(err);
   free(bp);
   free(dir);
@@ -118,7 +98,7 @@ END_TEST
 
 START_TEST(test_demo) {
   char *dir = tu_mkdtemp(), *err = NULL;
-  ck_assert_int_eq(run(&err, "demo --out %s/demo --duration 5 > %s/demo.txt", dir, dir), 0);
+  ck_assert_int_eq(tu_run_app(&err, "demo --out %s/demo --duration 5 > %s/demo.txt", dir, dir), 0);
   free(err);
   char *p = tu_path(dir, "demo.txt"), *txt = tu_read_file(p);
   ck_assert_ptr_nonnull(strstr(txt, "r_knee"));

@@ -526,33 +526,15 @@ END_TEST
 
 /* ---- `mocap solve` as a user runs it ----------------------------------------- */
 
-static char cmd[8192];
-static int run(char **err, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static int run(char **err, const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  int n = snprintf(cmd, sizeof cmd, "%s ", MOCAP_APP);
-  vsnprintf(cmd + n, sizeof cmd - (size_t)n, fmt, ap);
-  va_end(ap);
-  return tu_run(cmd, err);
-}
-
-static void assert_one_line_error(const char *err, const char *needle) {
-  ck_assert_ptr_nonnull(err);
-  ck_assert_msg(strncmp(err, "mocap", 5) == 0, "stderr '%s' does not start with mocap", err);
-  const char *nl = strchr(err, '\n');
-  ck_assert_msg(nl && nl[1] == '\0', "stderr is not one line: '%s'", err);
-  if (needle) ck_assert_msg(strstr(err, needle), "stderr '%s' lacks '%s'", err, needle);
-}
 
 START_TEST(test_solve_app) {
   ck_assert_msg(tu_exists(MOCAP_APP), "the mocap executable %s is not built", MOCAP_APP);
   char *dir = tu_mkdtemp(), *err = NULL;
-  ck_assert_int_eq(run(&err, "simulate -q --body lower_body --duration 4 --imu-rate 60 --seed 5 --out %s/sim", dir), 0);
+  ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --duration 4 --imu-rate 60 --seed 5 --out %s/sim", dir), 0);
   free(err);
   char rec[4200];
   snprintf(rec, sizeof rec, "%s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv", dir);
-  ck_assert_int_eq(run(&err, "solve -q --body lower_body --recording %s --rate 30 --out %s/out", rec, dir), 0);
+  ck_assert_int_eq(tu_run_app(&err, "solve -q --body lower_body --recording %s --rate 30 --out %s/out", rec, dir), 0);
   free(err);
   const char *outs[] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json"};
   char path[4400];
@@ -584,26 +566,26 @@ START_TEST(test_solve_app) {
   mocap_table_destroy(&ja);
 
   /* Bad usage: exit 2, one line. */
-  ck_assert_int_eq(run(&err, "solve --recording %s --out %s/x", rec, dir), 2);
-  assert_one_line_error(err, "--body is required");
+  ck_assert_int_eq(tu_run_app(&err, "solve --recording %s --out %s/x", rec, dir), 2);
+  tu_assert_one_line_error(err, "--body is required");
   free(err);
-  ck_assert_int_eq(run(&err, "solve --body lower_body --recording %s --out %s/x --rate abc", rec, dir), 2);
-  assert_one_line_error(err, "--rate");
+  ck_assert_int_eq(tu_run_app(&err, "solve --body lower_body --recording %s --out %s/x --rate abc", rec, dir), 2);
+  tu_assert_one_line_error(err, "--rate");
   free(err);
-  ck_assert_int_eq(run(&err, "solve --body lower_body --recording %s --out %s/x --linear-solver qr", rec, dir), 2);
-  assert_one_line_error(err, "qr");
+  ck_assert_int_eq(tu_run_app(&err, "solve --body lower_body --recording %s --out %s/x --linear-solver qr", rec, dir), 2);
+  tu_assert_one_line_error(err, "qr");
   free(err);
   /* Bad input: exit 1, one line naming the file; no output folder made. */
-  ck_assert_int_eq(run(&err, "solve --body lower_body --recording %s/none_motion.tsv --out %s/y", dir, dir), 1);
-  assert_one_line_error(err, "none_motion.tsv");
+  ck_assert_int_eq(tu_run_app(&err, "solve --body lower_body --recording %s/none_motion.tsv --out %s/y", dir, dir), 1);
+  tu_assert_one_line_error(err, "none_motion.tsv");
   free(err);
   snprintf(path, sizeof path, "%s/y/joint_angles.tsv", dir);
   ck_assert(!tu_exists(path));
   /* check-jacobians on the same recording passes. */
-  ck_assert_int_eq(run(&err, "check-jacobians -q --recording %s --points 1", rec), 0);
+  ck_assert_int_eq(tu_run_app(&err, "check-jacobians -q --recording %s --points 1", rec), 0);
   free(err);
-  ck_assert_int_eq(run(&err, "check-jacobians --points -3"), 2);
-  assert_one_line_error(err, "--points");
+  ck_assert_int_eq(tu_run_app(&err, "check-jacobians --points -3"), 2);
+  tu_assert_one_line_error(err, "--points");
   free(err);
   free(dir);
 }

@@ -2,6 +2,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "test_util.h"
 
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -87,4 +88,22 @@ int tu_run_suite(Suite *s) {
   int failed = srunner_ntests_failed(sr);
   srunner_free(sr);
   return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+}
+
+int tu_run_app(char **err_out, const char *fmt, ...) {
+  static char cmd[8192];
+  va_list ap;
+  va_start(ap, fmt);
+  int n = snprintf(cmd, sizeof cmd, "%s ", MOCAP_APP);
+  vsnprintf(cmd + n, sizeof cmd - (size_t)n, fmt, ap);
+  va_end(ap);
+  return tu_run(cmd, err_out);
+}
+
+void tu_assert_one_line_error(const char *err, const char *needle) {
+  ck_assert_ptr_nonnull(err);
+  ck_assert_msg(strncmp(err, "mocap", 5) == 0, "stderr '%s' does not start with mocap", err);
+  const char *nl = strchr(err, '\n');
+  ck_assert_msg(nl && nl[1] == '\0', "stderr is not one line: '%s'", err);
+  if (needle) ck_assert_msg(strstr(err, needle) != NULL, "stderr '%s' lacks '%s'", err, needle);
 }

@@ -23,6 +23,12 @@ int tu_run(const char *cmd, char **err_out);
 char *tu_src(const char *rel);
 /* The shared data folder if it exists, else NULL (the caller skips). */
 const char *tu_shared_dir(void);
+/* Runs the mocap command with printf-style arguments (after "mocap ");
+ * returns its exit status and its stderr in *err_out (if non-NULL). */
+int tu_run_app(char **err_out, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* The error contract of the apps: exactly one line on stderr, starting
+ * "mocap", containing needle (if non-NULL). */
+void tu_assert_one_line_error(const char *err, const char *needle);
 /* Runs a suite with CK_NORMAL output and returns the process exit status. */
 int tu_run_suite(Suite *s);
 

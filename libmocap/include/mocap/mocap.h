@@ -16,6 +16,7 @@
 #include "mocap/problem.h"
 #include "mocap/terms.h"
 #include "mocap/gn.h"
+#include "mocap/ceres_bridge.h"
 #include "mocap/estimator.h"
 #include "mocap/compare.h"
 

@@ -6,6 +6,7 @@
 
 #include "mocap/quat.h"
 #include "mocap/terms.h"
+#include "terms/rotation_error.h"
 #include "mocap/vec3.h"
 
 static int all_finite(const double *x, int n) {
@@ -67,28 +68,7 @@ int mocap_term_placement_ori_eval(void *user, double **params, double *residuals
   if (!t || !params || !residuals || !params[0] || !params[1]) return 0;
   if (!(t->sigma > 0.0) || !isfinite(t->sigma) || !all_finite(t->q_bs, 4)) return 0;
   if (!all_finite(params[0], 4) || !all_finite(params[1], 4)) return 0;
-  const double *qS = params[0], *qB = params[1];
-  const double w = 1.0 / t->sigma;
-  double qp[4], E[4], phi[3];
-  mocap_quat_mul(qB, t->q_bs, qp);
-  mocap_quat_conj(qp, qp);
-  mocap_quat_mul(qp, qS, E);
-  mocap_quat_log(E, phi);
-  for (int i = 0; i < 3; ++i) residuals[i] = phi[i] * w;
-  if (!all_finite(residuals, 3)) return 0;
-  if (!jacobians) return 1;
-  double Jri[9];
-  mocap_so3_right_jacobian_inv(phi, Jri);
-  for (int i = 0; i < 9; ++i) Jri[i] *= w;
-  if (jacobians[0]) mocap_quat_lift_jacobian(qS, Jri, 3, jacobians[0]);
-  if (jacobians[1]) {
-    double RS[9], RB[9], A[9], M[9];
-    mocap_quat_to_rotmat(qS, RS);
-    mocap_quat_to_rotmat(qB, RB);
-    mocap_mat3_tmul(RS, RB, A);
-    mocap_mat3_mul(Jri, A, M);
-    for (int i = 0; i < 9; ++i) M[i] = -M[i];
-    mocap_quat_lift_jacobian(qB, M, 3, jacobians[1]);
-  }
-  return 1;
+  /* blocks (q_S, q_B): e = Log((q_B (x) q_BS)^c (x) q_S) / sigma */
+  return mocap__rotation_error(params[1], t->q_bs, params[0], t->sigma, residuals, jacobians ? jacobians[1] : NULL,
+                               jacobians ? jacobians[0] : NULL, jacobians != NULL);
 }

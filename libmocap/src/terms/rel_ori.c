@@ -5,6 +5,7 @@
 
 #include "mocap/quat.h"
 #include "mocap/terms.h"
+#include "terms/rotation_error.h"
 #include "mocap/vec3.h"
 
 static int all_finite(const double *x, int n) {
@@ -29,29 +30,7 @@ int mocap_term_rel_ori_eval(void *user, double **params, double *residuals, doub
   if (!t || !params || !residuals || !params[0] || !params[1]) return 0;
   if (!(t->sigma > 0.0) || !isfinite(t->sigma) || !all_finite(t->q_rel, 4)) return 0;
   if (!all_finite(params[0], 4) || !all_finite(params[1], 4)) return 0;
-  const double *qm = params[0], *qn = params[1];
-  const double w = 1.0 / t->sigma;
-  double a[4], b[4], E[4], phi[3];
-  mocap_quat_conj(t->q_rel, a);
-  mocap_quat_conj(qm, b);
-  mocap_quat_mul(a, b, E);
-  mocap_quat_mul(E, qn, E);
-  mocap_quat_log(E, phi);
-  for (int i = 0; i < 3; ++i) residuals[i] = phi[i] * w;
-  if (!all_finite(residuals, 3)) return 0;
-  if (!jacobians) return 1;
-  double Jri[9];
-  mocap_so3_right_jacobian_inv(phi, Jri);
-  for (int i = 0; i < 9; ++i) Jri[i] *= w;
-  if (jacobians[1]) mocap_quat_lift_jacobian(qn, Jri, 3, jacobians[1]);
-  if (jacobians[0]) {
-    double Rm[9], Rn[9], A[9], M[9];
-    mocap_quat_to_rotmat(qm, Rm);
-    mocap_quat_to_rotmat(qn, Rn);
-    mocap_mat3_tmul(Rn, Rm, A);
-    mocap_mat3_mul(Jri, A, M);
-    for (int i = 0; i < 9; ++i) M[i] = -M[i];
-    mocap_quat_lift_jacobian(qm, M, 3, jacobians[0]);
-  }
-  return 1;
+  /* blocks (q_m, q_n): e = Log((q_m (x) q_rel)^c (x) q_n) / sigma */
+  return mocap__rotation_error(params[0], t->q_rel, params[1], t->sigma, residuals, jacobians ? jacobians[0] : NULL,
+                               jacobians ? jacobians[1] : NULL, jacobians != NULL);
 }
