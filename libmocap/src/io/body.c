@@ -473,8 +473,8 @@ static int parse_tree(const parse_ctx *c, const cJSON *root, mocap_body *b) {
                 json_type_name(root));
   if ((rc = get_name(c, root, "name", NULL, &b->name))) return rc;
 
-  const cJSON *segs, *joints, *sensors;
-  size_t ns, nj, nn;
+  const cJSON *segs = NULL, *joints = NULL, *sensors = NULL;
+  size_t ns = 0, nj = 0, nn = 0;
   if ((rc = get_array(c, root, "segments", &segs, &ns))) return rc;
   if ((rc = get_array(c, root, "joints", &joints, &nj))) return rc;
   if ((rc = get_array(c, root, "sensors", &sensors, &nn))) return rc;
