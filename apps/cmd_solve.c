@@ -23,7 +23,7 @@ static void help(void) {
       "  --no-hinge           drop the hinge term (eq. 5)\n"
       "  --no-mean-acc        drop the mean-acceleration model (section 4.2)\n"
       "  --init I             kinematic (default) | zero (the paper's)\n"
-      "  --max-iterations N   (default %d)\n"
+      "  --max-iterations N   (default %d; ceres-*: 4 N per Ceres solve)\n"
       "  --step-tol X         stop when the last step's largest component is below X (default %g)\n"
       "  --cost-tol X         ... or the cost changed by less than X relative (default %g)\n"
       "  --constraint-tol X   and the joint gaps are below X m (default %g)\n"

@@ -25,7 +25,7 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
   endif()
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_apps test_gn test_estimator)
+foreach(t test_apps test_gn test_estimator test_ceres)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()

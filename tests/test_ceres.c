@@ -331,6 +331,46 @@ START_TEST(test_walk_gn_vs_ceres_al) {
 }
 END_TEST
 
+/* ---- the apps: mocap solve --solver ceres-al and mocap compare ---- */
+
+START_TEST(test_apps_smoke) {
+  ck_assert_msg(tu_exists(MOCAP_APP), "the mocap executable %s is not built", MOCAP_APP);
+  char *dir = tu_mkdtemp(), *err = NULL;
+  ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --duration 3 --imu-rate 60 --seed 4 --out %s/sim", dir), 0);
+  free(err);
+  char rec[4200], path[4400];
+  snprintf(rec, sizeof rec, "%s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv", dir);
+  ck_assert_int_eq(tu_run_app(&err, "solve -q --solver ceres-penalty --body lower_body --recording %s --rate 10 --out %s/pen", rec, dir), 0);
+  free(err);
+  const char *outs[] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json"};
+  for (int i = 0; i < 4; ++i) {
+    snprintf(path, sizeof path, "%s/pen/%s", dir, outs[i]);
+    ck_assert_msg(tu_exists(path), "missing %s", path);
+  }
+  char *json = tu_read_file(path);
+  ck_assert_ptr_nonnull(json);
+  ck_assert(strstr(json, "\"solver\": \"ceres-penalty\"") != NULL);
+  ck_assert(strstr(json, "\"outer_iterations\": 1") != NULL);
+  ck_assert(strstr(json, "\"ceres_iterations\"") != NULL);
+  ck_assert(strstr(json, "\"final_penalty\": 100000000") != NULL);
+  free(json);
+  /* A bad option is a usage error, not an abort. */
+  ck_assert_int_eq(tu_run_app(&err, "solve -q --solver ceres-al --threads 0 --body lower_body --recording %s --out %s/x", rec, dir), 2);
+  free(err);
+  ck_assert_int_eq(tu_run_app(&err, "compare -q --body lower_body --recording %s --rate 10 --out %s/cmp", rec, dir), 0);
+  free(err);
+  snprintf(path, sizeof path, "%s/cmp/compare.tsv", dir);
+  char *tsv = tu_read_file(path);
+  ck_assert_ptr_nonnull(tsv);
+  ck_assert(strncmp(tsv, "solver\tconverged\tfinal_cost\t", 28) == 0);
+  ck_assert(strstr(tsv, "\ngn\t1\t") != NULL);
+  ck_assert(strstr(tsv, "\nceres-al\t1\t") != NULL);
+  ck_assert(strstr(tsv, "\nceres-penalty\t1\t") != NULL);
+  free(tsv);
+  free(dir);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("ceres");
   TCase *tc = tcase_create("bridge");
@@ -340,6 +380,7 @@ int main(void) {
   tcase_add_test(tc, test_custom_gn_vs_ceres);
   tcase_add_test(tc, test_callback_stops);
   tcase_add_test(tc, test_walk_gn_vs_ceres_al);
+  tcase_add_test(tc, test_apps_smoke);
   suite_add_tcase(s, tc);
   return tu_run_suite(s);
 }
