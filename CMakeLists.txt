@@ -10,11 +10,19 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
 endif()
+# -O3 with debug information: measured 10 % faster solves than -O2 (docs/benchmarks.md).
+set(CMAKE_C_FLAGS_RELWITHDEBINFO "-O3 -g -DNDEBUG" CACHE STRING "C flags of RelWithDebInfo" FORCE)
+set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O3 -g -DNDEBUG" CACHE STRING "C++ flags of RelWithDebInfo" FORCE)
 
 option(MOCAP_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(MOCAP_BUILD_TESTS "Build the Check test suite" ON)
 option(MOCAP_BUILD_BENCH "Build the benchmarks in bench/" ON)
 option(MOCAP_WERROR "Treat warnings as errors" OFF)
+# Code for the build machine's processor (-march=native). The library is
+# strict C11, so the compiler contracts no floating-point expressions into
+# FMAs and results do not depend on this; binaries may not run on an older
+# processor, so turn it off to build for distribution.
+option(MOCAP_NATIVE "Optimise for the build machine's processor" ON)
 
 set(MOCAP_WARNINGS -Wall -Wextra)
 if(MOCAP_WERROR)
@@ -23,6 +31,16 @@ endif()
 if(MOCAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(MOCAP_NATIVE)
+  include(CheckCCompilerFlag)
+  check_c_compiler_flag(-march=native MOCAP_HAVE_MARCH_NATIVE)
+  if(MOCAP_HAVE_MARCH_NATIVE)
+    # C only: the Ceres bridge must see Eigen with the alignment the packaged
+    # Ceres library was built with.
+    add_compile_options($<$<COMPILE_LANGUAGE:C>:-march=native>)
+  endif()
 endif()
 
 include(GNUInstallDirs)
