@@ -127,3 +127,12 @@ double app_now(void) {
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
+
+int app_estimator_options(mocap_estimator_options *eo, const char *noise_arg, const char *cmd) {
+  mocap_error err;
+  mocap_error_clear(&err);
+  if (noise_arg && strcmp(noise_arg, "mtw") && mocap_noise_load(noise_arg, &eo->noise, &err) != MOCAP_OK)
+    return app_fail(&err);
+  if (mocap_estimator_options_validate(eo, &err) != MOCAP_OK) return app_usage(cmd, "%s", err.msg);
+  return APP_EXIT_OK;
+}

@@ -48,6 +48,11 @@ mocap_body *app_load_body(const char *name_or_path);
 #define APP_COMMON_LONGOPTS \
   {"help", no_argument, 0, 'h'}, {"quiet", no_argument, 0, 'q'}, {"verbose", no_argument, 0, 'v'}
 
+/* Loads a --noise file into eo (NULL or "mtw": the defaults) and validates
+ * the estimator options; returns 0, APP_EXIT_INPUT or APP_EXIT_USAGE with the
+ * error printed. */
+int app_estimator_options(mocap_estimator_options *eo, const char *noise_arg, const char *cmd);
+
 /* The switch cases every subcommand's getopt_long loop shares: --help,
  * -q, -v, a missing value, an unknown option. */
 #define APP_COMMON_CASES(cmd, help_fn)                                                  \

@@ -206,11 +206,7 @@ int cmd_check_jacobians(int argc, char **argv) {
           return app_usage("check-jacobians", "--rel-step: expected a step in (0, 0.1], got '%s'", optarg);
         retry = 0;
         break;
-      case 'h': help(); return APP_EXIT_OK;
-      case 'q': app_verbosity = 0; break;
-      case 'v': app_verbosity = 2; break;
-      case ':': return app_usage("check-jacobians", "option '%s' needs a value", argv[optind - 1]);
-      default: return app_usage("check-jacobians", "unknown option '%s'", argv[optind - 1]);
+      APP_COMMON_CASES("check-jacobians", help)
     }
   }
   if (optind < argc) return app_usage("check-jacobians", "unexpected argument '%s'", argv[optind]);

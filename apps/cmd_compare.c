@@ -123,11 +123,7 @@ int cmd_compare(int argc, char **argv) {
           return app_usage("compare", "--threads: expected a whole number >= 1, got '%s'", optarg);
         threads = (int)u;
         break;
-      case 'h': help(); return APP_EXIT_OK;
-      case 'q': app_verbosity = 0; break;
-      case 'v': app_verbosity = 2; break;
-      case ':': return app_usage("compare", "option '%s' needs a value", argv[optind - 1]);
-      default: return app_usage("compare", "unknown option '%s'", argv[optind - 1]);
+      APP_COMMON_CASES("compare", help)
     }
   }
   if (optind < argc) return app_usage("compare", "unexpected argument '%s'", argv[optind]);
@@ -135,9 +131,8 @@ int cmd_compare(int argc, char **argv) {
   if (!rec_arg) return app_usage("compare", "--recording is required");
   mocap_error err;
   mocap_error_clear(&err);
-  if (noise_arg && strcmp(noise_arg, "mtw") && mocap_noise_load(noise_arg, &eo.noise, &err) != MOCAP_OK)
-    return app_fail(&err);
-  if (mocap_estimator_options_validate(&eo, &err) != MOCAP_OK) return app_usage("compare", "%s", err.msg);
+  int orc = app_estimator_options(&eo, noise_arg, "compare");
+  if (orc) return orc;
   mocap_body *body = app_load_body(body_arg);
   if (!body) return APP_EXIT_INPUT;
   mocap_recording *rec = NULL;

@@ -198,11 +198,7 @@ int cmd_solve(int argc, char **argv) {
         if (app_parse_double(optarg, &go.damping) || go.damping < 0)
           return app_usage("solve", "--damping: expected a number >= 0, got '%s'", optarg);
         break;
-      case 'h': help(); return APP_EXIT_OK;
-      case 'q': app_verbosity = 0; break;
-      case 'v': app_verbosity = 2; break;
-      case ':': return app_usage("solve", "option '%s' needs a value", argv[optind - 1]);
-      default: return app_usage("solve", "unknown option '%s'", argv[optind - 1]);
+      APP_COMMON_CASES("solve", help)
     }
   }
   if (optind < argc) return app_usage("solve", "unexpected argument '%s'", argv[optind]);
@@ -212,9 +208,8 @@ int cmd_solve(int argc, char **argv) {
 
   mocap_error err;
   mocap_error_clear(&err);
-  if (noise_arg && strcmp(noise_arg, "mtw") && mocap_noise_load(noise_arg, &eo.noise, &err) != MOCAP_OK)
-    return app_fail(&err);
-  if (mocap_estimator_options_validate(&eo, &err) != MOCAP_OK) return app_usage("solve", "%s", err.msg);
+  int orc = app_estimator_options(&eo, noise_arg, "solve");
+  if (orc) return orc;
   const int use_ceres = strcmp(solver, "gn") != 0;
   if ((app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1) {
     go.callback = progress;
