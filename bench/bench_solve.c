@@ -7,7 +7,8 @@
  *
  * "paper": 7 sensors, 10 s, optimisation at 10 Hz (Kok et al. 2014, sec. 6);
  * "walk37": 37 s walk at 30 Hz; "scaling": 10 s to 10 min at 30 Hz.
- * The IMU rate is 60 Hz (the 30 Hz rate must divide it) unless --imu-rate. */
+ * The IMU rate is 30 Hz for the paper's case (its data rate) and 60 Hz for the
+ * others (the 30 Hz optimisation rate must divide it) unless --imu-rate. */
 #define _POSIX_C_SOURCE 200809L
 #include <mocap/mocap.h>
 #include <stdio.h>
@@ -38,6 +39,7 @@ typedef struct {
 
 static const char *g_body = "lower_body";
 static double g_imu_rate = 60.0;
+static int g_imu_rate_given = 0;
 static mocap_gn_linear_solver g_ls = MOCAP_GN_AUTO;
 static int g_max_iter = MOCAP_GN_DEFAULT_MAX_ITERATIONS;
 
@@ -157,7 +159,7 @@ int main(int argc, char **argv) {
     if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--case") && i + 1 < argc) which = argv[++i];
     else if (!strcmp(argv[i], "--body") && i + 1 < argc) g_body = argv[++i];
-    else if (!strcmp(argv[i], "--imu-rate") && i + 1 < argc) g_imu_rate = atof(argv[++i]);
+    else if (!strcmp(argv[i], "--imu-rate") && i + 1 < argc) g_imu_rate = atof(argv[++i]), g_imu_rate_given = 1;
     else if (!strcmp(argv[i], "--max-iterations") && i + 1 < argc) g_max_iter = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--linear-solver") && i + 1 < argc) {
       ++i;
@@ -168,13 +170,18 @@ int main(int argc, char **argv) {
     }
   }
   if (reps < 1) reps = 1;
-  printf("libmocap bench_solve: body %s, IMU %g Hz, MTw noise, seed 1, linear solver %s, median of %d, at most %d iterations\n\n",
+  printf("libmocap bench_solve: body %s, IMU %g Hz (paper's case: 30 Hz), MTw noise, seed 1, linear solver %s, median of %d, at most %d iterations\n\n",
          g_body, g_imu_rate, mocap_gn_linear_solver_name(g_ls), reps, g_max_iter);
   header();
   result r;
   int bad = 0;
   if (!strcmp(which, "paper") || !strcmp(which, "all")) {
+    /* The paper's data: 30 Hz increments from the sensors' own 600 Hz
+     * strapdown, optimised at 10 Hz (unless --imu-rate was given). */
+    double keep = g_imu_rate;
+    if (!g_imu_rate_given) g_imu_rate = 30.0;
     if (child_case(10, 10, reps, &r) == 0) row("paper (7 sensors, 10 s, 10 Hz)", 10, 10, &r); else bad = 1;
+    g_imu_rate = keep;
   }
   if (!strcmp(which, "walk37") || !strcmp(which, "all")) {
     if (child_case(37, 30, reps, &r) == 0) row("walk 37 s at 30 Hz", 37, 30, &r); else bad = 1;
