@@ -8,7 +8,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-#include <stdio.h>
 
 #include "mocap/gn.h"
 #include "mocap/quat.h"
@@ -350,7 +349,6 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   }
   sum->final_damping = mu;
   mocap_problem_evaluate(p, &sum->final_cost, &sum->max_violation);
-  (void)tl;
   if (ric) {
     mocap__kkt_riccati_times(ric, &sum->time_evaluate_s, &sum->time_linear_s);
   } else {
@@ -368,6 +366,9 @@ out_nomem:
   st = MOCAP_E_NOMEM;
   mocap_error_set(err, st, NULL, 0, "gn: out of memory");
 out:
+  /* Failures too report the cost and violation of the point they leave. */
+  if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED && st != MOCAP_E_NOMEM)
+    mocap_problem_evaluate(p, &sum->final_cost, &sum->max_violation);
   sum->wall_time_s = now_s() - t0;
   if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) sum->status = st;
   mocap__kkt_riccati_destroy(&ric);
