@@ -136,3 +136,21 @@ int app_estimator_options(mocap_estimator_options *eo, const char *noise_arg, co
   if (mocap_estimator_options_validate(eo, &err) != MOCAP_OK) return app_usage(cmd, "%s", err.msg);
   return APP_EXIT_OK;
 }
+
+const char *app_json_escape(const char *s, char *buf, size_t cap) {
+  size_t k = 0;
+  if (!cap) return buf;
+  for (; s && *s && k + 7 < cap; ++s) {
+    unsigned char c = (unsigned char)*s;
+    if (c == '"' || c == '\\') {
+      buf[k++] = '\\';
+      buf[k++] = (char)c;
+    } else if (c < 0x20) {
+      k += (size_t)snprintf(buf + k, cap - k, "\\u%04x", c);
+    } else {
+      buf[k++] = (char)c;
+    }
+  }
+  buf[k] = '\0';
+  return buf;
+}

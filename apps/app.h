@@ -48,6 +48,10 @@ mocap_body *app_load_body(const char *name_or_path);
 #define APP_COMMON_LONGOPTS \
   {"help", no_argument, 0, 'h'}, {"quiet", no_argument, 0, 'q'}, {"verbose", no_argument, 0, 'v'}
 
+/* s as the body of a JSON string (quotes, backslashes and control characters
+ * escaped) in buf; returns buf (truncated to cap). */
+const char *app_json_escape(const char *s, char *buf, size_t cap);
+
 /* Loads a --noise file into eo (NULL or "mtw": the defaults) and validates
  * the estimator options; returns 0, APP_EXIT_INPUT or APP_EXIT_USAGE with the
  * error printed. */

@@ -61,11 +61,8 @@ static int write_ceres_summary(const char *path, const char *solver, const mocap
   snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
   FILE *f = fopen(tmp, "w");
   if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
-  char msg[MOCAP_CERES_MESSAGE_MAX];
-  size_t k = 0;
-  for (const char *m = s->message; *m && k + 1 < sizeof msg; ++m) /* JSON-safe */
-    msg[k++] = (*m == '"' || *m == '\\' || (unsigned char)*m < 0x20) ? ' ' : *m;
-  msg[k] = 0;
+  char msg[2 * MOCAP_CERES_MESSAGE_MAX], jb[8192], jr[8192];
+  app_json_escape(s->message, msg, sizeof msg);
   fprintf(f,
           "{\n  \"solver\": \"%s\",\n  \"linear_solver\": \"%s\",\n  \"converged\": %s,\n  \"status\": \"%s\",\n"
           "  \"message\": \"%s\",\n  \"iterations\": %d,\n  \"outer_iterations\": %d,\n  \"ceres_iterations\": %d,\n"
@@ -79,7 +76,8 @@ static int write_ceres_summary(const char *path, const char *solver, const mocap
           mocap_status_string(s->status), msg, s->iterations, s->outer_iterations, s->iterations, s->final_penalty,
           s->initial_cost, s->final_cost, s->max_violation, s->wall_time_s, setup_s, s->time_linear_s,
           s->time_residual_s, s->time_jacobian_s, s->time_preprocess_s, o->threads, mocap_ceres_version(),
-          s->n_variables, s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, body, rec);
+          s->n_variables, s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration,
+          app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
   int bad = ferror(f);
   if (fclose(f) != 0 || bad || rename(tmp, path) != 0) {
     remove(tmp);
@@ -91,7 +89,7 @@ static int write_ceres_summary(const char *path, const char *solver, const mocap
 static int write_summary(const char *path, const char *solver, const mocap_gn_summary *s, const mocap_estimator *e,
                          double duration, double rate, double setup_s, const char *body, const char *rec,
                          mocap_error *err) {
-  char tmp[4200];
+  char tmp[4200], jb[8192], jr[8192];
   snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
   FILE *f = fopen(tmp, "w");
   if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
@@ -103,10 +101,11 @@ static int write_summary(const char *path, const char *solver, const mocap_gn_su
           "  \"constraints\": %zu,\n  \"steps\": %zu,\n  \"rate_hz\": %.17g,\n  \"duration_s\": %.17g,\n"
           "  \"workspace_bytes\": %zu,\n  \"final_damping\": %.17g,\n  \"body\": \"%s\",\n  \"recording\": \"%s\"\n}\n",
           solver, mocap_gn_linear_solver_name(s->linear_solver), s->converged ? "true" : "false",
-          mocap_status_string(s->status), s->message ? s->message : "", s->iterations, s->factorisations, s->initial_cost, s->final_cost,
+          mocap_status_string(s->status), s->message ? s->message : "", s->iterations, s->factorisations, s->initial_cost,
+          s->final_cost,
           s->max_violation, s->wall_time_s, setup_s, s->time_evaluate_s, s->time_linear_s, s->time_line_search_s, s->n_variables,
-          s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, s->final_damping, body,
-          rec);
+          s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, s->final_damping,
+          app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
   int bad = ferror(f);
   if (fclose(f) != 0 || bad || rename(tmp, path) != 0) {
     remove(tmp);
