@@ -212,6 +212,20 @@ int mocap__term_eval(const mocap_problem *p, const mocap__term *t, double *r, do
   return 1;
 }
 
+int mocap__term_eval_free(const mocap_problem *p, const mocap__term *t, double *r, double **J, int *cols,
+                          double *jmem, double *scratch, size_t *used) {
+  const int *bl = mocap__term_blocks(p, t);
+  double *jm = jmem;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    const mocap__block *b = &p->blocks[bl[i]];
+    cols[i] = b->tsize;
+    J[i] = b->constant ? NULL : jm;
+    if (J[i]) jm += (size_t)t->n_res * (size_t)b->tsize;
+  }
+  if (used) *used = (size_t)(jm - jmem);
+  return mocap__term_eval(p, t, r, J, scratch ? scratch : jm);
+}
+
 double mocap__loss_apply(const mocap_loss *loss, double *r, int n, double **J, const int *cols, int n_blocks) {
   double s = 0.0;
   for (int i = 0; i < n; ++i) s += r[i] * r[i];

@@ -43,6 +43,15 @@ static inline const int *mocap__term_blocks(const mocap_problem *p, const mocap_
  * success. Robust losses are NOT applied here. */
 int mocap__term_eval(const mocap_problem *p, const mocap__term *t, double *r, double **J_tan, double *scratch);
 
+/* Evaluates term t with the tangent Jacobians of its free blocks laid out one
+ * after another in jmem: J[i] points there (NULL for a constant block) and
+ * cols[i] is block i's tangent size. scratch is as for mocap__term_eval, or
+ * NULL to use the space in jmem after the Jacobians; *used (if non-NULL)
+ * gets the doubles of jmem the Jacobians took. The one place the solvers'
+ * back ends set up a term's Jacobian storage. Returns 1 on success. */
+int mocap__term_eval_free(const mocap_problem *p, const mocap__term *t, double *r, double **J, int *cols,
+                          double *jmem, double *scratch, size_t *used);
+
 /* Applies a robust loss to a residual and its Jacobian rows in place, by the
  * square-root-of-rho' rescaling (IRLS form, rho'' ignored), and returns
  * rho(|r|^2). */

@@ -82,13 +82,7 @@ static int pd_norm(ws_t *w, const double *nu, double *out, double *cost_out, dou
     int is_con = n >= p->n_res;
     const mocap__term *t = is_con ? &p->con[n - p->n_res] : &p->res[n];
     const int *bl = mocap__term_blocks(p, t);
-    double *jm = w->scratch;
-    for (int i = 0; i < t->n_blocks; ++i) {
-      cols[i] = p->blocks[bl[i]].tsize;
-      J[i] = p->blocks[bl[i]].constant ? NULL : jm;
-      if (J[i]) jm += (size_t)t->n_res * (size_t)cols[i];
-    }
-    if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
+    if (!mocap__term_eval_free(p, t, r, J, cols, w->scratch, NULL, NULL)) return MOCAP_E_INVALID;
     const double *wt = r;
     if (is_con) {
       wt = nu + w->L->con_off[n - p->n_res];

@@ -518,21 +518,11 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
     const mocap__term *T = &p->res[t];
     const int *bl = mocap__term_blocks(p, T);
     int nb = T->n_blocks, m = T->n_res;
-    double *Jp = k->J;
-    for (int i = 0; i < nb; ++i) {
-      const mocap__block *B = &p->blocks[bl[i]];
-      cols[i] = B->tsize;
-      if (L->var_off[bl[i]] >= 0) {
-        Jb[i] = Jp;
-        Jp += (size_t)m * (size_t)B->tsize;
-      } else {
-        Jb[i] = NULL;
-      }
-    }
-    if (!mocap__term_eval(p, T, k->r, Jb, k->scratch)) return MOCAP_E_INVALID;
+    size_t used;
+    if (!mocap__term_eval_free(p, T, k->r, Jb, cols, k->J, k->scratch, &used)) return MOCAP_E_INVALID;
     double s = mocap__loss_apply(&T->loss, k->r, m, Jb, cols, nb);
     total += 0.5 * s;
-    if (!isfinite(s) || !all_finite(k->J, (size_t)(Jp - k->J))) {
+    if (!isfinite(s) || !all_finite(k->J, used)) {
       finite = 0;
       continue;
     }
@@ -571,20 +561,9 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
   /* Constraint terms: c and A (stored as A^T in the constraint columns). */
   for (size_t t = 0; t < p->n_con; ++t) {
     const mocap__term *T = &p->con[t];
-    const int *bl = mocap__term_blocks(p, T);
     int nb = T->n_blocks, m = T->n_res;
-    double *Jp = k->J;
-    for (int i = 0; i < nb; ++i) {
-      const mocap__block *B = &p->blocks[bl[i]];
-      cols[i] = B->tsize;
-      if (L->var_off[bl[i]] >= 0) {
-        Jb[i] = Jp;
-        Jp += (size_t)m * (size_t)B->tsize;
-      } else {
-        Jb[i] = NULL;
-      }
-    }
-    if (!mocap__term_eval(p, T, k->r, Jb, k->scratch)) return MOCAP_E_INVALID;
+    size_t used;
+    if (!mocap__term_eval_free(p, T, k->r, Jb, cols, k->J, k->scratch, &used)) return MOCAP_E_INVALID;
     size_t row0 = L->con_off[t];
     for (int row = 0; row < m; ++row) {
       double v = k->r[row];
@@ -592,7 +571,7 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
       if (fabs(v) > viol || v != v) viol = fabs(v);
       cv[row0 + (size_t)row] = v;
     }
-    if (!all_finite(k->J, (size_t)(Jp - k->J))) {
+    if (!all_finite(k->J, used)) {
       finite = 0;
       continue;
     }

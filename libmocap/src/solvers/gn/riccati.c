@@ -417,13 +417,7 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
   int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   const mocap__term *t = &p->res[n];
   const int *bl = mocap__term_blocks(p, t);
-  double *jm = jmem;
-  for (int i = 0; i < t->n_blocks; ++i) {
-    cols[i] = p->blocks[bl[i]].tsize;
-    J[i] = p->blocks[bl[i]].constant ? NULL : jm;
-    if (J[i]) jm += (size_t)t->n_res * (size_t)cols[i];
-  }
-  if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
+  if (!mocap__term_eval_free(p, t, r, J, cols, jmem, NULL, NULL)) return MOCAP_E_INVALID;
   *cost += 0.5 * mocap__loss_apply(&t->loss, r, t->n_res, J, cols, t->n_blocks);
   const int m = t->n_res;
   for (int i = 0; i < t->n_blocks; ++i) {
@@ -468,12 +462,8 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
   double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   const mocap__term *t = &p->con[n];
   const int *bl = mocap__term_blocks(p, t);
-  double *jm = jmem;
-  for (int i = 0; i < t->n_blocks; ++i) {
-    J[i] = p->blocks[bl[i]].constant ? NULL : jm;
-    if (J[i]) jm += (size_t)t->n_res * (size_t)p->blocks[bl[i]].tsize;
-  }
-  if (!mocap__term_eval(p, t, r, J, jm)) return MOCAP_E_INVALID;
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  if (!mocap__term_eval_free(p, t, r, J, cols, jmem, NULL, NULL)) return MOCAP_E_INVALID;
   stage_t *s = &k->st[k->con_stage[n]];
   int row0 = k->con_row[n];
   for (int a = 0; a < t->n_res; ++a) {
