@@ -9,6 +9,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #ifndef MOCAP_SOURCE_MODELS_DIR
 #define MOCAP_SOURCE_MODELS_DIR ""
@@ -153,4 +154,21 @@ const char *app_json_escape(const char *s, char *buf, size_t cap) {
   }
   buf[k] = '\0';
   return buf;
+}
+
+int app_file_open(app_file *f, const char *path, mocap_error *err) {
+  if (strlen(path) >= sizeof f->path) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "path too long");
+  strcpy(f->path, path);
+  snprintf(f->tmp, sizeof f->tmp, "%s.tmp.%ld", path, (long)getpid());
+  f->fp = fopen(f->tmp, "w");
+  return f->fp ? MOCAP_OK : mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
+}
+
+int app_file_commit(app_file *f, mocap_error *err) {
+  int bad = ferror(f->fp);
+  if (fclose(f->fp) != 0 || bad || rename(f->tmp, f->path) != 0) {
+    remove(f->tmp);
+    return mocap_error_set(err, MOCAP_E_IO, f->path, 0, "write failed");
+  }
+  return MOCAP_OK;
 }

@@ -52,6 +52,17 @@ mocap_body *app_load_body(const char *name_or_path);
  * escaped) in buf; returns buf (truncated to cap). */
 const char *app_json_escape(const char *s, char *buf, size_t cap);
 
+/* An output file written under a temporary name and renamed into place on
+ * commit, so nobody sees half of it (the library's tables do the same). */
+typedef struct app_file {
+  FILE *fp;
+  char path[4096], tmp[4200];
+} app_file;
+int app_file_open(app_file *f, const char *path, mocap_error *err);
+/* Checks for write errors, closes and renames; removes the temporary file on
+ * any failure. */
+int app_file_commit(app_file *f, mocap_error *err);
+
 /* Loads a --noise file into eo (NULL or "mtw": the defaults) and validates
  * the estimator options; returns 0, APP_EXIT_INPUT or APP_EXIT_USAGE with the
  * error printed. */

@@ -75,22 +75,16 @@ static int solve_one(const mocap_body *body, const mocap_recording *rec, const m
 }
 
 static int write_tsv(const char *path, const row *rows, int n, mocap_error *err) {
-  char tmp[4200];
-  snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
-  FILE *f = fopen(tmp, "w");
-  if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
+  app_file out;
+  if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
+  FILE *f = out.fp;
   fprintf(f, "solver\tconverged\tfinal_cost\trel_cost_diff\tmax_violation_m\titerations\touter_iterations\t"
              "wall_time_s\tmax_angle_diff_deg\n");
   for (int i = 0; i < n; ++i)
     fprintf(f, "%s\t%d\t%.17g\t%.6e\t%.6e\t%d\t%d\t%.6f\t%.6e\n", rows[i].name, rows[i].converged, rows[i].cost,
             rows[i].rel_cost, rows[i].violation, rows[i].iterations, rows[i].outer, rows[i].wall,
             rows[i].max_diff_deg);
-  int bad = ferror(f);
-  if (fclose(f) != 0 || bad || rename(tmp, path) != 0) {
-    remove(tmp);
-    return mocap_error_set(err, MOCAP_E_IO, path, 0, "write failed");
-  }
-  return MOCAP_OK;
+  return app_file_commit(&out, err);
 }
 
 int cmd_compare(int argc, char **argv) {

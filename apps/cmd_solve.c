@@ -57,10 +57,9 @@ static int ceres_progress(void *user, const mocap_ceres_iteration *it) {
 static int write_ceres_summary(const char *path, const char *solver, const mocap_ceres_options *o,
                                const mocap_ceres_summary *s, const mocap_estimator *e, double duration, double rate,
                                double setup_s, const char *body, const char *rec, mocap_error *err) {
-  char tmp[4200];
-  snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
-  FILE *f = fopen(tmp, "w");
-  if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
+  app_file out;
+  if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
+  FILE *f = out.fp;
   char msg[2 * MOCAP_CERES_MESSAGE_MAX], jb[8192], jr[8192];
   app_json_escape(s->message, msg, sizeof msg);
   fprintf(f,
@@ -78,21 +77,16 @@ static int write_ceres_summary(const char *path, const char *solver, const mocap
           s->time_residual_s, s->time_jacobian_s, s->time_preprocess_s, o->threads, mocap_ceres_version(),
           s->n_variables, s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration,
           app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
-  int bad = ferror(f);
-  if (fclose(f) != 0 || bad || rename(tmp, path) != 0) {
-    remove(tmp);
-    return mocap_error_set(err, MOCAP_E_IO, path, 0, "write failed");
-  }
-  return MOCAP_OK;
+  return app_file_commit(&out, err);
 }
 
 static int write_summary(const char *path, const char *solver, const mocap_gn_summary *s, const mocap_estimator *e,
                          double duration, double rate, double setup_s, const char *body, const char *rec,
                          mocap_error *err) {
-  char tmp[4200], jb[8192], jr[8192];
-  snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
-  FILE *f = fopen(tmp, "w");
-  if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
+  char jb[8192], jr[8192];
+  app_file out;
+  if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
+  FILE *f = out.fp;
   fprintf(f,
           "{\n  \"solver\": \"%s\",\n  \"linear_solver\": \"%s\",\n  \"converged\": %s,\n  \"status\": \"%s\",\n"
           "  \"message\": \"%s\",\n  \"iterations\": %d,\n  \"factorisations\": %d,\n  \"initial_cost\": %.17g,\n  \"final_cost\": %.17g,\n"
@@ -106,12 +100,7 @@ static int write_summary(const char *path, const char *solver, const mocap_gn_su
           s->max_violation, s->wall_time_s, setup_s, s->time_evaluate_s, s->time_linear_s, s->time_line_search_s, s->n_variables,
           s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, s->final_damping,
           app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
-  int bad = ferror(f);
-  if (fclose(f) != 0 || bad || rename(tmp, path) != 0) {
-    remove(tmp);
-    return mocap_error_set(err, MOCAP_E_IO, path, 0, "write failed");
-  }
-  return MOCAP_OK;
+  return app_file_commit(&out, err);
 }
 
 int cmd_solve(int argc, char **argv) {
