@@ -16,6 +16,7 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <stddef.h>
 #include <string.h>
 
 #include "core/util.h"
@@ -189,21 +190,37 @@ static int dup_name(const parse_ctx *c, const char *item, const char *name, cons
   return fail(c, MOCAP_E_MODEL, f, "duplicate name '%s' (also %s[%zu])", name, list, k);
 }
 
+/* The head every element of segments, joints and sensors shares: an object
+ * with a "name" unique in its array. items and stride address the array
+ * (each element's struct starts with its name), *count becomes i + 1 once
+ * the name is set (so a failure frees what was built), and f names the
+ * element, with its name when with_name. */
+_Static_assert(offsetof(mocap_segment, name) == 0 && offsetof(mocap_joint, name) == 0 &&
+                   offsetof(mocap_sensor, name) == 0,
+               "parse_item_head reads each element's name at its start");
+
+static int parse_item_head(const parse_ctx *c, const cJSON *e, const char *section, size_t i, void *items,
+                           size_t stride, size_t *count, int with_name, char *f, size_t fcap) {
+  char **name = (char **)((char *)items + i * stride);
+  item_field(f, fcap, section, i, NULL);
+  if (!cJSON_IsObject(e)) return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
+  int rc = get_name(c, e, "name", f, name);
+  if (rc) return rc;
+  *count = i + 1;
+  if (with_name) item_field(f, fcap, section, i, *name);
+  for (size_t k = 0; k < i; ++k)
+    if (strcmp(*(char **)((char *)items + k * stride), *name) == 0) return dup_name(c, f, *name, section, k);
+  return MOCAP_OK;
+}
+
 static int parse_segments(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
   size_t i = 0;
   const cJSON *e;
   char f[BODY_FIELD_MAX];
   cJSON_ArrayForEach(e, arr) {
-    item_field(f, sizeof f, "segments", i, NULL);
-    if (!cJSON_IsObject(e))
-      return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
-    int rc = get_name(c, e, "name", f, &b->segments[i].name);
-    if (rc) return rc;
     b->segments[i].parent_joint = -1;
-    b->n_segments = i + 1; /* so a failure frees what was built */
-    for (size_t k = 0; k < i; ++k)
-      if (strcmp(b->segments[k].name, b->segments[i].name) == 0)
-        return dup_name(c, f, b->segments[i].name, "segments", k);
+    int rc = parse_item_head(c, e, "segments", i, b->segments, sizeof *b->segments, &b->n_segments, 0, f, sizeof f);
+    if (rc) return rc;
     ++i;
   }
   return MOCAP_OK;
@@ -230,16 +247,8 @@ static int parse_joints(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
   char f[BODY_FIELD_MAX];
   cJSON_ArrayForEach(e, arr) {
     mocap_joint *j = &b->joints[i];
-    item_field(f, sizeof f, "joints", i, NULL);
-    if (!cJSON_IsObject(e))
-      return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
-    int rc = get_name(c, e, "name", f, &j->name);
+    int rc = parse_item_head(c, e, "joints", i, b->joints, sizeof *b->joints, &b->n_joints, 1, f, sizeof f);
     if (rc) return rc;
-    b->n_joints = i + 1;
-    item_field(f, sizeof f, "joints", i, j->name);
-    for (size_t k = 0; k < i; ++k)
-      if (strcmp(b->joints[k].name, j->name) == 0)
-        return dup_name(c, f, j->name, "joints", k);
     if ((rc = get_segment_ref(c, e, "parent", f, b, &j->parent))) return rc;
     if ((rc = get_segment_ref(c, e, "child", f, b, &j->child))) return rc;
     if ((rc = get_numbers(c, e, "parent_offset", f, 3, j->parent_offset))) return rc;
@@ -277,16 +286,8 @@ static int parse_sensors(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
   char f[BODY_FIELD_MAX];
   cJSON_ArrayForEach(e, arr) {
     mocap_sensor *s = &b->sensors[i];
-    item_field(f, sizeof f, "sensors", i, NULL);
-    if (!cJSON_IsObject(e))
-      return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
-    int rc = get_name(c, e, "name", f, &s->name);
+    int rc = parse_item_head(c, e, "sensors", i, b->sensors, sizeof *b->sensors, &b->n_sensors, 1, f, sizeof f);
     if (rc) return rc;
-    b->n_sensors = i + 1;
-    item_field(f, sizeof f, "sensors", i, s->name);
-    for (size_t k = 0; k < i; ++k)
-      if (strcmp(b->sensors[k].name, s->name) == 0)
-        return dup_name(c, f, s->name, "sensors", k);
     if ((rc = get_segment_ref(c, e, "segment", f, b, &s->segment))) return rc;
     if ((rc = get_numbers(c, e, "offset", f, 3, s->offset))) return rc;
     if ((rc = get_numbers(c, e, "orientation", f, 4, s->q_bs))) return rc;
