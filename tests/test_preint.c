@@ -139,22 +139,15 @@ static void chain_errors(double f_imu, double f_opt, double duration, double *e_
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &pre, &err), MOCAP_OK);
   ck_assert_uint_eq(pre->n_intervals, (n - 1) / pre->k);
 
-  double q[4], p[3], v[3], a[3], g[3] = {0.0, 0.0, G_Z};
-  traj_q(0.0, q);
-  traj_p(0.0, p, v, a);
+  double q0[4], p0[3], v0[3], a0[3];
+  traj_q(0.0, q0);
+  traj_p(0.0, p0, v0, a0);
+  /* The dynamics of preint.h, chained by the library's dead reckoning. */
+  double *pc = malloc((pre->n_intervals + 1) * 3 * sizeof *pc), *qc = malloc((pre->n_intervals + 1) * 4 * sizeof *qc);
+  mocap_preint_chain(pre, p0, v0, q0, pc, NULL, qc);
   *e_ori = *e_pos = 0.0;
   for (size_t i = 0; i < pre->n_intervals; ++i) {
-    const mocap_preint_interval *iv = &pre->iv[i];
-    double T = iv->dt, Rdp[3], Rdv[3];
-    mocap_quat_rotate(q, iv->dp, Rdp);
-    mocap_quat_rotate(q, iv->dv, Rdv);
-    for (int c = 0; c < 3; ++c) {
-      p[c] += T * v[c] + Rdp[c] + 0.5 * T * T * g[c];
-      v[c] += Rdv[c] + T * g[c];
-    }
-    mocap_quat_mul(q, iv->dq, q);
-    mocap_quat_normalize(q);
-
+    const double *p = pc + 3 * (i + 1), *q = qc + 4 * (i + 1);
     double t = (double)((i + 1) * pre->k) / f_imu, qt[4], pt[3], vt[3], at[3], d[3];
     traj_q(t, qt);
     traj_p(t, pt, vt, at);
@@ -162,6 +155,8 @@ static void chain_errors(double f_imu, double f_opt, double duration, double *e_
     *e_ori = fmax(*e_ori, mocap_quat_angle_between(q, qt) * 180.0 / PI);
     *e_pos = fmax(*e_pos, mocap_vec3_norm(d));
   }
+  free(pc);
+  free(qc);
   mocap_preint_destroy(&pre);
   ck_assert_ptr_null(pre);
   free(gyr);

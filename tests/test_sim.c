@@ -222,7 +222,6 @@ static void chain_errors(const mocap_sim_result *r, double opt_rate, double *ori
   mocap_preint_options po = mocap_preint_options_default();
   po.imu_rate_hz = r->rec->rate_hz;
   po.opt_rate_hz = opt_rate;
-  const double g[3] = {0, 0, G_Z};
   size_t ns = r->n_sensors, n = r->n_samples;
   *ori_deg = *pos_m = 0;
   for (size_t i = 0; i < ns; ++i) {
@@ -231,21 +230,11 @@ static void chain_errors(const mocap_sim_result *r, double opt_rate, double *ori
     int st = mocap_preint_compute(&po, MOCAP_REC_GYR(r->rec, i, 0), MOCAP_REC_ACC(r->rec, i, 0),
                                   n, &p, &err);
     ck_assert_msg(st == MOCAP_OK, "preint: %s", err.msg);
-    double pp[3], v[3], q[4];
-    memcpy(pp, r->sensor_pos + i * 3, sizeof pp);
-    memcpy(v, r->sensor_vel + i * 3, sizeof v);
-    memcpy(q, r->sensor_quat + i * 4, sizeof q);
+    /* The dynamics of preint.h, chained by the library's dead reckoning. */
+    double *pc = malloc((p->n_intervals + 1) * 3 * sizeof *pc), *qc = malloc((p->n_intervals + 1) * 4 * sizeof *qc);
+    mocap_preint_chain(p, r->sensor_pos + i * 3, r->sensor_vel + i * 3, r->sensor_quat + i * 4, pc, NULL, qc);
     for (size_t k = 0; k < p->n_intervals; ++k) {
-      const mocap_preint_interval *iv = &p->iv[k];
-      double T = iv->dt, Rdp[3], Rdv[3];
-      mocap_quat_rotate(q, iv->dp, Rdp);
-      mocap_quat_rotate(q, iv->dv, Rdv);
-      for (int m = 0; m < 3; ++m) {
-        pp[m] += T * v[m] + Rdp[m] + 0.5 * T * T * g[m];
-        v[m] += Rdv[m] + T * g[m];
-      }
-      mocap_quat_mul(q, iv->dq, q);
-      mocap_quat_normalize(q);
+      const double *pp = pc + 3 * (k + 1), *q = qc + 4 * (k + 1);
       size_t s = (k + 1) * p->k;
       const double *qt = r->sensor_quat + (s * ns + i) * 4, *pt = r->sensor_pos + (s * ns + i) * 3;
       double a = mocap_quat_angle_between(q, qt) * 180.0 / PI;
@@ -254,6 +243,8 @@ static void chain_errors(const mocap_sim_result *r, double opt_rate, double *ori
       if (a > *ori_deg) *ori_deg = a;
       if (d > *pos_m) *pos_m = d;
     }
+    free(pc);
+    free(qc);
     mocap_preint_destroy(&p);
   }
 }
