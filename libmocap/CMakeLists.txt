@@ -9,6 +9,9 @@ set(MOCAP_SOURCES
   src/io/body.c
   src/io/table.c
   src/io/recording.c
+  src/io/import_xsens.c
+  src/io/import_mapping.c
+  src/io/import_align.c
   src/preint/preint.c
   src/preint/chain.c
   src/problem/problem.c
