@@ -454,6 +454,7 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
   raw_rows rows;
   memset(&rows, 0, sizeof rows);
   long long *unw = NULL;
+  unsigned char *keep = NULL;
   mocap_import_file *f = NULL;
   char **fields = NULL, **names = NULL;
   int colidx[N_COLS];
@@ -487,11 +488,13 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
     fields = NULL;
   }
   for (int c = 0; c < N_COLS; ++c) colidx[c] = -1;
+  int quat_alt = 0; /* the file names its orientation Quat_W..Quat_Z (DOT) */
   for (size_t j = 0; j < n_hdr; ++j) {
     for (int c = 0; c < N_COLS; ++c) {
       int match = !strcmp(names[j], COL_NAMES[c]) ||
                   (c >= C_QUAT && c < C_QUAT + 4 && !strcmp(names[j], QUAT_ALT[c - C_QUAT]));
       if (!match) continue;
+      if (c >= C_QUAT && c < C_QUAT + 4 && !strcmp(names[j], QUAT_ALT[c - C_QUAT])) quat_alt = 1;
       if (colidx[c] >= 0) {
         st = mocap_error_set(err, MOCAP_E_PARSE, path, h.columns_line, "column '%s' appears twice",
                              names[j]);
@@ -509,8 +512,8 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
     }
     if (n && n < GROUPS[g].count) {
       st = mocap_error_set(err, MOCAP_E_PARSE, path, h.columns_line, "column '%s' is missing",
-                           GROUPS[g].first == C_QUAT && colidx[C_QUAT] < 0 ? QUAT_ALT[missing - C_QUAT]
-                                                                            : COL_NAMES[missing]);
+                           GROUPS[g].first == C_QUAT && quat_alt ? QUAT_ALT[missing - C_QUAT]
+                                                                 : COL_NAMES[missing]);
       goto done;
     }
     have[g] = n > 0;
@@ -598,51 +601,45 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
   for (size_t i = 0; i < rows.n; ++i)
     if (rows.counter[i] >= MOCAP_IMPORT_COUNTER_MODULUS) f->counter_16bit = 0;
   unw = malloc(rows.n * sizeof *unw);
-  if (!unw) {
+  keep = malloc(rows.n);
+  if (!unw || !keep) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
     goto done;
   }
   {
-    size_t kept = 0;
     long long last = 0;
     for (size_t i = 0; i < rows.n; ++i) {
-      long long u;
+      keep[i] = 1;
       if (i == 0) {
-        u = rows.counter[0];
-      } else if (f->counter_16bit) {
-        long long d = ((rows.counter[i] - rows.counter[i - 1]) % MOCAP_IMPORT_COUNTER_MODULUS +
-                       MOCAP_IMPORT_COUNTER_MODULUS) % MOCAP_IMPORT_COUNTER_MODULUS;
-        if (d >= MOCAP_IMPORT_COUNTER_MODULUS / 2) d -= MOCAP_IMPORT_COUNTER_MODULUS;
-        u = unw[i - 1] + d;
-      } else {
-        u = rows.counter[i];
-      }
-      unw[i] = u;
-      if (i == 0) {
-        last = u;
-        ++kept;
+        last = unw[0] = rows.counter[0];
         continue;
       }
-      long long step = u - last;
+      long long step;
+      if (f->counter_16bit) {
+        /* The step from the last kept packet, as a signed 16-bit difference. */
+        step = ((rows.counter[i] - last) % MOCAP_IMPORT_COUNTER_MODULUS + MOCAP_IMPORT_COUNTER_MODULUS) %
+               MOCAP_IMPORT_COUNTER_MODULUS;
+        if (step >= MOCAP_IMPORT_COUNTER_MODULUS / 2) step -= MOCAP_IMPORT_COUNTER_MODULUS;
+      } else {
+        step = rows.counter[i] - last;
+      }
+      unw[i] = last + step;
+      const long long shown = f->counter_16bit ? last % MOCAP_IMPORT_COUNTER_MODULUS : last;
       if (step <= 0) {
         if (-step <= (long long)opt->max_gap) {
-          f->n_duplicates++;
-          unw[i] = last; /* later steps are measured from the last kept packet */
-          rows.counter[i] = -1; /* marks a dropped row */
+          f->n_duplicates++; /* a packet already seen (or filled) */
+          keep[i] = 0;
           continue;
         }
         st = mocap_error_set(err, MOCAP_E_PARSE, path, rows.line[i],
-                             "packet counter goes back from %lld to %lld",
-                             f->counter_16bit ? last % MOCAP_IMPORT_COUNTER_MODULUS : last,
-                             rows.counter[i]);
+                             "packet counter goes back from %lld to %lld", shown, rows.counter[i]);
         goto done;
       }
       if (step - 1 > (long long)opt->max_gap) {
         st = mocap_error_set(err, MOCAP_E_PARSE, path, rows.line[i],
                              "packet counter jumps from %lld to %lld: %lld samples missing, at most "
                              "%zu are filled",
-                             f->counter_16bit ? last % MOCAP_IMPORT_COUNTER_MODULUS : last,
-                             rows.counter[i], step - 1, opt->max_gap);
+                             shown, rows.counter[i], step - 1, opt->max_gap);
         goto done;
       }
       if (step > 1) {
@@ -650,8 +647,7 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
         f->n_filled += (size_t)(step - 1);
         if ((size_t)(step - 1) > f->longest_gap) f->longest_gap = (size_t)(step - 1);
       }
-      last = u;
-      ++kept;
+      last = unw[i];
     }
     f->first_counter = rows.counter[0];
     f->n_samples = (size_t)(last - unw[0] + 1);
@@ -675,7 +671,7 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
     long long base = unw[0];
     size_t prev = (size_t)-1;
     for (size_t i = 0; i < rows.n; ++i) {
-      if (rows.counter[i] < 0) continue;
+      if (!keep[i]) continue;
       size_t k = (size_t)(unw[i] - base);
       double *v = rows.v + i * N_COLS;
       /* Validate the unit quaternions of this row. */
@@ -728,6 +724,7 @@ done:
   mocap_import_file_destroy(&f);
   rows_free(&rows);
   free(unw);
+  free(keep);
   free(fields);
   free(names);
   free(buf);
