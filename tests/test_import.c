@@ -524,6 +524,15 @@ START_TEST(different_spans_cut) {
   ck_assert_ptr_nonnull(res->device_quat);
   mocap_import_result_destroy(&res);
 
+  /* B starting after the wrap (counter 2, i.e. 65538) still lines up with A. */
+  write_mtm_run(pb, 2, 10);
+  ck_assert_msg(mocap_import_run(paths, NULL, 2, map, body, NULL, &res, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_uint_eq(res->rec->n_samples, 8); /* 65538 .. 65545 */
+  ck_assert_uint_eq(res->reports[0].cut_start, 8);
+  ck_assert_uint_eq(res->reports[1].cut_end, 2);
+  ck_assert(fabs(MOCAP_REC_ACC(res->rec, 0, 0)[0] - acc_x(8)) < IO_TOL);
+  mocap_import_result_destroy(&res);
+
   /* Files that do not overlap. */
   write_mtm_run(pb, 100, 5);
   ck_assert_int_ne(mocap_import_run(paths, NULL, 2, map, body, NULL, &res, &err), MOCAP_OK);
