@@ -581,6 +581,24 @@ START_TEST(app_import_and_errors) {
   ck_assert(fabs(*mocap_table_at(t, 3, mocap_table_find(t, "pelvis.qw")) - 1.0) < IO_TOL);
   mocap_table_destroy(&t);
 
+  /* In a folder, a mapped file whose header is broken is an error, an
+   * unmapped one is skipped. */
+  char *junk = tu_path(in, "notes.txt");
+  ck_assert_int_eq(tu_write_file(junk, "not an export\n"), 0);
+  rc = tu_run_app(&err, "import -q --body '%s' --mapping '%s' --out '%s' --stem s4 '%s'", fx.body,
+                  fx.map, out, in);
+  ck_assert_msg(rc == 0, "rc %d: %s", rc, err ? err : "");
+  free(err);
+  ck_assert_int_eq(tu_write_file(pb, "garbage line\n"), 0);
+  rc = tu_run_app(&err, "import -q --body '%s' --mapping '%s' --out '%s' --stem s4 '%s'", fx.body,
+                  fx.map, out, in);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err, "T-000_BBBB.txt:1: expected a header line");
+  free(err);
+  write_mtm_run(pb, 12, 20);
+  ck_assert_int_eq(remove(junk), 0);
+  free(junk);
+
   /* Named on the command line, CCCC is an error. */
   rc = tu_run_app(&err, "import -q --body '%s' --mapping '%s' --out '%s' '%s' '%s' '%s'", fx.body,
                   fx.map, out, pa, pb, pc);

@@ -59,6 +59,20 @@ static int find_id(const mocap_import_mapping *map, const char *id) {
   return -1;
 }
 
+/* 1 if the file name's `_<ID>.<ext>` suffix is an ID of the mapping. */
+static int name_in_mapping(const mocap_import_mapping *map, const char *path) {
+  const char *base = strrchr(path, '/');
+  base = base ? base + 1 : path;
+  const char *us = strrchr(base, '_'), *dot = strrchr(base, '.');
+  if (!us || !dot || dot <= us + 1) return 0;
+  char id[256];
+  size_t n = (size_t)(dot - us - 1);
+  if (n >= sizeof id) return 0;
+  memcpy(id, us + 1, n);
+  id[n] = 0;
+  return find_id(map, id) >= 0;
+}
+
 int mocap_import_run(const char *const *paths, const unsigned char *skip_unmapped, size_t n_paths,
                      const mocap_import_mapping *map, const mocap_body *body,
                      const mocap_import_options *opt, mocap_import_result **out, mocap_error *err) {
@@ -92,7 +106,9 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
     mocap_error_clear(&e2);
     st = mocap_import_file_id(paths[i], opt->format, &id, &e2);
     if (st) {
-      if (!skip || st == MOCAP_E_NOMEM) {
+      /* A file found by scanning whose header cannot be read is skipped,
+       * unless its name says it is a mapped device: then the reason matters. */
+      if (!skip || st == MOCAP_E_NOMEM || name_in_mapping(map, paths[i])) {
         if (err) *err = e2;
         goto done;
       }
