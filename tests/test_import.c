@@ -139,6 +139,44 @@ static void read_fails(const char *path, const mocap_import_options *opt, const 
   ck_assert_msg(strncmp(err.msg, path, strlen(path)) == 0, "message '%s' does not start with the file", err.msg);
 }
 
+/* ------------------------------------------------------------ options */
+
+START_TEST(options_validate) {
+  mocap_import_options o = mocap_import_options_default();
+  mocap_error err;
+  mocap_error_clear(&err);
+  ck_assert_int_eq(o.format, MOCAP_IMPORT_AUTO);
+  ck_assert_uint_eq(o.max_gap, MOCAP_IMPORT_DEFAULT_MAX_GAP);
+  ck_assert_int_eq(mocap_import_options_validate(&o, &err), MOCAP_OK);
+  o.rate_hz = -1;
+  ck_assert_int_eq(mocap_import_options_validate(&o, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_nonnull(strstr(err.msg, "rate_hz"));
+  o = mocap_import_options_default();
+  o.rate_hz = NAN;
+  ck_assert_int_eq(mocap_import_options_validate(&o, &err), MOCAP_E_INVALID);
+  o = mocap_import_options_default();
+  o.max_gap = MOCAP_IMPORT_COUNTER_MODULUS / 2;
+  ck_assert_int_eq(mocap_import_options_validate(&o, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_nonnull(strstr(err.msg, "max_gap"));
+  o = mocap_import_options_default();
+  o.format = (mocap_import_format)7;
+  ck_assert_int_eq(mocap_import_options_validate(&o, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_nonnull(strstr(err.msg, "format"));
+  ck_assert_int_eq(mocap_import_format_parse("dot"), MOCAP_IMPORT_DOT);
+  ck_assert_int_eq(mocap_import_format_parse("mtmanager"), MOCAP_IMPORT_MTMANAGER);
+  ck_assert_int_eq(mocap_import_format_parse("auto"), MOCAP_IMPORT_AUTO);
+  ck_assert_int_eq(mocap_import_format_parse("xsens"), -1);
+  ck_assert_str_eq(mocap_import_format_name(MOCAP_IMPORT_DOT), "dot");
+  /* NULL arguments are misuse, not crashes. */
+  ck_assert_int_eq(mocap_import_file_read(NULL, NULL, NULL, &err), MOCAP_E_INVALID);
+  ck_assert_int_eq(mocap_import_mapping_load(NULL, NULL, &err), MOCAP_E_INVALID);
+  ck_assert_int_eq(mocap_import_run(NULL, NULL, 0, NULL, NULL, NULL, NULL, &err), MOCAP_E_INVALID);
+  mocap_import_result_destroy(NULL);
+  mocap_import_mapping_destroy(NULL);
+  mocap_import_file_destroy(NULL);
+}
+END_TEST
+
 /* ------------------------------------------------------------ reading */
 
 START_TEST(comma_and_tab) {
@@ -806,6 +844,7 @@ static Suite *import_suite(void) {
   Suite *s = suite_create("import");
   TCase *tc = tcase_create("import");
   tcase_set_timeout(tc, 120);
+  tcase_add_test(tc, options_validate);
   tcase_add_test(tc, comma_and_tab);
   tcase_add_test(tc, wrap_around);
   tcase_add_test(tc, duplicates_dropped);
