@@ -12,6 +12,7 @@ set(MOCAP_SOURCES
   src/io/import_xsens.c
   src/io/import_mapping.c
   src/io/import_align.c
+  src/io/bvh.c
   src/preint/preint.c
   src/preint/chain.c
   src/problem/problem.c
@@ -37,6 +38,7 @@ set(MOCAP_SOURCES
   src/sim/sim.c
   src/eval/angles.c
   src/eval/compare.c
+  src/eval/evaluate.c
 )
 add_library(mocap ${MOCAP_SOURCES})
 add_library(mocap::mocap ALIAS mocap)

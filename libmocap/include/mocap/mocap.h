@@ -20,6 +20,8 @@
 #include "mocap/estimator.h"
 #include "mocap/compare.h"
 #include "mocap/import.h"
+#include "mocap/bvh.h"
+#include "mocap/evaluate.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 
