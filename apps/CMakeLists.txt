@@ -9,6 +9,8 @@ add_executable(mocap_app
   cmd_solve.c
   cmd_check_jacobians.c
   cmd_import.c
+  cmd_evaluate.c
+  cmd_export.c
   cmd_compare.c)
 set_target_properties(mocap_app PROPERTIES OUTPUT_NAME mocap RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 target_link_libraries(mocap_app PRIVATE mocap ${MOCAP_LIBM})

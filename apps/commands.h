@@ -12,6 +12,8 @@
   X("solve", cmd_solve, "estimate the motion from a recording (joint angles, poses)")            \
   X("check-jacobians", cmd_check_jacobians, "check every analytic Jacobian against differences") \
   X("import", cmd_import, "vendor IMU exports (Xsens MT Manager, DOT) into a Motion-BIDS recording") \
+  X("evaluate", cmd_evaluate, "score joint angles against a reference (alignment, lag, RMSE)")   \
+  X("export", cmd_export, "write an estimated motion as BVH (--format bvh)")                     \
   X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);

@@ -1,0 +1,731 @@
+/* test_evaluate.c: the BVH reader and writer (bvh.h), the evaluation with
+ * its A/B alignment and lag search (evaluate.h), and the `mocap export` and
+ * `mocap evaluate` apps, on synthetic rotations, the simulator's truth and
+ * (when ../shared is present) the real MVN BVH against the Vicon reference. */
+#define _POSIX_C_SOURCE 200809L
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mocap/mocap.h>
+
+#include "test_util.h"
+
+/* Recovery of exact synthetic alignments, rad. */
+#define TOL_ALIGN_RAD 1e-6
+/* Angles read back from a written BVH (9 decimals of a degree written). */
+#define TOL_BVH_DEG 1e-6
+/* Positions read back (6 decimals of a centimetre written), cm. */
+#define TOL_BVH_CM 2e-6
+/* An evaluation of a motion against itself, deg. */
+#define TOL_SELF_DEG 1e-7
+
+/* The simulated walk every test shares (made once, before the forks). */
+static char *g_dir;
+
+static void sim_setup(void) {
+  g_dir = tu_mkdtemp();
+  ck_assert_ptr_nonnull(g_dir);
+  int rc = tu_run_app(NULL, "simulate --body lower_body --duration 4 --seed 3 --out %s/sim -q", g_dir);
+  ck_assert_int_eq(rc, 0);
+}
+
+static void sim_teardown(void) {
+  char cmd[4200];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", g_dir);
+  tu_run(cmd, NULL);
+  free(g_dir);
+}
+
+static char *sim_file(const char *name) {
+  char buf[4200];
+  snprintf(buf, sizeof buf, "%s/sim/%s", g_dir, name);
+  return strdup(buf);
+}
+
+static mocap_body *load_lower_body(void) {
+  char *p = tu_src("models/lower_body.json");
+  mocap_body *b = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_body_load(p, &b, &err) == MOCAP_OK, "%s", err.msg);
+  free(p);
+  return b;
+}
+
+static mocap_table *read_table(const char *path) {
+  mocap_table *t = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_table_read(path, &t, &err) == MOCAP_OK, "%s", err.msg);
+  return t;
+}
+
+static double wrap(double d) {
+  d = fmod(d + 180.0, 360.0);
+  if (d < 0) d += 360.0;
+  return d - 180.0;
+}
+
+/* A smooth, fully three-dimensional rotation at time t. */
+static void motion_quat(double t, double q[4]) {
+  double phi[3] = {0.6 * sin(2.1 * t) + 0.2, 0.5 * sin(1.3 * t + 1.0) - 0.1, 0.7 * sin(0.7 * t + 2.0)};
+  mocap_quat_exp(phi, q);
+}
+
+/* ------------------------------------------------------------ BVH reader */
+
+START_TEST(test_bvh_parse_channel_orders) {
+  /* Root with positions in a shuffled order and XYZ rotations; a child
+   * with YZX rotations and an End Site. */
+  const char *text =
+      "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Zposition Xposition Yposition Xrotation Yrotation Zrotation\n"
+      "  JOINT Knee\n  {\n    OFFSET 0 -40 0\n    CHANNELS 3 Yrotation Zrotation Xrotation\n"
+      "    End Site\n    {\n      OFFSET 0 -10 0\n    }\n  }\n}\n"
+      "MOTION\nFrames: 2\nFrame Time: 0.02\n"
+      "3 1 2 10 20 30 40 50 60\n"
+      "0 0 0 0 0 0 90 0 0\n";
+  mocap_bvh *b = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_bvh_parse(text, "t.bvh", &b, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_uint_eq(b->n_joints, 2);
+  ck_assert_uint_eq(b->n_channels, 9);
+  ck_assert_uint_eq(b->n_frames, 2);
+  ck_assert_double_eq(b->frame_time, 0.02);
+  ck_assert_int_eq(b->joints[1].parent, 0);
+  ck_assert_int_eq(b->joints[1].has_end_site, 1);
+  ck_assert_int_eq(mocap_bvh_find_joint(b, "Knee"), 1);
+  double q[8], p[6];
+  ck_assert_int_eq(mocap_bvh_frame_pose(b, 0, q, p), MOCAP_OK);
+  /* Root: T = (1, 2, 3) from Xpos=1 Ypos=2 Zpos=3; R = Rx(10) Ry(20) Rz(30). */
+  ck_assert_double_eq_tol(p[0], 1, 1e-12);
+  ck_assert_double_eq_tol(p[1], 2, 1e-12);
+  ck_assert_double_eq_tol(p[2], 3, 1e-12);
+  double ax[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}, qx[4], qy[4], qz[4], r[4], t[4];
+  mocap_quat_from_axis_angle(ax[0], 10 * MOCAP_DEG2RAD, qx);
+  mocap_quat_from_axis_angle(ax[1], 20 * MOCAP_DEG2RAD, qy);
+  mocap_quat_from_axis_angle(ax[2], 30 * MOCAP_DEG2RAD, qz);
+  mocap_quat_mul(qx, qy, t);
+  mocap_quat_mul(t, qz, r);
+  ck_assert_double_lt(mocap_quat_angle_between(q, r), 1e-12);
+  /* Knee: R_root Ry(40) Rz(50) Rx(60); position = p_root + R_root (0,-40,0). */
+  double k[4], kk[4];
+  mocap_quat_from_axis_angle(ax[1], 40 * MOCAP_DEG2RAD, qy);
+  mocap_quat_from_axis_angle(ax[2], 50 * MOCAP_DEG2RAD, qz);
+  mocap_quat_from_axis_angle(ax[0], 60 * MOCAP_DEG2RAD, qx);
+  mocap_quat_mul(qy, qz, t);
+  mocap_quat_mul(t, qx, k);
+  mocap_quat_mul(r, k, kk);
+  ck_assert_double_lt(mocap_quat_angle_between(q + 4, kk), 1e-12);
+  double off[3] = {0, -40, 0}, ro[3];
+  mocap_quat_rotate(r, off, ro);
+  for (int a = 0; a < 3; ++a) ck_assert_double_eq_tol(p[3 + a], p[a] + ro[a], 1e-12);
+  /* Frame 2: the knee's Y rotation of 90 deg alone. */
+  ck_assert_int_eq(mocap_bvh_frame_pose(b, 1, q, p), MOCAP_OK);
+  mocap_quat_from_axis_angle(ax[1], 90 * MOCAP_DEG2RAD, qy);
+  ck_assert_double_lt(mocap_quat_angle_between(q + 4, qy), 1e-12);
+  ck_assert_int_eq(mocap_bvh_frame_pose(b, 2, q, p), MOCAP_E_INVALID);
+  mocap_bvh_destroy(&b);
+  ck_assert_ptr_null(b);
+  mocap_bvh_destroy(&b); /* NULL is a no-op */
+}
+END_TEST
+
+/* Each bad file fails with its line and a message naming what is wrong. */
+START_TEST(test_bvh_errors) {
+  static const struct {
+    const char *text, *needle;
+  } cases[] = {
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0\n}\n", "t.bvh:5: JOINT 'A': expected a finite number, got '}'"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Wrotation\n}\n", "t.bvh:5: JOINT 'A': unknown channel 'Wrotation'"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 2 Xrotation Xrotation\n}\n", "t.bvh:5: JOINT 'A': channel 'Xrotation' listed twice"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Xrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1\n",
+       "t.bvh:11: MOTION: 'Frames: 2', but the file ends in frame 2"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 2 Xrotation Yrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1 2\n3\n4 5\n",
+       "t.bvh:11: frame 2: 1 values, the hierarchy has 2 channels"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Xrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n1 x\n",
+       "t.bvh:10: frame 1: more than the 1 channel values of the hierarchy"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Xrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\nabc\n",
+       "t.bvh:10: frame 1, channel 1: expected a finite number, got 'abc'"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n JOINT A\n {\n", "t.bvh:5: joint 'A': the name is used twice"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n}\nMOTION\nFrames: 1\nFrame Time: 0\n", "t.bvh:8: Frame Time: must be > 0 s"},
+      {"HIERARCH\n", "t.bvh:1: file start: expected 'HIERARCHY', got 'HIERARCH'"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n}\nROOT B\n", "t.bvh:6: a second ROOT is not supported"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n SITE\n}\n", "t.bvh:5: JOINT 'A': expected CHANNELS, JOINT, End Site or '}', got 'SITE'"},
+  };
+  char *dir = tu_mkdtemp();
+  char *path = tu_path(dir, "t.bvh");
+  for (size_t i = 0; i < sizeof cases / sizeof cases[0]; ++i) {
+    ck_assert_int_eq(tu_write_file(path, cases[i].text), 0);
+    mocap_bvh *b = NULL;
+    mocap_error err;
+    mocap_error_clear(&err);
+    int st = mocap_bvh_load(path, &b, &err);
+    ck_assert_int_lt(st, 0);
+    ck_assert_ptr_null(b);
+    const char *m = strstr(err.msg, "t.bvh");
+    ck_assert_msg(m && strncmp(m, cases[i].needle, strlen(cases[i].needle)) == 0, "case %zu: got '%s', want '%s'", i, err.msg, cases[i].needle);
+  }
+  mocap_bvh *b = NULL;
+  mocap_error err;
+  ck_assert_int_eq(mocap_bvh_load("/nonexistent/x.bvh", &b, &err), MOCAP_E_IO);
+  ck_assert_ptr_nonnull(strstr(err.msg, "/nonexistent/x.bvh: cannot open"));
+  free(path);
+  char cmd[4200];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  tu_run(cmd, NULL);
+  free(dir);
+}
+END_TEST
+
+/* --------------------------------------------------- BVH writer, round trip */
+
+START_TEST(test_bvh_roundtrip_angles) {
+  char *seg = sim_file("truth_segments.tsv"), *ang = sim_file("truth_joint_angles.tsv"), *out = sim_file("t.bvh");
+  char *err_s = NULL;
+  int rc = tu_run_app(&err_s, "export --format bvh --body lower_body --segments %s --out %s -q", seg, out);
+  ck_assert_msg(rc == 0, "export failed: %s", err_s ? err_s : "");
+  free(err_s);
+  mocap_body *body = load_lower_body();
+  mocap_table *ts = read_table(seg), *ta = read_table(ang);
+  mocap_bvh *b = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_bvh_load(out, &b, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_uint_eq(b->n_frames, ts->n_rows);
+  ck_assert_uint_eq(b->n_joints, body->n_segments);
+  ck_assert_double_eq_tol(b->frame_time, ts->data[ts->n_cols] - ts->data[0], 1e-12);
+  ck_assert_int_eq(b->joints[0].n_channels, 6);
+  for (size_t j = 1; j < b->n_joints; ++j) {
+    ck_assert_int_eq(b->joints[j].n_channels, 3);
+    ck_assert_int_eq(b->joints[j].channel[0], MOCAP_BVH_ZROT);
+    ck_assert_int_eq(b->joints[j].channel[1], MOCAP_BVH_XROT);
+    ck_assert_int_eq(b->joints[j].channel[2], MOCAP_BVH_YROT);
+  }
+  /* The axis map of the header is the rotation it claims: x -> Z, y -> X, z -> Y. */
+  static const double qwl[4] = MOCAP_BVH_Q_WL;
+  double ex[3] = {1, 0, 0}, ey[3] = {0, 1, 0}, v[3];
+  mocap_quat_rotate(qwl, ex, v);
+  ck_assert_double_eq_tol(v[2], 1, 1e-15);
+  mocap_quat_rotate(qwl, ey, v);
+  ck_assert_double_eq_tol(v[0], 1, 1e-15);
+  size_t nj = b->n_joints;
+  double *q = malloc(nj * 4 * sizeof *q), *p = malloc(nj * 3 * sizeof *p), *ql = malloc(nj * 4 * sizeof *ql);
+  int seg_of[16];
+  for (size_t s = 0; s < body->n_segments; ++s) {
+    seg_of[s] = mocap_bvh_find_joint(b, body->segments[s].name);
+    ck_assert_int_ge(seg_of[s], 0);
+  }
+  double worst_deg = 0, worst_cm = 0;
+  for (size_t k = 0; k < b->n_frames; ++k) {
+    ck_assert_int_eq(mocap_bvh_frame_pose(b, k, q, p), MOCAP_OK);
+    for (size_t j = 0; j < nj; ++j) mocap_bvh_to_local(q + 4 * j, ql + 4 * j);
+    for (size_t j = 0; j < body->n_joints; ++j) {
+      const mocap_joint *J = &body->joints[j];
+      double deg[3];
+      mocap_angles_joint(ql + 4 * seg_of[J->parent], ql + 4 * seg_of[J->child], deg);
+      for (int a = 0; a < 3; ++a) {
+        char nm[64];
+        snprintf(nm, sizeof nm, "%s.%s", J->name, a == 0 ? "flexion" : a == 1 ? "abduction" : "rotation");
+        int col = mocap_table_find(ta, nm);
+        ck_assert_int_ge(col, 0);
+        double e = fabs(wrap(deg[a] - *mocap_table_at(ta, k, (size_t)col)));
+        if (e > worst_deg) worst_deg = e;
+      }
+    }
+    /* Every BVH joint sits at its segment's origin (child_offset is 0 in
+     * lower_body), in centimetres and BVH axes. */
+    for (size_t s = 0; s < body->n_segments; ++s) {
+      char nm[64];
+      double tp[3];
+      for (int a = 0; a < 3; ++a) {
+        snprintf(nm, sizeof nm, "%s.p%c", body->segments[s].name, "xyz"[a]);
+        tp[a] = 100.0 * *mocap_table_at(ts, k, (size_t)mocap_table_find(ts, nm));
+      }
+      const double *bp = p + 3 * seg_of[s];
+      double d[3] = {bp[0] - tp[1], bp[1] - tp[2], bp[2] - tp[0]};
+      for (int a = 0; a < 3; ++a)
+        if (fabs(d[a]) > worst_cm) worst_cm = fabs(d[a]);
+    }
+  }
+  printf("bvh round trip: %zu frames, worst joint-angle error %.3g deg, worst position error %.3g cm\n", b->n_frames,
+         worst_deg, worst_cm);
+  ck_assert_double_lt(worst_deg, TOL_BVH_DEG);
+  ck_assert_double_lt(worst_cm, TOL_BVH_CM);
+  free(q);
+  free(p);
+  free(ql);
+  mocap_bvh_destroy(&b);
+  mocap_table_destroy(&ts);
+  mocap_table_destroy(&ta);
+  mocap_body_destroy(&body);
+  free(seg);
+  free(ang);
+  free(out);
+}
+END_TEST
+
+START_TEST(test_export_errors) {
+  char *seg = sim_file("truth_segments.tsv");
+  char bad[4200], out[4200];
+  snprintf(bad, sizeof bad, "%s/sim/bad_segments.tsv", g_dir);
+  snprintf(out, sizeof out, "%s/sim/bad.bvh", g_dir);
+  /* A table without the r_foot orientation. */
+  char *err_s = NULL;
+  char cmd[9000];
+  snprintf(cmd, sizeof cmd, "cut -f1-22 %s > %s", seg, bad);
+  ck_assert_int_eq(tu_run(cmd, NULL), 0);
+  int rc = tu_run_app(&err_s, "export --format bvh --body lower_body --segments %s --out %s", bad, out);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "bad_segments.tsv:1: no column 'r_foot.qw'");
+  ck_assert(!tu_exists(out));
+  free(err_s);
+  /* Uneven times: row 5 moved. */
+  snprintf(cmd, sizeof cmd, "awk 'NR==6{$1=$1+0.003}1' OFS='\\t' %s > %s", seg, bad);
+  ck_assert_int_eq(tu_run(cmd, NULL), 0);
+  rc = tu_run_app(&err_s, "export --format bvh --body lower_body --segments %s --out %s", bad, out);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "bad_segments.tsv:6: time:");
+  ck_assert(!tu_exists(out));
+  free(err_s);
+  rc = tu_run_app(&err_s, "export --format fbx --body lower_body --segments %s --out %s", seg, out);
+  ck_assert_int_eq(rc, 2);
+  free(err_s);
+  free(seg);
+}
+END_TEST
+
+/* ------------------------------------------------------------ alignment */
+
+START_TEST(test_fit_recovers_A_B) {
+  const size_t n = 400;
+  double *qe = malloc(n * 4 * sizeof *qe), *qr = malloc(n * 4 * sizeof *qr);
+  double pa[3] = {0.9, -1.2, 0.4}, pb[3] = {-0.3, 0.8, 1.5}, A[4], B[4];
+  mocap_quat_exp(pa, A);
+  mocap_quat_exp(pb, B);
+  for (size_t k = 0; k < n; ++k) {
+    double t[4];
+    motion_quat(0.01 * (double)k, qe + 4 * k);
+    mocap_quat_mul(A, qe + 4 * k, t);
+    mocap_quat_mul(t, B, qr + 4 * k);
+  }
+  double Af[4], Bf[4];
+  int it = mocap_eval_fit_alignment(n, qe, qr, MOCAP_EVAL_DEFAULT_ALIGN_ITERATIONS, MOCAP_EVAL_DEFAULT_ALIGN_TOL, Af, Bf);
+  ck_assert_int_ge(it, 1);
+  double ea = mocap_quat_angle_between(A, Af), eb = mocap_quat_angle_between(B, Bf);
+  printf("alignment fit: %d iterations, |A error| %.3g rad, |B error| %.3g rad\n", it, ea, eb);
+  ck_assert_double_lt(ea, TOL_ALIGN_RAD);
+  ck_assert_double_lt(eb, TOL_ALIGN_RAD);
+  ck_assert_int_eq(mocap_eval_fit_alignment(n, qe, qr, 0, 1e-12, Af, Bf), MOCAP_E_INVALID);
+  free(qe);
+  free(qr);
+}
+END_TEST
+
+/* A one-joint body; a segment table of parent and child orientations. */
+static const char *TWO_SEG =
+    "{\"name\":\"two\",\"segments\":[{\"name\":\"p\"},{\"name\":\"c\"}],"
+    "\"joints\":[{\"name\":\"j\",\"parent\":\"p\",\"child\":\"c\",\"parent_offset\":[0,0,-0.4],"
+    "\"child_offset\":[0,0,0],\"type\":\"ball\"}],\"sensors\":[]}";
+
+static mocap_table *two_seg_table(size_t n, double t0, const double A[4], const double B[4], double lag) {
+  static const char *const names[9] = {"time", "p.qw", "p.qx", "p.qy", "p.qz", "c.qw", "c.qx", "c.qy", "c.qz"};
+  mocap_table *t = NULL;
+  ck_assert_int_eq(mocap_table_create(n, 9, names, &t), MOCAP_OK);
+  for (size_t k = 0; k < n; ++k) {
+    double time = t0 + 0.01 * (double)k, q[4], tmp[4], qp[4], qc[4];
+    /* A moving parent: only the relative rotation matters. */
+    double pp[3] = {0.3 * sin(time), 0.2 * cos(0.5 * time), 0.1 * time};
+    mocap_quat_exp(pp, qp);
+    motion_quat(time + lag, q);
+    mocap_quat_mul(A, q, tmp);
+    mocap_quat_mul(tmp, B, q); /* q^{PC} = A R(t + lag) B */
+    mocap_quat_mul(qp, q, qc);
+    double *row = t->data + k * 9;
+    row[0] = time;
+    memcpy(row + 1, qp, sizeof qp);
+    memcpy(row + 5, qc, sizeof qc);
+  }
+  return t;
+}
+
+static void check_lag(double lag) {
+  mocap_body *body = NULL;
+  mocap_error err;
+  ck_assert_int_eq(mocap_body_parse(TWO_SEG, "two", &body, &err), MOCAP_OK);
+  double I[4] = {1, 0, 0, 0}, pa[3] = {0.4, 0.2, -0.9}, pb[3] = {1.1, -0.5, 0.2}, A[4], B[4];
+  mocap_quat_exp(pa, A);
+  mocap_quat_exp(pb, B);
+  mocap_table *te = two_seg_table(500, 0.0, I, I, 0.0);  /* 0 .. 4.99 s */
+  mocap_table *tr = two_seg_table(300, 1.0, A, B, lag);  /* 1 .. 3.99 s */
+  mocap_eval_series *se = NULL, *sr = NULL;
+  ck_assert_msg(mocap_eval_series_from_segments(body, te, "est", &se, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_msg(mocap_eval_series_from_segments(body, tr, "ref", &sr, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_eval_options o = mocap_eval_options_default();
+  mocap_eval_result *res = NULL;
+  ck_assert_msg(mocap_eval_run(body, se, sr, NULL, 0, &o, &res, &err) == MOCAP_OK, "%s", err.msg);
+  printf("lag %+.2f s: found %+.17g s, |A error| %.3g rad, |B error| %.3g rad, RMSE %.3g deg\n", lag, res->lag_s,
+         mocap_quat_angle_between(res->A, A), mocap_quat_angle_between(res->B, B), res->total_rmse_deg);
+  ck_assert_double_eq_tol(res->lag_s, lag, 1e-12);
+  ck_assert_uint_eq(res->n_lags, 11);
+  ck_assert_uint_eq(res->n_rows, 300);
+  ck_assert_double_lt(mocap_quat_angle_between(res->A, A), TOL_ALIGN_RAD);
+  ck_assert_double_lt(mocap_quat_angle_between(res->B, B), TOL_ALIGN_RAD);
+  for (int a = 0; a < 3; ++a) {
+    ck_assert_double_lt(res->rmse_deg[a], 1e-6);
+    ck_assert_double_gt(res->correlation[a], 0.999999);
+  }
+  /* Every other lag scores worse. */
+  for (size_t k = 0; k < res->n_lags; ++k)
+    if (fabs(res->lags[k] - lag) > 1e-9) ck_assert_double_gt(res->lag_rmse_deg[k], 100 * res->total_rmse_deg);
+  mocap_eval_result_destroy(&res);
+  ck_assert_ptr_null(res);
+  /* Without alignment the constant rotations are an error of tens of degrees. */
+  o.align = MOCAP_EVAL_ALIGN_NONE;
+  ck_assert_int_eq(mocap_eval_run(body, se, sr, NULL, 0, &o, &res, &err), MOCAP_OK);
+  ck_assert_double_gt(res->total_rmse_deg, 10);
+  mocap_eval_result_destroy(&res);
+  mocap_eval_series_destroy(&se);
+  mocap_eval_series_destroy(&sr);
+  mocap_table_destroy(&te);
+  mocap_table_destroy(&tr);
+  mocap_body_destroy(&body);
+}
+
+START_TEST(test_lag_and_alignment_recovered) {
+  check_lag(0.03);
+  check_lag(-0.02);
+  check_lag(0.0);
+}
+END_TEST
+
+/* ------------------------------------------------ simulated truth, noise */
+
+START_TEST(test_truth_vs_itself) {
+  mocap_body *body = load_lower_body();
+  char *seg = sim_file("truth_segments.tsv"), *ang = sim_file("truth_joint_angles.tsv");
+  mocap_table *ts = read_table(seg), *ta = read_table(ang);
+  mocap_eval_series *ss = NULL, *sa = NULL;
+  mocap_error err;
+  ck_assert_int_eq(mocap_eval_series_from_segments(body, ts, seg, &ss, &err), MOCAP_OK);
+  ck_assert_int_eq(mocap_eval_series_from_angles(body, ta, ang, &sa, &err), MOCAP_OK);
+  static const mocap_eval_align aligns[3] = {MOCAP_EVAL_ALIGN_JOINT, MOCAP_EVAL_ALIGN_NONE, MOCAP_EVAL_ALIGN_OFFSET};
+  const mocap_eval_series *pairs[3][2] = {{ss, sa}, {sa, sa}, {ss, ss}};
+  for (int pi = 0; pi < 3; ++pi)
+    for (int ai = 0; ai < 3; ++ai) {
+      mocap_eval_options o = mocap_eval_options_default();
+      o.align = aligns[ai];
+      mocap_eval_result *res = NULL;
+      ck_assert_msg(mocap_eval_run(body, pairs[pi][0], pairs[pi][1], NULL, 0, &o, &res, &err) == MOCAP_OK, "%s",
+                    err.msg);
+      ck_assert_double_eq(res->lag_s, 0.0);
+      ck_assert_uint_eq(res->n_joints, body->n_joints);
+      ck_assert_uint_eq(res->n_rows, ta->n_rows - 10); /* +-0.05 s of lag margin at 100 Hz */
+      for (size_t i = 0; i < 3 * res->n_joints; ++i) {
+        ck_assert_double_lt(res->rmse_deg[i], TOL_SELF_DEG);
+        ck_assert_double_lt(res->max_abs_deg[i], TOL_SELF_DEG);
+      }
+      /* Two angle tables: the joint alignment falls back to offsets. */
+      if (pi == 1 && ai == 0) ck_assert_int_eq(res->align, MOCAP_EVAL_ALIGN_OFFSET);
+      if (pi != 1 && ai == 0) ck_assert_int_eq(res->align, MOCAP_EVAL_ALIGN_JOINT);
+      int kf = mocap_body_find_joint(body, "r_knee");
+      ck_assert_double_gt(res->correlation[3 * kf], 0.999999);
+      mocap_eval_result_destroy(&res);
+    }
+  mocap_eval_series_destroy(&ss);
+  mocap_eval_series_destroy(&sa);
+  mocap_table_destroy(&ts);
+  mocap_table_destroy(&ta);
+  mocap_body_destroy(&body);
+  free(seg);
+  free(ang);
+}
+END_TEST
+
+/* A copy with +-d on alternate rows: RMSE d without alignment; with offsets,
+ * sqrt(d^2 - m^2) where m is the mean of the noise. */
+START_TEST(test_noisy_copy) {
+  const double d = 0.5;
+  mocap_body *body = load_lower_body();
+  char *ang = sim_file("truth_joint_angles.tsv");
+  mocap_table *ta = read_table(ang), *tn = read_table(ang);
+  for (size_t r = 0; r < tn->n_rows; ++r)
+    for (size_t c = 1; c < tn->n_cols; ++c) *mocap_table_at(tn, r, c) += (r % 2 ? -d : d);
+  mocap_eval_series *sa = NULL, *sn = NULL;
+  mocap_error err;
+  ck_assert_int_eq(mocap_eval_series_from_angles(body, ta, "truth", &sa, &err), MOCAP_OK);
+  ck_assert_int_eq(mocap_eval_series_from_angles(body, tn, "noisy", &sn, &err), MOCAP_OK);
+  mocap_eval_options o = mocap_eval_options_default();
+  o.align = MOCAP_EVAL_ALIGN_NONE;
+  o.max_lag_s = 0;
+  mocap_eval_result *res = NULL;
+  ck_assert_int_eq(mocap_eval_run(body, sn, sa, NULL, 0, &o, &res, &err), MOCAP_OK);
+  ck_assert_uint_eq(res->n_rows, ta->n_rows);
+  for (size_t i = 0; i < 3 * res->n_joints; ++i) {
+    ck_assert_double_eq_tol(res->rmse_deg[i], d, 1e-9);
+    ck_assert_double_eq_tol(res->max_abs_deg[i], d, 1e-9);
+  }
+  mocap_eval_result_destroy(&res);
+  o.align = MOCAP_EVAL_ALIGN_OFFSET;
+  ck_assert_int_eq(mocap_eval_run(body, sn, sa, NULL, 0, &o, &res, &err), MOCAP_OK);
+  size_t n = res->n_rows, n_plus = (n + 1) / 2;
+  double m = d * ((double)n_plus - (double)(n - n_plus)) / (double)n;
+  for (size_t i = 0; i < 3 * res->n_joints; ++i) {
+    ck_assert_double_eq_tol(res->rmse_deg[i], sqrt(d * d - m * m), 1e-9);
+    ck_assert_double_eq_tol(res->offset_deg[i], m, 1e-9);
+  }
+  mocap_eval_result_destroy(&res);
+  mocap_eval_series_destroy(&sa);
+  mocap_eval_series_destroy(&sn);
+  mocap_table_destroy(&ta);
+  mocap_table_destroy(&tn);
+  mocap_body_destroy(&body);
+  free(ang);
+}
+END_TEST
+
+/* ------------------------------------------------------------ errors */
+
+START_TEST(test_eval_errors) {
+  mocap_body *body = load_lower_body();
+  char *seg = sim_file("truth_segments.tsv");
+  mocap_table *ts = read_table(seg);
+  mocap_eval_series *se = NULL, *sr = NULL;
+  mocap_error err;
+  ck_assert_int_eq(mocap_eval_series_from_segments(body, ts, seg, &se, &err), MOCAP_OK);
+  /* A reference without r_foot: its joint is named in the error. */
+  mocap_table *tr = read_table(seg);
+  int c = mocap_table_find(tr, "r_foot.qw");
+  ck_assert_int_ge(c, 0);
+  free(tr->names[c]);
+  tr->names[c] = strdup("r_toe.qw");
+  free(tr->names[c + 1]);
+  tr->names[c + 1] = strdup("r_toe.qx");
+  free(tr->names[c + 2]);
+  tr->names[c + 2] = strdup("r_toe.qy");
+  free(tr->names[c + 3]);
+  tr->names[c + 3] = strdup("r_toe.qz");
+  ck_assert_int_eq(mocap_eval_series_from_segments(body, tr, "ref.tsv", &sr, &err), MOCAP_OK);
+  mocap_eval_result *res = NULL;
+  ck_assert_int_eq(mocap_eval_run(body, se, sr, NULL, 0, NULL, &res, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_null(res);
+  ck_assert_str_eq(err.msg, "ref.tsv: no orientation of segment 'r_foot' (joint r_ankle)");
+  /* The other joints can still be evaluated. */
+  int knee = mocap_body_find_joint(body, "r_knee");
+  ck_assert_int_eq(mocap_eval_run(body, se, sr, &knee, 1, NULL, &res, &err), MOCAP_OK);
+  ck_assert_uint_eq(res->n_joints, 1);
+  mocap_eval_result_destroy(&res);
+  mocap_eval_series_destroy(&sr);
+  /* Time ranges that do not overlap. */
+  for (size_t r = 0; r < tr->n_rows; ++r) *mocap_table_at(tr, r, 0) += 100.0;
+  ck_assert_int_eq(mocap_eval_series_from_segments(body, ts, "ref.tsv", &sr, &err), MOCAP_OK);
+  for (size_t r = 0; r < sr->n_rows; ++r) sr->time[r] += 100.0;
+  ck_assert_int_eq(mocap_eval_run(body, se, sr, NULL, 0, NULL, &res, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "ref.tsv: time ranges do not overlap"));
+  mocap_eval_series_destroy(&sr);
+  /* Overlapping by less than the lag margin. */
+  ck_assert_int_eq(mocap_eval_series_from_segments(body, ts, "ref.tsv", &sr, &err), MOCAP_OK);
+  double span = sr->time[sr->n_rows - 1] - sr->time[0];
+  for (size_t r = 0; r < sr->n_rows; ++r) sr->time[r] += span - 0.02;
+  ck_assert_int_eq(mocap_eval_run(body, se, sr, NULL, 0, NULL, &res, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "do not overlap enough"));
+  /* Options say what is wrong. */
+  mocap_eval_options o = mocap_eval_options_default();
+  o.max_lag_s = -1;
+  ck_assert_int_eq(mocap_eval_run(body, se, sr, NULL, 0, &o, &res, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_nonnull(strstr(err.msg, "max_lag_s"));
+  o = mocap_eval_options_default();
+  o.t_from = 3;
+  o.t_to = 2;
+  ck_assert_int_eq(mocap_eval_options_validate(&o, &err), MOCAP_E_INVALID);
+  mocap_eval_series_destroy(&sr);
+  /* A table that is not increasing in time. */
+  *mocap_table_at(tr, 5, 0) = *mocap_table_at(tr, 3, 0);
+  ck_assert_int_eq(mocap_eval_series_from_segments(body, tr, "ref.tsv", &sr, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_null(sr);
+  ck_assert_ptr_nonnull(strstr(err.msg, "ref.tsv: time: not increasing at row 6"));
+  mocap_eval_series_destroy(&se);
+  mocap_table_destroy(&ts);
+  mocap_table_destroy(&tr);
+  mocap_body_destroy(&body);
+  free(seg);
+}
+END_TEST
+
+/* ------------------------------------------------------------ the app */
+
+START_TEST(test_app_evaluate) {
+  char *seg = sim_file("truth_segments.tsv"), *ang = sim_file("truth_joint_angles.tsv"), *bvh = sim_file("a.bvh");
+  char out[4200];
+  snprintf(out, sizeof out, "%s/sim/ev", g_dir);
+  char *err_s = NULL;
+  ck_assert_int_eq(tu_run_app(NULL, "export --format bvh --body lower_body --segments %s --out %s -q", seg, bvh), 0);
+  int rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s -q", bvh, ang, out);
+  ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
+  free(err_s);
+  static const char *const files[4] = {"evaluation.tsv", "alignment.tsv", "estimate_joint_angles.tsv",
+                                       "reference_joint_angles.tsv"};
+  for (int i = 0; i < 4; ++i) {
+    char p[4300];
+    snprintf(p, sizeof p, "%s/%s", out, files[i]);
+    ck_assert_msg(tu_exists(p), "%s missing", p);
+  }
+  char p[4300];
+  snprintf(p, sizeof p, "%s/evaluation.tsv", out);
+  char *text = tu_read_file(p);
+  ck_assert_ptr_nonnull(text);
+  ck_assert(strncmp(text, "joint\tangle\trmse_deg\tmax_abs_deg\tcorrelation\tlag_s\tn\t", 52) == 0);
+  /* 6 joints x 3 angles, each RMSE 0 for the BVH of the truth. */
+  int rows = 0;
+  for (char *line = strchr(text, '\n'); line && line[1]; line = strchr(line + 1, '\n')) {
+    char j[64], a[64];
+    double rmse, mx;
+    ck_assert_int_eq(sscanf(line + 1, "%63s %63s %lf %lf", j, a, &rmse, &mx), 4);
+    ck_assert_double_lt(rmse, TOL_BVH_DEG);
+    ++rows;
+  }
+  ck_assert_int_eq(rows, 18);
+  free(text);
+  /* The angle tables have the joint_angles.tsv layout. */
+  snprintf(p, sizeof p, "%s/estimate_joint_angles.tsv", out);
+  mocap_table *t = read_table(p);
+  ck_assert_int_eq(mocap_table_find(t, "time"), 0);
+  ck_assert_int_eq(mocap_table_find(t, "r_hip.flexion"), 1);
+  ck_assert_int_eq(mocap_table_find(t, "l_ankle.rotation"), 18);
+  mocap_table_destroy(&t);
+  /* --joints and a --map file. */
+  char map[4300];
+  snprintf(map, sizeof map, "%s/sim/map.tsv", g_dir);
+  ck_assert_int_eq(tu_write_file(map, "# bvh segment\nr_upper_leg r_upper_leg\nr_lower_leg r_lower_leg\n"), 0);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_knee --map %s -q",
+                  bvh, seg, out, map);
+  ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
+  free(err_s);
+  /* Errors: one line, exit 1 (input) or 2 (usage). */
+  ck_assert_int_eq(tu_write_file(map, "RightKnee\n"), 0);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "map.tsv:1: expected two names");
+  free(err_s);
+  ck_assert_int_eq(tu_write_file(map, "NoSuchJoint r_foot\n"), 0);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "map: no BVH joint 'NoSuchJoint'");
+  free(err_s);
+  char badbvh[4300];
+  snprintf(badbvh, sizeof badbvh, "%s/sim/bad.bvh", g_dir);
+  ck_assert_int_eq(tu_write_file(badbvh, "HIERARCHY\nROOT pelvis\n{\n OFFSET 0 0 zero\n}\n"), 0);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s", badbvh, ang, out);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "bad.bvh:4: JOINT 'pelvis': expected a finite number, got 'zero'");
+  free(err_s);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_elbow", bvh, ang,
+                  out);
+  ck_assert_int_eq(rc, 2);
+  tu_assert_one_line_error(err_s, "no joint 'r_elbow'");
+  free(err_s);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --align best", bvh, ang, out);
+  ck_assert_int_eq(rc, 2);
+  free(err_s);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --from 100 --to 200", bvh,
+                  ang, out);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "do not overlap enough");
+  free(err_s);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s/sim/truth_bias.tsv --reference %s --out %s", g_dir,
+                  ang, out);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "neither segment orientations");
+  free(err_s);
+  free(seg);
+  free(ang);
+  free(bvh);
+}
+END_TEST
+
+/* ------------------------------------------------------------ real data */
+
+START_TEST(test_real_mvn_vs_vicon) {
+  const char *sh = tu_shared_dir();
+  if (!sh) {
+    printf("skipped: no shared data folder (../shared/data), real MVN vs Vicon not scored\n");
+    return;
+  }
+  char bvh_path[4200], ref_path[4200];
+  snprintf(bvh_path, sizeof bvh_path, "%s/data/neura-sparse-s02-walk1/xsens/S02-Trial-Walk-1.bvh", sh);
+  snprintf(ref_path, sizeof ref_path,
+           "%s/data/neura-sparse-s02-walk1/reference/sub-S02_task-walk_run-1_tracksys-omc_motion.tsv", sh);
+  if (!tu_exists(bvh_path) || !tu_exists(ref_path)) {
+    printf("skipped: %s or the reference is absent\n", bvh_path);
+    return;
+  }
+  mocap_error err;
+  mocap_bvh *b = NULL;
+  ck_assert_msg(mocap_bvh_load(bvh_path, &b, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_uint_eq(b->n_frames, 2503);
+  ck_assert_double_eq_tol(b->frame_time, 0.01, 1e-12);
+  static const char *const names[] = {"Hips", "RightHip", "RightKnee", "RightAnkle", "LeftHip", "LeftKnee", "LeftAnkle"};
+  for (size_t i = 0; i < 7; ++i) ck_assert_int_ge(mocap_bvh_find_joint(b, names[i]), 0);
+  ck_assert_int_eq(b->joints[mocap_bvh_find_joint(b, "RightKnee")].parent, mocap_bvh_find_joint(b, "RightHip"));
+  mocap_body *body = load_lower_body();
+  mocap_channels *ch = NULL;
+  ck_assert_msg(mocap_channels_load(ref_path, &ch, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_eval_series *se = NULL, *sr = NULL;
+  ck_assert_msg(mocap_eval_series_from_bvh(body, b, NULL, NULL, 0, &se, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_msg(mocap_eval_series_from_channels(body, ch, ref_path, &sr, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_double_eq_tol(sr->time[0], 11.19, 1e-9);
+  int rk = mocap_body_find_joint(body, "r_knee"), lk = mocap_body_find_joint(body, "l_knee");
+  double rmse[2][2];
+  for (int ai = 0; ai < 2; ++ai) {
+    mocap_eval_options o = mocap_eval_options_default();
+    o.align = ai == 0 ? MOCAP_EVAL_ALIGN_JOINT : MOCAP_EVAL_ALIGN_NONE;
+    mocap_eval_result *res = NULL;
+    ck_assert_msg(mocap_eval_run(body, se, sr, NULL, 0, &o, &res, &err) == MOCAP_OK, "%s", err.msg);
+    ck_assert_uint_eq(res->n_rows, 955);
+    rmse[ai][0] = res->rmse_deg[3 * rk];
+    rmse[ai][1] = res->rmse_deg[3 * lk];
+    printf("MVN BVH vs Vicon, align %s: lag %+.2f s, knee flexion RMSE right %.2f deg, left %.2f deg "
+           "(correlation %.3f, %.3f), total %.2f deg\n",
+           ai == 0 ? "joint" : "none", res->lag_s, rmse[ai][0], rmse[ai][1], res->correlation[3 * rk],
+           res->correlation[3 * lk], res->total_rmse_deg);
+    /* Knee flexion during walking is well tracked by MVN either way. */
+    ck_assert_double_gt(res->correlation[3 * rk], 0.95);
+    ck_assert_double_gt(res->correlation[3 * lk], 0.95);
+    ck_assert_double_lt(rmse[ai][0], 10);
+    ck_assert_double_lt(rmse[ai][1], 10);
+    mocap_eval_result_destroy(&res);
+  }
+  /* The alignment can only lower the total error it minimises; here it also
+   * lowers each knee's flexion error. */
+  ck_assert_double_lt(rmse[0][0], rmse[1][0]);
+  ck_assert_double_lt(rmse[0][1], rmse[1][1]);
+  mocap_eval_series_destroy(&se);
+  mocap_eval_series_destroy(&sr);
+  mocap_channels_destroy(&ch);
+  mocap_bvh_destroy(&b);
+  mocap_body_destroy(&body);
+}
+END_TEST
+
+int main(void) {
+  Suite *s = suite_create("evaluate");
+  TCase *tb = tcase_create("bvh");
+  tcase_add_test(tb, test_bvh_parse_channel_orders);
+  tcase_add_test(tb, test_bvh_errors);
+  suite_add_tcase(s, tb);
+  TCase *ta = tcase_create("alignment");
+  tcase_add_test(ta, test_fit_recovers_A_B);
+  tcase_add_test(ta, test_lag_and_alignment_recovered);
+  suite_add_tcase(s, ta);
+  TCase *tc = tcase_create("simulated");
+  tcase_add_unchecked_fixture(tc, sim_setup, sim_teardown);
+  tcase_add_test(tc, test_bvh_roundtrip_angles);
+  tcase_add_test(tc, test_export_errors);
+  tcase_add_test(tc, test_truth_vs_itself);
+  tcase_add_test(tc, test_noisy_copy);
+  tcase_add_test(tc, test_eval_errors);
+  tcase_add_test(tc, test_app_evaluate);
+  suite_add_tcase(s, tc);
+  TCase *tr = tcase_create("real");
+  tcase_add_test(tr, test_real_mvn_vs_vicon);
+  suite_add_tcase(s, tr);
+  return tu_run_suite(s);
+}
