@@ -641,6 +641,159 @@ START_TEST(test_app_evaluate) {
 }
 END_TEST
 
+
+/* A Motion-BIDS reference (ORNT channels, a `time` LATENCY channel) made from
+ * the truth's pelvis and right thigh: r_hip scores 0, r_knee is an error
+ * naming the missing segment. */
+START_TEST(test_app_motion_bids_reference) {
+  char *seg = sim_file("truth_segments.tsv");
+  char dir[4200], cmd[20000];
+  snprintf(dir, sizeof dir, "%s/sim/ref", g_dir);
+  snprintf(cmd, sizeof cmd,
+           "mkdir -p %s && awk 'NR>1' %s | cut -f1,5-8,12-15 > %s/sub-x_tracksys-omc_motion.tsv && "
+           "printf '{\"SamplingFrequency\": 100}\\n' > %s/sub-x_tracksys-omc_motion.json",
+           dir, seg, dir, dir);
+  ck_assert_int_eq(tu_run(cmd, NULL), 0);
+  char chan[4300];
+  snprintf(chan, sizeof chan, "%s/sub-x_tracksys-omc_channels.tsv", dir);
+  ck_assert_int_eq(tu_write_file(chan,
+                                 "name\tcomponent\ttype\ttracked_point\tunits\n"
+                                 "time\tn/a\tLATENCY\tn/a\ts\n"
+                                 "pelvis_quat_w\tquat_w\tORNT\tpelvis\tn/a\n"
+                                 "pelvis_quat_x\tquat_x\tORNT\tpelvis\tn/a\n"
+                                 "pelvis_quat_y\tquat_y\tORNT\tpelvis\tn/a\n"
+                                 "pelvis_quat_z\tquat_z\tORNT\tpelvis\tn/a\n"
+                                 "r_upper_leg_quat_w\tquat_w\tORNT\tr_upper_leg\tn/a\n"
+                                 "r_upper_leg_quat_x\tquat_x\tORNT\tr_upper_leg\tn/a\n"
+                                 "r_upper_leg_quat_y\tquat_y\tORNT\tr_upper_leg\tn/a\n"
+                                 "r_upper_leg_quat_z\tquat_z\tORNT\tr_upper_leg\tn/a\n"),
+                   0);
+  char out[4300], *err_s = NULL;
+  snprintf(out, sizeof out, "%s/ev", dir);
+  int rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
+                              "--out %s --joints r_hip -q", seg, dir, out);
+  ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
+  free(err_s);
+  char p[4400];
+  snprintf(p, sizeof p, "%s/evaluation.tsv", out);
+  char *text = tu_read_file(p);
+  ck_assert_ptr_nonnull(text);
+  double rmse[3];
+  char *line = strchr(text, '\n');
+  for (int a = 0; a < 3; ++a) {
+    ck_assert_ptr_nonnull(line);
+    ck_assert_int_eq(sscanf(line + 1, "r_hip %*s %lf", &rmse[a]), 1);
+    ck_assert_double_lt(rmse[a], TOL_SELF_DEG);
+    line = strchr(line + 1, '\n');
+  }
+  free(text);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
+                          "--out %s --joints r_hip,r_knee", seg, dir, out);
+  ck_assert_int_eq(rc, 1);
+  tu_assert_one_line_error(err_s, "sub-x_tracksys-omc_motion.tsv: no ORNT channels of segment 'r_lower_leg' (joint r_knee)");
+  free(err_s);
+  free(seg);
+}
+END_TEST
+
+/* The shipped map file is the built-in MVN map. */
+START_TEST(test_shipped_mvn_map) {
+  const char *const *bn, *const *sn;
+  size_t n = mocap_eval_mvn_map(&bn, &sn);
+  ck_assert_uint_eq(n, 7);
+  char *p = tu_src("models/mvn_lower_body_map.tsv");
+  char *text = tu_read_file(p);
+  ck_assert_ptr_nonnull(text);
+  size_t found = 0;
+  for (char *line = strtok(text, "\n"); line; line = strtok(NULL, "\n")) {
+    char a[64], b[64];
+    if (line[0] == '#' || sscanf(line, "%63s %63s", a, b) != 2) continue;
+    ck_assert_uint_lt(found, n);
+    ck_assert_str_eq(a, bn[found]);
+    ck_assert_str_eq(b, sn[found]);
+    ++found;
+  }
+  ck_assert_uint_eq(found, n);
+  free(text);
+  free(p);
+}
+END_TEST
+
+/* A body whose joints have child offsets: each BVH joint sits at the joint
+ * centre, p_C + R_C child_offset, and the OFFSETs are parent_offset minus
+ * the parent's child_offset; a non-unit quaternion is an error. */
+START_TEST(test_bvh_write_child_offsets) {
+  const char *json =
+      "{\"name\":\"three\",\"segments\":[{\"name\":\"a\"},{\"name\":\"b\"},{\"name\":\"c\"}],"
+      "\"joints\":[{\"name\":\"ab\",\"parent\":\"a\",\"child\":\"b\",\"parent_offset\":[0.1,0.2,-0.3],"
+      "\"child_offset\":[0.01,-0.02,0.05],\"type\":\"ball\"},"
+      "{\"name\":\"bc\",\"parent\":\"b\",\"child\":\"c\",\"parent_offset\":[0,0.03,-0.4],"
+      "\"child_offset\":[0.02,0,0.04],\"type\":\"ball\"}],\"sensors\":[]}";
+  mocap_body *body = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_body_parse(json, "three", &body, &err) == MOCAP_OK, "%s", err.msg);
+  const size_t n = 50;
+  double *q = malloc(n * 3 * 4 * sizeof *q), *pos = malloc(n * 3 * 3 * sizeof *pos), *times = malloc(n * sizeof *times);
+  for (size_t k = 0; k < n; ++k) {
+    times[k] = 0.02 * (double)k;
+    for (int s = 0; s < 3; ++s) motion_quat(times[k] * (1 + s) + s, q + (k * 3 + (size_t)s) * 4);
+    double root[3] = {0.5 * times[k], 0.1, 0.9};
+    mocap_body_forward_kinematics(body, q + k * 12, root, pos + k * 9);
+  }
+  static const char *const names[3] = {"a", "b", "c"};
+  mocap_table *t = NULL;
+  ck_assert_int_eq(mocap_table_from_poses(n, 3, names, times, pos, q, &t), MOCAP_OK);
+  char *dir = tu_mkdtemp(), *path = tu_path(dir, "three.bvh");
+  ck_assert_msg(mocap_bvh_write(body, t, "three.tsv", 1.0, path, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_bvh *b = NULL;
+  ck_assert_msg(mocap_bvh_load(path, &b, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_double_eq_tol(b->frame_time, 0.02, 1e-12);
+  /* OFFSET of c: (0, 0.03, -0.4) - (0.01, -0.02, 0.05) in BVH axes (y, z, x). */
+  ck_assert_double_eq_tol(b->joints[2].offset[0], 0.05, 1e-9);
+  ck_assert_double_eq_tol(b->joints[2].offset[1], -0.45, 1e-9);
+  ck_assert_double_eq_tol(b->joints[2].offset[2], -0.01, 1e-9);
+  double gq[12], gp[9], worst = 0, worst_deg = 0;
+  for (size_t k = 0; k < n; ++k) {
+    mocap_bvh_frame_pose(b, k, gq, gp);
+    for (int s = 0; s < 3; ++s) {
+      const double *qs = q + (k * 3 + (size_t)s) * 4, *ps = pos + (k * 3 + (size_t)s) * 3;
+      double c[3] = {ps[0], ps[1], ps[2]};
+      int j = body->segments[s].parent_joint;
+      if (j >= 0) {
+        double r[3];
+        mocap_quat_rotate(qs, body->joints[j].child_offset, r);
+        for (int a = 0; a < 3; ++a) c[a] += r[a];
+      }
+      double d[3] = {gp[3 * s] - c[1], gp[3 * s + 1] - c[2], gp[3 * s + 2] - c[0]};
+      for (int a = 0; a < 3; ++a) worst = fmax(worst, fabs(d[a]));
+      double ql[4];
+      mocap_bvh_to_local(gq + 4 * s, ql);
+      worst_deg = fmax(worst_deg, mocap_quat_angle_between(ql, qs) * MOCAP_RAD2DEG);
+    }
+  }
+  ck_assert_double_lt(worst, 1e-6);
+  ck_assert_double_lt(worst_deg, TOL_BVH_DEG);
+  mocap_bvh_destroy(&b);
+  /* Not a unit quaternion: the row is named, nothing is written. */
+  *mocap_table_at(t, 7, (size_t)mocap_table_find(t, "b.qw")) = 3.0;
+  char *path2 = tu_path(dir, "bad.bvh");
+  ck_assert_int_eq(mocap_bvh_write(body, t, "three.tsv", 1.0, path2, &err), MOCAP_E_PARSE);
+  ck_assert_msg(strncmp(err.msg, "three.tsv:9: segment 'b': not a unit quaternion (norm 3.0", 57) == 0, "%s", err.msg);
+  ck_assert(!tu_exists(path2));
+  free(path2);
+  mocap_table_destroy(&t);
+  free(q);
+  free(pos);
+  free(times);
+  free(path);
+  char cmd[4200];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  tu_run(cmd, NULL);
+  free(dir);
+  mocap_body_destroy(&body);
+}
+END_TEST
+
 /* ------------------------------------------------------------ real data */
 
 START_TEST(test_real_mvn_vs_vicon) {
@@ -710,6 +863,8 @@ int main(void) {
   TCase *tb = tcase_create("bvh");
   tcase_add_test(tb, test_bvh_parse_channel_orders);
   tcase_add_test(tb, test_bvh_errors);
+  tcase_add_test(tb, test_bvh_write_child_offsets);
+  tcase_add_test(tb, test_shipped_mvn_map);
   suite_add_tcase(s, tb);
   TCase *ta = tcase_create("alignment");
   tcase_add_test(ta, test_fit_recovers_A_B);
@@ -723,6 +878,7 @@ int main(void) {
   tcase_add_test(tc, test_noisy_copy);
   tcase_add_test(tc, test_eval_errors);
   tcase_add_test(tc, test_app_evaluate);
+  tcase_add_test(tc, test_app_motion_bids_reference);
   suite_add_tcase(s, tc);
   TCase *tr = tcase_create("real");
   tcase_add_test(tr, test_real_mvn_vs_vicon);
