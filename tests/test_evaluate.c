@@ -464,6 +464,16 @@ START_TEST(test_noisy_copy) {
     ck_assert_double_eq_tol(res->max_abs_deg[i], d, 1e-9);
   }
   mocap_eval_result_destroy(&res);
+  /* A time window keeps the reference rows inside it (both ends). */
+  o.t_from = 1.0;
+  o.t_to = 2.0;
+  ck_assert_int_eq(mocap_eval_run(body, sn, sa, NULL, 0, &o, &res, &err), MOCAP_OK);
+  ck_assert_uint_eq(res->n_rows, 101);
+  ck_assert_double_eq_tol(*mocap_table_at(res->reference_angles, 0, 0), 1.0, 1e-9);
+  ck_assert_double_eq_tol(*mocap_table_at(res->reference_angles, 100, 0), 2.0, 1e-9);
+  mocap_eval_result_destroy(&res);
+  o.t_from = -INFINITY;
+  o.t_to = INFINITY;
   o.align = MOCAP_EVAL_ALIGN_OFFSET;
   ck_assert_int_eq(mocap_eval_run(body, sn, sa, NULL, 0, &o, &res, &err), MOCAP_OK);
   size_t n = res->n_rows, n_plus = (n + 1) / 2;

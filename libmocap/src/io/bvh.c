@@ -28,6 +28,8 @@
 #define BVH_MAX_DEPTH 256
 /* Largest file read into memory, bytes. */
 #define BVH_MAX_BYTES ((size_t)1 << 31)
+/* Angles (deg) printed as 0 rather than -0.000000000 (half the last decimal). */
+#define BVH_PRINT_ZERO 5e-10
 /* Longest token quoted in a message. */
 #define BVH_QUOTE_MAX 40
 
@@ -580,6 +582,7 @@ int mocap_bvh_write(const mocap_body *body, const mocap_table *segments, const c
         for (int a = 0; a < 3; ++a) {
           if (r > 0) e[a] = unwrap(e[a], eul[3 * (size_t)s + (size_t)a]);
           eul[3 * (size_t)s + (size_t)a] = e[a];
+          if (fabs(e[a]) < BVH_PRINT_ZERO) e[a] = 0.0; /* no "-0.000000000" */
         }
         fprintf(f, " %.9f %.9f %.9f", e[0], e[1], e[2]);
       }
