@@ -150,18 +150,23 @@ int cmd_evaluate(int argc, char **argv) {
           return app_usage("evaluate", "--max-lag: expected seconds >= 0, got '%s'", optarg);
         break;
       case 'a':
-        if (strcmp(optarg, "joint") == 0) o.align = MOCAP_EVAL_ALIGN_JOINT;
-        else if (strcmp(optarg, "none") == 0) o.align = MOCAP_EVAL_ALIGN_NONE;
-        else if (strcmp(optarg, "offset") == 0) o.align = MOCAP_EVAL_ALIGN_OFFSET;
-        else return app_usage("evaluate", "--align: expected joint, none or offset, got '%s'", optarg);
+        if (strcmp(optarg, "joint") == 0)
+          o.align = MOCAP_EVAL_ALIGN_JOINT;
+        else if (strcmp(optarg, "none") == 0)
+          o.align = MOCAP_EVAL_ALIGN_NONE;
+        else if (strcmp(optarg, "offset") == 0)
+          o.align = MOCAP_EVAL_ALIGN_OFFSET;
+        else
+          return app_usage("evaluate", "--align: expected joint, none or offset, got '%s'", optarg);
         break;
       case 'F':
-        if (app_parse_double(optarg, &o.t_from)) return app_usage("evaluate", "--from: expected seconds, got '%s'", optarg);
+        if (app_parse_double(optarg, &o.t_from))
+          return app_usage("evaluate", "--from: expected seconds, got '%s'", optarg);
         break;
       case 'T':
         if (app_parse_double(optarg, &o.t_to)) return app_usage("evaluate", "--to: expected seconds, got '%s'", optarg);
         break;
-      APP_COMMON_CASES("evaluate", help)
+        APP_COMMON_CASES("evaluate", help)
     }
   }
   if (optind < argc) return app_usage("evaluate", "unexpected argument '%s'", argv[optind]);
@@ -232,7 +237,9 @@ int cmd_evaluate(int argc, char **argv) {
     }
   }
   static const char *const an[3] = {"flexion", "abduction", "rotation"};
-  const char *al = res->align == MOCAP_EVAL_ALIGN_JOINT ? "joint" : res->align == MOCAP_EVAL_ALIGN_NONE ? "none" : "offset";
+  const char *al = res->align == MOCAP_EVAL_ALIGN_JOINT  ? "joint"
+                   : res->align == MOCAP_EVAL_ALIGN_NONE ? "none"
+                                                         : "offset";
   app_info("estimate %s vs reference %s: %zu rows, align %s, lag %+.3f s, total RMSE %.3f deg\n", est_arg, ref_arg,
            res->n_rows, al, res->lag_s, res->total_rmse_deg);
   app_info("%-12s %-10s %9s %11s %11s %8s %6s\n", "joint", "angle", "rmse_deg", "max_abs_deg", "correlation", "lag_s",

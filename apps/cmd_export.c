@@ -42,12 +42,16 @@ int cmd_export(int argc, char **argv) {
       case 's': seg_arg = optarg; break;
       case 'o': out = optarg; break;
       case 'u':
-        if (strcmp(optarg, "m") == 0) units = 1.0;
-        else if (strcmp(optarg, "cm") == 0) units = 100.0;
-        else if (strcmp(optarg, "mm") == 0) units = 1000.0;
-        else return app_usage("export", "--units: expected m, cm or mm, got '%s'", optarg);
+        if (strcmp(optarg, "m") == 0)
+          units = 1.0;
+        else if (strcmp(optarg, "cm") == 0)
+          units = 100.0;
+        else if (strcmp(optarg, "mm") == 0)
+          units = 1000.0;
+        else
+          return app_usage("export", "--units: expected m, cm or mm, got '%s'", optarg);
         break;
-      APP_COMMON_CASES("export", help)
+        APP_COMMON_CASES("export", help)
     }
   }
   if (optind < argc) return app_usage("export", "unexpected argument '%s'", argv[optind]);
@@ -62,7 +66,8 @@ int cmd_export(int argc, char **argv) {
   if (!body) return APP_EXIT_INPUT;
   mocap_table *seg = NULL;
   int rc = APP_EXIT_OK;
-  if (mocap_table_read(seg_arg, &seg, &err) != MOCAP_OK || mocap_bvh_write(body, seg, seg_arg, units, out, &err) != MOCAP_OK)
+  if (mocap_table_read(seg_arg, &seg, &err) != MOCAP_OK ||
+      mocap_bvh_write(body, seg, seg_arg, units, out, &err) != MOCAP_OK)
     rc = app_fail(&err);
   else
     app_info("wrote %s (%zu frames, %zu joints)\n", out, seg->n_rows, body->n_segments);

@@ -4,11 +4,10 @@
  * (when ../shared is present) the real MVN BVH against the Vicon reference. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
+#include <mocap/mocap.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-
-#include <mocap/mocap.h>
 
 #include "test_util.h"
 
@@ -78,7 +77,8 @@ START_TEST(test_bvh_parse_channel_orders) {
   /* Root with positions in a shuffled order and XYZ rotations; a child
    * with YZX rotations and an End Site. */
   const char *text =
-      "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Zposition Xposition Yposition Xrotation Yrotation Zrotation\n"
+      "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Zposition Xposition Yposition Xrotation Yrotation "
+      "Zrotation\n"
       "  JOINT Knee\n  {\n    OFFSET 0 -40 0\n    CHANNELS 3 Yrotation Zrotation Xrotation\n"
       "    End Site\n    {\n      OFFSET 0 -10 0\n    }\n  }\n}\n"
       "MOTION\nFrames: 2\nFrame Time: 0.02\n"
@@ -136,21 +136,26 @@ START_TEST(test_bvh_errors) {
     const char *text, *needle;
   } cases[] = {
       {"HIERARCHY\nROOT A\n{\n OFFSET 0 0\n}\n", "t.bvh:5: JOINT 'A': expected a finite number, got '}'"},
-      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Wrotation\n}\n", "t.bvh:5: JOINT 'A': unknown channel 'Wrotation'"},
-      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 2 Xrotation Xrotation\n}\n", "t.bvh:5: JOINT 'A': channel 'Xrotation' listed twice"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Wrotation\n}\n",
+       "t.bvh:5: JOINT 'A': unknown channel 'Wrotation'"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 2 Xrotation Xrotation\n}\n",
+       "t.bvh:5: JOINT 'A': channel 'Xrotation' listed twice"},
       {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Xrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1\n",
        "t.bvh:11: MOTION: 'Frames: 2', but the file ends in frame 2"},
-      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 2 Xrotation Yrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1 2\n3\n4 5\n",
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 2 Xrotation Yrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n1 "
+       "2\n3\n4 5\n",
        "t.bvh:11: frame 2: 1 values, the hierarchy has 2 channels"},
       {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Xrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n1 x\n",
        "t.bvh:10: frame 1: more than the 1 channel values of the hierarchy"},
       {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 1 Xrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\nabc\n",
        "t.bvh:10: frame 1, channel 1: expected a finite number, got 'abc'"},
       {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n JOINT A\n {\n", "t.bvh:5: joint 'A': the name is used twice"},
-      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n}\nMOTION\nFrames: 1\nFrame Time: 0\n", "t.bvh:8: Frame Time: must be > 0 s"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n}\nMOTION\nFrames: 1\nFrame Time: 0\n",
+       "t.bvh:8: Frame Time: must be > 0 s"},
       {"HIERARCH\n", "t.bvh:1: file start: expected 'HIERARCHY', got 'HIERARCH'"},
       {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n}\nROOT B\n", "t.bvh:6: a second ROOT is not supported"},
-      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n SITE\n}\n", "t.bvh:5: JOINT 'A': expected CHANNELS, JOINT, End Site or '}', got 'SITE'"},
+      {"HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n SITE\n}\n",
+       "t.bvh:5: JOINT 'A': expected CHANNELS, JOINT, End Site or '}', got 'SITE'"},
   };
   char *dir = tu_mkdtemp();
   char *path = tu_path(dir, "t.bvh");
@@ -163,7 +168,8 @@ START_TEST(test_bvh_errors) {
     ck_assert_int_lt(st, 0);
     ck_assert_ptr_null(b);
     const char *m = strstr(err.msg, "t.bvh");
-    ck_assert_msg(m && strncmp(m, cases[i].needle, strlen(cases[i].needle)) == 0, "case %zu: got '%s', want '%s'", i, err.msg, cases[i].needle);
+    ck_assert_msg(m && strncmp(m, cases[i].needle, strlen(cases[i].needle)) == 0, "case %zu: got '%s', want '%s'", i,
+                  err.msg, cases[i].needle);
   }
   mocap_bvh *b = NULL;
   mocap_error err;
@@ -308,7 +314,8 @@ START_TEST(test_fit_recovers_A_B) {
     mocap_quat_mul(t, B, qr + 4 * k);
   }
   double Af[4], Bf[4];
-  int it = mocap_eval_fit_alignment(n, qe, qr, MOCAP_EVAL_DEFAULT_ALIGN_ITERATIONS, MOCAP_EVAL_DEFAULT_ALIGN_TOL, Af, Bf);
+  int it =
+      mocap_eval_fit_alignment(n, qe, qr, MOCAP_EVAL_DEFAULT_ALIGN_ITERATIONS, MOCAP_EVAL_DEFAULT_ALIGN_TOL, Af, Bf);
   ck_assert_int_ge(it, 1);
   double ea = mocap_quat_angle_between(A, Af), eb = mocap_quat_angle_between(B, Bf);
   printf("alignment fit: %d iterations, |A error| %.3g rad, |B error| %.3g rad\n", it, ea, eb);
@@ -354,8 +361,8 @@ static void check_lag(double lag) {
   double I[4] = {1, 0, 0, 0}, pa[3] = {0.4, 0.2, -0.9}, pb[3] = {1.1, -0.5, 0.2}, A[4], B[4];
   mocap_quat_exp(pa, A);
   mocap_quat_exp(pb, B);
-  mocap_table *te = two_seg_table(500, 0.0, I, I, 0.0);  /* 0 .. 4.99 s */
-  mocap_table *tr = two_seg_table(300, 1.0, A, B, lag);  /* 1 .. 3.99 s */
+  mocap_table *te = two_seg_table(500, 0.0, I, I, 0.0); /* 0 .. 4.99 s */
+  mocap_table *tr = two_seg_table(300, 1.0, A, B, lag); /* 1 .. 3.99 s */
   mocap_eval_series *se = NULL, *sr = NULL;
   ck_assert_msg(mocap_eval_series_from_segments(body, te, "est", &se, &err) == MOCAP_OK, "%s", err.msg);
   ck_assert_msg(mocap_eval_series_from_segments(body, tr, "ref", &sr, &err) == MOCAP_OK, "%s", err.msg);
@@ -605,18 +612,21 @@ START_TEST(test_app_evaluate) {
   char map[4300];
   snprintf(map, sizeof map, "%s/sim/map.tsv", g_dir);
   ck_assert_int_eq(tu_write_file(map, "# bvh segment\nr_upper_leg r_upper_leg\nr_lower_leg r_lower_leg\n"), 0);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_knee --map %s -q",
-                  bvh, seg, out, map);
+  rc =
+      tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_knee --map %s -q",
+                 bvh, seg, out, map);
   ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
   free(err_s);
   /* Errors: one line, exit 1 (input) or 2 (usage). */
   ck_assert_int_eq(tu_write_file(map, "RightKnee\n"), 0);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out,
+                  map);
   ck_assert_int_eq(rc, 1);
   tu_assert_one_line_error(err_s, "map.tsv:1: expected two names");
   free(err_s);
   ck_assert_int_eq(tu_write_file(map, "NoSuchJoint r_foot\n"), 0);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out,
+                  map);
   ck_assert_int_eq(rc, 1);
   tu_assert_one_line_error(err_s, "map: no BVH joint 'NoSuchJoint'");
   free(err_s);
@@ -632,7 +642,8 @@ START_TEST(test_app_evaluate) {
   ck_assert_int_eq(rc, 2);
   tu_assert_one_line_error(err_s, "no joint 'r_elbow'");
   free(err_s);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --align best", bvh, ang, out);
+  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --align best", bvh, ang,
+                  out);
   ck_assert_int_eq(rc, 2);
   free(err_s);
   rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --from 100 --to 200", bvh,
@@ -650,7 +661,6 @@ START_TEST(test_app_evaluate) {
   free(bvh);
 }
 END_TEST
-
 
 /* A Motion-BIDS reference (ORNT channels, a `time` LATENCY channel) made from
  * the truth's pelvis and right thigh: r_hip scores 0, r_knee is an error
@@ -680,8 +690,10 @@ START_TEST(test_app_motion_bids_reference) {
                    0);
   char out[4300], *err_s = NULL;
   snprintf(out, sizeof out, "%s/ev", dir);
-  int rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
-                              "--out %s --joints r_hip -q", seg, dir, out);
+  int rc = tu_run_app(&err_s,
+                      "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
+                      "--out %s --joints r_hip -q",
+                      seg, dir, out);
   ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
   free(err_s);
   char p[4400];
@@ -697,10 +709,13 @@ START_TEST(test_app_motion_bids_reference) {
     line = strchr(line + 1, '\n');
   }
   free(text);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
-                          "--out %s --joints r_hip,r_knee", seg, dir, out);
+  rc = tu_run_app(&err_s,
+                  "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
+                  "--out %s --joints r_hip,r_knee",
+                  seg, dir, out);
   ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "sub-x_tracksys-omc_motion.tsv: no ORNT channels of segment 'r_lower_leg' (joint r_knee)");
+  tu_assert_one_line_error(err_s,
+                           "sub-x_tracksys-omc_motion.tsv: no ORNT channels of segment 'r_lower_leg' (joint r_knee)");
   free(err_s);
   free(seg);
 }
@@ -825,7 +840,8 @@ START_TEST(test_real_mvn_vs_vicon) {
   ck_assert_msg(mocap_bvh_load(bvh_path, &b, &err) == MOCAP_OK, "%s", err.msg);
   ck_assert_uint_eq(b->n_frames, 2503);
   ck_assert_double_eq_tol(b->frame_time, 0.01, 1e-12);
-  static const char *const names[] = {"Hips", "RightHip", "RightKnee", "RightAnkle", "LeftHip", "LeftKnee", "LeftAnkle"};
+  static const char *const names[] = {"Hips",    "RightHip", "RightKnee", "RightAnkle",
+                                      "LeftHip", "LeftKnee", "LeftAnkle"};
   for (size_t i = 0; i < 7; ++i) ck_assert_int_ge(mocap_bvh_find_joint(b, names[i]), 0);
   ck_assert_int_eq(b->joints[mocap_bvh_find_joint(b, "RightKnee")].parent, mocap_bvh_find_joint(b, "RightHip"));
   mocap_body *body = load_lower_body();
@@ -845,10 +861,11 @@ START_TEST(test_real_mvn_vs_vicon) {
     ck_assert_uint_eq(res->n_rows, 955);
     rmse[ai][0] = res->rmse_deg[3 * rk];
     rmse[ai][1] = res->rmse_deg[3 * lk];
-    printf("MVN BVH vs Vicon, align %s: lag %+.2f s, knee flexion RMSE right %.2f deg, left %.2f deg "
-           "(correlation %.3f, %.3f), total %.2f deg\n",
-           ai == 0 ? "joint" : "none", res->lag_s, rmse[ai][0], rmse[ai][1], res->correlation[3 * rk],
-           res->correlation[3 * lk], res->total_rmse_deg);
+    printf(
+        "MVN BVH vs Vicon, align %s: lag %+.2f s, knee flexion RMSE right %.2f deg, left %.2f deg "
+        "(correlation %.3f, %.3f), total %.2f deg\n",
+        ai == 0 ? "joint" : "none", res->lag_s, rmse[ai][0], rmse[ai][1], res->correlation[3 * rk],
+        res->correlation[3 * lk], res->total_rmse_deg);
     /* Knee flexion during walking is well tracked by MVN either way. */
     ck_assert_double_gt(res->correlation[3 * rk], 0.95);
     ck_assert_double_gt(res->correlation[3 * lk], 0.95);

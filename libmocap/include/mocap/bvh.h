@@ -39,9 +39,10 @@
 #define MOCAP_BVH_H
 
 #include <stddef.h>
+
+#include "mocap/body.h"
 #include "mocap/export.h"
 #include "mocap/status.h"
-#include "mocap/body.h"
 #include "mocap/table.h"
 
 MOCAP_BEGIN_DECLS
@@ -49,7 +50,8 @@ MOCAP_BEGIN_DECLS
 /* q^{WL}: libmocap axes (x anterior, y left, z up) to BVH axes (X left,
  * Y up, Z anterior), a rotation of -120 deg about (1,1,1)/sqrt(3):
  * [w, x, y, z] = [1/2, -1/2, -1/2, -1/2]. */
-#define MOCAP_BVH_Q_WL {0.5, -0.5, -0.5, -0.5}
+#define MOCAP_BVH_Q_WL \
+  { 0.5, -0.5, -0.5, -0.5 }
 /* A leaf's End Site continues its incoming bone by this fraction. */
 #define MOCAP_BVH_END_SITE_FRACTION 0.25
 /* Default length unit of written files: centimetres per metre. */
@@ -59,29 +61,33 @@ MOCAP_BEGIN_DECLS
 #define MOCAP_BVH_FRAME_TIME_RTOL 1e-6
 
 typedef enum mocap_bvh_channel {
-  MOCAP_BVH_XPOS = 0, MOCAP_BVH_YPOS, MOCAP_BVH_ZPOS,
-  MOCAP_BVH_XROT, MOCAP_BVH_YROT, MOCAP_BVH_ZROT
+  MOCAP_BVH_XPOS = 0,
+  MOCAP_BVH_YPOS,
+  MOCAP_BVH_ZPOS,
+  MOCAP_BVH_XROT,
+  MOCAP_BVH_YROT,
+  MOCAP_BVH_ZROT
 } mocap_bvh_channel;
 
 typedef struct mocap_bvh_joint {
   char *name;
-  int parent;              /* joint index, -1 for the root */
-  double offset[3];        /* OFFSET, file units, in the parent's frame */
-  int n_channels;          /* 0..6 */
-  int channel[6];          /* mocap_bvh_channel of each, in file order */
-  size_t first_channel;    /* column of its first channel in a frame */
+  int parent;           /* joint index, -1 for the root */
+  double offset[3];     /* OFFSET, file units, in the parent's frame */
+  int n_channels;       /* 0..6 */
+  int channel[6];       /* mocap_bvh_channel of each, in file order */
+  size_t first_channel; /* column of its first channel in a frame */
   int has_end_site;
-  double end_offset[3];    /* the End Site's OFFSET, if any */
+  double end_offset[3]; /* the End Site's OFFSET, if any */
 } mocap_bvh_joint;
 
 typedef struct mocap_bvh {
-  size_t n_joints;         /* ROOT and JOINTs, in file order (parents first) */
+  size_t n_joints; /* ROOT and JOINTs, in file order (parents first) */
   mocap_bvh_joint *joints;
-  size_t n_channels;       /* numbers per frame */
+  size_t n_channels; /* numbers per frame */
   size_t n_frames;
-  double frame_time;       /* s */
-  double *motion;          /* row-major n_frames x n_channels, as in the file */
-  char *path;              /* the file it came from, or NULL */
+  double frame_time; /* s */
+  double *motion;    /* row-major n_frames x n_channels, as in the file */
+  char *path;        /* the file it came from, or NULL */
 } mocap_bvh;
 
 /* Reads a BVH file. Errors name the file and line ("x.bvh:12: JOINT 'Knee':
@@ -89,8 +95,7 @@ typedef struct mocap_bvh {
  * supported (an error). */
 MOCAP_API int mocap_bvh_load(const char *path, mocap_bvh **out, mocap_error *err);
 /* The same from text in memory; name is used in messages (may be NULL). */
-MOCAP_API int mocap_bvh_parse(const char *text, const char *name, mocap_bvh **out,
-                              mocap_error *err);
+MOCAP_API int mocap_bvh_parse(const char *text, const char *name, mocap_bvh **out, mocap_error *err);
 MOCAP_API void mocap_bvh_destroy(mocap_bvh **bvh);
 
 /* Index of the named joint, or -1. */
@@ -113,9 +118,8 @@ MOCAP_API void mocap_bvh_to_local(const double q_bvh[4], double q_local[4]);
  * table's row k. Euler angles are unwrapped from frame to frame (a multiple
  * of 360 deg added) so importers interpolate smoothly. Errors name the
  * table (segments_name, may be NULL) and the missing column or bad row. */
-MOCAP_API int mocap_bvh_write(const mocap_body *body, const mocap_table *segments,
-                              const char *segments_name, double units_per_m, const char *path,
-                              mocap_error *err);
+MOCAP_API int mocap_bvh_write(const mocap_body *body, const mocap_table *segments, const char *segments_name,
+                              double units_per_m, const char *path, mocap_error *err);
 
 MOCAP_END_DECLS
 

@@ -35,12 +35,13 @@
 #define MOCAP_EVALUATE_H
 
 #include <stddef.h>
-#include "mocap/export.h"
-#include "mocap/status.h"
+
 #include "mocap/body.h"
-#include "mocap/table.h"
 #include "mocap/bvh.h"
+#include "mocap/export.h"
 #include "mocap/recording.h"
+#include "mocap/status.h"
+#include "mocap/table.h"
 
 MOCAP_BEGIN_DECLS
 
@@ -63,10 +64,10 @@ typedef enum mocap_eval_align {
 
 typedef struct mocap_eval_options {
   mocap_eval_align align;
-  double max_lag_s;        /* >= 0; 0 disables the lag search */
-  double t_from, t_to;     /* reference time window, s (-INFINITY / INFINITY: all) */
-  int align_iterations;    /* >= 1 */
-  double align_tol;        /* > 0, rad */
+  double max_lag_s;     /* >= 0; 0 disables the lag search */
+  double t_from, t_to;  /* reference time window, s (-INFINITY / INFINITY: all) */
+  int align_iterations; /* >= 1 */
+  double align_tol;     /* > 0, rad */
 } mocap_eval_options;
 
 MOCAP_API mocap_eval_options mocap_eval_options_default(void);
@@ -74,14 +75,14 @@ MOCAP_API mocap_eval_options mocap_eval_options_default(void);
 MOCAP_API int mocap_eval_options_validate(const mocap_eval_options *o, mocap_error *err);
 
 typedef struct mocap_eval_series {
-  size_t n_rows, n_joints;   /* n_joints = the body's, in body order */
-  double *time;              /* [n_rows] s, increasing */
-  double *rot;               /* [row][joint][4] q^{PC} (NaN where unknown) */
-  double *angles;            /* [row][joint][3] deg */
-  int from_angles;           /* 1 if built from a joint-angle table */
-  unsigned char *present;    /* [joint] 1 if the source has the joint */
-  char **missing;            /* [joint] for an absent joint: what is missing */
-  char *source;              /* the file name, for messages */
+  size_t n_rows, n_joints; /* n_joints = the body's, in body order */
+  double *time;            /* [n_rows] s, increasing */
+  double *rot;             /* [row][joint][4] q^{PC} (NaN where unknown) */
+  double *angles;          /* [row][joint][3] deg */
+  int from_angles;         /* 1 if built from a joint-angle table */
+  unsigned char *present;  /* [joint] 1 if the source has the joint */
+  char **missing;          /* [joint] for an absent joint: what is missing */
+  char *source;            /* the file name, for messages */
 } mocap_eval_series;
 
 /* From a segment table: `time` and `<seg>.qw .qx .qy .qz` (positions, if
@@ -96,9 +97,9 @@ MOCAP_API int mocap_eval_series_from_angles(const mocap_body *body, const mocap_
  * does not name is looked for under its own name, then under the built-in
  * MVN name (mocap_eval_mvn_map). Orientations are taken to libmocap axes
  * with mocap_bvh_to_local. */
-MOCAP_API int mocap_eval_series_from_bvh(const mocap_body *body, const mocap_bvh *bvh,
-                                         const char *const *map_bvh, const char *const *map_segment, size_t n_map,
-                                         mocap_eval_series **out, mocap_error *err);
+MOCAP_API int mocap_eval_series_from_bvh(const mocap_body *body, const mocap_bvh *bvh, const char *const *map_bvh,
+                                         const char *const *map_segment, size_t n_map, mocap_eval_series **out,
+                                         mocap_error *err);
 /* From a Motion-BIDS recording: ORNT channels (components quat_w quat_x
  * quat_y quat_z, or w x y z) with tracked_point = segment name; time from a
  * LATENCY channel named `time` if there is one, else sample / rate. */
@@ -117,20 +118,20 @@ MOCAP_API int mocap_eval_fit_alignment(size_t n, const double *q_est, const doub
                                        double tol, double A[4], double B[4]);
 
 typedef struct mocap_eval_result {
-  mocap_eval_align align;    /* the alignment used (JOINT may become OFFSET) */
-  size_t n_joints;           /* joints evaluated */
-  int *joint;                /* [n_joints] body joint indices */
-  char **joint_name;         /* [n_joints] */
+  mocap_eval_align align; /* the alignment used (JOINT may become OFFSET) */
+  size_t n_joints;        /* joints evaluated */
+  int *joint;             /* [n_joints] body joint indices */
+  char **joint_name;      /* [n_joints] */
   /* Per joint j and angle a (flexion, abduction, rotation) at [3 j + a]: */
   double *rmse_deg, *max_abs_deg, *correlation, *mean_deg; /* mean: after alignment */
-  double *offset_deg;        /* OFFSET alignment: the subtracted mean; else 0 */
-  size_t *n;                 /* rows compared (finite in both) */
-  double *A, *B;             /* [n_joints][4] the JOINT alignment; identity otherwise */
-  double lag_s;              /* the lag chosen */
+  double *offset_deg;                                      /* OFFSET alignment: the subtracted mean; else 0 */
+  size_t *n;                                               /* rows compared (finite in both) */
+  double *A, *B;                                           /* [n_joints][4] the JOINT alignment; identity otherwise */
+  double lag_s;                                            /* the lag chosen */
   size_t n_lags;
-  double *lags, *lag_rmse_deg; /* [n_lags] the grid and its total RMSE */
-  double total_rmse_deg;     /* over all joints and angles at lag_s */
-  size_t n_rows;             /* reference rows used */
+  double *lags, *lag_rmse_deg;                     /* [n_lags] the grid and its total RMSE */
+  double total_rmse_deg;                           /* over all joints and angles at lag_s */
+  size_t n_rows;                                   /* reference rows used */
   mocap_table *estimate_angles, *reference_angles; /* joint-angle layout, reference times */
 } mocap_eval_result;
 
@@ -139,8 +140,8 @@ typedef struct mocap_eval_result {
  * ("ref.tsv: no orientation of segment 'r_foot' (joint r_ankle)"), time
  * ranges that do not overlap, fewer than MOCAP_EVAL_MIN_ROWS common rows. */
 MOCAP_API int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const mocap_eval_series *ref,
-                             const int *joints, size_t n_joints, const mocap_eval_options *opt,
-                             mocap_eval_result **out, mocap_error *err);
+                             const int *joints, size_t n_joints, const mocap_eval_options *opt, mocap_eval_result **out,
+                             mocap_error *err);
 
 /* Writes `joint angle rmse_deg max_abs_deg correlation lag_s n mean_deg
  * offset_deg`, one row per joint and angle, atomically. */

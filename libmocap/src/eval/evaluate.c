@@ -19,12 +19,22 @@
 #include <string.h>
 
 #include "core/util.h"
+#include "io/atomic.h"
 #include "mocap/angles.h"
 #include "mocap/quat.h"
-#include "io/atomic.h"
 
 /* Jacobi sweeps for the 4x4 eigenproblem; it converges in 5-6. */
 #define EVAL_JACOBI_SWEEPS 50
+/* Jacobi stops when the off-diagonal energy is this small relative to the
+ * diagonal's (about machine precision squared), or absolutely tiny. */
+#define EVAL_JACOBI_REL 1e-34
+#define EVAL_JACOBI_ABS 1e-300
+/* Slerp falls back to normalised linear interpolation when the two
+ * quaternions' dot product is within this of 1 (sin(theta) ~ 0). */
+#define EVAL_SLERP_LINEAR 1e-12
+/* Slack in counting how many reference steps fit in max_lag_s, so 0.05 s at
+ * 100 Hz gives 5 steps despite rounding. */
+#define EVAL_LAG_STEP_SLACK 1e-9
 
 static const char *const ANGLE_NAMES[3] = {"flexion", "abduction", "rotation"};
 
@@ -46,8 +56,8 @@ int mocap_eval_options_validate(const mocap_eval_options *o, mocap_error *err) {
   if (!(o->max_lag_s >= 0) || !isfinite(o->max_lag_s))
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "evaluate options: max_lag_s: must be finite and >= 0");
   if (isnan(o->t_from) || isnan(o->t_to) || o->t_to < o->t_from)
-    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "evaluate options: t_to (%g) is before t_from (%g)",
-                           o->t_to, o->t_from);
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "evaluate options: t_to (%g) is before t_from (%g)", o->t_to,
+                           o->t_from);
   if (o->align_iterations < 1)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "evaluate options: align_iterations: must be >= 1");
   if (!(o->align_tol > 0))
@@ -101,7 +111,8 @@ static int set_missing(mocap_eval_series *s, size_t j, const char *fmt, const ch
 
 static int check_times(const mocap_eval_series *s, const char *name, mocap_error *err) {
   for (size_t r = 0; r < s->n_rows; ++r) {
-    if (!isfinite(s->time[r])) return mocap_error_set(err, MOCAP_E_PARSE, name, 0, "time: not finite in row %zu", r + 1);
+    if (!isfinite(s->time[r]))
+      return mocap_error_set(err, MOCAP_E_PARSE, name, 0, "time: not finite in row %zu", r + 1);
     if (r > 0 && !(s->time[r] > s->time[r - 1]))
       return mocap_error_set(err, MOCAP_E_PARSE, name, 0, "time: not increasing at row %zu (%.9g after %.9g)", r + 1,
                              s->time[r], s->time[r - 1]);
@@ -249,8 +260,9 @@ int mocap_eval_series_from_angles(const mocap_body *body, const mocap_table *t, 
   return MOCAP_OK;
 }
 
-static const char *const MVN_BVH[7] = {"Hips", "RightHip", "RightKnee", "RightAnkle", "LeftHip", "LeftKnee", "LeftAnkle"};
-static const char *const MVN_SEG[7] = {"pelvis", "r_upper_leg", "r_lower_leg", "r_foot",
+static const char *const MVN_BVH[7] = {"Hips",    "RightHip", "RightKnee", "RightAnkle",
+                                       "LeftHip", "LeftKnee", "LeftAnkle"};
+static const char *const MVN_SEG[7] = {"pelvis",      "r_upper_leg", "r_lower_leg", "r_foot",
                                        "l_upper_leg", "l_lower_leg", "l_foot"};
 
 size_t mocap_eval_mvn_map(const char *const **bvh_names, const char *const **segment_names) {
@@ -384,7 +396,7 @@ static void sym4_max_eigvec(double N[16], double v[4]) {
       diag += N[p * 4 + p] * N[p * 4 + p];
       for (int q = p + 1; q < 4; ++q) off += N[p * 4 + q] * N[p * 4 + q];
     }
-    if (off <= 1e-300 || off <= 1e-34 * diag) break;
+    if (off <= EVAL_JACOBI_ABS || off <= EVAL_JACOBI_REL * diag) break;
     for (int p = 0; p < 3; ++p)
       for (int q = p + 1; q < 4; ++q) {
         double apq = N[p * 4 + q];
@@ -422,10 +434,12 @@ static void sym4_max_eigvec(double N[16], double v[4]) {
  * of the largest eigenvalue of N(S) maximises sum b.(X a) = tr(X sum a b^T)). */
 static void procrustes(const double M[9], double q[4]) {
   double Sxx = M[0], Sxy = M[1], Sxz = M[2], Syx = M[3], Syy = M[4], Syz = M[5], Szx = M[6], Szy = M[7], Szz = M[8];
+  /* clang-format off */
   double N[16] = {Sxx + Syy + Szz, Syz - Szy,        Szx - Sxz,        Sxy - Syx,
                   Syz - Szy,       Sxx - Syy - Szz,  Sxy + Syx,        Szx + Sxz,
                   Szx - Sxz,       Sxy + Syx,        -Sxx + Syy - Szz, Syz + Szy,
                   Sxy - Syx,       Szx + Sxz,        Syz + Szy,        -Sxx - Syy + Szz};
+  /* clang-format on */
   sym4_max_eigvec(N, q);
 }
 
@@ -521,7 +535,7 @@ static void slerp(const double a[4], const double b[4], double u, double out[4])
     d = -d;
     for (int c = 0; c < 4; ++c) bb[c] = -bb[c];
   }
-  if (d > 1.0 - 1e-12) {
+  if (d > 1.0 - EVAL_SLERP_LINEAR) {
     for (int c = 0; c < 4; ++c) out[c] = a[c] + u * (bb[c] - a[c]);
   } else {
     double th = acos(d), s = sin(th);
@@ -585,9 +599,9 @@ void mocap_eval_result_destroy(mocap_eval_result **res) {
 /* Scratch of one evaluation: per used row and joint, the estimate at t+lag. */
 typedef struct {
   size_t n_rows, n_sel;
-  size_t *row;          /* [n_rows] reference row index */
-  double *erot, *eang;  /* [row][sel][4], [row][sel][3] */
-  double *rrot, *rang;  /* the reference, same layout */
+  size_t *row;         /* [n_rows] reference row index */
+  double *erot, *eang; /* [row][sel][4], [row][sel][3] */
+  double *rrot, *rang; /* the reference, same layout */
 } scratch;
 
 static void sample_estimate(const mocap_eval_series *est, const int *sel, scratch *w, const double *ref_time,
@@ -693,7 +707,7 @@ int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const m
 
   /* The lag grid on the reference's mean sample spacing. */
   double dt = ref->n_rows > 1 ? (ref->time[ref->n_rows - 1] - ref->time[0]) / (double)(ref->n_rows - 1) : 0.0;
-  long K = dt > 0 ? (long)floor(o.max_lag_s / dt + 1e-9) : 0;
+  long K = dt > 0 ? (long)floor(o.max_lag_s / dt + EVAL_LAG_STEP_SLACK) : 0;
   double lmax = (double)K * dt;
   /* Reference rows in the window where the estimate exists at every lag. */
   scratch w = {0};
@@ -776,9 +790,8 @@ int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const m
       res->lags = mocap__calloc(nlag, sizeof(double));
       res->lag_rmse_deg = mocap__calloc(nlag, sizeof(double));
     }
-    if (!res || !est_out || !err_out || !res->joint_name || !res->rmse_deg || !res->max_abs_deg ||
-        !res->correlation || !res->mean_deg || !res->offset_deg || !res->n || !res->A || !res->B || !res->lags ||
-        !res->lag_rmse_deg)
+    if (!res || !est_out || !err_out || !res->joint_name || !res->rmse_deg || !res->max_abs_deg || !res->correlation ||
+        !res->mean_deg || !res->offset_deg || !res->n || !res->A || !res->B || !res->lags || !res->lag_rmse_deg)
       st = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
     for (size_t j = 0; j < n_sel && !st; ++j)
       if (!(res->joint_name[j] = mocap__strdup(body->joints[res->joint[j]].name)))

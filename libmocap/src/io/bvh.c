@@ -12,9 +12,9 @@
 #include "mocap/bvh.h"
 
 #include <ctype.h>
-#include <stdarg.h>
 #include <errno.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -30,16 +30,19 @@
 #define BVH_MAX_BYTES ((size_t)1 << 31)
 /* Angles (deg) printed as 0 rather than -0.000000000 (half the last decimal). */
 #define BVH_PRINT_ZERO 5e-10
+/* A pose table's quaternions may be off unit norm by this (they are
+ * normalised); more means a wrong column, not rounding. */
+#define BVH_UNIT_TOL 1e-3
 /* Longest token quoted in a message. */
 #define BVH_QUOTE_MAX 40
 
 typedef struct {
-  const char *name;     /* for messages */
-  const char *s;        /* the text */
+  const char *name; /* for messages */
+  const char *s;    /* the text */
   size_t pos, len;
-  long line;            /* line of the last token returned */
-  char tok[256];        /* the last token (truncated copy) */
-  size_t tok_len;       /* its full length */
+  long line;      /* line of the last token returned */
+  char tok[256];  /* the last token (truncated copy) */
+  size_t tok_len; /* its full length */
   mocap_error *err;
   mocap_bvh *b;
   size_t cap_joints;
@@ -109,8 +112,7 @@ static int parse_number(bvh_parser *p, double *out, const char *where) {
 }
 
 static int channel_of(const char *s) {
-  static const char *const names[6] = {"Xposition", "Yposition", "Zposition",
-                                       "Xrotation", "Yrotation", "Zrotation"};
+  static const char *const names[6] = {"Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"};
   for (int i = 0; i < 6; ++i)
     if (strcmp(s, names[i]) == 0) return i;
   return -1;
@@ -480,8 +482,8 @@ static double unwrap(double v, double prev) {
   return v;
 }
 
-int mocap_bvh_write(const mocap_body *body, const mocap_table *segments, const char *segments_name,
-                    double units_per_m, const char *path, mocap_error *err) {
+int mocap_bvh_write(const mocap_body *body, const mocap_table *segments, const char *segments_name, double units_per_m,
+                    const char *path, mocap_error *err) {
   const char *tn = segments_name ? segments_name : "segments";
   if (!body || !segments || !path) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "bvh write: NULL argument");
   if (!(units_per_m > 0)) units_per_m = MOCAP_BVH_DEFAULT_UNITS_PER_M;
@@ -553,7 +555,7 @@ int mocap_bvh_write(const mocap_body *body, const mocap_table *segments, const c
       for (size_t s = 0; s < ns && st == MOCAP_OK; ++s) {
         for (int c = 0; c < 4; ++c) q[4 * s + (size_t)c] = row[qcol[4 * s + (size_t)c]];
         double nq = mocap_quat_normalize(q + 4 * s);
-        if (!isfinite(nq) || fabs(nq - 1.0) > 1e-3)
+        if (!isfinite(nq) || fabs(nq - 1.0) > BVH_UNIT_TOL)
           st = mocap_error_set(err, MOCAP_E_PARSE, tn, (long)r + 2, "segment '%s': not a unit quaternion (norm %g)",
                                body->segments[s].name, nq);
       }
