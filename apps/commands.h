@@ -11,6 +11,7 @@
   X("inspect", cmd_inspect, "print what a body file and a recording contain")                    \
   X("solve", cmd_solve, "estimate the motion from a recording (joint angles, poses)")            \
   X("check-jacobians", cmd_check_jacobians, "check every analytic Jacobian against differences") \
+  X("calibrate", cmd_calibrate, "calibrate sensor orientations, offsets and segment lengths")     \
   X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);

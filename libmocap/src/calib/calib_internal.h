@@ -1,0 +1,40 @@
+/* calib_internal.h (internal): the functional fits of the calib module
+ * (Seel, Raisch & Schauer 2014) on samples gathered by calib.c. */
+#ifndef MOCAP__CALIB_INTERNAL_H
+#define MOCAP__CALIB_INTERNAL_H
+
+#include <stddef.h>
+
+/* The samples of one joint: two sensors, one on each side, in their own
+ * frames. Arrays are [n][3]: g angular rate (rad/s), dg its time derivative
+ * (rad/s^2), a specific force (m/s^2). */
+typedef struct mocap__calib_pair {
+  size_t n;
+  const double *g1, *dg1, *a1;
+  const double *g2, *dg2, *a2;
+} mocap__calib_pair;
+
+/* Joint axis estimation (Seel et al. 2014, eq. 1): minimises
+ *   sum_k (|g1_k x j1| - |g2_k x j2|)^2
+ * over the unit vectors j1 (sensor 1 frame) and j2 (sensor 2 frame) by
+ * Levenberg-Marquardt on the sphere (each update j <- normalise(j + B d), B an
+ * orthonormal basis of the tangent plane, which has no pole singularity unlike
+ * the paper's spherical coordinates). j1, j2 hold the start on entry and the
+ * fit on return; their signs are arbitrary (the residual does not see them).
+ * *rms is the RMS residual (rad/s). Returns the iterations used, or -1 if the
+ * fit produced no finite result. */
+int mocap__calib_fit_axis(const mocap__calib_pair *p, int max_iterations, double j1[3], double j2[3],
+                          double *rms);
+
+/* Joint position estimation (Seel et al. 2014, eq. 3): minimises
+ *   sum_k (|a1_k + G1_k o1| - |a2_k + G2_k o2|)^2 + w^2 (|o1 - p1|^2 + |o2 - p2|^2),
+ *   G o = g x (g x o) + dg/dt x o,
+ * where o1, o2 are the joint centre seen from each sensor (sensor frames, m)
+ * and p1, p2 the template's values (the prior holds what the data cannot see,
+ * such as the position along a hinge axis). w = prior * sqrt(n). o1, o2 hold
+ * the start on entry and the fit on return; *rms is the RMS of the data
+ * residuals (m/s^2). Returns the iterations used, or -1. */
+int mocap__calib_fit_position(const mocap__calib_pair *p, int max_iterations, double prior, const double p1[3],
+                              const double p2[3], double o1[3], double o2[3], double *rms);
+
+#endif
