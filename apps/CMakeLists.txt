@@ -8,8 +8,8 @@ add_executable(mocap_app
   cmd_demo.c
   cmd_solve.c
   cmd_check_jacobians.c
-  cmd_compare.c
-  cmd_calibrate.c)
+  cmd_calibrate.c
+  cmd_compare.c)
 set_target_properties(mocap_app PROPERTIES OUTPUT_NAME mocap RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 target_link_libraries(mocap_app PRIVATE mocap ${MOCAP_LIBM})
 target_compile_definitions(mocap_app PRIVATE
