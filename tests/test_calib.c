@@ -29,6 +29,9 @@
  * 5 / cos 67 = 13 deg; relative to the root's, up to twice that. */
 #define MAG_ORI_TOL_DEG 27.0
 #define KNEE_RMSE_EXTRA_DEG 2.0  /* calibrated-body solve vs true-body solve */
+/* Real trial: knee flexion of `mocap solve` with the calibrated body against
+ * the Vicon segment frames, no frame alignment (measured 3.5 / 4.4 deg). */
+#define REAL_KNEE_RMSE_TOL_DEG 6.0
 #define PERTURB_MIN_DEG 10.0
 #define PERTURB_MAX_DEG 30.0
 #define PERTURB_OFFSET_M 0.05
@@ -528,6 +531,57 @@ START_TEST(test_real_trial) {
     a = acos(z[2] / mocap_vec3_norm(z)) * MOCAP_RAD2DEG;
     ck_assert_msg(a < 5.0, "%s: segment z %.1f deg from the first 3 s mean force", names[s], a);
   }
+  /* Solve with it and compare knee flexion with the Vicon reference, taken
+   * from its thigh and shank frames with the same angle convention. */
+  rc = tu_run_app(&e, "solve -q --body %s --recording %s/sub-S02_task-walk_run-1_tracksys-imu_motion.tsv --rate 25 --out %s/sol",
+                  cp, dir, dir);
+  ck_assert_msg(rc == 0 || rc == 3, "%s", e ? e : "");
+  free(e);
+  char *jp = tu_path(dir, "sol/joint_angles.tsv"), ref[4700];
+  snprintf(ref, sizeof ref, "%s/reference/sub-S02_task-walk_run-1_tracksys-omc_motion.tsv", base);
+  mocap_table *ja = NULL;
+  mocap_channels *vc = NULL;
+  ck_assert_int_eq(mocap_table_read(jp, &ja, &err), MOCAP_OK);
+  ck_assert_msg(mocap_channels_load(ref, &vc, &err) == MOCAP_OK, "%s", err.msg);
+  const char *side[2] = {"r", "l"};
+  for (int sd = 0; sd < 2; sd++) {
+    char th[32], sh[32], colname[32];
+    snprintf(th, sizeof th, "%s_upper_leg", side[sd]);
+    snprintf(sh, sizeof sh, "%s_lower_leg", side[sd]);
+    snprintf(colname, sizeof colname, "%s_knee.flexion", side[sd]);
+    int ct = mocap_table_find(ja, "time"), cf = mocap_table_find(ja, colname);
+    int tcol = mocap_channels_find(vc, "n/a", "LATENCY", "n/a");
+    ck_assert(ct >= 0 && cf >= 0 && tcol >= 0);
+    int qt[4], qs[4];
+    const char *comp[4] = {"quat_w", "quat_x", "quat_y", "quat_z"};
+    for (int i = 0; i < 4; i++) {
+      qt[i] = mocap_channels_find(vc, th, "ORNT", comp[i]);
+      qs[i] = mocap_channels_find(vc, sh, "ORNT", comp[i]);
+      ck_assert(qt[i] >= 0 && qs[i] >= 0);
+    }
+    double se = 0;
+    size_t m = 0;
+    for (size_t r = 0; r < ja->n_rows; r++) {
+      double t = ja->data[r * ja->n_cols + ct];
+      for (size_t k = 0; k < vc->n_samples; k++) {
+        const double *row = vc->data + k * vc->n_channels;
+        if (fabs(row[tcol] - t) > 1e-3) continue;
+        double a[4], bq[4], deg[3];
+        for (int i = 0; i < 4; i++) a[i] = row[qt[i]], bq[i] = row[qs[i]];
+        mocap_angles_joint(a, bq, deg);
+        double dd = ja->data[r * ja->n_cols + cf] - deg[0];
+        if (isfinite(dd)) se += dd * dd, m++;
+        break;
+      }
+    }
+    ck_assert(m > 100);
+    double rmse = sqrt(se / (double)m);
+    printf("real trial: %s knee flexion RMSE against Vicon %.2f deg (%zu samples, no alignment)\n", side[sd], rmse, m);
+    ck_assert_msg(rmse < REAL_KNEE_RMSE_TOL_DEG, "%s knee %.2f deg", side[sd], rmse);
+  }
+  mocap_table_destroy(&ja);
+  mocap_channels_destroy(&vc);
+  free(jp);
   free(json), free(rp), free(cp);
   mocap_body_destroy(&cal);
   for (int s = 0; s < 7; s++) free(d[s]);

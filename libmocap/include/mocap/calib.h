@@ -58,7 +58,7 @@ MOCAP_BEGIN_DECLS
 #define MOCAP_CALIB_DEFAULT_MOTION_MIN_S 2.0      /* s of such samples */
 /* Largest accepted axis-fit RMS, as a fraction of the RMS angular rate of
  * the samples fitted (sim: ~0.05 for knees; real trial: ~0.3). */
-#define MOCAP_CALIB_DEFAULT_AXIS_MAX_RMS 0.4
+#define MOCAP_CALIB_DEFAULT_AXIS_MAX_RMS 0.45
 #define MOCAP_CALIB_DEFAULT_MAX_SAMPLES 4000      /* fit on at most this many samples (evenly spread) */
 #define MOCAP_CALIB_DEFAULT_MAX_ITERATIONS 100
 /* Weight of the template prior of the joint position fit, in (m/s^2) per m

@@ -442,7 +442,92 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   rc = set_lengths(b, jcent, opt, rep, err);
   if (rc != MOCAP_OK) goto fail;
 
-  /* 4. Joint axes. */
+  /* 3b. The root's heading from the walking direction. The root hardly
+   * rotates, so its axis fit is poorly conditioned; but it carries the body
+   * forward: integrated from rest at the end of the still phase (gyroscope
+   * bias from the still phase, gravity the still-phase magnitude), its mean
+   * horizontal velocity over the next walk_window_s is the segment's x. */
+  int root_s = first_sensor_on(tmpl, tmpl->root), walk_ok = 0;
+  if (opt->functional && root_s >= 0 && k1 + 2 < rec->n_samples) {
+    double bias[3] = {0, 0, 0}, q[4], v[3] = {0, 0, 0}, vm[3] = {0, 0, 0}, dt = 1.0 / rec->rate_hz;
+    for (size_t k = k0; k < k1; k++) mocap_vec3_add(bias, MOCAP_REC_GYR(rec, root_s, k), bias);
+    mocap_vec3_scale(bias, 1.0 / (double)(k1 - k0), bias);
+    memcpy(q, b->sensors[root_s].q_bs, sizeof q);
+    size_t kend = k1 + (size_t)(opt->walk_window_s * rec->rate_hz);
+    if (kend > rec->n_samples) kend = rec->n_samples;
+    size_t m = 0;
+    for (size_t k = k1 - 1; k + 1 < kend; k++) {
+      double w[3], dq[4], qn[4], f[3], fa[3];
+      /* Midpoint rule for the rotation and the specific force. */
+      for (int i = 0; i < 3; i++) w[i] = 0.5 * (MOCAP_REC_GYR(rec, root_s, k)[i] + MOCAP_REC_GYR(rec, root_s, k + 1)[i]) - bias[i];
+      mocap_vec3_scale(w, dt, w);
+      mocap_quat_rotate(q, MOCAP_REC_ACC(rec, root_s, k), f);
+      mocap_quat_exp(w, dq);
+      mocap_quat_mul(q, dq, qn);
+      mocap_quat_normalize(qn);
+      memcpy(q, qn, sizeof q);
+      mocap_quat_rotate(q, MOCAP_REC_ACC(rec, root_s, k + 1), fa);
+      for (int i = 0; i < 3; i++) f[i] = 0.5 * (f[i] + fa[i]);
+      f[2] -= rep->sensors[root_s].still_acc_norm;
+      mocap_vec3_axpy(v, dt, f, v);
+      mocap_vec3_add(vm, v, vm);
+      m++;
+    }
+    if (m > 0) mocap_vec3_scale(vm, 1.0 / (double)m, vm);
+    double speed = hypot(vm[0], vm[1]);
+    rep->walk_speed = speed;
+    if (speed >= opt->walk_min_speed) {
+      walk_ok = 1;
+      double qz[4], qn[4];
+      quat_yaw(-atan2(vm[1], vm[0]), qz);
+      mocap_quat_mul(qz, b->sensors[root_s].q_bs, qn);
+      mocap_quat_normalize(qn);
+      memcpy(b->sensors[root_s].q_bs, qn, sizeof qn);
+      mocap_calib_sensor_report *sr = &rep->sensors[root_s];
+      sr->heading = MOCAP_CALIB_HEADING_FUNCTIONAL;
+      snprintf(sr->heading_joints, sizeof sr->heading_joints, "walking direction");
+    }
+  }
+
+  /* 4. Reference orientations for the starts and the signs of the axis fits:
+   * the magnetometer's (TRIAD at the still phase, every segment facing the
+   * way the root segment does) when there is one, else the tilt-corrected
+   * template. The magnetometer is only asked to tell j from -j, a 180 deg
+   * decision that survives tens of degrees of field disturbance; real
+   * sensors are often mounted far from the template's guess. */
+  double *qref = mocap__calloc(ns ? 4 * ns : 1, sizeof(double));
+  unsigned char *mag_ok = mocap__calloc(ns ? ns : 1, 1);
+  if (!qref || !mag_ok) {
+    free(qref);
+    free(mag_ok);
+    rc = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "calibration: out of memory");
+    goto fail;
+  }
+  for (size_t s = 0; s < ns; s++) memcpy(qref + 4 * s, b->sensors[s].q_bs, 4 * sizeof(double));
+  if (rec->mag && root_s >= 0) {
+    double mr[3] = {0, 0, 0}, qls[4];
+    for (size_t k = k0; k < k1; k++) mocap_vec3_add(mr, MOCAP_REC_MAG(rec, root_s, k), mr);
+    if (triad(up + 3 * root_s, mr, qls) == 0) {
+      /* q^{L'B} of the root segment: a rotation about z (both map up to e_z). */
+      double qsb[4], qlb[4], xb[3] = {1, 0, 0}, xl[3];
+      mocap_quat_conj(b->sensors[root_s].q_bs, qsb);
+      mocap_quat_mul(qls, qsb, qlb);
+      mocap_quat_rotate(qlb, xb, xl);
+      double qbl[4];
+      quat_yaw(-atan2(xl[1], xl[0]), qbl);
+      for (size_t s = 0; s < ns; s++) {
+        if ((int)s == root_s) continue; /* the reference itself */
+        double m[3] = {0, 0, 0}, q[4];
+        for (size_t k = k0; k < k1; k++) mocap_vec3_add(m, MOCAP_REC_MAG(rec, s, k), m);
+        if (triad(up + 3 * s, m, q) != 0) continue;
+        mocap_quat_mul(qbl, q, qref + 4 * s);
+        mocap_quat_normalize(qref + 4 * s);
+        mag_ok[s] = 1;
+      }
+    }
+  }
+
+  /* 5. Joint axes. */
   size_t nj = tmpl->n_joints;
   double motion_max = 0;
   for (size_t j = 0; j < nj; j++) {
@@ -459,8 +544,8 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     if (ms < opt->motion_min_s) continue;
     const double *ax = J->type == MOCAP_JOINT_HINGE ? J->axis : BALL_FLEXION_AXIS;
     double jp0[3], jc0[3];
-    mocap_quat_rotate_inv(b->sensors[f->sp].q_bs, ax, jp0);
-    mocap_quat_rotate_inv(b->sensors[f->sc].q_bs, ax, jc0);
+    mocap_quat_rotate_inv(qref + 4 * f->sp, ax, jp0);
+    mocap_quat_rotate_inv(qref + 4 * f->sc, ax, jc0);
     /* Seel's cost has local minima: start from the template's axes and from
      * every pair of sensor axes, keep the best. */
     int found = 0;
@@ -482,7 +567,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
       }
     }
     if (!found) continue;
-    /* The fit cannot see the signs: take those closer to the template's. */
+    /* The fit cannot see the signs: take those of the reference. */
     if (mocap_vec3_dot(f->jp, jp0) < 0) mocap_vec3_scale(f->jp, -1, f->jp);
     if (mocap_vec3_dot(f->jc, jc0) < 0) mocap_vec3_scale(f->jc, -1, f->jc);
     /* Accepted when the residual is small against the motion itself. */
@@ -497,13 +582,14 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   }
   rep->motion_s = motion_max;
 
-  /* 5. Headings: hinge joints first, else the parent joint, else the child
+  /* 6. Headings: hinge joints first, else the parent joint, else the child
    * joints (the root); the least-squares rotation about e_z that maps the
    * tilt-corrected axes onto the segment's axes. */
   for (size_t s = 0; s < ns && opt->functional; s++) {
     int seg = tmpl->sensors[s].segment;
     if (first_sensor_on(tmpl, seg) != (int)s) continue;
     mocap_calib_sensor_report *sr = &rep->sensors[s];
+    if ((int)s == root_s && walk_ok) continue;
     for (int pass = 0; pass < 3; pass++) {
       double sx = 0, sy = 0, mean[3] = {0, 0, 0}, rms2 = 0;
       int used = 0;
@@ -545,79 +631,16 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     }
   }
 
-  /* 5b. The root's heading from the walking direction. The root hardly
-   * rotates, so its axis fit is poorly conditioned; but it carries the body
-   * forward: integrated from rest at the end of the still phase (gyroscope
-   * bias from the still phase, gravity the still-phase magnitude), its mean
-   * horizontal velocity over the next walk_window_s is the segment's x. */
-  int root_s = first_sensor_on(tmpl, tmpl->root);
-  if (opt->functional && root_s >= 0 && k1 + 2 < rec->n_samples) {
-    double bias[3] = {0, 0, 0}, q[4], v[3] = {0, 0, 0}, vm[3] = {0, 0, 0}, dt = 1.0 / rec->rate_hz;
-    for (size_t k = k0; k < k1; k++) mocap_vec3_add(bias, MOCAP_REC_GYR(rec, root_s, k), bias);
-    mocap_vec3_scale(bias, 1.0 / (double)(k1 - k0), bias);
-    memcpy(q, b->sensors[root_s].q_bs, sizeof q);
-    size_t kend = k1 + (size_t)(opt->walk_window_s * rec->rate_hz);
-    if (kend > rec->n_samples) kend = rec->n_samples;
-    size_t m = 0;
-    for (size_t k = k1 - 1; k + 1 < kend; k++) {
-      double w[3], dq[4], qn[4], f[3], fa[3];
-      /* Midpoint rule for the rotation and the specific force. */
-      for (int i = 0; i < 3; i++) w[i] = 0.5 * (MOCAP_REC_GYR(rec, root_s, k)[i] + MOCAP_REC_GYR(rec, root_s, k + 1)[i]) - bias[i];
-      mocap_vec3_scale(w, dt, w);
-      mocap_quat_rotate(q, MOCAP_REC_ACC(rec, root_s, k), f);
-      mocap_quat_exp(w, dq);
-      mocap_quat_mul(q, dq, qn);
-      mocap_quat_normalize(qn);
-      memcpy(q, qn, sizeof q);
-      mocap_quat_rotate(q, MOCAP_REC_ACC(rec, root_s, k + 1), fa);
-      for (int i = 0; i < 3; i++) f[i] = 0.5 * (f[i] + fa[i]);
-      f[2] -= rep->sensors[root_s].still_acc_norm;
-      mocap_vec3_axpy(v, dt, f, v);
-      mocap_vec3_add(vm, v, vm);
-      m++;
-    }
-    if (m > 0) mocap_vec3_scale(vm, 1.0 / (double)m, vm);
-    double speed = hypot(vm[0], vm[1]);
-    rep->walk_speed = speed;
-    if (speed >= opt->walk_min_speed) {
-      double qz[4], qn[4];
-      quat_yaw(-atan2(vm[1], vm[0]), qz);
-      mocap_quat_mul(qz, b->sensors[root_s].q_bs, qn);
-      mocap_quat_normalize(qn);
-      memcpy(b->sensors[root_s].q_bs, qn, sizeof qn);
-      mocap_calib_sensor_report *sr = &rep->sensors[root_s];
-      sr->heading = MOCAP_CALIB_HEADING_FUNCTIONAL;
-      snprintf(sr->heading_joints, sizeof sr->heading_joints, "walking direction");
-    }
+  /* 7. The magnetometer for the rest, else the tilt-corrected template. */
+  for (size_t s = 0; s < ns; s++) {
+    if (rep->sensors[s].heading == MOCAP_CALIB_HEADING_FUNCTIONAL || !mag_ok[s]) continue;
+    memcpy(b->sensors[s].q_bs, qref + 4 * s, 4 * sizeof(double));
+    rep->sensors[s].heading = MOCAP_CALIB_HEADING_MAGNETOMETER;
   }
+  free(qref);
+  free(mag_ok);
 
-  /* 6. The magnetometer for the rest: TRIAD at the still phase, every segment
-   * facing the way the root segment does. */
-  if (rec->mag && root_s >= 0) {
-    double mr[3] = {0, 0, 0}, qls[4];
-    for (size_t k = k0; k < k1; k++) mocap_vec3_add(mr, MOCAP_REC_MAG(rec, root_s, k), mr);
-    if (triad(up + 3 * root_s, mr, qls) == 0) {
-      /* q^{L'B} of the root segment: a rotation about z (both map up to e_z). */
-      double qsb[4], qlb[4], xb[3] = {1, 0, 0}, xl[3];
-      mocap_quat_conj(b->sensors[root_s].q_bs, qsb);
-      mocap_quat_mul(qls, qsb, qlb);
-      mocap_quat_rotate(qlb, xb, xl);
-      double qbl[4];
-      quat_yaw(-atan2(xl[1], xl[0]), qbl);
-      for (size_t s = 0; s < ns; s++) {
-        if (rep->sensors[s].heading == MOCAP_CALIB_HEADING_FUNCTIONAL) continue;
-        if ((int)s == root_s) continue; /* the reference itself */
-        double m[3] = {0, 0, 0}, q[4];
-        for (size_t k = k0; k < k1; k++) mocap_vec3_add(m, MOCAP_REC_MAG(rec, s, k), m);
-        if (triad(up + 3 * s, m, q) != 0) continue;
-        mocap_quat_mul(qbl, q, b->sensors[s].q_bs);
-        mocap_quat_normalize(b->sensors[s].q_bs);
-        rep->sensors[s].heading = MOCAP_CALIB_HEADING_MAGNETOMETER;
-      }
-    }
-  }
-
-  /* 7. Sensor offsets from the joint centres (Seel's position fit) with the
+  /* 8. Sensor offsets from the joint centres (Seel's position fit) with the
    * calibrated orientations; priors are the template's offsets. */
   for (size_t j = 0; j < nj && opt->functional; j++) {
     joint_fit *f = &fits[j];
