@@ -17,7 +17,10 @@
  *     e_k = |g1_k x j1| - |g2_k x j2| = 0, gives the joint axis j in each
  *     sensor frame; hinges use their body-file axis, ball joints their
  *     dominant flexion axis, taken as the segment's y (medio-lateral) axis;
- *     R(q^{BS}) maps j to that axis. Without usable motion (or with
+ *     R(q^{BS}) maps j to that axis; the sign of j (which the fit cannot
+ *     see) is the one nearer the magnetometer's heading if the recording has
+ *     one, else the template's. The root's heading is the walking direction
+ *     after the still phase instead. Without usable motion (or with
  *     functional = 0) the heading comes from the magnetometer at the still
  *     phase (TRIAD), every segment facing the way the root segment does, or,
  *     without a magnetometer, from the template;
