@@ -363,6 +363,22 @@ START_TEST(test_app_errors) {
   ck_assert_int_eq(tu_run_app(&e, "calibrate --body lower_body --recording %s --out %s/o/b.json --still 1:9", rec, dir), 1);
   tu_assert_one_line_error(e, "the recording ends at 4.00 s");
   free(e);
+  /* Joint centres that cannot be read. */
+  ck_assert_int_eq(tu_run_app(&e, "calibrate --body lower_body --recording %s --out %s/o/b.json --joint-centres %s/none_motion.tsv", rec, dir, dir), 1);
+  tu_assert_one_line_error(e, "none");
+  free(e);
+  /* --height through the app: the thigh scales with it. */
+  ck_assert_int_eq(tu_run_app(&e, "calibrate -q --body lower_body --recording %s --out %s/h/b.json --height 1.89", rec, dir), 0);
+  free(e);
+  {
+    char *hp = tu_path(dir, "h/b.json");
+    mocap_body *hb = NULL;
+    mocap_error herr;
+    ck_assert_int_eq(mocap_body_load(hp, &hb, &herr), MOCAP_OK);
+    ck_assert_double_eq_tol(hb->joints[mocap_body_find_joint(hb, "l_knee")].parent_offset[2], -0.42875 * 1.89 / 1.75, 1e-9);
+    mocap_body_destroy(&hb);
+    free(hp);
+  }
   /* A sensor missing: a recording of the body without the left foot. */
   mocap_body *b = load_model("models/lower_body.json");
   mocap_sim_options so = mocap_sim_options_default();
