@@ -127,6 +127,33 @@ START_TEST(test_recovery_walk) {
                 1000 * mean, 1000 * t_mean);
   mocap_calib_report_destroy(&rep);
   mocap_body_destroy(&cal);
+
+  /* Magnetometer-free: the same walk without magnetometer channels, and a
+   * template whose sensors are also turned by 120-160 deg about the
+   * vertical, so the template cannot tell the axis signs: the walking
+   * direction each sensor sees does. */
+  mocap_recording *nomag = NULL;
+  ck_assert_int_eq(mocap_recording_create(r->rec->n_sensors, r->rec->n_samples, r->rec->rate_hz,
+                                          (const char *const *)r->rec->sensor_names, 0, &nomag),
+                   MOCAP_OK);
+  memcpy(nomag->acc, r->rec->acc, sizeof(double) * 3 * r->rec->n_sensors * r->rec->n_samples);
+  memcpy(nomag->gyr, r->rec->gyr, sizeof(double) * 3 * r->rec->n_sensors * r->rec->n_samples);
+  unsigned long long seed = 99;
+  for (size_t s = 0; s < tmpl->n_sensors; s++) {
+    double z[3] = {0, 0, 1}, qz[4], q[4];
+    mocap_quat_from_axis_angle(z, (120.0 + 40.0 * rnd(&seed)) * MOCAP_DEG2RAD * (s % 2 ? 1 : -1), qz);
+    mocap_quat_mul(qz, tmpl->sensors[s].q_bs, q);
+    memcpy(tmpl->sensors[s].q_bs, q, sizeof q);
+  }
+  ck_assert_msg(mocap_calib_run(tmpl, nomag, NULL, &o, &cal, &rep, &err) == MOCAP_OK, "%s", err.msg);
+  errors(truth, tmpl, "template turned 120-160 deg about the vertical", &t_ori, &t_off, &t_mean);
+  errors(truth, cal, "calibrated from it, no magnetometer", &ori, &off, &mean);
+  ck_assert(t_ori > 100.0);
+  ck_assert_msg(ori < ORI_TOL_DEG, "orientation error %.2f deg", ori);
+  for (size_t s = 0; s < cal->n_sensors; s++) ck_assert_int_eq(rep->sensors[s].heading, MOCAP_CALIB_HEADING_FUNCTIONAL);
+  mocap_calib_report_destroy(&rep);
+  mocap_body_destroy(&cal);
+  mocap_recording_destroy(&nomag);
   mocap_sim_destroy(&r);
   mocap_body_destroy(&tmpl);
   mocap_body_destroy(&truth);

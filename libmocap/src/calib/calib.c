@@ -204,6 +204,47 @@ static int triad(const double u[3], const double m[3], double q[4]) {
   return 0;
 }
 
+/* The walking direction seen by sensor s: integrated from rest at the end
+ * of the still phase [k0, k1) (gyroscope bias = its still-phase mean,
+ * gravity = the still-phase |f|), starting from the segment frame that q_bs
+ * (tilt corrected) implies, its mean horizontal velocity over the next
+ * window_s is the body's forward direction, the segment's x in the N-pose.
+ * Returns the rotation about z that takes that velocity onto x, and its
+ * speed (m/s) in *speed (0 if the recording ends first). */
+static double walk_yaw(const mocap_recording *rec, int s, size_t k0, size_t k1, const double q_bs[4], double gnorm,
+                       double window_s, double *speed) {
+  double bias[3] = {0, 0, 0}, q[4], v[3] = {0, 0, 0}, vm[3] = {0, 0, 0}, dt = 1.0 / rec->rate_hz;
+  *speed = 0;
+  if (k1 + 2 >= rec->n_samples) return 0;
+  for (size_t k = k0; k < k1; k++) mocap_vec3_add(bias, MOCAP_REC_GYR(rec, s, k), bias);
+  mocap_vec3_scale(bias, 1.0 / (double)(k1 - k0), bias);
+  memcpy(q, q_bs, sizeof q);
+  size_t kend = k1 + (size_t)(window_s * rec->rate_hz);
+  if (kend > rec->n_samples) kend = rec->n_samples;
+  size_t m = 0;
+  for (size_t k = k1 - 1; k + 1 < kend; k++) {
+    double w[3], dq[4], qn[4], f[3], fa[3];
+    /* Midpoint rule for the rotation and the specific force. */
+    for (int i = 0; i < 3; i++) w[i] = 0.5 * (MOCAP_REC_GYR(rec, s, k)[i] + MOCAP_REC_GYR(rec, s, k + 1)[i]) - bias[i];
+    mocap_vec3_scale(w, dt, w);
+    mocap_quat_rotate(q, MOCAP_REC_ACC(rec, s, k), f);
+    mocap_quat_exp(w, dq);
+    mocap_quat_mul(q, dq, qn);
+    mocap_quat_normalize(qn);
+    memcpy(q, qn, sizeof q);
+    mocap_quat_rotate(q, MOCAP_REC_ACC(rec, s, k + 1), fa);
+    for (int i = 0; i < 3; i++) f[i] = 0.5 * (f[i] + fa[i]);
+    f[2] -= gnorm;
+    mocap_vec3_axpy(v, dt, f, v);
+    mocap_vec3_add(vm, v, vm);
+    m++;
+  }
+  if (m == 0) return 0;
+  mocap_vec3_scale(vm, 1.0 / (double)m, vm);
+  *speed = hypot(vm[0], vm[1]);
+  return -atan2(vm[1], vm[0]);
+}
+
 /* ---- the driver ------------------------------------------------------------ */
 
 /* What one joint's functional fits found (joints with a sensor on both sides). */
@@ -442,44 +483,18 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   rc = set_lengths(b, jcent, opt, rep, err);
   if (rc != MOCAP_OK) goto fail;
 
-  /* 3b. The root's heading from the walking direction. The root hardly
-   * rotates, so its axis fit is poorly conditioned; but it carries the body
-   * forward: integrated from rest at the end of the still phase (gyroscope
-   * bias from the still phase, gravity the still-phase magnitude), its mean
-   * horizontal velocity over the next walk_window_s is the segment's x. */
+  /* 3b. The root's heading from the walking direction (walk_yaw). The root
+   * hardly rotates, so its axis fit is poorly conditioned; but it carries
+   * the body forward. */
   int root_s = first_sensor_on(tmpl, tmpl->root), walk_ok = 0;
-  if (opt->functional && root_s >= 0 && k1 + 2 < rec->n_samples) {
-    double bias[3] = {0, 0, 0}, q[4], v[3] = {0, 0, 0}, vm[3] = {0, 0, 0}, dt = 1.0 / rec->rate_hz;
-    for (size_t k = k0; k < k1; k++) mocap_vec3_add(bias, MOCAP_REC_GYR(rec, root_s, k), bias);
-    mocap_vec3_scale(bias, 1.0 / (double)(k1 - k0), bias);
-    memcpy(q, b->sensors[root_s].q_bs, sizeof q);
-    size_t kend = k1 + (size_t)(opt->walk_window_s * rec->rate_hz);
-    if (kend > rec->n_samples) kend = rec->n_samples;
-    size_t m = 0;
-    for (size_t k = k1 - 1; k + 1 < kend; k++) {
-      double w[3], dq[4], qn[4], f[3], fa[3];
-      /* Midpoint rule for the rotation and the specific force. */
-      for (int i = 0; i < 3; i++) w[i] = 0.5 * (MOCAP_REC_GYR(rec, root_s, k)[i] + MOCAP_REC_GYR(rec, root_s, k + 1)[i]) - bias[i];
-      mocap_vec3_scale(w, dt, w);
-      mocap_quat_rotate(q, MOCAP_REC_ACC(rec, root_s, k), f);
-      mocap_quat_exp(w, dq);
-      mocap_quat_mul(q, dq, qn);
-      mocap_quat_normalize(qn);
-      memcpy(q, qn, sizeof q);
-      mocap_quat_rotate(q, MOCAP_REC_ACC(rec, root_s, k + 1), fa);
-      for (int i = 0; i < 3; i++) f[i] = 0.5 * (f[i] + fa[i]);
-      f[2] -= rep->sensors[root_s].still_acc_norm;
-      mocap_vec3_axpy(v, dt, f, v);
-      mocap_vec3_add(vm, v, vm);
-      m++;
-    }
-    if (m > 0) mocap_vec3_scale(vm, 1.0 / (double)m, vm);
-    double speed = hypot(vm[0], vm[1]);
+  if (opt->functional && root_s >= 0) {
+    double speed, yaw = walk_yaw(rec, root_s, k0, k1, b->sensors[root_s].q_bs, rep->sensors[root_s].still_acc_norm,
+                                 opt->walk_window_s, &speed);
     rep->walk_speed = speed;
     if (speed >= opt->walk_min_speed) {
       walk_ok = 1;
       double qz[4], qn[4];
-      quat_yaw(-atan2(vm[1], vm[0]), qz);
+      quat_yaw(yaw, qz);
       mocap_quat_mul(qz, b->sensors[root_s].q_bs, qn);
       mocap_quat_normalize(qn);
       memcpy(b->sensors[root_s].q_bs, qn, sizeof qn);
@@ -489,21 +504,25 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     }
   }
 
-  /* 4. Reference orientations for the starts and the signs of the axis fits:
-   * the magnetometer's (TRIAD at the still phase, every segment facing the
-   * way the root segment does) when there is one, else the tilt-corrected
-   * template. The magnetometer is only asked to tell j from -j, a 180 deg
-   * decision that survives tens of degrees of field disturbance; real
-   * sensors are often mounted far from the template's guess. */
+  /* 4. Reference orientations, for the starts and the signs of the axis
+   * fits. The residual of the axis fit cannot tell j from -j, and a wrong
+   * sign turns a heading by half a turn; real sensors sit far from the
+   * template's guess (60-140 deg on the real trial). The reference only has
+   * to be right within 90 deg about the vertical. In order of preference:
+   *  - the walking direction each sensor sees (walk_yaw; magnetometer-free);
+   *  - the magnetometer: TRIAD at the still phase, every segment facing the
+   *    way the root segment does (qmag, also the fall-back heading of step 7);
+   *  - the tilt-corrected template. */
   double *qref = mocap__calloc(ns ? 4 * ns : 1, sizeof(double));
+  double *qmag = mocap__calloc(ns ? 4 * ns : 1, sizeof(double));
   unsigned char *mag_ok = mocap__calloc(ns ? ns : 1, 1);
-  if (!qref || !mag_ok) {
+  if (!qref || !qmag || !mag_ok) {
     free(qref);
+    free(qmag);
     free(mag_ok);
     rc = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "calibration: out of memory");
     goto fail;
   }
-  for (size_t s = 0; s < ns; s++) memcpy(qref + 4 * s, b->sensors[s].q_bs, 4 * sizeof(double));
   if (rec->mag && root_s >= 0) {
     double mr[3] = {0, 0, 0}, qls[4];
     for (size_t k = k0; k < k1; k++) mocap_vec3_add(mr, MOCAP_REC_MAG(rec, root_s, k), mr);
@@ -520,11 +539,26 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
         double m[3] = {0, 0, 0}, q[4];
         for (size_t k = k0; k < k1; k++) mocap_vec3_add(m, MOCAP_REC_MAG(rec, s, k), m);
         if (triad(up + 3 * s, m, q) != 0) continue;
-        mocap_quat_mul(qbl, q, qref + 4 * s);
-        mocap_quat_normalize(qref + 4 * s);
+        mocap_quat_mul(qbl, q, qmag + 4 * s);
+        mocap_quat_normalize(qmag + 4 * s);
         mag_ok[s] = 1;
       }
     }
+  }
+  for (size_t s = 0; s < ns; s++) {
+    memcpy(qref + 4 * s, mag_ok[s] ? qmag + 4 * s : b->sensors[s].q_bs, 4 * sizeof(double));
+    if (!opt->functional || (int)s == root_s) continue;
+    double speed, yaw = walk_yaw(rec, (int)s, k0, k1, b->sensors[s].q_bs, rep->sensors[s].still_acc_norm,
+                                 opt->walk_window_s, &speed);
+    if (speed < opt->walk_min_speed) continue;
+    double qz[4];
+    quat_yaw(yaw, qz);
+    mocap_quat_mul(qz, b->sensors[s].q_bs, qref + 4 * s);
+    mocap_quat_normalize(qref + 4 * s);
+    if (opt->log && mag_ok[s])
+      opt->log(opt->log_user, "%s: walking-direction reference %.1f deg from the magnetometer's (%.2f m/s)",
+               tmpl->sensors[s].name, mocap_quat_angle_between(qmag + 4 * s, qref + 4 * s) * MOCAP_RAD2DEG,
+               speed);
   }
 
   /* 5. Joint axes. */
@@ -634,10 +668,11 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   /* 7. The magnetometer for the rest, else the tilt-corrected template. */
   for (size_t s = 0; s < ns; s++) {
     if (rep->sensors[s].heading == MOCAP_CALIB_HEADING_FUNCTIONAL || !mag_ok[s]) continue;
-    memcpy(b->sensors[s].q_bs, qref + 4 * s, 4 * sizeof(double));
+    memcpy(b->sensors[s].q_bs, qmag + 4 * s, 4 * sizeof(double));
     rep->sensors[s].heading = MOCAP_CALIB_HEADING_MAGNETOMETER;
   }
   free(qref);
+  free(qmag);
   free(mag_ok);
 
   /* 8. Sensor offsets from the joint centres (Seel's position fit) with the
