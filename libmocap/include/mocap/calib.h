@@ -18,8 +18,8 @@
  *     sensor frame; hinges use their body-file axis, ball joints their
  *     dominant flexion axis, taken as the segment's y (medio-lateral) axis;
  *     R(q^{BS}) maps j to that axis; the sign of j (which the fit cannot
- *     see) is the one nearer the magnetometer's heading if the recording has
- *     one, else the template's. The root's heading is the walking direction
+ *     see) is the one nearer the walking direction the sensor sees after
+ *     the still phase, else the magnetometer's heading, else the template's. The root's heading is the walking direction
  *     after the still phase instead. Without usable motion (or with
  *     functional = 0) the heading comes from the magnetometer at the still
  *     phase (TRIAD), every segment facing the way the root segment does, or,
