@@ -14,6 +14,7 @@
   X("import", cmd_import, "vendor IMU exports (Xsens MT Manager, DOT) into a Motion-BIDS recording") \
   X("evaluate", cmd_evaluate, "score joint angles against a reference (alignment, lag, RMSE)")   \
   X("export", cmd_export, "write an estimated motion as BVH (--format bvh)")                     \
+  X("calibrate", cmd_calibrate, "calibrate sensor orientations, offsets and segment lengths")     \
   X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);

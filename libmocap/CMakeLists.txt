@@ -39,6 +39,8 @@ set(MOCAP_SOURCES
   src/eval/angles.c
   src/eval/compare.c
   src/eval/evaluate.c
+  src/calib/seel.c
+  src/calib/calib.c
 )
 add_library(mocap ${MOCAP_SOURCES})
 add_library(mocap::mocap ALIAS mocap)

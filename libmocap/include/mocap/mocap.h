@@ -22,6 +22,7 @@
 #include "mocap/import.h"
 #include "mocap/bvh.h"
 #include "mocap/evaluate.h"
+#include "mocap/calib.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 
