@@ -31,6 +31,13 @@ foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate 
   endif()
 endforeach()
 
+# The real trial end to end (issue 5): import, calibrate, solve, evaluate; the
+# knee flexion RMSE must beat Xsens MVN's. Skipped without ../shared/data.
+add_test(NAME real_s02 COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/real_s02_check.sh $<TARGET_FILE:mocap_app>
+         ${CMAKE_CURRENT_BINARY_DIR}/real_s02)
+set_tests_properties(real_s02 PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                     ENVIRONMENT "DATA=${MOCAP_SHARED_DIR}/data/neura-sparse-s02-walk1")
+
 # The install test: install into a scratch prefix and build a consumer against
 # it (not in a sanitizer build, whose static library needs the sanitizer runtime).
 if(NOT MOCAP_SANITIZE)

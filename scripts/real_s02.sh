@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# real_s02.sh: the real trial end to end (issue 5): import the MT Manager
+# exports, calibrate from the recording alone, solve magnetometer-free, and
+# score libmocap, Xsens MVN's BVH and the devices' own orientations against
+# the Vicon reference with the same `mocap evaluate`. Prints the table of
+# docs/real_data.md and writes it to OUT/real_s02.tsv.
+#
+#   scripts/real_s02.sh [OUT]          (default out/s02; builds first if needed)
+#   MOCAP=path/to/mocap DATA=path/to/neura-sparse-s02-walk1 scripts/real_s02.sh OUT
+#
+# Exit status 0 when every step worked, 1 otherwise, 77 when the data folder
+# is absent (a user's clone has no ../shared).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-out/s02}
+DATA=${DATA:-../shared/data/neura-sparse-s02-walk1}
+if [ ! -d "$DATA/rawimu" ]; then
+  echo "real_s02: $DATA not found, nothing to do" >&2
+  exit 77
+fi
+if [ -z "${MOCAP:-}" ]; then
+  [ -x build/bin/mocap ] || scripts/setup.sh build >/dev/null
+  MOCAP=build/bin/mocap
+fi
+REF=$DATA/reference/sub-S02_task-walk_run-1_tracksys-omc_motion.tsv
+STEM=sub-S02_task-walk_run-1_tracksys-imu
+REC=$OUT/imu/${STEM}_motion.tsv
+RATE=${RATE:-25}
+mkdir -p "$OUT"
+
+# 1. import the paper's 7 sensors (IDs in models/mappings/neura_s02.tsv)
+"$MOCAP" import -q --body lower_body --mapping models/mappings/neura_s02.tsv --stem "$STEM" \
+  --device-orientation "$OUT/device_orientation.tsv" --out "$OUT/imu" "$DATA/rawimu"
+# 2. calibrate sensor orientations and offsets from the still phase and the walk
+"$MOCAP" calibrate -q --body lower_body --recording "$REC" --out "$OUT/body.json"
+# 3. solve (magnetometer-free apart from the first orientation prior)
+"$MOCAP" solve -q --body "$OUT/body.json" --recording "$REC" --rate "$RATE" --out "$OUT/solve"
+# 4. score the three estimates with the same evaluation
+"$MOCAP" evaluate -q --body lower_body --estimate "$OUT/solve/segments.tsv" --reference "$REF" --out "$OUT/eval_libmocap"
+"$MOCAP" evaluate -q --body lower_body --estimate "$DATA/xsens/S02-Trial-Walk-1.bvh" --reference "$REF" --out "$OUT/eval_mvn"
+"$MOCAP" evaluate -q --body lower_body --estimate "$OUT/device_orientation.tsv" --reference "$REF" --out "$OUT/eval_device"
+
+# The table: RMSE (deg) of every joint angle for the three estimates.
+awk -F'\t' '
+  FNR == 1 { f++; next }
+  { key = $1 "." $2; if (!(key in seen)) { seen[key] = 1; order[++n] = key } v[f, key] = $3 }
+  END {
+    printf "joint.angle\tlibmocap_rmse_deg\tmvn_rmse_deg\tdevice_rmse_deg\n"
+    for (i = 1; i <= n; i++) printf "%s\t%.2f\t%.2f\t%.2f\n", order[i], v[1, order[i]], v[2, order[i]], v[3, order[i]]
+  }' "$OUT/eval_libmocap/evaluation.tsv" "$OUT/eval_mvn/evaluation.tsv" "$OUT/eval_device/evaluation.tsv" \
+  > "$OUT/real_s02.tsv.tmp"
+mv "$OUT/real_s02.tsv.tmp" "$OUT/real_s02.tsv"
+column -t -s$'\t' "$OUT/real_s02.tsv"
+echo "outputs in $OUT/ (real_s02.tsv, solve/, eval_*/)"
