@@ -1,13 +1,13 @@
 /* cmd_solve.c: `mocap solve`, the MAP estimate of a recording: joint angles,
- * segment and sensor poses, and a summary. */
+ * segment and sensor poses, and a summary. The options are parsed here; the
+ * work is the job of solve_job.c, which `mocap batch` runs too. */
 #define _GNU_SOURCE
 #include <getopt.h>
-#include <math.h>
-#include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
 
 #include "app.h"
+#include "solve_job.h"
 
 static void help(void) {
   printf(
@@ -36,73 +36,6 @@ static void help(void) {
       MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL, MOCAP_GN_DEFAULT_DAMPING);
 }
 
-static int progress(void *user, const mocap_gn_iteration *it) {
-  (void)user;
-  fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  %.3f s\n", it->iteration, it->cost,
-          it->max_violation, it->step_norm, it->step_size, it->time_s);
-  return 0;
-}
-
-static int ceres_progress(void *user, const mocap_ceres_iteration *it) {
-  (void)user;
-  fprintf(stderr, "  outer %2d  iter %3d  cost %.9e  |g| %.3e  step %.3e  %s  %.3f s\n", it->outer_iteration,
-          it->iteration, it->cost, it->gradient_max_norm, it->step_norm, it->step_is_successful ? "ok " : "rej",
-          it->time_s);
-  return 0;
-}
-
-/* summary.json of the Ceres solvers: the gn's fields where they apply, plus
- * the outer (AL) iterations, the Ceres iterations in total and the final
- * penalty weight. */
-static int write_ceres_summary(const char *path, const char *solver, const mocap_ceres_options *o,
-                               const mocap_ceres_summary *s, const mocap_estimator *e, double duration, double rate,
-                               double setup_s, const char *body, const char *rec, mocap_error *err) {
-  app_file out;
-  if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
-  FILE *f = out.fp;
-  char msg[2 * MOCAP_CERES_MESSAGE_MAX], jb[8192], jr[8192];
-  app_json_escape(s->message, msg, sizeof msg);
-  fprintf(f,
-          "{\n  \"solver\": \"%s\",\n  \"linear_solver\": \"%s\",\n  \"converged\": %s,\n  \"status\": \"%s\",\n"
-          "  \"message\": \"%s\",\n  \"iterations\": %d,\n  \"outer_iterations\": %d,\n  \"ceres_iterations\": %d,\n"
-          "  \"final_penalty\": %.17g,\n  \"initial_cost\": %.17g,\n  \"final_cost\": %.17g,\n"
-          "  \"max_constraint_violation\": %.17g,\n  \"wall_time_s\": %.6f,\n  \"setup_time_s\": %.6f,\n"
-          "  \"linear_time_s\": %.6f,\n  \"residual_time_s\": %.6f,\n  \"jacobian_time_s\": %.6f,\n"
-          "  \"preprocess_time_s\": %.6f,\n  \"threads\": %d,\n  \"ceres_version\": \"%s\",\n  \"variables\": %zu,\n"
-          "  \"residuals\": %zu,\n  \"constraints\": %zu,\n  \"steps\": %zu,\n  \"rate_hz\": %.17g,\n"
-          "  \"duration_s\": %.17g,\n  \"body\": \"%s\",\n  \"recording\": \"%s\"\n}\n",
-          solver, mocap_ceres_linear_solver_name(o->linear_solver), s->converged ? "true" : "false",
-          mocap_status_string(s->status), msg, s->iterations, s->outer_iterations, s->iterations, s->final_penalty,
-          s->initial_cost, s->final_cost, s->max_violation, s->wall_time_s, setup_s, s->time_linear_s,
-          s->time_residual_s, s->time_jacobian_s, s->time_preprocess_s, o->threads, mocap_ceres_version(),
-          s->n_variables, s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration,
-          app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
-  return app_file_commit(&out, err);
-}
-
-static int write_summary(const char *path, const char *solver, const mocap_gn_summary *s, const mocap_estimator *e,
-                         double duration, double rate, double setup_s, const char *body, const char *rec,
-                         mocap_error *err) {
-  char jb[8192], jr[8192];
-  app_file out;
-  if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
-  FILE *f = out.fp;
-  fprintf(f,
-          "{\n  \"solver\": \"%s\",\n  \"linear_solver\": \"%s\",\n  \"converged\": %s,\n  \"status\": \"%s\",\n"
-          "  \"message\": \"%s\",\n  \"iterations\": %d,\n  \"factorisations\": %d,\n  \"initial_cost\": %.17g,\n  \"final_cost\": %.17g,\n"
-          "  \"max_constraint_violation\": %.17g,\n  \"wall_time_s\": %.6f,\n  \"setup_time_s\": %.6f,\n"
-          "  \"assembly_time_s\": %.6f,\n  \"linear_time_s\": %.6f,\n  \"line_search_time_s\": %.6f,\n  \"variables\": %zu,\n  \"residuals\": %zu,\n"
-          "  \"constraints\": %zu,\n  \"steps\": %zu,\n  \"rate_hz\": %.17g,\n  \"duration_s\": %.17g,\n"
-          "  \"workspace_bytes\": %zu,\n  \"final_damping\": %.17g,\n  \"body\": \"%s\",\n  \"recording\": \"%s\"\n}\n",
-          solver, mocap_gn_linear_solver_name(s->linear_solver), s->converged ? "true" : "false",
-          mocap_status_string(s->status), s->message ? s->message : "", s->iterations, s->factorisations, s->initial_cost,
-          s->final_cost,
-          s->max_violation, s->wall_time_s, setup_s, s->time_evaluate_s, s->time_linear_s, s->time_line_search_s, s->n_variables,
-          s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, s->final_damping,
-          app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
-  return app_file_commit(&out, err);
-}
-
 int cmd_solve(int argc, char **argv) {
   static const struct option longopts[] = {{"body", required_argument, 0, 'b'},
                                            {"recording", required_argument, 0, 'r'},
@@ -122,10 +55,8 @@ int cmd_solve(int argc, char **argv) {
                                            {"threads", required_argument, 0, 'j'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
-  const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *solver = "gn", *noise_arg = NULL;
-  mocap_estimator_options eo = mocap_estimator_options_default();
-  mocap_gn_options go = mocap_gn_options_default();
-  mocap_ceres_options co = mocap_ceres_options_default();
+  const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *noise_arg = NULL;
+  app_solve_settings set = app_solve_settings_default();
   int c;
   optind = 1;
   opterr = 0;
@@ -137,53 +68,50 @@ int cmd_solve(int argc, char **argv) {
       case 'o': out = optarg; break;
       case 'n': noise_arg = optarg; break;
       case 'R':
-        if (app_parse_double(optarg, &eo.rate_hz) || eo.rate_hz <= 0)
+        if (app_parse_double(optarg, &set.eo.rate_hz) || set.eo.rate_hz <= 0)
           return app_usage("solve", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
         break;
       case 's':
-        if (!strcmp(optarg, "ceres-al")) co.constraints = MOCAP_CERES_AL;
-        else if (!strcmp(optarg, "ceres-penalty")) co.constraints = MOCAP_CERES_PENALTY;
-        else if (strcmp(optarg, "gn"))
+        if (app_solve_settings_set_solver(&set, optarg))
           return app_usage("solve", "--solver: unknown solver '%s' (gn, ceres-al, ceres-penalty)", optarg);
-        solver = optarg;
         break;
       case 'j':
         if (app_parse_u64(optarg, &u) || u < 1 || u > 1024)
           return app_usage("solve", "--threads: expected a whole number >= 1, got '%s'", optarg);
-        co.threads = (int)u;
+        set.co.threads = (int)u;
         break;
       case 'l':
-        if (!strcmp(optarg, "auto")) go.linear_solver = MOCAP_GN_AUTO;
-        else if (!strcmp(optarg, "riccati")) go.linear_solver = MOCAP_GN_RICCATI;
-        else if (!strcmp(optarg, "cholmod")) go.linear_solver = MOCAP_GN_CHOLMOD;
+        if (!strcmp(optarg, "auto")) set.go.linear_solver = MOCAP_GN_AUTO;
+        else if (!strcmp(optarg, "riccati")) set.go.linear_solver = MOCAP_GN_RICCATI;
+        else if (!strcmp(optarg, "cholmod")) set.go.linear_solver = MOCAP_GN_CHOLMOD;
         else return app_usage("solve", "--linear-solver: unknown '%s' (auto, riccati, cholmod)", optarg);
         break;
-      case 'H': eo.use_hinge = 0; break;
-      case 'M': eo.use_mean_acc = 0; break;
+      case 'H': set.eo.use_hinge = 0; break;
+      case 'M': set.eo.use_mean_acc = 0; break;
       case 'i':
-        if (!strcmp(optarg, "kinematic")) eo.init = MOCAP_INIT_KINEMATIC;
-        else if (!strcmp(optarg, "zero")) eo.init = MOCAP_INIT_ZERO;
+        if (!strcmp(optarg, "kinematic")) set.eo.init = MOCAP_INIT_KINEMATIC;
+        else if (!strcmp(optarg, "zero")) set.eo.init = MOCAP_INIT_ZERO;
         else return app_usage("solve", "--init: unknown '%s' (kinematic, zero)", optarg);
         break;
       case 'I':
         if (app_parse_u64(optarg, &u) || u < 1 || u > 100000)
           return app_usage("solve", "--max-iterations: expected a whole number >= 1, got '%s'", optarg);
-        go.max_iterations = (int)u;
+        set.go.max_iterations = (int)u;
         break;
       case 'T':
-        if (app_parse_double(optarg, &go.step_tol) || !(go.step_tol > 0))
+        if (app_parse_double(optarg, &set.go.step_tol) || !(set.go.step_tol > 0))
           return app_usage("solve", "--step-tol: expected a number > 0, got '%s'", optarg);
         break;
       case 'C':
-        if (app_parse_double(optarg, &go.rel_cost_tol) || go.rel_cost_tol < 0)
+        if (app_parse_double(optarg, &set.go.rel_cost_tol) || set.go.rel_cost_tol < 0)
           return app_usage("solve", "--cost-tol: expected a number >= 0, got '%s'", optarg);
         break;
       case 'K':
-        if (app_parse_double(optarg, &go.constraint_tol) || !(go.constraint_tol > 0))
+        if (app_parse_double(optarg, &set.go.constraint_tol) || !(set.go.constraint_tol > 0))
           return app_usage("solve", "--constraint-tol: expected a number > 0, got '%s'", optarg);
         break;
       case 'D':
-        if (app_parse_double(optarg, &go.damping) || go.damping < 0)
+        if (app_parse_double(optarg, &set.go.damping) || set.go.damping < 0)
           return app_usage("solve", "--damping: expected a number >= 0, got '%s'", optarg);
         break;
       APP_COMMON_CASES("solve", help)
@@ -196,85 +124,31 @@ int cmd_solve(int argc, char **argv) {
 
   mocap_error err;
   mocap_error_clear(&err);
-  int orc = app_estimator_options(&eo, noise_arg, "solve");
+  int orc = app_estimator_options(&set.eo, noise_arg, "solve");
   if (orc) return orc;
-  const int use_ceres = strcmp(solver, "gn") != 0;
-  if ((app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1) {
-    go.callback = progress;
-    co.callback = ceres_progress;
+  const int use_ceres = strcmp(set.solver, "gn") != 0;
+  app_solve_settings_derive(&set);
+  /* Ceres warnings with -v. */
+  set.co.verbosity = app_verbosity > 1 ? 1 : 0;
+  if (use_ceres && mocap_ceres_options_validate(&set.co, &err) != MOCAP_OK) return app_usage("solve", "%s", err.msg);
+  app_solve_job job;
+  memset(&job, 0, sizeof job);
+  job.body_path = app_model_path(body_arg);
+  job.body_display = body_arg;
+  job.recording = rec_arg;
+  job.settings = &set;
+  job.out = out;
+  job.print_progress = (app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1;
+  job.print_info = 1;
+  app_solve_result res;
+  int rc = app_solve_job_run(&job, &res);
+  if (rc == APP_EXIT_INPUT) {
+    fprintf(stderr, "mocap: %s\n", res.message);
+    return rc;
   }
-  /* The Ceres counterparts of the gn's limits; Ceres warnings with -v. */
-  co.max_iterations = go.max_iterations > 1 ? 4 * go.max_iterations : 1;
-  co.constraint_tol = go.constraint_tol;
-  co.verbosity = app_verbosity > 1 ? 1 : 0;
-  if (use_ceres && mocap_ceres_options_validate(&co, &err) != MOCAP_OK) return app_usage("solve", "%s", err.msg);
-  mocap_body *body = app_load_body(body_arg);
-  if (!body) return APP_EXIT_INPUT;
-  mocap_recording *rec = NULL;
-  mocap_estimator *est = NULL;
-  mocap_table *ja = NULL, *seg = NULL, *sen = NULL;
-  int rc = APP_EXIT_OK;
-  double t0 = app_now();
-  if (mocap_recording_load(rec_arg, body, &rec, &err) != MOCAP_OK || mocap_estimator_create(body, rec, &eo, &est, &err) != MOCAP_OK) {
-    rc = app_fail(&err);
-    goto done;
-  }
-  for (size_t i = 0; i < rec->n_ignored; ++i)
-    app_info("note: tracked point '%s' is not a sensor of the body; ignored\n", rec->ignored[i]);
-  double setup = app_now() - t0;
-  mocap_gn_summary sum;
-  mocap_ceres_summary csum;
-  memset(&sum, 0, sizeof sum);
-  memset(&csum, 0, sizeof csum);
-  int st = use_ceres ? mocap_ceres_solve(mocap_estimator_problem(est), &co, &csum, &err)
-                     : mocap_gn_solve(mocap_estimator_problem(est), &go, &sum, &err);
-  if (use_ceres) { /* the fields the report below shares with gn */
-    sum.converged = csum.converged;
-    sum.iterations = csum.iterations;
-    sum.message = csum.message;
-    sum.final_cost = csum.final_cost;
-    sum.max_violation = csum.max_violation;
-    sum.wall_time_s = csum.wall_time_s;
-  }
-  if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
-    rc = app_fail(&err);
-    goto done;
-  }
-  double duration = (double)(rec->n_samples - 1) / rec->rate_hz;
-  char path[4096];
-  if (app_mkdir_p(out, &err) || mocap_estimator_joint_angles(est, &ja) || mocap_estimator_segments(est, &seg) ||
-      mocap_estimator_sensors(est, &sen)) {
-    rc = err.msg[0] ? app_fail(&err) : app_failf("%s: cannot build the output tables", out);
-    goto done;
-  }
-  const struct { const char *name; mocap_table *t; } outs[3] = {
-      {"joint_angles.tsv", ja}, {"segments.tsv", seg}, {"sensors.tsv", sen}};
-  for (int i = 0; i < 3; ++i) {
-    snprintf(path, sizeof path, "%s/%s", out, outs[i].name);
-    if (mocap_table_write(outs[i].t, path, 0, &err)) {
-      rc = app_fail(&err);
-      goto done;
-    }
-  }
-  snprintf(path, sizeof path, "%s/summary.json", out);
-  if (use_ceres ? write_ceres_summary(path, solver, &co, &csum, est, duration, eo.rate_hz, setup,
-                                      body->path ? body->path : body_arg, rec_arg, &err)
-                : write_summary(path, solver, &sum, est, duration, eo.rate_hz, setup, body->path ? body->path : body_arg,
-                                rec_arg, &err)) {
-    rc = app_fail(&err);
-    goto done;
-  }
-  app_info("%s: %s after %d iterations (%s), cost %.6g, max joint gap %.2e m, %.3f s (+%.3f s setup)\n", solver,
-           sum.converged ? "converged" : "NOT converged", sum.iterations, sum.message, sum.final_cost,
-           sum.max_violation, sum.wall_time_s, setup);
+  app_info("%s: %s after %d iterations (%s), cost %.6g, max joint gap %.2e m, %.3f s (+%.3f s setup)\n", set.solver,
+           res.converged ? "converged" : "NOT converged", res.iterations, res.solver_message, res.final_cost,
+           res.max_violation, res.wall_time_s, res.setup_s);
   app_info("outputs: %s/{joint_angles,segments,sensors}.tsv, %s/summary.json\n", out, out);
-  if (!sum.converged) rc = APP_EXIT_NOT_CONVERGED;
-done:
-  mocap_table_destroy(&ja);
-  mocap_table_destroy(&seg);
-  mocap_table_destroy(&sen);
-  mocap_estimator_destroy(&est);
-  mocap_recording_destroy(&rec);
-  mocap_body_destroy(&body);
   return rc;
 }

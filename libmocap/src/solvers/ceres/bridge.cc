@@ -147,10 +147,14 @@ void setup_logging(int verbosity) {
     FLAGS_minloglevel = google::GLOG_FATAL;
     if (!google::IsGoogleLoggingInitialized()) google::InitGoogleLogging("mocap");
   });
-  FLAGS_logtostderr = true;
-  FLAGS_minloglevel = verbosity <= 0 ? google::GLOG_FATAL : verbosity == 1 ? google::GLOG_WARNING : google::GLOG_INFO;
-  FLAGS_stderrthreshold = FLAGS_minloglevel;
-  FLAGS_v = verbosity >= 3 ? 3 : verbosity == 2 ? 1 : 0;
+  // The flags are process-wide: write them only when they change, so that
+  // concurrent solves with the same verbosity (mocap batch) never race.
+  const int level = verbosity <= 0 ? google::GLOG_FATAL : verbosity == 1 ? google::GLOG_WARNING : google::GLOG_INFO;
+  const int v = verbosity >= 3 ? 3 : verbosity == 2 ? 1 : 0;
+  if (!FLAGS_logtostderr) FLAGS_logtostderr = true;
+  if (FLAGS_minloglevel != level) FLAGS_minloglevel = level;
+  if (FLAGS_stderrthreshold != level) FLAGS_stderrthreshold = level;
+  if (FLAGS_v != v) FLAGS_v = v;
 }
 
 ceres::LinearSolverType to_ceres(mocap_ceres_linear_solver s) {
