@@ -38,3 +38,7 @@ add_test(NAME install COMMAND ${CMAKE_COMMAND} -DBIN=${PROJECT_BINARY_DIR} -DSRC
          -DWORK=${CMAKE_CURRENT_BINARY_DIR}/install-test -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
 set_tests_properties(install PROPERTIES TIMEOUT 300)
 endif()
+
+# The cluster recipe of docs/batch.md: 3 shards through GNU parallel, merged.
+add_test(NAME batch_shards COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/batch_shards.sh $<TARGET_FILE:mocap_app>)
+set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)

@@ -265,32 +265,40 @@ static int n_fingerprints(const char *out, int n) {
   return c;
 }
 
+/* Starts `mocap batch MAN --out OUT --jobs 1` as a child process. */
+static pid_t start_batch(const char *man, const char *out) {
+  pid_t pid = fork();
+  ck_assert_int_ge(pid, 0);
+  if (pid == 0) {
+    if (!freopen("/dev/null", "w", stderr) || !freopen("/dev/null", "w", stdout)) _exit(126);
+    execl(MOCAP_APP, "mocap", "batch", man, "--out", out, "--jobs", "1", (char *)NULL);
+    _exit(127);
+  }
+  return pid;
+}
+
+/* Polls until the first recording is complete; 0 if the batch ended first. */
+static int wait_first(pid_t pid, const char *out, int n) {
+  struct timespec t0, t, nap = {0, 2000000};
+  clock_gettime(CLOCK_MONOTONIC, &t0);
+  for (;;) {
+    if (n_fingerprints(out, n) > 0) return 1;
+    int status;
+    if (waitpid(pid, &status, WNOHANG) == pid) return 0;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    ck_assert_msg((double)(t.tv_sec - t0.tv_sec) < KILL_WAIT_S, "no recording finished in %g s", KILL_WAIT_S);
+    nanosleep(&nap, NULL);
+  }
+}
+
 START_TEST(test_batch_killed) {
   const int n = 8;
   char *dir = tu_mkdtemp();
   simulate(dir, n);
   char *man = write_manifest(dir, n), *out = tu_path(dir, "out");
-  pid_t pid = fork();
-  ck_assert_int_ge(pid, 0);
-  if (pid == 0) {
-    freopen("/dev/null", "w", stderr);
-    freopen("/dev/null", "w", stdout);
-    execl(MOCAP_APP, "mocap", "batch", man, "--out", out, "--jobs", "1", (char *)NULL);
-    _exit(127);
-  }
-  struct timespec t0, t, nap = {0, 2000000};
-  clock_gettime(CLOCK_MONOTONIC, &t0);
+  pid_t pid = start_batch(man, out);
   int status = 0;
-  pid_t w = 0;
-  for (;;) {
-    if (n_fingerprints(out, n) > 0) break;
-    w = waitpid(pid, &status, WNOHANG);
-    if (w == pid) break;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    ck_assert_msg((double)(t.tv_sec - t0.tv_sec) < KILL_WAIT_S, "no recording finished in %g s", KILL_WAIT_S);
-    nanosleep(&nap, NULL);
-  }
-  ck_assert_msg(w != pid, "the batch ended before it could be killed");
+  ck_assert_msg(wait_first(pid, out, n), "the batch ended before it could be killed");
   kill(pid, SIGKILL);
   waitpid(pid, &status, 0);
   ck_assert(WIFSIGNALED(status));
@@ -323,6 +331,28 @@ START_TEST(test_batch_killed) {
     ck_assert_msg(complete(out, name), "%s incomplete after the rerun", name);
   }
   ck_assert_int_eq(count_tmp(out), 0);
+
+  /* SIGINT: no new solves, the running one abandoned, the summary written
+   * with the rest failed as interrupted, exit 130. */
+  char *out2 = tu_path(dir, "out2");
+  pid = start_batch(man, out2);
+  ck_assert_msg(wait_first(pid, out2, n), "the batch ended before it could be interrupted");
+  kill(pid, SIGINT);
+  waitpid(pid, &status, 0);
+  ck_assert(WIFEXITED(status));
+  ck_assert_int_eq(WEXITSTATUS(status), 130);
+  char *sum2 = tu_path(out2, "batch_summary.tsv");
+  ck_assert_int_eq(read_summary(sum2, rows, 16), n);
+  int ok = count_status(rows, n, "ok");
+  ck_assert_int_ge(ok, 1);
+  ck_assert_int_lt(ok, n);
+  ck_assert_int_eq(count_status(rows, n, "failed"), n - ok);
+  for (int i = 0; i < n; ++i)
+    if (!strcmp(rows[i].status, "failed")) ck_assert_ptr_nonnull(strstr(rows[i].message, "interrupted"));
+  ck_assert_int_eq(n_fingerprints(out2, n), ok);
+  ck_assert_int_eq(count_tmp(out2), 0);
+  free(sum2);
+  free(out2);
   free(sum);
   free(man);
   free(out);
