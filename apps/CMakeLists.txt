@@ -7,13 +7,13 @@ add_executable(mocap_app
   cmd_inspect.c
   cmd_demo.c
   cmd_solve.c
-  solve_job.c
+  solve_job.c cmd_batch.c batch_input.c
   cmd_check_jacobians.c
-  cmd_compare.c
-  cmd_batch.c batch_input.c)
+  cmd_compare.c)
 set_target_properties(mocap_app PROPERTIES OUTPUT_NAME mocap RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
-find_package(Threads REQUIRED)
-target_link_libraries(mocap_app PRIVATE mocap ${MOCAP_LIBM} Threads::Threads)
+target_link_libraries(mocap_app PRIVATE mocap ${MOCAP_LIBM})
+find_package(Threads REQUIRED)  # mocap batch
+target_link_libraries(mocap_app PRIVATE Threads::Threads)
 target_compile_definitions(mocap_app PRIVATE
   MOCAP_SOURCE_MODELS_DIR="${PROJECT_SOURCE_DIR}/models"
   MOCAP_INSTALL_MODELS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/mocap/models")

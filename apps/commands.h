@@ -11,9 +11,9 @@
   X("inspect", cmd_inspect, "print what a body file and a recording contain")                    \
   X("solve", cmd_solve, "estimate the motion from a recording (joint angles, poses)")            \
   X("check-jacobians", cmd_check_jacobians, "check every analytic Jacobian against differences") \
-  X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates") \
-  X("batch", cmd_batch, "solve many recordings (manifest or folder), resumable, sharded")      \
-  X("batch-merge", cmd_batch_merge, "merge the shard summaries of `mocap batch --shard`")
+  X("batch", cmd_batch, "solve many recordings (manifest or folder), resumable, sharded")       \
+  X("batch-merge", cmd_batch_merge, "merge the shard summaries of `mocap batch --shard`")         \
+  X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);
 APP_COMMAND_TABLE(APP__DECLARE)
