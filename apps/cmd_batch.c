@@ -11,6 +11,7 @@
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
+#include <fcntl.h>
 #include <poll.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -31,6 +32,8 @@
 #define BATCH_BYTES_PER_STEP_N 3277.0   /* a: bytes per step per sensor or segment */
 #define BATCH_BYTES_PER_STEP_N2 532.0   /* b: bytes per step per (sensor or segment)^2 */
 #define BATCH_BYTES_BASE (12.0 * 1024 * 1024) /* per solve, independent of its size */
+/* The pipe of a worker process (--worker-fd). */
+#define BATCH_WORKER_FD 3
 /* Where the --max-memory cap defaults to none. */
 #define BATCH_NO_CAP 0.0
 
@@ -315,15 +318,28 @@ static double estimate_bytes(const batch_item *it, const app_solve_settings *set
   return BATCH_BYTES_BASE + steps * (BATCH_BYTES_PER_STEP_N * nodes + BATCH_BYTES_PER_STEP_N2 * nodes * nodes);
 }
 
-/* Runs a solve in a child process of this worker thread (isolated: the
- * BLAS of the machine need not be thread-safe, and a crash or an abort in
- * one recording fails that recording only), or in this thread with
- * --no-fork. The child reports its result through a pipe; a SIGINT or
- * SIGTERM of the batch is passed on, so the solve stops at its next
+/* The solve of one recording in a process of its own: `mocap batch` starts
+ * itself again (fork and exec, the only safe way from a threaded process)
+ * in its hidden worker mode (--worker-fd, below), which runs the same
+ * app_solve_job_run and writes the app_solve_result through a pipe. So the
+ * machine's BLAS need not be thread-safe, and a solve that crashes fails its
+ * recording only. With --no-fork the job runs in this thread. A SIGINT or
+ * SIGTERM of the batch is passed on, and the solve stops at its next
  * iteration. */
-static int run_isolated(const app_solve_job *job, app_solve_result *sr, int in_process) {
+static int run_isolated(const app_solve_job *job, const app_solve_settings *set, app_solve_result *sr,
+                        int in_process) {
+  if (in_process) return app_solve_job_run(job, sr);
+  /* Everything the child needs is built before the fork. */
+  char rate[64], maxit[32], fdbuf[16];
+  snprintf(rate, sizeof rate, "%.17g", set->eo.rate_hz);
+  snprintf(maxit, sizeof maxit, "%d", set->go.max_iterations);
+  snprintf(fdbuf, sizeof fdbuf, "%d", BATCH_WORKER_FD);
+  char *args[] = {"mocap", "batch", "--worker-fd", fdbuf, "--body", (char *)job->body_path, "--recording",
+                  (char *)job->recording, "--out", (char *)job->out, "--solver", (char *)set->solver, "--rate",
+                  rate, "--noise", (char *)(job->noise_path ? job->noise_path : "mtw"), "--max-iterations", maxit,
+                  "-q", NULL};
   int fd[2];
-  if (in_process || pipe(fd) != 0) return app_solve_job_run(job, sr);
+  if (pipe2(fd, O_CLOEXEC) != 0) return app_solve_job_run(job, sr);
   const pid_t parent = getpid();
   pid_t pid = fork();
   if (pid < 0) {
@@ -331,24 +347,15 @@ static int run_isolated(const app_solve_job *job, app_solve_result *sr, int in_p
     close(fd[1]);
     return app_solve_job_run(job, sr);
   }
-  if (pid == 0) {
-    close(fd[0]);
+  if (pid == 0) { /* async-signal-safe calls only until exec */
+    if (fd[1] != BATCH_WORKER_FD) dup2(fd[1], BATCH_WORKER_FD); /* the copy is not close-on-exec */
+    else fcntl(BATCH_WORKER_FD, F_SETFD, 0);
 #ifdef __linux__
     prctl(PR_SET_PDEATHSIG, SIGKILL); /* dies with a killed batch */
     if (getppid() != parent) _exit(1);
 #endif
-    app_solve_result r;
-    app_solve_job_run(job, &r);
-    const char *p = (const char *)&r;
-    size_t left = sizeof r;
-    while (left > 0) {
-      ssize_t k = write(fd[1], p, left);
-      if (k < 0 && errno == EINTR) continue;
-      if (k <= 0) _exit(1);
-      p += k;
-      left -= (size_t)k;
-    }
-    _exit(0);
+    execv("/proc/self/exe", args);
+    _exit(127);
   }
   (void)parent;
   close(fd[1]);
@@ -362,7 +369,6 @@ static int run_isolated(const app_solve_job *job, app_solve_result *sr, int in_p
       kill(pid, SIGTERM);
       signalled = 1;
     }
-    if (k < 0 && errno == EINTR) continue;
     if (k <= 0) continue;
     ssize_t n = read(fd[0], p + got, sizeof *sr - got);
     if (n < 0 && errno == EINTR) continue;
@@ -373,7 +379,10 @@ static int run_isolated(const app_solve_job *job, app_solve_result *sr, int in_p
   int st = 0;
   while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {
   }
-  if (got == sizeof *sr) return sr->exit_code;
+  if (got == sizeof *sr) {
+    sr->message[sizeof sr->message - 1] = sr->solver_message[sizeof sr->solver_message - 1] = '\0';
+    return sr->exit_code;
+  }
   memset(sr, 0, sizeof *sr);
   sr->final_cost = sr->max_violation = NAN;
   if (WIFSIGNALED(st))
@@ -382,6 +391,39 @@ static int run_isolated(const app_solve_job *job, app_solve_result *sr, int in_p
     snprintf(sr->message, sizeof sr->message, "%s: the solve ended without a result (exit status %d)",
              job->recording, WIFEXITED(st) ? WEXITSTATUS(st) : -1);
   return sr->exit_code = APP_EXIT_INPUT;
+}
+
+/* The hidden worker mode: one job, its result written to fd. */
+static int worker_main(int fd, const char *body, const char *rec, const char *out, const char *noise,
+                       app_solve_settings *set) {
+  struct sigaction sa;
+  memset(&sa, 0, sizeof sa);
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, NULL);
+  sigaction(SIGTERM, &sa, NULL);
+  app_solve_settings_derive(set);
+  app_solve_job job;
+  memset(&job, 0, sizeof job);
+  job.body_path = body;
+  job.recording = rec;
+  job.noise_path = noise;
+  job.settings = set;
+  job.out = out;
+  job.cancel = &g_stop;
+  app_solve_result r;
+  int rc = app_solve_job_run(&job, &r);
+  const char *p = (const char *)&r;
+  size_t left = sizeof r;
+  while (left > 0) {
+    ssize_t k = write(fd, p, left);
+    if (k < 0 && errno == EINTR) continue;
+    if (k <= 0) return APP_EXIT_INPUT;
+    p += k;
+    left -= (size_t)k;
+  }
+  close(fd);
+  return rc;
 }
 
 /* Does todo entry t: skip it, or solve it into DIR/<name>.tmp-<pid> and
@@ -446,7 +488,7 @@ static void run_one(batch *b, size_t t) {
   job.out = tmp;
   job.cancel = &g_stop;
   app_solve_result sr;
-  int rc = run_isolated(&job, &sr, b->in_process);
+  int rc = run_isolated(&job, &set, &sr, b->in_process);
   r->iterations = sr.iterations;
   r->final_cost = sr.final_cost;
   r->max_violation = sr.max_violation;
@@ -473,7 +515,7 @@ static void run_one(batch *b, size_t t) {
     snprintf(r->message, sizeof r->message, "%s", rc == APP_EXIT_INPUT ? sr.message : err.msg);
     /* A folder from an earlier run does not belong to these inputs any more,
      * unless this run was only interrupted. */
-    if (!(g_stop && strstr(sr.message, "interrupted"))) batch_remove_tree(dst);
+    if (!g_stop) batch_remove_tree(dst);
   } else if (rc == APP_EXIT_NOT_CONVERGED) {
     r->status = ST_NOT_CONVERGED;
     snprintf(r->message, sizeof r->message, "did not converge: %s", sr.solver_message);
@@ -553,6 +595,8 @@ int cmd_batch(int argc, char **argv) {
                                            {"noise", required_argument, 0, 'n'},
                                            {"max-iterations", required_argument, 0, 'I'},
                                            {"no-fork", no_argument, 0, 'F'},
+                                           {"worker-fd", required_argument, 0, 'W'},
+                                           {"recording", required_argument, 0, 'r'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   /* Each solve single-threaded: CHOLMOD's OpenMP and OpenBLAS read their
@@ -573,7 +617,8 @@ int cmd_batch(int argc, char **argv) {
   app_solve_settings set = app_solve_settings_default();
   long jobs = sysconf(_SC_NPROCESSORS_ONLN);
   unsigned long long shard_i = 0, shard_n = 0;
-  int force = 0, in_process = 0;
+  int force = 0, in_process = 0, worker_fd = -1;
+  const char *worker_rec = NULL;
   double cap_gb = BATCH_NO_CAP;
   int c;
   optind = 1;
@@ -586,6 +631,11 @@ int cmd_batch(int argc, char **argv) {
       case 'n': noise = optarg; break;
       case 'f': force = 1; break;
       case 'F': in_process = 1; break;
+      case 'r': worker_rec = optarg; break;
+      case 'W':
+        if (app_parse_u64(optarg, &u) || u > 1024) return app_usage("batch", "--worker-fd: expected a descriptor");
+        worker_fd = (int)u;
+        break;
       case 'j':
         if (app_parse_u64(optarg, &u) || u < 1 || u > 1024)
           return app_usage("batch", "--jobs: expected a whole number >= 1, got '%s'", optarg);
@@ -622,6 +672,10 @@ int cmd_batch(int argc, char **argv) {
         break;
       APP_COMMON_CASES("batch", help)
     }
+  }
+  if (worker_fd >= 0) {
+    if (!body_arg || !worker_rec || !out) return app_usage("batch", "--worker-fd needs --body, --recording and --out");
+    return worker_main(worker_fd, body_arg, worker_rec, out, noise, &set);
   }
   if (optind >= argc) return app_usage("batch", "a manifest or a directory is required");
   if (optind + 1 < argc) return app_usage("batch", "unexpected argument '%s'", argv[optind + 1]);
