@@ -17,6 +17,7 @@
 #include "test_util.h"
 
 #define REC_FMT "sub-%02d_task-walk_tracksys-imu"
+#define REC_FMT_1 "sub-01_task-walk_tracksys-imu"
 #define N_BATCH 12
 #define I_CORRUPT 5   /* 1-based recording numbers of the bad ones */
 #define I_TRUNCATED 9
@@ -492,6 +493,45 @@ START_TEST(test_shards_directory_memory) {
   ck_assert(!tu_exists(fpp));
   snprintf(fpp, sizeof fpp, "%s/" REC_FMT "/summary.json", out2, 1);
   ck_assert(tu_exists(fpp));
+
+  /* A directory: any *_motion.tsv with IMU channels counts, other
+   * modalities do not, and equal stems in two folders get distinct names. */
+  char *d2 = tu_path(dir, "d2");
+  const char *sfx[3] = {"_motion.tsv", "_channels.tsv", "_motion.json"};
+  const char *dst[3] = {"d2/imu/sub-99_task-walk", "d2/a/" REC_FMT_1, "d2/b/" REC_FMT_1};
+  char cmd[8192];
+  snprintf(cmd, sizeof cmd, "mkdir -p %s/imu %s/a %s/b %s/omc", d2, d2, d2, d2);
+  ck_assert_int_eq(tu_run(cmd, NULL), 0);
+  for (int k = 0; k < 3; ++k)
+    for (int f = 0; f < 3; ++f) {
+      char src[8192], to[8192];
+      snprintf(src, sizeof src, "%s/sub-01/" REC_FMT_1 "%s", data, sfx[f]);
+      snprintf(to, sizeof to, "%s/%s%s", dir, dst[k], sfx[f]);
+      char *txt = tu_read_file(src);
+      ck_assert_ptr_nonnull(txt);
+      ck_assert_int_eq(tu_write_file(to, txt), 0);
+      free(txt);
+    }
+  snprintf(cmd, sizeof cmd, "%s/omc/sub-01_task-walk_tracksys-omc_motion.tsv", d2);
+  ck_assert_int_eq(tu_write_file(cmd, "1\t2\t3\n"), 0);
+  snprintf(cmd, sizeof cmd, "%s/omc/sub-01_task-walk_tracksys-omc_channels.tsv", d2);
+  ck_assert_int_eq(tu_write_file(cmd, "name\tcomponent\ttype\ttracked_point\tunits\n"
+                                      "a_x\tx\tPOS\ta\tm\na_y\ty\tPOS\ta\tm\na_z\tz\tPOS\ta\tm\n"), 0);
+  char *out3 = tu_path(dir, "out3");
+  ck_assert_int_eq(tu_run_app(NULL, "batch -q %s --body lower_body --out %s", d2, out3), 0);
+  char *sum4 = tu_path(out3, "batch_summary.tsv");
+  ck_assert_int_eq(read_summary(sum4, rows, 16), 3);
+  ck_assert_ptr_nonnull(strstr(rows[0].rec, "/a/" REC_FMT_1));
+  ck_assert_ptr_nonnull(strstr(rows[1].rec, "/b/" REC_FMT_1));
+  ck_assert_ptr_nonnull(strstr(rows[2].rec, "/imu/sub-99_task-walk_motion.tsv"));
+  ck_assert_str_eq(rows[2].output, "sub-99_task-walk");
+  ck_assert_int_eq(strncmp(rows[0].output, REC_FMT_1 "-", strlen(REC_FMT_1) + 1), 0);
+  ck_assert_int_eq(strncmp(rows[1].output, REC_FMT_1 "-", strlen(REC_FMT_1) + 1), 0);
+  ck_assert_str_ne(rows[0].output, rows[1].output);
+  for (int k = 0; k < 3; ++k) ck_assert(complete(out3, rows[k].output));
+  free(sum4);
+  free(out3);
+  free(d2);
   free(sum3);
   free(sum2);
   free(out2);
