@@ -473,6 +473,9 @@ static void run_one(batch *b, size_t t) {
     r->status = ST_PENDING;
     return;
   }
+  if (app_verbosity > 1)
+    fprintf(stderr, "batch: start %s (estimate %.1f MB, %.1f MB in use by %d running)\n", it->name, est / 1048576.0,
+            b->used_bytes / 1048576.0, b->running);
   b->used_bytes += est;
   b->running++;
   pthread_mutex_unlock(&b->mu);

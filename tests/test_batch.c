@@ -480,7 +480,19 @@ START_TEST(test_shards_directory_memory) {
   /* A memory cap below one solve: they run one at a time, all ok. Not
    * converged (one iteration allowed): outputs kept, no fingerprint, exit 1. */
   char *out2 = tu_path(dir, "out2");
-  ck_assert_int_eq(tu_run_app(NULL, "batch -q %s --body lower_body --out %s --jobs 2 --max-memory 0.001", data, out2), 0);
+  ck_assert_int_eq(tu_run_app(&err, "batch -v %s --body lower_body --out %s --jobs 2 --max-memory 0.001 >/dev/null",
+                              data, out2), 0);
+  int starts = 0;
+  for (const char *q = err; q && (q = strstr(q, "batch: start ")); ++q) {
+    ++starts;
+    const char *e = strstr(q, "MB, ");
+    ck_assert_ptr_nonnull(e);
+    ck_assert_msg(!strncmp(e, "MB, 0.0 MB in use by 0 running", 30), "a solve started beside another: %.120s", q);
+    /* The documented estimate: 12 MiB + steps (3277 n + 532 n^2), 121 steps, n = 14. */
+    ck_assert_msg(strstr(q, "(estimate 29.3 MB"), "estimate: %.80s", q);
+  }
+  ck_assert_int_eq(starts, n);
+  free(err);
   char *sum2 = tu_path(out2, "batch_summary.tsv");
   ck_assert_int_eq(read_summary(sum2, rows, 16), n);
   ck_assert_int_eq(count_status(rows, n, "ok"), n);
