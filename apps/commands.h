@@ -15,6 +15,8 @@
   X("evaluate", cmd_evaluate, "score joint angles against a reference (alignment, lag, RMSE)")   \
   X("export", cmd_export, "write an estimated motion as BVH (--format bvh)")                     \
   X("calibrate", cmd_calibrate, "calibrate sensor orientations, offsets and segment lengths")     \
+  X("batch", cmd_batch, "solve many recordings (manifest or folder), resumable, sharded")       \
+  X("batch-merge", cmd_batch_merge, "merge the shard summaries of `mocap batch --shard`")         \
   X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);

@@ -12,7 +12,7 @@ target_compile_definitions(mocap_testutil PUBLIC
   MOCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
   MOCAP_APP="$<TARGET_FILE:mocap_app>")
 
-set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib)
+set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -25,7 +25,7 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
   endif()
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib)
+foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib test_batch)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()
@@ -45,3 +45,7 @@ add_test(NAME install COMMAND ${CMAKE_COMMAND} -DBIN=${PROJECT_BINARY_DIR} -DSRC
          -DWORK=${CMAKE_CURRENT_BINARY_DIR}/install-test -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
 set_tests_properties(install PROPERTIES TIMEOUT 300)
 endif()
+
+# The cluster recipe of docs/batch.md: 3 shards through GNU parallel, merged.
+add_test(NAME batch_shards COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/batch_shards.sh $<TARGET_FILE:mocap_app>)
+set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
