@@ -11,6 +11,8 @@ add_executable(mocap_app
   cmd_compare.c)
 set_target_properties(mocap_app PROPERTIES OUTPUT_NAME mocap RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 target_link_libraries(mocap_app PRIVATE mocap ${MOCAP_LIBM})
+target_sources(mocap_app PRIVATE cmd_allan.c cmd_plot.c plot_common.c plot_angles.c plot_stick.c plot_convergence.c)
+target_link_libraries(mocap_app PRIVATE PkgConfig::PLPLOT cjson)  # figures; summary.json history
 target_compile_definitions(mocap_app PRIVATE
   MOCAP_SOURCE_MODELS_DIR="${PROJECT_SOURCE_DIR}/models"
   MOCAP_INSTALL_MODELS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/mocap/models")

@@ -11,7 +11,9 @@
   X("inspect", cmd_inspect, "print what a body file and a recording contain")                    \
   X("solve", cmd_solve, "estimate the motion from a recording (joint angles, poses)")            \
   X("check-jacobians", cmd_check_jacobians, "check every analytic Jacobian against differences") \
-  X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")
+  X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates") \
+  X("allan", cmd_allan, "Allan deviation and noise densities of a static recording")                \
+  X("plot", cmd_plot, "figures: joint angles, stick figures, solver convergence (PNG, SVG, PDF)")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);
 APP_COMMAND_TABLE(APP__DECLARE)

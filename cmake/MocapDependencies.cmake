@@ -19,3 +19,7 @@ find_package(LAPACK REQUIRED)
 # Ceres Solver 2.1 (libceres-dev, with glog and gflags): the second solver
 # back end, behind the one C++ file src/solvers/ceres/bridge.cc.
 find_package(Ceres REQUIRED)
+# PLplot (libplplot-dev, cairo drivers from plplot-driver-cairo): the figures
+# of `mocap plot` and `mocap allan --plot`. Only the mocap executable links
+# it; the library does not depend on it.
+pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)

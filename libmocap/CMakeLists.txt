@@ -34,6 +34,7 @@ set(MOCAP_SOURCES
   src/sim/sim.c
   src/eval/angles.c
   src/eval/compare.c
+  src/eval/allan.c
 )
 add_library(mocap ${MOCAP_SOURCES})
 add_library(mocap::mocap ALIAS mocap)

@@ -19,6 +19,7 @@
 #include "mocap/ceres_bridge.h"
 #include "mocap/estimator.h"
 #include "mocap/compare.h"
+#include "mocap/allan.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 
