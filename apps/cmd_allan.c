@@ -24,12 +24,13 @@ static void help(void) {
       "  --out DIR         output folder (created)\n"
       "  --sensor NAME     analyse only this sensor\n"
       "  --plot FILE       log-log figure: .png, .svg or .pdf\n"
+      "  --fit-min-samples K  shortest cluster time the fit uses, in samples (default %g)\n"
       "  -q, -v            quiet, verbose\n\n"
       "Writes DIR/allan.tsv (tau and the deviation of each <sensor>.gyr_x .. .acc_z),\n"
       "DIR/allan_fit.tsv (N, B, tau of B, K per sensor and axis) and DIR/noise.json\n"
       "(the mean white noise densities over sensors and axes, the other fields at\n"
       "their defaults; for `mocap solve --noise`). See docs/allan.md.\n",
-      MOCAP_ALLAN_MIN_DURATION_S);
+      MOCAP_ALLAN_MIN_DURATION_S, MOCAP_ALLAN_FIT_MIN_SAMPLES);
 }
 
 static const char *const AXIS_COL[6] = {"gyr_x", "gyr_y", "gyr_z", "acc_x", "acc_y", "acc_z"};
@@ -163,14 +164,20 @@ int cmd_allan(int argc, char **argv) {
                                            {"out", required_argument, 0, 'o'},
                                            {"sensor", required_argument, 0, 's'},
                                            {"plot", required_argument, 0, 'p'},
+                                           {"fit-min-samples", required_argument, 0, 'f'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *rec_arg = NULL, *body_arg = NULL, *out = NULL, *sensor = NULL, *plot = NULL;
+  mocap_allan_options opt = mocap_allan_options_default();
   int c;
   optind = 1;
   opterr = 0;
   while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
     switch (c) {
+      case 'f':
+        if (app_parse_double(optarg, &opt.fit_min_samples) || opt.fit_min_samples < 1)
+          return app_usage("allan", "--fit-min-samples: expected a number of samples >= 1, got '%s'", optarg);
+        break;
       case 'r': rec_arg = optarg; break;
       case 'b': body_arg = optarg; break;
       case 'o': out = optarg; break;
@@ -192,7 +199,6 @@ int cmd_allan(int argc, char **argv) {
   if (!body) return APP_EXIT_INPUT;
   mocap_recording *rec = NULL;
   mocap_allan_result *res = NULL;
-  mocap_allan_options opt = mocap_allan_options_default();
   int rc = APP_EXIT_OK;
   if (sensor && mocap_body_find_sensor(body, sensor) < 0) {
     rc = app_failf("%s: --sensor: no sensor '%s' in the body", body->path ? body->path : body_arg, sensor);

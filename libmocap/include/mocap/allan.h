@@ -51,10 +51,13 @@ MOCAP_BEGIN_DECLS
 #define MOCAP_ALLAN_TAU_WHITE 1.0
 #define MOCAP_ALLAN_TAU_RRW 3.0
 
-/* The fit ignores cluster times shorter than this many samples: there the
- * curve of a real sensor shows its internal filter and quantisation more than
- * the noise terms. */
-#define MOCAP_ALLAN_FIT_MIN_SAMPLES 10.0
+/* The fit ignores cluster times shorter than this many samples. The shortest
+ * cluster times carry most of the information on white noise (thousands of
+ * independent clusters), but on a real sensor they can also show its internal
+ * low-pass filter or quantisation; raise it (`mocap allan --fit-min-samples`)
+ * when the curve bends there. On the simulator, 2 samples give per-axis
+ * errors about half those of 10 (docs/allan.md). */
+#define MOCAP_ALLAN_FIT_MIN_SAMPLES 2.0
 
 typedef struct mocap_allan_options {
   int points_per_decade;   /* cluster times per decade of tau, >= 1 */

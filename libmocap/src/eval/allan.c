@@ -11,6 +11,9 @@
 
 #include "core/util.h"
 
+/* Passes of the reweighted fit (the first against the measured variances). */
+#define MOCAP__ALLAN_FIT_PASSES 4
+
 mocap_allan_options mocap_allan_options_default(void) {
   mocap_allan_options o;
   o.points_per_decade = MOCAP_ALLAN_POINTS_PER_DECADE;
@@ -106,10 +109,12 @@ int mocap_allan_deviation(const double *x, size_t n, size_t stride, double rate_
 }
 
 /* Solves the weighted least-squares problem min sum_i w_i (sum_j a_j phi_j(tau_i) / s_i - 1)^2
- * on the subset `mask` of the three terms phi = {1/tau, 1, tau}; returns the
- * residual, or -1 if the subset's system is singular. */
-static double fit_subset(const double *tau, const double *var, const double *w, size_t n, unsigned mask,
-                         double a[3]) {
+ * on the subset `mask` of the three terms phi = {1/tau, 1, tau}, the
+ * residuals (model - var) / den relative to den (the measured variance, then
+ * the model's); returns the residual, or -1 if the subset's system is
+ * singular. */
+static double fit_subset(const double *tau, const double *var, const double *den, const double *w, size_t n,
+                         unsigned mask, double a[3]) {
   int idx[3], k = 0;
   for (int j = 0; j < 3; ++j)
     if (mask & (1u << j)) idx[k++] = j;
@@ -117,10 +122,10 @@ static double fit_subset(const double *tau, const double *var, const double *w, 
   for (size_t i = 0; i < n; ++i) {
     double phi[3] = {1.0 / tau[i], 1.0, tau[i]};
     double row[3];
-    for (int r = 0; r < k; ++r) row[r] = phi[idx[r]] / var[i];
+    for (int r = 0; r < k; ++r) row[r] = phi[idx[r]] / den[i];
     for (int r = 0; r < k; ++r) {
       for (int c = 0; c < k; ++c) M[r][c] += w[i] * row[r] * row[c];
-      M[r][3] += w[i] * row[r];
+      M[r][3] += w[i] * row[r] * var[i] / den[i];
     }
   }
   /* Gauss-Jordan with partial pivoting on the k x k normal equations, after
@@ -155,7 +160,7 @@ static double fit_subset(const double *tau, const double *var, const double *w, 
   double res = 0.0;
   for (size_t i = 0; i < n; ++i) {
     double model = a[0] / tau[i] + a[1] + a[2] * tau[i];
-    double d = model / var[i] - 1.0;
+    double d = (model - var[i]) / den[i];
     res += w[i] * d * d;
   }
   return res;
@@ -179,9 +184,9 @@ int mocap_allan_fit_curve(const double *tau, const double *adev, size_t n_tau, s
   fit->bias_instability = adev[imin] / MOCAP_ALLAN_BIAS_FACTOR;
   fit->tau_bias = tau[imin];
 
-  double *var = malloc(3 * n_tau * sizeof(double));
+  double *var = malloc(4 * n_tau * sizeof(double));
   if (!var) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "allan: out of memory");
-  double *w = var + n_tau, *tt = w + n_tau;
+  double *w = var + n_tau, *tt = w + n_tau, *den = tt + n_tau;
   size_t n = 0;
   double tau_lo = opt->fit_min_samples / rate_hz;
   for (size_t i = 0; i < n_tau; ++i) {
@@ -198,14 +203,27 @@ int mocap_allan_fit_curve(const double *tau, const double *adev, size_t n_tau, s
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
                            "allan: fewer than 3 cluster times of at least %g samples", opt->fit_min_samples);
   }
+  /* Relative residuals against the measured variances favour the points
+   * that came out low, and so bias the fit low; a few passes that measure the
+   * residuals against the previous fit's model instead remove that
+   * (iteratively reweighted least squares). */
+  memcpy(den, var, n * sizeof(double));
   double best = -1.0, a_best[3] = {0, 0, 0};
-  for (unsigned mask = 1; mask < 8; ++mask) {
-    double a[3];
-    double r = fit_subset(tt, var, w, n, mask, a);
-    if (r < 0.0 || a[0] < 0.0 || a[1] < 0.0 || a[2] < 0.0) continue;
-    if (best < 0.0 || r < best) {
-      best = r;
-      memcpy(a_best, a, sizeof a);
+  for (int pass = 0; pass < MOCAP__ALLAN_FIT_PASSES; ++pass) {
+    best = -1.0;
+    for (unsigned mask = 1; mask < 8; ++mask) {
+      double a[3];
+      double r = fit_subset(tt, var, den, w, n, mask, a);
+      if (r < 0.0 || a[0] < 0.0 || a[1] < 0.0 || a[2] < 0.0) continue;
+      if (best < 0.0 || r < best) {
+        best = r;
+        memcpy(a_best, a, sizeof a);
+      }
+    }
+    if (best < 0.0) break;
+    for (size_t i = 0; i < n; ++i) {
+      double model = a_best[0] / tt[i] + a_best[1] + a_best[2] * tt[i];
+      den[i] = model > 0.0 ? model : var[i];
     }
   }
   free(var);
