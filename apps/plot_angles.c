@@ -185,7 +185,7 @@ int plot_angles_main(int argc, char **argv) {
     PLFLT lwid[4] = {2.0, 2.0, 2.0, 1.5};
     PLFLT lw, lh;
     pllegend(&lw, &lh, 0, PL_POSITION_RIGHT | PL_POSITION_OUTSIDE, 0.01, 0.0, 0.035, PLOT_BG,
-             PLOT_FG, PLOT_SOLID, 0, 0, ref ? 4 : 3, opts, 0.5, 0.7, 1.6, 0.0, tcol, texts, NULL, NULL, NULL,
+             PLOT_FG, PLOT_SOLID, 0, 0, ref ? 4 : 3, opts, 0.5, ncol == 2 ? 0.7 : 0.85, 1.6, 0.0, tcol, texts, NULL, NULL, NULL,
              NULL, lcol, lsty, lwid, NULL, NULL, NULL, NULL);
   }
   if (plot_end(&o, &err) != MOCAP_OK) {
