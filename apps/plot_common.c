@@ -143,3 +143,13 @@ void plot_line(const double *x, size_t x_stride, const double *y, size_t y_strid
   free(bx);
   free(by);
 }
+
+/* Under LeakSanitizer (the MOCAP_SANITIZE build), fontconfig's font cache and
+ * the driver loader libltdl, both loaded by PLplot's cairo drivers, keep
+ * allocations to the end of the process by design; they are not leaks of
+ * ours. LSan calls this hook for its default suppressions; outside a
+ * sanitizer build nothing calls it. */
+const char *__lsan_default_suppressions(void);
+const char *__lsan_default_suppressions(void) { return "leak:libfontconfig.so\nleak:libltdl.so\n"; }
+const char *__lsan_default_options(void);
+const char *__lsan_default_options(void) { return "print_suppressions=0"; }

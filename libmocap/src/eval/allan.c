@@ -265,6 +265,8 @@ int mocap_allan_recording(const mocap_recording *rec, const char *sensor, const 
     if (!count) return mocap_error_set(err, MOCAP_E_INVALID, file, 0, "sensor '%s' is not in the recording", sensor);
   }
   if (count == 0) return mocap_error_set(err, MOCAP_E_INVALID, file, 0, "the recording has no sensors");
+  if (!(rec->rate_hz > 0.0) || !isfinite(rec->rate_hz))
+    return mocap_error_set(err, MOCAP_E_INVALID, file, 0, "SamplingFrequency must be > 0 (got %g)", rec->rate_hz);
   double duration = (double)rec->n_samples / rec->rate_hz;
   if (duration < opt->min_duration_s)
     return mocap_error_set(err, MOCAP_E_INVALID, file, 0,
