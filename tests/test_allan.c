@@ -266,6 +266,23 @@ START_TEST(test_app) {
                    0);
   free(err);
 
+  /* One sensor: 6 curves, and its own densities in noise.json. */
+  char one[4096];
+  snprintf(one, sizeof one, "%s/one", dir);
+  ck_assert_int_eq(tu_run_app(&err, "allan -q --recording %s --body lower_body --out %s --sensor r_foot_imu --plot %s/one.svg", rec, one, dir), 0);
+  free(err);
+  char *op = tu_path(one, "allan.tsv");
+  ck_assert_int_eq(mocap_table_read(op, &t, &e), MOCAP_OK);
+  ck_assert_uint_eq(t->n_cols, 7);
+  ck_assert_int_eq(mocap_table_find(t, "r_foot_imu.acc_z"), 6);
+  mocap_table_destroy(&t);
+  free(op);
+  snprintf(one, sizeof one, "%s/one.svg", dir);
+  char *svg = tu_read_file(one);
+  ck_assert_ptr_nonnull(svg);
+  ck_assert_ptr_nonnull(strstr(svg, "<svg"));
+  free(svg);
+
   /* Errors: unknown sensor, too short, bad figure type; nothing written. */
   char bad[4096];
   snprintf(bad, sizeof bad, "%s/bad", dir);
