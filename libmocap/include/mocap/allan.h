@@ -18,9 +18,11 @@
  *   rate random walk K (unit/s/sqrt(Hz)): sigma = K sqrt(tau / 3), the +1/2
  *     slope line, read at tau = 3 s.
  * N and K come from one fit of the model sigma^2 = N^2/tau + C + K^2 tau/3 to
- * the whole curve, with non-negative coefficients, each point weighted by the
- * number of independent clusters behind it (the relative uncertainty of an
- * Allan variance estimate is about 1/sqrt(n/m)). The constant C stands in for
+ * the curve (from fit_min_samples on), with non-negative coefficients, each
+ * point weighted by the number of independent clusters behind it (the
+ * relative uncertainty of an Allan variance estimate is about 1/sqrt(n/m)),
+ * residuals relative to the previous pass's model (reweighted least squares,
+ * which avoids the low bias of dividing by the measured values). The constant C stands in for
  * the flat bias-instability part of the curve so that it does not bend the two
  * lines. Units: N is the noise density of the signal, the value the estimator's
  * mocap_noise gyro_density / acc_density expect.
