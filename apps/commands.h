@@ -17,7 +17,9 @@
   X("calibrate", cmd_calibrate, "calibrate sensor orientations, offsets and segment lengths")     \
   X("batch", cmd_batch, "solve many recordings (manifest or folder), resumable, sharded")       \
   X("batch-merge", cmd_batch_merge, "merge the shard summaries of `mocap batch --shard`")         \
-  X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")
+  X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates") \
+  X("allan", cmd_allan, "Allan deviation and noise densities of a static recording")                \
+  X("plot", cmd_plot, "figures: joint angles, stick figures, solver convergence (PNG, SVG, PDF)")
 
 #define APP__DECLARE(name, fn, summary) int fn(int argc, char **argv);
 APP_COMMAND_TABLE(APP__DECLARE)

@@ -41,6 +41,7 @@ set(MOCAP_SOURCES
   src/eval/evaluate.c
   src/calib/seel.c
   src/calib/calib.c
+  src/eval/allan.c
 )
 add_library(mocap ${MOCAP_SOURCES})
 add_library(mocap::mocap ALIAS mocap)

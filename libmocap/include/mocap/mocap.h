@@ -23,6 +23,7 @@
 #include "mocap/bvh.h"
 #include "mocap/evaluate.h"
 #include "mocap/calib.h"
+#include "mocap/allan.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 
