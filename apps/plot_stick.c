@@ -41,6 +41,9 @@ static void help(void) {
       "  --segments FILE   pose table: time, <segment>.px py pz qw qx qy qz\n"
       "  --times T1,T2,..  instants to draw, s (nearest rows)\n"
       "  --every S         one snapshot every S seconds\n"
+      "  --spacing M       draw the poses only: snapshot i at i*M m along the walk,\n"
+      "                    lowest point on the ground (for drifting positions);\n"
+      "                    snapshots then spread evenly in time\n"
       "                    (default: %d snapshots evenly spread along the walk)\n"
       "  --out FILE        .png, .svg or .pdf\n",
       STICK_DEFAULT_SNAPSHOTS);
@@ -74,11 +77,12 @@ int plot_stick_main(int argc, char **argv) {
                                            {"segments", required_argument, 0, 's'},
                                            {"times", required_argument, 0, 't'},
                                            {"every", required_argument, 0, 'e'},
+                                           {"spacing", required_argument, 0, 'S'},
                                            {"out", required_argument, 0, 'o'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *body_arg = NULL, *seg_arg = NULL, *times_arg = NULL, *out = NULL;
-  double every = 0.0;
+  double every = 0.0, spacing = 0.0;
   int c;
   optind = 1;
   opterr = 0;
@@ -88,6 +92,10 @@ int plot_stick_main(int argc, char **argv) {
       case 's': seg_arg = optarg; break;
       case 't': times_arg = optarg; break;
       case 'o': out = optarg; break;
+      case 'S':
+        if (app_parse_double(optarg, &spacing) || !(spacing > 0))
+          return app_usage(CMD, "--spacing: expected metres > 0, got '%s'", optarg);
+        break;
       case 'e':
         if (app_parse_double(optarg, &every) || !(every > 0))
           return app_usage(CMD, "--every: expected seconds > 0, got '%s'", optarg);
@@ -201,7 +209,7 @@ int plot_stick_main(int argc, char **argv) {
       }
       rows[nsnap++] = nearest_row(t, ti, v);
     }
-  } else if (every <= 0 && walking) {
+  } else if (every <= 0 && walking && spacing <= 0) {
     /* By default the snapshots are spread evenly along the walk: at equal
      * steps of the root's position along the walking direction (a
      * standing phase then gives one snapshot, not several on top of each
@@ -291,12 +299,32 @@ int plot_stick_main(int argc, char **argv) {
         size_t idx = (i * ns + s) * per + (size_t)k;
         xs[idx] = dir[0] * pts[k][0] + dir[1] * pts[k][1];
         zs[idx] = pts[k][2];
+      }
+    }
+    /* --spacing: the poses only, root i at i * spacing along the walk and
+     * the snapshot's lowest point on z = 0, whatever the estimated
+     * positions (which drift on real data: docs/plots.md). */
+    double dx = 0.0, dz = 0.0;
+    if (spacing > 0) {
+      double zmin = INFINITY;
+      for (size_t s = 0; s < ns; ++s)
+        for (int k = 0; k <= ndist[s]; ++k) {
+          double z = zs[(i * ns + s) * per + (size_t)k];
+          if (z < zmin) zmin = z;
+        }
+      dx = (double)i * spacing - (dir[0] * root[0] + dir[1] * root[1]);
+      dz = -zmin;
+    }
+    for (size_t s = 0; s < ns; ++s)
+      for (int k = 0; k <= ndist[s]; ++k) {
+        size_t idx = (i * ns + s) * per + (size_t)k;
+        xs[idx] += dx;
+        zs[idx] += dz;
         if (xs[idx] < xlo) xlo = xs[idx];
         if (xs[idx] > xhi) xhi = xs[idx];
         if (zs[idx] < zlo) zlo = zs[idx];
         if (zs[idx] > zhi) zhi = zs[idx];
       }
-    }
   }
   if (!isfinite(xlo) || !isfinite(zlo)) {
     free(ndist);

@@ -40,6 +40,15 @@ mkdir -p "$OUT"
 "$MOCAP" evaluate -q --body lower_body --estimate "$DATA/xsens/S02-Trial-Walk-1.bvh" --reference "$REF" --out "$OUT/eval_mvn"
 "$MOCAP" evaluate -q --body lower_body --estimate "$OUT/device_orientation.tsv" --reference "$REF" --out "$OUT/eval_device"
 
+# 5. the figures: knee angles over the reference (the paper's Fig. 5), stick
+#    figures seen from the side (Fig. 4; poses only, as the estimated positions
+#    drift), and the solver's convergence
+"$MOCAP" plot angles -q --angles "$OUT/eval_libmocap/estimate_joint_angles.tsv" \
+  --reference "$OUT/eval_libmocap/reference_joint_angles.tsv" --joints r_knee,l_knee --out "$OUT/knees.png"
+"$MOCAP" plot stick -q --body "$OUT/body.json" --segments "$OUT/solve/segments.tsv" \
+  --times 12.0,12.3,12.6,12.9,13.2,13.5,13.8,14.1 --spacing 0.7 --out "$OUT/stick.png"
+"$MOCAP" plot convergence -q --summary "$OUT/solve/summary.json" --out "$OUT/convergence.png"
+
 # The table: RMSE (deg) of every joint angle for the three estimates.
 awk -F'\t' '
   FNR == 1 { f++; next }
@@ -51,4 +60,4 @@ awk -F'\t' '
   > "$OUT/real_s02.tsv.tmp"
 mv "$OUT/real_s02.tsv.tmp" "$OUT/real_s02.tsv"
 column -t -s$'\t' "$OUT/real_s02.tsv"
-echo "outputs in $OUT/ (real_s02.tsv, solve/, eval_*/)"
+echo "outputs in $OUT/ (real_s02.tsv, solve/, eval_*/, knees.png, stick.png, convergence.png)"

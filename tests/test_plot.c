@@ -171,7 +171,13 @@ START_TEST(test_stick) {
   free(err);
   ck_assert_int_eq(tu_run_app(&err, "plot stick -q --body lower_body --segments %s/sim/truth_segments.tsv --every 0.5 --out %s/stick.pdf", dir, dir), 0);
   free(err);
-  char *p = path("stick.png");
+  /* Poses only, evenly spaced, whatever the positions. */
+  ck_assert_int_eq(tu_run_app(&err, "plot stick -q --body lower_body --segments %s/sim/truth_segments.tsv --spacing 0.7 --out %s/stick_spaced.png", dir, dir), 0);
+  free(err);
+  char *p = path("stick_spaced.png");
+  assert_png(p);
+  free(p);
+  p = path("stick.png");
   assert_png(p);
   free(p);
   p = path("stick.svg");
@@ -191,6 +197,8 @@ START_TEST(test_stick) {
   assert_fails(1, "missing column 'r_upper_leg.qw'", "s2.png", cmd);
   snprintf(cmd, sizeof cmd, "plot stick --body lower_body --segments %s/sim/truth_segments.tsv --every -1 --out %s/s3.png", dir, dir);
   assert_fails(2, "--every", "s3.png", cmd);
+  snprintf(cmd, sizeof cmd, "plot stick --body lower_body --segments %s/sim/truth_segments.tsv --spacing 0 --out %s/s5.png", dir, dir);
+  assert_fails(2, "--spacing", "s5.png", cmd);
   snprintf(cmd, sizeof cmd, "plot stick --body lower_body --segments %s/sim/truth_segments.tsv --out %s/s4.gif", dir, dir);
   assert_fails(2, "s4.gif", "s4.gif", cmd);
   free(bad);
