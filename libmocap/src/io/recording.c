@@ -47,6 +47,12 @@ enum { K_ACC = 0, K_GYR = 1, K_MAG = 2, N_KINDS = 3 };
 static const char *const KIND_TYPE[N_KINDS] = {"ACCEL", "GYRO", "MAGN"};
 static const char *const KIND_TAG[N_KINDS] = {"ACC", "GYR", "MAG"};
 static const char *const AXIS_NAME[3] = {"x", "y", "z"};
+/* Device strapdown increments: DELTAQ (w, x, y, z) and DELTAV (x, y, z). */
+enum { D_Q = 0, D_V = 1, N_DKINDS = 2 };
+static const char *const DKIND_TYPE[N_DKINDS] = {"DELTAQ", "DELTAV"};
+static const char *const DKIND_TAG[N_DKINDS] = {"DQ", "DV"};
+static const int DKIND_N[N_DKINDS] = {4, 3};
+static const char *const DQ_COMP[4] = {"w", "x", "y", "z"};
 
 /* ------------------------------------------------------------------ paths */
 
@@ -81,6 +87,29 @@ static int kind_of(const char *type) {
   for (int k = 0; k < N_KINDS; ++k)
     if (ieq(type, KIND_TYPE[k])) return k;
   return -1;
+}
+
+static int dkind_of(const char *type) {
+  for (int k = 0; k < N_DKINDS; ++k)
+    if (ieq(type, DKIND_TYPE[k])) return k;
+  return -1;
+}
+
+/* Component index of a DELTAQ (w x y z) or DELTAV (x y z) channel, or -1. */
+static int dcomp_of(int dkind, const char *component) {
+  for (int a = 0; a < DKIND_N[dkind]; ++a)
+    if (ieq(component, dkind == D_Q ? DQ_COMP[a] : AXIS_NAME[a])) return a;
+  return -1;
+}
+
+/* DELTAQ is dimensionless, DELTAV in m/s (no other spelling is converted). */
+static int dunit_ok(int dkind, const char *u) {
+  static const char *const q_ok[] = {"n/a", "arbitrary", "a.u.", "1", "", NULL};
+  static const char *const v_ok[] = {"m/s", "m s^-1", NULL};
+  const char *const *ok = dkind == D_Q ? q_ok : v_ok;
+  for (int i = 0; ok[i]; ++i)
+    if (ieq(u, ok[i])) return 1;
+  return 0;
 }
 
 static int axis_of(const char *component) {
@@ -442,7 +471,8 @@ static int load_all(const char *motion_tsv, loaded *L, double *rate, mocap_error
   }
   /* IMU channels must be real numbers; reference systems may mark missing
    * samples "n/a" (BIDS), read as NaN. */
-  for (size_t c = 0; c < ch->n_channels; ++c) finite[c] = kind_of(ch->type[c]) >= 0;
+  for (size_t c = 0; c < ch->n_channels; ++c)
+    finite[c] = kind_of(ch->type[c]) >= 0 || dkind_of(ch->type[c]) >= 0;
   mocap_table *t = NULL;
   st = mocap__tsv_read(motion_tsv, 0, ch->n_channels, (const char *const *)ch->name, finite,
                        "channels.tsv lists", &t, err);
@@ -500,6 +530,21 @@ int mocap_recording_create(size_t n_sensors, size_t n_samples, double rate_hz,
   return MOCAP_OK;
 }
 
+int mocap_recording_add_deltas(mocap_recording *rec) {
+  if (!rec) return MOCAP_E_INVALID;
+  size_t n = rec->n_sensors * rec->n_samples;
+  if (!rec->dq) {
+    rec->dq = mocap__calloc(n * 4, sizeof *rec->dq);
+    if (!rec->dq) return MOCAP_E_NOMEM;
+    for (size_t i = 0; i < n; ++i) rec->dq[4 * i] = 1.0;
+  }
+  if (!rec->dv) {
+    rec->dv = mocap__calloc(n * 3, sizeof *rec->dv);
+    if (!rec->dv) return MOCAP_E_NOMEM;
+  }
+  return MOCAP_OK;
+}
+
 void mocap_recording_destroy(mocap_recording **rec) {
   if (!rec || !*rec) return;
   mocap_recording *r = *rec;
@@ -508,6 +553,8 @@ void mocap_recording_destroy(mocap_recording **rec) {
   free(r->acc);
   free(r->gyr);
   free(r->mag);
+  free(r->dq);
+  free(r->dv);
   free(r->path);
   free(r);
   *rec = NULL;
@@ -518,11 +565,36 @@ typedef struct tpoint {
   const char *name;
   int col[N_KINDS][3];      /* channel index, -1 if absent */
   double scale[N_KINDS][3]; /* to SI */
+  int dcol[N_DKINDS][4];    /* DELTAQ w x y z, DELTAV x y z channel index, -1 if absent */
   int used;
 } tpoint;
 
 static int kind_count(const tpoint *p, int kind) {
   return (p->col[kind][0] >= 0) + (p->col[kind][1] >= 0) + (p->col[kind][2] >= 0);
+}
+
+static int dkind_count(const tpoint *p, int dk) {
+  int n = 0;
+  for (int a = 0; a < DKIND_N[dk]; ++a) n += p->dcol[dk][a] >= 0;
+  return n;
+}
+
+/* Increments: each set complete, and DELTAQ only with DELTAV (and back). */
+static int check_deltas(const tpoint *p, const char *chan_path, mocap_error *err) {
+  for (int dk = 0; dk < N_DKINDS; ++dk) {
+    int n = dkind_count(p, dk);
+    if (n == 0 || n == DKIND_N[dk]) continue;
+    for (int a = 0; a < DKIND_N[dk]; ++a)
+      if (p->dcol[dk][a] < 0)
+        return mocap_error_set(err, MOCAP_E_PARSE, chan_path, 0, "sensor '%s': %s has no component %s",
+                               p->name, DKIND_TYPE[dk], dk == D_Q ? DQ_COMP[a] : AXIS_NAME[a]);
+  }
+  int hq = dkind_count(p, D_Q) > 0, hv = dkind_count(p, D_V) > 0;
+  if (hq != hv)
+    return mocap_error_set(err, MOCAP_E_PARSE, chan_path, 0,
+                           "sensor '%s': %s channels without %s (increments come in pairs)", p->name,
+                           DKIND_TYPE[hq ? D_Q : D_V], DKIND_TYPE[hq ? D_V : D_Q]);
+  return MOCAP_OK;
 }
 
 /* An incomplete x/y/z triple is an error: "has x, y but no z". */
@@ -559,11 +631,12 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
   /* Group the IMU channels by tracked point, in file order. */
   for (size_t c = 0; c < ch->n_channels; ++c) {
     const char *name = ch->tracked_point[c];
-    int kind = kind_of(ch->type[c]);
+    int kind = kind_of(ch->type[c]), dk = dkind_of(ch->type[c]);
     if (!*name || strcmp(name, "n/a") == 0) {
-      if (kind >= 0) {
+      if (kind >= 0 || dk >= 0) {
         st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c],
-                             "%s channel '%s' has no tracked_point", KIND_TYPE[kind], ch->name[c]);
+                             "%s channel '%s' has no tracked_point",
+                             kind >= 0 ? KIND_TYPE[kind] : DKIND_TYPE[dk], ch->name[c]);
         goto done;
       }
       continue;
@@ -574,7 +647,31 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
       tp[n_tp].name = name;
       for (int k = 0; k < N_KINDS; ++k)
         for (int a = 0; a < 3; ++a) tp[n_tp].col[k][a] = -1;
+      for (int k = 0; k < N_DKINDS; ++k)
+        for (int a = 0; a < 4; ++a) tp[n_tp].dcol[k][a] = -1;
       ++n_tp;
+    }
+    if (dk >= 0) {
+      int comp = dcomp_of(dk, ch->component[c]);
+      if (comp < 0) {
+        st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c], "component '%s' for %s (expected %s)",
+                             ch->component[c], DKIND_TYPE[dk], dk == D_Q ? "w, x, y or z" : "x, y or z");
+        goto done;
+      }
+      if (!dunit_ok(dk, ch->units[c])) {
+        st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c], "unknown unit '%s' for %s (expected %s)",
+                             ch->units[c], DKIND_TYPE[dk], dk == D_Q ? "n/a" : "m/s");
+        goto done;
+      }
+      if (tp[i].dcol[dk][comp] >= 0) {
+        st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, L.line[c],
+                             "duplicate channel: '%s' is %s %s of '%s' like '%s' (line %ld)", ch->name[c],
+                             DKIND_TYPE[dk], ch->component[c], name, ch->name[tp[i].dcol[dk][comp]],
+                             L.line[tp[i].dcol[dk][comp]]);
+        goto done;
+      }
+      tp[i].dcol[dk][comp] = (int)c;
+      continue;
     }
     if (kind < 0) continue;
     int axis = axis_of(ch->component[c]);
@@ -648,13 +745,16 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
                          "no tracked point has both ACCEL and GYRO channels");
     goto done;
   }
-  int with_mag = 1;
+  int with_mag = 1, with_deltas = 1;
   for (size_t j = 0; j < n_pick; ++j) {
     const tpoint *p = &tp[pick[j]];
     for (int k = 0; k < N_KINDS; ++k)
       if ((st = check_triple(p, k, L.chan_path, err))) goto done;
+    if ((st = check_deltas(p, L.chan_path, err))) goto done;
     /* One array for all sensors: magnetometer data only if every sensor has it. */
     if (kind_count(p, K_MAG) != 3) with_mag = 0;
+    /* The same for the increments. */
+    if (dkind_count(p, D_Q) == 0) with_deltas = 0;
   }
 
   {
@@ -666,6 +766,7 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
     for (size_t j = 0; j < n_pick; ++j) names[j] = tp[pick[j]].name;
     st = mocap_recording_create(n_pick, ch->n_samples, rate, names, with_mag, &rec);
     free(names);
+    if (!st && with_deltas) st = mocap_recording_add_deltas(rec);
     if (st) {
       st = mocap_error_set(err, st, motion_tsv, 0, "out of memory");
       goto done;
@@ -720,6 +821,20 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
                                KIND_TYPE[kind]);
           goto done;
         }
+      }
+      if (rec->dq) {
+        double *q = MOCAP_REC_DQ(rec, j, k), *v = MOCAP_REC_DV(rec, j, k);
+        for (int a = 0; a < 4; ++a) q[a] = row[p->dcol[D_Q][a]];
+        for (int a = 0; a < 3; ++a) v[a] = row[p->dcol[D_V][a]];
+        double n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3], nq = sqrt(n2);
+        if (!(fabs(nq - 1.0) <= MOCAP_RECORDING_DQ_UNIT_TOL)) {
+          st = mocap_error_set(err, MOCAP_E_PARSE, motion_tsv, (long)k + 1,
+                               "sensor '%s': DELTAQ has norm %.6g, not a unit quaternion (tolerance %g)",
+                               p->name, nq, MOCAP_RECORDING_DQ_UNIT_TOL);
+          goto done;
+        }
+        if (fabs(n2 - 1.0) > MAG_UNIT_TOL)
+          for (int a = 0; a < 4; ++a) q[a] /= nq;
       }
     }
   }
@@ -781,8 +896,18 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
   if (rec->n_sensors == 0 || rec->n_samples == 0)
     return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "recording has no %s",
                            rec->n_sensors ? "samples" : "sensors");
-  int nk = rec->mag ? 3 : 2;
+  int nk = rec->mag ? 3 : 2, wd = rec->dq && rec->dv;
   const double *src[3] = {rec->acc, rec->gyr, rec->mag};
+  if (wd)
+    for (size_t s = 0; s < rec->n_sensors; ++s)
+      for (int dk = 0; dk < N_DKINDS; ++dk) {
+        const int m = DKIND_N[dk];
+        const double *v = (dk == D_Q ? rec->dq : rec->dv) + s * rec->n_samples * (size_t)m;
+        for (size_t i = 0; i < rec->n_samples * (size_t)m; ++i)
+          if (!isfinite(v[i]))
+            return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "sensor '%s' sample %zu: %s is not finite",
+                                   rec->sensor_names[s], i / (size_t)m, DKIND_TYPE[dk]);
+      }
   for (size_t s = 0; s < rec->n_sensors; ++s)
     for (int k = 0; k < nk; ++k) {
       const double *v = src[k] + s * rec->n_samples * 3;
@@ -812,7 +937,7 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
     snprintf(stem_buf, sizeof stem_buf, "%.*s", (int)(sl < 255 ? sl : 255), stem);
     task_name(stem_buf, task, sizeof task);
   }
-  size_t n_ch = rec->n_sensors * 3 * (size_t)nk;
+  size_t n_ch = rec->n_sensors * (3 * (size_t)nk + (wd ? 7 : 0));
 
   /* motion.json, built with cJSON so the task name is escaped. */
   {
@@ -824,7 +949,9 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
              cJSON_AddNumberToObject(o, "MotionChannelCount", (double)n_ch) &&
              cJSON_AddNumberToObject(o, "ACCELChannelCount", (double)(3 * rec->n_sensors)) &&
              cJSON_AddNumberToObject(o, "GYROChannelCount", (double)(3 * rec->n_sensors)) &&
-             cJSON_AddNumberToObject(o, "MAGNChannelCount", (double)(rec->mag ? 3 * rec->n_sensors : 0));
+             cJSON_AddNumberToObject(o, "MAGNChannelCount", (double)(rec->mag ? 3 * rec->n_sensors : 0)) &&
+             (!wd || (cJSON_AddNumberToObject(o, "DELTAQChannelCount", (double)(4 * rec->n_sensors)) &&
+                      cJSON_AddNumberToObject(o, "DELTAVChannelCount", (double)(3 * rec->n_sensors))));
     json = ok ? cJSON_Print(o) : NULL;
     cJSON_Delete(o);
     if (!json) {
@@ -841,21 +968,34 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
 
   fputs("name\tcomponent\ttype\ttracked_point\tunits\tsampling_frequency\n", f[1].fp);
   static const char *const units[3] = {"m/s^2", "rad/s", "arbitrary"};
-  for (size_t s = 0; s < rec->n_sensors; ++s)
+  for (size_t s = 0; s < rec->n_sensors; ++s) {
     for (int k = 0; k < nk; ++k)
       for (int a = 0; a < 3; ++a)
         fprintf(f[1].fp, "%s_%s_%s\t%s\t%s\t%s\t%s\t%.17g\n", rec->sensor_names[s], KIND_TAG[k],
                 AXIS_NAME[a], AXIS_NAME[a], KIND_TYPE[k], rec->sensor_names[s], units[k],
                 rec->rate_hz);
+    for (int dk = 0; wd && dk < N_DKINDS; ++dk)
+      for (int a = 0; a < DKIND_N[dk]; ++a) {
+        const char *comp = dk == D_Q ? DQ_COMP[a] : AXIS_NAME[a];
+        fprintf(f[1].fp, "%s_%s_%s\t%s\t%s\t%s\t%s\t%.17g\n", rec->sensor_names[s], DKIND_TAG[dk], comp,
+                comp, DKIND_TYPE[dk], rec->sensor_names[s], dk == D_Q ? "n/a" : "m/s", rec->rate_hz);
+      }
+  }
 
   for (size_t i = 0; i < rec->n_samples; ++i) {
     size_t c = 0;
-    for (size_t s = 0; s < rec->n_sensors; ++s)
+    for (size_t s = 0; s < rec->n_sensors; ++s) {
       for (int k = 0; k < nk; ++k) {
         const double *v = src[k] + (s * rec->n_samples + i) * 3;
         for (int a = 0; a < 3; ++a, ++c)
           fprintf(f[2].fp, c + 1 < n_ch ? "%.17g\t" : "%.17g\n", v[a]);
       }
+      for (int dk = 0; wd && dk < N_DKINDS; ++dk) {
+        const int m = DKIND_N[dk];
+        const double *v = (dk == D_Q ? rec->dq : rec->dv) + (s * rec->n_samples + i) * (size_t)m;
+        for (int a = 0; a < m; ++a, ++c) fprintf(f[2].fp, c + 1 < n_ch ? "%.17g\t" : "%.17g\n", v[a]);
+      }
+    }
   }
   for (int i = 0; i < 3; ++i) {
     st = mocap__atomic_commit(&f[i], err);
