@@ -223,7 +223,7 @@ int cmd_import(int argc, char **argv) {
     if (!rec->mag) app_info("  no magnetometer: at least one file has no Mag_* columns\n");
     if (res->gyr_from_dq) app_info("  acc/gyr derived from dv/dq (files without Acc_*/Gyr_*)\n");
     else if (res->has_deltas)
-      app_info("  dq/dv read and validated; the recording carries acc/gyr only (docs/import.md)\n");
+      app_info("  dq/dv written as DELTAQ/DELTAV channels (docs/import.md)\n");
     app_info("recording: %s/%s_motion.tsv\n", out, stem);
     if (ori) app_info("device orientation: %s\n", ori);
   }

@@ -141,7 +141,7 @@ typedef struct mocap_import_result {
   char **skipped;                 /* "<path> (<why>)" */
   size_t n_missing;               /* body sensors left out with allow_missing */
   char **missing;
-  int has_deltas;                 /* every sensor had dq/dv (read and validated; not in the recording) */
+  int has_deltas;                 /* every sensor had dq/dv: rec->dq, rec->dv set (DELTAQ/DELTAV) */
   int gyr_from_dq;                /* acc/gyr were derived from dv/dq (files without Acc_/Gyr_) */
 } mocap_import_result;
 

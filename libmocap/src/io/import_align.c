@@ -286,6 +286,7 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
   }
   st = mocap_recording_create(n_in, n, rate, (const char *const *)names, with_mag, &res->rec);
   if (st) goto nomem;
+  if (with_deltas && mocap_recording_add_deltas(res->rec)) goto nomem;
   if (with_quat) {
     res->device_quat = mocap__calloc(n_in * n * 4, sizeof(double));
     if (!res->device_quat) goto nomem;
@@ -303,6 +304,10 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
       memcpy(MOCAP_REC_GYR(res->rec, j, 0), f->gyr + 3 * off, n * 3 * sizeof(double));
       if (with_mag) memcpy(MOCAP_REC_MAG(res->rec, j, 0), f->mag + 3 * off, n * 3 * sizeof(double));
       if (with_quat) memcpy(res->device_quat + j * n * 4, f->quat + 4 * off, n * 4 * sizeof(double));
+      if (with_deltas) {
+        memcpy(MOCAP_REC_DQ(res->rec, j, 0), f->dq + 4 * off, n * 4 * sizeof(double));
+        memcpy(MOCAP_REC_DV(res->rec, j, 0), f->dv + 3 * off, n * 3 * sizeof(double));
+      }
       mocap_import_report *r = &res->reports[j];
       r->path = mocap__strdup(f->path);
       r->device_id = mocap__strdup(f->device_id);
