@@ -23,6 +23,8 @@ static void help(void) {
       "  --no-hinge           drop the hinge term (eq. 5)\n"
       "  --no-mean-acc        drop the mean-acceleration model (section 4.2)\n"
       "  --init I             kinematic (default) | zero (the paper's)\n"
+      "  --imu-input W        auto (default: the device increments DELTAQ/DELTAV when the\n"
+      "                       recording has them) | increments | raw (acc/gyr)\n"
       "  --max-iterations N   (default %d; ceres-*: 4 N per Ceres solve)\n"
       "  --step-tol X         stop when the last step's largest component is below X (default %g)\n"
       "  --cost-tol X         ... or the cost changed by less than X relative (default %g)\n"
@@ -113,6 +115,7 @@ int cmd_solve(int argc, char **argv) {
                                            {"no-hinge", no_argument, 0, 'H'},
                                            {"no-mean-acc", no_argument, 0, 'M'},
                                            {"init", required_argument, 0, 'i'},
+                                           {"imu-input", required_argument, 0, 'W'},
                                            {"max-iterations", required_argument, 0, 'I'},
                                            {"step-tol", required_argument, 0, 'T'},
                                            {"cost-tol", required_argument, 0, 'C'},
@@ -182,6 +185,12 @@ int cmd_solve(int argc, char **argv) {
         if (app_parse_double(optarg, &go.constraint_tol) || !(go.constraint_tol > 0))
           return app_usage("solve", "--constraint-tol: expected a number > 0, got '%s'", optarg);
         break;
+      case 'W':
+        if (strcmp(optarg, "auto") == 0) eo.imu_input = MOCAP_IMU_INPUT_AUTO;
+        else if (strcmp(optarg, "increments") == 0) eo.imu_input = MOCAP_IMU_INPUT_INCREMENTS;
+        else if (strcmp(optarg, "raw") == 0) eo.imu_input = MOCAP_IMU_INPUT_RAW;
+        else return app_usage("solve", "--imu-input: unknown '%s' (auto, increments, raw)", optarg);
+        break;
       case 'D':
         if (app_parse_double(optarg, &go.damping) || go.damping < 0)
           return app_usage("solve", "--damping: expected a number >= 0, got '%s'", optarg);
@@ -221,6 +230,7 @@ int cmd_solve(int argc, char **argv) {
   }
   for (size_t i = 0; i < rec->n_ignored; ++i)
     app_info("note: tracked point '%s' is not a sensor of the body; ignored\n", rec->ignored[i]);
+  if (rec->dq && eo.imu_input != MOCAP_IMU_INPUT_RAW) app_info("IMU input: device increments (DELTAQ/DELTAV)\n");
   double setup = app_now() - t0;
   mocap_gn_summary sum;
   mocap_ceres_summary csum;

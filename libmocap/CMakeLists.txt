@@ -14,6 +14,7 @@ set(MOCAP_SOURCES
   src/io/import_align.c
   src/preint/preint.c
   src/preint/chain.c
+  src/preint/deltas.c
   src/problem/problem.c
   src/problem/check.c
   src/solvers/gn/layout.c

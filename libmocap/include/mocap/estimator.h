@@ -72,6 +72,15 @@ typedef enum mocap_init_kind {
 #define MOCAP_ESTIMATOR_STILL_GYRO_TOL 0.15   /* rad/s: max deviation from the mean rate to count as still */
 #define MOCAP_ESTIMATOR_DR_S 10.0            /* s of dead reckoning of the root in the initial point */
 
+/* What the pre-integration is built from (docs/preintegration.md): the
+ * recording's device increments DELTAQ/DELTAV when it has them (auto), always
+ * them (an error when absent), or always the accelerometer and gyroscope. */
+typedef enum mocap_imu_input {
+  MOCAP_IMU_INPUT_AUTO = 0,
+  MOCAP_IMU_INPUT_INCREMENTS = 1,
+  MOCAP_IMU_INPUT_RAW = 2
+} mocap_imu_input;
+
 typedef struct mocap_estimator_options {
   double rate_hz;           /* 1/T; must divide the IMU rate */
   int use_hinge;            /* eq. 5 on hinge joints */
@@ -79,6 +88,7 @@ typedef struct mocap_estimator_options {
   mocap_init_kind init;
   double still_s;           /* seconds at the start used to initialise biases and orientations */
   mocap_noise noise;
+  mocap_imu_input imu_input; /* default MOCAP_IMU_INPUT_AUTO */
 } mocap_estimator_options;
 
 MOCAP_API mocap_estimator_options mocap_estimator_options_default(void);

@@ -77,6 +77,23 @@ MOCAP_API int mocap_preint_compute(const mocap_preint_options *opt, const double
                                    const double *acc, size_t n_samples, mocap_preint **out,
                                    mocap_error *err);
 
+/* How far from 1 the norm of a device orientation increment may be. */
+#define MOCAP_PREINT_DQ_UNIT_TOL 1e-3
+
+/* Pre-integrates one sensor from the device's own strapdown increments
+ * (Xsens SDI "dq"/"dv", recording.h DELTAQ/DELTAV): dq is [n_samples][4]
+ * (q^{S_{j-1} S_j}, [w,x,y,z]), dv is [n_samples][3] (m/s, specific-force
+ * velocity increment in S_{j-1}), row j covering [t_{j-1}, t_j]; interval i
+ * uses rows i k + 1 .. (i+1) k (row 0 is not used). Same intervals, bias
+ * model (dq_j (x) Exp(-b_lin h) per sample), Jacobians and covariance layout
+ * as mocap_preint_compute; dq and dv are exact given exact increments, dp is
+ * second order in h = 1/f_imu (docs/preintegration.md). Errors: as
+ * mocap_preint_compute, plus a non-finite value or a dq whose norm is off 1
+ * by more than MOCAP_PREINT_DQ_UNIT_TOL (naming the sample). */
+MOCAP_API int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *dq,
+                                          const double *dv, size_t n_samples, mocap_preint **out,
+                                          mocap_error *err);
+
 /* k from the two rates, or 0 with err set when T = k/f_imu has no whole k. */
 MOCAP_API size_t mocap_preint_ratio(double imu_rate_hz, double opt_rate_hz, mocap_error *err);
 

@@ -78,6 +78,9 @@ int mocap_estimator_options_validate(const mocap_estimator_options *o, mocap_err
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "still window must be >= 0 s (got %g)", o->still_s);
   if (o->init != MOCAP_INIT_KINEMATIC && o->init != MOCAP_INIT_ZERO)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "unknown initialisation %d", (int)o->init);
+  if (o->imu_input != MOCAP_IMU_INPUT_AUTO && o->imu_input != MOCAP_IMU_INPUT_INCREMENTS &&
+      o->imu_input != MOCAP_IMU_INPUT_RAW)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "unknown imu_input %d", (int)o->imu_input);
   return mocap_noise_validate(&o->noise, err);
 }
 
@@ -364,8 +367,18 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
     memcpy(po.gyro_bias, e->bias0 + 3 * s, sizeof po.gyro_bias);
     po.gyro_noise_density = opt.noise.gyro_density;
     po.acc_noise_density = opt.noise.acc_density;
-    if ((st = mocap_preint_compute(&po, MOCAP_REC_GYR(rec, s, 0), MOCAP_REC_ACC(rec, s, 0), rec->n_samples, &e->pi[s],
-                                   err))) {
+    /* The device's own increments (imu_input, docs/preintegration.md) or acc/gyr. */
+    int use_inc = opt.imu_input == MOCAP_IMU_INPUT_INCREMENTS ||
+                  (opt.imu_input == MOCAP_IMU_INPUT_AUTO && rec->dq && rec->dv);
+    if (use_inc && !(rec->dq && rec->dv)) {
+      st = mocap_error_set(err, MOCAP_E_INVALID, path, 0,
+                           "imu_input is 'increments' but the recording has no DELTAQ/DELTAV channels");
+      goto fail;
+    }
+    if ((st = use_inc ? mocap_preint_compute_deltas(&po, MOCAP_REC_DQ(rec, s, 0), MOCAP_REC_DV(rec, s, 0),
+                                                    rec->n_samples, &e->pi[s], err)
+                      : mocap_preint_compute(&po, MOCAP_REC_GYR(rec, s, 0), MOCAP_REC_ACC(rec, s, 0), rec->n_samples,
+                                             &e->pi[s], err))) {
       char msg[MOCAP_ERROR_MAX];
       snprintf(msg, sizeof msg, "%s", err ? err->msg : "");
       mocap_error_set(err, st, path, 0, "sensor '%s': %s", rec->sensor_names[s], msg);

@@ -1,0 +1,238 @@
+/* deltas.c: pre-integration from the device's own strapdown increments
+ * (Xsens SDI output: per-sample orientation increment dq and velocity
+ * increment dv, coning and sculling compensated on the device), the way Kok
+ * et al. (2014) used them. Contract in mocap/preint.h
+ * (mocap_preint_compute_deltas), method and error order in
+ * docs/preintegration.md ("Pre-integration from device increments").
+ *
+ * Input rows (recording.h): row j holds the increment over the sample period
+ * [t_{j-1}, t_j]:
+ *   dq_j = q^{S_{j-1} S_j}                  unit quaternion [w,x,y,z]
+ *   dv_j = int R^{S_{j-1} S_tau} f_tau dtau  m/s, specific force, gravity included
+ * Interval i = [t_{ik}, t_{(i+1)k}] uses rows ik+1 .. (i+1)k; row 0 is unused.
+ *
+ * Bias: the device integrated the raw rate, so the bias at linearisation b_lin
+ * is removed per sample to first order: dq_j(b) = dq_j (x) Exp(-b h), h = 1/f_imu.
+ * dv_j is left as is (the gyroscope bias moves it by O(|b| |f| h^2)).
+ *
+ * Composition (all in S_t, the frame at the start of the interval), with
+ * Dq_0 = 1, Dv_0 = Dp_0 = 0 and R_j = R(Dq before row j):
+ *   Dv += R_j dv_j                exact given exact increments
+ *   Dp += Dv_old h + R_j dv_j h/2 trapezoid on the velocity: O(h^3) per sample,
+ *                                 O(T h^2) per interval (second order)
+ *   Dq  = Dq (x) dq_j(b_lin)      exact
+ * Units: s, m/s, m. Gravity never enters here; the dynamics add it. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/util.h"
+#include "mocap/preint.h"
+#include "mocap/quat.h"
+#include "mocap/vec3.h"
+
+/* P <- A P A^T + Q for the 9x9 error-state covariance [dtheta, dv, dp]
+ * (the same as in preint.c, kept private to each file). */
+static void cov_propagate9(double P[81], const double A[81], const double Q[81]) {
+  double AP[81];
+  for (int i = 0; i < 9; ++i)
+    for (int j = 0; j < 9; ++j) {
+      double s = 0.0;
+      for (int l = 0; l < 9; ++l) s += A[9 * i + l] * P[9 * l + j];
+      AP[9 * i + j] = s;
+    }
+  for (int i = 0; i < 9; ++i)
+    for (int j = 0; j < 9; ++j) {
+      double s = Q[9 * i + j];
+      for (int l = 0; l < 9; ++l) s += AP[9 * i + l] * A[9 * j + l];
+      P[9 * i + j] = s;
+    }
+}
+
+static void put_block9(double A[81], int bi, int bj, const double M[9]) {
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) A[9 * (3 * bi + r) + 3 * bj + c] = M[3 * r + c];
+}
+
+/* First bad row of the increments (non-finite, or dq not unit). */
+static int check_deltas(const double *dq, const double *dv, size_t n, mocap_error *err) {
+  for (size_t j = 0; j < n; ++j) {
+    const double *q = dq + 4 * j, *v = dv + 3 * j;
+    for (int a = 0; a < 4; ++a)
+      if (!isfinite(q[a]))
+        return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "sample %zu: dq[%d] is %s", j, a,
+                               isnan(q[a]) ? "NaN" : "infinite");
+    for (int a = 0; a < 3; ++a)
+      if (!isfinite(v[a]))
+        return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "sample %zu: dv[%d] is %s", j, a,
+                               isnan(v[a]) ? "NaN" : "infinite");
+    double nq = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    if (!(fabs(nq - 1.0) <= MOCAP_PREINT_DQ_UNIT_TOL))
+      return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                             "sample %zu: dq has norm %.6g, not a unit quaternion (tolerance %g)", j, nq,
+                             MOCAP_PREINT_DQ_UNIT_TOL);
+  }
+  return MOCAP_OK;
+}
+
+/* Rows i0+1 .. i0+k into one interval. */
+static void deltas_interval(const mocap_preint_options *opt, const double *dqs, const double *dvs, size_t i0,
+                            size_t k, int with_cov, mocap_preint_interval *iv) {
+  const double h = 1.0 / opt->imu_rate_hz, *b = opt->gyro_bias;
+  const double sg2 = opt->gyro_noise_density * opt->gyro_noise_density;
+  const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
+  double Dq[4], Dv[3] = {0, 0, 0}, Dp[3] = {0, 0, 0};
+  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0}, A[81], Q[81];
+  double mb[3] = {-b[0] * h, -b[1] * h, -b[2] * h}, eb[4];
+  mocap_quat_exp(mb, eb);
+  mocap_quat_identity(Dq);
+  memset(iv, 0, sizeof *iv);
+
+  for (size_t j = i0 + 1; j <= i0 + k; ++j) {
+    /* The sample's increment at b_lin, its rotation vector and the
+     * equivalent constant rate and specific force over the sample. */
+    double dq[4], qn[4], phi[3], phih[3], f[3], Rdv[3];
+    memcpy(qn, dqs + 4 * j, sizeof qn);
+    mocap_quat_normalize(qn);
+    mocap_quat_mul(qn, eb, dq);
+    mocap_quat_normalize(dq);
+    mocap_quat_log(dq, phi);
+    mocap_vec3_scale(phi, 0.5, phih);
+    mocap_vec3_scale(dvs + 3 * j, 1.0 / h, f);
+
+    /* Bias Jacobians and covariance: the same first-order (Simpson-type)
+     * step as the RK4 path (preint.c, Forster et al. 2017 appendix), with
+     * the sample's rotation Exp(phi s/h) and f = dv_j / h held over it:
+     *   J_q(s) = Exp(phi s/h)^T J_q - Jr(phi s/h) s,
+     *   J_v += h/6 (G0 + 4 Gm + G1),  J_p += h J_v,old + h^2/6 (G0 + 2 Gm),
+     *   G = -R(s) [f]x J_q(s),  s in {0, h/2, h}. */
+    double qe[4], qh[4], q1[4], qm[4], E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], R0[9], Rm[9], R1[9], fx[9];
+    double M0[9], Mm[9], M1[9], Jqm[9], Jq1[9], G0[9], Gm[9], G1[9];
+    memcpy(qe, dq, sizeof qe);
+    mocap_quat_exp(phih, qh);
+    mocap_quat_to_rotmat(qe, E);
+    mocap_quat_to_rotmat(qh, Eh);
+    mocap_quat_to_rotmat(Dq, R0);
+    mocap_quat_mul(Dq, qh, qm);
+    mocap_quat_to_rotmat(qm, Rm);
+    mocap_quat_mul(Dq, qe, q1);
+    mocap_quat_to_rotmat(q1, R1);
+    mocap_mat3_transpose(E, EtT);
+    mocap_mat3_transpose(Eh, EhT);
+    mocap_so3_right_jacobian(phi, Jr);
+    mocap_so3_right_jacobian(phih, Jrh);
+    mocap_mat3_skew(f, fx);
+    mocap_mat3_mul(R0, fx, M0);
+    mocap_mat3_mul(Rm, fx, Mm);
+    mocap_mat3_mul(R1, fx, M1);
+    mocap_mat3_mul(EhT, Jq, Jqm);
+    mocap_mat3_mul(EtT, Jq, Jq1);
+    for (int i = 0; i < 9; ++i) {
+      Jqm[i] -= 0.5 * h * Jrh[i];
+      Jq1[i] -= h * Jr[i];
+    }
+    mocap_mat3_mul(M0, Jq, G0);
+    mocap_mat3_mul(Mm, Jqm, Gm);
+    mocap_mat3_mul(M1, Jq1, G1);
+    for (int i = 0; i < 9; ++i) {
+      Jp[i] += h * Jv[i] - h * h / 6.0 * (G0[i] + 2.0 * Gm[i]);
+      Jv[i] -= h / 6.0 * (G0[i] + 4.0 * Gm[i] + G1[i]);
+    }
+    memcpy(Jq, Jq1, sizeof Jq);
+
+    if (with_cov) {
+      /* A = [E^T 0 0; Avt I 0; Apt hI I], Avt = -h/6 (M0 + 4 Mm Eh^T + M1 E^T),
+       * Apt = -h^2/6 (M0 + 2 Mm Eh^T); Q from the noise densities with
+       * B_g = [Jr h; -Mm h^2/2; -Mm h^3/6], B_a = [0; R h; R h^2/2]
+       * (preint.c explains each block). */
+      double MEh[9], ME[9], B[9], I3[9], Bg[27];
+      memset(A, 0, sizeof A);
+      memset(Q, 0, sizeof Q);
+      mocap_mat3_identity(I3);
+      mocap_mat3_mul(Mm, EhT, MEh);
+      mocap_mat3_mul(M1, EtT, ME);
+      put_block9(A, 0, 0, EtT);
+      for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
+      put_block9(A, 1, 0, B);
+      for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
+      put_block9(A, 2, 0, B);
+      put_block9(A, 1, 1, I3);
+      for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
+      put_block9(A, 2, 1, B);
+      put_block9(A, 2, 2, I3);
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+          Bg[3 * r + c] = h * Jr[3 * r + c];
+          Bg[3 * (3 + r) + c] = -0.5 * h * h * Mm[3 * r + c];
+          Bg[3 * (6 + r) + c] = -h * h * h / 6.0 * Mm[3 * r + c];
+        }
+      for (int r = 0; r < 9; ++r)
+        for (int c = 0; c < 9; ++c) {
+          double s = 0.0;
+          for (int l = 0; l < 3; ++l) s += Bg[3 * r + l] * Bg[3 * c + l];
+          Q[9 * r + c] = sg2 / h * s;
+        }
+      for (int i = 0; i < 3; ++i) {
+        Q[9 * (3 + i) + 3 + i] += sa2 * h;
+        Q[9 * (3 + i) + 6 + i] += 0.5 * sa2 * h * h;
+        Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
+        Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
+      }
+      cov_propagate9(P, A, Q);
+    }
+
+    /* The increments themselves (file comment). */
+    mocap_quat_rotate(Dq, dvs + 3 * j, Rdv);
+    for (int a = 0; a < 3; ++a) {
+      Dp[a] += h * Dv[a] + 0.5 * h * Rdv[a];
+      Dv[a] += Rdv[a];
+    }
+    mocap_quat_mul(Dq, dq, Dq);
+    mocap_quat_normalize(Dq);
+  }
+
+  iv->dt = (double)k * h;
+  memcpy(iv->dq, Dq, sizeof iv->dq);
+  if (iv->dq[0] < 0.0)
+    for (int i = 0; i < 4; ++i) iv->dq[i] = -iv->dq[i];
+  memcpy(iv->dv, Dv, sizeof iv->dv);
+  memcpy(iv->dp, Dp, sizeof iv->dp);
+  memcpy(iv->J_q, Jq, sizeof Jq);
+  memcpy(iv->J_v, Jv, sizeof Jv);
+  memcpy(iv->J_p, Jp, sizeof Jp);
+  if (with_cov)
+    for (int i = 0; i < 9; ++i)
+      for (int j = 0; j < 9; ++j) iv->cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
+}
+
+int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *dq, const double *dv,
+                                size_t n_samples, mocap_preint **out, mocap_error *err) {
+  if (out) *out = NULL;
+  if (!opt || !dq || !dv || !out)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "mocap_preint_compute_deltas: options, dq, dv and out must not be NULL");
+  int st = mocap_preint_options_validate(opt, err);
+  if (st != MOCAP_OK) return st;
+  size_t k = mocap_preint_ratio(opt->imu_rate_hz, opt->opt_rate_hz, err);
+  if (k == 0) return MOCAP_E_INVALID;
+  if (n_samples < k + 1)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "recording too short: %zu samples, one interval needs %zu", n_samples, k + 1);
+  if ((st = check_deltas(dq, dv, n_samples, err)) != MOCAP_OK) return st;
+
+  size_t n_iv = (n_samples - 1) / k;
+  mocap_preint *p = mocap__calloc(1, sizeof *p);
+  if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
+  p->iv = mocap__calloc(n_iv, sizeof *p->iv);
+  if (!p->iv) {
+    free(p);
+    return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory for %zu intervals", n_iv);
+  }
+  p->k = k;
+  p->n_intervals = n_iv;
+  memcpy(p->bias_lin, opt->gyro_bias, sizeof p->bias_lin);
+  int with_cov = opt->gyro_noise_density > 0.0 && opt->acc_noise_density > 0.0;
+  for (size_t i = 0; i < n_iv; ++i) deltas_interval(opt, dq, dv, i * k, k, with_cov, &p->iv[i]);
+  *out = p;
+  return MOCAP_OK;
+}
