@@ -85,7 +85,7 @@ MOCAP_API int mocap_preint_compute(const mocap_preint_options *opt, const double
  * (q^{S_{j-1} S_j}, [w,x,y,z]), dv is [n_samples][3] (m/s, specific-force
  * velocity increment in S_{j-1}), row j covering [t_{j-1}, t_j]; interval i
  * uses rows i k + 1 .. (i+1) k (row 0 is not used). Same intervals, bias
- * model (dq_j (x) Exp(-b_lin h) per sample), Jacobians and covariance layout
+ * model (dq_j (x) Exp(-Jr(Log dq_j) b_lin h) per sample), Jacobians and covariance layout
  * as mocap_preint_compute; dq and dv are exact given exact increments, dp is
  * second order in h = 1/f_imu (docs/preintegration.md). Errors: as
  * mocap_preint_compute, plus a non-finite value or a dq whose norm is off 1

@@ -12,8 +12,13 @@
  * Interval i = [t_{ik}, t_{(i+1)k}] uses rows ik+1 .. (i+1)k; row 0 is unused.
  *
  * Bias: the device integrated the raw rate, so the bias at linearisation b_lin
- * is removed per sample to first order: dq_j(b) = dq_j (x) Exp(-b h), h = 1/f_imu.
- * dv_j is left as is (the gyroscope bias moves it by O(|b| |f| h^2)).
+ * is removed per sample to first order: for a rate held over the sample,
+ * Exp((w - b) h) = Exp(w h) (x) Exp(-Jr(w h) b h) + O(b^2), hence
+ *   dq_j(b) = dq_j (x) Exp(-Jr(phi_j) b h),  phi_j = Log(dq_j), h = 1/f_imu,
+ * the same first-order model the bias Jacobians below use. Within the sample
+ * the frame error grows as -b s, which turns the specific force by [f]x b s;
+ * integrated over the sample, to first order in b and h:
+ *   dv_j(b) = dv_j + h/2 dv_j x b.
  *
  * Composition (all in S_t, the frame at the start of the interval), with
  * Dq_0 = 1, Dv_0 = Dp_0 = 0 and R_j = R(Dq before row j):
@@ -83,26 +88,32 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
   const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
   double Dq[4], Dv[3] = {0, 0, 0}, Dp[3] = {0, 0, 0};
   double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0}, A[81], Q[81];
-  double mb[3] = {-b[0] * h, -b[1] * h, -b[2] * h}, eb[4];
-  mocap_quat_exp(mb, eb);
   mocap_quat_identity(Dq);
   memset(iv, 0, sizeof *iv);
 
   for (size_t j = i0 + 1; j <= i0 + k; ++j) {
     /* The sample's increment at b_lin, its rotation vector and the
      * equivalent constant rate and specific force over the sample. */
-    double dq[4], qn[4], phi[3], phih[3], f[3], Rdv[3];
+    double dq[4], qn[4], phi[3], phih[3], f[3], Rdv[3], Jr0[9], cb[3], eb[4];
     memcpy(qn, dqs + 4 * j, sizeof qn);
     mocap_quat_normalize(qn);
+    mocap_quat_log(qn, phi);
+    mocap_so3_right_jacobian(phi, Jr0);
+    mocap_mat3_mulv(Jr0, b, cb);
+    mocap_vec3_scale(cb, -h, cb);
+    mocap_quat_exp(cb, eb);
     mocap_quat_mul(qn, eb, dq);
     mocap_quat_normalize(dq);
     mocap_quat_log(dq, phi);
     mocap_vec3_scale(phi, 0.5, phih);
-    mocap_vec3_scale(dvs + 3 * j, 1.0 / h, f);
+    double dvb[3], cr[3];
+    mocap_vec3_cross(dvs + 3 * j, b, cr);
+    mocap_vec3_axpy(dvs + 3 * j, 0.5 * h, cr, dvb);
 
     /* Bias Jacobians and covariance: the same first-order (Simpson-type)
      * step as the RK4 path (preint.c, Forster et al. 2017 appendix), with
-     * the sample's rotation Exp(phi s/h) and f = dv_j / h held over it:
+     * the sample's rotation Exp(phi s/h) and f = Exp(phi/2)^T dv_j / h held
+     * over it:
      *   J_q(s) = Exp(phi s/h)^T J_q - Jr(phi s/h) s,
      *   J_v += h/6 (G0 + 4 Gm + G1),  J_p += h J_v,old + h^2/6 (G0 + 2 Gm),
      *   G = -R(s) [f]x J_q(s),  s in {0, h/2, h}. */
@@ -112,6 +123,11 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
     mocap_quat_exp(phih, qh);
     mocap_quat_to_rotmat(qe, E);
     mocap_quat_to_rotmat(qh, Eh);
+    /* f: dv_j is in S_{j-1}; the rate held over the sample turns it, so the
+     * body-frame force with int R(s) f ds = dv_j is, to second order, dv_j / h
+     * in the mid-sample frame. */
+    mocap_mat3_tmulv(Eh, dvb, f);
+    mocap_vec3_scale(f, 1.0 / h, f);
     mocap_quat_to_rotmat(Dq, R0);
     mocap_quat_mul(Dq, qh, qm);
     mocap_quat_to_rotmat(qm, Rm);
@@ -182,7 +198,7 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
     }
 
     /* The increments themselves (file comment). */
-    mocap_quat_rotate(Dq, dvs + 3 * j, Rdv);
+    mocap_quat_rotate(Dq, dvb, Rdv);
     for (int a = 0; a < 3; ++a) {
       Dp[a] += h * Dv[a] + 0.5 * h * Rdv[a];
       Dv[a] += Rdv[a];
