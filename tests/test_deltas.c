@@ -671,6 +671,22 @@ START_TEST(test_solve_increments) {
   ck_assert_msg(mocap_sim_run(body, &so, &sim, &err) == MOCAP_OK, "%s", err.msg);
   mocap_recording *rec = sim->rec;
   add_increments(rec);
+  {
+    mocap_estimator_options bad = mocap_estimator_options_default();
+    bad.imu_input = (mocap_imu_input)7;
+    mocap_estimator *e = NULL;
+    ck_assert_int_eq(mocap_estimator_create(body, rec, &bad, &e, &err), MOCAP_E_INVALID);
+    ck_assert_ptr_nonnull(strstr(err.msg, "unknown imu_input 7"));
+    ck_assert_ptr_null(e);
+    /* A non-unit increment reaches the estimator only through the API: named with its sensor. */
+    double keep = MOCAP_REC_DQ(rec, 2, 40)[0];
+    MOCAP_REC_DQ(rec, 2, 40)[0] = 2.0;
+    mocap_estimator_options eo = mocap_estimator_options_default();
+    eo.rate_hz = 30.0;
+    ck_assert_int_eq(mocap_estimator_create(body, rec, &eo, &e, &err), MOCAP_E_INVALID);
+    ck_assert_msg(strstr(err.msg, rec->sensor_names[2]) && strstr(err.msg, "sample 40: dq has norm"), "%s", err.msg);
+    MOCAP_REC_DQ(rec, 2, 40)[0] = keep;
+  }
   mocap_table *raw = solve_angles(body, rec, MOCAP_IMU_INPUT_RAW);
   mocap_table *inc = solve_angles(body, rec, MOCAP_IMU_INPUT_INCREMENTS);
   mocap_table *aut = solve_angles(body, rec, MOCAP_IMU_INPUT_AUTO);
