@@ -6,6 +6,8 @@
  * frame S) in m/s^2 ("g" is scaled by MOCAP_G0), gyroscope (angular rate of S,
  * in S) in rad/s ("deg/s" is scaled by pi/180), magnetometer as a unit
  * direction in S (any input unit; each sample is divided by its norm).
+ * Optional device increments: DELTAQ (w x y z, unit quaternion, renormalised
+ * within MOCAP_RECORDING_DQ_UNIT_TOL) and DELTAV (x y z, m/s), as stored.
  * Numbers are parsed by the shared TSV parser in table.c. */
 #define _POSIX_C_SOURCE 200809L
 #include "mocap/recording.h"
