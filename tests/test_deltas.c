@@ -409,7 +409,9 @@ START_TEST(test_recording_round_trip) {
   ck_assert_ptr_nonnull(strstr(ch, "a_imu_DQ_w\tw\tDELTAQ\ta_imu\tn/a\t"));
   ck_assert_ptr_nonnull(strstr(ch, "b_imu_DV_z\tz\tDELTAV\tb_imu\tm/s\t"));
   free(ch);
-  char *js = tu_read_file(tu_path(dir, "sub-1_task-x_tracksys-imu_motion.json"));
+  char *jsp = tu_path(dir, "sub-1_task-x_tracksys-imu_motion.json");
+  char *js = tu_read_file(jsp);
+  free(jsp);
   ck_assert_ptr_nonnull(strstr(js, "\"MotionChannelCount\":\t26"));
   ck_assert_ptr_nonnull(strstr(js, "\"DELTAQChannelCount\":\t8"));
   free(js);
@@ -426,7 +428,9 @@ START_TEST(test_recording_round_trip) {
   ck_assert_int_eq(mocap_recording_load(p2, NULL, &back, &err), MOCAP_OK);
   ck_assert_ptr_null(back->dq);
   ck_assert_ptr_null(back->dv);
-  ch = tu_read_file(tu_path(dir, "sub-2_task-x_tracksys-imu_channels.tsv"));
+  char *ch2 = tu_path(dir, "sub-2_task-x_tracksys-imu_channels.tsv");
+  ch = tu_read_file(ch2);
+  free(ch2);
   ck_assert_ptr_null(strstr(ch, "DELTA"));
   free(ch);
   mocap_recording_destroy(&back);
