@@ -574,7 +574,8 @@ START_TEST(test_import_deltas) {
   ck_assert_int_eq(tu_write_file(map, "AAAA\tpelvis_imu\nBBBB\tr_upper_leg_imu\n"), 0);
   write_mtm_deltas(fa, "AAAA", 100, 60, 1);
   write_mtm_deltas(fb, "BBBB", 102, 60, 1); /* starts 2 packets later: A is cut by 2 */
-  ck_assert_int_eq(tu_run_app(&e, "import -q --body %s --mapping %s --out %s/out --stem sub-1_task-w_tracksys-imu %s %s",
+  ck_assert_int_eq(tu_run_app(&e, "import --body %s --mapping %s --out %s/out --stem sub-1_task-w_tracksys-imu %s %s "
+                                  "2>&1 | grep -q 'dq/dv written as DELTAQ/DELTAV channels'",
                               body, map, dir, fa, fb),
                    0);
   free(e);
