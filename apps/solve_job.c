@@ -255,6 +255,8 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
   if (job->print_info)
     for (size_t i = 0; i < rec->n_ignored; ++i)
       app_info("note: tracked point '%s' is not a sensor of the body; ignored\n", rec->ignored[i]);
+  if (job->print_info && rec->dq && eo.imu_input != MOCAP_IMU_INPUT_RAW)
+    app_info("IMU input: device increments (DELTAQ/DELTAV)\n");
   res->setup_s = app_now() - t0;
   res->steps = mocap_estimator_num_steps(est);
   mocap_gn_summary sum;

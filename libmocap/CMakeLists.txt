@@ -15,6 +15,7 @@ set(MOCAP_SOURCES
   src/io/bvh.c
   src/preint/preint.c
   src/preint/chain.c
+  src/preint/deltas.c
   src/problem/problem.c
   src/problem/check.c
   src/solvers/gn/layout.c
