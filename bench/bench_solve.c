@@ -3,10 +3,16 @@
  * its peak RSS is its own; times are medians over repetitions.
  *
  *   bench_solve [--reps N] [--body lower_body] [--linear-solver riccati|cholmod]
- *               [--case paper|walk37|scaling|all]
+ *               [--case paper|walk37|scaling|fullbody|all] [--durations S,S,...]
+ *               [--max-iterations N] [--mem-limit-gb G]
  *
  * "paper": 7 sensors, 10 s, optimisation at 10 Hz (Kok et al. 2014, sec. 6);
- * "walk37": 37 s walk at 30 Hz; "scaling": 10 s to 10 min at 30 Hz.
+ * "walk37": 37 s walk at 30 Hz; "scaling": 10 s to 10 min at 30 Hz;
+ * "fullbody": the full-body model (17 sensors, 23 segments) at 60 Hz for 1, 2,
+ * 5 and 10 minutes (issue 6, docs/scale.md), IMU 120 Hz unless --imu-rate.
+ * Each child process runs under an address-space limit (--mem-limit-gb,
+ * default 12) so that a case too large for the machine fails with "out of
+ * memory" instead of waking the OOM killer on a shared machine.
  * The IMU rate is 30 Hz for the paper's case (its data rate) and 60 Hz for the
  * others (the 30 Hz optimisation rate must divide it) unless --imu-rate. */
 #define _POSIX_C_SOURCE 200809L
@@ -34,7 +40,8 @@ typedef struct {
   double setup, solve, assemble, linear, search, gnsetup;
   int iterations, converged;
   double peak_mb;
-  size_t steps, vars;
+  size_t steps, vars, workspace;
+  int factorisations;
 } result;
 
 static const char *g_body = "lower_body";
@@ -42,6 +49,9 @@ static double g_imu_rate = 60.0;
 static int g_imu_rate_given = 0;
 static mocap_gn_linear_solver g_ls = MOCAP_GN_AUTO;
 static int g_max_iter = MOCAP_GN_DEFAULT_MAX_ITERATIONS;
+static double g_mem_limit_gb = 12.0;
+static double g_durations[16];
+static int g_n_durations = 0;
 
 static int run_case(double duration, double rate, int reps, result *out) {
   char path[4096];
@@ -95,6 +105,8 @@ static int run_case(double duration, double rate, int reps, result *out) {
     out->converged = sum.converged;
     out->steps = mocap_estimator_num_steps(e);
     out->vars = sum.n_variables;
+    out->workspace = sum.workspace_bytes;
+    out->factorisations = sum.factorisations;
     mocap_estimator_destroy(&e);
   }
   qsort(ts, (size_t)reps, sizeof *ts, cmp_d);
@@ -116,12 +128,20 @@ static int run_case(double duration, double rate, int reps, result *out) {
 }
 
 /* Runs one case in a child; its result and peak RSS come back through a pipe. */
+static int g_in_process = 0;
 static int child_case(double duration, double rate, int reps, result *out) {
+  if (g_in_process) { /* for profilers (valgrind): no fork, no limit */
+    memset(out, 0, sizeof *out);
+    return run_case(duration, rate, reps, out);
+  }
   int fd[2];
   if (pipe(fd)) return 1;
   pid_t pid = fork();
   if (pid == 0) {
     close(fd[0]);
+    struct rlimit lim;
+    lim.rlim_cur = lim.rlim_max = (rlim_t)(g_mem_limit_gb * 1073741824.0);
+    setrlimit(RLIMIT_AS, &lim);
     result r;
     memset(&r, 0, sizeof r);
     int st = run_case(duration, rate, reps, &r);
@@ -152,6 +172,21 @@ static void row(const char *name, double dur, double rate, const result *r) {
   fflush(stdout);
 }
 
+static void fb_header(void) {
+  printf("| minutes | steps | variables | iterations | factorisations | setup s | solve s | total s | assembly s | linear s | s per factorisation | ms/step/factorisation | solver workspace MB | peak MB | peak MB per minute |\n");
+  printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+}
+
+static void fb_row(double dur, const result *r) {
+  int nf = r->factorisations > 0 ? r->factorisations : 1;
+  printf("| %.0f | %zu | %zu | %d%s | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.3f | %.4f | %.0f | %.0f | %.0f |\n", dur / 60.0,
+         r->steps, r->vars, r->iterations, r->converged ? "" : " (not converged)", r->factorisations, r->setup, r->solve,
+         r->setup + r->solve, r->assemble, r->linear, (r->assemble + r->linear) / nf,
+         1e3 * (r->assemble + r->linear) / nf / (double)r->steps, (double)r->workspace / 1048576.0, r->peak_mb,
+         r->peak_mb / (dur / 60.0));
+  fflush(stdout);
+}
+
 int main(int argc, char **argv) {
   int reps = 5;
   const char *which = "all";
@@ -161,18 +196,30 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[i], "--body") && i + 1 < argc) g_body = argv[++i];
     else if (!strcmp(argv[i], "--imu-rate") && i + 1 < argc) g_imu_rate = atof(argv[++i]), g_imu_rate_given = 1;
     else if (!strcmp(argv[i], "--max-iterations") && i + 1 < argc) g_max_iter = atoi(argv[++i]);
+    else if (!strcmp(argv[i], "--in-process")) g_in_process = 1;
+    else if (!strcmp(argv[i], "--mem-limit-gb") && i + 1 < argc) g_mem_limit_gb = atof(argv[++i]);
+    else if (!strcmp(argv[i], "--durations") && i + 1 < argc) {
+      char *p = argv[++i], *end = NULL;
+      g_n_durations = 0;
+      while (*p && g_n_durations < 16) {
+        double d = strtod(p, &end);
+        if (end == p || !(d > 0)) break;
+        g_durations[g_n_durations++] = d;
+        p = *end == ',' ? end + 1 : end;
+      }
+    }
     else if (!strcmp(argv[i], "--linear-solver") && i + 1 < argc) {
       ++i;
       g_ls = !strcmp(argv[i], "cholmod") ? MOCAP_GN_CHOLMOD : !strcmp(argv[i], "riccati") ? MOCAP_GN_RICCATI : MOCAP_GN_AUTO;
     } else {
-      fprintf(stderr, "usage: bench_solve [--reps N] [--case paper|walk37|scaling|all] [--body NAME] [--imu-rate HZ] [--linear-solver riccati|cholmod] [--max-iterations N]\n");
+      fprintf(stderr, "usage: bench_solve [--reps N] [--case paper|walk37|scaling|fullbody|all] [--body NAME] [--imu-rate HZ] [--linear-solver riccati|cholmod] [--max-iterations N] [--durations S,S,...] [--mem-limit-gb G] [--in-process]\n");
       return 2;
     }
   }
   if (reps < 1) reps = 1;
   printf("libmocap bench_solve: body %s, IMU %g Hz (paper's case: 30 Hz), MTw noise, seed 1, linear solver %s, median of %d, at most %d iterations\n\n",
          g_body, g_imu_rate, mocap_gn_linear_solver_name(g_ls), reps, g_max_iter);
-  header();
+  if (strcmp(which, "fullbody")) header();
   result r;
   int bad = 0;
   if (!strcmp(which, "paper") || !strcmp(which, "all")) {
@@ -187,11 +234,35 @@ int main(int argc, char **argv) {
     if (child_case(37, 30, reps, &r) == 0) row("walk 37 s at 30 Hz", 37, 30, &r); else bad = 1;
   }
   if (!strcmp(which, "scaling") || !strcmp(which, "all")) {
-    const double d[] = {10, 30, 60, 120, 300, 600};
-    for (size_t i = 0; i < sizeof d / sizeof d[0]; ++i) {
+    const double d0[] = {10, 30, 60, 120, 300, 600};
+    const double *d = g_n_durations ? g_durations : d0;
+    size_t nd = g_n_durations ? (size_t)g_n_durations : sizeof d0 / sizeof d0[0];
+    for (size_t i = 0; i < nd; ++i) {
       int rr = d[i] > 100 ? 1 : reps;
       if (child_case(d[i], 30, rr, &r) == 0) row("scaling", d[i], 30, &r); else bad = 1;
     }
+  }
+  if (!strcmp(which, "fullbody")) {
+    /* Issue 6: the full body at a 60 Hz optimisation rate, one repetition. */
+    const double d0[] = {60, 120, 300, 600};
+    const double *d = g_n_durations ? g_durations : d0;
+    size_t nd = g_n_durations ? (size_t)g_n_durations : sizeof d0 / sizeof d0[0];
+    const char *keep_body = g_body;
+    double keep_rate = g_imu_rate;
+    g_body = "full_body";
+    if (!g_imu_rate_given) g_imu_rate = 120.0;
+    printf("\nfull body, optimisation at 60 Hz, IMU %g Hz, address-space limit %g GB per case\n\n", g_imu_rate,
+           g_mem_limit_gb);
+    fb_header();
+    for (size_t i = 0; i < nd; ++i) {
+      if (child_case(d[i], 60, 1, &r) == 0) fb_row(d[i], &r);
+      else {
+        printf("| %.0f | failed (see stderr: out of memory under the limit?) |\n", d[i] / 60.0);
+        bad = 1;
+      }
+    }
+    g_body = keep_body;
+    g_imu_rate = keep_rate;
   }
   return bad;
 }

@@ -1,5 +1,8 @@
 /* test_kkt.c: the Gauss-Newton solver's CHOLMOD KKT back end
- * (solvers/gn/kkt_cholmod.c). Small problems are built with the public
+ * (solvers/gn/kkt_cholmod.c), and the structured (Riccati) back end's
+ * chunked mode (solvers/gn/riccati.c: checkpoints and re-factorisation when
+ * the stages exceed its memory budget) against its all-in-memory mode and
+ * against CHOLMOD. Small problems are built with the public
  * problem API from test cost terms whose tangent Jacobians the test knows;
  * the back end's [dx; nu] is compared with a dense LU solve of the same KKT
  * system
@@ -18,6 +21,7 @@
 #include <mocap/problem.h>
 
 #include "solvers/gn/layout.h"
+#include "solvers/gn/riccati.h"
 #include "test_util.h"
 
 /* Agreement of the sparse and the dense solution, relative to its norm. */
@@ -673,6 +677,126 @@ START_TEST(test_banded_large_timing) {
 }
 END_TEST
 
+/* ---- the Riccati back end's chunked mode ---- */
+
+static mocap_estimator *lower_body_estimator(double duration, double opt_rate, unsigned seed) {
+  char *path = tu_src("models/lower_body.json");
+  mocap_body *body = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
+  free(path);
+  mocap_sim_options so = mocap_sim_options_default();
+  so.duration_s = duration;
+  so.imu_rate_hz = 60.0;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = seed;
+  mocap_sim_result *res = NULL;
+  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_estimator_options eo = mocap_estimator_options_default();
+  eo.rate_hz = opt_rate;
+  mocap_estimator *e = NULL;
+  ck_assert_msg(mocap_estimator_create(body, res->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_sim_destroy(&res);
+  mocap_body_destroy(&body);
+  return e;
+}
+
+/* Applies x <- x [+] dx on every free block (the solver's update). */
+static void apply_step(mocap_problem *p, const mocap__layout *L, const double *dx) {
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    if (L->var_off[b] < 0) continue;
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    const double *d = dx + L->var_off[b];
+    if (bi.type == MOCAP_BLOCK_QUATERNION) {
+      double q[4];
+      mocap_quat_plus(bi.values, d, q);
+      mocap_quat_normalize(q);
+      memcpy(bi.values, q, sizeof q);
+    } else {
+      for (int i = 0; i < bi.size; ++i) bi.values[i] += d[i];
+    }
+  }
+}
+
+/* Budgets from "3 stage buffers" to "all but a few stages": the chunked
+ * back end gives the all-in-memory back end's step, multipliers, cost and
+ * primal-dual residual (the same operations on the same inputs: equal to
+ * round-off), and CHOLMOD's step, over three Gauss-Newton steps. */
+START_TEST(test_riccati_chunks_match) {
+  mocap_estimator *e = lower_body_estimator(3.0, 10.0, 5);
+  mocap_problem *p = mocap_estimator_problem(e);
+  mocap__layout L;
+  ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__kkt_riccati *full = NULL;
+  mocap__kkt_cholmod *chol = NULL;
+  ck_assert_int_eq(mocap__kkt_riccati_create(p, &L, &full), MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_cholmod_create(p, &L, &chol), MOCAP_OK);
+  const int S = mocap__kkt_riccati_chunk(full);
+  ck_assert_int_eq(S, (int)mocap_estimator_num_steps(e));
+  const size_t budgets[] = {1, 700000, 1500000};
+  mocap__kkt_riccati *ch[3] = {NULL, NULL, NULL};
+  for (int i = 0; i < 3; ++i) {
+    ck_assert_int_eq(mocap__kkt_riccati_create_budget(p, &L, budgets[i], &ch[i]), MOCAP_OK);
+    int K = mocap__kkt_riccati_chunk(ch[i]);
+    printf("riccati chunks: budget %zu bytes: %d of %d stages per chunk, %zu bytes (all stages: %zu)\n", budgets[i], K,
+           S, mocap__kkt_riccati_bytes(ch[i]), mocap__kkt_riccati_bytes(full));
+    ck_assert_int_ge(K, 1);
+    ck_assert_int_lt(K, S);
+    ck_assert_uint_lt(mocap__kkt_riccati_bytes(ch[i]), mocap__kkt_riccati_bytes(full));
+  }
+  ck_assert_int_eq(mocap__kkt_riccati_chunk(ch[0]), 1);
+  size_t nv = L.n_var, nc = L.n_con;
+  double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
+  double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
+  double *dxc = calloc(nv, sizeof *dxc), *nuc = calloc(nc + 1, sizeof *nuc);
+  double *nut = calloc(nc + 1, sizeof *nut);
+  for (int it = 0; it < 3; ++it) {
+    const double reg = 1e-9;
+    double c0, v0, c1, v1, pd0, pd1;
+    ck_assert_int_eq(mocap__kkt_riccati_factor(full, reg, &c0, &v0), MOCAP_OK);
+    for (size_t i = 0; i < nc; ++i) nut[i] = 0.5 * nu0[i] + 1e-3 * (double)(i % 7);
+    ck_assert_int_eq(mocap__kkt_riccati_pd_norm(full, nut, &pd0), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_step(full, dx0, nu0), MOCAP_OK);
+    /* The step consumes the factorisation. */
+    ck_assert_int_eq(mocap__kkt_riccati_step(full, dx0, nu0), MOCAP_E_INVALID);
+    double mx = 0, mn = 0;
+    for (size_t i = 0; i < nv; ++i) mx = fmax(mx, fabs(dx0[i]));
+    for (size_t i = 0; i < nc; ++i) mn = fmax(mn, fabs(nu0[i]));
+    ck_assert_double_gt(mx, 0.0);
+    for (int b = 0; b < 3; ++b) {
+      ck_assert_int_eq(mocap__kkt_riccati_factor(ch[b], reg, &c1, &v1), MOCAP_OK);
+      ck_assert_int_eq(mocap__kkt_riccati_pd_norm(ch[b], nut, &pd1), MOCAP_OK);
+      ck_assert_int_eq(mocap__kkt_riccati_step(ch[b], dx1, nu1), MOCAP_OK);
+      double md = 0, mdn = 0;
+      for (size_t i = 0; i < nv; ++i) md = fmax(md, fabs(dx1[i] - dx0[i]));
+      for (size_t i = 0; i < nc; ++i) mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
+      ck_assert_double_le(md, 1e-12 * fmax(1.0, mx));
+      ck_assert_double_le(mdn, 1e-12 * fmax(1.0, mn));
+      ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
+      ck_assert_double_eq_tol(v1, v0, 1e-15);
+      ck_assert_double_eq_tol(pd1, pd0, 1e-12 * fmax(1.0, pd0));
+    }
+    double cc, vc;
+    ck_assert_int_eq(mocap__kkt_cholmod_solve(chol, reg, dxc, nuc, &cc, &vc), MOCAP_OK);
+    double md = 0, mdn = 0;
+    for (size_t i = 0; i < nv; ++i) md = fmax(md, fabs(dxc[i] - dx0[i]));
+    for (size_t i = 0; i < nc; ++i) mdn = fmax(mdn, fabs(nuc[i] - nu0[i]));
+    printf("riccati vs cholmod, step %d: |dx| %.3e diff %.3e, |nu| %.3e diff %.3e\n", it, mx, md, mn, mdn);
+    ck_assert_double_le(md, 1e-6 * fmax(1.0, mx));
+    ck_assert_double_le(mdn, 1e-6 * fmax(1.0, mn));
+    ck_assert_double_eq_tol(cc, c0, 1e-9 * fmax(1.0, c0));
+    apply_step(p, &L, dx0);
+  }
+  free(dx0), free(nu0), free(dx1), free(nu1), free(dxc), free(nuc), free(nut);
+  for (int i = 0; i < 3; ++i) mocap__kkt_riccati_destroy(&ch[i]);
+  mocap__kkt_riccati_destroy(&full);
+  mocap__kkt_cholmod_destroy(&chol);
+  mocap__layout_free(&L);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("kkt");
   TCase *tc = tcase_create("cholmod");
@@ -686,5 +810,9 @@ int main(void) {
   tcase_add_test(tc, test_banded_against_dense);
   tcase_add_test(tc, test_banded_large_timing);
   suite_add_tcase(s, tc);
+  TCase *tr = tcase_create("riccati");
+  tcase_set_timeout(tr, 60);
+  tcase_add_test(tr, test_riccati_chunks_match);
+  suite_add_tcase(s, tr);
   return tu_run_suite(s);
 }

@@ -21,7 +21,22 @@
  * Factorisation and solve are separate passes: the solver factorises at a
  * trial point of its line search, reads the primal-dual residual from that
  * assembly, and, when the point is accepted, solves with the factorisation
- * already made. All dense blocks are column-major and allocated once. */
+ * already made. The forward substitution runs inside the factorisation sweep
+ * (the right-hand sides are assembled with the matrices), so the step pass is
+ * the border solve and the backward sweep. All dense blocks are column-major
+ * and allocated once.
+ *
+ * Memory: a stage's blocks live in one of R stage buffers (stage t in buffer
+ * t mod R). When all S stages fit in the memory budget, R = S and every
+ * factor is kept. Otherwise (long recordings of large bodies: the full body
+ * needs ~0.9 MB per stage) the stages are cut into chunks of K = R - 2; the
+ * factorisation sweep keeps, at the start of each chunk, only what the
+ * recursion carries into it ([U|E] and y of the stage before), and the step
+ * pass, going backwards chunk by chunk, re-assembles and re-factorises the
+ * chunk from that checkpoint (the same operations on the same inputs, so the
+ * same factors) before its backward substitution. That costs one more
+ * assembly and factorisation per step and bounds the memory by the budget
+ * plus S * (per-stage solution vectors) plus S / K checkpoints. */
 #define _POSIX_C_SOURCE 200809L
 #include "solvers/gn/riccati.h"
 
@@ -42,6 +57,7 @@ typedef struct {
 
 typedef struct {
   int nx, nl, nc, nxn, nlx, has_lb;
+  size_t goff, coff;          /* offsets of the stage's g_l (glo, lsol) and multipliers (nusol) */
   int *lxmap;                 /* nlx: compressed column -> x coordinate */
   /* matrix pool; C (nx x nxn) and Hxb (nx x nb) are adjacent: [C | F] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
@@ -63,8 +79,16 @@ struct mocap__kkt_riccati {
   double *mpool, *rpool;      /* matrix and right-hand-side pools */
   size_t mlen, rlen;
   double *scratch, *tmp, *T1, *T2, *T3; /* T3: (nx+nb)^2 for [U E]^T [U E] */
-  double *xsol;
+  double *xsol, *lsol, *nusol; /* per stage: x, local and multiplier solutions */
+  double *glo;                 /* per stage: the assembled -g_l (for pd_norm) */
+  double *gbf;                 /* border right-hand side: the forward sweep's updates */
   size_t *xoff;
+  /* stage buffers: R of them, mbuf + rbuf doubles each; chunks of K stages
+   * with checkpoints ck (ckbuf doubles each) when R < S */
+  int R, K, chunked, recompute;
+  size_t mbuf, rbuf, ckbuf;
+  double *ck;
+  double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
   int factored;
   double t_asm, t_lin;
@@ -77,6 +101,7 @@ static double now_s(void) {
 }
 
 size_t mocap__kkt_riccati_bytes(const mocap__kkt_riccati *k) { return k ? k->bytes : 0; }
+int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k) { return k ? k->K : 0; }
 void mocap__kkt_riccati_times(const mocap__kkt_riccati *k, double *a, double *l) {
   if (a) *a = k ? k->t_asm : 0.0;
   if (l) *l = k ? k->t_lin : 0.0;
@@ -105,6 +130,11 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->T2);
   free(k->T3);
   free(k->xsol);
+  free(k->lsol);
+  free(k->nusol);
+  free(k->glo);
+  free(k->gbf);
+  free(k->ck);
   free(k->xoff);
   free(k);
   *kp = NULL;
@@ -129,7 +159,33 @@ static int term_stages(const mocap_problem *p, const mocap__term *t, int *lo, in
   return any;
 }
 
+/* Points stage t's blocks into its buffer (t mod R), in the order that
+ * zero_stage relies on: Hxx, C, Hxb, Hll, Hlx, Hlb, A, V, M; gx, gl, c. */
+static void bind_stage(mocap__kkt_riccati *k, int t) {
+  stage_t *s = &k->st[t];
+  const size_t b = (size_t)(t % k->R), nb = (size_t)k->nb;
+  const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
+  double *q = k->mpool + b * k->mbuf, *g = k->rpool + b * k->rbuf;
+  s->Hxx = q, q += nx * nx;
+  s->C = q, q += nx * (size_t)s->nxn;
+  s->Hxb = q, q += nx * nb;
+  s->Hll = q, q += nl * nl;
+  s->Hlx = q, q += nl * nlx;
+  s->Hlb = q, q += s->has_lb ? nl * nb : 0;
+  s->A = q, q += nc * nl;
+  s->V = q, q += nl * nc;
+  s->M = q;
+  s->gx = g, g += nx;
+  s->gl = g, g += nl;
+  s->c = g;
+}
+
 int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out) {
+  return mocap__kkt_riccati_create_budget(p, L, MOCAP__RICCATI_DEFAULT_BUDGET, out);
+}
+
+int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout *L, size_t budget,
+                                     mocap__kkt_riccati **out) {
   *out = NULL;
   int S = 0;
   for (size_t i = 0; i < p->n_blocks; ++i)
@@ -287,23 +343,47 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
         for (int a = 0; a < s->size; ++a) k->st[s->stage].lxmap[s->lxoff + a] = s->off + a;
     }
   }
-  /* 5. Pools. */
-  size_t nb = (size_t)k->nb, mlen = 0, rlen = 0;
+  /* 5. Stage buffers (each sized for the largest stage), the per-stage
+   * solution vectors and the checkpoints. */
+  size_t nb = (size_t)k->nb, mbuf = 0, rbuf = 0, nlsum = 0, ncsum = 0;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
     size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
-    mlen += nx * nx + nx * (size_t)s->nxn + nl * nl + nl * nlx + (s->has_lb ? nl * nb : 0) + nx * nb + nc * nl +
-            nl * nc + nc * nc;
-    rlen += nx + nl + nc;
+    size_t m = nx * nx + nx * (size_t)s->nxn + nl * nl + nl * nlx + (s->has_lb ? nl * nb : 0) + nx * nb + nc * nl +
+               nl * nc + nc * nc;
+    if (m > mbuf) mbuf = m;
+    if (nx + nl + nc > rbuf) rbuf = nx + nl + nc;
+    s->goff = nlsum, s->coff = ncsum;
+    nlsum += nl, ncsum += nc;
   }
-  k->mlen = mlen;
-  k->rlen = rlen;
-  k->mpool = mocap__alloc_large((mlen + 1) * sizeof *k->mpool);
-  k->rpool = mocap__alloc_large((rlen + 1) * sizeof *k->rpool);
+  /* Keep every stage when they fit in the budget; otherwise chunks of K
+   * stages in R = K + 2 buffers (the stage before a chunk and the one after
+   * it are assembled with it). */
+  size_t per = (mbuf + rbuf) * sizeof(double);
+  k->R = S, k->K = S, k->chunked = 0;
+  if ((size_t)S * per > budget && S > 3) {
+    size_t R = budget / (per ? per : 1);
+    if (R < 3) R = 3;
+    if (R < (size_t)S) {
+      k->R = (int)R, k->K = (int)R - 2, k->chunked = 1;
+    }
+  }
+  k->mbuf = mbuf, k->rbuf = rbuf;
+  k->ckbuf = max_nx * (max_nx + nb) + max_nx;
+  size_t nck = k->chunked ? (size_t)((S - 1) / k->K) : 0;
+  k->mlen = mbuf * (size_t)k->R;
+  k->rlen = rbuf * (size_t)k->R;
+  k->mpool = mocap__alloc_large((k->mlen + 1) * sizeof *k->mpool);
+  k->rpool = mocap__alloc_large((k->rlen + 1) * sizeof *k->rpool);
+  k->ck = mocap__alloc_large((nck * k->ckbuf + 1) * sizeof *k->ck);
   k->xoff = malloc((size_t)(S + 1) * sizeof *k->xoff);
-  k->xsol = malloc((nxsum + 1) * sizeof *k->xsol);
+  k->xsol = mocap__alloc_large((nxsum + 1) * sizeof *k->xsol);
+  k->lsol = mocap__alloc_large((nlsum + 1) * sizeof *k->lsol);
+  k->glo = mocap__alloc_large((nlsum + 1) * sizeof *k->glo);
+  k->nusol = mocap__alloc_large((ncsum + 1) * sizeof *k->nusol);
   k->Hbb = malloc((nb * nb + 1) * sizeof *k->Hbb);
   k->gb = malloc((nb + 1) * sizeof *k->gb);
+  k->gbf = malloc((nb + 1) * sizeof *k->gbf);
   k->db = malloc((nb + 1) * sizeof *k->db);
   size_t tsz = max_nlx * max_nlx;
   if (max_nc * (max_nlx + nb) > tsz) tsz = max_nc * (max_nlx + nb);
@@ -312,7 +392,9 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   k->T1 = malloc((tsz + 1) * sizeof *k->T1);
   k->T2 = malloc((max_nc * (max_nlx + nb) + 1) * sizeof *k->T2);
   k->T3 = malloc(((max_nx + nb) * (max_nx + nb) + 1) * sizeof *k->T3);
-  k->tmp = malloc((max_nl + max_nx + 2 * max_nc + nb + 1) * sizeof *k->tmp);
+  size_t ntmp = max_nl + max_nx + 2 * max_nc + nb + 1;
+  if (max_nl + max_nlx > ntmp) ntmp = max_nl + max_nlx;
+  k->tmp = malloc(ntmp * sizeof *k->tmp);
   size_t max_term = 0;
   for (size_t r = 0; r < p->n_res + p->n_con; ++r) {
     const mocap__term *t = r < p->n_res ? &p->res[r] : &p->con[r - p->n_res];
@@ -321,32 +403,19 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     if (need > max_term) max_term = need;
   }
   k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
-  if (!k->mpool || !k->rpool || !k->xoff || !k->xsol || !k->Hbb || !k->gb || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp ||
-      !k->scratch)
+  if (!k->mpool || !k->rpool || !k->ck || !k->xoff || !k->xsol || !k->lsol || !k->glo || !k->nusol || !k->Hbb ||
+      !k->gb || !k->gbf || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp || !k->scratch)
     goto nomem;
-  double *q = k->mpool, *g = k->rpool;
   size_t xo = 0;
   for (int t = 0; t < S; ++t) {
-    stage_t *s = &k->st[t];
-    size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
     k->xoff[t] = xo;
-    xo += nx;
-    s->Hxx = q, q += nx * nx;
-    s->C = q, q += nx * (size_t)s->nxn;
-    s->Hxb = q, q += nx * nb;
-    s->Hll = q, q += nl * nl;
-    s->Hlx = q, q += nl * nlx;
-    s->Hlb = q, q += s->has_lb ? nl * nb : 0;
-    s->A = q, q += nc * nl;
-    s->V = q, q += nl * nc;
-    s->M = q, q += nc * nc;
-    s->gx = g, g += nx;
-    s->gl = g, g += nl;
-    s->c = g, g += nc;
+    xo += (size_t)k->st[t].nx;
   }
   k->xoff[S] = xo;
-  k->bytes = (mlen + rlen + nxsum + nb * nb + 2 * nb + tsz + max_nc * (max_nlx + nb) + max_nl + max_nx +
-              2 * max_nc + nb + max_term) * sizeof(double) +
+  if (!k->chunked)
+    for (int t = 0; t < S; ++t) bind_stage(k, t);
+  k->bytes = (k->mlen + k->rlen + nck * k->ckbuf + nxsum + 2 * nlsum + ncsum + nb * nb + 3 * nb + tsz +
+              max_nc * (max_nlx + nb) + ntmp + max_term) * sizeof(double) +
              n_lx * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
   *out = k;
   return MOCAP_OK;
@@ -426,7 +495,7 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
     stage_t *s = si->kind == K_B ? NULL : &k->st[si->stage];
     if (si->kind == K_X) add_jtr(s->gx, si->off, J[i], si->size, r, m);
     else if (si->kind == K_L) add_jtr(s->gl, si->off, J[i], si->size, r, m);
-    else add_jtr(k->gb, si->off, J[i], si->size, r, m);
+    else if (!k->recompute) add_jtr(k->gb, si->off, J[i], si->size, r, m);
     for (int j = 0; j < t->n_blocks; ++j) {
       const slot_t *sj = &k->slot[bl[j]];
       if (sj->kind == K_CONST) continue;
@@ -446,7 +515,7 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
         case K_L * 4 + K_B: add_jtj(s->Hlb, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
         case K_X * 4 + K_B: add_jtj(s->Hxb, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
         case K_B * 4 + K_B:
-          if (si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+          if (!k->recompute && si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
           break;
         default: break; /* the transposed pairs are implied */
       }
@@ -515,7 +584,7 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
         memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
         mocap__gemm_tn(nlx, nb, nl, 1.0, s->Hlx, s->Hlb, k->T1);
         scatter_rows(s, k->T1, nb, -1.0);
-        mocap__syrk_t(nb, nl, -1.0, s->Hlb, k->Hbb);
+        if (!k->recompute) mocap__syrk_t(nb, nl, -1.0, s->Hlb, k->Hbb);
       }
       if (nc > 0) {
         for (int a = 0; a < nc; ++a)
@@ -539,7 +608,7 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
           memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
           mocap__gemm_tn(nlx, nb, nc, 1.0, Z, Zb, k->T1);
           scatter_rows(s, k->T1, nb, 1.0);
-          mocap__syrk_t(nb, nc, 1.0, Zb, k->Hbb);
+          if (!k->recompute) mocap__syrk_t(nb, nc, 1.0, Zb, k->Hbb);
         }
       }
     }
@@ -556,7 +625,7 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
           for (int i = j; i < nx; ++i) s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
         for (int j = 0; j < nb; ++j)
           for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)i * (size_t)n2 + (size_t)(nx + j)];
-        for (int j = 0; j < nb; ++j)
+        for (int j = 0; j < nb && !k->recompute; ++j)
           for (int i = j; i < nb; ++i)
             k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)(nx + j) * (size_t)n2 + (size_t)(nx + i)];
       }
@@ -564,56 +633,56 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
     if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
     /* [U_t | E_t] = L_t^-1 [C_t | F_t] in one triangular solve. */
     mocap__trsm_lln(nx, s->nxn + nb, s->Hxx, s->C);
-    if (t == k->S - 1) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
+    if (t == k->S - 1 && !k->recompute) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
   }
   return MOCAP_OK;
 }
 
-/* The solve pass: right-hand sides (-g_x, -g_l, c, -g_b) in place, the
- * solution scattered to dx and nu. */
-static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
+/* The forward substitution of stage t (factorised, stage t-1 done): the
+ * right-hand sides (-g_x, -g_l, c) become y in place; the border's updates go
+ * to gbf (not while re-factorising a chunk: they were made in the sweep). */
+static void fwd_stage(mocap__kkt_riccati *k, int t) {
+  const int nb = k->nb;
+  stage_t *s = &k->st[t];
+  const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
+  double *gbf = k->recompute ? NULL : k->gbf;
+  if (nl > 0) {
+    mocap__trsv(nl, s->Hll, s->gl, 0); /* y_l */
+    /* r_x[lx] -= W^T y_l; r_b -= Wb^T y_l. */
+    double *u = k->tmp; /* nlx (or nb) values */
+    memset(u, 0, (size_t)(nlx > nb ? nlx : nb) * sizeof *u);
+    mocap__gemv(nl, nlx, 1.0, s->Hlx, s->gl, u, 1);
+    for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
+    if (s->has_lb && gbf) mocap__gemv(nl, nb, -1.0, s->Hlb, s->gl, gbf, 1);
+    if (nc > 0) {
+      /* z = L_M^-1 (V^T y_l + c); Z^T z = W^T V L_M^-T z. */
+      double *w1 = k->tmp + (nlx > nb ? nlx : nb), *w2 = w1 + nc;
+      memcpy(w1, s->c, (size_t)nc * sizeof *w1);
+      mocap__gemv(nl, nc, 1.0, s->V, s->gl, w1, 1);
+      mocap__trsv(nc, s->M, w1, 0);
+      mocap__trsv(nc, s->M, w1, 1);
+      memset(w2, 0, (size_t)nl * sizeof *w2);
+      mocap__gemv(nl, nc, 1.0, s->V, w1, w2, 0);
+      memset(u, 0, (size_t)nlx * sizeof *u);
+      mocap__gemv(nl, nlx, 1.0, s->Hlx, w2, u, 1);
+      for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] += u[i];
+      if (s->has_lb && gbf) mocap__gemv(nl, nb, 1.0, s->Hlb, w2, gbf, 1);
+    }
+  }
+  if (t > 0) {
+    const stage_t *pv = &k->st[t - 1];
+    mocap__gemv(pv->nx, nx, -1.0, pv->C, pv->gx, s->gx, 1); /* r_t -= U^T y_{t-1} */
+  }
+  mocap__trsv(nx, s->Hxx, s->gx, 0);
+  if (gbf) mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, gbf, 1);
+}
+
+/* The backward substitution of stages t1-1 down to t0 (x_{t1} known), then
+ * their local variables and multipliers: u = y_l - W dx[lx] - Wb db;
+ * nu = M^-1 (V^T u + c); dl = L^-T (u - V nu). */
+static void bwd_chunk(mocap__kkt_riccati *k, int t0, int t1) {
   const int S = k->S, nb = k->nb;
-  double *w1 = k->tmp, *w2 = k->tmp + 2 * (k->tmp ? 0 : 0);
-  for (int t = 0; t < S; ++t) {
-    stage_t *s = &k->st[t];
-    const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
-    if (nl > 0) {
-      mocap__trsv(nl, s->Hll, s->gl, 0); /* y_l */
-      /* r_x[lx] -= W^T y_l; r_b -= Wb^T y_l. */
-      double *u = k->tmp; /* nlx (or nb) values */
-      memset(u, 0, (size_t)(nlx > nb ? nlx : nb) * sizeof *u);
-      mocap__gemv(nl, nlx, 1.0, s->Hlx, s->gl, u, 1);
-      for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
-      if (s->has_lb) mocap__gemv(nl, nb, -1.0, s->Hlb, s->gl, k->gb, 1);
-      if (nc > 0) {
-        /* z = L_M^-1 (V^T y_l + c); Z^T z = W^T V L_M^-T z. */
-        w1 = k->tmp + (nlx > nb ? nlx : nb);
-        w2 = w1 + nc;
-        memcpy(w1, s->c, (size_t)nc * sizeof *w1);
-        mocap__gemv(nl, nc, 1.0, s->V, s->gl, w1, 1);
-        mocap__trsv(nc, s->M, w1, 0);
-        mocap__trsv(nc, s->M, w1, 1);
-        memset(w2, 0, (size_t)nl * sizeof *w2);
-        mocap__gemv(nl, nc, 1.0, s->V, w1, w2, 0);
-        memset(u, 0, (size_t)nlx * sizeof *u);
-        mocap__gemv(nl, nlx, 1.0, s->Hlx, w2, u, 1);
-        for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] += u[i];
-        if (s->has_lb) mocap__gemv(nl, nb, 1.0, s->Hlb, w2, k->gb, 1);
-      }
-    }
-    if (t > 0) {
-      const stage_t *pv = &k->st[t - 1];
-      mocap__gemv(pv->nx, nx, -1.0, pv->C, pv->gx, s->gx, 1); /* r_t -= U^T y_{t-1} */
-    }
-    mocap__trsv(nx, s->Hxx, s->gx, 0);
-    mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, k->gb, 1);
-  }
-  if (nb > 0) {
-    memcpy(k->db, k->gb, (size_t)nb * sizeof *k->db);
-    mocap__trsv(nb, k->Hbb, k->db, 0);
-    mocap__trsv(nb, k->Hbb, k->db, 1);
-  }
-  for (int t = S - 1; t >= 0; --t) {
+  for (int t = t1 - 1; t >= t0; --t) {
     stage_t *s = &k->st[t];
     double *x = k->xsol + k->xoff[t];
     memcpy(x, s->gx, (size_t)s->nx * sizeof *x);
@@ -621,10 +690,7 @@ static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
     mocap__gemv(s->nx, nb, -1.0, s->Hxb, k->db, x, 0);
     mocap__trsv(s->nx, s->Hxx, x, 1);
   }
-  /* Local recovery: u = y_l - W dx[lx] - Wb db; nu = M^-1 (V^T u + c);
-   * dl = L^-T (u - V nu). */
-  const mocap_problem *p = k->p;
-  for (int t = 0; t < S; ++t) {
+  for (int t = t0; t < t1; ++t) {
     stage_t *s = &k->st[t];
     const double *x = k->xsol + k->xoff[t];
     if (s->nl == 0) continue;
@@ -638,57 +704,149 @@ static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
       mocap__trsv(s->nc, s->M, z, 0);
       mocap__trsv(s->nc, s->M, z, 1);
       mocap__gemv(s->nl, s->nc, -1.0, s->V, z, u, 0);
+      memcpy(k->nusol + s->coff, z, (size_t)s->nc * sizeof *z);
     }
     mocap__trsv(s->nl, s->Hll, u, 1);
+    memcpy(k->lsol + s->goff, u, (size_t)s->nl * sizeof *u);
   }
+}
+
+/* Assembles and factorises stages t0 .. t1-1 in one sweep: stage t (the
+ * terms whose first stage is t also reach into stage t+1) is factorised and
+ * forward-substituted while its blocks are still in cache. Stage t0 must be
+ * bound and zeroed, and (t0 > 0) stage t0-1 factorised. In the main sweep
+ * (not k->recompute) also the cost, the violation, |g_x|^2 + |c|^2 and the
+ * assembled -g_l (for pd_norm), and the checkpoints at chunk starts. */
+static int sweep(mocap__kkt_riccati *k, int t0, int t1, double *c_sum, double *v_max, double *t_fact) {
+  const int S = k->S;
+  int st = MOCAP_OK;
+  for (int t = t0; t < t1; ++t) {
+    if (t + 1 < S) {
+      if (k->chunked) bind_stage(k, t + 1);
+      zero_stage(k, t + 1);
+    }
+    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
+      if ((st = acc_residual(k, (size_t)k->res_order[n], c_sum))) return st;
+    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n)
+      if ((st = acc_constraint(k, (size_t)k->con_order[n], v_max))) return st;
+    stage_t *s = &k->st[t];
+    if (!k->recompute) {
+      double sq = 0.0;
+      for (int i = 0; i < s->nx; ++i) sq += s->gx[i] * s->gx[i];
+      for (int i = 0; i < s->nc; ++i) sq += s->c[i] * s->c[i];
+      k->pd_sq += sq;
+      memcpy(k->glo + s->goff, s->gl, (size_t)s->nl * sizeof *s->gl);
+    }
+    double tf = now_s();
+    st = factor_stage(k, t, k->reg);
+    if (st == MOCAP_OK) fwd_stage(k, t);
+    *t_fact += now_s() - tf;
+    if (st) return st;
+    if (k->chunked && !k->recompute && (t + 1) % k->K == 0 && t + 1 < S) {
+      /* Checkpoint: what the recursion carries into stage t+1. */
+      double *ck = k->ck + (size_t)((t + 1) / k->K - 1) * k->ckbuf;
+      size_t nue = (size_t)s->nx * (size_t)(s->nxn + k->nb);
+      memcpy(ck, s->C, nue * sizeof *ck);
+      memcpy(ck + nue, s->gx, (size_t)s->nx * sizeof *ck);
+    }
+  }
+  return st;
+}
+
+/* Re-assembles and re-factorises chunk [t0, t1) from its checkpoint (the
+ * values are those of the last factorisation). */
+static int refactor_chunk(mocap__kkt_riccati *k, int t0, int t1) {
+  double dummy_c = 0.0, dummy_v = 0.0, t_fact = 0.0;
+  int st = MOCAP_OK;
+  k->recompute = 1;
+  bind_stage(k, t0);
+  zero_stage(k, t0);
+  if (t0 > 0) {
+    /* The terms of stage t0-1 that reach into t0 (into a scratch t0-1), then
+     * the checkpoint over it. */
+    stage_t *pv = &k->st[t0 - 1];
+    bind_stage(k, t0 - 1);
+    zero_stage(k, t0 - 1);
+    for (int n = k->res_start[t0 - 1]; n < k->res_start[t0] && !st; ++n)
+      st = acc_residual(k, (size_t)k->res_order[n], &dummy_c);
+    const double *ck = k->ck + (size_t)(t0 / k->K - 1) * k->ckbuf;
+    size_t nue = (size_t)pv->nx * (size_t)(pv->nxn + k->nb);
+    memcpy(pv->C, ck, nue * sizeof *ck);
+    memcpy(pv->gx, ck + nue, (size_t)pv->nx * sizeof *ck);
+  }
+  if (!st) st = sweep(k, t0, t1, &dummy_c, &dummy_v, &t_fact);
+  k->recompute = 0;
+  return st;
+}
+
+/* The step pass: the border solve, then the backward sweep (chunk by chunk,
+ * re-factorising each but the last when chunked); the solution scattered to
+ * dx and nu. */
+static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
+  const int S = k->S, nb = k->nb;
+  if (nb > 0) {
+    for (int i = 0; i < nb; ++i) k->db[i] = k->gb[i] + k->gbf[i];
+    mocap__trsv(nb, k->Hbb, k->db, 0);
+    mocap__trsv(nb, k->Hbb, k->db, 1);
+  }
+  if (!k->chunked) {
+    bwd_chunk(k, 0, S);
+  } else {
+    int nchunks = (S + k->K - 1) / k->K;
+    for (int c = nchunks - 1; c >= 0; --c) {
+      int t0 = c * k->K, t1 = t0 + k->K < S ? t0 + k->K : S;
+      if (c < nchunks - 1) { /* the last chunk is still in its buffers */
+        int st = refactor_chunk(k, t0, t1);
+        if (st) return st;
+      }
+      bwd_chunk(k, t0, t1);
+    }
+  }
+  const mocap_problem *p = k->p;
   for (size_t i = 0; i < p->n_blocks; ++i) {
     const slot_t *sl = &k->slot[i];
     if (sl->kind == K_CONST) continue;
     const double *src = sl->kind == K_B ? k->db + sl->off
                         : sl->kind == K_X ? k->xsol + k->xoff[sl->stage] + sl->off
-                                          : k->st[sl->stage].gl + sl->off;
+                                          : k->lsol + k->st[sl->stage].goff + sl->off;
     memcpy(dx + k->L->var_off[i], src, (size_t)sl->size * sizeof *dx);
   }
   for (size_t c = 0; c < p->n_con; ++c)
-    memcpy(nu + k->L->con_off[c], k->st[k->con_stage[c]].c + k->con_row[c], (size_t)p->con[c].n_res * sizeof *nu);
+    memcpy(nu + k->L->con_off[c], k->nusol + k->st[k->con_stage[c]].coff + k->con_row[c],
+           (size_t)p->con[c].n_res * sizeof *nu);
   for (size_t i = 0; i < k->L->n_var; ++i)
     if (!isfinite(dx[i])) return MOCAP_NAN;
   return MOCAP_OK;
 }
 
-/* Assembly and factorisation in one sweep over the stages: assemble stage t
- * (the terms whose first stage is t also reach into stage t+1) and factorise
- * it while its blocks are still in cache; then the border. The right-hand
- * sides (-g, c) are kept for mocap__kkt_riccati_pd_norm and _step. */
+/* Assembly, factorisation and forward substitution in one sweep over the
+ * stages, then the border. The cost, violation and right-hand-side norms are
+ * kept for mocap__kkt_riccati_pd_norm. */
 int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, double *viol) {
   const int S = k->S;
   double t_fact = 0.0, t0 = now_s();
   int st = MOCAP_OK;
   double c_sum = 0.0, v_max = 0.0;
   k->factored = 0;
+  k->recompute = 0;
+  k->reg = reg;
+  k->pd_sq = 0.0;
   memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
   memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
+  memset(k->gbf, 0, (size_t)k->nb * sizeof *k->gbf);
   /* Global terms first: they touch only the border. */
   for (int n = k->res_start[S]; n < k->res_start[S + 1]; ++n)
     if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
+  if (k->chunked) bind_stage(k, 0);
   zero_stage(k, 0);
-  for (int t = 0; t < S; ++t) {
-    if (t + 1 < S) zero_stage(k, t + 1);
-    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
-      if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
-    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n)
-      if ((st = acc_constraint(k, (size_t)k->con_order[n], &v_max))) goto done;
-    double tf = now_s();
-    st = factor_stage(k, t, reg);
-    t_fact += now_s() - tf;
-    if (st) goto done;
-  }
+  if ((st = sweep(k, 0, S, &c_sum, &v_max, &t_fact))) goto done;
   if (!isfinite(c_sum) || !isfinite(v_max)) {
     st = MOCAP_NAN;
     goto done;
   }
   {
     double tf = now_s();
+    for (int i = 0; i < k->nb; ++i) k->pd_sq += k->gb[i] * k->gb[i];
     for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
     if (k->nb > 0 && mocap__chol(k->nb, k->Hbb)) st = MOCAP_SINGULAR;
     if (st == MOCAP_OK) k->factored = 1;
@@ -702,24 +860,33 @@ done:
   return st;
 }
 
+/* The stage buffers may have been reused, so the constraint Jacobians are
+ * evaluated again (at the same values; cheap next to an assembly). */
 int mocap__kkt_riccati_pd_norm(const mocap__kkt_riccati *k, const double *nu, double *out) {
   if (!k->factored) return MOCAP_E_INVALID;
   const mocap_problem *p = k->p;
-  double sq = 0.0;
-  for (int i = 0; i < k->nb; ++i) sq += k->gb[i] * k->gb[i];
-  double *gl = k->tmp;
+  double sq = k->pd_sq;
+  double *gl = k->tmp, *r = k->scratch, *jmem = k->scratch + MOCAP_PROBLEM_MAX_RESIDUALS;
+  double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   for (int t = 0; t < k->S; ++t) {
     const stage_t *s = &k->st[t];
-    for (int i = 0; i < s->nx; ++i) sq += s->gx[i] * s->gx[i];
-    for (int i = 0; i < s->nc; ++i) sq += s->c[i] * s->c[i];
-    /* g_l + A^T nu (the right-hand side holds -g_l). */
-    for (int i = 0; i < s->nl; ++i) gl[i] = -s->gl[i];
+    /* g_l + A^T nu (glo holds -g_l). */
+    for (int i = 0; i < s->nl; ++i) gl[i] = -k->glo[s->goff + i];
     for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n) {
       int c = k->con_order[n];
+      const mocap__term *tm = &p->con[c];
+      const int *bl = mocap__term_blocks(p, tm);
+      if (!mocap__term_eval_free(p, tm, r, J, cols, jmem, NULL, NULL)) return MOCAP_E_INVALID;
       const double *nuc = nu + k->L->con_off[c];
-      for (int a = 0; a < p->con[c].n_res; ++a) {
-        int row = k->con_row[c] + a;
-        for (int j = 0; j < s->nl; ++j) gl[j] += s->A[(size_t)j * (size_t)s->nc + (size_t)row] * nuc[a];
+      for (int i = 0; i < tm->n_blocks; ++i) {
+        const slot_t *si = &k->slot[bl[i]];
+        if (si->kind == K_CONST) continue;
+        for (int b = 0; b < si->size; ++b) {
+          double acc = 0.0;
+          for (int a = 0; a < tm->n_res; ++a) acc += J[i][a * si->size + b] * nuc[a];
+          gl[si->off + b] += acc;
+        }
       }
     }
     for (int i = 0; i < s->nl; ++i) sq += gl[i] * gl[i];

@@ -11,8 +11,18 @@
 
 typedef struct mocap__kkt_riccati mocap__kkt_riccati;
 
+/* Bytes of stage buffers kept before the back end switches to chunks with
+ * checkpoints (riccati.c: every factor is kept when all stages fit; otherwise
+ * each step re-factorises all but the last chunk once). */
+#define MOCAP__RICCATI_DEFAULT_BUDGET ((size_t)768 << 20)
+
 /* MOCAP_E_UNSUPPORTED when the problem lacks the stage structure. */
 int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out);
+/* The same with a budget for the stage buffers (bytes). */
+int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout *L, size_t budget,
+                                     mocap__kkt_riccati **out);
+/* Stages per chunk: the number of stages when every factor is kept. */
+int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k);
 /* Assembles H, g, A, c at the current values and factorises; also returns
  * the cost and the largest |c| there. */
 int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, double *max_violation);
