@@ -59,6 +59,8 @@ typedef struct {
   int nx, nl, nc, nxn, nlx, has_lb;
   size_t goff, coff;          /* offsets of the stage's g_l (glo, lsol) and multipliers (nusol) */
   int *lxmap;                 /* nlx: compressed column -> x coordinate */
+  int *clo, *chi;             /* nxn: rows [clo, chi) of each column of C_t that can be nonzero */
+  size_t ccnt;                /* entries of C_t in those ranges */
   /* matrix pool; C (nx x nxn) and Hxb (nx x nb) are adjacent: [C | F] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
@@ -83,11 +85,13 @@ struct mocap__kkt_riccati {
   double *glo;                 /* per stage: the assembled -g_l (for pd_norm) */
   double *gbf;                 /* border right-hand side: the forward sweep's updates */
   size_t *xoff;
-  /* stage buffers: R of them, mbuf + rbuf doubles each; chunks of K stages
-   * with checkpoints ck (ckbuf doubles each) when R < S */
+  /* working stage buffers: R (3) of them, mbuf + rbuf doubles each; the
+   * compact store of what the backward sweep needs: K slots of sbuf doubles
+   * (K = S, or chunks of K stages with checkpoints ck of ckbuf doubles) */
   int R, K, chunked, recompute;
-  size_t mbuf, rbuf, ckbuf;
-  double *ck;
+  size_t mbuf, rbuf, sbuf, ckbuf;
+  double *ck, *store;
+  int *cbuf;                   /* clo, chi of all stages */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
   int factored;
@@ -135,6 +139,8 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->glo);
   free(k->gbf);
   free(k->ck);
+  free(k->store);
+  free(k->cbuf);
   free(k->xoff);
   free(k);
   *kp = NULL;
@@ -159,7 +165,54 @@ static int term_stages(const mocap_problem *p, const mocap__term *t, int *lo, in
   return any;
 }
 
-/* Points stage t's blocks into its buffer (t mod R), in the order that
+/* Stage t's slot of the compact store: the factors packed (lower triangles
+ * by columns), C_t by its column ranges, the rest dense. */
+typedef struct {
+  double *Lx, *Cc, *E, *y, *Ll, *W, *Wb, *V, *M, *yl, *c;
+} store_t;
+
+static store_t store_of(const mocap__kkt_riccati *k, int t) {
+  const stage_t *s = &k->st[t];
+  const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+  double *q = k->store + (size_t)(t % k->K) * k->sbuf;
+  store_t o;
+  o.Lx = q, q += nx * (nx + 1) / 2;
+  o.Cc = q, q += s->ccnt;
+  o.E = q, q += nx * nb;
+  o.y = q, q += nx;
+  o.Ll = q, q += nl * (nl + 1) / 2;
+  o.W = q, q += nl * (size_t)s->nlx;
+  o.Wb = q, q += s->has_lb ? nl * nb : 0;
+  o.V = q, q += nl * nc;
+  o.M = q, q += nc * (nc + 1) / 2;
+  o.yl = q, q += nl;
+  o.c = q;
+  return o;
+}
+
+static size_t store_size(const stage_t *s, size_t nb) {
+  const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + nl * (nl + 1) / 2 + nl * (size_t)s->nlx +
+         (s->has_lb ? nl * nb : 0) + nl * nc + nc * (nc + 1) / 2 + nl + nc;
+}
+
+/* Lower triangle of the n x n column-major a, packed by columns. */
+static void pack_lower(int n, const double *a, double *ap) {
+  for (int j = 0; j < n; ++j) {
+    memcpy(ap, a + (size_t)j * (size_t)n + j, (size_t)(n - j) * sizeof *ap);
+    ap += n - j;
+  }
+}
+
+/* x <- L^{-1} x or L^{-T} x, L packed lower. */
+void dtpsv_(const char *uplo, const char *trans, const char *diag, const int *n, const double *ap, double *x,
+            const int *incx);
+static void tpsv(int n, const double *Lp, double *x, int transpose) {
+  const int inc = 1;
+  if (n > 0) dtpsv_("L", transpose ? "T" : "N", "N", &n, Lp, x, &inc);
+}
+
+/* Points stage t's blocks into its working buffer (t mod R), in the order that
  * zero_stage relies on: Hxx, C, Hxb, Hll, Hlx, Hlb, A, V, M; gx, gl, c. */
 static void bind_stage(mocap__kkt_riccati *k, int t) {
   stage_t *s = &k->st[t];
@@ -343,6 +396,46 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
         for (int a = 0; a < s->size; ++a) k->st[s->stage].lxmap[s->lxoff + a] = s->off + a;
     }
   }
+  /* The pattern of each C_t: the rows of x_t each column of x_{t+1} can
+   * meet (block pairs of the terms that span t and t+1). */
+  {
+    size_t ncl = 0;
+    for (int t = 0; t < S; ++t) ncl += 2 * (size_t)k->st[t].nxn;
+    k->cbuf = malloc((ncl + 1) * sizeof *k->cbuf);
+    if (!k->cbuf) goto nomem;
+    int *ip = k->cbuf;
+    for (int t = 0; t < S; ++t) {
+      stage_t *s = &k->st[t];
+      s->clo = ip, ip += s->nxn;
+      s->chi = ip, ip += s->nxn;
+      for (int j = 0; j < s->nxn; ++j) s->clo[j] = s->nx, s->chi[j] = 0;
+    }
+    for (size_t r = 0; r < p->n_res; ++r) {
+      const mocap__term *tm = &p->res[r];
+      const int *bl = mocap__term_blocks(p, tm);
+      for (int i = 0; i < tm->n_blocks; ++i) {
+        const slot_t *si = &k->slot[bl[i]];
+        if (si->kind != K_X) continue;
+        for (int j = 0; j < tm->n_blocks; ++j) {
+          const slot_t *sj = &k->slot[bl[j]];
+          if (sj->kind != K_X || sj->stage != si->stage + 1) continue;
+          stage_t *s = &k->st[si->stage];
+          for (int c = sj->off; c < sj->off + sj->size; ++c) {
+            if (si->off < s->clo[c]) s->clo[c] = si->off;
+            if (si->off + si->size > s->chi[c]) s->chi[c] = si->off + si->size;
+          }
+        }
+      }
+    }
+    for (int t = 0; t < S; ++t) {
+      stage_t *s = &k->st[t];
+      s->ccnt = 0;
+      for (int j = 0; j < s->nxn; ++j) {
+        if (s->chi[j] < s->clo[j]) s->clo[j] = s->chi[j] = 0;
+        s->ccnt += (size_t)(s->chi[j] - s->clo[j]);
+      }
+    }
+  }
   /* 5. Stage buffers (each sized for the largest stage), the per-stage
    * solution vectors and the checkpoints. */
   size_t nb = (size_t)k->nb, mbuf = 0, rbuf = 0, nlsum = 0, ncsum = 0;
@@ -356,21 +449,25 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
     s->goff = nlsum, s->coff = ncsum;
     nlsum += nl, ncsum += nc;
   }
-  /* Keep every stage when they fit in the budget; otherwise chunks of K
-   * stages in R = K + 2 buffers (the stage before a chunk and the one after
-   * it are assembled with it). */
-  size_t per = (mbuf + rbuf) * sizeof(double);
-  k->R = S, k->K = S, k->chunked = 0;
-  if ((size_t)S * per > budget && S > 3) {
-    size_t R = budget / (per ? per : 1);
-    if (R < 3) R = 3;
-    if (R < (size_t)S) {
-      k->R = (int)R, k->K = (int)R - 2, k->chunked = 1;
-    }
+  /* Keep every stage's compact factors when they fit in the budget;
+   * otherwise chunks of K stages. */
+  size_t sbuf = 0;
+  for (int t = 0; t < S; ++t) {
+    size_t z = store_size(&k->st[t], nb);
+    if (z > sbuf) sbuf = z;
   }
-  k->mbuf = mbuf, k->rbuf = rbuf;
+  size_t per = sbuf * sizeof(double);
+  k->R = 3, k->K = S, k->chunked = 0;
+  if ((size_t)S * per > budget) {
+    size_t K = budget / (per ? per : 1);
+    if (K < 1) K = 1;
+    if (K < (size_t)S) k->K = (int)K, k->chunked = 1;
+  }
+  k->mbuf = mbuf, k->rbuf = rbuf, k->sbuf = sbuf;
   k->ckbuf = max_nx * (max_nx + nb) + max_nx;
   size_t nck = k->chunked ? (size_t)((S - 1) / k->K) : 0;
+  k->store = mocap__alloc_large(((size_t)k->K * sbuf + 1) * sizeof *k->store);
+  if (!k->store) goto nomem;
   k->mlen = mbuf * (size_t)k->R;
   k->rlen = rbuf * (size_t)k->R;
   k->mpool = mocap__alloc_large((k->mlen + 1) * sizeof *k->mpool);
@@ -412,11 +509,9 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
     xo += (size_t)k->st[t].nx;
   }
   k->xoff[S] = xo;
-  if (!k->chunked)
-    for (int t = 0; t < S; ++t) bind_stage(k, t);
-  k->bytes = (k->mlen + k->rlen + nck * k->ckbuf + nxsum + 2 * nlsum + ncsum + nb * nb + 3 * nb + tsz +
+  k->bytes = (k->mlen + k->rlen + (size_t)k->K * sbuf + nck * k->ckbuf + nxsum + 2 * nlsum + ncsum + nb * nb + 3 * nb + tsz +
               max_nc * (max_nlx + nb) + ntmp + max_term) * sizeof(double) +
-             n_lx * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
+             (n_lx + 2 * nxsum) * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
   *out = k;
   return MOCAP_OK;
 nomem:
@@ -631,6 +726,15 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
       }
     }
     if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
+    {
+      /* C_t by its column ranges, for the backward sweep (U_t x = L_t^-1 C_t x). */
+      double *cc = store_of(k, t).Cc;
+      for (int j = 0; j < s->nxn; ++j) {
+        int lo = s->clo[j], n = s->chi[j] - lo;
+        memcpy(cc, s->C + (size_t)j * (size_t)nx + (size_t)lo, (size_t)n * sizeof *cc);
+        cc += n;
+      }
+    }
     /* [U_t | E_t] = L_t^-1 [C_t | F_t] in one triangular solve. */
     mocap__trsm_lln(nx, s->nxn + nb, s->Hxx, s->C);
     if (t == k->S - 1 && !k->recompute) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
@@ -677,36 +781,70 @@ static void fwd_stage(mocap__kkt_riccati *k, int t) {
   if (gbf) mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, gbf, 1);
 }
 
-/* The backward substitution of stages t1-1 down to t0 (x_{t1} known), then
- * their local variables and multipliers: u = y_l - W dx[lx] - Wb db;
+/* Copies what the backward sweep needs of stage t (factorised and
+ * forward-substituted) to its store slot; C_t was taken by factor_stage. */
+static void store_stage(mocap__kkt_riccati *k, int t) {
+  const stage_t *s = &k->st[t];
+  store_t o = store_of(k, t);
+  const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+  pack_lower(s->nx, s->Hxx, o.Lx);
+  memcpy(o.E, s->Hxb, nx * nb * sizeof *o.E);
+  memcpy(o.y, s->gx, nx * sizeof *o.y);
+  pack_lower(s->nl, s->Hll, o.Ll);
+  memcpy(o.W, s->Hlx, nl * (size_t)s->nlx * sizeof *o.W);
+  if (s->has_lb) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
+  memcpy(o.V, s->V, nl * nc * sizeof *o.V);
+  pack_lower(s->nc, s->M, o.M);
+  memcpy(o.yl, s->gl, nl * sizeof *o.yl);
+  memcpy(o.c, s->c, nc * sizeof *o.c);
+}
+
+/* The backward substitution of stages t1-1 down to t0 (x_{t1} known), from
+ * the store:
+ *   x_t = L_t^-T (y_t - L_t^-1 C_t x_{t+1} - E_t db),
+ * then their local variables and multipliers: u = y_l - W dx[lx] - Wb db;
  * nu = M^-1 (V^T u + c); dl = L^-T (u - V nu). */
 static void bwd_chunk(mocap__kkt_riccati *k, int t0, int t1) {
   const int S = k->S, nb = k->nb;
   for (int t = t1 - 1; t >= t0; --t) {
-    stage_t *s = &k->st[t];
+    const stage_t *s = &k->st[t];
+    store_t o = store_of(k, t);
     double *x = k->xsol + k->xoff[t];
-    memcpy(x, s->gx, (size_t)s->nx * sizeof *x);
-    if (t + 1 < S) mocap__gemv(s->nx, s->nxn, -1.0, s->C, k->xsol + k->xoff[t + 1], x, 0);
-    mocap__gemv(s->nx, nb, -1.0, s->Hxb, k->db, x, 0);
-    mocap__trsv(s->nx, s->Hxx, x, 1);
+    memcpy(x, o.y, (size_t)s->nx * sizeof *x);
+    if (t + 1 < S && s->nxn > 0) {
+      const double *xn = k->xsol + k->xoff[t + 1], *cc = o.Cc;
+      double *w = k->tmp;
+      memset(w, 0, (size_t)s->nx * sizeof *w);
+      for (int j = 0; j < s->nxn; ++j) {
+        const int lo = s->clo[j], n = s->chi[j] - lo;
+        const double a = xn[j];
+        for (int i = 0; i < n; ++i) w[lo + i] += cc[i] * a;
+        cc += n;
+      }
+      tpsv(s->nx, o.Lx, w, 0);
+      for (int i = 0; i < s->nx; ++i) x[i] -= w[i];
+    }
+    mocap__gemv(s->nx, nb, -1.0, o.E, k->db, x, 0);
+    tpsv(s->nx, o.Lx, x, 1);
   }
   for (int t = t0; t < t1; ++t) {
-    stage_t *s = &k->st[t];
+    const stage_t *s = &k->st[t];
     const double *x = k->xsol + k->xoff[t];
     if (s->nl == 0) continue;
-    double *u = s->gl, *xl = k->tmp;
+    store_t o = store_of(k, t);
+    double *u = o.yl, *xl = k->tmp;
     for (int i = 0; i < s->nlx; ++i) xl[i] = x[s->lxmap[i]];
-    mocap__gemv(s->nl, s->nlx, -1.0, s->Hlx, xl, u, 0);
-    if (s->has_lb) mocap__gemv(s->nl, nb, -1.0, s->Hlb, k->db, u, 0);
+    mocap__gemv(s->nl, s->nlx, -1.0, o.W, xl, u, 0);
+    if (s->has_lb) mocap__gemv(s->nl, nb, -1.0, o.Wb, k->db, u, 0);
     if (s->nc > 0) {
-      double *z = s->c; /* c becomes this stage's multipliers */
-      mocap__gemv(s->nl, s->nc, 1.0, s->V, u, z, 1);
-      mocap__trsv(s->nc, s->M, z, 0);
-      mocap__trsv(s->nc, s->M, z, 1);
-      mocap__gemv(s->nl, s->nc, -1.0, s->V, z, u, 0);
+      double *z = o.c; /* c becomes this stage's multipliers */
+      mocap__gemv(s->nl, s->nc, 1.0, o.V, u, z, 1);
+      tpsv(s->nc, o.M, z, 0);
+      tpsv(s->nc, o.M, z, 1);
+      mocap__gemv(s->nl, s->nc, -1.0, o.V, z, u, 0);
       memcpy(k->nusol + s->coff, z, (size_t)s->nc * sizeof *z);
     }
-    mocap__trsv(s->nl, s->Hll, u, 1);
+    tpsv(s->nl, o.Ll, u, 1);
     memcpy(k->lsol + s->goff, u, (size_t)s->nl * sizeof *u);
   }
 }
@@ -722,7 +860,7 @@ static int sweep(mocap__kkt_riccati *k, int t0, int t1, double *c_sum, double *v
   int st = MOCAP_OK;
   for (int t = t0; t < t1; ++t) {
     if (t + 1 < S) {
-      if (k->chunked) bind_stage(k, t + 1);
+      bind_stage(k, t + 1);
       zero_stage(k, t + 1);
     }
     for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
@@ -739,7 +877,10 @@ static int sweep(mocap__kkt_riccati *k, int t0, int t1, double *c_sum, double *v
     }
     double tf = now_s();
     st = factor_stage(k, t, k->reg);
-    if (st == MOCAP_OK) fwd_stage(k, t);
+    if (st == MOCAP_OK) {
+      fwd_stage(k, t);
+      store_stage(k, t);
+    }
     *t_fact += now_s() - tf;
     if (st) return st;
     if (k->chunked && !k->recompute && (t + 1) % k->K == 0 && t + 1 < S) {
@@ -837,7 +978,7 @@ int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, d
   /* Global terms first: they touch only the border. */
   for (int n = k->res_start[S]; n < k->res_start[S + 1]; ++n)
     if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
-  if (k->chunked) bind_stage(k, 0);
+  bind_stage(k, 0);
   zero_stage(k, 0);
   if ((st = sweep(k, 0, S, &c_sum, &v_max, &t_fact))) goto done;
   if (!isfinite(c_sum) || !isfinite(v_max)) {
