@@ -31,6 +31,12 @@ static double now_s(void) {
   return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+static double cpu_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 static int cmp_d(const void *a, const void *b) {
   double x = *(const double *)a, y = *(const double *)b;
   return (x > y) - (x < y);
@@ -38,6 +44,7 @@ static int cmp_d(const void *a, const void *b) {
 
 typedef struct {
   double setup, solve, assemble, linear, search, gnsetup;
+  double cpu_setup, cpu_solve; /* CPU time of the last repetition (the machine is shared: wall time includes waiting) */
   int iterations, converged;
   double peak_mb;
   size_t steps, vars, workspace;
@@ -79,18 +86,20 @@ static int run_case(double duration, double rate, int reps, result *out) {
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.rate_hz = rate;
     mocap_estimator *e = NULL;
-    double t0 = now_s();
+    double t0 = now_s(), c0 = cpu_s();
     if (mocap_estimator_create(body, sim->rec, &eo, &e, &err)) {
       fprintf(stderr, "bench: %s\n", err.msg);
       return 1;
     }
-    double t1 = now_s();
+    double t1 = now_s(), c1 = cpu_s();
     mocap_gn_options go = mocap_gn_options_default();
     go.linear_solver = g_ls;
     go.max_iterations = g_max_iter;
     mocap_gn_summary sum;
     int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
-    double t2 = now_s();
+    double t2 = now_s(), c2 = cpu_s();
+    out->cpu_setup = c1 - c0;
+    out->cpu_solve = c2 - c1;
     if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
       fprintf(stderr, "bench: %s\n", err.msg);
       return 1;
@@ -173,17 +182,16 @@ static void row(const char *name, double dur, double rate, const result *r) {
 }
 
 static void fb_header(void) {
-  printf("| minutes | steps | variables | iterations | factorisations | setup s | solve s | total s | assembly s | linear s | s per factorisation | ms/step/factorisation | solver workspace MB | peak MB | peak MB per minute |\n");
+  printf("| minutes | steps | variables | iterations | factorisations | setup s | solve s | solve CPU s | assembly s | linear s | CPU s per iteration | CPU ms/step/iteration | solver workspace MB | peak MB | peak MB per minute |\n");
   printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
 }
 
 static void fb_row(double dur, const result *r) {
-  int nf = r->factorisations > 0 ? r->factorisations : 1;
-  printf("| %.0f | %zu | %zu | %d%s | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.3f | %.4f | %.0f | %.0f | %.0f |\n", dur / 60.0,
+  int ni = r->iterations > 0 ? r->iterations : 1;
+  printf("| %.0f | %zu | %zu | %d%s | %d | %.2f | %.2f | %.2f | %.2f | %.2f | %.2f | %.3f | %.0f | %.0f | %.0f |\n", dur / 60.0,
          r->steps, r->vars, r->iterations, r->converged ? "" : " (not converged)", r->factorisations, r->setup, r->solve,
-         r->setup + r->solve, r->assemble, r->linear, (r->assemble + r->linear) / nf,
-         1e3 * (r->assemble + r->linear) / nf / (double)r->steps, (double)r->workspace / 1048576.0, r->peak_mb,
-         r->peak_mb / (dur / 60.0));
+         r->cpu_solve, r->assemble, r->linear, r->cpu_solve / ni, 1e3 * r->cpu_solve / ni / (double)r->steps,
+         (double)r->workspace / 1048576.0, r->peak_mb, r->peak_mb / (dur / 60.0));
   fflush(stdout);
 }
 

@@ -59,7 +59,9 @@ typedef struct {
   int nx, nl, nc, nxn, nlx, has_lb;
   size_t goff, coff;          /* offsets of the stage's g_l (glo, lsol) and multipliers (nusol) */
   int *lxmap;                 /* nlx: compressed column -> x coordinate */
-  int *clo, *chi;             /* nxn: rows [clo, chi) of each column of C_t that can be nonzero */
+  /* C_t's column c (x_{t+1} coordinate c) is nonzero only in rows
+   * [clo[c], chi[c]) of x_t; clo is non-decreasing (create). */
+  int *clo, *chi;
   size_t ccnt;                /* entries of C_t in those ranges */
   /* matrix pool; C (nx x nxn) and Hxb (nx x nb) are adjacent: [C | F] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
@@ -91,7 +93,7 @@ struct mocap__kkt_riccati {
   int R, K, chunked, recompute;
   size_t mbuf, rbuf, sbuf, ckbuf;
   double *ck, *store;
-  int *cbuf;                   /* clo, chi of all stages */
+  int *cbuf;                   /* the C_t patterns */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
   int factored;
@@ -213,15 +215,15 @@ static void tpsv(int n, const double *Lp, double *x, int transpose) {
 }
 
 /* Points stage t's blocks into its working buffer (t mod R), in the order that
- * zero_stage relies on: Hxx, C, Hxb, Hll, Hlx, Hlb, A, V, M; gx, gl, c. */
+ * zero_stage relies on: Hxx, Hxb, C, Hll, Hlx, Hlb, A, V, M; gx, gl, c. */
 static void bind_stage(mocap__kkt_riccati *k, int t) {
   stage_t *s = &k->st[t];
   const size_t b = (size_t)(t % k->R), nb = (size_t)k->nb;
   const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
   double *q = k->mpool + b * k->mbuf, *g = k->rpool + b * k->rbuf;
   s->Hxx = q, q += nx * nx;
+  s->Hxb = q, q += nx * nb; /* [F_t | C_t] side by side */
   s->C = q, q += nx * (size_t)s->nxn;
-  s->Hxb = q, q += nx * nb;
   s->Hll = q, q += nl * nl;
   s->Hlx = q, q += nl * nlx;
   s->Hlb = q, q += s->has_lb ? nl * nb : 0;
@@ -298,12 +300,61 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
       }
     k->con_stage[c] = lo;
   }
-  /* 3. Offsets within stages and the border. */
+  /* 3. Offsets within stages and the border. The coupled blocks of a stage
+   * are grouped: blocks that share a term reaching into the next or the
+   * previous stage are placed together (for the estimator: each sensor's p,
+   * v, q, with the mean-acceleration state next to the sensor it couples
+   * with), groups in the order of their first block. Then C_t is block
+   * diagonal by groups and its columns' first nonzero rows ascend, which the
+   * factorisation exploits (factor_stage). */
+  {
+    int *par = malloc(nblk * sizeof *par), *head = malloc(nblk * sizeof *head), *nxt = malloc(nblk * sizeof *nxt);
+    if (!par || !head || !nxt) {
+      free(par), free(head), free(nxt);
+      goto nomem;
+    }
+    for (size_t i = 0; i < p->n_blocks; ++i) par[i] = (int)i, head[i] = -1;
+    for (size_t r = 0; r < p->n_res; ++r) {
+      int lo = 0, hi = 0, g;
+      if (!term_stages(p, &p->res[r], &lo, &hi, &g) || hi == lo) continue;
+      const int *bl = mocap__term_blocks(p, &p->res[r]);
+      for (int side = lo; side <= hi; ++side) {
+        int first = -1;
+        for (int i = 0; i < p->res[r].n_blocks; ++i) {
+          const slot_t *si = &k->slot[bl[i]];
+          if (si->kind != K_X || si->stage != side) continue;
+          int a = bl[i];
+          while (par[a] != a) a = par[a] = par[par[a]];
+          if (first < 0) {
+            first = a;
+          } else if (a != first) {
+            if (a < first) par[first] = a, first = a;
+            else par[a] = first;
+          }
+        }
+      }
+    }
+    for (size_t i = p->n_blocks; i-- > 0;) {
+      if (k->slot[i].kind != K_X) continue;
+      int a = (int)i;
+      while (par[a] != a) a = par[a] = par[par[a]];
+      nxt[i] = head[a];
+      head[a] = (int)i;
+    }
+    for (size_t i = 0; i < p->n_blocks; ++i) { /* roots are their group's first block */
+      if (k->slot[i].kind != K_X || par[i] != (int)i) continue;
+      for (int j = head[i]; j >= 0; j = nxt[j]) {
+        slot_t *s = &k->slot[j];
+        s->off = k->st[s->stage].nx;
+        k->st[s->stage].nx += s->size;
+      }
+    }
+    free(par), free(head), free(nxt);
+  }
   for (size_t i = 0; i < p->n_blocks; ++i) {
     slot_t *s = &k->slot[i];
     if (s->kind == K_X) {
-      s->off = k->st[s->stage].nx;
-      k->st[s->stage].nx += s->size;
+      continue;
     } else if (s->kind == K_L) {
       s->off = k->st[s->stage].nl;
       k->st[s->stage].nl += s->size;
@@ -396,43 +447,58 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
         for (int a = 0; a < s->size; ++a) k->st[s->stage].lxmap[s->lxoff + a] = s->off + a;
     }
   }
-  /* The pattern of each C_t: the rows of x_t each column of x_{t+1} can
-   * meet (block pairs of the terms that span t and t+1). */
+  /* The pattern of each C_t: for each column (x_{t+1} coordinate) the rows
+   * [clo, chi) of x_t it can meet (block pairs of the terms that span t and
+   * t+1), clo made non-decreasing (the smallest first row of this and all
+   * later columns), so that row panels of L_t^-1 C_t meet a prefix of the
+   * columns. Stages with the same pattern share the arrays. */
   {
     size_t ncl = 0;
-    for (int t = 0; t < S; ++t) ncl += 2 * (size_t)k->st[t].nxn;
-    k->cbuf = malloc((ncl + 1) * sizeof *k->cbuf);
+    int maxn = 0;
+    for (int t = 0; t < S; ++t) {
+      ncl += 2 * (size_t)k->st[t].nxn;
+      if (k->st[t].nxn > maxn) maxn = k->st[t].nxn;
+    }
+    /* Untouched pages of cbuf are never resident. */
+    k->cbuf = malloc((ncl + 2 * (size_t)maxn + 1) * sizeof *k->cbuf);
     if (!k->cbuf) goto nomem;
-    int *ip = k->cbuf;
+    int *lo = k->cbuf + ncl, *hi = lo + maxn, *ip = k->cbuf;
     for (int t = 0; t < S; ++t) {
       stage_t *s = &k->st[t];
-      s->clo = ip, ip += s->nxn;
-      s->chi = ip, ip += s->nxn;
-      for (int j = 0; j < s->nxn; ++j) s->clo[j] = s->nx, s->chi[j] = 0;
-    }
-    for (size_t r = 0; r < p->n_res; ++r) {
-      const mocap__term *tm = &p->res[r];
-      const int *bl = mocap__term_blocks(p, tm);
-      for (int i = 0; i < tm->n_blocks; ++i) {
-        const slot_t *si = &k->slot[bl[i]];
-        if (si->kind != K_X) continue;
-        for (int j = 0; j < tm->n_blocks; ++j) {
-          const slot_t *sj = &k->slot[bl[j]];
-          if (sj->kind != K_X || sj->stage != si->stage + 1) continue;
-          stage_t *s = &k->st[si->stage];
-          for (int c = sj->off; c < sj->off + sj->size; ++c) {
-            if (si->off < s->clo[c]) s->clo[c] = si->off;
-            if (si->off + si->size > s->chi[c]) s->chi[c] = si->off + si->size;
+      const int nn = s->nxn;
+      for (int j = 0; j < nn; ++j) lo[j] = s->nx, hi[j] = 0;
+      for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n) {
+        const mocap__term *tm = &p->res[k->res_order[n]];
+        const int *bl = mocap__term_blocks(p, tm);
+        for (int i = 0; i < tm->n_blocks; ++i) {
+          const slot_t *si = &k->slot[bl[i]];
+          if (si->kind != K_X || si->stage != t) continue;
+          for (int j = 0; j < tm->n_blocks; ++j) {
+            const slot_t *sj = &k->slot[bl[j]];
+            if (sj->kind != K_X || sj->stage != t + 1) continue;
+            for (int c = sj->off; c < sj->off + sj->size; ++c) {
+              if (si->off < lo[c]) lo[c] = si->off;
+              if (si->off + si->size > hi[c]) hi[c] = si->off + si->size;
+            }
           }
         }
       }
-    }
-    for (int t = 0; t < S; ++t) {
-      stage_t *s = &k->st[t];
+      for (int j = nn - 1; j >= 0; --j) {
+        if (j + 1 < nn && lo[j + 1] < lo[j]) lo[j] = lo[j + 1];
+        if (hi[j] < lo[j]) hi[j] = lo[j];
+      }
       s->ccnt = 0;
-      for (int j = 0; j < s->nxn; ++j) {
-        if (s->chi[j] < s->clo[j]) s->clo[j] = s->chi[j] = 0;
-        s->ccnt += (size_t)(s->chi[j] - s->clo[j]);
+      for (int j = 0; j < nn; ++j) s->ccnt += (size_t)(hi[j] - lo[j]);
+      const stage_t *pv = t > 0 ? &k->st[t - 1] : NULL;
+      int same = pv && pv->nxn == nn && pv->nx == s->nx;
+      for (int j = 0; same && j < nn; ++j) same = pv->clo[j] == lo[j] && pv->chi[j] == hi[j];
+      if (same) {
+        s->clo = pv->clo, s->chi = pv->chi;
+      } else {
+        s->clo = ip, ip += nn;
+        s->chi = ip, ip += nn;
+        memcpy(s->clo, lo, (size_t)nn * sizeof *lo);
+        memcpy(s->chi, hi, (size_t)nn * sizeof *hi);
       }
     }
   }
@@ -566,7 +632,7 @@ static void zero_stage(mocap__kkt_riccati *k, int t) {
      * lower triangles of the symmetric blocks and the rectangular blocks;
      * V and M are overwritten. */
     for (int j = 0; j < s->nx; ++j) memset(s->Hxx + (size_t)j * (size_t)s->nx + j, 0, (size_t)(s->nx - j) * sizeof(double));
-    memset(s->C, 0, (size_t)(s->Hll - s->C) * sizeof(double)); /* C, Hxb */
+    memset(s->Hxb, 0, (size_t)(s->Hll - s->Hxb) * sizeof(double)); /* Hxb, C */
     for (int j = 0; j < s->nl; ++j) memset(s->Hll + (size_t)j * (size_t)s->nl + j, 0, (size_t)(s->nl - j) * sizeof(double));
     memset(s->Hlx, 0, (size_t)(s->V - s->Hlx) * sizeof(double)); /* Hlx, Hlb, A */
   }
@@ -708,21 +774,33 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
       }
     }
     if (t > 0) {
-      /* [U E]^T [U E] of the previous stage: D_t -= U^T U, F_t -= U^T E and
-       * the border -= E^T E, from one symmetric rank-k update. */
+      /* [E U]^T [E U] of the previous stage: the border -= E^T E,
+       * F_t -= U^T E and D_t -= U^T U. U's column c is zero above row
+       * clo[c], non-decreasing in c, so row panels [r0, r1) between distinct
+       * clo meet only a prefix of the columns: one symmetric rank-k update
+       * per panel, the last (all columns) first, overwriting T. */
       const stage_t *pv = &k->st[t - 1];
       const int n2 = nx + nb, kk = pv->nx;
       double *T = k->T3;
       const double one = 1.0, zero = 0.0;
       if (n2 > 0 && kk > 0) {
-        dsyrk_("L", "T", &n2, &kk, &one, pv->C, &kk, &zero, T, &n2);
-        for (int j = 0; j < nx; ++j)
-          for (int i = j; i < nx; ++i) s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
-        for (int j = 0; j < nb; ++j)
-          for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)i * (size_t)n2 + (size_t)(nx + j)];
+        const int *lo = pv->clo;
+        int c = nx, r1 = kk, first = 1;
+        while (r1 > 0) {
+          while (c > 0 && lo[c - 1] >= r1) --c;
+          const int r0 = c > 0 ? lo[c - 1] : 0, kr = r1 - r0;
+          int ncol = first ? n2 : nb + c; /* columns 0 .. c-1 of U start at or above r0 */
+          if (ncol > 0) dsyrk_("L", "T", &ncol, &kr, &one, pv->Hxb + r0, &kk, first ? &zero : &one, T, &n2);
+          first = 0;
+          r1 = r0;
+        }
         for (int j = 0; j < nb && !k->recompute; ++j)
-          for (int i = j; i < nb; ++i)
-            k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)(nx + j) * (size_t)n2 + (size_t)(nx + i)];
+          for (int i = j; i < nb; ++i) k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
+        for (int j = 0; j < nb; ++j)
+          for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)(nb + i)];
+        for (int j = 0; j < nx; ++j)
+          for (int i = j; i < nx; ++i)
+            s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)(nb + j) * (size_t)n2 + (size_t)(nb + i)];
       }
     }
     if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
@@ -735,8 +813,24 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
         cc += n;
       }
     }
-    /* [U_t | E_t] = L_t^-1 [C_t | F_t] in one triangular solve. */
-    mocap__trsm_lln(nx, s->nxn + nb, s->Hxx, s->C);
+    /* [E_t | U_t] = L_t^-1 [F_t | C_t]: one triangular solve per run of
+     * columns with the same first nonzero row r, with the trailing L[r:, r:]
+     * (the rows above r stay zero). */
+    {
+      const int ncols = nb + s->nxn;
+      const double one = 1.0;
+      int c0 = 0;
+      while (c0 < ncols) {
+        const int r = c0 < nb ? 0 : s->clo[c0 - nb];
+        int c1 = c0 + 1;
+        while (c1 < ncols && (c1 < nb ? 0 : s->clo[c1 - nb]) == r) ++c1;
+        const int m = nx - r, n = c1 - c0;
+        if (m > 0)
+          dtrsm_("L", "L", "N", "N", &m, &n, &one, s->Hxx + (size_t)r * (size_t)nx + (size_t)r, &nx,
+                 s->Hxb + (size_t)c0 * (size_t)nx + (size_t)r, &nx);
+        c0 = c1;
+      }
+    }
     if (t == k->S - 1 && !k->recompute) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
   }
   return MOCAP_OK;
@@ -775,7 +869,14 @@ static void fwd_stage(mocap__kkt_riccati *k, int t) {
   }
   if (t > 0) {
     const stage_t *pv = &k->st[t - 1];
-    mocap__gemv(pv->nx, nx, -1.0, pv->C, pv->gx, s->gx, 1); /* r_t -= U^T y_{t-1} */
+    /* r_t -= U^T y_{t-1} (U's column c is zero above row clo[c]) */
+    for (int c = 0; c < nx; ++c) {
+      const int lo = pv->clo[c];
+      const double *u = pv->C + (size_t)c * (size_t)pv->nx;
+      double acc = 0.0;
+      for (int i = lo; i < pv->nx; ++i) acc += u[i] * pv->gx[i];
+      s->gx[c] -= acc;
+    }
   }
   mocap__trsv(nx, s->Hxx, s->gx, 0);
   if (gbf) mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, gbf, 1);
@@ -887,7 +988,7 @@ static int sweep(mocap__kkt_riccati *k, int t0, int t1, double *c_sum, double *v
       /* Checkpoint: what the recursion carries into stage t+1. */
       double *ck = k->ck + (size_t)((t + 1) / k->K - 1) * k->ckbuf;
       size_t nue = (size_t)s->nx * (size_t)(s->nxn + k->nb);
-      memcpy(ck, s->C, nue * sizeof *ck);
+      memcpy(ck, s->Hxb, nue * sizeof *ck); /* [E | U] */
       memcpy(ck + nue, s->gx, (size_t)s->nx * sizeof *ck);
     }
   }
@@ -912,7 +1013,7 @@ static int refactor_chunk(mocap__kkt_riccati *k, int t0, int t1) {
       st = acc_residual(k, (size_t)k->res_order[n], &dummy_c);
     const double *ck = k->ck + (size_t)(t0 / k->K - 1) * k->ckbuf;
     size_t nue = (size_t)pv->nx * (size_t)(pv->nxn + k->nb);
-    memcpy(pv->C, ck, nue * sizeof *ck);
+    memcpy(pv->Hxb, ck, nue * sizeof *ck);
     memcpy(pv->gx, ck + nue, (size_t)pv->nx * sizeof *ck);
   }
   if (!st) st = sweep(k, t0, t1, &dummy_c, &dummy_v, &t_fact);
