@@ -12,7 +12,10 @@
  * 5 and 10 minutes (issue 6, docs/scale.md), IMU 120 Hz unless --imu-rate.
  * Each child process runs under an address-space limit (--mem-limit-gb,
  * default 12) so that a case too large for the machine fails with "out of
- * memory" instead of waking the OOM killer on a shared machine.
+ * memory" instead of waking the OOM killer on a shared machine. The
+ * full-body table also gives the solve's CPU time (on a shared machine the
+ * wall time includes waiting for a core). --in-process runs the cases
+ * without the child (for profilers; no peak memory then).
  * The IMU rate is 30 Hz for the paper's case (its data rate) and 60 Hz for the
  * others (the 30 Hz optimisation rate must divide it) unless --imu-rate. */
 #define _POSIX_C_SOURCE 200809L

@@ -11,12 +11,15 @@
  * terms): the local variables touch only some coordinates of x_t (the
  * sensors' positions and orientations, not their velocities), so H_lx is
  * stored compressed to those columns; local blocks that share no term with
- * the border skip the border updates. The coupling C_t of x_t to x_{t+1} and
- * the border block F_t are stored side by side, [C_t | F_t], so one
- * triangular solve gives [U_t | E_t] = L_t^-1 [C_t | F_t] and one symmetric
- * rank-k update [U_t | E_t]^T [U_t | E_t] gives at once the Schur updates of
- * D_{t+1}, F_{t+1} and the border (fewer, larger BLAS calls; docs/solver.md
- * has the measurements).
+ * the border skip the border updates. The coupled blocks are grouped (each
+ * sensor's p, v, q together), so the coupling C_t of x_t to x_{t+1} is block
+ * diagonal and the first nonzero row of its columns ascends. The border
+ * block F_t and C_t are stored side by side, [F_t | C_t]; the triangular
+ * solve [E_t | U_t] = L_t^-1 [F_t | C_t] runs once per group of columns with
+ * the same first nonzero row r, on the trailing L_t[r:, r:] (the rows above
+ * stay zero), and the Schur updates of D_{t+1}, F_{t+1} and the border,
+ * [E U]^T [E U], are one symmetric rank-k update per row panel, each on the
+ * prefix of the columns that are nonzero there (docs/solver.md).
  *
  * Factorisation and solve are separate passes: the solver factorises at a
  * trial point of its line search, reads the primal-dual residual from that
@@ -26,17 +29,21 @@
  * the border solve and the backward sweep. All dense blocks are column-major
  * and allocated once.
  *
- * Memory: a stage's blocks live in one of R stage buffers (stage t in buffer
- * t mod R). When all S stages fit in the memory budget, R = S and every
- * factor is kept. Otherwise (long recordings of large bodies: the full body
- * needs ~0.9 MB per stage) the stages are cut into chunks of K = R - 2; the
- * factorisation sweep keeps, at the start of each chunk, only what the
- * recursion carries into it ([U|E] and y of the stage before), and the step
- * pass, going backwards chunk by chunk, re-assembles and re-factorises the
- * chunk from that checkpoint (the same operations on the same inputs, so the
- * same factors) before its backward substitution. That costs one more
- * assembly and factorisation per step and bounds the memory by the budget
- * plus S * (per-stage solution vectors) plus S / K checkpoints. */
+ * Memory: the assembly and factorisation work in three full stage buffers
+ * (stages t-1, t, t+1, in cache); what the backward sweep needs of each stage
+ * goes to a compact store: the Cholesky factors packed, C_t by its column
+ * ranges (U_t x = L_t^-1 C_t x is recomputed, two triangular solves), E_t, W,
+ * V and the forward-substituted right-hand sides (for the lower body 65 kB
+ * per stage instead of 124 kB; the full body 456 kB instead of 870 kB). When the store of all
+ * S stages exceeds the memory budget, it holds chunks of K stages (stage t
+ * in slot t mod K): the factorisation sweep keeps, at the start of each
+ * chunk, only what the recursion carries into it ([E|U] and y of the stage
+ * before), and the step pass, going backwards chunk by chunk, re-assembles
+ * and re-factorises every chunk but the last from its checkpoint (the same
+ * operations on the same inputs, so the same factors) before its backward
+ * substitution. That costs up to one more assembly and factorisation per
+ * step and bounds the memory by the budget, the per-stage solution vectors
+ * and S / K checkpoints. */
 #define _POSIX_C_SOURCE 200809L
 #include "solvers/gn/riccati.h"
 
@@ -63,7 +70,7 @@ typedef struct {
    * [clo[c], chi[c]) of x_t; clo is non-decreasing (create). */
   int *clo, *chi;
   size_t ccnt;                /* entries of C_t in those ranges */
-  /* matrix pool; C (nx x nxn) and Hxb (nx x nb) are adjacent: [C | F] */
+  /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
   double *gx, *gl, *c;
@@ -82,7 +89,7 @@ struct mocap__kkt_riccati {
   double *Hbb, *gb, *db;
   double *mpool, *rpool;      /* matrix and right-hand-side pools */
   size_t mlen, rlen;
-  double *scratch, *tmp, *T1, *T2, *T3; /* T3: (nx+nb)^2 for [U E]^T [U E] */
+  double *scratch, *tmp, *T1, *T2, *T3; /* T3: (nx+nb)^2 for [E U]^T [E U] */
   double *xsol, *lsol, *nusol; /* per stage: x, local and multiplier solutions */
   double *glo;                 /* per stage: the assembled -g_l (for pd_norm) */
   double *gbf;                 /* border right-hand side: the forward sweep's updates */
