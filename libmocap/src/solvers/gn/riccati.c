@@ -69,6 +69,7 @@ typedef struct {
   /* C_t's column c (x_{t+1} coordinate c) is nonzero only in rows
    * [clo[c], chi[c]) of x_t; clo is non-decreasing (create). */
   int *clo, *chi;
+  int *wlo;                   /* nlx: first row of l_t each compressed H_lx column can meet, non-decreasing */
   size_t ccnt;                /* entries of C_t in those ranges */
   /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
@@ -100,7 +101,7 @@ struct mocap__kkt_riccati {
   int R, K, chunked, recompute;
   size_t mbuf, rbuf, sbuf, ckbuf;
   double *ck, *store;
-  int *cbuf;                   /* the C_t patterns */
+  int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
   int factored;
@@ -150,6 +151,7 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->ck);
   free(k->store);
   free(k->cbuf);
+  free(k->wbuf);
   free(k->xoff);
   free(k);
   *kp = NULL;
@@ -454,6 +456,44 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
         for (int a = 0; a < s->size; ++a) k->st[s->stage].lxmap[s->lxoff + a] = s->off + a;
     }
   }
+  /* The pattern of each H_lx: for each compressed column the first row of
+   * l_t it can meet, made non-decreasing (W = L^-1 H_lx is then zero above
+   * it; factor_stage). Stages with the same pattern share it. */
+  {
+    k->wbuf = malloc((n_lx + 2 * max_nlx + 1) * sizeof *k->wbuf);
+    if (!k->wbuf) goto nomem;
+    int *lo = k->wbuf + n_lx, *ip = k->wbuf;
+    for (int t = 0; t < S; ++t) {
+      stage_t *s = &k->st[t];
+      const int nn = s->nlx;
+      for (int j = 0; j < nn; ++j) lo[j] = s->nl;
+      for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n) {
+        const mocap__term *tm = &p->res[k->res_order[n]];
+        const int *bl = mocap__term_blocks(p, tm);
+        for (int i = 0; i < tm->n_blocks; ++i) {
+          const slot_t *si = &k->slot[bl[i]];
+          if (si->kind != K_L || si->stage != t) continue;
+          for (int j = 0; j < tm->n_blocks; ++j) {
+            const slot_t *sj = &k->slot[bl[j]];
+            if (sj->kind != K_X || sj->stage != t || sj->lxoff < 0) continue;
+            for (int c = sj->lxoff; c < sj->lxoff + sj->size; ++c)
+              if (si->off < lo[c]) lo[c] = si->off;
+          }
+        }
+      }
+      for (int j = nn - 2; j >= 0; --j)
+        if (lo[j + 1] < lo[j]) lo[j] = lo[j + 1];
+      const stage_t *pv = t > 0 ? &k->st[t - 1] : NULL;
+      int same = pv && pv->nlx == nn && pv->nl == s->nl;
+      for (int j = 0; same && j < nn; ++j) same = pv->wlo[j] == lo[j];
+      if (same) {
+        s->wlo = pv->wlo;
+      } else {
+        s->wlo = ip, ip += nn;
+        memcpy(s->wlo, lo, (size_t)nn * sizeof *lo);
+      }
+    }
+  }
   /* The pattern of each C_t: for each column (x_{t+1} coordinate) the rows
    * [clo, chi) of x_t it can meet (block pairs of the terms that span t and
    * t+1), clo made non-decreasing (the smallest first row of this and all
@@ -733,6 +773,48 @@ static void scatter_rows(stage_t *s, const double *T, int nb, double alpha) {
       s->Hxb[(size_t)j * (size_t)s->nx + (size_t)s->lxmap[i]] += alpha * T[(size_t)j * (size_t)s->nlx + (size_t)i];
 }
 
+/* B <- L^-1 B, L lower n x n, B n x (n0 + m) (leading dimension n) whose
+ * columns c < n0 may be nonzero from row 0 and columns n0 + j only from row
+ * lo[j] (non-decreasing): one triangular solve per run of columns with the
+ * same first row r, on the trailing L[r:, r:] (the rows above stay zero). */
+static void trsm_runs(int n, const double *L, int n0, int m, const int *lo, double *B) {
+  const double one = 1.0;
+  int c0 = 0;
+  while (c0 < n0 + m) {
+    const int r = c0 < n0 ? 0 : lo[c0 - n0];
+    int c1 = c0 + 1;
+    while (c1 < n0 + m && (c1 < n0 ? 0 : lo[c1 - n0]) == r) ++c1;
+    const int rows = n - r, cols = c1 - c0;
+    if (rows > 0)
+      dtrsm_("L", "L", "N", "N", &rows, &cols, &one, L + (size_t)r * (size_t)n + (size_t)r, &n,
+             B + (size_t)c0 * (size_t)n + (size_t)r, &n);
+    c0 = c1;
+  }
+}
+
+/* T (lower, n0 + m square, overwritten) = B^T B for B of k rows with the
+ * column structure of trsm_runs: the row panels [r0, r1) between distinct
+ * first rows meet only a prefix of the columns, so one symmetric rank-k
+ * update per panel, the last (all columns) first. */
+static void syrk_panels(int k, int n0, int m, const int *lo, const double *B, double *T) {
+  const double one = 1.0, zero = 0.0;
+  const int n2 = n0 + m;
+  int c = m, r1 = k, first = 1;
+  if (n2 <= 0) return;
+  if (k <= 0) {
+    memset(T, 0, (size_t)n2 * (size_t)n2 * sizeof *T);
+    return;
+  }
+  while (r1 > 0) {
+    while (c > 0 && lo[c - 1] >= r1) --c;
+    const int r0 = c > 0 ? lo[c - 1] : 0, kr = r1 - r0;
+    int ncol = first ? n2 : n0 + c; /* columns n0 .. n0+c-1 start at or above r0 */
+    if (ncol > 0) dsyrk_("L", "T", &ncol, &kr, &one, B + r0, &k, first ? &zero : &one, T, &n2);
+    first = 0;
+    r1 = r0;
+  }
+}
+
 /* Factorises stage t (its blocks assembled, stage t-1 factorised). */
 static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
   const int nb = k->nb;
@@ -743,10 +825,9 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
     const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
     if (nl > 0) {
       if (mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
-      mocap__trsm_lln(nl, nlx, s->Hll, s->Hlx); /* W = L^-1 H_lx */
+      trsm_runs(nl, s->Hll, 0, nlx, s->wlo, s->Hlx); /* W = L^-1 H_lx */
       if (s->has_lb) mocap__trsm_lln(nl, nb, s->Hll, s->Hlb);
-      memset(k->T1, 0, (size_t)nlx * (size_t)nlx * sizeof *k->T1);
-      mocap__syrk_t(nlx, nl, 1.0, s->Hlx, k->T1);
+      syrk_panels(nl, 0, nlx, s->wlo, s->Hlx, k->T1);
       scatter_sym(s, k->T1, -1.0);
       if (s->has_lb) {
         memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
@@ -789,18 +870,8 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
       const stage_t *pv = &k->st[t - 1];
       const int n2 = nx + nb, kk = pv->nx;
       double *T = k->T3;
-      const double one = 1.0, zero = 0.0;
       if (n2 > 0 && kk > 0) {
-        const int *lo = pv->clo;
-        int c = nx, r1 = kk, first = 1;
-        while (r1 > 0) {
-          while (c > 0 && lo[c - 1] >= r1) --c;
-          const int r0 = c > 0 ? lo[c - 1] : 0, kr = r1 - r0;
-          int ncol = first ? n2 : nb + c; /* columns 0 .. c-1 of U start at or above r0 */
-          if (ncol > 0) dsyrk_("L", "T", &ncol, &kr, &one, pv->Hxb + r0, &kk, first ? &zero : &one, T, &n2);
-          first = 0;
-          r1 = r0;
-        }
+        syrk_panels(kk, nb, nx, pv->clo, pv->Hxb, T);
         for (int j = 0; j < nb && !k->recompute; ++j)
           for (int i = j; i < nb; ++i) k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
         for (int j = 0; j < nb; ++j)
@@ -820,24 +891,8 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
         cc += n;
       }
     }
-    /* [E_t | U_t] = L_t^-1 [F_t | C_t]: one triangular solve per run of
-     * columns with the same first nonzero row r, with the trailing L[r:, r:]
-     * (the rows above r stay zero). */
-    {
-      const int ncols = nb + s->nxn;
-      const double one = 1.0;
-      int c0 = 0;
-      while (c0 < ncols) {
-        const int r = c0 < nb ? 0 : s->clo[c0 - nb];
-        int c1 = c0 + 1;
-        while (c1 < ncols && (c1 < nb ? 0 : s->clo[c1 - nb]) == r) ++c1;
-        const int m = nx - r, n = c1 - c0;
-        if (m > 0)
-          dtrsm_("L", "L", "N", "N", &m, &n, &one, s->Hxx + (size_t)r * (size_t)nx + (size_t)r, &nx,
-                 s->Hxb + (size_t)c0 * (size_t)nx + (size_t)r, &nx);
-        c0 = c1;
-      }
-    }
+    /* [E_t | U_t] = L_t^-1 [F_t | C_t], skipping the zero rows. */
+    trsm_runs(nx, s->Hxx, nb, s->nxn, s->clo, s->Hxb);
     if (t == k->S - 1 && !k->recompute) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
   }
   return MOCAP_OK;
