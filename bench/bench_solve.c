@@ -47,7 +47,7 @@ static int cmp_d(const void *a, const void *b) {
 
 typedef struct {
   double setup, solve, assemble, linear, search, gnsetup;
-  double cpu_setup, cpu_solve; /* CPU time of the last repetition (the machine is shared: wall time includes waiting) */
+  double cpu_setup, cpu_solve; /* CPU times, medians (on a shared machine the wall time includes waiting) */
   int iterations, converged;
   double peak_mb;
   size_t steps, vars, workspace;
@@ -85,6 +85,7 @@ static int run_case(double duration, double rate, int reps, result *out) {
   double *ts = malloc((size_t)reps * sizeof *ts), *tv = malloc((size_t)reps * sizeof *tv);
   double *ta = malloc((size_t)reps * sizeof *ta), *tl = malloc((size_t)reps * sizeof *tl);
   double *tq = malloc((size_t)reps * sizeof *tq), *tg = malloc((size_t)reps * sizeof *tg);
+  double *cs = malloc((size_t)reps * sizeof *cs), *cv = malloc((size_t)reps * sizeof *cv);
   for (int r = 0; r < reps; ++r) {
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.rate_hz = rate;
@@ -101,8 +102,8 @@ static int run_case(double duration, double rate, int reps, result *out) {
     mocap_gn_summary sum;
     int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
     double t2 = now_s(), c2 = cpu_s();
-    out->cpu_setup = c1 - c0;
-    out->cpu_solve = c2 - c1;
+    cs[r] = c1 - c0;
+    cv[r] = c2 - c1;
     if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
       fprintf(stderr, "bench: %s\n", err.msg);
       return 1;
@@ -127,13 +128,17 @@ static int run_case(double duration, double rate, int reps, result *out) {
   qsort(tl, (size_t)reps, sizeof *tl, cmp_d);
   qsort(tq, (size_t)reps, sizeof *tq, cmp_d);
   qsort(tg, (size_t)reps, sizeof *tg, cmp_d);
+  qsort(cs, (size_t)reps, sizeof *cs, cmp_d);
+  qsort(cv, (size_t)reps, sizeof *cv, cmp_d);
+  out->cpu_setup = cs[reps / 2];
+  out->cpu_solve = cv[reps / 2];
   out->setup = ts[reps / 2];
   out->solve = tv[reps / 2];
   out->assemble = ta[reps / 2];
   out->linear = tl[reps / 2];
   out->search = tq[reps / 2];
   out->gnsetup = tg[reps / 2];
-  free(ts), free(tv), free(ta), free(tl), free(tq), free(tg);
+  free(ts), free(tv), free(ta), free(tl), free(tq), free(tg), free(cs), free(cv);
   mocap_sim_destroy(&sim);
   mocap_body_destroy(&body);
   return 0;
@@ -172,15 +177,15 @@ static int child_case(double duration, double rate, int reps, result *out) {
 }
 
 static void header(void) {
-  printf("| case | duration s | rate Hz | steps | variables | iterations | setup ms | solve ms | total ms | solver setup ms | assembly ms | linear ms | line search ms | ms/step/iter | peak MB |\n");
-  printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  printf("| case | duration s | rate Hz | steps | variables | iterations | setup ms | solve ms | total ms | solver setup ms | assembly ms | linear ms | line search ms | ms/step/iter | peak MB | total CPU ms |\n");
+  printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
 }
 
 static void row(const char *name, double dur, double rate, const result *r) {
-  printf("| %s | %.0f | %.0f | %zu | %zu | %d%s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.4f | %.0f |\n", name, dur,
+  printf("| %s | %.0f | %.0f | %zu | %zu | %d%s | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.4f | %.0f | %.1f |\n", name, dur,
          rate, r->steps, r->vars, r->iterations, r->converged ? "" : " (not converged)", 1e3 * r->setup, 1e3 * r->solve,
          1e3 * (r->setup + r->solve), 1e3 * r->gnsetup, 1e3 * r->assemble, 1e3 * r->linear, 1e3 * r->search,
-         1e3 * r->solve / ((double)r->steps * (r->iterations + 1)), r->peak_mb);
+         1e3 * r->solve / ((double)r->steps * (r->iterations + 1)), r->peak_mb, 1e3 * (r->cpu_setup + r->cpu_solve));
   fflush(stdout);
 }
 
