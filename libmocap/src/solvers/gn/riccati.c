@@ -397,9 +397,8 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
   for (size_t c = 0; c < p->n_con; ++c) k->con_order[k->con_start[k->con_stage[c]]++] = (int)c;
   for (int t = S; t > 0; --t) k->con_start[t] = k->con_start[t - 1];
   k->con_start[0] = 0;
-  /* 4. Which x blocks meet local blocks (compressed H_lx), which stages'
-   * local blocks meet the border, and the first row of each column block of
-   * C_t. */
+  /* 4. Which x blocks meet local blocks (compressed H_lx) and which stages'
+   * local blocks meet the border. */
   char *meets_l = calloc(nblk, 1);
   if (!meets_l) goto nomem;
   for (size_t r = 0; r < p->n_res; ++r) {
@@ -440,8 +439,7 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
     if ((size_t)s->nlx > max_nlx) max_nlx = (size_t)s->nlx;
     nxsum += (size_t)s->nx;
   }
-  /* Panels: runs of consecutive column blocks (of x_{t+1}) with the same
-   * first row, in column order (block order is offset order). */
+  /* The x coordinate of each compressed H_lx column. */
   k->ibuf = malloc((n_lx + 1) * sizeof *k->ibuf);
   if (!k->ibuf) goto nomem;
   {
