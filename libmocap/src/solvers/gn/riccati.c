@@ -771,17 +771,23 @@ static void scatter_rows(stage_t *s, const double *T, int nb, double alpha) {
       s->Hxb[(size_t)j * (size_t)s->nx + (size_t)s->lxmap[i]] += alpha * T[(size_t)j * (size_t)s->nlx + (size_t)i];
 }
 
+/* Runs (below) and panels start at least this many rows apart: smaller
+ * BLAS calls cost more than the zero rows they skip (measured on the 37 s
+ * walk: 16 beat 8 and 32 by 5 %). */
+#define MOCAP__RUN_MIN_ROWS 16
+
 /* B <- L^-1 B, L lower n x n, B n x (n0 + m) (leading dimension n) whose
  * columns c < n0 may be nonzero from row 0 and columns n0 + j only from row
- * lo[j] (non-decreasing): one triangular solve per run of columns with the
- * same first row r, on the trailing L[r:, r:] (the rows above stay zero). */
+ * lo[j] (non-decreasing): one triangular solve per run of columns whose
+ * first rows are within MOCAP__RUN_MIN_ROWS of the run's first row r, on the
+ * trailing L[r:, r:] (the rows above stay zero). */
 static void trsm_runs(int n, const double *L, int n0, int m, const int *lo, double *B) {
   const double one = 1.0;
   int c0 = 0;
   while (c0 < n0 + m) {
     const int r = c0 < n0 ? 0 : lo[c0 - n0];
     int c1 = c0 + 1;
-    while (c1 < n0 + m && (c1 < n0 ? 0 : lo[c1 - n0]) == r) ++c1;
+    while (c1 < n0 + m && (c1 < n0 ? 0 : lo[c1 - n0]) - r < MOCAP__RUN_MIN_ROWS) ++c1;
     const int rows = n - r, cols = c1 - c0;
     if (rows > 0)
       dtrsm_("L", "L", "N", "N", &rows, &cols, &one, L + (size_t)r * (size_t)n + (size_t)r, &n,
@@ -792,8 +798,9 @@ static void trsm_runs(int n, const double *L, int n0, int m, const int *lo, doub
 
 /* T (lower, n0 + m square, overwritten) = B^T B for B of k rows with the
  * column structure of trsm_runs: the row panels [r0, r1) between distinct
- * first rows meet only a prefix of the columns, so one symmetric rank-k
- * update per panel, the last (all columns) first. */
+ * first rows (at least MOCAP__RUN_MIN_ROWS high) meet only a prefix of the
+ * columns, so one symmetric rank-k update per panel, the last (all
+ * columns) first. */
 static void syrk_panels(int k, int n0, int m, const int *lo, const double *B, double *T) {
   const double one = 1.0, zero = 0.0;
   const int n2 = n0 + m;
@@ -805,7 +812,9 @@ static void syrk_panels(int k, int n0, int m, const int *lo, const double *B, do
   }
   while (r1 > 0) {
     while (c > 0 && lo[c - 1] >= r1) --c;
-    const int r0 = c > 0 ? lo[c - 1] : 0, kr = r1 - r0;
+    int r0 = c > 0 ? lo[c - 1] : 0;
+    if (r1 - r0 < MOCAP__RUN_MIN_ROWS) r0 = r1 > MOCAP__RUN_MIN_ROWS ? r1 - MOCAP__RUN_MIN_ROWS : 0;
+    const int kr = r1 - r0;
     int ncol = first ? n2 : n0 + c; /* columns n0 .. n0+c-1 start at or above r0 */
     if (ncol > 0) dsyrk_("L", "T", &ncol, &kr, &one, B + r0, &k, first ? &zero : &one, T, &n2);
     first = 0;
