@@ -11,17 +11,39 @@
  * terms): the local variables touch only some coordinates of x_t (the
  * sensors' positions and orientations, not their velocities), so H_lx is
  * stored compressed to those columns; local blocks that share no term with
- * the border skip the border updates. The coupling C_t of x_t to x_{t+1} and
- * the border block F_t are stored side by side, [C_t | F_t], so one
- * triangular solve gives [U_t | E_t] = L_t^-1 [C_t | F_t] and one symmetric
- * rank-k update [U_t | E_t]^T [U_t | E_t] gives at once the Schur updates of
- * D_{t+1}, F_{t+1} and the border (fewer, larger BLAS calls; docs/solver.md
- * has the measurements).
+ * the border skip the border updates. The coupled blocks are grouped (each
+ * sensor's p, v, q together), so the coupling C_t of x_t to x_{t+1} is block
+ * diagonal and the first nonzero row of its columns ascends. The border
+ * block F_t and C_t are stored side by side, [F_t | C_t]; the triangular
+ * solve [E_t | U_t] = L_t^-1 [F_t | C_t] runs once per group of columns with
+ * the same first nonzero row r, on the trailing L_t[r:, r:] (the rows above
+ * stay zero), and the Schur updates of D_{t+1}, F_{t+1} and the border,
+ * [E U]^T [E U], are one symmetric rank-k update per row panel, each on the
+ * prefix of the columns that are nonzero there (docs/solver.md).
  *
  * Factorisation and solve are separate passes: the solver factorises at a
  * trial point of its line search, reads the primal-dual residual from that
  * assembly, and, when the point is accepted, solves with the factorisation
- * already made. All dense blocks are column-major and allocated once. */
+ * already made. The forward substitution runs inside the factorisation sweep
+ * (the right-hand sides are assembled with the matrices), so the step pass is
+ * the border solve and the backward sweep. All dense blocks are column-major
+ * and allocated once.
+ *
+ * Memory: the assembly and factorisation work in three full stage buffers
+ * (stages t-1, t, t+1, in cache); what the backward sweep needs of each stage
+ * goes to a compact store: the Cholesky factors packed, C_t by its column
+ * ranges (U_t x = L_t^-1 C_t x is recomputed, two triangular solves), E_t, W,
+ * V and the forward-substituted right-hand sides (for the lower body 65 kB
+ * per stage instead of 124 kB; the full body 456 kB instead of 870 kB). When the store of all
+ * S stages exceeds the memory budget, it holds chunks of K stages (stage t
+ * in slot t mod K): the factorisation sweep keeps, at the start of each
+ * chunk, only what the recursion carries into it ([E|U] and y of the stage
+ * before), and the step pass, going backwards chunk by chunk, re-assembles
+ * and re-factorises every chunk but the last from its checkpoint (the same
+ * operations on the same inputs, so the same factors) before its backward
+ * substitution. That costs up to one more assembly and factorisation per
+ * step and bounds the memory by the budget, the per-stage solution vectors
+ * and S / K checkpoints. */
 #define _POSIX_C_SOURCE 200809L
 #include "solvers/gn/riccati.h"
 
@@ -42,8 +64,14 @@ typedef struct {
 
 typedef struct {
   int nx, nl, nc, nxn, nlx, has_lb;
+  size_t goff, coff;          /* offsets of the stage's g_l (glo, lsol) and multipliers (nusol) */
   int *lxmap;                 /* nlx: compressed column -> x coordinate */
-  /* matrix pool; C (nx x nxn) and Hxb (nx x nb) are adjacent: [C | F] */
+  /* C_t's column c (x_{t+1} coordinate c) is nonzero only in rows
+   * [clo[c], chi[c]) of x_t; clo is non-decreasing (create). */
+  int *clo, *chi;
+  int *wlo;                   /* nlx: first row of l_t each compressed H_lx column can meet, non-decreasing */
+  size_t ccnt;                /* entries of C_t in those ranges */
+  /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
   double *gx, *gl, *c;
@@ -62,9 +90,19 @@ struct mocap__kkt_riccati {
   double *Hbb, *gb, *db;
   double *mpool, *rpool;      /* matrix and right-hand-side pools */
   size_t mlen, rlen;
-  double *scratch, *tmp, *T1, *T2, *T3; /* T3: (nx+nb)^2 for [U E]^T [U E] */
-  double *xsol;
+  double *scratch, *tmp, *T1, *T2, *T3; /* T3: (nx+nb)^2 for [E U]^T [E U] */
+  double *xsol, *lsol, *nusol; /* per stage: x, local and multiplier solutions */
+  double *glo;                 /* per stage: the assembled -g_l (for pd_norm) */
+  double *gbf;                 /* border right-hand side: the forward sweep's updates */
   size_t *xoff;
+  /* working stage buffers: R (3) of them, mbuf + rbuf doubles each; the
+   * compact store of what the backward sweep needs: K slots of sbuf doubles
+   * (K = S, or chunks of K stages with checkpoints ck of ckbuf doubles) */
+  int R, K, chunked, recompute;
+  size_t mbuf, rbuf, sbuf, ckbuf;
+  double *ck, *store;
+  int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
+  double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
   int factored;
   double t_asm, t_lin;
@@ -77,6 +115,7 @@ static double now_s(void) {
 }
 
 size_t mocap__kkt_riccati_bytes(const mocap__kkt_riccati *k) { return k ? k->bytes : 0; }
+int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k) { return k ? k->K : 0; }
 void mocap__kkt_riccati_times(const mocap__kkt_riccati *k, double *a, double *l) {
   if (a) *a = k ? k->t_asm : 0.0;
   if (l) *l = k ? k->t_lin : 0.0;
@@ -105,6 +144,14 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->T2);
   free(k->T3);
   free(k->xsol);
+  free(k->lsol);
+  free(k->nusol);
+  free(k->glo);
+  free(k->gbf);
+  free(k->ck);
+  free(k->store);
+  free(k->cbuf);
+  free(k->wbuf);
   free(k->xoff);
   free(k);
   *kp = NULL;
@@ -129,7 +176,80 @@ static int term_stages(const mocap_problem *p, const mocap__term *t, int *lo, in
   return any;
 }
 
+/* Stage t's slot of the compact store: the factors packed (lower triangles
+ * by columns), C_t by its column ranges, the rest dense. */
+typedef struct {
+  double *Lx, *Cc, *E, *y, *Ll, *W, *Wb, *V, *M, *yl, *c;
+} store_t;
+
+static store_t store_of(const mocap__kkt_riccati *k, int t) {
+  const stage_t *s = &k->st[t];
+  const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+  double *q = k->store + (size_t)(t % k->K) * k->sbuf;
+  store_t o;
+  o.Lx = q, q += nx * (nx + 1) / 2;
+  o.Cc = q, q += s->ccnt;
+  o.E = q, q += nx * nb;
+  o.y = q, q += nx;
+  o.Ll = q, q += nl * (nl + 1) / 2;
+  o.W = q, q += nl * (size_t)s->nlx;
+  o.Wb = q, q += s->has_lb ? nl * nb : 0;
+  o.V = q, q += nl * nc;
+  o.M = q, q += nc * (nc + 1) / 2;
+  o.yl = q, q += nl;
+  o.c = q;
+  return o;
+}
+
+static size_t store_size(const stage_t *s, size_t nb) {
+  const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + nl * (nl + 1) / 2 + nl * (size_t)s->nlx +
+         (s->has_lb ? nl * nb : 0) + nl * nc + nc * (nc + 1) / 2 + nl + nc;
+}
+
+/* Lower triangle of the n x n column-major a, packed by columns. */
+static void pack_lower(int n, const double *a, double *ap) {
+  for (int j = 0; j < n; ++j) {
+    memcpy(ap, a + (size_t)j * (size_t)n + j, (size_t)(n - j) * sizeof *ap);
+    ap += n - j;
+  }
+}
+
+/* x <- L^{-1} x or L^{-T} x, L packed lower. */
+void dtpsv_(const char *uplo, const char *trans, const char *diag, const int *n, const double *ap, double *x,
+            const int *incx);
+static void tpsv(int n, const double *Lp, double *x, int transpose) {
+  const int inc = 1;
+  if (n > 0) dtpsv_("L", transpose ? "T" : "N", "N", &n, Lp, x, &inc);
+}
+
+/* Points stage t's blocks into its working buffer (t mod R), in the order that
+ * zero_stage relies on: Hxx, Hxb, C, Hll, Hlx, Hlb, A, V, M; gx, gl, c. */
+static void bind_stage(mocap__kkt_riccati *k, int t) {
+  stage_t *s = &k->st[t];
+  const size_t b = (size_t)(t % k->R), nb = (size_t)k->nb;
+  const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
+  double *q = k->mpool + b * k->mbuf, *g = k->rpool + b * k->rbuf;
+  s->Hxx = q, q += nx * nx;
+  s->Hxb = q, q += nx * nb; /* [F_t | C_t] side by side */
+  s->C = q, q += nx * (size_t)s->nxn;
+  s->Hll = q, q += nl * nl;
+  s->Hlx = q, q += nl * nlx;
+  s->Hlb = q, q += s->has_lb ? nl * nb : 0;
+  s->A = q, q += nc * nl;
+  s->V = q, q += nl * nc;
+  s->M = q;
+  s->gx = g, g += nx;
+  s->gl = g, g += nl;
+  s->c = g;
+}
+
 int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out) {
+  return mocap__kkt_riccati_create_budget(p, L, MOCAP__RICCATI_DEFAULT_BUDGET, out);
+}
+
+int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout *L, size_t budget,
+                                     mocap__kkt_riccati **out) {
   *out = NULL;
   int S = 0;
   for (size_t i = 0; i < p->n_blocks; ++i)
@@ -189,12 +309,61 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
       }
     k->con_stage[c] = lo;
   }
-  /* 3. Offsets within stages and the border. */
+  /* 3. Offsets within stages and the border. The coupled blocks of a stage
+   * are grouped: blocks that share a term reaching into the next or the
+   * previous stage are placed together (for the estimator: each sensor's p,
+   * v, q, with the mean-acceleration state next to the sensor it couples
+   * with), groups in the order of their first block. Then C_t is block
+   * diagonal by groups and its columns' first nonzero rows ascend, which the
+   * factorisation exploits (factor_stage). */
+  {
+    int *par = malloc(nblk * sizeof *par), *head = malloc(nblk * sizeof *head), *nxt = malloc(nblk * sizeof *nxt);
+    if (!par || !head || !nxt) {
+      free(par), free(head), free(nxt);
+      goto nomem;
+    }
+    for (size_t i = 0; i < p->n_blocks; ++i) par[i] = (int)i, head[i] = -1;
+    for (size_t r = 0; r < p->n_res; ++r) {
+      int lo = 0, hi = 0, g;
+      if (!term_stages(p, &p->res[r], &lo, &hi, &g) || hi == lo) continue;
+      const int *bl = mocap__term_blocks(p, &p->res[r]);
+      for (int side = lo; side <= hi; ++side) {
+        int first = -1;
+        for (int i = 0; i < p->res[r].n_blocks; ++i) {
+          const slot_t *si = &k->slot[bl[i]];
+          if (si->kind != K_X || si->stage != side) continue;
+          int a = bl[i];
+          while (par[a] != a) a = par[a] = par[par[a]];
+          if (first < 0) {
+            first = a;
+          } else if (a != first) {
+            if (a < first) par[first] = a, first = a;
+            else par[a] = first;
+          }
+        }
+      }
+    }
+    for (size_t i = p->n_blocks; i-- > 0;) {
+      if (k->slot[i].kind != K_X) continue;
+      int a = (int)i;
+      while (par[a] != a) a = par[a] = par[par[a]];
+      nxt[i] = head[a];
+      head[a] = (int)i;
+    }
+    for (size_t i = 0; i < p->n_blocks; ++i) { /* roots are their group's first block */
+      if (k->slot[i].kind != K_X || par[i] != (int)i) continue;
+      for (int j = head[i]; j >= 0; j = nxt[j]) {
+        slot_t *s = &k->slot[j];
+        s->off = k->st[s->stage].nx;
+        k->st[s->stage].nx += s->size;
+      }
+    }
+    free(par), free(head), free(nxt);
+  }
   for (size_t i = 0; i < p->n_blocks; ++i) {
     slot_t *s = &k->slot[i];
     if (s->kind == K_X) {
-      s->off = k->st[s->stage].nx;
-      k->st[s->stage].nx += s->size;
+      continue;
     } else if (s->kind == K_L) {
       s->off = k->st[s->stage].nl;
       k->st[s->stage].nl += s->size;
@@ -228,9 +397,8 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   for (size_t c = 0; c < p->n_con; ++c) k->con_order[k->con_start[k->con_stage[c]]++] = (int)c;
   for (int t = S; t > 0; --t) k->con_start[t] = k->con_start[t - 1];
   k->con_start[0] = 0;
-  /* 4. Which x blocks meet local blocks (compressed H_lx), which stages'
-   * local blocks meet the border, and the first row of each column block of
-   * C_t. */
+  /* 4. Which x blocks meet local blocks (compressed H_lx) and which stages'
+   * local blocks meet the border. */
   char *meets_l = calloc(nblk, 1);
   if (!meets_l) goto nomem;
   for (size_t r = 0; r < p->n_res; ++r) {
@@ -271,8 +439,7 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     if ((size_t)s->nlx > max_nlx) max_nlx = (size_t)s->nlx;
     nxsum += (size_t)s->nx;
   }
-  /* Panels: runs of consecutive column blocks (of x_{t+1}) with the same
-   * first row, in column order (block order is offset order). */
+  /* The x coordinate of each compressed H_lx column. */
   k->ibuf = malloc((n_lx + 1) * sizeof *k->ibuf);
   if (!k->ibuf) goto nomem;
   {
@@ -287,23 +454,144 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
         for (int a = 0; a < s->size; ++a) k->st[s->stage].lxmap[s->lxoff + a] = s->off + a;
     }
   }
-  /* 5. Pools. */
-  size_t nb = (size_t)k->nb, mlen = 0, rlen = 0;
+  /* The pattern of each H_lx: for each compressed column the first row of
+   * l_t it can meet, made non-decreasing (W = L^-1 H_lx is then zero above
+   * it; factor_stage). Stages with the same pattern share it. */
+  {
+    k->wbuf = malloc((n_lx + 2 * max_nlx + 1) * sizeof *k->wbuf);
+    if (!k->wbuf) goto nomem;
+    int *lo = k->wbuf + n_lx, *ip = k->wbuf;
+    for (int t = 0; t < S; ++t) {
+      stage_t *s = &k->st[t];
+      const int nn = s->nlx;
+      for (int j = 0; j < nn; ++j) lo[j] = s->nl;
+      for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n) {
+        const mocap__term *tm = &p->res[k->res_order[n]];
+        const int *bl = mocap__term_blocks(p, tm);
+        for (int i = 0; i < tm->n_blocks; ++i) {
+          const slot_t *si = &k->slot[bl[i]];
+          if (si->kind != K_L || si->stage != t) continue;
+          for (int j = 0; j < tm->n_blocks; ++j) {
+            const slot_t *sj = &k->slot[bl[j]];
+            if (sj->kind != K_X || sj->stage != t || sj->lxoff < 0) continue;
+            for (int c = sj->lxoff; c < sj->lxoff + sj->size; ++c)
+              if (si->off < lo[c]) lo[c] = si->off;
+          }
+        }
+      }
+      for (int j = nn - 2; j >= 0; --j)
+        if (lo[j + 1] < lo[j]) lo[j] = lo[j + 1];
+      const stage_t *pv = t > 0 ? &k->st[t - 1] : NULL;
+      int same = pv && pv->nlx == nn && pv->nl == s->nl;
+      for (int j = 0; same && j < nn; ++j) same = pv->wlo[j] == lo[j];
+      if (same) {
+        s->wlo = pv->wlo;
+      } else {
+        s->wlo = ip, ip += nn;
+        memcpy(s->wlo, lo, (size_t)nn * sizeof *lo);
+      }
+    }
+  }
+  /* The pattern of each C_t: for each column (x_{t+1} coordinate) the rows
+   * [clo, chi) of x_t it can meet (block pairs of the terms that span t and
+   * t+1), clo made non-decreasing (the smallest first row of this and all
+   * later columns), so that row panels of L_t^-1 C_t meet a prefix of the
+   * columns. Stages with the same pattern share the arrays. */
+  {
+    size_t ncl = 0;
+    int maxn = 0;
+    for (int t = 0; t < S; ++t) {
+      ncl += 2 * (size_t)k->st[t].nxn;
+      if (k->st[t].nxn > maxn) maxn = k->st[t].nxn;
+    }
+    /* Untouched pages of cbuf are never resident. */
+    k->cbuf = malloc((ncl + 2 * (size_t)maxn + 1) * sizeof *k->cbuf);
+    if (!k->cbuf) goto nomem;
+    int *lo = k->cbuf + ncl, *hi = lo + maxn, *ip = k->cbuf;
+    for (int t = 0; t < S; ++t) {
+      stage_t *s = &k->st[t];
+      const int nn = s->nxn;
+      for (int j = 0; j < nn; ++j) lo[j] = s->nx, hi[j] = 0;
+      for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n) {
+        const mocap__term *tm = &p->res[k->res_order[n]];
+        const int *bl = mocap__term_blocks(p, tm);
+        for (int i = 0; i < tm->n_blocks; ++i) {
+          const slot_t *si = &k->slot[bl[i]];
+          if (si->kind != K_X || si->stage != t) continue;
+          for (int j = 0; j < tm->n_blocks; ++j) {
+            const slot_t *sj = &k->slot[bl[j]];
+            if (sj->kind != K_X || sj->stage != t + 1) continue;
+            for (int c = sj->off; c < sj->off + sj->size; ++c) {
+              if (si->off < lo[c]) lo[c] = si->off;
+              if (si->off + si->size > hi[c]) hi[c] = si->off + si->size;
+            }
+          }
+        }
+      }
+      for (int j = nn - 1; j >= 0; --j) {
+        if (j + 1 < nn && lo[j + 1] < lo[j]) lo[j] = lo[j + 1];
+        if (hi[j] < lo[j]) hi[j] = lo[j];
+      }
+      s->ccnt = 0;
+      for (int j = 0; j < nn; ++j) s->ccnt += (size_t)(hi[j] - lo[j]);
+      const stage_t *pv = t > 0 ? &k->st[t - 1] : NULL;
+      int same = pv && pv->nxn == nn && pv->nx == s->nx;
+      for (int j = 0; same && j < nn; ++j) same = pv->clo[j] == lo[j] && pv->chi[j] == hi[j];
+      if (same) {
+        s->clo = pv->clo, s->chi = pv->chi;
+      } else {
+        s->clo = ip, ip += nn;
+        s->chi = ip, ip += nn;
+        memcpy(s->clo, lo, (size_t)nn * sizeof *lo);
+        memcpy(s->chi, hi, (size_t)nn * sizeof *hi);
+      }
+    }
+  }
+  /* 5. Stage buffers (each sized for the largest stage), the per-stage
+   * solution vectors and the checkpoints. */
+  size_t nb = (size_t)k->nb, mbuf = 0, rbuf = 0, nlsum = 0, ncsum = 0;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
     size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
-    mlen += nx * nx + nx * (size_t)s->nxn + nl * nl + nl * nlx + (s->has_lb ? nl * nb : 0) + nx * nb + nc * nl +
-            nl * nc + nc * nc;
-    rlen += nx + nl + nc;
+    size_t m = nx * nx + nx * (size_t)s->nxn + nl * nl + nl * nlx + (s->has_lb ? nl * nb : 0) + nx * nb + nc * nl +
+               nl * nc + nc * nc;
+    if (m > mbuf) mbuf = m;
+    if (nx + nl + nc > rbuf) rbuf = nx + nl + nc;
+    s->goff = nlsum, s->coff = ncsum;
+    nlsum += nl, ncsum += nc;
   }
-  k->mlen = mlen;
-  k->rlen = rlen;
-  k->mpool = mocap__alloc_large((mlen + 1) * sizeof *k->mpool);
-  k->rpool = mocap__alloc_large((rlen + 1) * sizeof *k->rpool);
+  /* Keep every stage's compact factors when they fit in the budget;
+   * otherwise chunks of K stages. */
+  size_t sbuf = 0;
+  for (int t = 0; t < S; ++t) {
+    size_t z = store_size(&k->st[t], nb);
+    if (z > sbuf) sbuf = z;
+  }
+  size_t per = sbuf * sizeof(double);
+  k->R = 3, k->K = S, k->chunked = 0;
+  if ((size_t)S * per > budget) {
+    size_t K = budget / (per ? per : 1);
+    if (K < 1) K = 1;
+    if (K < (size_t)S) k->K = (int)K, k->chunked = 1;
+  }
+  k->mbuf = mbuf, k->rbuf = rbuf, k->sbuf = sbuf;
+  k->ckbuf = max_nx * (max_nx + nb) + max_nx;
+  size_t nck = k->chunked ? (size_t)((S - 1) / k->K) : 0;
+  k->store = mocap__alloc_large(((size_t)k->K * sbuf + 1) * sizeof *k->store);
+  if (!k->store) goto nomem;
+  k->mlen = mbuf * (size_t)k->R;
+  k->rlen = rbuf * (size_t)k->R;
+  k->mpool = mocap__alloc_large((k->mlen + 1) * sizeof *k->mpool);
+  k->rpool = mocap__alloc_large((k->rlen + 1) * sizeof *k->rpool);
+  k->ck = mocap__alloc_large((nck * k->ckbuf + 1) * sizeof *k->ck);
   k->xoff = malloc((size_t)(S + 1) * sizeof *k->xoff);
-  k->xsol = malloc((nxsum + 1) * sizeof *k->xsol);
+  k->xsol = mocap__alloc_large((nxsum + 1) * sizeof *k->xsol);
+  k->lsol = mocap__alloc_large((nlsum + 1) * sizeof *k->lsol);
+  k->glo = mocap__alloc_large((nlsum + 1) * sizeof *k->glo);
+  k->nusol = mocap__alloc_large((ncsum + 1) * sizeof *k->nusol);
   k->Hbb = malloc((nb * nb + 1) * sizeof *k->Hbb);
   k->gb = malloc((nb + 1) * sizeof *k->gb);
+  k->gbf = malloc((nb + 1) * sizeof *k->gbf);
   k->db = malloc((nb + 1) * sizeof *k->db);
   size_t tsz = max_nlx * max_nlx;
   if (max_nc * (max_nlx + nb) > tsz) tsz = max_nc * (max_nlx + nb);
@@ -312,7 +600,9 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
   k->T1 = malloc((tsz + 1) * sizeof *k->T1);
   k->T2 = malloc((max_nc * (max_nlx + nb) + 1) * sizeof *k->T2);
   k->T3 = malloc(((max_nx + nb) * (max_nx + nb) + 1) * sizeof *k->T3);
-  k->tmp = malloc((max_nl + max_nx + 2 * max_nc + nb + 1) * sizeof *k->tmp);
+  size_t ntmp = max_nl + max_nx + 2 * max_nc + nb + 1;
+  if (max_nl + max_nlx > ntmp) ntmp = max_nl + max_nlx;
+  k->tmp = malloc(ntmp * sizeof *k->tmp);
   size_t max_term = 0;
   for (size_t r = 0; r < p->n_res + p->n_con; ++r) {
     const mocap__term *t = r < p->n_res ? &p->res[r] : &p->con[r - p->n_res];
@@ -321,33 +611,18 @@ int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mo
     if (need > max_term) max_term = need;
   }
   k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
-  if (!k->mpool || !k->rpool || !k->xoff || !k->xsol || !k->Hbb || !k->gb || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp ||
-      !k->scratch)
+  if (!k->mpool || !k->rpool || !k->ck || !k->xoff || !k->xsol || !k->lsol || !k->glo || !k->nusol || !k->Hbb ||
+      !k->gb || !k->gbf || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp || !k->scratch)
     goto nomem;
-  double *q = k->mpool, *g = k->rpool;
   size_t xo = 0;
   for (int t = 0; t < S; ++t) {
-    stage_t *s = &k->st[t];
-    size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
     k->xoff[t] = xo;
-    xo += nx;
-    s->Hxx = q, q += nx * nx;
-    s->C = q, q += nx * (size_t)s->nxn;
-    s->Hxb = q, q += nx * nb;
-    s->Hll = q, q += nl * nl;
-    s->Hlx = q, q += nl * nlx;
-    s->Hlb = q, q += s->has_lb ? nl * nb : 0;
-    s->A = q, q += nc * nl;
-    s->V = q, q += nl * nc;
-    s->M = q, q += nc * nc;
-    s->gx = g, g += nx;
-    s->gl = g, g += nl;
-    s->c = g, g += nc;
+    xo += (size_t)k->st[t].nx;
   }
   k->xoff[S] = xo;
-  k->bytes = (mlen + rlen + nxsum + nb * nb + 2 * nb + tsz + max_nc * (max_nlx + nb) + max_nl + max_nx +
-              2 * max_nc + nb + max_term) * sizeof(double) +
-             n_lx * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
+  k->bytes = (k->mlen + k->rlen + (size_t)k->K * sbuf + nck * k->ckbuf + nxsum + 2 * nlsum + ncsum + nb * nb + 3 * nb + tsz +
+              max_nc * (max_nlx + nb) + ntmp + max_term) * sizeof(double) +
+             (n_lx + 2 * nxsum) * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
   *out = k;
   return MOCAP_OK;
 nomem:
@@ -402,7 +677,7 @@ static void zero_stage(mocap__kkt_riccati *k, int t) {
      * lower triangles of the symmetric blocks and the rectangular blocks;
      * V and M are overwritten. */
     for (int j = 0; j < s->nx; ++j) memset(s->Hxx + (size_t)j * (size_t)s->nx + j, 0, (size_t)(s->nx - j) * sizeof(double));
-    memset(s->C, 0, (size_t)(s->Hll - s->C) * sizeof(double)); /* C, Hxb */
+    memset(s->Hxb, 0, (size_t)(s->Hll - s->Hxb) * sizeof(double)); /* Hxb, C */
     for (int j = 0; j < s->nl; ++j) memset(s->Hll + (size_t)j * (size_t)s->nl + j, 0, (size_t)(s->nl - j) * sizeof(double));
     memset(s->Hlx, 0, (size_t)(s->V - s->Hlx) * sizeof(double)); /* Hlx, Hlb, A */
   }
@@ -426,7 +701,7 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
     stage_t *s = si->kind == K_B ? NULL : &k->st[si->stage];
     if (si->kind == K_X) add_jtr(s->gx, si->off, J[i], si->size, r, m);
     else if (si->kind == K_L) add_jtr(s->gl, si->off, J[i], si->size, r, m);
-    else add_jtr(k->gb, si->off, J[i], si->size, r, m);
+    else if (!k->recompute) add_jtr(k->gb, si->off, J[i], si->size, r, m);
     for (int j = 0; j < t->n_blocks; ++j) {
       const slot_t *sj = &k->slot[bl[j]];
       if (sj->kind == K_CONST) continue;
@@ -446,7 +721,7 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
         case K_L * 4 + K_B: add_jtj(s->Hlb, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
         case K_X * 4 + K_B: add_jtj(s->Hxb, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
         case K_B * 4 + K_B:
-          if (si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+          if (!k->recompute && si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
           break;
         default: break; /* the transposed pairs are implied */
       }
@@ -496,6 +771,57 @@ static void scatter_rows(stage_t *s, const double *T, int nb, double alpha) {
       s->Hxb[(size_t)j * (size_t)s->nx + (size_t)s->lxmap[i]] += alpha * T[(size_t)j * (size_t)s->nlx + (size_t)i];
 }
 
+/* Runs (below) and panels start at least this many rows apart: smaller
+ * BLAS calls cost more than the zero rows they skip (measured on the 37 s
+ * walk: 16 beat 8 and 32 by 5 %). */
+#define MOCAP__RUN_MIN_ROWS 16
+
+/* B <- L^-1 B, L lower n x n, B n x (n0 + m) (leading dimension n) whose
+ * columns c < n0 may be nonzero from row 0 and columns n0 + j only from row
+ * lo[j] (non-decreasing): one triangular solve per run of columns whose
+ * first rows are within MOCAP__RUN_MIN_ROWS of the run's first row r, on the
+ * trailing L[r:, r:] (the rows above stay zero). */
+static void trsm_runs(int n, const double *L, int n0, int m, const int *lo, double *B) {
+  const double one = 1.0;
+  int c0 = 0;
+  while (c0 < n0 + m) {
+    const int r = c0 < n0 ? 0 : lo[c0 - n0];
+    int c1 = c0 + 1;
+    while (c1 < n0 + m && (c1 < n0 ? 0 : lo[c1 - n0]) - r < MOCAP__RUN_MIN_ROWS) ++c1;
+    const int rows = n - r, cols = c1 - c0;
+    if (rows > 0)
+      dtrsm_("L", "L", "N", "N", &rows, &cols, &one, L + (size_t)r * (size_t)n + (size_t)r, &n,
+             B + (size_t)c0 * (size_t)n + (size_t)r, &n);
+    c0 = c1;
+  }
+}
+
+/* T (lower, n0 + m square, overwritten) = B^T B for B of k rows with the
+ * column structure of trsm_runs: the row panels [r0, r1) between distinct
+ * first rows (at least MOCAP__RUN_MIN_ROWS high) meet only a prefix of the
+ * columns, so one symmetric rank-k update per panel, the last (all
+ * columns) first. */
+static void syrk_panels(int k, int n0, int m, const int *lo, const double *B, double *T) {
+  const double one = 1.0, zero = 0.0;
+  const int n2 = n0 + m;
+  int c = m, r1 = k, first = 1;
+  if (n2 <= 0) return;
+  if (k <= 0) {
+    memset(T, 0, (size_t)n2 * (size_t)n2 * sizeof *T);
+    return;
+  }
+  while (r1 > 0) {
+    while (c > 0 && lo[c - 1] >= r1) --c;
+    int r0 = c > 0 ? lo[c - 1] : 0;
+    if (r1 - r0 < MOCAP__RUN_MIN_ROWS) r0 = r1 > MOCAP__RUN_MIN_ROWS ? r1 - MOCAP__RUN_MIN_ROWS : 0;
+    const int kr = r1 - r0;
+    int ncol = first ? n2 : n0 + c; /* columns n0 .. n0+c-1 start at or above r0 */
+    if (ncol > 0) dsyrk_("L", "T", &ncol, &kr, &one, B + r0, &k, first ? &zero : &one, T, &n2);
+    first = 0;
+    r1 = r0;
+  }
+}
+
 /* Factorises stage t (its blocks assembled, stage t-1 factorised). */
 static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
   const int nb = k->nb;
@@ -506,16 +832,15 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
     const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
     if (nl > 0) {
       if (mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
-      mocap__trsm_lln(nl, nlx, s->Hll, s->Hlx); /* W = L^-1 H_lx */
+      trsm_runs(nl, s->Hll, 0, nlx, s->wlo, s->Hlx); /* W = L^-1 H_lx */
       if (s->has_lb) mocap__trsm_lln(nl, nb, s->Hll, s->Hlb);
-      memset(k->T1, 0, (size_t)nlx * (size_t)nlx * sizeof *k->T1);
-      mocap__syrk_t(nlx, nl, 1.0, s->Hlx, k->T1);
+      syrk_panels(nl, 0, nlx, s->wlo, s->Hlx, k->T1);
       scatter_sym(s, k->T1, -1.0);
       if (s->has_lb) {
         memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
         mocap__gemm_tn(nlx, nb, nl, 1.0, s->Hlx, s->Hlb, k->T1);
         scatter_rows(s, k->T1, nb, -1.0);
-        mocap__syrk_t(nb, nl, -1.0, s->Hlb, k->Hbb);
+        if (!k->recompute) mocap__syrk_t(nb, nl, -1.0, s->Hlb, k->Hbb);
       }
       if (nc > 0) {
         for (int a = 0; a < nc; ++a)
@@ -539,156 +864,300 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
           memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
           mocap__gemm_tn(nlx, nb, nc, 1.0, Z, Zb, k->T1);
           scatter_rows(s, k->T1, nb, 1.0);
-          mocap__syrk_t(nb, nc, 1.0, Zb, k->Hbb);
+          if (!k->recompute) mocap__syrk_t(nb, nc, 1.0, Zb, k->Hbb);
         }
       }
     }
     if (t > 0) {
-      /* [U E]^T [U E] of the previous stage: D_t -= U^T U, F_t -= U^T E and
-       * the border -= E^T E, from one symmetric rank-k update. */
+      /* [E U]^T [E U] of the previous stage: the border -= E^T E,
+       * F_t -= U^T E and D_t -= U^T U. U's column c is zero above row
+       * clo[c], non-decreasing in c, so row panels [r0, r1) between distinct
+       * clo meet only a prefix of the columns: one symmetric rank-k update
+       * per panel, the last (all columns) first, overwriting T. */
       const stage_t *pv = &k->st[t - 1];
       const int n2 = nx + nb, kk = pv->nx;
       double *T = k->T3;
-      const double one = 1.0, zero = 0.0;
       if (n2 > 0 && kk > 0) {
-        dsyrk_("L", "T", &n2, &kk, &one, pv->C, &kk, &zero, T, &n2);
+        syrk_panels(kk, nb, nx, pv->clo, pv->Hxb, T);
+        for (int j = 0; j < nb && !k->recompute; ++j)
+          for (int i = j; i < nb; ++i) k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
+        for (int j = 0; j < nb; ++j)
+          for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)(nb + i)];
         for (int j = 0; j < nx; ++j)
-          for (int i = j; i < nx; ++i) s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
-        for (int j = 0; j < nb; ++j)
-          for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)i * (size_t)n2 + (size_t)(nx + j)];
-        for (int j = 0; j < nb; ++j)
-          for (int i = j; i < nb; ++i)
-            k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)(nx + j) * (size_t)n2 + (size_t)(nx + i)];
+          for (int i = j; i < nx; ++i)
+            s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)(nb + j) * (size_t)n2 + (size_t)(nb + i)];
       }
     }
     if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
-    /* [U_t | E_t] = L_t^-1 [C_t | F_t] in one triangular solve. */
-    mocap__trsm_lln(nx, s->nxn + nb, s->Hxx, s->C);
-    if (t == k->S - 1) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
+    {
+      /* C_t by its column ranges, for the backward sweep (U_t x = L_t^-1 C_t x). */
+      double *cc = store_of(k, t).Cc;
+      for (int j = 0; j < s->nxn; ++j) {
+        int lo = s->clo[j], n = s->chi[j] - lo;
+        memcpy(cc, s->C + (size_t)j * (size_t)nx + (size_t)lo, (size_t)n * sizeof *cc);
+        cc += n;
+      }
+    }
+    /* [E_t | U_t] = L_t^-1 [F_t | C_t], skipping the zero rows. */
+    trsm_runs(nx, s->Hxx, nb, s->nxn, s->clo, s->Hxb);
+    if (t == k->S - 1 && !k->recompute) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
   }
   return MOCAP_OK;
 }
 
-/* The solve pass: right-hand sides (-g_x, -g_l, c, -g_b) in place, the
- * solution scattered to dx and nu. */
+/* The forward substitution of stage t (factorised, stage t-1 done): the
+ * right-hand sides (-g_x, -g_l, c) become y in place; the border's updates go
+ * to gbf (not while re-factorising a chunk: they were made in the sweep). */
+static void fwd_stage(mocap__kkt_riccati *k, int t) {
+  const int nb = k->nb;
+  stage_t *s = &k->st[t];
+  const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
+  double *gbf = k->recompute ? NULL : k->gbf;
+  if (nl > 0) {
+    mocap__trsv(nl, s->Hll, s->gl, 0); /* y_l */
+    /* r_x[lx] -= W^T y_l; r_b -= Wb^T y_l. */
+    double *u = k->tmp; /* nlx (or nb) values */
+    memset(u, 0, (size_t)(nlx > nb ? nlx : nb) * sizeof *u);
+    mocap__gemv(nl, nlx, 1.0, s->Hlx, s->gl, u, 1);
+    for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
+    if (s->has_lb && gbf) mocap__gemv(nl, nb, -1.0, s->Hlb, s->gl, gbf, 1);
+    if (nc > 0) {
+      /* z = L_M^-1 (V^T y_l + c); Z^T z = W^T V L_M^-T z. */
+      double *w1 = k->tmp + (nlx > nb ? nlx : nb), *w2 = w1 + nc;
+      memcpy(w1, s->c, (size_t)nc * sizeof *w1);
+      mocap__gemv(nl, nc, 1.0, s->V, s->gl, w1, 1);
+      mocap__trsv(nc, s->M, w1, 0);
+      mocap__trsv(nc, s->M, w1, 1);
+      memset(w2, 0, (size_t)nl * sizeof *w2);
+      mocap__gemv(nl, nc, 1.0, s->V, w1, w2, 0);
+      memset(u, 0, (size_t)nlx * sizeof *u);
+      mocap__gemv(nl, nlx, 1.0, s->Hlx, w2, u, 1);
+      for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] += u[i];
+      if (s->has_lb && gbf) mocap__gemv(nl, nb, 1.0, s->Hlb, w2, gbf, 1);
+    }
+  }
+  if (t > 0) {
+    const stage_t *pv = &k->st[t - 1];
+    /* r_t -= U^T y_{t-1} (U's column c is zero above row clo[c]) */
+    for (int c = 0; c < nx; ++c) {
+      const int lo = pv->clo[c];
+      const double *u = pv->C + (size_t)c * (size_t)pv->nx;
+      double acc = 0.0;
+      for (int i = lo; i < pv->nx; ++i) acc += u[i] * pv->gx[i];
+      s->gx[c] -= acc;
+    }
+  }
+  mocap__trsv(nx, s->Hxx, s->gx, 0);
+  if (gbf) mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, gbf, 1);
+}
+
+/* Copies what the backward sweep needs of stage t (factorised and
+ * forward-substituted) to its store slot; C_t was taken by factor_stage. */
+static void store_stage(mocap__kkt_riccati *k, int t) {
+  const stage_t *s = &k->st[t];
+  store_t o = store_of(k, t);
+  const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+  pack_lower(s->nx, s->Hxx, o.Lx);
+  memcpy(o.E, s->Hxb, nx * nb * sizeof *o.E);
+  memcpy(o.y, s->gx, nx * sizeof *o.y);
+  pack_lower(s->nl, s->Hll, o.Ll);
+  memcpy(o.W, s->Hlx, nl * (size_t)s->nlx * sizeof *o.W);
+  if (s->has_lb) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
+  memcpy(o.V, s->V, nl * nc * sizeof *o.V);
+  pack_lower(s->nc, s->M, o.M);
+  memcpy(o.yl, s->gl, nl * sizeof *o.yl);
+  memcpy(o.c, s->c, nc * sizeof *o.c);
+}
+
+/* The backward substitution of stages t1-1 down to t0 (x_{t1} known), from
+ * the store:
+ *   x_t = L_t^-T (y_t - L_t^-1 C_t x_{t+1} - E_t db),
+ * then their local variables and multipliers: u = y_l - W dx[lx] - Wb db;
+ * nu = M^-1 (V^T u + c); dl = L^-T (u - V nu). */
+static void bwd_chunk(mocap__kkt_riccati *k, int t0, int t1) {
+  const int S = k->S, nb = k->nb;
+  for (int t = t1 - 1; t >= t0; --t) {
+    const stage_t *s = &k->st[t];
+    store_t o = store_of(k, t);
+    double *x = k->xsol + k->xoff[t];
+    memcpy(x, o.y, (size_t)s->nx * sizeof *x);
+    if (t + 1 < S && s->nxn > 0) {
+      const double *xn = k->xsol + k->xoff[t + 1], *cc = o.Cc;
+      double *w = k->tmp;
+      memset(w, 0, (size_t)s->nx * sizeof *w);
+      for (int j = 0; j < s->nxn; ++j) {
+        const int lo = s->clo[j], n = s->chi[j] - lo;
+        const double a = xn[j];
+        for (int i = 0; i < n; ++i) w[lo + i] += cc[i] * a;
+        cc += n;
+      }
+      tpsv(s->nx, o.Lx, w, 0);
+      for (int i = 0; i < s->nx; ++i) x[i] -= w[i];
+    }
+    mocap__gemv(s->nx, nb, -1.0, o.E, k->db, x, 0);
+    tpsv(s->nx, o.Lx, x, 1);
+  }
+  for (int t = t0; t < t1; ++t) {
+    const stage_t *s = &k->st[t];
+    const double *x = k->xsol + k->xoff[t];
+    if (s->nl == 0) continue;
+    store_t o = store_of(k, t);
+    double *u = o.yl, *xl = k->tmp;
+    for (int i = 0; i < s->nlx; ++i) xl[i] = x[s->lxmap[i]];
+    mocap__gemv(s->nl, s->nlx, -1.0, o.W, xl, u, 0);
+    if (s->has_lb) mocap__gemv(s->nl, nb, -1.0, o.Wb, k->db, u, 0);
+    if (s->nc > 0) {
+      double *z = o.c; /* c becomes this stage's multipliers */
+      mocap__gemv(s->nl, s->nc, 1.0, o.V, u, z, 1);
+      tpsv(s->nc, o.M, z, 0);
+      tpsv(s->nc, o.M, z, 1);
+      mocap__gemv(s->nl, s->nc, -1.0, o.V, z, u, 0);
+      memcpy(k->nusol + s->coff, z, (size_t)s->nc * sizeof *z);
+    }
+    tpsv(s->nl, o.Ll, u, 1);
+    memcpy(k->lsol + s->goff, u, (size_t)s->nl * sizeof *u);
+  }
+}
+
+/* Assembles and factorises stages t0 .. t1-1 in one sweep: stage t (the
+ * terms whose first stage is t also reach into stage t+1) is factorised and
+ * forward-substituted while its blocks are still in cache. Stage t0 must be
+ * bound and zeroed, and (t0 > 0) stage t0-1 factorised. In the main sweep
+ * (not k->recompute) also the cost, the violation, |g_x|^2 + |c|^2 and the
+ * assembled -g_l (for pd_norm), and the checkpoints at chunk starts. */
+static int sweep(mocap__kkt_riccati *k, int t0, int t1, double *c_sum, double *v_max, double *t_fact) {
+  const int S = k->S;
+  int st = MOCAP_OK;
+  for (int t = t0; t < t1; ++t) {
+    if (t + 1 < S) {
+      bind_stage(k, t + 1);
+      zero_stage(k, t + 1);
+    }
+    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
+      if ((st = acc_residual(k, (size_t)k->res_order[n], c_sum))) return st;
+    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n)
+      if ((st = acc_constraint(k, (size_t)k->con_order[n], v_max))) return st;
+    stage_t *s = &k->st[t];
+    if (!k->recompute) {
+      double sq = 0.0;
+      for (int i = 0; i < s->nx; ++i) sq += s->gx[i] * s->gx[i];
+      for (int i = 0; i < s->nc; ++i) sq += s->c[i] * s->c[i];
+      k->pd_sq += sq;
+      memcpy(k->glo + s->goff, s->gl, (size_t)s->nl * sizeof *s->gl);
+    }
+    double tf = now_s();
+    st = factor_stage(k, t, k->reg);
+    if (st == MOCAP_OK) {
+      fwd_stage(k, t);
+      store_stage(k, t);
+    }
+    *t_fact += now_s() - tf;
+    if (st) return st;
+    if (k->chunked && !k->recompute && (t + 1) % k->K == 0 && t + 1 < S) {
+      /* Checkpoint: what the recursion carries into stage t+1. */
+      double *ck = k->ck + (size_t)((t + 1) / k->K - 1) * k->ckbuf;
+      size_t nue = (size_t)s->nx * (size_t)(s->nxn + k->nb);
+      memcpy(ck, s->Hxb, nue * sizeof *ck); /* [E | U] */
+      memcpy(ck + nue, s->gx, (size_t)s->nx * sizeof *ck);
+    }
+  }
+  return st;
+}
+
+/* Re-assembles and re-factorises chunk [t0, t1) from its checkpoint (the
+ * values are those of the last factorisation). */
+static int refactor_chunk(mocap__kkt_riccati *k, int t0, int t1) {
+  double dummy_c = 0.0, dummy_v = 0.0, t_fact = 0.0;
+  int st = MOCAP_OK;
+  k->recompute = 1;
+  bind_stage(k, t0);
+  zero_stage(k, t0);
+  if (t0 > 0) {
+    /* The terms of stage t0-1 that reach into t0 (into a scratch t0-1), then
+     * the checkpoint over it. */
+    stage_t *pv = &k->st[t0 - 1];
+    bind_stage(k, t0 - 1);
+    zero_stage(k, t0 - 1);
+    for (int n = k->res_start[t0 - 1]; n < k->res_start[t0] && !st; ++n)
+      st = acc_residual(k, (size_t)k->res_order[n], &dummy_c);
+    const double *ck = k->ck + (size_t)(t0 / k->K - 1) * k->ckbuf;
+    size_t nue = (size_t)pv->nx * (size_t)(pv->nxn + k->nb);
+    memcpy(pv->Hxb, ck, nue * sizeof *ck);
+    memcpy(pv->gx, ck + nue, (size_t)pv->nx * sizeof *ck);
+  }
+  if (!st) st = sweep(k, t0, t1, &dummy_c, &dummy_v, &t_fact);
+  k->recompute = 0;
+  return st;
+}
+
+/* The step pass: the border solve, then the backward sweep (chunk by chunk,
+ * re-factorising each but the last when chunked); the solution scattered to
+ * dx and nu. */
 static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
   const int S = k->S, nb = k->nb;
-  double *w1 = k->tmp, *w2 = k->tmp + 2 * (k->tmp ? 0 : 0);
-  for (int t = 0; t < S; ++t) {
-    stage_t *s = &k->st[t];
-    const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
-    if (nl > 0) {
-      mocap__trsv(nl, s->Hll, s->gl, 0); /* y_l */
-      /* r_x[lx] -= W^T y_l; r_b -= Wb^T y_l. */
-      double *u = k->tmp; /* nlx (or nb) values */
-      memset(u, 0, (size_t)(nlx > nb ? nlx : nb) * sizeof *u);
-      mocap__gemv(nl, nlx, 1.0, s->Hlx, s->gl, u, 1);
-      for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
-      if (s->has_lb) mocap__gemv(nl, nb, -1.0, s->Hlb, s->gl, k->gb, 1);
-      if (nc > 0) {
-        /* z = L_M^-1 (V^T y_l + c); Z^T z = W^T V L_M^-T z. */
-        w1 = k->tmp + (nlx > nb ? nlx : nb);
-        w2 = w1 + nc;
-        memcpy(w1, s->c, (size_t)nc * sizeof *w1);
-        mocap__gemv(nl, nc, 1.0, s->V, s->gl, w1, 1);
-        mocap__trsv(nc, s->M, w1, 0);
-        mocap__trsv(nc, s->M, w1, 1);
-        memset(w2, 0, (size_t)nl * sizeof *w2);
-        mocap__gemv(nl, nc, 1.0, s->V, w1, w2, 0);
-        memset(u, 0, (size_t)nlx * sizeof *u);
-        mocap__gemv(nl, nlx, 1.0, s->Hlx, w2, u, 1);
-        for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] += u[i];
-        if (s->has_lb) mocap__gemv(nl, nb, 1.0, s->Hlb, w2, k->gb, 1);
-      }
-    }
-    if (t > 0) {
-      const stage_t *pv = &k->st[t - 1];
-      mocap__gemv(pv->nx, nx, -1.0, pv->C, pv->gx, s->gx, 1); /* r_t -= U^T y_{t-1} */
-    }
-    mocap__trsv(nx, s->Hxx, s->gx, 0);
-    mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, k->gb, 1);
-  }
   if (nb > 0) {
-    memcpy(k->db, k->gb, (size_t)nb * sizeof *k->db);
+    for (int i = 0; i < nb; ++i) k->db[i] = k->gb[i] + k->gbf[i];
     mocap__trsv(nb, k->Hbb, k->db, 0);
     mocap__trsv(nb, k->Hbb, k->db, 1);
   }
-  for (int t = S - 1; t >= 0; --t) {
-    stage_t *s = &k->st[t];
-    double *x = k->xsol + k->xoff[t];
-    memcpy(x, s->gx, (size_t)s->nx * sizeof *x);
-    if (t + 1 < S) mocap__gemv(s->nx, s->nxn, -1.0, s->C, k->xsol + k->xoff[t + 1], x, 0);
-    mocap__gemv(s->nx, nb, -1.0, s->Hxb, k->db, x, 0);
-    mocap__trsv(s->nx, s->Hxx, x, 1);
-  }
-  /* Local recovery: u = y_l - W dx[lx] - Wb db; nu = M^-1 (V^T u + c);
-   * dl = L^-T (u - V nu). */
-  const mocap_problem *p = k->p;
-  for (int t = 0; t < S; ++t) {
-    stage_t *s = &k->st[t];
-    const double *x = k->xsol + k->xoff[t];
-    if (s->nl == 0) continue;
-    double *u = s->gl, *xl = k->tmp;
-    for (int i = 0; i < s->nlx; ++i) xl[i] = x[s->lxmap[i]];
-    mocap__gemv(s->nl, s->nlx, -1.0, s->Hlx, xl, u, 0);
-    if (s->has_lb) mocap__gemv(s->nl, nb, -1.0, s->Hlb, k->db, u, 0);
-    if (s->nc > 0) {
-      double *z = s->c; /* c becomes this stage's multipliers */
-      mocap__gemv(s->nl, s->nc, 1.0, s->V, u, z, 1);
-      mocap__trsv(s->nc, s->M, z, 0);
-      mocap__trsv(s->nc, s->M, z, 1);
-      mocap__gemv(s->nl, s->nc, -1.0, s->V, z, u, 0);
+  if (!k->chunked) {
+    bwd_chunk(k, 0, S);
+  } else {
+    int nchunks = (S + k->K - 1) / k->K;
+    for (int c = nchunks - 1; c >= 0; --c) {
+      int t0 = c * k->K, t1 = t0 + k->K < S ? t0 + k->K : S;
+      if (c < nchunks - 1) { /* the last chunk is still in its buffers */
+        int st = refactor_chunk(k, t0, t1);
+        if (st) return st;
+      }
+      bwd_chunk(k, t0, t1);
     }
-    mocap__trsv(s->nl, s->Hll, u, 1);
   }
+  const mocap_problem *p = k->p;
   for (size_t i = 0; i < p->n_blocks; ++i) {
     const slot_t *sl = &k->slot[i];
     if (sl->kind == K_CONST) continue;
     const double *src = sl->kind == K_B ? k->db + sl->off
                         : sl->kind == K_X ? k->xsol + k->xoff[sl->stage] + sl->off
-                                          : k->st[sl->stage].gl + sl->off;
+                                          : k->lsol + k->st[sl->stage].goff + sl->off;
     memcpy(dx + k->L->var_off[i], src, (size_t)sl->size * sizeof *dx);
   }
   for (size_t c = 0; c < p->n_con; ++c)
-    memcpy(nu + k->L->con_off[c], k->st[k->con_stage[c]].c + k->con_row[c], (size_t)p->con[c].n_res * sizeof *nu);
+    memcpy(nu + k->L->con_off[c], k->nusol + k->st[k->con_stage[c]].coff + k->con_row[c],
+           (size_t)p->con[c].n_res * sizeof *nu);
   for (size_t i = 0; i < k->L->n_var; ++i)
     if (!isfinite(dx[i])) return MOCAP_NAN;
   return MOCAP_OK;
 }
 
-/* Assembly and factorisation in one sweep over the stages: assemble stage t
- * (the terms whose first stage is t also reach into stage t+1) and factorise
- * it while its blocks are still in cache; then the border. The right-hand
- * sides (-g, c) are kept for mocap__kkt_riccati_pd_norm and _step. */
+/* Assembly, factorisation and forward substitution in one sweep over the
+ * stages, then the border. The cost, violation and right-hand-side norms are
+ * kept for mocap__kkt_riccati_pd_norm. */
 int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, double *viol) {
   const int S = k->S;
   double t_fact = 0.0, t0 = now_s();
   int st = MOCAP_OK;
   double c_sum = 0.0, v_max = 0.0;
   k->factored = 0;
+  k->recompute = 0;
+  k->reg = reg;
+  k->pd_sq = 0.0;
   memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
   memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
+  memset(k->gbf, 0, (size_t)k->nb * sizeof *k->gbf);
   /* Global terms first: they touch only the border. */
   for (int n = k->res_start[S]; n < k->res_start[S + 1]; ++n)
     if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
+  bind_stage(k, 0);
   zero_stage(k, 0);
-  for (int t = 0; t < S; ++t) {
-    if (t + 1 < S) zero_stage(k, t + 1);
-    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
-      if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
-    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n)
-      if ((st = acc_constraint(k, (size_t)k->con_order[n], &v_max))) goto done;
-    double tf = now_s();
-    st = factor_stage(k, t, reg);
-    t_fact += now_s() - tf;
-    if (st) goto done;
-  }
+  if ((st = sweep(k, 0, S, &c_sum, &v_max, &t_fact))) goto done;
   if (!isfinite(c_sum) || !isfinite(v_max)) {
     st = MOCAP_NAN;
     goto done;
   }
   {
     double tf = now_s();
+    for (int i = 0; i < k->nb; ++i) k->pd_sq += k->gb[i] * k->gb[i];
     for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
     if (k->nb > 0 && mocap__chol(k->nb, k->Hbb)) st = MOCAP_SINGULAR;
     if (st == MOCAP_OK) k->factored = 1;
@@ -702,24 +1171,33 @@ done:
   return st;
 }
 
+/* The stage buffers may have been reused, so the constraint Jacobians are
+ * evaluated again (at the same values; cheap next to an assembly). */
 int mocap__kkt_riccati_pd_norm(const mocap__kkt_riccati *k, const double *nu, double *out) {
   if (!k->factored) return MOCAP_E_INVALID;
   const mocap_problem *p = k->p;
-  double sq = 0.0;
-  for (int i = 0; i < k->nb; ++i) sq += k->gb[i] * k->gb[i];
-  double *gl = k->tmp;
+  double sq = k->pd_sq;
+  double *gl = k->tmp, *r = k->scratch, *jmem = k->scratch + MOCAP_PROBLEM_MAX_RESIDUALS;
+  double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   for (int t = 0; t < k->S; ++t) {
     const stage_t *s = &k->st[t];
-    for (int i = 0; i < s->nx; ++i) sq += s->gx[i] * s->gx[i];
-    for (int i = 0; i < s->nc; ++i) sq += s->c[i] * s->c[i];
-    /* g_l + A^T nu (the right-hand side holds -g_l). */
-    for (int i = 0; i < s->nl; ++i) gl[i] = -s->gl[i];
+    /* g_l + A^T nu (glo holds -g_l). */
+    for (int i = 0; i < s->nl; ++i) gl[i] = -k->glo[s->goff + i];
     for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n) {
       int c = k->con_order[n];
+      const mocap__term *tm = &p->con[c];
+      const int *bl = mocap__term_blocks(p, tm);
+      if (!mocap__term_eval_free(p, tm, r, J, cols, jmem, NULL, NULL)) return MOCAP_E_INVALID;
       const double *nuc = nu + k->L->con_off[c];
-      for (int a = 0; a < p->con[c].n_res; ++a) {
-        int row = k->con_row[c] + a;
-        for (int j = 0; j < s->nl; ++j) gl[j] += s->A[(size_t)j * (size_t)s->nc + (size_t)row] * nuc[a];
+      for (int i = 0; i < tm->n_blocks; ++i) {
+        const slot_t *si = &k->slot[bl[i]];
+        if (si->kind == K_CONST) continue;
+        for (int b = 0; b < si->size; ++b) {
+          double acc = 0.0;
+          for (int a = 0; a < tm->n_res; ++a) acc += J[i][a * si->size + b] * nuc[a];
+          gl[si->off + b] += acc;
+        }
       }
     }
     for (int i = 0; i < s->nl; ++i) sq += gl[i] * gl[i];
