@@ -43,6 +43,7 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-8    /* |cost change| / cost of the last step, with feasibility */
 #define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J (raised when singular) */
 #define MOCAP_GN_MAX_DAMPING 1e-3             /* the damping is raised x100 per singular factorisation up to this */
+#define MOCAP_GN_DAMPING_DECREASE 0.01        /* ... and lowered by this factor per iteration back to the option's value */
 #define MOCAP_GN_DEFAULT_ROTATION_STEP_TOL 1e-6 /* rad: largest rotation step of quaternion blocks */
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */

@@ -288,6 +288,14 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       retract(&w, dx, s);
       for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu[i] + s * (nu_new[i] - nu[i]);
       if (ric && bt == 0 && !last_likely) {
+        /* A damping raised for one singular factorisation is lowered again
+         * (x0.01 per iteration, down to opt.damping): left at its raised
+         * value it outweighs the curvature of the weakly determined
+         * position and velocity drift of a long recording (~1e-7 per unit
+         * step over 5 minutes), and each step then covers only a fraction
+         * of the way along it (docs/accuracy.md). factor_damped raises it
+         * again if the factorisation is still singular. */
+        mu = fmax(opt.damping, mu * MOCAP_GN_DAMPING_DECREASE);
         st = factor_damped(ric, &mu, &cost_new, &viol_new);
         sum->factorisations++;
         if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
