@@ -243,6 +243,119 @@ START_TEST(test_options_and_unsupported) {
 }
 END_TEST
 
+/* A slowly converging problem for the function tolerance: r = [eps (x - 1),
+ * 100]. The damping mu (opt.damping) makes every step cover only
+ * eps^2 / (eps^2 + mu) of the way, so the cost excess over the optimum
+ * (1/2 100^2 = 5000) falls linearly, by rho_cost = (mu / (eps^2 + mu))^2 per
+ * step, while the cost stays ~5000. */
+#define FT_EPS2 1e-7
+static int slow_cost(void *user, double **x, double *r, double **J) {
+  (void)user;
+  r[0] = sqrt(FT_EPS2) * (x[0][0] - 1.0);
+  r[1] = 100.0;
+  if (J && J[0]) J[0][0] = sqrt(FT_EPS2), J[0][1] = 0.0;
+  return 1;
+}
+
+static int ft_solve(double damping, double function_tol, double x0, mocap_gn_summary *s, double *x_out) {
+  mocap_problem *p = NULL;
+  ck_assert_int_eq(mocap_problem_create(&p), MOCAP_OK);
+  double x[1] = {x0};
+  int b = mocap_problem_add_block(p, x, 1, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
+  ck_assert_int_ge(mocap_problem_add_residual(p, slow_cost, NULL, 2, 1, &b, NULL), 0);
+  mocap_gn_options o = mocap_gn_options_default();
+  o.damping = damping;
+  o.function_tol = function_tol;
+  o.max_iterations = 500;
+  mocap_error err;
+  int st = mocap_gn_solve(p, &o, s, &err);
+  *x_out = x[0];
+  mocap_problem_destroy(&p);
+  return st;
+}
+
+START_TEST(test_function_tolerance) {
+  mocap_gn_summary s;
+  double x;
+  /* Must trigger: mu = 1e-7 (rho_cost = 1/4), excess 0.05 at the start. The
+   * step test (1e-4) would need |x - 1| <= 2e-4; the function tolerance
+   * stops once the decrease made and to come are below 1e-6 * 5000. */
+  ck_assert_int_eq(ft_solve(1e-7, 1e-6, 1001.0, &s, &x), MOCAP_OK);
+  ck_assert(s.converged);
+  ck_assert_ptr_nonnull(strstr(s.message, "cost decrease"));
+  double excess = s.final_cost - 5000.0;
+  printf("function tol, fast rate: %d iterations, excess %.3e, rest %.3e, x %.6f\n", s.iterations, excess,
+         s.estimated_remaining_decrease, x);
+  ck_assert_double_le(excess, 1e-6 * 5000.0);
+  ck_assert_double_gt(fabs(x - 1.0), 2e-4); /* it did stop before the step test */
+  mocap_gn_summary s0;
+  double x0;
+  ck_assert_int_eq(ft_solve(1e-7, 0.0, 1001.0, &s0, &x0), MOCAP_OK);
+  ck_assert_ptr_null(strstr(s0.message, "cost decrease"));
+  ck_assert_int_gt(s0.iterations, s.iterations);
+  /* Must not trigger early: mu = 1e-6 (rho_cost ~ 0.83). A test on the last
+   * decrease alone would stop while 4.7 times that decrease is still to
+   * come; the rate estimate keeps going until the rest is small too. */
+  ck_assert_int_eq(ft_solve(1e-6, 1e-6, 1001.0, &s, &x), MOCAP_OK);
+  excess = s.final_cost - 5000.0;
+  printf("function tol, slow rate: %d iterations, excess %.3e, rest %.3e, x %.6f\n", s.iterations, excess,
+         s.estimated_remaining_decrease, x);
+  ck_assert_ptr_nonnull(strstr(s.message, "cost decrease"));
+  ck_assert_double_le(excess, 1e-6 * 5000.0);
+  ck_assert_double_le(s.estimated_remaining_decrease, 1e-6 * 5000.0);
+  mocap_gn_options bad = mocap_gn_options_default();
+  mocap_error err;
+  bad.function_tol = -1;
+  ck_assert_int_eq(mocap_gn_options_validate(&bad, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_nonnull(strstr(err.msg, "function_tol"));
+}
+END_TEST
+
+/* Rosenbrock as least squares, r = [10 (y - x^2), 1 - x]: a curved valley
+ * where full Gauss-Newton steps overshoot. */
+static int rosen_cost(void *user, double **v, double *r, double **J) {
+  (void)user;
+  double x = v[0][0], y = v[0][1];
+  r[0] = 10.0 * (y - x * x);
+  r[1] = 1.0 - x;
+  if (J && J[0]) J[0][0] = -20.0 * x, J[0][1] = 10.0, J[0][2] = -1.0, J[0][3] = 0.0;
+  return 1;
+}
+
+static void rosen_solve(int soc, mocap_loss_type loss, mocap_gn_summary *s, double xy[2]) {
+  mocap_problem *p = NULL;
+  ck_assert_int_eq(mocap_problem_create(&p), MOCAP_OK);
+  xy[0] = -1.2, xy[1] = 1.0;
+  int b = mocap_problem_add_block(p, xy, 2, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
+  mocap_loss l = {loss, 1e6};
+  ck_assert_int_ge(mocap_problem_add_residual(p, rosen_cost, NULL, 2, 1, &b, loss == MOCAP_LOSS_NONE ? NULL : &l), 0);
+  mocap_gn_options o = mocap_gn_options_default();
+  o.second_order_correction = soc;
+  mocap_error err;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, s, &err), MOCAP_OK);
+  mocap_problem_destroy(&p);
+}
+
+START_TEST(test_second_order_correction) {
+  mocap_gn_summary s_on, s_off, s_loss;
+  double a[2], b[2], c[2];
+  rosen_solve(1, MOCAP_LOSS_NONE, &s_on, a);
+  rosen_solve(0, MOCAP_LOSS_NONE, &s_off, b);
+  rosen_solve(1, MOCAP_LOSS_HUBER, &s_loss, c);
+  printf("rosenbrock: with correction %d iterations (%d corrected), without %d, with a loss %d\n", s_on.iterations,
+         s_on.second_order_corrections, s_off.iterations, s_loss.iterations);
+  for (int i = 0; i < 2; ++i) {
+    ck_assert_double_eq_tol(a[i], 1.0, 1e-6);
+    ck_assert_double_eq_tol(b[i], 1.0, 1e-6);
+    ck_assert_double_eq_tol(c[i], 1.0, 1e-6);
+  }
+  ck_assert_int_gt(s_on.second_order_corrections, 0);   /* it triggers in the valley */
+  ck_assert_int_eq(s_off.second_order_corrections, 0);  /* off when asked */
+  ck_assert_int_eq(s_loss.second_order_corrections, 0); /* off with a robust loss */
+  ck_assert_int_le(s_on.iterations, s_off.iterations);
+}
+END_TEST
+
 START_TEST(test_solve_exit_status_not_converged) {
   char *dir = tu_mkdtemp(), cmd[8192], *err = NULL;
   snprintf(cmd, sizeof cmd, "%s simulate -q --body lower_body --duration 4 --imu-rate 60 --out %s/s", MOCAP_APP, dir);
@@ -274,6 +387,8 @@ int main(void) {
   tcase_add_test(tc, test_constant_blocks_and_limits);
   tcase_add_test(tc, test_options_and_unsupported);
   tcase_add_test(tc, test_solve_exit_status_not_converged);
+  tcase_add_test(tc, test_function_tolerance);
+  tcase_add_test(tc, test_second_order_correction);
   suite_add_tcase(s, tc);
   return tu_run_suite(s);
 }

@@ -41,6 +41,7 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_CONSTRAINT_TOL 1e-9  /* in the constraints' units (m) */
 #define MOCAP_GN_DEFAULT_STEP_TOL 1e-4        /* largest |dx| component (m, m/s, rad) of the last step */
 #define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-8    /* |cost change| / cost of the last step, with feasibility */
+#define MOCAP_GN_DEFAULT_FUNCTION_TOL 1e-6    /* decrease of a full step, and the estimated rest, / cost (Ceres's default) */
 #define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J (raised when singular) */
 #define MOCAP_GN_MAX_DAMPING 1e-3             /* the damping is raised x100 per singular factorisation up to this */
 #define MOCAP_GN_DAMPING_DECREASE 0.01        /* ... and lowered by this factor per iteration back to the option's value */
@@ -68,6 +69,10 @@ typedef struct mocap_gn_options {
   double constraint_tol;
   double step_tol;
   double rel_cost_tol;
+  /* Also converged, with feasibility, when a full step decreased the cost by
+   * at most function_tol * cost and the decrease still to come, estimated
+   * from the rate of the last two full steps, is as small (0 disables). */
+  double function_tol;
   /* Also converged, with feasibility, when no quaternion block rotates by
    * more than this in a step (0 disables): an inertial-only problem has
    * nearly flat directions in which the absolute positions drift over long
@@ -77,6 +82,12 @@ typedef struct mocap_gn_options {
   double armijo;
   double backtrack;
   int max_backtracks;
+  /* Second-order correction (default 1, on; docs/solver.md): when the full
+   * step fails the line search, retry it corrected for the residuals'
+   * second-order remainder along it, at the price of one more
+   * factorisation, before backtracking. Ignored when a term has a robust
+   * loss. */
+  int second_order_correction;
   mocap_gn_linear_solver linear_solver;
   mocap_gn_callback callback;   /* may be NULL */
   void *callback_user;
@@ -89,10 +100,12 @@ typedef struct mocap_gn_summary {
   int status;                   /* MOCAP_OK converged, MOCAP_NOT_CONVERGED, ... */
   int converged;
   int iterations;
+  int second_order_corrections; /* steps accepted with their second-order correction */
   int factorisations;           /* KKT factorisations (with Riccati, one is at the last trial point) */
   double initial_cost, final_cost;
   double max_violation;         /* at the end */
   double final_step_norm;
+  double estimated_remaining_decrease; /* of the function-tolerance test at the last full step (INFINITY if none) */
   double final_damping;         /* the damping in use at the end (raised if a factorisation was singular) */
   double wall_time_s;
   double time_evaluate_s;       /* residuals, Jacobians and assembly of the KKT system */

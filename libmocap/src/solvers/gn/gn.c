@@ -21,11 +21,13 @@ mocap_gn_options mocap_gn_options_default(void) {
   o.constraint_tol = MOCAP_GN_DEFAULT_CONSTRAINT_TOL;
   o.step_tol = MOCAP_GN_DEFAULT_STEP_TOL;
   o.rel_cost_tol = MOCAP_GN_DEFAULT_REL_COST_TOL;
+  o.function_tol = MOCAP_GN_DEFAULT_FUNCTION_TOL;
   o.rotation_step_tol = MOCAP_GN_DEFAULT_ROTATION_STEP_TOL;
   o.damping = MOCAP_GN_DEFAULT_DAMPING;
   o.armijo = MOCAP_GN_DEFAULT_ARMIJO;
   o.backtrack = MOCAP_GN_DEFAULT_BACKTRACK;
   o.max_backtracks = MOCAP_GN_DEFAULT_MAX_BACKTRACKS;
+  o.second_order_correction = 1;
   o.linear_solver = MOCAP_GN_AUTO;
   return o;
 }
@@ -38,6 +40,8 @@ int mocap_gn_options_validate(const mocap_gn_options *o, mocap_error *err) {
   if (!(o->step_tol > 0) || !isfinite(o->step_tol))
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: step_tol must be > 0 (got %g)", o->step_tol);
   if (!(o->rel_cost_tol >= 0)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: rel_cost_tol must be >= 0 (got %g)", o->rel_cost_tol);
+  if (!(o->function_tol >= 0) || !isfinite(o->function_tol))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: function_tol must be >= 0 (got %g)", o->function_tol);
   if (!(o->rotation_step_tol >= 0)) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: rotation_step_tol must be >= 0 (got %g)", o->rotation_step_tol);
   if (!(o->damping >= 0) || !isfinite(o->damping))
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn options: damping must be >= 0 (got %g)", o->damping);
@@ -135,6 +139,99 @@ static void retract(ws_t *w, const double *dx, double s) {
   }
 }
 
+/* The largest component of a step, and the largest rotation of a free
+ * quaternion block (INFINITY without one: the rotation test never applies). */
+static void step_norms_of(const mocap_problem *p, const mocap__layout *L, const double *dx, double *step, double *rstep) {
+  *step = 0.0;
+  *rstep = INFINITY;
+  int any_quat = 0;
+  for (size_t i = 0; i < L->n_var; ++i)
+    if (fabs(dx[i]) > *step) *step = fabs(dx[i]);
+  for (size_t b = 0; b < p->n_blocks; ++b)
+    if (L->var_off[b] >= 0 && p->blocks[b].type == MOCAP_BLOCK_QUATERNION) {
+      const double *d = dx + L->var_off[b];
+      double a = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+      if (!any_quat || a > *rstep) *rstep = a;
+      any_quat = 1;
+    }
+}
+
+/* ---- the second-order correction (docs/solver.md) -------------------------
+ * When the full step x1 = x0 [+] dx is refused, the residuals' second-order
+ * remainder along it, e = r(x1) - r(x0) - J dx (and likewise for the
+ * constraints), is computed term by term, and the KKT system at x0 (same
+ * matrix) is solved with e in place of r: the correction a satisfies
+ *   (J^T J + mu I) a + A^T nu_a = -J^T e,   A a = -e_c,
+ * and the corrected step dx + a is tried (Nocedal & Wright, Numerical
+ * Optimization, 2nd ed., section 18.3: the second-order correction against
+ * the Maratos effect; for least squares, the geodesic acceleration of
+ * Transtrum & Sethna 2012 with h = 1). To reuse the back ends unchanged, every
+ * term's callback is temporarily wrapped so that it returns its stored e
+ * with its own Jacobian at x0. */
+typedef struct {
+  mocap_cost_fn fn;
+  void *user;
+  const double *e;
+  int n;
+} soc_wrap_t;
+
+static int soc_cost(void *user, double **params, double *residuals, double **jacobians) {
+  const soc_wrap_t *w = user;
+  if (!w->fn(w->user, params, residuals, jacobians)) return 0;
+  memcpy(residuals, w->e, (size_t)w->n * sizeof *residuals);
+  return 1;
+}
+
+/* Per term (residuals, then constraints), at the current values: mode 0
+ * stores r into e; mode 1 replaces e by e - r - J dx. */
+static int soc_remainder(ws_t *w, const double *dx, double *e, int mode) {
+  const mocap_problem *p = w->p;
+  double r[MOCAP_PROBLEM_MAX_RESIDUALS], *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  size_t row = 0;
+  for (size_t n = 0; n < p->n_res + p->n_con; ++n) {
+    const mocap__term *t = n < p->n_res ? &p->res[n] : &p->con[n - p->n_res];
+    const int *bl = mocap__term_blocks(p, t);
+    if (!mocap__term_eval_free(p, t, r, J, cols, w->scratch, NULL, NULL)) return MOCAP_E_INVALID;
+    double *en = e + row;
+    if (mode == 0) {
+      memcpy(en, r, (size_t)t->n_res * sizeof *en);
+    } else {
+      for (int a = 0; a < t->n_res; ++a) {
+        double v = en[a] - r[a];
+        for (int i = 0; i < t->n_blocks; ++i) {
+          if (!J[i]) continue;
+          const double *d = dx + w->L->var_off[bl[i]];
+          for (int b = 0; b < cols[i]; ++b) v -= J[i][a * cols[i] + b] * d[b];
+        }
+        if (!isfinite(v)) return MOCAP_NAN;
+        en[a] = v;
+      }
+    }
+    row += (size_t)t->n_res;
+  }
+  return MOCAP_OK;
+}
+
+static void soc_swap(mocap_problem *p, soc_wrap_t *wr, const double *e, int on) {
+  size_t row = 0;
+  for (size_t n = 0; n < p->n_res + p->n_con; ++n) {
+    mocap__term *t = n < p->n_res ? &p->res[n] : &p->con[n - p->n_res];
+    if (on) {
+      wr[n].fn = t->fn;
+      wr[n].user = t->user;
+      wr[n].e = e + row;
+      wr[n].n = t->n_res;
+      t->fn = soc_cost;
+      t->user = &wr[n];
+    } else {
+      t->fn = wr[n].fn;
+      t->user = wr[n].user;
+    }
+    row += (size_t)t->n_res;
+  }
+}
+
 /* A Riccati factorisation that, when a pivot fails (the problem is
  * numerically singular in a weakly determined direction, such as the
  * position drift of a long inertial-only recording), raises the Levenberg
@@ -154,6 +251,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   if (!sum) sum = &local;
   memset(sum, 0, sizeof *sum);
   sum->status = MOCAP_E_INVALID;
+  sum->estimated_remaining_decrease = INFINITY;
   sum->message = "invalid arguments";
   if (!p) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn: no problem");
   int st = mocap_gn_options_validate(&opt, err);
@@ -163,7 +261,8 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   mocap__kkt_riccati *ric = NULL;
   mocap__kkt_cholmod *chol = NULL;
   ws_t w = {p, &L, NULL, NULL, NULL, NULL};
-  double *dx = NULL, *nu = NULL, *nu_new = NULL, *nu_try = NULL;
+  double *dx = NULL, *nu = NULL, *nu_new = NULL, *nu_try = NULL, *soc_e = NULL, *soc_dx = NULL, *soc_nu = NULL;
+  soc_wrap_t *soc_w = NULL;
   if ((st = mocap__layout_init(&L, p))) goto out_nomem;
   sum->n_variables = L.n_var;
   sum->n_residuals = p->rows_res;
@@ -206,10 +305,25 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   nu_new = calloc(L.n_con + 1, sizeof *nu_new);
   nu_try = calloc(L.n_con + 1, sizeof *nu_try);
   if (!w.save_off || !w.save || !w.grad || !w.scratch || !dx || !nu || !nu_new || !nu_try) goto out_nomem;
+  /* The second-order correction needs plain least-squares terms (a robust
+   * loss rescales by the residual, which the wrapped callbacks replace). */
+  int use_soc = opt.second_order_correction;
+  for (size_t n = 0; use_soc && n < p->n_res; ++n)
+    if (p->res[n].loss.type != MOCAP_LOSS_NONE) use_soc = 0;
+  if (use_soc) {
+    soc_e = malloc((p->rows_res + L.n_con + 1) * sizeof *soc_e);
+    soc_dx = malloc((L.n_var + 1) * sizeof *soc_dx);
+    soc_nu = malloc((L.n_con + 1) * sizeof *soc_nu);
+    soc_w = malloc((p->n_res + p->n_con + 1) * sizeof *soc_w);
+    if (!soc_e || !soc_dx || !soc_nu || !soc_w) goto out_nomem;
+  }
   sum->workspace_bytes = (n_amb + 2 * L.n_var + max_term + 3 * L.n_con) * sizeof(double) +
+                         (use_soc ? (p->rows_res + 2 * L.n_con + L.n_var) * sizeof(double) +
+                                        (p->n_res + p->n_con) * sizeof(soc_wrap_t)
+                                  : 0) +
                          (ric ? mocap__kkt_riccati_bytes(ric) : 0);
 
-  double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN, prev_step = 0.0, mu = opt.damping;
+  double pd = 0.0, cost = 0.0, viol = 0.0, prev_cost = NAN, prev_step = 0.0, prev_dec = NAN, mu = opt.damping;
   double te = 0.0, tl = 0.0;
   /* With the Riccati back end the factorisation of the next iteration is made
    * at the line search's first trial point, whose primal-dual residual comes
@@ -252,17 +366,8 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       else goto out_eval;
       goto out;
     }
-    double step = 0.0, rstep = INFINITY; /* no free quaternion: the rotation test never applies */
-    int any_quat = 0;
-    for (size_t i = 0; i < L.n_var; ++i)
-      if (fabs(dx[i]) > step) step = fabs(dx[i]);
-    for (size_t b = 0; b < p->n_blocks; ++b)
-      if (L.var_off[b] >= 0 && p->blocks[b].type == MOCAP_BLOCK_QUATERNION) {
-        const double *d = dx + L.var_off[b];
-        double a = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-        if (!any_quat || a > rstep) rstep = a;
-        any_quat = 1;
-      }
+    double step, rstep;
+    step_norms_of(p, &L, dx, &step, &rstep);
     sum->iterations = it;
     sum->final_step_norm = step;
     if (viol <= opt.constraint_tol &&
@@ -311,6 +416,47 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
         break;
       }
       have_factor = 0;
+      if (bt == 0 && use_soc && st == MOCAP_OK) {
+        /* The full step was refused: try it with its second-order correction. */
+        int sc = soc_remainder(&w, dx, soc_e, 0); /* r(x1), c(x1) */
+        retract(&w, dx, 0.0);
+        if (sc == MOCAP_OK) sc = soc_remainder(&w, dx, soc_e, 1); /* e = r(x1) - r(x0) - J dx */
+        if (sc == MOCAP_OK) {
+          double c_unused, v_unused;
+          soc_swap(p, soc_w, soc_e, 1);
+          if (ric) {
+            sc = factor_damped(ric, &mu, &c_unused, &v_unused);
+            if (sc == MOCAP_OK) sc = mocap__kkt_riccati_step(ric, soc_dx, soc_nu);
+          } else {
+            sc = mocap__kkt_cholmod_solve(chol, mu, soc_dx, soc_nu, &c_unused, &v_unused);
+          }
+          soc_swap(p, soc_w, soc_e, 0);
+          sum->factorisations++;
+        }
+        if (sc == MOCAP_OK) {
+          for (size_t i = 0; i < L.n_var; ++i) soc_dx[i] += dx[i];
+          retract(&w, soc_dx, 1.0);
+          for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu_new[i] + soc_nu[i];
+          if (ric) {
+            sc = factor_damped(ric, &mu, &cost_new, &viol_new);
+            sum->factorisations++;
+            if (sc == MOCAP_OK) sc = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
+          } else {
+            ta = now_s();
+            sc = pd_norm(&w, nu_try, &pd_new, &cost_new, &viol_new);
+            te += now_s() - ta;
+          }
+          if (sc == MOCAP_OK && pd_new <= (1.0 - opt.armijo) * pd) {
+            have_factor = ric != NULL;
+            memcpy(dx, soc_dx, L.n_var * sizeof *dx); /* the step taken, for the tests below */
+            step_norms_of(p, &L, dx, &step, &rstep);
+            sum->second_order_corrections++;
+            accepted = 1;
+            break;
+          }
+        }
+        have_factor = 0;
+      }
       s *= opt.backtrack;
     }
     if (!accepted) {
@@ -345,6 +491,28 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
                      : s * rstep <= opt.rotation_step_tol ? "rotation step and constraint violation below tolerance"
                                                           : "cost change and constraint violation below tolerance";
       break;
+    }
+    /* The function tolerance (docs/solver.md): a full step (s = 1, possibly
+     * corrected) whose cost decrease, and the decrease still to come
+     * estimated from the observed linear rate rho = dec_k / dec_{k-1} as
+     * dec_k rho / (1 - rho), are both below function_tol relative to the
+     * cost. A full Gauss-Newton step decreases the cost by what its model
+     * predicts (the correction removes the second-order error), so this is
+     * the Gauss-Newton decrement; with quadratic convergence rho -> 0. */
+    double dec = cost - cost_new;
+    if (s == 1.0 && dec >= 0 && opt.function_tol > 0) {
+      double rho = prev_dec > 0 ? dec / prev_dec : INFINITY;
+      double rest = rho < 1.0 ? dec * rho / (1.0 - rho) : INFINITY;
+      sum->estimated_remaining_decrease = rest;
+      if (viol_new <= opt.constraint_tol && dec <= opt.function_tol * cost_new && rest <= opt.function_tol * cost_new) {
+        sum->converged = 1;
+        sum->status = MOCAP_OK;
+        sum->message = "cost decrease (made and still to come) and constraint violation below tolerance";
+        break;
+      }
+      prev_dec = dec;
+    } else {
+      prev_dec = NAN;
     }
     cost = cost_new;
     viol = viol_new;
@@ -384,5 +552,9 @@ out:
   free(nu);
   free(nu_new);
   free(nu_try);
+  free(soc_e);
+  free(soc_dx);
+  free(soc_nu);
+  free(soc_w);
   return sum->status;
 }
