@@ -37,8 +37,10 @@
 #define WALK_S 37.0
 #define LONG_S 300.0
 
-/* --max-iterations: long walks crawl along the unobservable position drift
- * (docs/solver.md), so the long studies are run with a cap. */
+/* --max-iterations: the cap of every solve. Long walks used to crawl along
+ * the weakly determined heading-rate and position drift; with the
+ * second-order correction and the function tolerance they converge within
+ * the default (docs/accuracy.md). */
 static int g_max_iter = MOCAP_GN_DEFAULT_MAX_ITERATIONS;
 #define MINUTE_S 60.0
 /* The targets. */
