@@ -78,6 +78,10 @@ typedef struct mocap_estimator_options {
   int use_mean_acc;         /* section 4.2 */
   mocap_init_kind init;
   double still_s;           /* seconds at the start used to initialise biases and orientations */
+  /* Zero-velocity priors in the still start (default 1, docs/model.md): every
+   * sensor whose start was detected still gets v ~ N(0, noise.init_vel^2) at
+   * each step of the still window, not only the root at step 0. */
+  int use_still_velocity;
   mocap_noise noise;
 } mocap_estimator_options;
 

@@ -82,7 +82,7 @@ typedef struct mocap_gn_options {
   double armijo;
   double backtrack;
   int max_backtracks;
-  /* Second-order correction (default 1, on; docs/solver.md): when the full
+  /* Second-order correction (default 1, on; docs/accuracy.md): when the full
    * step fails the line search, retry it corrected for the residuals'
    * second-order remainder along it, at the price of one more
    * factorisation, before backtracking. Ignored when a term has a robust

@@ -64,6 +64,7 @@ mocap_estimator_options mocap_estimator_options_default(void) {
   o.rate_hz = MOCAP_ESTIMATOR_DEFAULT_RATE_HZ;
   o.use_hinge = 1;
   o.use_mean_acc = 1;
+  o.use_still_velocity = 1;
   o.init = MOCAP_INIT_KINEMATIC;
   o.still_s = MOCAP_ESTIMATOR_DEFAULT_STILL_S;
   o.noise = mocap_noise_default();
@@ -498,6 +499,24 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
     TRY(mocap_problem_add_residual(P, mocap_term_vec_prior_eval, &e->pprior, 3, 1, b1, NULL));
     int b2[1] = {bv[e->ma_sensor]};
     TRY(mocap_problem_add_residual(P, mocap_term_vec_prior_eval, &e->vprior, 3, 1, b2, NULL));
+  }
+  /* Zero velocity in the still start (choice, docs/model.md): the detector of
+   * still_start found the sensor still for the window, so its velocity is
+   * about zero at every step in it. Besides being true, this fixes the
+   * constant velocity of the whole body (a Galilean boost changes no inertial
+   * measurement) over the window rather than at one instant; with the prior at
+   * step 0 only, that direction is so flat over minutes (~3e-8 per unit step
+   * at 10 minutes) that the Gauss-Newton crawls along it. */
+  if (opt.use_still_velocity) {
+    size_t n_still = (size_t)ceil(opt.still_s / e->T - 1e-9); /* steps inside [0, still_s) */
+    if (n_still > N) n_still = N;
+    for (size_t s = 0; s < ns; ++s) {
+      if (!e->still[s]) continue;
+      for (size_t t = (s == (size_t)e->ma_sensor) ? 1 : 0; t < n_still; ++t) {
+        int b1[1] = {bv[t * ns + s]};
+        TRY(mocap_problem_add_residual(P, mocap_term_vec_prior_eval, &e->vprior, 3, 1, b1, NULL));
+      }
+    }
   }
   for (size_t t = 0; t < N; ++t) {
     for (size_t s = 0; s < ns; ++s) {

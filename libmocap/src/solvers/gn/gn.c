@@ -156,7 +156,7 @@ static void step_norms_of(const mocap_problem *p, const mocap__layout *L, const 
     }
 }
 
-/* ---- the second-order correction (docs/solver.md) -------------------------
+/* ---- the second-order correction (docs/accuracy.md) -------------------------
  * When the full step x1 = x0 [+] dx is refused, the residuals' second-order
  * remainder along it, e = r(x1) - r(x0) - J dx (and likewise for the
  * constraints), is computed term by term, and the KKT system at x0 (same
@@ -492,7 +492,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
                                                           : "cost change and constraint violation below tolerance";
       break;
     }
-    /* The function tolerance (docs/solver.md): a full step (s = 1, possibly
+    /* The function tolerance (docs/accuracy.md): a full step (s = 1, possibly
      * corrected) whose cost decrease, and the decrease still to come
      * estimated from the observed linear rate rho = dec_k / dec_{k-1} as
      * dec_k rho / (1 - rho), are both below function_tol relative to the
