@@ -136,6 +136,7 @@ START_TEST(test_custom_gn_vs_ceres) {
   mocap_gn_options go = mocap_gn_options_default();
   go.step_tol = 1e-12;
   go.rel_cost_tol = 0;
+  go.function_tol = 0;
   go.rotation_step_tol = 0;
   mocap_gn_summary gs;
   ck_assert_msg(mocap_gn_solve(g->p, &go, &gs, &err) == MOCAP_OK, "gn: %s", err.msg);

@@ -198,11 +198,12 @@ START_TEST(test_ablations) {
   size_t res_full = mocap_problem_num_residuals(mocap_estimator_problem(ef));
   size_t var_full = mocap_problem_num_variables(mocap_estimator_problem(ef));
   mocap_estimator_destroy(&ef);
-  for (int v = 0; v < 3; ++v) {
+  for (int v = 0; v < 4; ++v) {
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.use_hinge = v != 0;
     eo.use_mean_acc = v != 1;
     if (v == 2) eo.init = MOCAP_INIT_ZERO;
+    eo.use_still_velocity = v != 3;
     mocap_gn_summary sum;
     mocap_estimator *e = estimate(body, res->rec, &eo, &sum);
     size_t nr = mocap_problem_num_residuals(mocap_estimator_problem(e));
@@ -214,6 +215,12 @@ START_TEST(test_ablations) {
     } else if (v == 1) { /* the mean-acceleration states are held, their terms gone */
       ck_assert_uint_eq(nv, var_full - 3 * N);
       ck_assert_uint_eq(nr, res_full - 3 * N - 3 * (N - 1));
+    } else if (v == 3) {
+      /* Without the still-start zero-velocity priors: every sensor starts
+       * still (the simulator stands 2.5 s), the window [0, 1 s) has 30 steps
+       * at 30 Hz, and the root keeps its step-0 prior. */
+      size_t n_still = (size_t)ceil(eo.still_s * eo.rate_hz - 1e-9);
+      ck_assert_uint_eq(nr, res_full - 3 * (body->n_sensors * n_still - 1));
     } else {
       ck_assert_uint_eq(nr, res_full);
     }
