@@ -28,6 +28,8 @@ static void help(void) {
       "  --max-iterations N   (default %d; ceres-*: 4 N per Ceres solve)\n"
       "  --step-tol X         stop when the last step's largest component is below X (default %g)\n"
       "  --cost-tol X         ... or the cost changed by less than X relative (default %g)\n"
+      "  --function-tol X     ... or a full step's decrease and the estimated rest are below X\n"
+      "                       relative (default %g; 0 switches it off)\n"
       "  --constraint-tol X   and the joint gaps are below X m (default %g)\n"
       "  --damping MU         Levenberg damping of the Gauss-Newton matrix (default %g)\n"
       "  --out DIR            output folder (created)\n"
@@ -35,7 +37,7 @@ static void help(void) {
       "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json.\n"
       "Exit status 3 when the solver does not converge (outputs are still written).\n",
       MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS, MOCAP_GN_DEFAULT_STEP_TOL,
-      MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL, MOCAP_GN_DEFAULT_DAMPING);
+      MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_FUNCTION_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL, MOCAP_GN_DEFAULT_DAMPING);
 }
 
 int cmd_solve(int argc, char **argv) {
@@ -52,6 +54,7 @@ int cmd_solve(int argc, char **argv) {
                                            {"max-iterations", required_argument, 0, 'I'},
                                            {"step-tol", required_argument, 0, 'T'},
                                            {"cost-tol", required_argument, 0, 'C'},
+                                           {"function-tol", required_argument, 0, 'F'},
                                            {"constraint-tol", required_argument, 0, 'K'},
                                            {"damping", required_argument, 0, 'D'},
                                            {"out", required_argument, 0, 'o'},
@@ -108,6 +111,10 @@ int cmd_solve(int argc, char **argv) {
       case 'C':
         if (app_parse_double(optarg, &set.go.rel_cost_tol) || set.go.rel_cost_tol < 0)
           return app_usage("solve", "--cost-tol: expected a number >= 0, got '%s'", optarg);
+        break;
+      case 'F':
+        if (app_parse_double(optarg, &set.go.function_tol) || set.go.function_tol < 0)
+          return app_usage("solve", "--function-tol: expected a number >= 0, got '%s'", optarg);
         break;
       case 'K':
         if (app_parse_double(optarg, &set.go.constraint_tol) || !(set.go.constraint_tol > 0))

@@ -31,6 +31,9 @@ START_TEST(test_help_and_usage) {
   ck_assert_int_eq(tu_run_app(&err, "simulate --bogus"), 2);
   tu_assert_one_line_error(err, "unknown option '--bogus'");
   free(err);
+  ck_assert_int_eq(tu_run_app(&err, "solve --body lower_body --recording x_motion.tsv --out /tmp/x --function-tol -1"), 2);
+  tu_assert_one_line_error(err, "--function-tol");
+  free(err);
   ck_assert_int_eq(tu_run_app(&err, "%s", ""), 2);
   free(err);
 }
