@@ -55,6 +55,12 @@
 #include "core/util.h"
 #include "solvers/gn/dense.h"
 
+/* rho = MOCAP__RICCATI_AL_SCALE * max diag(H_ll) / max diag(A^T A) per stage
+ * (factor_stage); 0 turns the augmented-Lagrangian regularisation off. */
+#ifndef MOCAP__RICCATI_AL_SCALE
+#define MOCAP__RICCATI_AL_SCALE 1.0
+#endif
+
 enum { K_CONST = 0, K_X = 1, K_L = 2, K_B = 3 };
 
 typedef struct {
@@ -71,6 +77,7 @@ typedef struct {
   int *clo, *chi;
   int *wlo;                   /* nlx: first row of l_t each compressed H_lx column can meet, non-decreasing */
   size_t ccnt;                /* entries of C_t in those ranges */
+  double rho;                 /* augmented-Lagrangian weight of the last factorisation (factor_stage) */
   /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
@@ -830,6 +837,33 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
     for (int i = 0; i < s->nx; ++i) s->Hxx[(size_t)i * (size_t)s->nx + (size_t)i] += reg;
     for (int i = 0; i < s->nl; ++i) s->Hll[(size_t)i * (size_t)s->nl + (size_t)i] += reg;
     const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
+    s->rho = 0.0;
+    if (nl > 0 && nc > 0) {
+      /* Augmented-Lagrangian regularisation of the local block: the stage's
+       * equations H_ll dl + H_lx dx + A^T nu = r_l, A dl = r_c are replaced
+       * by (H_ll + rho A^T A) dl + H_lx dx + A^T nu = r_l + rho A^T r_c,
+       * A dl = r_c: the same solution for any rho (the added rows are rho
+       * A^T times the constraint rows). It makes H_ll well conditioned when
+       * some local variables have (almost) no cost of their own: the
+       * position of a segment without a sensor appears only in the joint
+       * constraints, so its H_ll block is the damping mu alone (1e-9), and
+       * the range-space Schur complement M = A H_ll^-1 A^T then mixes
+       * entries of 1/mu with O(1) ones; its solutions stopped satisfying the
+       * linearised joint constraints (gaps stuck at ~3e-5 m, docs/scale.md).
+       * rho scales A^T A to the largest diagonal entry of H_ll (units: those
+       * of H_ll over those of A^T A; the joint rows are in metres). */
+      double hmax = 0.0, amax = 0.0;
+      for (int i = 0; i < nl; ++i) {
+        hmax = fmax(hmax, s->Hll[(size_t)i * (size_t)nl + (size_t)i]);
+        double a2 = 0.0;
+        for (int a = 0; a < nc; ++a) a2 += s->A[(size_t)i * (size_t)nc + (size_t)a] * s->A[(size_t)i * (size_t)nc + (size_t)a];
+        amax = fmax(amax, a2);
+      }
+      if (amax > 0.0 && hmax > 0.0 && isfinite(hmax)) {
+        s->rho = MOCAP__RICCATI_AL_SCALE * hmax / amax;
+        mocap__syrk_t(nl, nc, s->rho, s->A, s->Hll);
+      }
+    }
     if (nl > 0) {
       if (mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
       trsm_runs(nl, s->Hll, 0, nlx, s->wlo, s->Hlx); /* W = L^-1 H_lx */
@@ -914,6 +948,8 @@ static void fwd_stage(mocap__kkt_riccati *k, int t) {
   const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
   double *gbf = k->recompute ? NULL : k->gbf;
   if (nl > 0) {
+    /* r_l + rho A^T r_c (factor_stage; s->c holds -r_c) */
+    if (nc > 0 && s->rho > 0.0) mocap__gemv(nc, nl, -s->rho, s->A, s->c, s->gl, 1);
     mocap__trsv(nl, s->Hll, s->gl, 0); /* y_l */
     /* r_x[lx] -= W^T y_l; r_b -= Wb^T y_l. */
     double *u = k->tmp; /* nlx (or nb) values */
