@@ -15,8 +15,9 @@
 /* Agreement of the two back ends' KKT solutions, relative to the largest entry. */
 #define TOL_BACKENDS 1e-6
 
-static mocap_estimator *make_estimator(double duration, double imu_rate, double opt_rate, unsigned seed) {
-  char *path = tu_src("models/lower_body.json");
+static mocap_estimator *make_body_estimator(const char *model, double duration, double imu_rate, double opt_rate,
+                                            unsigned seed) {
+  char *path = tu_src(model);
   mocap_body *body = NULL;
   mocap_error err;
   ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
@@ -35,6 +36,10 @@ static mocap_estimator *make_estimator(double duration, double imu_rate, double 
   mocap_sim_destroy(&res);
   mocap_body_destroy(&body);
   return e;
+}
+
+static mocap_estimator *make_estimator(double duration, double imu_rate, double opt_rate, unsigned seed) {
+  return make_body_estimator("models/lower_body.json", duration, imu_rate, opt_rate, seed);
 }
 
 static void compare_backends(mocap_problem *p) {
@@ -151,6 +156,41 @@ START_TEST(test_riccati_and_cholmod_same_solution) {
   ck_assert_double_le(s1.max_violation, MOCAP_GN_DEFAULT_CONSTRAINT_TOL);
   ck_assert_uint_eq(s1.n_variables, mocap_problem_num_variables(p));
   ck_assert_uint_eq(s1.n_constraints, mocap_problem_num_constraints(p));
+  free(x0), free(xc);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
+/* The full body (6 segments without a sensor, held by the relative-
+ * orientation prior and the joints): the Riccati back end converges like
+ * CHOLMOD, to joint gaps below the tolerance, the same cost and the same
+ * point. Before the augmented-Lagrangian term of riccati.c its steps did not
+ * satisfy the linearised joint constraints and the solve ended with gaps of
+ * ~1e-5 m, "line search failed" (docs/scale.md). */
+START_TEST(test_full_body_riccati_converges) {
+  mocap_estimator *e = make_body_estimator("models/full_body.json", 4.0, 60.0, 30.0, 4);
+  mocap_problem *p = mocap_estimator_problem(e);
+  size_t n;
+  double *x0 = snapshot(p, &n);
+  mocap_gn_options o = mocap_gn_options_default();
+  mocap_gn_summary s1, s2;
+  mocap_error err;
+  o.linear_solver = MOCAP_GN_CHOLMOD;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s2, &err), MOCAP_OK);
+  double *xc = snapshot(p, &n);
+  restore(p, x0);
+  o.linear_solver = MOCAP_GN_RICCATI;
+  int st = mocap_gn_solve(p, &o, &s1, &err);
+  double d = max_diff(p, xc);
+  printf("full body: riccati %d iterations cost %.9g gap %.2e (%s), cholmod %d iterations cost %.9g gap %.2e, "
+         "max value difference %.2e\n",
+         s1.iterations, s1.final_cost, s1.max_violation, s1.message, s2.iterations, s2.final_cost, s2.max_violation, d);
+  ck_assert_int_eq(st, MOCAP_OK);
+  ck_assert(s1.converged && s2.converged);
+  ck_assert_double_le(s1.max_violation, MOCAP_GN_DEFAULT_CONSTRAINT_TOL);
+  ck_assert_int_le(abs(s1.iterations - s2.iterations), 1);
+  ck_assert_double_le(fabs(s1.final_cost - s2.final_cost), 1e-7 * s2.final_cost);
+  ck_assert_double_le(d, TOL_SOLUTIONS);
   free(x0), free(xc);
   mocap_estimator_destroy(&e);
 }
@@ -384,6 +424,7 @@ int main(void) {
   tcase_set_timeout(tc, 120);
   tcase_add_test(tc, test_riccati_matches_cholmod_first_step);
   tcase_add_test(tc, test_riccati_and_cholmod_same_solution);
+  tcase_add_test(tc, test_full_body_riccati_converges);
   tcase_add_test(tc, test_constant_blocks_and_limits);
   tcase_add_test(tc, test_options_and_unsupported);
   tcase_add_test(tc, test_solve_exit_status_not_converged);

@@ -20,6 +20,7 @@
 #include <mocap/mocap.h>
 #include <mocap/problem.h>
 
+#include "problem/problem_internal.h"
 #include "solvers/gn/layout.h"
 #include "solvers/gn/riccati.h"
 #include "test_util.h"
@@ -679,8 +680,8 @@ END_TEST
 
 /* ---- the Riccati back end's chunked mode ---- */
 
-static mocap_estimator *lower_body_estimator(double duration, double opt_rate, unsigned seed) {
-  char *path = tu_src("models/lower_body.json");
+static mocap_estimator *body_estimator(const char *model, double duration, double opt_rate, unsigned seed) {
+  char *path = tu_src(model);
   mocap_body *body = NULL;
   mocap_error err;
   ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
@@ -699,6 +700,10 @@ static mocap_estimator *lower_body_estimator(double duration, double opt_rate, u
   mocap_sim_destroy(&res);
   mocap_body_destroy(&body);
   return e;
+}
+
+static mocap_estimator *lower_body_estimator(double duration, double opt_rate, unsigned seed) {
+  return body_estimator("models/lower_body.json", duration, opt_rate, seed);
 }
 
 /* Applies x <- x [+] dx on every free block (the solver's update). */
@@ -797,6 +802,80 @@ START_TEST(test_riccati_chunks_match) {
 }
 END_TEST
 
+/* The largest |A dx + c| of the linearised constraints over all constraint
+ * rows, and the largest |c|, at the problem's current values. */
+static void lin_con_residual(const mocap_problem *p, const mocap__layout *L, const double *dx, double *res, double *cmax) {
+  double r[MOCAP_PROBLEM_MAX_RESIDUALS], *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  double *jmem = malloc((size_t)MOCAP_PROBLEM_MAX_RESIDUALS * (MOCAP_PROBLEM_MAX_TERM_BLOCKS + 1) * MOCAP_PROBLEM_MAX_BLOCK_SIZE *
+                        sizeof *jmem);
+  ck_assert_ptr_nonnull(jmem);
+  *res = 0.0;
+  *cmax = 0.0;
+  for (size_t n = 0; n < p->n_con; ++n) {
+    const mocap__term *t = &p->con[n];
+    const int *bl = mocap__term_blocks(p, t);
+    ck_assert(mocap__term_eval_free(p, t, r, J, cols, jmem, NULL, NULL));
+    for (int a = 0; a < t->n_res; ++a) {
+      double v = r[a];
+      for (int i = 0; i < t->n_blocks; ++i) {
+        if (!J[i]) continue;
+        const double *d = dx + L->var_off[bl[i]];
+        for (int b = 0; b < cols[i]; ++b) v += J[i][a * cols[i] + b] * d[b];
+      }
+      *res = fmax(*res, fabs(v));
+      *cmax = fmax(*cmax, fabs(r[a]));
+    }
+  }
+  free(jmem);
+}
+
+/* The full body has 6 segments without a sensor: their positions appear in
+ * no cost term, only in the joint constraints, so their block of H_ll is the
+ * damping alone. The range-space elimination then needs the
+ * augmented-Lagrangian term rho A^T A (riccati.c): without it the Riccati
+ * steps violated the linearised joint constraints by ~1e-5 m and the
+ * Gauss-Newton stalled at joint gaps of ~3e-5 m (docs/scale.md). Over four
+ * Gauss-Newton steps the Riccati step satisfies A dx = -c to 1e-10 m and
+ * agrees with CHOLMOD's (which refines against the unregularised system). */
+START_TEST(test_riccati_unsensed_segments) {
+  mocap_estimator *e = body_estimator("models/full_body.json", 3.0, 30.0, 2);
+  mocap_problem *p = mocap_estimator_problem(e);
+  mocap__layout L;
+  ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__kkt_riccati *ric = NULL;
+  mocap__kkt_cholmod *chol = NULL;
+  ck_assert_int_eq(mocap__kkt_riccati_create(p, &L, &ric), MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_cholmod_create(p, &L, &chol), MOCAP_OK);
+  size_t nv = L.n_var, nc = L.n_con;
+  double *dx = calloc(nv, sizeof *dx), *nu = calloc(nc + 1, sizeof *nu);
+  double *dxc = calloc(nv, sizeof *dxc), *nuc = calloc(nc + 1, sizeof *nuc);
+  for (int it = 0; it < 4; ++it) {
+    const double reg = 1e-9;
+    double c0, v0, cc, vc, lres, cmax, lresc, cmaxc;
+    ck_assert_int_eq(mocap__kkt_riccati_solve(ric, reg, dx, nu, &c0, &v0), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_cholmod_solve(chol, reg, dxc, nuc, &cc, &vc), MOCAP_OK);
+    lin_con_residual(p, &L, dx, &lres, &cmax);
+    lin_con_residual(p, &L, dxc, &lresc, &cmaxc);
+    double mx = 0, md = 0, mn = 0, mdn = 0;
+    for (size_t i = 0; i < nv; ++i) mx = fmax(mx, fabs(dxc[i])), md = fmax(md, fabs(dxc[i] - dx[i]));
+    for (size_t i = 0; i < nc; ++i) mn = fmax(mn, fabs(nuc[i])), mdn = fmax(mdn, fabs(nuc[i] - nu[i]));
+    printf("full body step %d: max|c| %.3e m, max|A dx + c| riccati %.3e cholmod %.3e m; |dx| %.3e diff %.3e, |nu| %.3e diff %.3e\n",
+           it, cmax, lres, lresc, mx, md, mn, mdn);
+    ck_assert_double_le(lres, 1e-10);
+    ck_assert_double_le(md, 1e-6 * fmax(1.0, mx));
+    ck_assert_double_le(mdn, 1e-6 * fmax(1.0, mn));
+    ck_assert_double_eq_tol(cc, c0, 1e-9 * fmax(1.0, c0));
+    apply_step(p, &L, dx);
+  }
+  free(dx), free(nu), free(dxc), free(nuc);
+  mocap__kkt_riccati_destroy(&ric);
+  mocap__kkt_cholmod_destroy(&chol);
+  mocap__layout_free(&L);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("kkt");
   TCase *tc = tcase_create("cholmod");
@@ -813,6 +892,7 @@ int main(void) {
   TCase *tr = tcase_create("riccati");
   tcase_set_timeout(tr, 60);
   tcase_add_test(tr, test_riccati_chunks_match);
+  tcase_add_test(tr, test_riccati_unsensed_segments);
   suite_add_tcase(s, tr);
   return tu_run_suite(s);
 }
