@@ -2,7 +2,10 @@
  * into the coupled state x_t (blocks in terms that span stages t and t+1), the
  * local variables l_t (all other staged blocks) with their constraints, and
  * the global border b. Each stage's local KKT block is eliminated by a
- * range-space Schur complement (Cholesky of H_ll, then of A H_ll^-1 A^T), the
+ * range-space Schur complement (Cholesky of H_ll + rho A^T A, the
+ * augmented-Lagrangian form that has the same solution and stays well
+ * conditioned for local variables held only by the constraints, then of
+ * A (H_ll + rho A^T A)^-1 A^T), the
  * reduced block-tridiagonal system in x with border b is factorised by the
  * block Cholesky (Riccati) recursion, and the local variables and multipliers
  * are recovered stage by stage.
