@@ -15,31 +15,8 @@
 /* Agreement of the two back ends' KKT solutions, relative to the largest entry. */
 #define TOL_BACKENDS 1e-6
 
-static mocap_estimator *make_body_estimator(const char *model, double duration, double imu_rate, double opt_rate,
-                                            unsigned seed) {
-  char *path = tu_src(model);
-  mocap_body *body = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
-  free(path);
-  mocap_sim_options so = mocap_sim_options_default();
-  so.duration_s = duration;
-  so.imu_rate_hz = imu_rate;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = seed;
-  mocap_sim_result *res = NULL;
-  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
-  mocap_estimator_options eo = mocap_estimator_options_default();
-  eo.rate_hz = opt_rate;
-  mocap_estimator *e = NULL;
-  ck_assert_msg(mocap_estimator_create(body, res->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
-  mocap_sim_destroy(&res);
-  mocap_body_destroy(&body);
-  return e;
-}
-
 static mocap_estimator *make_estimator(double duration, double imu_rate, double opt_rate, unsigned seed) {
-  return make_body_estimator("models/lower_body.json", duration, imu_rate, opt_rate, seed);
+  return tu_sim_estimator("models/lower_body.json", duration, imu_rate, opt_rate, seed);
 }
 
 static void compare_backends(mocap_problem *p) {
@@ -168,7 +145,7 @@ END_TEST
  * satisfy the linearised joint constraints and the solve ended with gaps of
  * ~1e-5 m, "line search failed" (docs/scale.md). */
 START_TEST(test_full_body_riccati_converges) {
-  mocap_estimator *e = make_body_estimator("models/full_body.json", 4.0, 60.0, 30.0, 4);
+  mocap_estimator *e = tu_sim_estimator("models/full_body.json", 4.0, 60.0, 30.0, 4);
   mocap_problem *p = mocap_estimator_problem(e);
   size_t n;
   double *x0 = snapshot(p, &n);

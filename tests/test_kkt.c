@@ -681,25 +681,7 @@ END_TEST
 /* ---- the Riccati back end's chunked mode ---- */
 
 static mocap_estimator *body_estimator(const char *model, double duration, double opt_rate, unsigned seed) {
-  char *path = tu_src(model);
-  mocap_body *body = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
-  free(path);
-  mocap_sim_options so = mocap_sim_options_default();
-  so.duration_s = duration;
-  so.imu_rate_hz = 60.0;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = seed;
-  mocap_sim_result *res = NULL;
-  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
-  mocap_estimator_options eo = mocap_estimator_options_default();
-  eo.rate_hz = opt_rate;
-  mocap_estimator *e = NULL;
-  ck_assert_msg(mocap_estimator_create(body, res->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
-  mocap_sim_destroy(&res);
-  mocap_body_destroy(&body);
-  return e;
+  return tu_sim_estimator(model, duration, 60.0, opt_rate, seed);
 }
 
 static mocap_estimator *lower_body_estimator(double duration, double opt_rate, unsigned seed) {

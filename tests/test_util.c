@@ -2,6 +2,8 @@
 #define _POSIX_C_SOURCE 200809L
 #include "test_util.h"
 
+#include <mocap/mocap.h>
+
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -106,4 +108,26 @@ void tu_assert_one_line_error(const char *err, const char *needle) {
   const char *nl = strchr(err, '\n');
   ck_assert_msg(nl && nl[1] == '\0', "stderr is not one line: '%s'", err);
   if (needle) ck_assert_msg(strstr(err, needle) != NULL, "stderr '%s' lacks '%s'", err, needle);
+}
+
+mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu_rate, double opt_rate, unsigned seed) {
+  char *path = tu_src(model);
+  mocap_body *body = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
+  free(path);
+  mocap_sim_options so = mocap_sim_options_default();
+  so.duration_s = duration;
+  so.imu_rate_hz = imu_rate;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = seed;
+  mocap_sim_result *res = NULL;
+  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_estimator_options eo = mocap_estimator_options_default();
+  eo.rate_hz = opt_rate;
+  mocap_estimator *e = NULL;
+  ck_assert_msg(mocap_estimator_create(body, res->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_sim_destroy(&res);
+  mocap_body_destroy(&body);
+  return e;
 }

@@ -4,6 +4,7 @@
 
 #include <check.h>
 #include <stddef.h>
+#include <mocap/estimator.h>
 
 /* A fresh empty temporary directory (under $TMPDIR or /tmp); path static per call
  * slot is not kept: the returned string is malloc'd. */
@@ -29,6 +30,10 @@ int tu_run_app(char **err_out, const char *fmt, ...) __attribute__((format(print
 /* The error contract of the apps: exactly one line on stderr, starting
  * "mocap", containing needle (if non-NULL). */
 void tu_assert_one_line_error(const char *err, const char *needle);
+/* An estimator on a simulated walk of the source tree's model (e.g.
+ * "models/lower_body.json"): duration s, IMU rate and optimisation rate in Hz,
+ * MTw noise with the given seed. Fails the test on any error. */
+mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu_rate, double opt_rate, unsigned seed);
 /* Runs a suite with CK_NORMAL output and returns the process exit status. */
 int tu_run_suite(Suite *s);
 
