@@ -64,6 +64,13 @@ int app_parse_double(const char *s, double *out) {
   return 0;
 }
 
+int app_parse_positive(const char *cmd, const char *opt, const char *what, const char *arg, double *out) {
+  double v;
+  if (app_parse_double(arg, &v) || !(v > 0)) return app_usage(cmd, "%s: expected %s > 0, got '%s'", opt, what, arg);
+  *out = v;
+  return APP_EXIT_OK;
+}
+
 int app_parse_u64(const char *s, unsigned long long *out) {
   if (!s || !*s || *s == '-') return -1;
   char *end;

@@ -29,6 +29,10 @@ void app_info(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
  * Return 0 on success. */
 int app_parse_double(const char *s, double *out);
 int app_parse_u64(const char *s, unsigned long long *out);
+/* An option value that must be a finite number > 0: parses arg into *out and
+ * returns APP_EXIT_OK, or prints "mocap <cmd>: <opt>: expected <what> > 0,
+ * got '<arg>'" (the usage error) and returns APP_EXIT_USAGE. */
+int app_parse_positive(const char *cmd, const char *opt, const char *what, const char *arg, double *out);
 
 /* Monotonic wall clock, s. */
 double app_now(void);

@@ -657,16 +657,14 @@ int cmd_batch(int argc, char **argv) {
         break;
       }
       case 'm':
-        if (app_parse_double(optarg, &cap_gb) || !(cap_gb > 0))
-          return app_usage("batch", "--max-memory: expected GB > 0, got '%s'", optarg);
+        if (app_parse_positive("batch", "--max-memory", "GB", optarg, &cap_gb)) return APP_EXIT_USAGE;
         break;
       case 's':
         if (app_solve_settings_set_solver(&set, optarg))
           return app_usage("batch", "--solver: unknown solver '%s' (gn, ceres-al, ceres-penalty)", optarg);
         break;
       case 'R':
-        if (app_parse_double(optarg, &set.eo.rate_hz) || !(set.eo.rate_hz > 0))
-          return app_usage("batch", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
+        if (app_parse_positive("batch", "--rate", "a rate in Hz", optarg, &set.eo.rate_hz)) return APP_EXIT_USAGE;
         break;
       case 'I':
         if (app_parse_u64(optarg, &u) || u < 1 || u > 100000)

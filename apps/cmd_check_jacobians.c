@@ -190,8 +190,7 @@ int cmd_check_jacobians(int argc, char **argv) {
       case 'b': body_arg = optarg; break;
       case 'r': rec_arg = optarg; break;
       case 'R':
-        if (app_parse_double(optarg, &eo.rate_hz) || eo.rate_hz <= 0)
-          return app_usage("check-jacobians", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
+        if (app_parse_positive("check-jacobians", "--rate", "a rate in Hz", optarg, &eo.rate_hz)) return APP_EXIT_USAGE;
         break;
       case 'p':
         if (app_parse_u64(optarg, &points) || points > 1000)

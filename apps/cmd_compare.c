@@ -109,8 +109,7 @@ int cmd_compare(int argc, char **argv) {
       case 'o': out = optarg; break;
       case 'n': noise_arg = optarg; break;
       case 'R':
-        if (app_parse_double(optarg, &eo.rate_hz) || eo.rate_hz <= 0)
-          return app_usage("compare", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
+        if (app_parse_positive("compare", "--rate", "a rate in Hz", optarg, &eo.rate_hz)) return APP_EXIT_USAGE;
         break;
       case 'j':
         if (app_parse_u64(optarg, &u) || u < 1 || u > 1024)

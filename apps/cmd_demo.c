@@ -50,12 +50,10 @@ int cmd_demo(int argc, char **argv) {
       case 'o': out = optarg; break;
       case 'b': body_arg = optarg; break;
       case 'd':
-        if (app_parse_double(optarg, &so.duration_s) || so.duration_s <= 0)
-          return app_usage("demo", "--duration: expected seconds > 0, got '%s'", optarg);
+        if (app_parse_positive("demo", "--duration", "seconds", optarg, &so.duration_s)) return APP_EXIT_USAGE;
         break;
       case 'r':
-        if (app_parse_double(optarg, &eo.rate_hz) || eo.rate_hz <= 0)
-          return app_usage("demo", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
+        if (app_parse_positive("demo", "--rate", "a rate in Hz", optarg, &eo.rate_hz)) return APP_EXIT_USAGE;
         break;
       case 's':
         if (app_parse_u64(optarg, &u)) return app_usage("demo", "--seed: expected a whole number, got '%s'", optarg);

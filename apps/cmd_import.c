@@ -167,8 +167,7 @@ int cmd_import(int argc, char **argv) {
         opt.max_gap = (size_t)u;
         break;
       case 'r':
-        if (app_parse_double(optarg, &opt.rate_hz) || !(opt.rate_hz > 0))
-          return app_usage("import", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
+        if (app_parse_positive("import", "--rate", "a rate in Hz", optarg, &opt.rate_hz)) return APP_EXIT_USAGE;
         break;
       APP_COMMON_CASES("import", help)
     }

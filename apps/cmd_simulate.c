@@ -56,12 +56,10 @@ int cmd_simulate(int argc, char **argv) {
         break;
       }
       case 'd':
-        if (app_parse_double(optarg, &opt.duration_s) || opt.duration_s <= 0)
-          return app_usage("simulate", "--duration: expected seconds > 0, got '%s'", optarg);
+        if (app_parse_positive("simulate", "--duration", "seconds", optarg, &opt.duration_s)) return APP_EXIT_USAGE;
         break;
       case 'r':
-        if (app_parse_double(optarg, &opt.imu_rate_hz) || opt.imu_rate_hz <= 0)
-          return app_usage("simulate", "--imu-rate: expected a rate in Hz > 0, got '%s'", optarg);
+        if (app_parse_positive("simulate", "--imu-rate", "a rate in Hz", optarg, &opt.imu_rate_hz)) return APP_EXIT_USAGE;
         break;
       case 'S':
         if (app_parse_double(optarg, &opt.standing_s))

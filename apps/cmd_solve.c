@@ -74,8 +74,7 @@ int cmd_solve(int argc, char **argv) {
       case 'o': out = optarg; break;
       case 'n': noise_arg = optarg; break;
       case 'R':
-        if (app_parse_double(optarg, &set.eo.rate_hz) || set.eo.rate_hz <= 0)
-          return app_usage("solve", "--rate: expected a rate in Hz > 0, got '%s'", optarg);
+        if (app_parse_positive("solve", "--rate", "a rate in Hz", optarg, &set.eo.rate_hz)) return APP_EXIT_USAGE;
         break;
       case 's':
         if (app_solve_settings_set_solver(&set, optarg))
@@ -105,8 +104,7 @@ int cmd_solve(int argc, char **argv) {
         set.go.max_iterations = (int)u;
         break;
       case 'T':
-        if (app_parse_double(optarg, &set.go.step_tol) || !(set.go.step_tol > 0))
-          return app_usage("solve", "--step-tol: expected a number > 0, got '%s'", optarg);
+        if (app_parse_positive("solve", "--step-tol", "a number", optarg, &set.go.step_tol)) return APP_EXIT_USAGE;
         break;
       case 'C':
         if (app_parse_double(optarg, &set.go.rel_cost_tol) || set.go.rel_cost_tol < 0)
@@ -117,8 +115,7 @@ int cmd_solve(int argc, char **argv) {
           return app_usage("solve", "--function-tol: expected a number >= 0, got '%s'", optarg);
         break;
       case 'K':
-        if (app_parse_double(optarg, &set.go.constraint_tol) || !(set.go.constraint_tol > 0))
-          return app_usage("solve", "--constraint-tol: expected a number > 0, got '%s'", optarg);
+        if (app_parse_positive("solve", "--constraint-tol", "a number", optarg, &set.go.constraint_tol)) return APP_EXIT_USAGE;
         break;
       case 'W':
         if (strcmp(optarg, "auto") == 0) set.eo.imu_input = MOCAP_IMU_INPUT_AUTO;

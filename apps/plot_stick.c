@@ -93,12 +93,10 @@ int plot_stick_main(int argc, char **argv) {
       case 't': times_arg = optarg; break;
       case 'o': out = optarg; break;
       case 'S':
-        if (app_parse_double(optarg, &spacing) || !(spacing > 0))
-          return app_usage(CMD, "--spacing: expected metres > 0, got '%s'", optarg);
+        if (app_parse_positive(CMD, "--spacing", "metres", optarg, &spacing)) return APP_EXIT_USAGE;
         break;
       case 'e':
-        if (app_parse_double(optarg, &every) || !(every > 0))
-          return app_usage(CMD, "--every: expected seconds > 0, got '%s'", optarg);
+        if (app_parse_positive(CMD, "--every", "seconds", optarg, &every)) return APP_EXIT_USAGE;
         break;
       APP_COMMON_CASES(CMD, help)
     }
