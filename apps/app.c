@@ -130,6 +130,19 @@ mocap_body *app_load_body(const char *name_or_path) {
   return body;
 }
 
+int app_load_body_recording(const char *body_arg, const char *rec_arg, mocap_body **body, mocap_recording **rec) {
+  mocap_error err;
+  mocap_error_clear(&err);
+  *rec = NULL;
+  *body = app_load_body(body_arg);
+  if (!*body) return APP_EXIT_INPUT;
+  if (mocap_recording_load(rec_arg, *body, rec, &err) != MOCAP_OK) {
+    mocap_body_destroy(body);
+    return app_fail(&err);
+  }
+  return APP_EXIT_OK;
+}
+
 double app_now(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);

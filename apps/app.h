@@ -47,6 +47,9 @@ const char *app_model_path(const char *name_or_path);
 
 /* Loads a body, printing the error; returns NULL on failure. */
 mocap_body *app_load_body(const char *name_or_path);
+/* Loads a body (as app_load_body) and then a recording for it, printing the
+ * error; returns APP_EXIT_OK, or APP_EXIT_INPUT with *body and *rec NULL. */
+int app_load_body_recording(const char *body_arg, const char *rec_arg, mocap_body **body, mocap_recording **rec);
 
 /* The getopt_long loop of every subcommand handles these in the same way. */
 #define APP_COMMON_LONGOPTS \

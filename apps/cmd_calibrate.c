@@ -101,9 +101,9 @@ int cmd_calibrate(int argc, char **argv) {
   mocap_error err;
   mocap_error_clear(&err);
   if (mocap_calib_options_validate(&opt, &err) != MOCAP_OK) return app_usage("calibrate", "%s", err.msg);
-  mocap_body *body = app_load_body(body_arg);
-  if (!body) return APP_EXIT_INPUT;
+  mocap_body *body = NULL;
   mocap_recording *rec = NULL;
+  if (app_load_body_recording(body_arg, rec_arg, &body, &rec)) return APP_EXIT_INPUT;
   mocap_channels *jc = NULL;
   mocap_body *cal = NULL;
   mocap_calib_report *rep = NULL;
@@ -112,8 +112,7 @@ int cmd_calibrate(int argc, char **argv) {
   snprintf(dir, sizeof dir, "%s", out);
   snprintf(report, sizeof report, "%s/calibration.json", dirname(dir));
 
-  if (mocap_recording_load(rec_arg, body, &rec, &err) != MOCAP_OK ||
-      (jc_arg && mocap_channels_load(jc_arg, &jc, &err) != MOCAP_OK) ||
+  if ((jc_arg && mocap_channels_load(jc_arg, &jc, &err) != MOCAP_OK) ||
       mocap_calib_run(body, rec, jc, &opt, &cal, &rep, &err) != MOCAP_OK) {
     rc = app_fail(&err);
     goto done;

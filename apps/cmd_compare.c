@@ -126,15 +126,11 @@ int cmd_compare(int argc, char **argv) {
   mocap_error_clear(&err);
   int orc = app_estimator_options(&eo, noise_arg, "compare");
   if (orc) return orc;
-  mocap_body *body = app_load_body(body_arg);
-  if (!body) return APP_EXIT_INPUT;
+  mocap_body *body = NULL;
   mocap_recording *rec = NULL;
+  if (app_load_body_recording(body_arg, rec_arg, &body, &rec)) return APP_EXIT_INPUT;
   row rows[3] = {{.name = "gn"}, {.name = "ceres-al"}, {.name = "ceres-penalty"}};
   int rc = APP_EXIT_OK;
-  if (mocap_recording_load(rec_arg, body, &rec, &err) != MOCAP_OK) {
-    rc = app_fail(&err);
-    goto done;
-  }
   for (int i = 0; i < 3; ++i) {
     if (app_verbosity > 1) fprintf(stderr, "compare: solving with %s\n", rows[i].name);
     if (solve_one(body, rec, &eo, i, threads, &rows[i], &err) != MOCAP_OK) {
