@@ -102,6 +102,17 @@ static int series_alloc(const mocap_body *body, size_t n_rows, const char *name,
   return MOCAP_OK;
 }
 
+/* The end of every series builder: hands s to *out when st is MOCAP_OK,
+ * else destroys it; returns st. */
+static int series_finish(mocap_eval_series *s, int st, mocap_eval_series **out) {
+  if (st) {
+    mocap_eval_series_destroy(&s);
+    return st;
+  }
+  *out = s;
+  return MOCAP_OK;
+}
+
 static int set_missing(mocap_eval_series *s, size_t j, const char *fmt, const char *a, const char *b) {
   char msg[400];
   snprintf(msg, sizeof msg, fmt, a, b);
@@ -198,12 +209,7 @@ int mocap_eval_series_from_segments(const mocap_body *body, const mocap_table *t
     st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   free(q);
   free(known);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 int mocap_eval_series_from_angles(const mocap_body *body, const mocap_table *t, const char *name,
@@ -252,12 +258,7 @@ int mocap_eval_series_from_angles(const mocap_body *body, const mocap_table *t, 
     }
   }
   if (!st) st = check_times(s, name, err);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 static const char *const MVN_BVH[7] = {"Hips",    "RightHip", "RightKnee", "RightAnkle",
@@ -326,12 +327,7 @@ int mocap_eval_series_from_bvh(const mocap_body *body, const mocap_bvh *bvh, con
   free(g);
   free(which);
   free(known);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 int mocap_eval_series_from_channels(const mocap_body *body, const mocap_channels *ch, const char *name,
@@ -377,12 +373,7 @@ int mocap_eval_series_from_channels(const mocap_body *body, const mocap_channels
     st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   free(q);
   free(known);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 /* ------------------------------------------------------------- alignment */
