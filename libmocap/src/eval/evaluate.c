@@ -131,6 +131,15 @@ static int check_times(const mocap_eval_series *s, const char *name, mocap_error
   return MOCAP_OK;
 }
 
+/* Copies segment g's orientation from the four columns col (w, x, y, z) of
+ * the row-major data [row][n_cols] into q [row][segment][4], marks it known. */
+static void copy_segment_quat(double *q, size_t ns, size_t g, size_t nr, const double *data, size_t n_cols,
+                              const int col[4], unsigned char *known) {
+  known[g] = 1;
+  for (size_t r = 0; r < nr; ++r)
+    for (int c = 0; c < 4; ++c) q[(r * ns + g) * 4 + (size_t)c] = data[r * n_cols + (size_t)col[c]];
+}
+
 /* Fills rot and angles of every joint whose segments are both known from the
  * segment orientations q [row][segment][4] (known[segment]). */
 static int series_from_segment_quats(const mocap_body *body, mocap_eval_series *s, const double *q,
@@ -200,9 +209,7 @@ int mocap_eval_series_from_segments(const mocap_body *body, const mocap_table *t
                            body->segments[g].name);
       break;
     }
-    known[g] = 1;
-    for (size_t r = 0; r < nr; ++r)
-      for (int c = 0; c < 4; ++c) q[(r * ns + g) * 4 + (size_t)c] = t->data[r * t->n_cols + (size_t)col[c]];
+    copy_segment_quat(q, ns, g, nr, t->data, t->n_cols, col, known);
   }
   if (!st) st = check_times(s, name, err);
   if (!st && series_from_segment_quats(body, s, q, known, "no orientation of segment '%s' (joint %s)"))
@@ -364,9 +371,7 @@ int mocap_eval_series_from_channels(const mocap_body *body, const mocap_channels
                            body->segments[g].name);
       break;
     }
-    known[g] = 1;
-    for (size_t r = 0; r < nr; ++r)
-      for (int c = 0; c < 4; ++c) q[(r * ns + g) * 4 + (size_t)c] = ch->data[r * nc + (size_t)col[c]];
+    copy_segment_quat(q, ns, g, nr, ch->data, nc, col, known);
   }
   if (!st) st = check_times(s, name, err);
   if (!st && series_from_segment_quats(body, s, q, known, "no ORNT channels of segment '%s' (joint %s)"))
