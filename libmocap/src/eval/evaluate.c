@@ -140,6 +140,12 @@ static void copy_segment_quat(double *q, size_t ns, size_t g, size_t nr, const d
     for (int c = 0; c < 4; ++c) q[(r * ns + g) * 4 + (size_t)c] = data[r * n_cols + (size_t)col[c]];
 }
 
+/* Marks one joint sample unknown: rotation and angles all NaN. */
+static void set_unknown(double rot[4], double ang[3]) {
+  for (int c = 0; c < 4; ++c) rot[c] = NAN;
+  for (int c = 0; c < 3; ++c) ang[c] = NAN;
+}
+
 /* Fills rot and angles of every joint whose segments are both known from the
  * segment orientations q [row][segment][4] (known[segment]). */
 static int series_from_segment_quats(const mocap_body *body, mocap_eval_series *s, const double *q,
@@ -159,8 +165,7 @@ static int series_from_segment_quats(const mocap_body *body, mocap_eval_series *
       int ok = 1;
       for (int c = 0; c < 4; ++c) ok &= isfinite(qp[c]) && isfinite(qc[c]);
       if (!ok) {
-        for (int c = 0; c < 4; ++c) rot[c] = NAN;
-        for (int c = 0; c < 3; ++c) ang[c] = NAN;
+        set_unknown(rot, ang);
         continue;
       }
       double a[4], b[4], pc[4];
@@ -545,8 +550,7 @@ static void slerp(const double a[4], const double b[4], double u, double out[4])
 static void est_at(const mocap_eval_series *e, size_t j, double t, double rot[4], double ang[3]) {
   long i = bracket(e->time, e->n_rows, t);
   if (i < 0) {
-    for (int c = 0; c < 4; ++c) rot[c] = NAN;
-    for (int c = 0; c < 3; ++c) ang[c] = NAN;
+    set_unknown(rot, ang);
     return;
   }
   size_t nj = e->n_joints, k = (size_t)i;
@@ -556,8 +560,7 @@ static void est_at(const mocap_eval_series *e, size_t j, double t, double rot[4]
   if (u > 1) u = 1;
   const double *ra = e->rot + (k * nj + j) * 4, *rb = e->rot + ((k + 1) * nj + j) * 4;
   if (!isfinite(ra[0] + ra[1] + ra[2] + ra[3] + rb[0] + rb[1] + rb[2] + rb[3])) {
-    for (int c = 0; c < 4; ++c) rot[c] = NAN;
-    for (int c = 0; c < 3; ++c) ang[c] = NAN;
+    set_unknown(rot, ang);
     return;
   }
   slerp(ra, rb, u, rot);
