@@ -113,6 +113,19 @@ static int series_finish(mocap_eval_series *s, int st, mocap_eval_series **out) 
   return MOCAP_OK;
 }
 
+/* The start of a series read from a table (segments or angles): checks the
+ * arguments, finds the 'time' column, allocates the series, fills its times. */
+static int series_begin_table(const mocap_body *body, const mocap_table *t, const char *name,
+                              mocap_eval_series **out, mocap_error *err) {
+  if (!body || !t) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "NULL body or table");
+  int tcol = mocap_table_find(t, "time");
+  if (tcol < 0) return mocap_error_set(err, MOCAP_E_PARSE, name, 1, "no 'time' column");
+  int st = series_alloc(body, t->n_rows, name, out, err);
+  if (st) return st;
+  for (size_t r = 0; r < t->n_rows; ++r) (*out)->time[r] = t->data[r * t->n_cols + (size_t)tcol];
+  return MOCAP_OK;
+}
+
 static int set_missing(mocap_eval_series *s, size_t j, const char *fmt, const char *a, const char *b) {
   char msg[400];
   snprintf(msg, sizeof msg, fmt, a, b);
@@ -189,17 +202,13 @@ int mocap_eval_series_from_segments(const mocap_body *body, const mocap_table *t
   static const char *const qc[4] = {"qw", "qx", "qy", "qz"};
   if (!out) return MOCAP_E_INVALID;
   *out = NULL;
-  if (!body || !t) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "NULL body or table");
-  int tcol = mocap_table_find(t, "time");
-  if (tcol < 0) return mocap_error_set(err, MOCAP_E_PARSE, name, 1, "no 'time' column");
   mocap_eval_series *s = NULL;
-  int st = series_alloc(body, t->n_rows, name, &s, err);
+  int st = series_begin_table(body, t, name, &s, err);
   if (st) return st;
   size_t ns = body->n_segments, nr = t->n_rows;
   double *q = mocap__calloc((nr ? nr : 1) * ns * 4, sizeof *q);
   unsigned char *known = calloc(ns ? ns : 1, 1);
   if (!q || !known) st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
-  for (size_t r = 0; r < nr && !st; ++r) s->time[r] = t->data[r * t->n_cols + (size_t)tcol];
   for (size_t g = 0; g < ns && !st; ++g) {
     int col[4], n_found = 0;
     for (int c = 0; c < 4; ++c) {
@@ -228,15 +237,11 @@ int mocap_eval_series_from_angles(const mocap_body *body, const mocap_table *t, 
                                   mocap_eval_series **out, mocap_error *err) {
   if (!out) return MOCAP_E_INVALID;
   *out = NULL;
-  if (!body || !t) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "NULL body or table");
-  int tcol = mocap_table_find(t, "time");
-  if (tcol < 0) return mocap_error_set(err, MOCAP_E_PARSE, name, 1, "no 'time' column");
   mocap_eval_series *s = NULL;
-  int st = series_alloc(body, t->n_rows, name, &s, err);
+  int st = series_begin_table(body, t, name, &s, err);
   if (st) return st;
   s->from_angles = 1;
   size_t nj = body->n_joints, nr = t->n_rows;
-  for (size_t r = 0; r < nr; ++r) s->time[r] = t->data[r * t->n_cols + (size_t)tcol];
   for (size_t j = 0; j < nj && !st; ++j) {
     int col[3], n_found = 0;
     for (int a = 0; a < 3; ++a) {
