@@ -83,6 +83,13 @@ static mocap_sim_result *simulate(const mocap_body *b, mocap_sim_motion m, mocap
 }
 
 /* Largest and mean orientation (deg) and offset (m) errors of cal against truth. */
+/* mocap_calib_run, which must succeed (the error message otherwise). */
+static void calibrate_ok(const mocap_body *tmpl, const mocap_recording *rec, const mocap_channels *jc,
+                         const mocap_calib_options *o, mocap_body **cal, mocap_calib_report **rep) {
+  mocap_error err;
+  ck_assert_msg(mocap_calib_run(tmpl, rec, jc, o, cal, rep, &err) == MOCAP_OK, "%s", err.msg);
+}
+
 static void errors(const mocap_body *truth, const mocap_body *cal, const char *label, double *ori_max,
                    double *off_max, double *off_mean) {
   *ori_max = *off_max = *off_mean = 0;
@@ -108,8 +115,7 @@ START_TEST(test_recovery_walk) {
   mocap_calib_options o = mocap_calib_options_default();
   mocap_body *cal = NULL;
   mocap_calib_report *rep = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_calib_run(tmpl, r->rec, NULL, &o, &cal, &rep, &err) == MOCAP_OK, "%s", err.msg);
+  calibrate_ok(tmpl, r->rec, NULL, &o, &cal, &rep);
   /* The still phase lies inside the simulated standing phase (3 s). */
   ck_assert(rep->still_detected);
   ck_assert(rep->still_t0 >= 0 && rep->still_t1 <= 3.0 + 0.3 && rep->still_t1 - rep->still_t0 >= 2.0);
@@ -145,7 +151,7 @@ START_TEST(test_recovery_walk) {
     mocap_quat_mul(qz, tmpl->sensors[s].q_bs, q);
     memcpy(tmpl->sensors[s].q_bs, q, sizeof q);
   }
-  ck_assert_msg(mocap_calib_run(tmpl, nomag, NULL, &o, &cal, &rep, &err) == MOCAP_OK, "%s", err.msg);
+  calibrate_ok(tmpl, nomag, NULL, &o, &cal, &rep);
   errors(truth, tmpl, "template turned 120-160 deg about the vertical", &t_ori, &t_off, &t_mean);
   errors(truth, cal, "calibrated from it, no magnetometer", &ori, &off, &mean);
   ck_assert(t_ori > 100.0);
@@ -167,8 +173,7 @@ START_TEST(test_recovery_noise_free) {
   mocap_calib_options o = mocap_calib_options_default();
   mocap_body *cal = NULL;
   mocap_calib_report *rep = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_calib_run(tmpl, r->rec, NULL, &o, &cal, &rep, &err) == MOCAP_OK, "%s", err.msg);
+  calibrate_ok(tmpl, r->rec, NULL, &o, &cal, &rep);
   double ori, off, mean;
   errors(truth, cal, "calibrated, 12 s walk, no noise", &ori, &off, &mean);
   ck_assert_msg(ori < NOISEFREE_ORI_TOL_DEG, "orientation error %.2f deg", ori);
@@ -197,13 +202,12 @@ START_TEST(test_magnetometer_fallback) {
   mocap_sim_result *walk = simulate(truth, MOCAP_SIM_WALK, MOCAP_SIM_NOISE_MTW, 8.0);
   mocap_sim_result *still = simulate(truth, MOCAP_SIM_STATIC, MOCAP_SIM_NOISE_MTW, 8.0);
   mocap_calib_options o = mocap_calib_options_default();
-  mocap_error err;
   for (int run = 0; run < 2; run++) {
     o.functional = run == 0 ? 0 : 1;
     const mocap_recording *rec = run == 0 ? walk->rec : still->rec;
     mocap_body *cal = NULL;
     mocap_calib_report *rep = NULL;
-    ck_assert_msg(mocap_calib_run(tmpl, rec, NULL, &o, &cal, &rep, &err) == MOCAP_OK, "%s", err.msg);
+    calibrate_ok(tmpl, rec, NULL, &o, &cal, &rep);
     double ori, off, mean;
     errors(truth, cal, run == 0 ? "--no-functional (magnetometer)" : "static recording (not enough motion)", &ori,
            &off, &mean);
@@ -251,7 +255,7 @@ START_TEST(test_lengths) {
   mocap_body *cal = NULL;
   mocap_calib_report *rep = NULL;
   mocap_error err;
-  ck_assert_msg(mocap_calib_run(truth, r->rec, NULL, &o, &cal, &rep, &err) == MOCAP_OK, "%s", err.msg);
+  calibrate_ok(truth, r->rec, NULL, &o, &cal, &rep);
   int knee = mocap_body_find_joint(cal, "r_knee");
   ck_assert_double_eq_tol(cal->joints[knee].parent_offset[2], -0.42875 * 1.89 / 1.75, 1e-12);
   ck_assert_double_eq_tol(rep->length_scale, 1.89 / 1.75, 1e-12);
@@ -276,7 +280,7 @@ START_TEST(test_lengths) {
   mocap_channels *jc = NULL;
   ck_assert_msg(mocap_channels_load(mt, &jc, &err) == MOCAP_OK, "%s", err.msg);
   o = mocap_calib_options_default();
-  ck_assert_msg(mocap_calib_run(truth, r->rec, jc, &o, &cal, &rep, &err) == MOCAP_OK, "%s", err.msg);
+  calibrate_ok(truth, r->rec, jc, &o, &cal, &rep);
   ck_assert_int_eq(rep->lengths_from_joint_centres, 6);
   ck_assert_double_eq_tol(cal->joints[knee].parent_offset[2], -0.40, 1e-12);
   ck_assert_double_eq_tol(cal->joints[mocap_body_find_joint(cal, "l_ankle")].parent_offset[2], -0.38, 1e-12);
