@@ -5,6 +5,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <mocap/mocap.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -41,6 +42,22 @@ static char *sim_file(const char *name) {
   char buf[4200];
   snprintf(buf, sizeof buf, "%s/sim/%s", g_dir, name);
   return strdup(buf);
+}
+
+/* Runs the mocap app with the arguments fmt, which must exit with rc_want;
+ * with a needle, stderr must be one error line containing it. */
+static void app_expect(int rc_want, const char *needle, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void app_expect(int rc_want, const char *needle, const char *fmt, ...) {
+  char args[8000];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(args, sizeof args, fmt, ap);
+  va_end(ap);
+  char *err_s = NULL;
+  int rc = tu_run_app(&err_s, "%s", args);
+  ck_assert_msg(rc == rc_want, "exit %d, expected %d: %s", rc, rc_want, err_s ? err_s : "");
+  if (needle) tu_assert_one_line_error(err_s, needle);
+  free(err_s);
 }
 
 static mocap_body *load_lower_body(void) {
@@ -275,26 +292,18 @@ START_TEST(test_export_errors) {
   snprintf(bad, sizeof bad, "%s/sim/bad_segments.tsv", g_dir);
   snprintf(out, sizeof out, "%s/sim/bad.bvh", g_dir);
   /* A table without the r_foot orientation. */
-  char *err_s = NULL;
   char cmd[9000];
   snprintf(cmd, sizeof cmd, "cut -f1-22 %s > %s", seg, bad);
   ck_assert_int_eq(tu_run(cmd, NULL), 0);
-  int rc = tu_run_app(&err_s, "export --format bvh --body lower_body --segments %s --out %s", bad, out);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "bad_segments.tsv:1: no column 'r_foot.qw'");
+  app_expect(1, "bad_segments.tsv:1: no column 'r_foot.qw'",
+             "export --format bvh --body lower_body --segments %s --out %s", bad, out);
   ck_assert(!tu_exists(out));
-  free(err_s);
   /* Uneven times: row 5 moved. */
   snprintf(cmd, sizeof cmd, "awk 'NR==6{$1=$1+0.003}1' OFS='\\t' %s > %s", seg, bad);
   ck_assert_int_eq(tu_run(cmd, NULL), 0);
-  rc = tu_run_app(&err_s, "export --format bvh --body lower_body --segments %s --out %s", bad, out);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "bad_segments.tsv:6: time:");
+  app_expect(1, "bad_segments.tsv:6: time:", "export --format bvh --body lower_body --segments %s --out %s", bad, out);
   ck_assert(!tu_exists(out));
-  free(err_s);
-  rc = tu_run_app(&err_s, "export --format fbx --body lower_body --segments %s --out %s", seg, out);
-  ck_assert_int_eq(rc, 2);
-  free(err_s);
+  app_expect(2, NULL, "export --format fbx --body lower_body --segments %s --out %s", seg, out);
   free(seg);
 }
 END_TEST
@@ -573,11 +582,8 @@ START_TEST(test_app_evaluate) {
   char *seg = sim_file("truth_segments.tsv"), *ang = sim_file("truth_joint_angles.tsv"), *bvh = sim_file("a.bvh");
   char out[4200];
   snprintf(out, sizeof out, "%s/sim/ev", g_dir);
-  char *err_s = NULL;
   ck_assert_int_eq(tu_run_app(NULL, "export --format bvh --body lower_body --segments %s --out %s -q", seg, bvh), 0);
-  int rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s -q", bvh, ang, out);
-  ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
-  free(err_s);
+  app_expect(0, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s -q", bvh, ang, out);
   static const char *const files[4] = {"evaluation.tsv", "alignment.tsv", "estimate_joint_angles.tsv",
                                        "reference_joint_angles.tsv"};
   for (int i = 0; i < 4; ++i) {
@@ -612,50 +618,27 @@ START_TEST(test_app_evaluate) {
   char map[4300];
   snprintf(map, sizeof map, "%s/sim/map.tsv", g_dir);
   ck_assert_int_eq(tu_write_file(map, "# bvh segment\nr_upper_leg r_upper_leg\nr_lower_leg r_lower_leg\n"), 0);
-  rc =
-      tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_knee --map %s -q",
-                 bvh, seg, out, map);
-  ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
-  free(err_s);
+  app_expect(0, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_knee --map %s -q",
+             bvh, seg, out, map);
   /* Errors: one line, exit 1 (input) or 2 (usage). */
   ck_assert_int_eq(tu_write_file(map, "RightKnee\n"), 0);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out,
-                  map);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "map.tsv:1: expected two names");
-  free(err_s);
+  app_expect(1, "map.tsv:1: expected two names",
+             "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
   ck_assert_int_eq(tu_write_file(map, "NoSuchJoint r_foot\n"), 0);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out,
-                  map);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "map: no BVH joint 'NoSuchJoint'");
-  free(err_s);
+  app_expect(1, "map: no BVH joint 'NoSuchJoint'",
+             "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
   char badbvh[4300];
   snprintf(badbvh, sizeof badbvh, "%s/sim/bad.bvh", g_dir);
   ck_assert_int_eq(tu_write_file(badbvh, "HIERARCHY\nROOT pelvis\n{\n OFFSET 0 0 zero\n}\n"), 0);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s", badbvh, ang, out);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "bad.bvh:4: JOINT 'pelvis': expected a finite number, got 'zero'");
-  free(err_s);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_elbow", bvh, ang,
-                  out);
-  ck_assert_int_eq(rc, 2);
-  tu_assert_one_line_error(err_s, "no joint 'r_elbow'");
-  free(err_s);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --align best", bvh, ang,
-                  out);
-  ck_assert_int_eq(rc, 2);
-  free(err_s);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s --reference %s --out %s --from 100 --to 200", bvh,
-                  ang, out);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "do not overlap enough");
-  free(err_s);
-  rc = tu_run_app(&err_s, "evaluate --body lower_body --estimate %s/sim/truth_bias.tsv --reference %s --out %s", g_dir,
-                  ang, out);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s, "neither segment orientations");
-  free(err_s);
+  app_expect(1, "bad.bvh:4: JOINT 'pelvis': expected a finite number, got 'zero'",
+             "evaluate --body lower_body --estimate %s --reference %s --out %s", badbvh, ang, out);
+  app_expect(2, "no joint 'r_elbow'",
+             "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_elbow", bvh, ang, out);
+  app_expect(2, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s --align best", bvh, ang, out);
+  app_expect(1, "do not overlap enough",
+             "evaluate --body lower_body --estimate %s --reference %s --out %s --from 100 --to 200", bvh, ang, out);
+  app_expect(1, "neither segment orientations",
+             "evaluate --body lower_body --estimate %s/sim/truth_bias.tsv --reference %s --out %s", g_dir, ang, out);
   free(seg);
   free(ang);
   free(bvh);
@@ -688,14 +671,12 @@ START_TEST(test_app_motion_bids_reference) {
                                  "r_upper_leg_quat_y\tquat_y\tORNT\tr_upper_leg\tn/a\n"
                                  "r_upper_leg_quat_z\tquat_z\tORNT\tr_upper_leg\tn/a\n"),
                    0);
-  char out[4300], *err_s = NULL;
+  char out[4300];
   snprintf(out, sizeof out, "%s/ev", dir);
-  int rc = tu_run_app(&err_s,
-                      "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
-                      "--out %s --joints r_hip -q",
-                      seg, dir, out);
-  ck_assert_msg(rc == 0, "%s", err_s ? err_s : "");
-  free(err_s);
+  app_expect(0, NULL,
+             "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
+             "--out %s --joints r_hip -q",
+             seg, dir, out);
   char p[4400];
   snprintf(p, sizeof p, "%s/evaluation.tsv", out);
   char *text = tu_read_file(p);
@@ -709,14 +690,10 @@ START_TEST(test_app_motion_bids_reference) {
     line = strchr(line + 1, '\n');
   }
   free(text);
-  rc = tu_run_app(&err_s,
-                  "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
-                  "--out %s --joints r_hip,r_knee",
-                  seg, dir, out);
-  ck_assert_int_eq(rc, 1);
-  tu_assert_one_line_error(err_s,
-                           "sub-x_tracksys-omc_motion.tsv: no ORNT channels of segment 'r_lower_leg' (joint r_knee)");
-  free(err_s);
+  app_expect(1, "sub-x_tracksys-omc_motion.tsv: no ORNT channels of segment 'r_lower_leg' (joint r_knee)",
+             "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
+             "--out %s --joints r_hip,r_knee",
+             seg, dir, out);
   free(seg);
 }
 END_TEST
