@@ -102,6 +102,30 @@ static int series_alloc(const mocap_body *body, size_t n_rows, const char *name,
   return MOCAP_OK;
 }
 
+/* The end of every series builder: hands s to *out when st is MOCAP_OK,
+ * else destroys it; returns st. */
+static int series_finish(mocap_eval_series *s, int st, mocap_eval_series **out) {
+  if (st) {
+    mocap_eval_series_destroy(&s);
+    return st;
+  }
+  *out = s;
+  return MOCAP_OK;
+}
+
+/* The start of a series read from a table (segments or angles): checks the
+ * arguments, finds the 'time' column, allocates the series, fills its times. */
+static int series_begin_table(const mocap_body *body, const mocap_table *t, const char *name,
+                              mocap_eval_series **out, mocap_error *err) {
+  if (!body || !t) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "NULL body or table");
+  int tcol = mocap_table_find(t, "time");
+  if (tcol < 0) return mocap_error_set(err, MOCAP_E_PARSE, name, 1, "no 'time' column");
+  int st = series_alloc(body, t->n_rows, name, out, err);
+  if (st) return st;
+  for (size_t r = 0; r < t->n_rows; ++r) (*out)->time[r] = t->data[r * t->n_cols + (size_t)tcol];
+  return MOCAP_OK;
+}
+
 static int set_missing(mocap_eval_series *s, size_t j, const char *fmt, const char *a, const char *b) {
   char msg[400];
   snprintf(msg, sizeof msg, fmt, a, b);
@@ -118,6 +142,21 @@ static int check_times(const mocap_eval_series *s, const char *name, mocap_error
                              s->time[r], s->time[r - 1]);
   }
   return MOCAP_OK;
+}
+
+/* Copies segment g's orientation from the four columns col (w, x, y, z) of
+ * the row-major data [row][n_cols] into q [row][segment][4], marks it known. */
+static void copy_segment_quat(double *q, size_t ns, size_t g, size_t nr, const double *data, size_t n_cols,
+                              const int col[4], unsigned char *known) {
+  known[g] = 1;
+  for (size_t r = 0; r < nr; ++r)
+    for (int c = 0; c < 4; ++c) q[(r * ns + g) * 4 + (size_t)c] = data[r * n_cols + (size_t)col[c]];
+}
+
+/* Marks one joint sample unknown: rotation and angles all NaN. */
+static void set_unknown(double rot[4], double ang[3]) {
+  for (int c = 0; c < 4; ++c) rot[c] = NAN;
+  for (int c = 0; c < 3; ++c) ang[c] = NAN;
 }
 
 /* Fills rot and angles of every joint whose segments are both known from the
@@ -139,8 +178,7 @@ static int series_from_segment_quats(const mocap_body *body, mocap_eval_series *
       int ok = 1;
       for (int c = 0; c < 4; ++c) ok &= isfinite(qp[c]) && isfinite(qc[c]);
       if (!ok) {
-        for (int c = 0; c < 4; ++c) rot[c] = NAN;
-        for (int c = 0; c < 3; ++c) ang[c] = NAN;
+        set_unknown(rot, ang);
         continue;
       }
       double a[4], b[4], pc[4];
@@ -164,17 +202,13 @@ int mocap_eval_series_from_segments(const mocap_body *body, const mocap_table *t
   static const char *const qc[4] = {"qw", "qx", "qy", "qz"};
   if (!out) return MOCAP_E_INVALID;
   *out = NULL;
-  if (!body || !t) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "NULL body or table");
-  int tcol = mocap_table_find(t, "time");
-  if (tcol < 0) return mocap_error_set(err, MOCAP_E_PARSE, name, 1, "no 'time' column");
   mocap_eval_series *s = NULL;
-  int st = series_alloc(body, t->n_rows, name, &s, err);
+  int st = series_begin_table(body, t, name, &s, err);
   if (st) return st;
   size_t ns = body->n_segments, nr = t->n_rows;
   double *q = mocap__calloc((nr ? nr : 1) * ns * 4, sizeof *q);
   unsigned char *known = calloc(ns ? ns : 1, 1);
   if (!q || !known) st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
-  for (size_t r = 0; r < nr && !st; ++r) s->time[r] = t->data[r * t->n_cols + (size_t)tcol];
   for (size_t g = 0; g < ns && !st; ++g) {
     int col[4], n_found = 0;
     for (int c = 0; c < 4; ++c) {
@@ -189,36 +223,25 @@ int mocap_eval_series_from_segments(const mocap_body *body, const mocap_table *t
                            body->segments[g].name);
       break;
     }
-    known[g] = 1;
-    for (size_t r = 0; r < nr; ++r)
-      for (int c = 0; c < 4; ++c) q[(r * ns + g) * 4 + (size_t)c] = t->data[r * t->n_cols + (size_t)col[c]];
+    copy_segment_quat(q, ns, g, nr, t->data, t->n_cols, col, known);
   }
   if (!st) st = check_times(s, name, err);
   if (!st && series_from_segment_quats(body, s, q, known, "no orientation of segment '%s' (joint %s)"))
     st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   free(q);
   free(known);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 int mocap_eval_series_from_angles(const mocap_body *body, const mocap_table *t, const char *name,
                                   mocap_eval_series **out, mocap_error *err) {
   if (!out) return MOCAP_E_INVALID;
   *out = NULL;
-  if (!body || !t) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "NULL body or table");
-  int tcol = mocap_table_find(t, "time");
-  if (tcol < 0) return mocap_error_set(err, MOCAP_E_PARSE, name, 1, "no 'time' column");
   mocap_eval_series *s = NULL;
-  int st = series_alloc(body, t->n_rows, name, &s, err);
+  int st = series_begin_table(body, t, name, &s, err);
   if (st) return st;
   s->from_angles = 1;
   size_t nj = body->n_joints, nr = t->n_rows;
-  for (size_t r = 0; r < nr; ++r) s->time[r] = t->data[r * t->n_cols + (size_t)tcol];
   for (size_t j = 0; j < nj && !st; ++j) {
     int col[3], n_found = 0;
     for (int a = 0; a < 3; ++a) {
@@ -252,12 +275,7 @@ int mocap_eval_series_from_angles(const mocap_body *body, const mocap_table *t, 
     }
   }
   if (!st) st = check_times(s, name, err);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 static const char *const MVN_BVH[7] = {"Hips",    "RightHip", "RightKnee", "RightAnkle",
@@ -326,12 +344,7 @@ int mocap_eval_series_from_bvh(const mocap_body *body, const mocap_bvh *bvh, con
   free(g);
   free(which);
   free(known);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 int mocap_eval_series_from_channels(const mocap_body *body, const mocap_channels *ch, const char *name,
@@ -368,21 +381,14 @@ int mocap_eval_series_from_channels(const mocap_body *body, const mocap_channels
                            body->segments[g].name);
       break;
     }
-    known[g] = 1;
-    for (size_t r = 0; r < nr; ++r)
-      for (int c = 0; c < 4; ++c) q[(r * ns + g) * 4 + (size_t)c] = ch->data[r * nc + (size_t)col[c]];
+    copy_segment_quat(q, ns, g, nr, ch->data, nc, col, known);
   }
   if (!st) st = check_times(s, name, err);
   if (!st && series_from_segment_quats(body, s, q, known, "no ORNT channels of segment '%s' (joint %s)"))
     st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   free(q);
   free(known);
-  if (st) {
-    mocap_eval_series_destroy(&s);
-    return st;
-  }
-  *out = s;
-  return MOCAP_OK;
+  return series_finish(s, st, out);
 }
 
 /* ------------------------------------------------------------- alignment */
@@ -549,8 +555,7 @@ static void slerp(const double a[4], const double b[4], double u, double out[4])
 static void est_at(const mocap_eval_series *e, size_t j, double t, double rot[4], double ang[3]) {
   long i = bracket(e->time, e->n_rows, t);
   if (i < 0) {
-    for (int c = 0; c < 4; ++c) rot[c] = NAN;
-    for (int c = 0; c < 3; ++c) ang[c] = NAN;
+    set_unknown(rot, ang);
     return;
   }
   size_t nj = e->n_joints, k = (size_t)i;
@@ -560,8 +565,7 @@ static void est_at(const mocap_eval_series *e, size_t j, double t, double rot[4]
   if (u > 1) u = 1;
   const double *ra = e->rot + (k * nj + j) * 4, *rb = e->rot + ((k + 1) * nj + j) * 4;
   if (!isfinite(ra[0] + ra[1] + ra[2] + ra[3] + rb[0] + rb[1] + rb[2] + rb[3])) {
-    for (int c = 0; c < 4; ++c) rot[c] = NAN;
-    for (int c = 0; c < 3; ++c) ang[c] = NAN;
+    set_unknown(rot, ang);
     return;
   }
   slerp(ra, rb, u, rot);
