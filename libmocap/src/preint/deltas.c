@@ -35,29 +35,7 @@
 #include "mocap/preint.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
-
-/* P <- A P A^T + Q for the 9x9 error-state covariance [dtheta, dv, dp]
- * (the same as in preint.c, kept private to each file). */
-static void cov_propagate9(double P[81], const double A[81], const double Q[81]) {
-  double AP[81];
-  for (int i = 0; i < 9; ++i)
-    for (int j = 0; j < 9; ++j) {
-      double s = 0.0;
-      for (int l = 0; l < 9; ++l) s += A[9 * i + l] * P[9 * l + j];
-      AP[9 * i + j] = s;
-    }
-  for (int i = 0; i < 9; ++i)
-    for (int j = 0; j < 9; ++j) {
-      double s = Q[9 * i + j];
-      for (int l = 0; l < 9; ++l) s += AP[9 * i + l] * A[9 * j + l];
-      P[9 * i + j] = s;
-    }
-}
-
-static void put_block9(double A[81], int bi, int bj, const double M[9]) {
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) A[9 * (3 * bi + r) + 3 * bj + c] = M[3 * r + c];
-}
+#include "preint/preint_internal.h"
 
 /* First bad row of the increments (non-finite, or dq not unit). */
 static int check_deltas(const double *dq, const double *dv, size_t n, mocap_error *err) {
@@ -167,15 +145,15 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
       mocap_mat3_identity(I3);
       mocap_mat3_mul(Mm, EhT, MEh);
       mocap_mat3_mul(M1, EtT, ME);
-      put_block9(A, 0, 0, EtT);
+      mocap__preint_put_block(A, 0, 0, EtT);
       for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
-      put_block9(A, 1, 0, B);
+      mocap__preint_put_block(A, 1, 0, B);
       for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
-      put_block9(A, 2, 0, B);
-      put_block9(A, 1, 1, I3);
+      mocap__preint_put_block(A, 2, 0, B);
+      mocap__preint_put_block(A, 1, 1, I3);
       for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
-      put_block9(A, 2, 1, B);
-      put_block9(A, 2, 2, I3);
+      mocap__preint_put_block(A, 2, 1, B);
+      mocap__preint_put_block(A, 2, 2, I3);
       for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c) {
           Bg[3 * r + c] = h * Jr[3 * r + c];
@@ -194,7 +172,7 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
         Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
         Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
       }
-      cov_propagate9(P, A, Q);
+      mocap__preint_cov_propagate(P, A, Q);
     }
 
     /* The increments themselves (file comment). */

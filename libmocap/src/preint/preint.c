@@ -14,6 +14,7 @@
 #include "mocap/preint.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
+#include "preint/preint_internal.h"
 
 /* Defaults of mocap_preint_options: a common IMU rate and the paper's 10 Hz
  * optimisation rate; no bias, no covariance. */
@@ -173,8 +174,7 @@ static void strap_rk4(strap_state *y, double h, const double w0[3], const double
   mocap_quat_normalize(y->q);
 }
 
-/* P <- A P A^T + Q for the 9x9 error-state covariance [dtheta, dv, dp]. */
-static void cov_propagate(double P[81], const double A[81], const double Q[81]) {
+void mocap__preint_cov_propagate(double P[81], const double A[81], const double Q[81]) {
   double AP[81];
   for (int i = 0; i < 9; ++i)
     for (int j = 0; j < 9; ++j) {
@@ -190,8 +190,7 @@ static void cov_propagate(double P[81], const double A[81], const double Q[81]) 
     }
 }
 
-/* Writes the 3x3 block M at block position (bi, bj) of a 9x9 matrix. */
-static void put_block(double A[81], int bi, int bj, const double M[9]) {
+void mocap__preint_put_block(double A[81], int bi, int bj, const double M[9]) {
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) A[9 * (3 * bi + r) + 3 * bj + c] = M[3 * r + c];
 }
@@ -290,15 +289,15 @@ static void integrate_interval(const mocap_preint_options *opt, const double *gy
       mocap_mat3_identity(I3);
       mocap_mat3_mul(Mm, EhT, MEh);
       mocap_mat3_mul(M1, EtT, ME);
-      put_block(A, 0, 0, EtT);
+      mocap__preint_put_block(A, 0, 0, EtT);
       for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
-      put_block(A, 1, 0, B);
+      mocap__preint_put_block(A, 1, 0, B);
       for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
-      put_block(A, 2, 0, B);
-      put_block(A, 1, 1, I3);
+      mocap__preint_put_block(A, 2, 0, B);
+      mocap__preint_put_block(A, 1, 1, I3);
       for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
-      put_block(A, 2, 1, B);
-      put_block(A, 2, 2, I3);
+      mocap__preint_put_block(A, 2, 1, B);
+      mocap__preint_put_block(A, 2, 2, I3);
       /* Gyroscope noise eta (held over the step, variance sigma_g^2/h)
        * grows dtheta(s) ~ s eta within the step and so already moves dv and
        * dp in it: B_g = [Jr h; -Mm h^2/2; -Mm h^3/6]. Leaving those two
@@ -323,7 +322,7 @@ static void integrate_interval(const mocap_preint_options *opt, const double *gy
         Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
         Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
       }
-      cov_propagate(P, A, Q);
+      mocap__preint_cov_propagate(P, A, Q);
     }
 
     strap_rk4(&y, h, w0, f0, wm, fm, w1, f1);
