@@ -65,14 +65,14 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
   const double sg2 = opt->gyro_noise_density * opt->gyro_noise_density;
   const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
   double Dq[4], Dv[3] = {0, 0, 0}, Dp[3] = {0, 0, 0};
-  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0}, A[81], Q[81];
+  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0};
   mocap_quat_identity(Dq);
   memset(iv, 0, sizeof *iv);
 
   for (size_t j = i0 + 1; j <= i0 + k; ++j) {
     /* The sample's increment at b_lin, its rotation vector and the
      * equivalent constant rate and specific force over the sample. */
-    double dq[4], qn[4], phi[3], phih[3], f[3], Rdv[3], Jr0[9], cb[3], eb[4];
+    double dq[4], qn[4], phi[3], phih[3], f[3], Rdv[3], Jr0[9], cb[3], eb[4], qh[4], Eh[9];
     memcpy(qn, dqs + 4 * j, sizeof qn);
     mocap_quat_normalize(qn);
     mocap_quat_log(qn, phi);
@@ -89,91 +89,17 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
     mocap_vec3_axpy(dvs + 3 * j, 0.5 * h, cr, dvb);
 
     /* Bias Jacobians and covariance: the same first-order (Simpson-type)
-     * step as the RK4 path (preint.c, Forster et al. 2017 appendix), with
-     * the sample's rotation Exp(phi s/h) and f = Exp(phi/2)^T dv_j / h held
-     * over it:
-     *   J_q(s) = Exp(phi s/h)^T J_q - Jr(phi s/h) s,
-     *   J_v += h/6 (G0 + 4 Gm + G1),  J_p += h J_v,old + h^2/6 (G0 + 2 Gm),
-     *   G = -R(s) [f]x J_q(s),  s in {0, h/2, h}. */
-    double qe[4], qh[4], q1[4], qm[4], E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], R0[9], Rm[9], R1[9], fx[9];
-    double M0[9], Mm[9], M1[9], Jqm[9], Jq1[9], G0[9], Gm[9], G1[9];
-    memcpy(qe, dq, sizeof qe);
+     * step as the RK4 path (preint_internal.h, Forster et al. 2017
+     * appendix), with the sample's rotation Exp(phi s/h) and
+     * f = Exp(phi/2)^T dv_j / h held over it. f: dv_j is in S_{j-1}; the
+     * rate held over the sample turns it, so the body-frame force with
+     * int R(s) f ds = dv_j is, to second order, dv_j / h in the mid-sample
+     * frame. */
     mocap_quat_exp(phih, qh);
-    mocap_quat_to_rotmat(qe, E);
     mocap_quat_to_rotmat(qh, Eh);
-    /* f: dv_j is in S_{j-1}; the rate held over the sample turns it, so the
-     * body-frame force with int R(s) f ds = dv_j is, to second order, dv_j / h
-     * in the mid-sample frame. */
     mocap_mat3_tmulv(Eh, dvb, f);
     mocap_vec3_scale(f, 1.0 / h, f);
-    mocap_quat_to_rotmat(Dq, R0);
-    mocap_quat_mul(Dq, qh, qm);
-    mocap_quat_to_rotmat(qm, Rm);
-    mocap_quat_mul(Dq, qe, q1);
-    mocap_quat_to_rotmat(q1, R1);
-    mocap_mat3_transpose(E, EtT);
-    mocap_mat3_transpose(Eh, EhT);
-    mocap_so3_right_jacobian(phi, Jr);
-    mocap_so3_right_jacobian(phih, Jrh);
-    mocap_mat3_skew(f, fx);
-    mocap_mat3_mul(R0, fx, M0);
-    mocap_mat3_mul(Rm, fx, Mm);
-    mocap_mat3_mul(R1, fx, M1);
-    mocap_mat3_mul(EhT, Jq, Jqm);
-    mocap_mat3_mul(EtT, Jq, Jq1);
-    for (int i = 0; i < 9; ++i) {
-      Jqm[i] -= 0.5 * h * Jrh[i];
-      Jq1[i] -= h * Jr[i];
-    }
-    mocap_mat3_mul(M0, Jq, G0);
-    mocap_mat3_mul(Mm, Jqm, Gm);
-    mocap_mat3_mul(M1, Jq1, G1);
-    for (int i = 0; i < 9; ++i) {
-      Jp[i] += h * Jv[i] - h * h / 6.0 * (G0[i] + 2.0 * Gm[i]);
-      Jv[i] -= h / 6.0 * (G0[i] + 4.0 * Gm[i] + G1[i]);
-    }
-    memcpy(Jq, Jq1, sizeof Jq);
-
-    if (with_cov) {
-      /* A = [E^T 0 0; Avt I 0; Apt hI I], Avt = -h/6 (M0 + 4 Mm Eh^T + M1 E^T),
-       * Apt = -h^2/6 (M0 + 2 Mm Eh^T); Q from the noise densities with
-       * B_g = [Jr h; -Mm h^2/2; -Mm h^3/6], B_a = [0; R h; R h^2/2]
-       * (preint.c explains each block). */
-      double MEh[9], ME[9], B[9], I3[9], Bg[27];
-      memset(A, 0, sizeof A);
-      memset(Q, 0, sizeof Q);
-      mocap_mat3_identity(I3);
-      mocap_mat3_mul(Mm, EhT, MEh);
-      mocap_mat3_mul(M1, EtT, ME);
-      mocap__preint_put_block(A, 0, 0, EtT);
-      for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
-      mocap__preint_put_block(A, 1, 0, B);
-      for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
-      mocap__preint_put_block(A, 2, 0, B);
-      mocap__preint_put_block(A, 1, 1, I3);
-      for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
-      mocap__preint_put_block(A, 2, 1, B);
-      mocap__preint_put_block(A, 2, 2, I3);
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) {
-          Bg[3 * r + c] = h * Jr[3 * r + c];
-          Bg[3 * (3 + r) + c] = -0.5 * h * h * Mm[3 * r + c];
-          Bg[3 * (6 + r) + c] = -h * h * h / 6.0 * Mm[3 * r + c];
-        }
-      for (int r = 0; r < 9; ++r)
-        for (int c = 0; c < 9; ++c) {
-          double s = 0.0;
-          for (int l = 0; l < 3; ++l) s += Bg[3 * r + l] * Bg[3 * c + l];
-          Q[9 * r + c] = sg2 / h * s;
-        }
-      for (int i = 0; i < 3; ++i) {
-        Q[9 * (3 + i) + 3 + i] += sa2 * h;
-        Q[9 * (3 + i) + 6 + i] += 0.5 * sa2 * h * h;
-        Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
-        Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
-      }
-      mocap__preint_cov_propagate(P, A, Q);
-    }
+    mocap__preint_step(Dq, dq, phi, f, f, f, h, sg2, sa2, with_cov, Jq, Jv, Jp, P);
 
     /* The increments themselves (file comment). */
     mocap_quat_rotate(Dq, dvb, Rdv);

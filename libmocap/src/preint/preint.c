@@ -174,7 +174,8 @@ static void strap_rk4(strap_state *y, double h, const double w0[3], const double
   mocap_quat_normalize(y->q);
 }
 
-void mocap__preint_cov_propagate(double P[81], const double A[81], const double Q[81]) {
+/* P <- A P A^T + Q for the 9x9 error-state covariance [dtheta, dv, dp]. */
+static void cov_propagate(double P[81], const double A[81], const double Q[81]) {
   double AP[81];
   for (int i = 0; i < 9; ++i)
     for (int j = 0; j < 9; ++j) {
@@ -190,9 +191,115 @@ void mocap__preint_cov_propagate(double P[81], const double A[81], const double 
     }
 }
 
-void mocap__preint_put_block(double A[81], int bi, int bj, const double M[9]) {
+/* Writes the 3x3 block M at block position (bi, bj) of a 9x9 matrix. */
+static void put_block(double A[81], int bi, int bj, const double M[9]) {
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) A[9 * (3 * bi + r) + 3 * bj + c] = M[3 * r + c];
+}
+
+void mocap__preint_step(const double q[4], const double qe[4], const double phi[3], const double f0[3],
+                        const double fm[3], const double f1[3], double h, double sg2, double sa2, int with_cov,
+                        double Jq[9], double Jv[9], double Jp[9], double P[81]) {
+  /* Linearised error and bias propagation over the step (Forster et al.
+   * 2017, appendix). J_q follows J_q' = -[w]x J_q - I, solved exactly for
+   * the midpoint rate held over the step:
+   *   J_q(s) = Exp(w s)^T J_q - Jr(w s) s,  s in {h/2, h}.
+   * J_v' = -dR [a]x J_q and J_p' = J_v are then integrated with the
+   * quadratic (Simpson-type) rule through s = 0, h/2, h:
+   *   J_v += h/6 (G0 + 4 Gm + G1),  J_p += h J_v,old + h^2/6 (G0 + 2 Gm),
+   *   G = -dR(s) [a(s)]x J_q(s).
+   * Forster's step-start form (G0 alone, J_p += h J_v - h^2/2 ...) is the
+   * rectangle rule: first order in h, several per cent off at 120 Hz; this
+   * one is second order (errors in docs/preintegration.md). */
+  double phih[3], qh[4], q1[4], qm[4], A[81], Q[81];
+  double E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], R0[9], Rm[9], R1[9], ax[9];
+  double M0[9], Mm[9], M1[9], Jqm[9], Jq1[9], G0[9], Gm[9], G1[9];
+  mocap_vec3_scale(phi, 0.5, phih);
+  mocap_quat_to_rotmat(qe, E);
+  mocap_quat_exp(phih, qh);
+  mocap_quat_to_rotmat(qh, Eh);
+  mocap_quat_to_rotmat(q, R0);
+  mocap_quat_mul(q, qh, qm);
+  mocap_quat_to_rotmat(qm, Rm);
+  mocap_quat_mul(q, qe, q1);
+  mocap_quat_to_rotmat(q1, R1);
+  mocap_mat3_transpose(E, EtT);
+  mocap_mat3_transpose(Eh, EhT);
+  mocap_so3_right_jacobian(phi, Jr);
+  mocap_so3_right_jacobian(phih, Jrh);
+  /* M = dR [a]x at s = 0, h/2, h */
+  mocap_mat3_skew(f0, ax);
+  mocap_mat3_mul(R0, ax, M0);
+  mocap_mat3_skew(fm, ax);
+  mocap_mat3_mul(Rm, ax, Mm);
+  mocap_mat3_skew(f1, ax);
+  mocap_mat3_mul(R1, ax, M1);
+
+  mocap_mat3_mul(EhT, Jq, Jqm);
+  mocap_mat3_mul(EtT, Jq, Jq1);
+  for (int i = 0; i < 9; ++i) {
+    Jqm[i] -= 0.5 * h * Jrh[i];
+    Jq1[i] -= h * Jr[i];
+  }
+  mocap_mat3_mul(M0, Jq, G0);
+  mocap_mat3_mul(Mm, Jqm, Gm);
+  mocap_mat3_mul(M1, Jq1, G1);
+  /* J_p uses the old J_v, so it is updated first. */
+  for (int i = 0; i < 9; ++i) {
+    Jp[i] += h * Jv[i] - h * h / 6.0 * (G0[i] + 2.0 * Gm[i]);
+    Jv[i] -= h / 6.0 * (G0[i] + 4.0 * Gm[i] + G1[i]);
+  }
+  memcpy(Jq, Jq1, 9 * sizeof *Jq);
+
+  if (with_cov) {
+    /* The same linear map on the error state [dtheta, dv, dp]
+     * (dtheta(s) = Exp(w s)^T dtheta):
+     *   A = [E^T 0 0; Avt I 0; Apt hI I],
+     *   Avt = -h/6 (M0 + 4 Mm Eh^T + M1 E^T),  Apt = -h^2/6 (M0 + 2 Mm Eh^T),
+     * and noise Q = B_g B_g^T sigma_g^2/h + B_a B_a^T sigma_a^2/h from the
+     * discrete densities; B_a = [0; dR h; dR h^2/2], whose product does
+     * not depend on dR for isotropic noise. */
+    double MEh[9], ME[9], B[9], I3[9];
+    memset(A, 0, sizeof A);
+    memset(Q, 0, sizeof Q);
+    mocap_mat3_identity(I3);
+    mocap_mat3_mul(Mm, EhT, MEh);
+    mocap_mat3_mul(M1, EtT, ME);
+    put_block(A, 0, 0, EtT);
+    for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
+    put_block(A, 1, 0, B);
+    for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
+    put_block(A, 2, 0, B);
+    put_block(A, 1, 1, I3);
+    for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
+    put_block(A, 2, 1, B);
+    put_block(A, 2, 2, I3);
+    /* Gyroscope noise eta (held over the step, variance sigma_g^2/h)
+     * grows dtheta(s) ~ s eta within the step and so already moves dv and
+     * dp in it: B_g = [Jr h; -Mm h^2/2; -Mm h^3/6]. Leaving those two
+     * blocks out (noise entering only at the step end) underestimates the
+     * dv and dp variances by 15-30% at k = 10. */
+    double Bg[27];
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) {
+        Bg[3 * r + c] = h * Jr[3 * r + c];
+        Bg[3 * (3 + r) + c] = -0.5 * h * h * Mm[3 * r + c];
+        Bg[3 * (6 + r) + c] = -h * h * h / 6.0 * Mm[3 * r + c];
+      }
+    for (int r = 0; r < 9; ++r)
+      for (int c = 0; c < 9; ++c) {
+        double acc_g = 0.0;
+        for (int l = 0; l < 3; ++l) acc_g += Bg[3 * r + l] * Bg[3 * c + l];
+        Q[9 * r + c] = sg2 / h * acc_g;
+      }
+    for (int i = 0; i < 3; ++i) {
+      Q[9 * (3 + i) + 3 + i] += sa2 * h;
+      Q[9 * (3 + i) + 6 + i] += 0.5 * sa2 * h * h;
+      Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
+      Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
+    }
+    cov_propagate(P, A, Q);
+  }
 }
 
 /* Integrates samples [i0, i0+k] (global indices into gyr/acc of n samples)
@@ -204,7 +311,7 @@ static void integrate_interval(const mocap_preint_options *opt, const double *gy
   const double sg2 = opt->gyro_noise_density * opt->gyro_noise_density;
   const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
   strap_state y;
-  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0}, A[81], Q[81];
+  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0};
 
   memset(iv, 0, sizeof *iv);
   mocap_quat_identity(y.q);
@@ -222,108 +329,12 @@ static void integrate_interval(const mocap_preint_options *opt, const double *gy
       wm[c] -= b[c];
     }
 
-    /* Linearised error and bias propagation over the step (Forster et al.
-     * 2017, appendix). J_q follows J_q' = -[w]x J_q - I, solved exactly for
-     * the midpoint rate held over the step:
-     *   J_q(s) = Exp(w s)^T J_q - Jr(w s) s,  s in {h/2, h}.
-     * J_v' = -dR [a]x J_q and J_p' = J_v are then integrated with the
-     * quadratic (Simpson-type) rule through s = 0, h/2, h:
-     *   J_v += h/6 (G0 + 4 Gm + G1),  J_p += h J_v,old + h^2/6 (G0 + 2 Gm),
-     *   G = -dR(s) [a(s)]x J_q(s).
-     * Forster's step-start form (G0 alone, J_p += h J_v - h^2/2 ...) is the
-     * rectangle rule: first order in h, several per cent off at 120 Hz; this
-     * one is second order (errors in docs/preintegration.md). */
-    double phi[3], phih[3], qe[4], qh[4], q1[4], qm[4];
-    double E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], R0[9], Rm[9], R1[9], ax[9];
-    double M0[9], Mm[9], M1[9], Jqm[9], Jq1[9], G0[9], Gm[9], G1[9];
+    /* Bias Jacobians and covariance over the step (preint_internal.h), for
+     * the midpoint rate held over it: phi = w_m h. */
+    double phi[3], qe[4];
     mocap_vec3_scale(wm, h, phi);
-    mocap_vec3_scale(wm, 0.5 * h, phih);
     mocap_quat_exp(phi, qe);
-    mocap_quat_to_rotmat(qe, E);
-    mocap_quat_exp(phih, qh);
-    mocap_quat_to_rotmat(qh, Eh);
-    mocap_quat_to_rotmat(y.q, R0);
-    mocap_quat_mul(y.q, qh, qm);
-    mocap_quat_to_rotmat(qm, Rm);
-    mocap_quat_mul(y.q, qe, q1);
-    mocap_quat_to_rotmat(q1, R1);
-    mocap_mat3_transpose(E, EtT);
-    mocap_mat3_transpose(Eh, EhT);
-    mocap_so3_right_jacobian(phi, Jr);
-    mocap_so3_right_jacobian(phih, Jrh);
-    /* M = dR [a]x at s = 0, h/2, h */
-    mocap_mat3_skew(f0, ax);
-    mocap_mat3_mul(R0, ax, M0);
-    mocap_mat3_skew(fm, ax);
-    mocap_mat3_mul(Rm, ax, Mm);
-    mocap_mat3_skew(f1, ax);
-    mocap_mat3_mul(R1, ax, M1);
-
-    mocap_mat3_mul(EhT, Jq, Jqm);
-    mocap_mat3_mul(EtT, Jq, Jq1);
-    for (int i = 0; i < 9; ++i) {
-      Jqm[i] -= 0.5 * h * Jrh[i];
-      Jq1[i] -= h * Jr[i];
-    }
-    mocap_mat3_mul(M0, Jq, G0);
-    mocap_mat3_mul(Mm, Jqm, Gm);
-    mocap_mat3_mul(M1, Jq1, G1);
-    /* J_p uses the old J_v, so it is updated first. */
-    for (int i = 0; i < 9; ++i) {
-      Jp[i] += h * Jv[i] - h * h / 6.0 * (G0[i] + 2.0 * Gm[i]);
-      Jv[i] -= h / 6.0 * (G0[i] + 4.0 * Gm[i] + G1[i]);
-    }
-    memcpy(Jq, Jq1, sizeof Jq);
-
-    if (with_cov) {
-      /* The same linear map on the error state [dtheta, dv, dp]
-       * (dtheta(s) = Exp(w s)^T dtheta):
-       *   A = [E^T 0 0; Avt I 0; Apt hI I],
-       *   Avt = -h/6 (M0 + 4 Mm Eh^T + M1 E^T),  Apt = -h^2/6 (M0 + 2 Mm Eh^T),
-       * and noise Q = B_g B_g^T sigma_g^2/h + B_a B_a^T sigma_a^2/h from the
-       * discrete densities; B_a = [0; dR h; dR h^2/2], whose product does
-       * not depend on dR for isotropic noise. */
-      double MEh[9], ME[9], B[9], I3[9];
-      memset(A, 0, sizeof A);
-      memset(Q, 0, sizeof Q);
-      mocap_mat3_identity(I3);
-      mocap_mat3_mul(Mm, EhT, MEh);
-      mocap_mat3_mul(M1, EtT, ME);
-      mocap__preint_put_block(A, 0, 0, EtT);
-      for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
-      mocap__preint_put_block(A, 1, 0, B);
-      for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
-      mocap__preint_put_block(A, 2, 0, B);
-      mocap__preint_put_block(A, 1, 1, I3);
-      for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
-      mocap__preint_put_block(A, 2, 1, B);
-      mocap__preint_put_block(A, 2, 2, I3);
-      /* Gyroscope noise eta (held over the step, variance sigma_g^2/h)
-       * grows dtheta(s) ~ s eta within the step and so already moves dv and
-       * dp in it: B_g = [Jr h; -Mm h^2/2; -Mm h^3/6]. Leaving those two
-       * blocks out (noise entering only at the step end) underestimates the
-       * dv and dp variances by 15-30% at k = 10. */
-      double Bg[27];
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) {
-          Bg[3 * r + c] = h * Jr[3 * r + c];
-          Bg[3 * (3 + r) + c] = -0.5 * h * h * Mm[3 * r + c];
-          Bg[3 * (6 + r) + c] = -h * h * h / 6.0 * Mm[3 * r + c];
-        }
-      for (int r = 0; r < 9; ++r)
-        for (int c = 0; c < 9; ++c) {
-          double acc_g = 0.0;
-          for (int l = 0; l < 3; ++l) acc_g += Bg[3 * r + l] * Bg[3 * c + l];
-          Q[9 * r + c] = sg2 / h * acc_g;
-        }
-      for (int i = 0; i < 3; ++i) {
-        Q[9 * (3 + i) + 3 + i] += sa2 * h;
-        Q[9 * (3 + i) + 6 + i] += 0.5 * sa2 * h * h;
-        Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
-        Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
-      }
-      mocap__preint_cov_propagate(P, A, Q);
-    }
+    mocap__preint_step(y.q, qe, phi, f0, fm, f1, h, sg2, sa2, with_cov, Jq, Jv, Jp, P);
 
     strap_rk4(&y, h, w0, f0, wm, fm, w1, f1);
   }
