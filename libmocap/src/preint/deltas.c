@@ -111,18 +111,7 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
     mocap_quat_normalize(Dq);
   }
 
-  iv->dt = (double)k * h;
-  memcpy(iv->dq, Dq, sizeof iv->dq);
-  if (iv->dq[0] < 0.0)
-    for (int i = 0; i < 4; ++i) iv->dq[i] = -iv->dq[i];
-  memcpy(iv->dv, Dv, sizeof iv->dv);
-  memcpy(iv->dp, Dp, sizeof iv->dp);
-  memcpy(iv->J_q, Jq, sizeof Jq);
-  memcpy(iv->J_v, Jv, sizeof Jv);
-  memcpy(iv->J_p, Jp, sizeof Jp);
-  if (with_cov)
-    for (int i = 0; i < 9; ++i)
-      for (int j = 0; j < 9; ++j) iv->cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
+  mocap__preint_interval_finish(iv, k, h, Dq, Dv, Dp, Jq, Jv, Jp, with_cov ? P : NULL);
 }
 
 int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *dq, const double *dv,
@@ -131,28 +120,14 @@ int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *d
   if (!opt || !dq || !dv || !out)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
                            "mocap_preint_compute_deltas: options, dq, dv and out must not be NULL");
-  int st = mocap_preint_options_validate(opt, err);
+  size_t k;
+  int st = mocap__preint_setup(opt, n_samples, &k, err);
   if (st != MOCAP_OK) return st;
-  size_t k = mocap_preint_ratio(opt->imu_rate_hz, opt->opt_rate_hz, err);
-  if (k == 0) return MOCAP_E_INVALID;
-  if (n_samples < k + 1)
-    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
-                           "recording too short: %zu samples, one interval needs %zu", n_samples, k + 1);
   if ((st = check_deltas(dq, dv, n_samples, err)) != MOCAP_OK) return st;
-
-  size_t n_iv = (n_samples - 1) / k;
-  mocap_preint *p = mocap__calloc(1, sizeof *p);
-  if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
-  p->iv = mocap__calloc(n_iv, sizeof *p->iv);
-  if (!p->iv) {
-    free(p);
-    return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory for %zu intervals", n_iv);
-  }
-  p->k = k;
-  p->n_intervals = n_iv;
-  memcpy(p->bias_lin, opt->gyro_bias, sizeof p->bias_lin);
-  int with_cov = opt->gyro_noise_density > 0.0 && opt->acc_noise_density > 0.0;
-  for (size_t i = 0; i < n_iv; ++i) deltas_interval(opt, dq, dv, i * k, k, with_cov, &p->iv[i]);
+  mocap_preint *p;
+  if ((st = mocap__preint_new(opt, k, n_samples, &p, err)) != MOCAP_OK) return st;
+  int with_cov = mocap__preint_with_cov(opt);
+  for (size_t i = 0; i < p->n_intervals; ++i) deltas_interval(opt, dq, dv, i * k, k, with_cov, &p->iv[i]);
   *out = p;
   return MOCAP_OK;
 }

@@ -302,6 +302,57 @@ void mocap__preint_step(const double q[4], const double qe[4], const double phi[
   }
 }
 
+int mocap__preint_setup(const mocap_preint_options *opt, size_t n_samples, size_t *k, mocap_error *err) {
+  *k = 0;
+  int st = mocap_preint_options_validate(opt, err);
+  if (st != MOCAP_OK) return st;
+  size_t r = mocap_preint_ratio(opt->imu_rate_hz, opt->opt_rate_hz, err);
+  if (r == 0) return MOCAP_E_INVALID;
+  if (n_samples < r + 1)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "recording too short: %zu samples, one interval needs %zu", n_samples, r + 1);
+  *k = r;
+  return MOCAP_OK;
+}
+
+int mocap__preint_new(const mocap_preint_options *opt, size_t k, size_t n_samples, mocap_preint **out,
+                      mocap_error *err) {
+  size_t n_iv = (n_samples - 1) / k;
+  mocap_preint *p = mocap__calloc(1, sizeof *p);
+  if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
+  p->iv = mocap__calloc(n_iv, sizeof *p->iv);
+  if (!p->iv) {
+    free(p);
+    return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory for %zu intervals", n_iv);
+  }
+  p->k = k;
+  p->n_intervals = n_iv;
+  memcpy(p->bias_lin, opt->gyro_bias, sizeof p->bias_lin);
+  *out = p;
+  return MOCAP_OK;
+}
+
+int mocap__preint_with_cov(const mocap_preint_options *opt) {
+  return opt->gyro_noise_density > 0.0 && opt->acc_noise_density > 0.0;
+}
+
+void mocap__preint_interval_finish(mocap_preint_interval *iv, size_t k, double h, const double q[4],
+                                   const double v[3], const double p[3], const double Jq[9], const double Jv[9],
+                                   const double Jp[9], const double P[81]) {
+  iv->dt = (double)k * h;
+  memcpy(iv->dq, q, sizeof iv->dq);
+  if (iv->dq[0] < 0.0)
+    for (int i = 0; i < 4; ++i) iv->dq[i] = -iv->dq[i];
+  memcpy(iv->dv, v, sizeof iv->dv);
+  memcpy(iv->dp, p, sizeof iv->dp);
+  memcpy(iv->J_q, Jq, sizeof iv->J_q);
+  memcpy(iv->J_v, Jv, sizeof iv->J_v);
+  memcpy(iv->J_p, Jp, sizeof iv->J_p);
+  if (P)
+    for (int i = 0; i < 9; ++i)
+      for (int j = 0; j < 9; ++j) iv->cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
+}
+
 /* Integrates samples [i0, i0+k] (global indices into gyr/acc of n samples)
  * into one interval. */
 static void integrate_interval(const mocap_preint_options *opt, const double *gyr,
@@ -339,18 +390,7 @@ static void integrate_interval(const mocap_preint_options *opt, const double *gy
     strap_rk4(&y, h, w0, f0, wm, fm, w1, f1);
   }
 
-  iv->dt = (double)k * h;
-  memcpy(iv->dq, y.q, sizeof iv->dq);
-  if (iv->dq[0] < 0.0)
-    for (int i = 0; i < 4; ++i) iv->dq[i] = -iv->dq[i];
-  memcpy(iv->dv, y.v, sizeof iv->dv);
-  memcpy(iv->dp, y.p, sizeof iv->dp);
-  memcpy(iv->J_q, Jq, sizeof Jq);
-  memcpy(iv->J_v, Jv, sizeof Jv);
-  memcpy(iv->J_p, Jp, sizeof Jp);
-  if (with_cov)
-    for (int i = 0; i < 9; ++i)
-      for (int j = 0; j < 9; ++j) iv->cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
+  mocap__preint_interval_finish(iv, k, h, y.q, y.v, y.p, Jq, Jv, Jp, with_cov ? P : NULL);
 }
 
 int mocap_preint_compute(const mocap_preint_options *opt, const double *gyr,
@@ -360,31 +400,14 @@ int mocap_preint_compute(const mocap_preint_options *opt, const double *gyr,
   if (!opt || !gyr || !acc || !out)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
                            "mocap_preint_compute: options, gyr, acc and out must not be NULL");
-  int st = mocap_preint_options_validate(opt, err);
+  size_t k;
+  int st = mocap__preint_setup(opt, n_samples, &k, err);
   if (st != MOCAP_OK) return st;
-  size_t k = mocap_preint_ratio(opt->imu_rate_hz, opt->opt_rate_hz, err);
-  if (k == 0) return MOCAP_E_INVALID;
-  if (n_samples < k + 1)
-    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
-                           "recording too short: %zu samples, one interval needs %zu",
-                           n_samples, k + 1);
-  st = check_finite(gyr, acc, n_samples, err);
-  if (st != MOCAP_OK) return st;
-
-  size_t n_iv = (n_samples - 1) / k;
-  mocap_preint *p = mocap__calloc(1, sizeof *p);
-  if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
-  p->iv = mocap__calloc(n_iv, sizeof *p->iv);
-  if (!p->iv) {
-    free(p);
-    return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0,
-                           "pre-integration: out of memory for %zu intervals", n_iv);
-  }
-  p->k = k;
-  p->n_intervals = n_iv;
-  memcpy(p->bias_lin, opt->gyro_bias, sizeof p->bias_lin);
-  int with_cov = opt->gyro_noise_density > 0.0 && opt->acc_noise_density > 0.0;
-  for (size_t i = 0; i < n_iv; ++i)
+  if ((st = check_finite(gyr, acc, n_samples, err)) != MOCAP_OK) return st;
+  mocap_preint *p;
+  if ((st = mocap__preint_new(opt, k, n_samples, &p, err)) != MOCAP_OK) return st;
+  int with_cov = mocap__preint_with_cov(opt);
+  for (size_t i = 0; i < p->n_intervals; ++i)
     integrate_interval(opt, gyr, acc, n_samples, i * k, k, with_cov, &p->iv[i]);
   *out = p;
   return MOCAP_OK;

@@ -5,6 +5,30 @@
 #ifndef MOCAP__PREINT_INTERNAL_H
 #define MOCAP__PREINT_INTERNAL_H
 
+#include <stddef.h>
+
+#include "mocap/preint.h"
+
+/* The checks both entry points make before reading the data: the options
+ * (mocap_preint_options_validate), the whole ratio k = f_imu / f_opt
+ * (mocap_preint_ratio) and at least k + 1 samples. Sets *k (0 on error). */
+int mocap__preint_setup(const mocap_preint_options *opt, size_t n_samples, size_t *k, mocap_error *err);
+
+/* A result of (n_samples - 1) / k zeroed intervals with k and the bias at
+ * linearisation (opt->gyro_bias) set; MOCAP_E_NOMEM leaves *out untouched. */
+int mocap__preint_new(const mocap_preint_options *opt, size_t k, size_t n_samples, mocap_preint **out,
+                      mocap_error *err);
+
+/* 1 if both noise densities are > 0: then the covariance is propagated. */
+int mocap__preint_with_cov(const mocap_preint_options *opt);
+
+/* Stores one interval of k steps of length h: the increments q (sign chosen
+ * so that w >= 0), v, p, the bias Jacobians, and the covariance P
+ * symmetrised, or none (cov left as it is) when P is NULL. */
+void mocap__preint_interval_finish(mocap_preint_interval *iv, size_t k, double h, const double q[4],
+                                   const double v[3], const double p[3], const double Jq[9], const double Jv[9],
+                                   const double Jp[9], const double P[81]);
+
 /* One step of length h (s) of the bias Jacobians J_q, J_v, J_p (3x3, in S_t;
  * s, m/s per rad/s, m per rad/s) and, if with_cov, of the 9x9
  * error-state covariance P of [dtheta, dv, dp], for a constant rate over the
