@@ -4,7 +4,7 @@
  * (write, load, errors), the MT Manager importer carrying them, and the
  * estimator / `mocap solve --imu-input` using them.
  *
- * The analytic trajectory is the one of test_preint.c: q^{LS}(t) = Exp(phi(t))
+ * The analytic trajectory is tu_traj_* (test_util.h): q^{LS}(t) = Exp(phi(t))
  * with phi sinusoids (rates up to ~5 rad/s), p^L(t) sinusoids plus a constant
  * velocity; omega^S = Jr(phi) phi', f^S = R^T (p'' - g). Its exact per-sample
  * increments over [t_{j-1}, t_j] are
@@ -19,7 +19,7 @@
 #include "test_util.h"
 
 #define PI 3.14159265358979323846
-#define G_Z (-9.81)
+#define G_Z TU_TRAJ_G_Z
 /* Exact increments: dq and dv are composed exactly, only round-off remains. */
 #define TOL_EXACT 1e-10
 /* dp is second order in h: the error ratio when f_imu doubles is ~4. */
@@ -41,49 +41,7 @@
 #define TOL_SOLVE_RMS_DEG 0.05
 #define TOL_SOLVE_MAX_DEG 0.5
 
-/* ---- the analytic trajectory (test_preint.c) --------------------------- */
-
-static const double PHI_A[3] = {0.8, 0.5, 0.6};
-static const double PHI_F[3] = {1.0, 0.7, 1.3};
-static const double PHI_C[3] = {0.3, 1.1, 2.0};
-static const double POS_V[3] = {1.2, 0.1, 0.0};
-static const double POS_A[3] = {0.3, 0.2, 0.05};
-static const double POS_F[3] = {0.9, 1.1, 1.8};
-static const double POS_C[3] = {0.0, 0.5, 1.0};
-
-static void traj_phi(double t, double phi[3], double dphi[3]) {
-  for (int i = 0; i < 3; ++i) {
-    double w = 2.0 * PI * PHI_F[i];
-    phi[i] = PHI_A[i] * sin(w * t + PHI_C[i]);
-    dphi[i] = PHI_A[i] * w * cos(w * t + PHI_C[i]);
-  }
-}
-
-static void traj_q(double t, double q[4]) {
-  double phi[3], dphi[3];
-  traj_phi(t, phi, dphi);
-  mocap_quat_exp(phi, q);
-}
-
-static void traj_p(double t, double p[3], double v[3], double a[3]) {
-  for (int i = 0; i < 3; ++i) {
-    double w = 2.0 * PI * POS_F[i], s = sin(w * t + POS_C[i]), c = cos(w * t + POS_C[i]);
-    p[i] = POS_V[i] * t + POS_A[i] * s;
-    v[i] = POS_V[i] + POS_A[i] * w * c;
-    a[i] = -POS_A[i] * w * w * s;
-  }
-}
-
-static void traj_imu(double t, double gyr[3], double acc[3]) {
-  double phi[3], dphi[3], Jr[9], q[4], p[3], v[3], a[3];
-  traj_phi(t, phi, dphi);
-  mocap_so3_right_jacobian(phi, Jr);
-  mocap_mat3_mulv(Jr, dphi, gyr);
-  mocap_quat_exp(phi, q);
-  traj_p(t, p, v, a);
-  a[2] -= G_Z;
-  mocap_quat_rotate_inv(q, a, acc);
-}
+/* The analytic trajectory: tu_traj_* (test_util.h). */
 
 /* Exact increments of n samples at rate f: rows [n][4], [n][3]; row 0 the
  * period before t = 0. */
@@ -95,41 +53,26 @@ static void exact_deltas(double f, size_t n, double **dq, double **dv) {
   ck_assert_ptr_nonnull(*dv);
   for (size_t j = 0; j < n; ++j) {
     double t1 = (double)j * h, t0 = t1 - h, q0[4], q1[4], qc[4], p[3], v0[3], v1[3], a[3], d[3];
-    traj_q(t0, q0);
-    traj_q(t1, q1);
+    tu_traj_q(t0, q0);
+    tu_traj_q(t1, q1);
     mocap_quat_conj(q0, qc);
     mocap_quat_mul(qc, q1, *dq + 4 * j);
-    traj_p(t0, p, v0, a);
-    traj_p(t1, p, v1, a);
+    tu_traj_p(t0, p, v0, a);
+    tu_traj_p(t1, p, v1, a);
     for (int i = 0; i < 3; ++i) d[i] = v1[i] - v0[i] - (i == 2 ? G_Z : 0.0) * h;
     mocap_quat_rotate_inv(q0, d, *dv + 3 * j);
   }
 }
 
-static void make_samples(double f, size_t n, double **gyr, double **acc) {
-  *gyr = malloc(3 * n * sizeof **gyr);
-  *acc = malloc(3 * n * sizeof **acc);
-  ck_assert_ptr_nonnull(*gyr);
-  ck_assert_ptr_nonnull(*acc);
-  for (size_t k = 0; k < n; ++k) traj_imu((double)k / f, *gyr + 3 * k, *acc + 3 * k);
-}
-
-static mocap_preint_options opts(double f_imu, double f_opt) {
-  mocap_preint_options o = mocap_preint_options_default();
-  o.imu_rate_hz = f_imu;
-  o.opt_rate_hz = f_opt;
-  return o;
-}
-
 /* The true interval increments over [t, t+T] in S_t. */
 static void true_interval(double t, double T, double dq[4], double dv[3], double dp[3]) {
   double q0[4], q1[4], qc[4], p0[3], p1[3], v0[3], v1[3], a[3], d[3];
-  traj_q(t, q0);
-  traj_q(t + T, q1);
+  tu_traj_q(t, q0);
+  tu_traj_q(t + T, q1);
   mocap_quat_conj(q0, qc);
   mocap_quat_mul(qc, q1, dq);
-  traj_p(t, p0, v0, a);
-  traj_p(t + T, p1, v1, a);
+  tu_traj_p(t, p0, v0, a);
+  tu_traj_p(t + T, p1, v1, a);
   for (int i = 0; i < 3; ++i) d[i] = v1[i] - v0[i] - (i == 2 ? G_Z : 0.0) * T;
   mocap_quat_rotate_inv(q0, d, dv);
   for (int i = 0; i < 3; ++i) d[i] = p1[i] - p0[i] - v0[i] * T - (i == 2 ? 0.5 * G_Z * T * T : 0.0);
@@ -149,7 +92,7 @@ static void deltas_errors(double f_imu, double f_opt, double duration, double *e
   size_t n = (size_t)llround(duration * f_imu) + 1;
   double *dq, *dv;
   exact_deltas(f_imu, n, &dq, &dv);
-  mocap_preint_options o = opts(f_imu, f_opt);
+  mocap_preint_options o = tu_preint_options(f_imu, f_opt);
   mocap_preint *pre = NULL;
   mocap_error err;
   mocap_error_clear(&err);
@@ -206,9 +149,9 @@ START_TEST(test_against_rk4) {
   const double f = 100.0, fo = 10.0, dur = 4.0;
   size_t n = (size_t)llround(dur * f) + 1;
   double *gyr, *acc, *dq, *dv;
-  make_samples(f, n, &gyr, &acc);
+  tu_traj_samples(f, n, &gyr, &acc);
   exact_deltas(f, n, &dq, &dv);
-  mocap_preint_options o = opts(f, fo);
+  mocap_preint_options o = tu_preint_options(f, fo);
   o.gyro_bias[0] = 0.01;
   o.gyro_bias[1] = -0.02;
   o.gyro_bias[2] = 0.015;
@@ -243,7 +186,7 @@ START_TEST(test_against_rk4) {
   ck_assert_double_le(cn / cd, TOL_COV_RK4_REL);
 
   /* Increments a device would give: the RK4 path over single samples. */
-  mocap_preint_options o1 = opts(f, f);
+  mocap_preint_options o1 = tu_preint_options(f, f);
   mocap_preint *one = NULL, *dl1 = NULL;
   ck_assert_int_eq(mocap_preint_compute(&o1, gyr, acc, n, &one, &err), MOCAP_OK);
   ck_assert_uint_eq(one->n_intervals, n - 1);
@@ -253,7 +196,7 @@ START_TEST(test_against_rk4) {
     memcpy(dq1 + 4 * j, one->iv[j - 1].dq, 4 * sizeof *dq1);
     memcpy(dv1 + 3 * j, one->iv[j - 1].dv, 3 * sizeof *dv1);
   }
-  mocap_preint_options o0 = opts(f, fo);
+  mocap_preint_options o0 = tu_preint_options(f, fo);
   mocap_preint *rk0 = NULL;
   ck_assert_int_eq(mocap_preint_compute(&o0, gyr, acc, n, &rk0, &err), MOCAP_OK);
   ck_assert_int_eq(mocap_preint_compute_deltas(&o0, dq1, dv1, n, &dl1, &err), MOCAP_OK);
@@ -289,7 +232,7 @@ START_TEST(test_bias_jacobian_fd) {
   size_t n = 201;
   double *dq, *dv;
   exact_deltas(f, n, &dq, &dv);
-  mocap_preint_options o = opts(f, fo);
+  mocap_preint_options o = tu_preint_options(f, fo);
   mocap_preint *p0 = NULL;
   mocap_error err;
   ck_assert_int_eq(mocap_preint_compute_deltas(&o, dq, dv, n, &p0, &err), MOCAP_OK);
@@ -337,7 +280,7 @@ START_TEST(test_preint_errors) {
   size_t n = 21;
   double *dq, *dv;
   exact_deltas(f, n, &dq, &dv);
-  mocap_preint_options o = opts(f, 10.0);
+  mocap_preint_options o = tu_preint_options(f, 10.0);
   mocap_preint *p = NULL;
   mocap_error err;
   mocap_error_clear(&err);
@@ -627,7 +570,7 @@ END_TEST
  * (the fine integration a device does on board). */
 static void add_increments(mocap_recording *rec) {
   ck_assert_int_eq(mocap_recording_add_deltas(rec), MOCAP_OK);
-  mocap_preint_options o = opts(rec->rate_hz, rec->rate_hz);
+  mocap_preint_options o = tu_preint_options(rec->rate_hz, rec->rate_hz);
   mocap_error err;
   for (size_t s = 0; s < rec->n_sensors; ++s) {
     mocap_preint *one = NULL;

@@ -19,7 +19,7 @@
 #include "test_util.h"
 
 #define PI 3.14159265358979323846
-#define G_Z (-9.81)
+#define G_Z TU_TRAJ_G_Z
 /* Accuracy required of chained increments at 120 Hz IMU, 30 Hz optimisation
  * over 10 s. */
 #define TOL_ORI_DEG 0.01
@@ -37,66 +37,7 @@
 #define TOL_MC_VAR_REL 0.1
 #define TOL_MC_CORR_ABS 0.1
 
-/* ---- the analytic trajectory ------------------------------------------ */
-
-static const double PHI_A[3] = {0.8, 0.5, 0.6};      /* rad */
-static const double PHI_F[3] = {1.0, 0.7, 1.3};      /* Hz */
-static const double PHI_C[3] = {0.3, 1.1, 2.0};      /* rad */
-static const double POS_V[3] = {1.2, 0.1, 0.0};      /* m/s */
-static const double POS_A[3] = {0.3, 0.2, 0.05};     /* m */
-static const double POS_F[3] = {0.9, 1.1, 1.8};      /* Hz */
-static const double POS_C[3] = {0.0, 0.5, 1.0};      /* rad */
-
-static void traj_phi(double t, double phi[3], double dphi[3]) {
-  for (int i = 0; i < 3; ++i) {
-    double w = 2.0 * PI * PHI_F[i];
-    phi[i] = PHI_A[i] * sin(w * t + PHI_C[i]);
-    dphi[i] = PHI_A[i] * w * cos(w * t + PHI_C[i]);
-  }
-}
-
-static void traj_q(double t, double q[4]) {
-  double phi[3], dphi[3];
-  traj_phi(t, phi, dphi);
-  mocap_quat_exp(phi, q);
-}
-
-/* p, p', p'' */
-static void traj_p(double t, double p[3], double v[3], double a[3]) {
-  for (int i = 0; i < 3; ++i) {
-    double w = 2.0 * PI * POS_F[i], s = sin(w * t + POS_C[i]), c = cos(w * t + POS_C[i]);
-    p[i] = POS_V[i] * t + POS_A[i] * s;
-    v[i] = POS_V[i] + POS_A[i] * w * c;
-    a[i] = -POS_A[i] * w * w * s;
-  }
-}
-
-static void traj_imu(double t, double gyr[3], double acc[3]) {
-  double phi[3], dphi[3], Jr[9], q[4], p[3], v[3], a[3];
-  traj_phi(t, phi, dphi);
-  mocap_so3_right_jacobian(phi, Jr);
-  mocap_mat3_mulv(Jr, dphi, gyr);
-  mocap_quat_exp(phi, q);
-  traj_p(t, p, v, a);
-  a[2] -= G_Z;
-  mocap_quat_rotate_inv(q, a, acc);
-}
-
-/* Samples t_k = k / f for k = 0..n-1, malloc'd [n][3]. */
-static void make_samples(double f, size_t n, double **gyr, double **acc) {
-  *gyr = malloc(3 * n * sizeof **gyr);
-  *acc = malloc(3 * n * sizeof **acc);
-  ck_assert_ptr_nonnull(*gyr);
-  ck_assert_ptr_nonnull(*acc);
-  for (size_t k = 0; k < n; ++k) traj_imu((double)k / f, *gyr + 3 * k, *acc + 3 * k);
-}
-
-static mocap_preint_options opts(double f_imu, double f_opt) {
-  mocap_preint_options o = mocap_preint_options_default();
-  o.imu_rate_hz = f_imu;
-  o.opt_rate_hz = f_opt;
-  return o;
-}
+/* The analytic trajectory: tu_traj_* (test_util.h). */
 
 /* The trajectory's own omega^S agrees with 2 vec(q^c (x) q'), q' by an 8th
  * order central difference: guards the test signals themselves. */
@@ -106,17 +47,17 @@ START_TEST(test_trajectory_signals) {
   double max_err = 0.0;
   for (int it = 0; it < 50; ++it) {
     double t = 0.1 * it + 0.0123, q[4], qc[4], dq[4] = {0, 0, 0, 0}, r[4], g[3], a[3];
-    traj_q(t, q);
+    tu_traj_q(t, q);
     for (int j = 0; j < 4; ++j) {
       double qp[4], qm[4];
-      traj_q(t + (j + 1) * hd, qp);
-      traj_q(t - (j + 1) * hd, qm);
+      tu_traj_q(t + (j + 1) * hd, qp);
+      tu_traj_q(t - (j + 1) * hd, qm);
       /* Exp keeps w >= 0 only for |phi| <= pi; here |phi| < 1.2, no sign flips. */
       for (int i = 0; i < 4; ++i) dq[i] += c[j] * (qp[i] - qm[i]) / hd;
     }
     mocap_quat_conj(q, qc);
     mocap_quat_mul(qc, dq, r);
-    traj_imu(t, g, a);
+    tu_traj_imu(t, g, a);
     for (int i = 0; i < 3; ++i) max_err = fmax(max_err, fabs(2.0 * r[i + 1] - g[i]));
   }
   printf("preint: trajectory omega^S vs 2 vec(q^c q') by differences: max %.3g rad/s\n",
@@ -131,8 +72,8 @@ static void chain_errors(double f_imu, double f_opt, double duration, double *e_
                          double *e_pos) {
   size_t n = (size_t)llround(duration * f_imu) + 1;
   double *gyr, *acc;
-  make_samples(f_imu, n, &gyr, &acc);
-  mocap_preint_options o = opts(f_imu, f_opt);
+  tu_traj_samples(f_imu, n, &gyr, &acc);
+  mocap_preint_options o = tu_preint_options(f_imu, f_opt);
   mocap_preint *pre = NULL;
   mocap_error err;
   mocap_error_clear(&err);
@@ -140,8 +81,8 @@ static void chain_errors(double f_imu, double f_opt, double duration, double *e_
   ck_assert_uint_eq(pre->n_intervals, (n - 1) / pre->k);
 
   double q0[4], p0[3], v0[3], a0[3];
-  traj_q(0.0, q0);
-  traj_p(0.0, p0, v0, a0);
+  tu_traj_q(0.0, q0);
+  tu_traj_p(0.0, p0, v0, a0);
   /* The dynamics of preint.h, chained by the library's dead reckoning. */
   double *pc = malloc((pre->n_intervals + 1) * 3 * sizeof *pc), *qc = malloc((pre->n_intervals + 1) * 4 * sizeof *qc);
   mocap_preint_chain(pre, p0, v0, q0, pc, NULL, qc);
@@ -149,8 +90,8 @@ static void chain_errors(double f_imu, double f_opt, double duration, double *e_
   for (size_t i = 0; i < pre->n_intervals; ++i) {
     const double *p = pc + 3 * (i + 1), *q = qc + 4 * (i + 1);
     double t = (double)((i + 1) * pre->k) / f_imu, qt[4], pt[3], vt[3], at[3], d[3];
-    traj_q(t, qt);
-    traj_p(t, pt, vt, at);
+    tu_traj_q(t, qt);
+    tu_traj_p(t, pt, vt, at);
     mocap_vec3_sub(p, pt, d);
     *e_ori = fmax(*e_ori, mocap_quat_angle_between(q, qt) * 180.0 / PI);
     *e_pos = fmax(*e_pos, mocap_vec3_norm(d));
@@ -192,8 +133,8 @@ static void jacobian_check(double f_imu, double f_opt, double *rel) {
   const double dur = 2.0, b0[3] = {0.02, -0.01, 0.03};
   size_t n = (size_t)llround(dur * f_imu) + 1;
   double *gyr, *acc;
-  make_samples(f_imu, n, &gyr, &acc);
-  mocap_preint_options o = opts(f_imu, f_opt);
+  tu_traj_samples(f_imu, n, &gyr, &acc);
+  mocap_preint_options o = tu_preint_options(f_imu, f_opt);
   memcpy(o.gyro_bias, b0, sizeof b0);
   mocap_preint *p0 = NULL, *pp[3], *pm[3];
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &p0, NULL), MOCAP_OK);
@@ -287,8 +228,8 @@ START_TEST(test_correct_second_order) {
   const double f_imu = 120.0, f_opt = 10.0, dir[3] = {1.0, -1.5, 0.8};
   size_t n = 2 * 120 + 1;
   double *gyr, *acc;
-  make_samples(f_imu, n, &gyr, &acc);
-  mocap_preint_options o = opts(f_imu, f_opt);
+  tu_traj_samples(f_imu, n, &gyr, &acc);
+  mocap_preint_options o = tu_preint_options(f_imu, f_opt);
   o.gyro_bias[0] = 0.01;
   mocap_preint *p0 = NULL;
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &p0, NULL), MOCAP_OK);
@@ -328,7 +269,7 @@ START_TEST(test_static) {
   ck_assert_ptr_nonnull(gyr);
   ck_assert_ptr_nonnull(acc);
   for (size_t k = 0; k < n; ++k) memcpy(acc + 3 * k, f, sizeof f);
-  mocap_preint_options o = opts(f_imu, f_opt);
+  mocap_preint_options o = tu_preint_options(f_imu, f_opt);
   o.gyro_noise_density = sg;
   o.acc_noise_density = sa;
   mocap_preint *pre = NULL;
@@ -393,7 +334,7 @@ START_TEST(test_constant_rate) {
   ck_assert_ptr_nonnull(gyr);
   ck_assert_ptr_nonnull(acc);
   for (size_t k = 0; k < n; ++k) memcpy(gyr + 3 * k, w, sizeof w);
-  mocap_preint_options o = opts(f_imu, f_opt);
+  mocap_preint_options o = tu_preint_options(f_imu, f_opt);
   memcpy(o.gyro_bias, b, sizeof b);
   mocap_preint *pre = NULL;
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &pre, NULL), MOCAP_OK);
@@ -440,8 +381,8 @@ START_TEST(test_covariance_monte_carlo) {
   const size_t n = 11;
   const int runs = 3000;
   double *gyr, *acc, g[33], a[33];
-  make_samples(f_imu, n, &gyr, &acc);
-  mocap_preint_options o = opts(f_imu, f_opt);
+  tu_traj_samples(f_imu, n, &gyr, &acc);
+  mocap_preint_options o = tu_preint_options(f_imu, f_opt);
   o.gyro_noise_density = sg;
   o.acc_noise_density = sa;
   mocap_preint *p0 = NULL, *pn = NULL;
@@ -510,7 +451,7 @@ START_TEST(test_errors) {
    * within MOCAP_PREINT_RATIO_TOL. */
   ck_assert_uint_eq(mocap_preint_ratio(100.0, 1.0 / 3.0, NULL), 300);
 
-  mocap_preint_options o = opts(100.0, 30.0);
+  mocap_preint_options o = tu_preint_options(100.0, 30.0);
   mocap_error_clear(&err);
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &pre, &err), MOCAP_E_INVALID);
   ck_assert_ptr_null(pre);
@@ -518,7 +459,7 @@ START_TEST(test_errors) {
   printf("preint: error message: %s\n", err.msg);
 
   /* Too short. */
-  o = opts(100.0, 10.0);
+  o = tu_preint_options(100.0, 10.0);
   mocap_error_clear(&err);
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, 5, &pre, &err), MOCAP_E_INVALID);
   ck_assert_str_eq(err.msg, "recording too short: 5 samples, one interval needs 11");
@@ -546,7 +487,7 @@ START_TEST(test_errors) {
     mocap_preint_options o;
     const char *field;
   } bad[6];
-  for (int i = 0; i < 6; ++i) bad[i].o = opts(100.0, 10.0);
+  for (int i = 0; i < 6; ++i) bad[i].o = tu_preint_options(100.0, 10.0);
   bad[0].o.imu_rate_hz = 0.0, bad[0].field = "imu_rate_hz";
   bad[1].o.imu_rate_hz = INFINITY, bad[1].field = "imu_rate_hz";
   bad[2].o.opt_rate_hz = -10.0, bad[2].field = "opt_rate_hz";

@@ -4,6 +4,7 @@
 
 #include <mocap/mocap.h>
 
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -130,4 +131,64 @@ mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu
   mocap_sim_destroy(&res);
   mocap_body_destroy(&body);
   return e;
+}
+
+/* ---- the analytic IMU trajectory ---------------------------------------- */
+
+#define TU_PI 3.14159265358979323846
+static const double PHI_A[3] = {0.8, 0.5, 0.6};  /* rad */
+static const double PHI_F[3] = {1.0, 0.7, 1.3};  /* Hz */
+static const double PHI_C[3] = {0.3, 1.1, 2.0};  /* rad */
+static const double POS_V[3] = {1.2, 0.1, 0.0};  /* m/s */
+static const double POS_A[3] = {0.3, 0.2, 0.05}; /* m */
+static const double POS_F[3] = {0.9, 1.1, 1.8};  /* Hz */
+static const double POS_C[3] = {0.0, 0.5, 1.0};  /* rad */
+
+static void traj_phi(double t, double phi[3], double dphi[3]) {
+  for (int i = 0; i < 3; ++i) {
+    double w = 2.0 * TU_PI * PHI_F[i];
+    phi[i] = PHI_A[i] * sin(w * t + PHI_C[i]);
+    dphi[i] = PHI_A[i] * w * cos(w * t + PHI_C[i]);
+  }
+}
+
+void tu_traj_q(double t, double q[4]) {
+  double phi[3], dphi[3];
+  traj_phi(t, phi, dphi);
+  mocap_quat_exp(phi, q);
+}
+
+void tu_traj_p(double t, double p[3], double v[3], double a[3]) {
+  for (int i = 0; i < 3; ++i) {
+    double w = 2.0 * TU_PI * POS_F[i], s = sin(w * t + POS_C[i]), c = cos(w * t + POS_C[i]);
+    p[i] = POS_V[i] * t + POS_A[i] * s;
+    v[i] = POS_V[i] + POS_A[i] * w * c;
+    a[i] = -POS_A[i] * w * w * s;
+  }
+}
+
+void tu_traj_imu(double t, double gyr[3], double acc[3]) {
+  double phi[3], dphi[3], Jr[9], q[4], p[3], v[3], a[3];
+  traj_phi(t, phi, dphi);
+  mocap_so3_right_jacobian(phi, Jr);
+  mocap_mat3_mulv(Jr, dphi, gyr);
+  mocap_quat_exp(phi, q);
+  tu_traj_p(t, p, v, a);
+  a[2] -= TU_TRAJ_G_Z;
+  mocap_quat_rotate_inv(q, a, acc);
+}
+
+void tu_traj_samples(double f, size_t n, double **gyr, double **acc) {
+  *gyr = malloc(3 * n * sizeof **gyr);
+  *acc = malloc(3 * n * sizeof **acc);
+  ck_assert_ptr_nonnull(*gyr);
+  ck_assert_ptr_nonnull(*acc);
+  for (size_t k = 0; k < n; ++k) tu_traj_imu((double)k / f, *gyr + 3 * k, *acc + 3 * k);
+}
+
+mocap_preint_options tu_preint_options(double f_imu, double f_opt) {
+  mocap_preint_options o = mocap_preint_options_default();
+  o.imu_rate_hz = f_imu;
+  o.opt_rate_hz = f_opt;
+  return o;
 }

@@ -6,6 +6,8 @@
 #include <stddef.h>
 #include <mocap/estimator.h>
 
+#include "mocap/preint.h"
+
 /* A fresh empty temporary directory (under $TMPDIR or /tmp); path static per call
  * slot is not kept: the returned string is malloc'd. */
 char *tu_mkdtemp(void);
@@ -36,5 +38,23 @@ void tu_assert_one_line_error(const char *err, const char *needle);
 mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu_rate, double opt_rate, unsigned seed);
 /* Runs a suite with CK_NORMAL output and returns the process exit status. */
 int tu_run_suite(Suite *s);
+
+/* ---- the analytic IMU trajectory (test_preint.c, test_deltas.c) ----------
+ * q^{LS}(t) = Exp(phi(t)) with phi a vector of sinusoids (rates up to
+ * ~5 rad/s per axis, like a swinging leg), p^L(t) sinusoids plus a constant
+ * velocity. The IMU signals follow exactly:
+ *   omega^S = Jr(phi) phi'      (= 2 vec(q^c (x) q'))
+ *   f^S     = R(q)^T (p'' - g), g = [0, 0, TU_TRAJ_G_Z] m/s^2. */
+#define TU_TRAJ_G_Z (-9.81)
+/* Orientation q^{LS}(t), [w,x,y,z]. */
+void tu_traj_q(double t, double q[4]);
+/* Position p^L(t) (m) and its first two derivatives v, a. */
+void tu_traj_p(double t, double p[3], double v[3], double a[3]);
+/* The ideal gyroscope (rad/s) and accelerometer (m/s^2) at t, sensor frame. */
+void tu_traj_imu(double t, double gyr[3], double acc[3]);
+/* Samples t_k = k / f for k = 0..n-1, malloc'd [n][3] (asserted non-NULL). */
+void tu_traj_samples(double f, size_t n, double **gyr, double **acc);
+/* mocap_preint_options_default() with the two rates (Hz) set. */
+mocap_preint_options tu_preint_options(double f_imu, double f_opt);
 
 #endif
