@@ -479,15 +479,6 @@ END_TEST
 
 /* ---- import: MT Manager files with dq/dv -------------------------------- */
 
-static const char *TWO_BODY =
-    "{\"name\": \"two\", \"segments\": [{\"name\": \"pelvis\"}, {\"name\": \"r_upper_leg\"}],\n"
-    " \"joints\": [{\"name\": \"r_hip\", \"parent\": \"pelvis\", \"child\": \"r_upper_leg\",\n"
-    "   \"parent_offset\": [0, -0.08, 0], \"child_offset\": [0, 0, 0], \"type\": \"ball\"}],\n"
-    " \"sensors\": [{\"name\": \"pelvis_imu\", \"segment\": \"pelvis\", \"offset\": [0, 0, 0],\n"
-    "   \"orientation\": [1, 0, 0, 0]},\n"
-    "  {\"name\": \"r_upper_leg_imu\", \"segment\": \"r_upper_leg\", \"offset\": [0, 0, -0.2],\n"
-    "   \"orientation\": [1, 0, 0, 0]}]}\n";
-
 /* An MT Manager export of n packets from counter c0, with dq/dv columns
  * when with_deltas (a rotation of 0.01 rad per sample about z). */
 static void write_mtm_deltas(const char *path, const char *id, long c0, size_t n, int with_deltas) {
@@ -513,7 +504,7 @@ START_TEST(test_import_deltas) {
   char *dir = tu_mkdtemp(), *e = NULL;
   char *body = tu_path(dir, "two.json"), *map = tu_path(dir, "map.tsv");
   char *fa = tu_path(dir, "t_AAAA.txt"), *fb = tu_path(dir, "t_BBBB.txt");
-  ck_assert_int_eq(tu_write_file(body, TWO_BODY), 0);
+  ck_assert_int_eq(tu_write_file(body, tu_two_body_json), 0);
   ck_assert_int_eq(tu_write_file(map, "AAAA\tpelvis_imu\nBBBB\tr_upper_leg_imu\n"), 0);
   write_mtm_deltas(fa, "AAAA", 100, 60, 1);
   write_mtm_deltas(fb, "BBBB", 102, 60, 1); /* starts 2 packets later: A is cut by 2 */

@@ -22,15 +22,6 @@
 #define INTERP_TOL 1e-12
 #define PI 3.14159265358979323846
 
-/* A two-sensor body (pelvis and right upper leg). */
-static const char *TWO_BODY =
-    "{\"name\": \"two\", \"segments\": [{\"name\": \"pelvis\"}, {\"name\": \"r_upper_leg\"}],\n"
-    " \"joints\": [{\"name\": \"r_hip\", \"parent\": \"pelvis\", \"child\": \"r_upper_leg\",\n"
-    "   \"parent_offset\": [0, -0.08, 0], \"child_offset\": [0, 0, 0], \"type\": \"ball\"}],\n"
-    " \"sensors\": [{\"name\": \"pelvis_imu\", \"segment\": \"pelvis\", \"offset\": [0, 0, 0],\n"
-    "   \"orientation\": [1, 0, 0, 0]},\n"
-    "  {\"name\": \"r_upper_leg_imu\", \"segment\": \"r_upper_leg\", \"offset\": [0, 0, -0.2],\n"
-    "   \"orientation\": [1, 0, 0, 0]}]}\n";
 /* AAAA is the pelvis, BBBB the right thigh (OpenSim name, translated). */
 static const char *TWO_MAP = "# test mapping\ndevice_id\tsensor\nAAAA\tpelvis_imu\nBBBB=femur_r\n";
 
@@ -105,7 +96,7 @@ static fixture fx_make(void) {
   f.dir = tu_mkdtemp();
   f.body = tu_path(f.dir, "two.json");
   f.map = tu_path(f.dir, "map.tsv");
-  ck_assert_int_eq(tu_write_file(f.body, TWO_BODY), 0);
+  ck_assert_int_eq(tu_write_file(f.body, tu_two_body_json), 0);
   ck_assert_int_eq(tu_write_file(f.map, TWO_MAP), 0);
   return f;
 }

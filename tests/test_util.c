@@ -133,6 +133,15 @@ mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu
   return e;
 }
 
+const char *const tu_two_body_json =
+    "{\"name\": \"two\", \"segments\": [{\"name\": \"pelvis\"}, {\"name\": \"r_upper_leg\"}],\n"
+    " \"joints\": [{\"name\": \"r_hip\", \"parent\": \"pelvis\", \"child\": \"r_upper_leg\",\n"
+    "   \"parent_offset\": [0, -0.08, 0], \"child_offset\": [0, 0, 0], \"type\": \"ball\"}],\n"
+    " \"sensors\": [{\"name\": \"pelvis_imu\", \"segment\": \"pelvis\", \"offset\": [0, 0, 0],\n"
+    "   \"orientation\": [1, 0, 0, 0]},\n"
+    "  {\"name\": \"r_upper_leg_imu\", \"segment\": \"r_upper_leg\", \"offset\": [0, 0, -0.2],\n"
+    "   \"orientation\": [1, 0, 0, 0]}]}\n";
+
 /* ---- the analytic IMU trajectory ---------------------------------------- */
 
 #define TU_PI 3.14159265358979323846

@@ -39,6 +39,10 @@ mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu
 /* Runs a suite with CK_NORMAL output and returns the process exit status. */
 int tu_run_suite(Suite *s);
 
+/* A two-segment body JSON (pelvis and right upper leg, one ball joint
+ * r_hip, sensors pelvis_imu and r_upper_leg_imu), for the import tests. */
+extern const char *const tu_two_body_json;
+
 /* ---- the analytic IMU trajectory (test_preint.c, test_deltas.c) ----------
  * q^{LS}(t) = Exp(phi(t)) with phi a vector of sinusoids (rates up to
  * ~5 rad/s per axis, like a swinging leg), p^L(t) sinusoids plus a constant
