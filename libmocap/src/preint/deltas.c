@@ -35,29 +35,7 @@
 #include "mocap/preint.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
-
-/* P <- A P A^T + Q for the 9x9 error-state covariance [dtheta, dv, dp]
- * (the same as in preint.c, kept private to each file). */
-static void cov_propagate9(double P[81], const double A[81], const double Q[81]) {
-  double AP[81];
-  for (int i = 0; i < 9; ++i)
-    for (int j = 0; j < 9; ++j) {
-      double s = 0.0;
-      for (int l = 0; l < 9; ++l) s += A[9 * i + l] * P[9 * l + j];
-      AP[9 * i + j] = s;
-    }
-  for (int i = 0; i < 9; ++i)
-    for (int j = 0; j < 9; ++j) {
-      double s = Q[9 * i + j];
-      for (int l = 0; l < 9; ++l) s += AP[9 * i + l] * A[9 * j + l];
-      P[9 * i + j] = s;
-    }
-}
-
-static void put_block9(double A[81], int bi, int bj, const double M[9]) {
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) A[9 * (3 * bi + r) + 3 * bj + c] = M[3 * r + c];
-}
+#include "preint/preint_internal.h"
 
 /* First bad row of the increments (non-finite, or dq not unit). */
 static int check_deltas(const double *dq, const double *dv, size_t n, mocap_error *err) {
@@ -87,14 +65,14 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
   const double sg2 = opt->gyro_noise_density * opt->gyro_noise_density;
   const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
   double Dq[4], Dv[3] = {0, 0, 0}, Dp[3] = {0, 0, 0};
-  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0}, A[81], Q[81];
+  double Jq[9] = {0}, Jv[9] = {0}, Jp[9] = {0}, P[81] = {0};
   mocap_quat_identity(Dq);
   memset(iv, 0, sizeof *iv);
 
   for (size_t j = i0 + 1; j <= i0 + k; ++j) {
     /* The sample's increment at b_lin, its rotation vector and the
      * equivalent constant rate and specific force over the sample. */
-    double dq[4], qn[4], phi[3], phih[3], f[3], Rdv[3], Jr0[9], cb[3], eb[4];
+    double dq[4], qn[4], phi[3], phih[3], f[3], Rdv[3], Jr0[9], cb[3], eb[4], qh[4], Eh[9];
     memcpy(qn, dqs + 4 * j, sizeof qn);
     mocap_quat_normalize(qn);
     mocap_quat_log(qn, phi);
@@ -111,91 +89,17 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
     mocap_vec3_axpy(dvs + 3 * j, 0.5 * h, cr, dvb);
 
     /* Bias Jacobians and covariance: the same first-order (Simpson-type)
-     * step as the RK4 path (preint.c, Forster et al. 2017 appendix), with
-     * the sample's rotation Exp(phi s/h) and f = Exp(phi/2)^T dv_j / h held
-     * over it:
-     *   J_q(s) = Exp(phi s/h)^T J_q - Jr(phi s/h) s,
-     *   J_v += h/6 (G0 + 4 Gm + G1),  J_p += h J_v,old + h^2/6 (G0 + 2 Gm),
-     *   G = -R(s) [f]x J_q(s),  s in {0, h/2, h}. */
-    double qe[4], qh[4], q1[4], qm[4], E[9], Eh[9], EtT[9], EhT[9], Jr[9], Jrh[9], R0[9], Rm[9], R1[9], fx[9];
-    double M0[9], Mm[9], M1[9], Jqm[9], Jq1[9], G0[9], Gm[9], G1[9];
-    memcpy(qe, dq, sizeof qe);
+     * step as the RK4 path (preint_internal.h, Forster et al. 2017
+     * appendix), with the sample's rotation Exp(phi s/h) and
+     * f = Exp(phi/2)^T dv_j / h held over it. f: dv_j is in S_{j-1}; the
+     * rate held over the sample turns it, so the body-frame force with
+     * int R(s) f ds = dv_j is, to second order, dv_j / h in the mid-sample
+     * frame. */
     mocap_quat_exp(phih, qh);
-    mocap_quat_to_rotmat(qe, E);
     mocap_quat_to_rotmat(qh, Eh);
-    /* f: dv_j is in S_{j-1}; the rate held over the sample turns it, so the
-     * body-frame force with int R(s) f ds = dv_j is, to second order, dv_j / h
-     * in the mid-sample frame. */
     mocap_mat3_tmulv(Eh, dvb, f);
     mocap_vec3_scale(f, 1.0 / h, f);
-    mocap_quat_to_rotmat(Dq, R0);
-    mocap_quat_mul(Dq, qh, qm);
-    mocap_quat_to_rotmat(qm, Rm);
-    mocap_quat_mul(Dq, qe, q1);
-    mocap_quat_to_rotmat(q1, R1);
-    mocap_mat3_transpose(E, EtT);
-    mocap_mat3_transpose(Eh, EhT);
-    mocap_so3_right_jacobian(phi, Jr);
-    mocap_so3_right_jacobian(phih, Jrh);
-    mocap_mat3_skew(f, fx);
-    mocap_mat3_mul(R0, fx, M0);
-    mocap_mat3_mul(Rm, fx, Mm);
-    mocap_mat3_mul(R1, fx, M1);
-    mocap_mat3_mul(EhT, Jq, Jqm);
-    mocap_mat3_mul(EtT, Jq, Jq1);
-    for (int i = 0; i < 9; ++i) {
-      Jqm[i] -= 0.5 * h * Jrh[i];
-      Jq1[i] -= h * Jr[i];
-    }
-    mocap_mat3_mul(M0, Jq, G0);
-    mocap_mat3_mul(Mm, Jqm, Gm);
-    mocap_mat3_mul(M1, Jq1, G1);
-    for (int i = 0; i < 9; ++i) {
-      Jp[i] += h * Jv[i] - h * h / 6.0 * (G0[i] + 2.0 * Gm[i]);
-      Jv[i] -= h / 6.0 * (G0[i] + 4.0 * Gm[i] + G1[i]);
-    }
-    memcpy(Jq, Jq1, sizeof Jq);
-
-    if (with_cov) {
-      /* A = [E^T 0 0; Avt I 0; Apt hI I], Avt = -h/6 (M0 + 4 Mm Eh^T + M1 E^T),
-       * Apt = -h^2/6 (M0 + 2 Mm Eh^T); Q from the noise densities with
-       * B_g = [Jr h; -Mm h^2/2; -Mm h^3/6], B_a = [0; R h; R h^2/2]
-       * (preint.c explains each block). */
-      double MEh[9], ME[9], B[9], I3[9], Bg[27];
-      memset(A, 0, sizeof A);
-      memset(Q, 0, sizeof Q);
-      mocap_mat3_identity(I3);
-      mocap_mat3_mul(Mm, EhT, MEh);
-      mocap_mat3_mul(M1, EtT, ME);
-      put_block9(A, 0, 0, EtT);
-      for (int i = 0; i < 9; ++i) B[i] = -h / 6.0 * (M0[i] + 4.0 * MEh[i] + ME[i]);
-      put_block9(A, 1, 0, B);
-      for (int i = 0; i < 9; ++i) B[i] = -h * h / 6.0 * (M0[i] + 2.0 * MEh[i]);
-      put_block9(A, 2, 0, B);
-      put_block9(A, 1, 1, I3);
-      for (int i = 0; i < 9; ++i) B[i] = h * I3[i];
-      put_block9(A, 2, 1, B);
-      put_block9(A, 2, 2, I3);
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) {
-          Bg[3 * r + c] = h * Jr[3 * r + c];
-          Bg[3 * (3 + r) + c] = -0.5 * h * h * Mm[3 * r + c];
-          Bg[3 * (6 + r) + c] = -h * h * h / 6.0 * Mm[3 * r + c];
-        }
-      for (int r = 0; r < 9; ++r)
-        for (int c = 0; c < 9; ++c) {
-          double s = 0.0;
-          for (int l = 0; l < 3; ++l) s += Bg[3 * r + l] * Bg[3 * c + l];
-          Q[9 * r + c] = sg2 / h * s;
-        }
-      for (int i = 0; i < 3; ++i) {
-        Q[9 * (3 + i) + 3 + i] += sa2 * h;
-        Q[9 * (3 + i) + 6 + i] += 0.5 * sa2 * h * h;
-        Q[9 * (6 + i) + 3 + i] += 0.5 * sa2 * h * h;
-        Q[9 * (6 + i) + 6 + i] += 0.25 * sa2 * h * h * h;
-      }
-      cov_propagate9(P, A, Q);
-    }
+    mocap__preint_step(Dq, dq, phi, f, f, f, h, sg2, sa2, with_cov, Jq, Jv, Jp, P);
 
     /* The increments themselves (file comment). */
     mocap_quat_rotate(Dq, dvb, Rdv);
@@ -207,18 +111,7 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
     mocap_quat_normalize(Dq);
   }
 
-  iv->dt = (double)k * h;
-  memcpy(iv->dq, Dq, sizeof iv->dq);
-  if (iv->dq[0] < 0.0)
-    for (int i = 0; i < 4; ++i) iv->dq[i] = -iv->dq[i];
-  memcpy(iv->dv, Dv, sizeof iv->dv);
-  memcpy(iv->dp, Dp, sizeof iv->dp);
-  memcpy(iv->J_q, Jq, sizeof Jq);
-  memcpy(iv->J_v, Jv, sizeof Jv);
-  memcpy(iv->J_p, Jp, sizeof Jp);
-  if (with_cov)
-    for (int i = 0; i < 9; ++i)
-      for (int j = 0; j < 9; ++j) iv->cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
+  mocap__preint_interval_finish(iv, k, h, Dq, Dv, Dp, Jq, Jv, Jp, with_cov ? P : NULL);
 }
 
 int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *dq, const double *dv,
@@ -227,28 +120,14 @@ int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *d
   if (!opt || !dq || !dv || !out)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
                            "mocap_preint_compute_deltas: options, dq, dv and out must not be NULL");
-  int st = mocap_preint_options_validate(opt, err);
+  size_t k;
+  int st = mocap__preint_setup(opt, n_samples, &k, err);
   if (st != MOCAP_OK) return st;
-  size_t k = mocap_preint_ratio(opt->imu_rate_hz, opt->opt_rate_hz, err);
-  if (k == 0) return MOCAP_E_INVALID;
-  if (n_samples < k + 1)
-    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
-                           "recording too short: %zu samples, one interval needs %zu", n_samples, k + 1);
   if ((st = check_deltas(dq, dv, n_samples, err)) != MOCAP_OK) return st;
-
-  size_t n_iv = (n_samples - 1) / k;
-  mocap_preint *p = mocap__calloc(1, sizeof *p);
-  if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
-  p->iv = mocap__calloc(n_iv, sizeof *p->iv);
-  if (!p->iv) {
-    free(p);
-    return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory for %zu intervals", n_iv);
-  }
-  p->k = k;
-  p->n_intervals = n_iv;
-  memcpy(p->bias_lin, opt->gyro_bias, sizeof p->bias_lin);
-  int with_cov = opt->gyro_noise_density > 0.0 && opt->acc_noise_density > 0.0;
-  for (size_t i = 0; i < n_iv; ++i) deltas_interval(opt, dq, dv, i * k, k, with_cov, &p->iv[i]);
+  mocap_preint *p;
+  if ((st = mocap__preint_new(opt, k, n_samples, &p, err)) != MOCAP_OK) return st;
+  int with_cov = mocap__preint_with_cov(opt);
+  for (size_t i = 0; i < p->n_intervals; ++i) deltas_interval(opt, dq, dv, i * k, k, with_cov, &p->iv[i]);
   *out = p;
   return MOCAP_OK;
 }
