@@ -32,6 +32,8 @@ static void help(void) {
       "                       relative (default %g; 0 switches it off)\n"
       "  --constraint-tol X   and the joint gaps are below X m (default %g)\n"
       "  --damping MU         Levenberg damping of the Gauss-Newton matrix (default %g)\n"
+      "  --no-curvature       plain Gauss-Newton: leave out the joint constraints' curvature\n"
+      "                       (gn with the Riccati back end; docs/solver.md)\n"
       "  --out DIR            output folder (created)\n"
       "  -q, -v               quiet, verbose\n\n"
       "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json.\n"
@@ -57,6 +59,7 @@ int cmd_solve(int argc, char **argv) {
                                            {"function-tol", required_argument, 0, 'F'},
                                            {"constraint-tol", required_argument, 0, 'K'},
                                            {"damping", required_argument, 0, 'D'},
+                                           {"no-curvature", no_argument, 0, 'V'},
                                            {"out", required_argument, 0, 'o'},
                                            {"threads", required_argument, 0, 'j'},
                                            APP_COMMON_LONGOPTS,
@@ -92,6 +95,7 @@ int cmd_solve(int argc, char **argv) {
         else return app_usage("solve", "--linear-solver: unknown '%s' (auto, riccati, cholmod)", optarg);
         break;
       case 'H': set.eo.use_hinge = 0; break;
+      case 'V': set.go.constraint_curvature = 0; break;
       case 'M': set.eo.use_mean_acc = 0; break;
       case 'i':
         if (!strcmp(optarg, "kinematic")) set.eo.init = MOCAP_INIT_KINEMATIC;

@@ -47,9 +47,11 @@ void app_solve_settings_text(const app_solve_settings *s, char *buf, size_t cap)
   /* The noise parameters are hashed as bytes by the caller (the file); the
    * solver's own settings follow. */
   if (!strcmp(s->solver, "gn"))
-    ST_ADD(" max_it=%d ctol=%.17g stol=%.17g rctol=%.17g rotol=%.17g damping=%.17g armijo=%.17g bt=%.17g mbt=%d ls=%d",
+    ST_ADD(" max_it=%d ctol=%.17g stol=%.17g rctol=%.17g rotol=%.17g damping=%.17g armijo=%.17g bt=%.17g mbt=%d ls=%d"
+           " ftol=%.17g soc=%d curv=%d",
            g->max_iterations, g->constraint_tol, g->step_tol, g->rel_cost_tol, g->rotation_step_tol, g->damping,
-           g->armijo, g->backtrack, g->max_backtracks, (int)g->linear_solver);
+           g->armijo, g->backtrack, g->max_backtracks, (int)g->linear_solver, g->function_tol,
+           g->second_order_correction, g->constraint_curvature);
   else
     ST_ADD(" ls=%d lib=%d tr=%d max_it=%d ftol=%.17g gtol=%.17g ptol=%.17g cons=%d pw=%.17g ctol=%.17g al=%.17g,%.17g,"
            "%.17g,%.17g,%d",

@@ -168,7 +168,19 @@ START_TEST(test_full_body_riccati_converges) {
   ck_assert_int_le(abs(s1.iterations - s2.iterations), 1);
   ck_assert_double_le(fabs(s1.final_cost - s2.final_cost), 1e-7 * s2.final_cost);
   ck_assert_double_le(d, TOL_SOLUTIONS);
-  free(x0), free(xc);
+  /* The constraint curvature (on by default) is what saves the iterations:
+   * plain Gauss-Newton with the same back end needs more, to the same point. */
+  double *xr = snapshot(p, &n);
+  mocap_gn_summary s3;
+  restore(p, x0);
+  o.constraint_curvature = 0;
+  ck_assert_int_eq(mocap_gn_solve(p, &o, &s3, &err), MOCAP_OK);
+  printf("full body: riccati without the constraint curvature %d iterations cost %.9g, max value difference %.2e\n",
+         s3.iterations, s3.final_cost, max_diff(p, xr));
+  ck_assert_int_lt(s1.iterations, s3.iterations);
+  ck_assert_double_le(fabs(s1.final_cost - s3.final_cost), 1e-7 * s3.final_cost);
+  ck_assert_double_le(max_diff(p, xr), TOL_SOLUTIONS);
+  free(x0), free(xc), free(xr);
   mocap_estimator_destroy(&e);
 }
 END_TEST

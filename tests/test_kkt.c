@@ -599,6 +599,82 @@ START_TEST(test_all_constant) {
 }
 END_TEST
 
+/* nu^T c(x [+] d) for the constraint term t, d over its free blocks in order. */
+static double curv_phi(mocap_problem *p, const mocap__term *t, const double *nu, const double *d) {
+  const int *bl = mocap__term_blocks(p, t);
+  double save[TB_MAX][TS_MAX], r[TM_MAX];
+  int o = 0;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    mocap__block *b = &p->blocks[bl[i]];
+    memcpy(save[i], b->values, (size_t)b->size * sizeof(double));
+    if (b->type == MOCAP_BLOCK_QUATERNION) {
+      mocap_quat_plus(save[i], d + o, b->values);
+      mocap_quat_normalize(b->values);
+    } else {
+      for (int k = 0; k < b->size; ++k) b->values[k] += d[o + k];
+    }
+    o += b->tsize;
+  }
+  ck_assert(mocap__term_eval(p, t, r, NULL, NULL));
+  for (int i = 0; i < t->n_blocks; ++i)
+    memcpy(p->blocks[bl[i]].values, save[i], (size_t)p->blocks[bl[i]].size * sizeof(double));
+  double phi = 0.0;
+  for (int a = 0; a < t->n_res; ++a) phi += nu[a] * r[a];
+  return phi;
+}
+
+/* The constraint curvature (mocap__term_curvature) of a rotation constraint
+ * w (R(q) v - x) against central second differences of nu^T c(x [+] d), the
+ * Hessian on the manifold that Newton's method needs; the values are left
+ * as they were, and zero multipliers give nothing to add. */
+START_TEST(test_constraint_curvature) {
+  for (unsigned seed = 1; seed <= 5; ++seed) {
+    unsigned rs = seed * 7919u;
+    tprob *tp = tp_new(2, 1);
+    int q = tp_quat(tp, &rs), x = tp_euc(tp, &rs, 3);
+    tp_rot(tp, &rs, 1, q, x, 2.0 + urand(&rs));
+    mocap_problem *p = tp_build(tp);
+    const mocap__term *t = &p->con[0];
+    double nu[3] = {50.0 * urand(&rs), -80.0 * urand(&rs), 30.0 + 10.0 * urand(&rs)}, K[36], before[7];
+    memcpy(before, tp->val[q], 4 * sizeof(double));
+    memcpy(before + 4, tp->val[x], 3 * sizeof(double));
+    unsigned lin = MOCAP__CURVATURE_PROBE;
+    ck_assert_int_eq(mocap__term_curvature(p, t, nu, K, &lin), 6);
+    ck_assert_uint_eq(lin, 2u); /* x (block 1) enters linearly, q does not */
+    double K2[36];
+    ck_assert_int_eq(mocap__term_curvature(p, t, nu, K2, &lin), 6); /* trusting the probe: the same K */
+    ck_assert(!memcmp(K, K2, sizeof K));
+    ck_assert(!memcmp(before, tp->val[q], 4 * sizeof(double)) && !memcmp(before + 4, tp->val[x], 3 * sizeof(double)));
+    const double h = 1e-4;
+    double worst = 0.0, scale = 0.0;
+    for (int a = 0; a < 6; ++a)
+      for (int b = 0; b < 6; ++b) {
+        double d[6] = {0}, f[4];
+        const double sa[4] = {1, 1, -1, -1}, sb[4] = {1, -1, 1, -1};
+        for (int k = 0; k < 4; ++k) {
+          memset(d, 0, sizeof d);
+          d[a] += sa[k] * h;
+          d[b] += sb[k] * h;
+          f[k] = curv_phi(p, t, nu, d);
+        }
+        double ref = (f[0] - f[1] - f[2] + f[3]) / (4.0 * h * h);
+        ck_assert_double_eq(K[a * 6 + b], K[b * 6 + a]);
+        worst = fmax(worst, fabs(K[a * 6 + b] - ref));
+        scale = fmax(scale, fabs(ref));
+      }
+    /* The rotation block is curved (|nu| |v| w ~ 100), the position block not. */
+    ck_assert_double_gt(scale, 1.0);
+    for (int a = 3; a < 6; ++a)
+      for (int b = 0; b < 6; ++b) ck_assert_double_le(fabs(K[a * 6 + b]), 1e-6 * scale);
+    ck_assert_double_le(worst, 1e-5 * scale);
+    double zero[3] = {0, 0, 0};
+    ck_assert_int_eq(mocap__term_curvature(p, t, zero, K, NULL), 0);
+    mocap_problem_destroy(&p);
+    tp_free(tp);
+  }
+}
+END_TEST
+
 /* A banded chain like a motion-capture problem: per stage a quaternion and a
  * 6-vector, priors, couplings to the next stage, a rotation constraint per
  * stage; n_stages blocks pairs. */
@@ -784,6 +860,67 @@ START_TEST(test_riccati_chunks_match) {
 }
 END_TEST
 
+/* With the constraint curvature (set_multipliers) the chunked back end still
+ * repeats the all-in-memory one (to round-off) while the terms' curvature
+ * decisions are made (the first factorisation probes every term, the later
+ * ones add only those that matter); and the curvature does change the step.
+ * Full body (unsensed segments: terms on and off). */
+START_TEST(test_riccati_chunks_curvature) {
+  mocap_estimator *e = body_estimator("models/full_body.json", 3.0, 20.0, 3);
+  mocap_problem *p = mocap_estimator_problem(e);
+  mocap__layout L;
+  ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__kkt_riccati *full = NULL, *ch = NULL, *plain = NULL;
+  ck_assert_int_eq(mocap__kkt_riccati_create(p, &L, &full), MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_riccati_create(p, &L, &plain), MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_riccati_create_budget(p, &L, 1, &ch), MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_riccati_chunk(ch), 1);
+  size_t nv = L.n_var, nc = L.n_con;
+  double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
+  double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
+  double *dxp = calloc(nv, sizeof *dxp), *nup = calloc(nc + 1, sizeof *nup);
+  double c0, v0, c1, v1;
+  const double reg = 1e-9;
+  /* Two plain steps give multipliers near the solution's. */
+  for (int it = 0; it < 2; ++it) {
+    ck_assert_int_eq(mocap__kkt_riccati_solve(plain, reg, dx0, nu0, &c0, &v0), MOCAP_OK);
+    apply_step(p, &L, dx0);
+  }
+  double worst_change = 0.0;
+  for (int it = 0; it < 3; ++it) {
+    mocap__kkt_riccati_set_multipliers(full, nu0);
+    mocap__kkt_riccati_set_multipliers(ch, nu0);
+    ck_assert_int_eq(mocap__kkt_riccati_solve(plain, reg, dxp, nup, &c1, &v1), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_solve(ch, reg, dx1, nu1, &c1, &v1), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_solve(full, reg, dx0, nu0, &c0, &v0), MOCAP_OK);
+    double mx = 0, mn = 0, md = 0, mdn = 0, mc = 0;
+    for (size_t i = 0; i < nv; ++i) {
+      mx = fmax(mx, fabs(dx0[i]));
+      md = fmax(md, fabs(dx1[i] - dx0[i]));
+      mc = fmax(mc, fabs(dxp[i] - dx0[i]));
+    }
+    for (size_t i = 0; i < nc; ++i) {
+      mn = fmax(mn, fabs(nu0[i]));
+      mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
+    }
+    printf("curvature, step %d: |dx| %.3e, chunked diff %.3e (nu %.3e), plain Gauss-Newton's step differs by %.3e\n", it, mx,
+           md, mdn, mc);
+    ck_assert_double_le(md, 1e-12 * fmax(1.0, mx));
+    ck_assert_double_le(mdn, 1e-12 * fmax(1.0, mn));
+    ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
+    worst_change = fmax(worst_change, mc / fmax(mx, 1e-300));
+    apply_step(p, &L, dx0);
+  }
+  ck_assert_double_gt(worst_change, 1e-6);
+  free(dx0), free(nu0), free(dx1), free(nu1), free(dxp), free(nup);
+  mocap__kkt_riccati_destroy(&ch);
+  mocap__kkt_riccati_destroy(&full);
+  mocap__kkt_riccati_destroy(&plain);
+  mocap__layout_free(&L);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
 /* The largest |A dx + c| of the linearised constraints over all constraint
  * rows, and the largest |c|, at the problem's current values. */
 static void lin_con_residual(const mocap_problem *p, const mocap__layout *L, const double *dx, double *res, double *cmax) {
@@ -863,6 +1000,7 @@ int main(void) {
   TCase *tc = tcase_create("cholmod");
   tcase_set_timeout(tc, 60);
   tcase_add_test(tc, test_linear_exact_step);
+  tcase_add_test(tc, test_constraint_curvature);
   tcase_add_test(tc, test_quaternion_huber);
   tcase_add_test(tc, test_no_constraints_cauchy);
   tcase_add_test(tc, test_singular_hessian);
@@ -874,6 +1012,7 @@ int main(void) {
   TCase *tr = tcase_create("riccati");
   tcase_set_timeout(tr, 60);
   tcase_add_test(tr, test_riccati_chunks_match);
+  tcase_add_test(tr, test_riccati_chunks_curvature);
   tcase_add_test(tr, test_riccati_unsensed_segments);
   suite_add_tcase(s, tr);
   return tu_run_suite(s);

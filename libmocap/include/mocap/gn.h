@@ -45,6 +45,7 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J (raised when singular) */
 #define MOCAP_GN_MAX_DAMPING 1e-3             /* the damping is raised x100 per singular factorisation up to this */
 #define MOCAP_GN_DAMPING_DECREASE 0.01        /* ... and lowered by this factor per iteration back to the option's value */
+#define MOCAP_GN_CURVATURE_SETTLED 0.5        /* constraint curvature once max|nu_new - nu| <= this x max|nu_new| */
 #define MOCAP_GN_DEFAULT_ROTATION_STEP_TOL 1e-6 /* rad: largest rotation step of quaternion blocks */
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
@@ -88,6 +89,14 @@ typedef struct mocap_gn_options {
    * factorisation, before backtracking. Ignored when a term has a robust
    * loss. */
   int second_order_correction;
+  /* Adds the curvature of the constraints, sum nu_a grad^2 c_a at the
+   * current multipliers (by differences of the constraint Jacobians), to the
+   * Gauss-Newton matrix, so that the step is Newton's on the KKT conditions
+   * in the constrained blocks (the joint constraints' segment orientations):
+   * without it the convergence is linear once the cost is met, at a rate set
+   * by how much the multipliers' curvature weighs against the cost's there
+   * (docs/solver.md). Riccati back end only; default on. */
+  int constraint_curvature;
   mocap_gn_linear_solver linear_solver;
   mocap_gn_callback callback;   /* may be NULL */
   void *callback_user;

@@ -226,6 +226,79 @@ int mocap__term_eval_free(const mocap_problem *p, const mocap__term *t, double *
   return mocap__term_eval(p, t, r, J, scratch ? scratch : jm);
 }
 
+/* J^T nu over the free blocks of t (g: n values) at the current values. */
+static int term_jtnu(const mocap_problem *p, const mocap__term *t, const double *nu, double *g, double *jmem) {
+  double r[MOCAP_PROBLEM_MAX_RESIDUALS];
+  double *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
+  if (!mocap__term_eval_free(p, t, r, J, cols, jmem, NULL, NULL)) return 0;
+  int o = 0;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    if (!J[i]) continue;
+    for (int b = 0; b < cols[i]; ++b) {
+      double s = 0.0;
+      for (int a = 0; a < t->n_res; ++a) s += J[i][a * cols[i] + b] * nu[a];
+      g[o + b] = s;
+    }
+    o += cols[i];
+  }
+  return 1;
+}
+
+int mocap__term_curvature(const mocap_problem *p, const mocap__term *t, const double *nu, double *K, unsigned *linear) {
+  const int *bl = mocap__term_blocks(p, t);
+  int n = 0, any = 0;
+  for (int i = 0; i < t->n_blocks; ++i)
+    if (!p->blocks[bl[i]].constant) n += p->blocks[bl[i]].tsize;
+  for (int a = 0; a < t->n_res; ++a) any |= nu[a] != 0.0;
+  if (n == 0 || n > MOCAP__CURVATURE_MAX || !any || t->n_res > MOCAP_PROBLEM_MAX_RESIDUALS) return 0;
+  /* Jacobians, then the MOCAP_PROBLEM_MAX_BLOCK_SIZE scratch rows after them. */
+  double jmem[MOCAP_PROBLEM_MAX_RESIDUALS * (MOCAP__CURVATURE_MAX + MOCAP_PROBLEM_MAX_BLOCK_SIZE)];
+  double g0[MOCAP__CURVATURE_MAX], g1[MOCAP__CURVATURE_MAX], save[MOCAP_PROBLEM_MAX_BLOCK_SIZE];
+  const double h = MOCAP__CURVATURE_STEP;
+  if (!term_jtnu(p, t, nu, g0, jmem)) return -1;
+  const int probe = linear && *linear == MOCAP__CURVATURE_PROBE;
+  const unsigned skip = linear && !probe ? *linear : 0u;
+  unsigned found = 0u;
+  int col = 0;
+  for (int i = 0; i < t->n_blocks; ++i) {
+    mocap__block *b = &p->blocks[bl[i]];
+    if (b->constant) continue;
+    if (i < 32 && (skip >> i & 1u)) {
+      for (int a = 0; a < b->tsize; ++a, ++col)
+        for (int r = 0; r < n; ++r) K[r * n + col] = 0.0;
+      continue;
+    }
+    int zero = b->type == MOCAP_BLOCK_EUCLIDEAN && i < 32;
+    memcpy(save, b->values, (size_t)b->size * sizeof *save);
+    for (int a = 0; a < b->tsize; ++a, ++col) {
+      if (b->type == MOCAP_BLOCK_QUATERNION) {
+        double d[3] = {0.0, 0.0, 0.0};
+        d[a] = h;
+        mocap_quat_plus(save, d, b->values);
+        mocap_quat_normalize(b->values);
+      } else {
+        b->values[a] = save[a] + h;
+      }
+      int ok = term_jtnu(p, t, nu, g1, jmem);
+      memcpy(b->values, save, (size_t)b->size * sizeof *save);
+      if (!ok) return -1;
+      for (int r = 0; r < n; ++r) {
+        K[r * n + col] = (g1[r] - g0[r]) / h;
+        zero &= K[r * n + col] == 0.0;
+      }
+    }
+    if (zero) found |= 1u << i;
+  }
+  if (probe) *linear = found;
+  for (int r = 0; r < n; ++r)
+    for (int c = r + 1; c < n; ++c) {
+      double m = 0.5 * (K[r * n + c] + K[c * n + r]);
+      K[r * n + c] = K[c * n + r] = m;
+    }
+  return n;
+}
+
 double mocap__loss_apply(const mocap_loss *loss, double *r, int n, double **J, const int *cols, int n_blocks) {
   double s = 0.0;
   for (int i = 0; i < n; ++i) s += r[i] * r[i];

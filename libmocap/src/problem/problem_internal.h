@@ -52,6 +52,30 @@ int mocap__term_eval(const mocap_problem *p, const mocap__term *t, double *r, do
 int mocap__term_eval_free(const mocap_problem *p, const mocap__term *t, double *r, double **J, int *cols,
                           double *jmem, double *scratch, size_t *used);
 
+/* The curvature of a constraint term: K = the tangent Hessian of nu^T c(x)
+ * at the current values, over the term's free blocks in term order (n = the
+ * sum of their tangent sizes, at most MOCAP__CURVATURE_MAX; K is n x n,
+ * row-major, symmetric), by forward differences of the Jacobian's transpose
+ * times nu: column a of K is (J(x [+] h e_a)^T nu - J(x)^T nu) / h, h =
+ * MOCAP__CURVATURE_STEP, then K = (K + K^T) / 2. On the quaternion manifold
+ * (right perturbation) the differenced product also holds -1/2 [J^T nu]x,
+ * an antisymmetric part that the symmetrisation removes, so K is the
+ * Riemannian Hessian's approximation that Newton's method on the KKT
+ * conditions needs (Nocedal & Wright sec. 18.1). Each block's values are
+ * perturbed in place and restored bit for bit.
+ * linear (may be NULL): bit i set = the term's block i enters linearly (its
+ * Jacobian does not depend on it), so its columns are zero and are not
+ * differenced. When *linear is MOCAP__CURVATURE_PROBE, every block is
+ * differenced and *linear is set to the Euclidean blocks whose columns came
+ * out exactly zero (the joint constraints' positions): a probe at the first
+ * evaluation that later ones trust, which halves their cost for the joints.
+ * Returns n (0: nothing to add: a term too large or nu zero), or -1 if an
+ * evaluation failed. */
+#define MOCAP__CURVATURE_MAX 48
+#define MOCAP__CURVATURE_STEP 1e-6
+#define MOCAP__CURVATURE_PROBE 0x80000000u
+int mocap__term_curvature(const mocap_problem *p, const mocap__term *t, const double *nu, double *K, unsigned *linear);
+
 /* Applies a robust loss to a residual and its Jacobian rows in place, by the
  * square-root-of-rho' rescaling (IRLS form, rho'' ignored), and returns
  * rho(|r|^2). */

@@ -28,6 +28,7 @@ mocap_gn_options mocap_gn_options_default(void) {
   o.backtrack = MOCAP_GN_DEFAULT_BACKTRACK;
   o.max_backtracks = MOCAP_GN_DEFAULT_MAX_BACKTRACKS;
   o.second_order_correction = 1;
+  o.constraint_curvature = 1;
   o.linear_solver = MOCAP_GN_AUTO;
   return o;
 }
@@ -236,7 +237,10 @@ static void soc_swap(mocap_problem *p, soc_wrap_t *wr, const double *e, int on) 
  * numerically singular in a weakly determined direction, such as the
  * position drift of a long inertial-only recording), raises the Levenberg
  * damping a hundredfold and tries again, up to MOCAP_GN_MAX_DAMPING. */
-static int factor_damped(mocap__kkt_riccati *ric, double *mu, double *cost, double *viol) {
+/* Factorises at the current values, raising the damping while singular;
+ * nu: the multipliers of the constraint curvature (NULL: none). */
+static int factor_damped(mocap__kkt_riccati *ric, const double *nu, double *mu, double *cost, double *viol) {
+  mocap__kkt_riccati_set_multipliers(ric, nu);
   int st = mocap__kkt_riccati_factor(ric, *mu, cost, viol);
   while (st == MOCAP_SINGULAR && *mu < MOCAP_GN_MAX_DAMPING) {
     *mu = fmin(MOCAP_GN_MAX_DAMPING, fmax(100.0 * *mu, 1e-12));
@@ -330,8 +334,14 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
    * from the same assembly: when the full step is accepted (nearly always),
    * no evaluation is spent on the line search. */
   int have_factor = 0;
+  const int curv = opt.constraint_curvature;
+  /* The constraint curvature is added once the multipliers have settled:
+   * those of the first steps from the infeasible start are far from the
+   * solution's (their largest change is as large as they are) and their
+   * curvature misleads more than it helps (docs/solver.md). */
+  int curv_on = 0;
   if (ric) {
-    st = factor_damped(ric, &mu, &cost, &viol);
+    st = factor_damped(ric, curv_on ? nu : NULL, &mu, &cost, &viol);
     sum->factorisations++;
     if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu, &pd);
     if (st == MOCAP_SINGULAR) {
@@ -351,7 +361,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     double ta = now_s();
     if (ric) {
       if (!have_factor) {
-        st = factor_damped(ric, &mu, &cost, &viol);
+        st = factor_damped(ric, curv_on ? nu : NULL, &mu, &cost, &viol);
         sum->factorisations++;
       }
       if (st == MOCAP_OK) st = mocap__kkt_riccati_step(ric, dx, nu_new);
@@ -368,6 +378,14 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     }
     double step, rstep;
     step_norms_of(p, &L, dx, &step, &rstep);
+    if (curv) {
+      double dn = 0.0, nm = 0.0;
+      for (size_t i = 0; i < L.n_con; ++i) {
+        dn = fmax(dn, fabs(nu_new[i] - nu[i]));
+        nm = fmax(nm, fabs(nu_new[i]));
+      }
+      curv_on = nm > 0.0 && dn <= MOCAP_GN_CURVATURE_SETTLED * nm;
+    }
     sum->iterations = it;
     sum->final_step_norm = step;
     if (viol <= opt.constraint_tol &&
@@ -401,7 +419,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
          * of the way along it (docs/accuracy.md). factor_damped raises it
          * again if the factorisation is still singular. */
         mu = fmax(opt.damping, mu * MOCAP_GN_DAMPING_DECREASE);
-        st = factor_damped(ric, &mu, &cost_new, &viol_new);
+        st = factor_damped(ric, curv_on ? nu_try : NULL, &mu, &cost_new, &viol_new);
         sum->factorisations++;
         if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
         have_factor = st == MOCAP_OK;
@@ -425,7 +443,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
           double c_unused, v_unused;
           soc_swap(p, soc_w, soc_e, 1);
           if (ric) {
-            sc = factor_damped(ric, &mu, &c_unused, &v_unused);
+            sc = factor_damped(ric, curv_on ? nu : NULL, &mu, &c_unused, &v_unused);
             if (sc == MOCAP_OK) sc = mocap__kkt_riccati_step(ric, soc_dx, soc_nu);
           } else {
             sc = mocap__kkt_cholmod_solve(chol, mu, soc_dx, soc_nu, &c_unused, &v_unused);
@@ -438,7 +456,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
           retract(&w, soc_dx, 1.0);
           for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu_new[i] + soc_nu[i];
           if (ric) {
-            sc = factor_damped(ric, &mu, &cost_new, &viol_new);
+            sc = factor_damped(ric, curv_on ? nu_try : NULL, &mu, &cost_new, &viol_new);
             sum->factorisations++;
             if (sc == MOCAP_OK) sc = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
           } else {
@@ -470,6 +488,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       break;
     }
     memcpy(nu, nu_try, L.n_con * sizeof *nu);
+    if (s < 1.0) curv_on = 0; /* a refused full step: plain Gauss-Newton until the multipliers settle again */
     pd = pd_new;
     prev_cost = cost;
     sum->iterations = it + 1;

@@ -65,6 +65,14 @@
 #endif
 
 enum { K_CONST = 0, K_X = 1, K_L = 2, K_B = 3 };
+enum { CURV_PROBE = 0, CURV_ON = 1, CURV_OFF = 2 };
+
+/* A constraint term's curvature is added only if, at its first evaluation,
+ * some diagonal entry of it is at least this fraction of the cost's
+ * curvature there (acc_constraint). */
+#ifndef MOCAP__RICCATI_CURVATURE_WEAK
+#define MOCAP__RICCATI_CURVATURE_WEAK 0.1
+#endif
 
 typedef struct {
   int kind, stage, off, size; /* size = tangent size */
@@ -113,6 +121,13 @@ struct mocap__kkt_riccati {
   double *ck, *store;
   int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
+  double *nucur;               /* n_con: the multipliers of the constraint curvature (set_multipliers) */
+  unsigned *linear;            /* per constraint term: its blocks that enter linearly (mocap__term_curvature) */
+  /* per constraint term: whether its curvature is added from the next
+   * factorisation on (CURV_PROBE: not yet known), and whether it was in the
+   * last one (what a chunk's re-factorisation repeats) */
+  unsigned char *cnext, *cused;
+  int curv;                    /* add the constraint curvature to H_ll */
   size_t bytes;
   int factored;
   double t_asm, t_lin;
@@ -138,6 +153,10 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->slot);
   free(k->con_order);
   free(k->con_start);
+  free(k->nucur);
+  free(k->linear);
+  free(k->cnext);
+  free(k->cused);
   free(k->res_order);
   free(k->res_start);
   free(k->con_stage);
@@ -621,8 +640,15 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
     if (need > max_term) max_term = need;
   }
   k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
+  k->nucur = malloc((L->n_con + 1) * sizeof *k->nucur);
+  k->linear = malloc((p->n_con + 1) * sizeof *k->linear);
+  k->cnext = malloc(p->n_con + 1);
+  k->cused = calloc(p->n_con + 1, 1);
+  for (size_t c = 0; k->linear && c < p->n_con; ++c) k->linear[c] = MOCAP__CURVATURE_PROBE;
+  if (k->cnext) memset(k->cnext, CURV_PROBE, p->n_con + 1);
   if (!k->mpool || !k->rpool || !k->ck || !k->xoff || !k->xsol || !k->lsol || !k->glo || !k->nusol || !k->Hbb ||
-      !k->gb || !k->gbf || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp || !k->scratch)
+      !k->gb || !k->gbf || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp || !k->scratch ||
+      !k->nucur || !k->linear || !k->cnext || !k->cused)
     goto nomem;
   size_t xo = 0;
   for (int t = 0; t < S; ++t) {
@@ -694,6 +720,31 @@ static void zero_stage(mocap__kkt_riccati *k, int t) {
   memset(s->gx, 0, (size_t)(s->c + s->nc - s->gx) * sizeof *s->gx);
 }
 
+/* Adds Ji^T Jj (m rows; block i's and block j's columns) to the stage
+ * matrices the pair (si, sj) belongs to; the transposed pairs are implied. */
+static void acc_pair(mocap__kkt_riccati *k, const slot_t *si, const slot_t *sj, const double *Ji, const double *Jj, int m) {
+  stage_t *s = si->kind == K_B ? NULL : &k->st[si->stage];
+  switch (si->kind * 4 + sj->kind) {
+    case K_X * 4 + K_X:
+      if (si->stage == sj->stage) {
+        if (si->off >= sj->off) add_jtj(s->Hxx, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+      } else if (si->stage + 1 == sj->stage) {
+        add_jtj(s->C, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+      }
+      break;
+    case K_L * 4 + K_L:
+      if (si->off >= sj->off) add_jtj(s->Hll, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+      break;
+    case K_L * 4 + K_X: add_jtj(s->Hlx, s->nl, si->off, sj->lxoff, Ji, si->size, Jj, sj->size, m); break;
+    case K_L * 4 + K_B: add_jtj(s->Hlb, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
+    case K_X * 4 + K_B: add_jtj(s->Hxb, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
+    case K_B * 4 + K_B:
+      if (!k->recompute && si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
+      break;
+    default: break; /* the transposed pairs are implied */
+  }
+}
+
 /* Accumulates residual term n: -J^T r and J^T J. */
 static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
   const mocap_problem *p = k->p;
@@ -714,27 +765,7 @@ static int acc_residual(mocap__kkt_riccati *k, size_t n, double *cost) {
     else if (!k->recompute) add_jtr(k->gb, si->off, J[i], si->size, r, m);
     for (int j = 0; j < t->n_blocks; ++j) {
       const slot_t *sj = &k->slot[bl[j]];
-      if (sj->kind == K_CONST) continue;
-      const double *Ji = J[i], *Jj = J[j];
-      switch (si->kind * 4 + sj->kind) {
-        case K_X * 4 + K_X:
-          if (si->stage == sj->stage) {
-            if (si->off >= sj->off) add_jtj(s->Hxx, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-          } else if (si->stage + 1 == sj->stage) {
-            add_jtj(s->C, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-          }
-          break;
-        case K_L * 4 + K_L:
-          if (si->off >= sj->off) add_jtj(s->Hll, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-          break;
-        case K_L * 4 + K_X: add_jtj(s->Hlx, s->nl, si->off, sj->lxoff, Ji, si->size, Jj, sj->size, m); break;
-        case K_L * 4 + K_B: add_jtj(s->Hlb, s->nl, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
-        case K_X * 4 + K_B: add_jtj(s->Hxb, s->nx, si->off, sj->off, Ji, si->size, Jj, sj->size, m); break;
-        case K_B * 4 + K_B:
-          if (!k->recompute && si->off >= sj->off) add_jtj(k->Hbb, k->nb, si->off, sj->off, Ji, si->size, Jj, sj->size, m);
-          break;
-        default: break; /* the transposed pairs are implied */
-      }
+      if (sj->kind != K_CONST) acc_pair(k, si, sj, J[i], J[j], m);
     }
   }
   return MOCAP_OK;
@@ -761,6 +792,46 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
     for (int a = 0; a < t->n_res; ++a)
       for (int b = 0; b < si->size; ++b)
         s->A[(size_t)(si->off + b) * (size_t)s->nc + (size_t)(row0 + a)] += J[i][a * si->size + b];
+  }
+  /* The constraint curvature sum_a nu_a grad^2 c_a (problem_internal.h)
+   * joins the Gauss-Newton matrix: H_ll is then the Hessian of the
+   * Lagrangian in the constraints' blocks (the local blocks of one stage,
+   * create), and the step Newton's on the KKT conditions. A term whose
+   * curvature is weak next to the cost's curvature in its blocks (diagonal
+   * ratio below MOCAP__RICCATI_CURVATURE_WEAK at its first evaluation: a
+   * plain Gauss-Newton step errs there by about that ratio) is left out from
+   * then on: its differences would cost an assembly's worth of callbacks for
+   * nothing (the lower body's joints: every segment has its sensor). The
+   * re-factorisation of a chunk repeats the last factorisation's choices. */
+  const int use = k->recompute ? k->cused[n] : (k->curv && k->cnext[n] != CURV_OFF);
+  if (!k->recompute) k->cused[n] = (unsigned char)use;
+  if (use) {
+    double K[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX], E[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX],
+        Kj[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX];
+    const int nk = mocap__term_curvature(p, t, k->nucur + k->L->con_off[n], K, &k->linear[n]);
+    if (nk < 0) return MOCAP_E_INVALID;
+    double ratio = 0.0;
+    for (int i = 0, oi = 0; nk > 0 && i < t->n_blocks; ++i) {
+      const slot_t *si = &k->slot[bl[i]];
+      if (si->kind == K_CONST) continue;
+      for (int a = 0; a < si->size; ++a) {
+        const double kd = fabs(K[(oi + a) * nk + oi + a]), hd = s->Hll[(size_t)(si->off + a) * (size_t)s->nl + si->off + a];
+        if (kd > 0.0) ratio = fmax(ratio, hd > 0.0 ? kd / hd : INFINITY);
+      }
+      memset(E, 0, (size_t)nk * (size_t)si->size * sizeof *E);
+      for (int a = 0; a < si->size; ++a) E[(oi + a) * si->size + a] = 1.0;
+      for (int j = 0, oj = 0; j < t->n_blocks; ++j) {
+        const slot_t *sj = &k->slot[bl[j]];
+        if (sj->kind == K_CONST) continue;
+        for (int r = 0; r < nk; ++r)
+          for (int b = 0; b < sj->size; ++b) Kj[r * sj->size + b] = K[r * nk + oj + b];
+        acc_pair(k, si, sj, E, Kj, nk);
+        oj += sj->size;
+      }
+      oi += si->size;
+    }
+    if (!k->recompute && nk > 0 && k->cnext[n] == CURV_PROBE)
+      k->cnext[n] = ratio >= MOCAP__RICCATI_CURVATURE_WEAK ? CURV_ON : CURV_OFF;
   }
   return MOCAP_OK;
 }
@@ -1243,6 +1314,11 @@ int mocap__kkt_riccati_pd_norm(const mocap__kkt_riccati *k, const double *nu, do
   }
   *out = sqrt(sq);
   return isfinite(*out) ? MOCAP_OK : MOCAP_NAN;
+}
+
+void mocap__kkt_riccati_set_multipliers(mocap__kkt_riccati *k, const double *nu) {
+  k->curv = nu != NULL;
+  if (nu) memcpy(k->nucur, nu, k->L->n_con * sizeof *nu);
 }
 
 int mocap__kkt_riccati_step(mocap__kkt_riccati *k, double *dx, double *nu) {

@@ -23,6 +23,10 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
                                      mocap__kkt_riccati **out);
 /* Stages per chunk: the number of stages when every factor is kept. */
 int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k);
+/* The multipliers (n_con, copied) whose constraint curvature
+ * sum nu_a grad^2 c_a the next factorisations add to H (the Hessian of the
+ * Lagrangian in the constrained blocks); NULL: none (plain Gauss-Newton). */
+void mocap__kkt_riccati_set_multipliers(mocap__kkt_riccati *k, const double *nu);
 /* Assembles H, g, A, c at the current values and factorises; also returns
  * the cost and the largest |c| there. */
 int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, double *max_violation);
