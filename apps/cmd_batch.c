@@ -24,14 +24,19 @@
 #include "batch.h"
 #include "solve_job.h"
 
-/* Memory of one solve (docs/batch.md): the peak RSS of `mocap solve` grows
- * with the optimisation steps (samples at the solve rate) and, per step,
- * with n = sensors + segments of the body as a n + b n^2 (the Riccati
- * stages hold dense blocks). Fitted to lower_body (n = 14, 143 kB per step)
- * and full_body (n = 40, 934 kB per step), 150 to 2400 steps, rounded up. */
-#define BATCH_BYTES_PER_STEP_N 3277.0   /* a: bytes per step per sensor or segment */
-#define BATCH_BYTES_PER_STEP_N2 532.0   /* b: bytes per step per (sensor or segment)^2 */
-#define BATCH_BYTES_BASE (12.0 * 1024 * 1024) /* per solve, independent of its size */
+/* Memory of one solve (docs/batch.md): the peak RSS of `mocap solve` (gn,
+ * Riccati back end) grows with the optimisation steps (samples at the solve
+ * rate) and, per step, with n = sensors + segments of the body: the problem,
+ * the estimator and the solver's vectors as a n, and the Riccati back end's
+ * store of the stages' factors as s n + b n^2, capped at its budget
+ * (MOCAP_GN_RICCATI_FACTOR_BUDGET; beyond it the factors are re-computed in
+ * chunks). Fitted to lower_body (n = 14: 19.6 + 65 kB per step) and
+ * full_body (n = 40: 56 + 456 kB per step), 151 to 7201 steps, rounded
+ * up. */
+#define BATCH_BYTES_PER_STEP_N 1550.0   /* a: bytes per step per sensor or segment */
+#define BATCH_STORE_PER_STEP_N 1004.0   /* s: store bytes per step per sensor or segment */
+#define BATCH_STORE_PER_STEP_N2 260.0   /* b: store bytes per step per (sensor or segment)^2 */
+#define BATCH_BYTES_BASE (14.0 * 1024 * 1024) /* per solve, independent of its size */
 /* The pipe of a worker process (--worker-fd). */
 #define BATCH_WORKER_FD 3
 /* Where the --max-memory cap defaults to none. */
@@ -315,7 +320,8 @@ static double estimate_bytes(const batch_item *it, const app_solve_settings *set
   if (mocap_recording_sidecars(it->recording, NULL, js, sizeof js, &err) == MOCAP_OK) imu = json_rate(js);
   double rows = lines > 1 ? (double)(lines - 1) : 0;
   double steps = imu > 0 ? rows * set->eo.rate_hz / imu + 1 : rows;
-  return BATCH_BYTES_BASE + steps * (BATCH_BYTES_PER_STEP_N * nodes + BATCH_BYTES_PER_STEP_N2 * nodes * nodes);
+  double store = steps * (BATCH_STORE_PER_STEP_N * nodes + BATCH_STORE_PER_STEP_N2 * nodes * nodes);
+  return BATCH_BYTES_BASE + steps * BATCH_BYTES_PER_STEP_N * nodes + fmin(store, (double)MOCAP_GN_RICCATI_FACTOR_BUDGET);
 }
 
 /* The solve of one recording in a process of its own: `mocap batch` starts
@@ -474,7 +480,7 @@ static void run_one(batch *b, size_t t) {
     return;
   }
   if (app_verbosity > 1)
-    fprintf(stderr, "batch: start %s (estimate %.1f MB, %.1f MB in use by %d running)\n", it->name, est / 1048576.0,
+    fprintf(stderr, "batch: start %s (estimate %.1f MiB, %.1f MiB in use by %d running)\n", it->name, est / 1048576.0,
             b->used_bytes / 1048576.0, b->running);
   b->used_bytes += est;
   b->running++;

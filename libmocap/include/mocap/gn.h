@@ -38,6 +38,10 @@ typedef enum mocap_gn_linear_solver {
 } mocap_gn_linear_solver;
 
 #define MOCAP_GN_DEFAULT_MAX_ITERATIONS 50
+/* The Riccati back end keeps every stage's factors while they fit in this
+ * many bytes; beyond it, chunks with checkpoints, re-factorised in the step
+ * pass (docs/solver.md, "Memory"). */
+#define MOCAP_GN_RICCATI_FACTOR_BUDGET ((size_t)768 << 20)
 #define MOCAP_GN_DEFAULT_CONSTRAINT_TOL 1e-9  /* in the constraints' units (m) */
 #define MOCAP_GN_DEFAULT_STEP_TOL 1e-4        /* largest |dx| component (m, m/s, rad) of the last step */
 #define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-8    /* |cost change| / cost of the last step, with feasibility */

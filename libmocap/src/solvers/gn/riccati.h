@@ -7,6 +7,7 @@
 #ifndef MOCAP__RICCATI_H
 #define MOCAP__RICCATI_H
 
+#include "mocap/gn.h"
 #include "solvers/gn/layout.h"
 
 typedef struct mocap__kkt_riccati mocap__kkt_riccati;
@@ -14,7 +15,7 @@ typedef struct mocap__kkt_riccati mocap__kkt_riccati;
 /* Bytes of stage buffers kept before the back end switches to chunks with
  * checkpoints (riccati.c: every factor is kept when all stages fit; otherwise
  * each step re-factorises all but the last chunk once). */
-#define MOCAP__RICCATI_DEFAULT_BUDGET ((size_t)768 << 20)
+#define MOCAP__RICCATI_DEFAULT_BUDGET MOCAP_GN_RICCATI_FACTOR_BUDGET
 
 /* MOCAP_E_UNSUPPORTED when the problem lacks the stage structure. */
 int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out);
