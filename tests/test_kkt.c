@@ -871,6 +871,8 @@ START_TEST(test_riccati_chunks_curvature) {
   mocap__layout L;
   ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
   mocap__kkt_riccati *full = NULL, *ch = NULL, *plain = NULL;
+  mocap__kkt_cholmod *chol = NULL;
+  ck_assert_int_eq(mocap__kkt_cholmod_create(p, &L, &chol), MOCAP_OK);
   ck_assert_int_eq(mocap__kkt_riccati_create(p, &L, &full), MOCAP_OK);
   ck_assert_int_eq(mocap__kkt_riccati_create(p, &L, &plain), MOCAP_OK);
   ck_assert_int_eq(mocap__kkt_riccati_create_budget(p, &L, 1, &ch), MOCAP_OK);
@@ -879,6 +881,7 @@ START_TEST(test_riccati_chunks_curvature) {
   double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
   double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
   double *dxp = calloc(nv, sizeof *dxp), *nup = calloc(nc + 1, sizeof *nup);
+  double *dxc = calloc(nv, sizeof *dxc), *nuc = calloc(nc + 1, sizeof *nuc);
   double c0, v0, c1, v1;
   const double reg = 1e-9;
   /* Two plain steps give multipliers near the solution's. */
@@ -890,11 +893,14 @@ START_TEST(test_riccati_chunks_curvature) {
   for (int it = 0; it < 3; ++it) {
     mocap__kkt_riccati_set_multipliers(full, nu0);
     mocap__kkt_riccati_set_multipliers(ch, nu0);
+    mocap__kkt_cholmod_set_multipliers(chol, nu0);
+    ck_assert_int_eq(mocap__kkt_cholmod_solve(chol, reg, dxc, nuc, &c1, &v1), MOCAP_OK);
     ck_assert_int_eq(mocap__kkt_riccati_solve(plain, reg, dxp, nup, &c1, &v1), MOCAP_OK);
     ck_assert_int_eq(mocap__kkt_riccati_solve(ch, reg, dx1, nu1, &c1, &v1), MOCAP_OK);
     ck_assert_int_eq(mocap__kkt_riccati_solve(full, reg, dx0, nu0, &c0, &v0), MOCAP_OK);
-    double mx = 0, mn = 0, md = 0, mdn = 0, mc = 0;
+    double mx = 0, mn = 0, md = 0, mdn = 0, mc = 0, mch = 0;
     for (size_t i = 0; i < nv; ++i) {
+      mch = fmax(mch, fabs(dxc[i] - dx0[i]));
       mx = fmax(mx, fabs(dx0[i]));
       md = fmax(md, fabs(dx1[i] - dx0[i]));
       mc = fmax(mc, fabs(dxp[i] - dx0[i]));
@@ -903,8 +909,10 @@ START_TEST(test_riccati_chunks_curvature) {
       mn = fmax(mn, fabs(nu0[i]));
       mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
     }
-    printf("curvature, step %d: |dx| %.3e, chunked diff %.3e (nu %.3e), plain Gauss-Newton's step differs by %.3e\n", it, mx,
-           md, mdn, mc);
+    printf("curvature, step %d: |dx| %.3e, chunked diff %.3e (nu %.3e), cholmod diff %.3e, plain Gauss-Newton's step "
+           "differs by %.3e\n",
+           it, mx, md, mdn, mch, mc);
+    ck_assert_double_le(mch, 1e-6 * fmax(1e-3, mx)); /* CHOLMOD adds the same curvature */
     ck_assert_double_le(md, 1e-12 * fmax(1.0, mx));
     ck_assert_double_le(mdn, 1e-12 * fmax(1.0, mn));
     ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
@@ -912,7 +920,8 @@ START_TEST(test_riccati_chunks_curvature) {
     apply_step(p, &L, dx0);
   }
   ck_assert_double_gt(worst_change, 1e-6);
-  free(dx0), free(nu0), free(dx1), free(nu1), free(dxp), free(nup);
+  free(dx0), free(nu0), free(dx1), free(nu1), free(dxp), free(nup), free(dxc), free(nuc);
+  mocap__kkt_cholmod_destroy(&chol);
   mocap__kkt_riccati_destroy(&ch);
   mocap__kkt_riccati_destroy(&full);
   mocap__kkt_riccati_destroy(&plain);

@@ -99,7 +99,7 @@ typedef struct mocap_gn_options {
    * in the constrained blocks (the joint constraints' segment orientations):
    * without it the convergence is linear once the cost is met, at a rate set
    * by how much the multipliers' curvature weighs against the cost's there
-   * (docs/solver.md). Riccati back end only; default on. */
+   * (docs/solver.md). Both back ends; default on. */
   int constraint_curvature;
   mocap_gn_linear_solver linear_solver;
   mocap_gn_callback callback;   /* may be NULL */

@@ -367,6 +367,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       if (st == MOCAP_OK) st = mocap__kkt_riccati_step(ric, dx, nu_new);
       have_factor = 0;
     } else {
+      mocap__kkt_cholmod_set_multipliers(chol, curv_on ? nu : NULL);
       st = mocap__kkt_cholmod_solve(chol, mu, dx, nu_new, &cost, &viol);
       sum->factorisations++;
     }
@@ -446,6 +447,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
             sc = factor_damped(ric, curv_on ? nu : NULL, &mu, &c_unused, &v_unused);
             if (sc == MOCAP_OK) sc = mocap__kkt_riccati_step(ric, soc_dx, soc_nu);
           } else {
+            mocap__kkt_cholmod_set_multipliers(chol, curv_on ? nu : NULL);
             sc = mocap__kkt_cholmod_solve(chol, mu, soc_dx, soc_nu, &c_unused, &v_unused);
           }
           soc_swap(p, soc_w, soc_e, 0);

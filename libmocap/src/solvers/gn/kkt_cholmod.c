@@ -80,7 +80,10 @@ struct mocap__kkt_cholmod {
    * con_map_at[t], the position of block i in its rows' columns (-1 if
    * constant). */
   int *res_map;
-  size_t *res_map_at;
+  size_t *res_map_at;        /* residual terms, then constraint terms (n_res + t) */
+  double *nucur;             /* n_con: the multipliers of the constraint curvature (set_multipliers) */
+  int curv;                  /* add the constraint curvature to H */
+  mocap__curvature_state *cstate; /* per constraint term */
   int *con_map;
   size_t *con_map_at;
   double *J;                /* tangent Jacobians of one term, block after block */
@@ -123,8 +126,9 @@ static int nbr_build(const mocap_problem *p, const mocap__layout *L, nbr_lists *
   N->tot = calloc(nb ? nb : 1, sizeof *N->tot);
   N->idx = N->pre = NULL;
   if (!N->at || !N->len || !N->tot) return MOCAP_E_NOMEM;
-  for (size_t t = 0; t < p->n_res; ++t) {
-    const mocap__term *T = &p->res[t];
+  /* The constraint terms too: their curvature (solve) joins H. */
+  for (size_t t = 0; t < p->n_res + p->n_con; ++t) {
+    const mocap__term *T = t < p->n_res ? &p->res[t] : &p->con[t - p->n_res];
     const int *bl = mocap__term_blocks(p, T);
     for (int i = 0; i < T->n_blocks; ++i) {
       if (L->var_off[bl[i]] < 0) continue;
@@ -141,8 +145,8 @@ static int nbr_build(const mocap_problem *p, const mocap__layout *L, nbr_lists *
     return MOCAP_E_NOMEM;
   }
   memcpy(fill, N->at, nb * sizeof *fill);
-  for (size_t t = 0; t < p->n_res; ++t) {
-    const mocap__term *T = &p->res[t];
+  for (size_t t = 0; t < p->n_res + p->n_con; ++t) {
+    const mocap__term *T = t < p->n_res ? &p->res[t] : &p->con[t - p->n_res];
     const int *bl = mocap__term_blocks(p, T);
     for (int i = 0; i < T->n_blocks; ++i) {
       if (L->var_off[bl[i]] < 0) continue;
@@ -303,13 +307,14 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
     for (int i = 0; i < T->n_blocks; ++i) ts += (size_t)p->blocks[bl[i]].tsize;
     if ((size_t)T->n_res > max_res) max_res = (size_t)T->n_res;
     if ((size_t)T->n_res * ts > max_J) max_J = (size_t)T->n_res * ts;
-    if (t < p->n_res)
-      res_map_n += (size_t)T->n_blocks * (size_t)T->n_blocks;
-    else
-      con_map_n += (size_t)T->n_blocks;
+    res_map_n += (size_t)T->n_blocks * (size_t)T->n_blocks;
+    if (t >= p->n_res) con_map_n += (size_t)T->n_blocks;
   }
   k->res_map = malloc((res_map_n ? res_map_n : 1) * sizeof *k->res_map);
-  k->res_map_at = malloc((p->n_res ? p->n_res : 1) * sizeof *k->res_map_at);
+  k->res_map_at = malloc((p->n_res + p->n_con + 1) * sizeof *k->res_map_at);
+  k->nucur = malloc((k->n_con + 1) * sizeof *k->nucur);
+  k->cstate = malloc((p->n_con + 1) * sizeof *k->cstate);
+  for (size_t c = 0; k->cstate && c < p->n_con; ++c) k->cstate[c] = MOCAP__CURVATURE_STATE_INIT;
   k->con_map = malloc((con_map_n ? con_map_n : 1) * sizeof *k->con_map);
   k->con_map_at = malloc((p->n_con ? p->n_con : 1) * sizeof *k->con_map_at);
   k->J = malloc(max_J * sizeof *k->J);
@@ -320,7 +325,7 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   k->sol = malloc((k->n ? k->n : 1) * sizeof *k->sol);
   k->y = malloc((k->n ? k->n : 1) * sizeof *k->y);
   k->res = malloc((k->n ? k->n : 1) * sizeof *k->res);
-  if (!k->res_map || !k->res_map_at || !k->con_map || !k->con_map_at || !k->J || !k->JT || !k->scratch || !k->r ||
+  if (!k->res_map || !k->res_map_at || !k->nucur || !k->cstate || !k->con_map || !k->con_map_at || !k->J || !k->JT || !k->scratch || !k->r ||
       !k->rhs || !k->sol || !k->y || !k->res)
     return kkt_fail(k, &N, MOCAP_E_NOMEM);
 
@@ -330,10 +335,10 @@ int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mo
   k->cc.final_ll = 0;           /* keep LDL^T: K is indefinite */
   k->cc.supernodal = CHOLMOD_SIMPLICIAL; /* supernodal is LL^T only */
 
-  /* The residual terms' maps. */
+  /* The residual terms' maps, then the constraint terms' (their curvature). */
   size_t rm = 0;
-  for (size_t t = 0; t < p->n_res; ++t) {
-    const mocap__term *T = &p->res[t];
+  for (size_t t = 0; t < p->n_res + p->n_con; ++t) {
+    const mocap__term *T = t < p->n_res ? &p->res[t] : &p->con[t - p->n_res];
     const int *bl = mocap__term_blocks(p, T);
     int nb = T->n_blocks;
     k->res_map_at[t] = rm;
@@ -423,6 +428,8 @@ void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **kp) {
   free(k->newpos);
   free(k->res_map);
   free(k->res_map_at);
+  free(k->nucur);
+  free(k->cstate);
   free(k->con_map);
   free(k->con_map_at);
   free(k->J);
@@ -495,6 +502,13 @@ static void ldl_solve(const cholmod_factor *F, double *y) {
     for (int q = Lp[j] + 1; q < Lp[j] + Lnz[j]; ++q) yj -= Lx[q] * y[Li[q]];
     y[j] = yj;
   }
+}
+
+static const double *nu_curv(const mocap__kkt_cholmod *k, size_t t) { return k->nucur + k->L->con_off[t]; }
+
+void mocap__kkt_cholmod_set_multipliers(mocap__kkt_cholmod *k, const double *nu) {
+  k->curv = nu != NULL && k->n_con > 0;
+  if (k->curv) memcpy(k->nucur, nu, k->n_con * sizeof *nu);
 }
 
 int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, double *nu, double *cost,
@@ -585,6 +599,38 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
         for (int c = 0; c < ti; ++c) {
           col[c] = a[c];
           an = KKT_MAX(an, fabs(a[c]));
+        }
+      }
+    }
+  }
+  /* The constraint curvature sum_a nu_a grad^2 c_a (problem_internal.h:
+   * weak terms are left out after their first evaluation), on H's upper
+   * triangle through the constraint terms' block maps. */
+  for (size_t t = 0; k->curv && finite && t < p->n_con; ++t) {
+    const mocap__term *T = &p->con[t];
+    const int *bl = mocap__term_blocks(p, T);
+    const int nb = T->n_blocks;
+    double K[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX], hd[MOCAP__CURVATURE_MAX];
+    int ko[MOCAP_PROBLEM_MAX_TERM_BLOCKS], nh = 0;
+    for (int i = 0; i < nb; ++i) {
+      const int oi = L->var_off[bl[i]];
+      ko[i] = nh;
+      for (int a = 0; oi >= 0 && a < p->blocks[bl[i]].tsize && nh < MOCAP__CURVATURE_MAX; ++a)
+        hd[nh++] = k->Kx[k->Kp[oi + a + 1] - 1];
+    }
+    const int nk = mocap__term_curvature_gated(p, T, nu_curv(k, t), K, &k->cstate[t], hd);
+    if (nk < 0) return MOCAP_E_INVALID;
+    const int *map = k->res_map + k->res_map_at[p->n_res + t];
+    for (int j = 0; nk > 0 && j < nb; ++j) {
+      const int oj = L->var_off[bl[j]], tj = p->blocks[bl[j]].tsize;
+      if (oj < 0) continue;
+      for (int i = 0; i < nb; ++i) {
+        const int rp = map[i * nb + j], ti = p->blocks[bl[i]].tsize;
+        if (rp < 0) continue;
+        for (int c = 0; c < tj; ++c) {
+          double *col = k->Kx + k->Kp[oj + c] + rp;
+          const int rmax = i == j ? c + 1 : ti;
+          for (int r = 0; r < rmax; ++r) col[r] += K[(ko[i] + r) * nk + ko[j] + c];
         }
       }
     }

@@ -33,6 +33,10 @@ typedef struct mocap__kkt_cholmod mocap__kkt_cholmod;
 int mocap__kkt_cholmod_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_cholmod **out);
 int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, double *nu, double *cost,
                              double *max_violation);
+/* The multipliers (n_con, copied) whose constraint curvature sum nu_a
+ * grad^2 c_a the next solves add to H, as the Riccati back end does
+ * (riccati.h); NULL: none (plain Gauss-Newton). */
+void mocap__kkt_cholmod_set_multipliers(mocap__kkt_cholmod *k, const double *nu);
 void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **k);
 
 #endif

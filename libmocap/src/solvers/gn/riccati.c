@@ -65,14 +65,7 @@
 #endif
 
 enum { K_CONST = 0, K_X = 1, K_L = 2, K_B = 3 };
-enum { CURV_PROBE = 0, CURV_ON = 1, CURV_OFF = 2 };
 
-/* A constraint term's curvature is added only if, at its first evaluation,
- * some diagonal entry of it is at least this fraction of the cost's
- * curvature there (acc_constraint). */
-#ifndef MOCAP__RICCATI_CURVATURE_WEAK
-#define MOCAP__RICCATI_CURVATURE_WEAK 0.1
-#endif
 
 typedef struct {
   int kind, stage, off, size; /* size = tangent size */
@@ -122,11 +115,11 @@ struct mocap__kkt_riccati {
   int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   double *nucur;               /* n_con: the multipliers of the constraint curvature (set_multipliers) */
-  unsigned *linear;            /* per constraint term: its blocks that enter linearly (mocap__term_curvature) */
-  /* per constraint term: whether its curvature is added from the next
-   * factorisation on (CURV_PROBE: not yet known), and whether it was in the
-   * last one (what a chunk's re-factorisation repeats) */
-  unsigned char *cnext, *cused;
+  /* per constraint term: its curvature state (problem_internal.h), and
+   * whether its curvature was in the last factorisation (what a chunk's
+   * re-factorisation repeats) */
+  mocap__curvature_state *cstate;
+  unsigned char *cused;
   int curv;                    /* add the constraint curvature to H_ll */
   size_t bytes;
   int factored;
@@ -154,8 +147,7 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->con_order);
   free(k->con_start);
   free(k->nucur);
-  free(k->linear);
-  free(k->cnext);
+  free(k->cstate);
   free(k->cused);
   free(k->res_order);
   free(k->res_start);
@@ -641,14 +633,12 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
   }
   k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
   k->nucur = malloc((L->n_con + 1) * sizeof *k->nucur);
-  k->linear = malloc((p->n_con + 1) * sizeof *k->linear);
-  k->cnext = malloc(p->n_con + 1);
+  k->cstate = malloc((p->n_con + 1) * sizeof *k->cstate);
   k->cused = calloc(p->n_con + 1, 1);
-  for (size_t c = 0; k->linear && c < p->n_con; ++c) k->linear[c] = MOCAP__CURVATURE_PROBE;
-  if (k->cnext) memset(k->cnext, CURV_PROBE, p->n_con + 1);
+  for (size_t c = 0; k->cstate && c < p->n_con; ++c) k->cstate[c] = MOCAP__CURVATURE_STATE_INIT;
   if (!k->mpool || !k->rpool || !k->ck || !k->xoff || !k->xsol || !k->lsol || !k->glo || !k->nusol || !k->Hbb ||
       !k->gb || !k->gbf || !k->db || !k->T1 || !k->T2 || !k->T3 || !k->tmp || !k->scratch ||
-      !k->nucur || !k->linear || !k->cnext || !k->cused)
+      !k->nucur || !k->cstate || !k->cused)
     goto nomem;
   size_t xo = 0;
   for (int t = 0; t < S; ++t) {
@@ -793,31 +783,34 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
       for (int b = 0; b < si->size; ++b)
         s->A[(size_t)(si->off + b) * (size_t)s->nc + (size_t)(row0 + a)] += J[i][a * si->size + b];
   }
-  /* The constraint curvature sum_a nu_a grad^2 c_a (problem_internal.h)
-   * joins the Gauss-Newton matrix: H_ll is then the Hessian of the
-   * Lagrangian in the constraints' blocks (the local blocks of one stage,
-   * create), and the step Newton's on the KKT conditions. A term whose
-   * curvature is weak next to the cost's curvature in its blocks (diagonal
-   * ratio below MOCAP__RICCATI_CURVATURE_WEAK at its first evaluation: a
-   * plain Gauss-Newton step errs there by about that ratio) is left out from
-   * then on: its differences would cost an assembly's worth of callbacks for
-   * nothing (the lower body's joints: every segment has its sensor). The
-   * re-factorisation of a chunk repeats the last factorisation's choices. */
-  const int use = k->recompute ? k->cused[n] : (k->curv && k->cnext[n] != CURV_OFF);
-  if (!k->recompute) k->cused[n] = (unsigned char)use;
+  /* The constraint curvature sum_a nu_a grad^2 c_a (problem_internal.h:
+   * weak terms are left out after their first evaluation) joins the
+   * Gauss-Newton matrix: H_ll is then the Hessian of the Lagrangian in the
+   * constraints' blocks (the local blocks of one stage, create), and the step
+   * Newton's on the KKT conditions. Its block (i, j) is E_i^T K_j, E_i the
+   * identity rows of block i. The re-factorisation of a chunk repeats the
+   * last factorisation's choices. */
+  const int use = k->recompute ? k->cused[n] : (k->curv && k->cstate[n].next != 2);
   if (use) {
     double K[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX], E[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX],
-        Kj[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX];
-    const int nk = mocap__term_curvature(p, t, k->nucur + k->L->con_off[n], K, &k->linear[n]);
+        Kj[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX], hd[MOCAP__CURVATURE_MAX];
+    int nh = 0;
+    for (int i = 0; i < t->n_blocks; ++i) {
+      const slot_t *si = &k->slot[bl[i]];
+      for (int a = 0; si->kind != K_CONST && a < si->size && nh < MOCAP__CURVATURE_MAX; ++a)
+        hd[nh++] = s->Hll[(size_t)(si->off + a) * (size_t)s->nl + si->off + a];
+    }
+    mocap__curvature_state cs = k->cstate[n];
+    if (k->recompute) cs.next = 1; /* repeat what the last factorisation added */
+    const int nk = mocap__term_curvature_gated(p, t, k->nucur + k->L->con_off[n], K, &cs, hd);
     if (nk < 0) return MOCAP_E_INVALID;
-    double ratio = 0.0;
+    if (!k->recompute) {
+      k->cstate[n] = cs;
+      k->cused[n] = nk > 0;
+    }
     for (int i = 0, oi = 0; nk > 0 && i < t->n_blocks; ++i) {
       const slot_t *si = &k->slot[bl[i]];
       if (si->kind == K_CONST) continue;
-      for (int a = 0; a < si->size; ++a) {
-        const double kd = fabs(K[(oi + a) * nk + oi + a]), hd = s->Hll[(size_t)(si->off + a) * (size_t)s->nl + si->off + a];
-        if (kd > 0.0) ratio = fmax(ratio, hd > 0.0 ? kd / hd : INFINITY);
-      }
       memset(E, 0, (size_t)nk * (size_t)si->size * sizeof *E);
       for (int a = 0; a < si->size; ++a) E[(oi + a) * si->size + a] = 1.0;
       for (int j = 0, oj = 0; j < t->n_blocks; ++j) {
@@ -830,8 +823,8 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
       }
       oi += si->size;
     }
-    if (!k->recompute && nk > 0 && k->cnext[n] == CURV_PROBE)
-      k->cnext[n] = ratio >= MOCAP__RICCATI_CURVATURE_WEAK ? CURV_ON : CURV_OFF;
+  } else if (!k->recompute) {
+    k->cused[n] = 0;
   }
   return MOCAP_OK;
 }
