@@ -70,6 +70,9 @@ typedef struct hist_row {
   int outer, inner;        /* Ceres: outer and Ceres iteration; gn: -1 */
   double cost, max_violation, step_norm, step_size, gradient, time_s;
   int successful;          /* Ceres: step accepted */
+  double damping;          /* gn: the step's Levenberg damping */
+  int factorisations;      /* gn: factorisations so far */
+  int curvature;           /* gn: the step had the constraint curvature */
 } hist_row;
 
 typedef struct job_ctx {
@@ -99,11 +102,13 @@ static int cancelled(const job_ctx *c) { return c->job->cancel && *c->job->cance
 static int gn_cb(void *user, const mocap_gn_iteration *it) {
   job_ctx *c = user;
   if (c->job->print_progress)
-    fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  %.3f s\n", it->iteration, it->cost,
-            it->max_violation, it->step_norm, it->step_size, it->time_s);
+    fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  %.3f s\n",
+            it->iteration, it->cost, it->max_violation, it->step_norm, it->step_size, it->damping,
+            it->curvature ? " +curv" : "", it->factorisations, it->time_s);
   hist_row *r = hist_push(c);
   if (r)
-    *r = (hist_row){it->iteration, -1, -1, it->cost, it->max_violation, it->step_norm, it->step_size, NAN, it->time_s, 1};
+    *r = (hist_row){it->iteration, -1, -1, it->cost, it->max_violation, it->step_norm, it->step_size, NAN, it->time_s, 1,
+                    it->damping, it->factorisations, it->curvature};
   return cancelled(c);
 }
 
@@ -116,7 +121,7 @@ static int ceres_cb(void *user, const mocap_ceres_iteration *it) {
   hist_row *r = hist_push(c);
   if (r)
     *r = (hist_row){(int)c->n - 1, it->outer_iteration, it->iteration, it->cost, NAN, it->step_norm, NAN, it->gradient_max_norm,
-                    app_now() - c->t0, it->step_is_successful};
+                    app_now() - c->t0, it->step_is_successful, NAN, -1, 0};
   return cancelled(c);
 }
 
@@ -144,6 +149,10 @@ static void write_history(FILE *f, const job_ctx *c) {
       fputs(", \"gradient_max_norm\": ", f);
       json_num(f, r->gradient);
       fprintf(f, ", \"step_is_successful\": %s", r->successful ? "true" : "false");
+    } else {
+      fputs(", \"damping\": ", f);
+      json_num(f, r->damping);
+      fprintf(f, ", \"factorisations\": %d, \"curvature\": %s", r->factorisations, r->curvature ? "true" : "false");
     }
     fputs(", \"time_s\": ", f);
     json_num(f, r->time_s);

@@ -64,6 +64,9 @@ typedef struct mocap_gn_iteration {
   double step_norm;           /* largest |dx| component of the full step */
   double step_size;           /* s accepted by the line search */
   double time_s;              /* wall time since the solve started */
+  double damping;             /* Levenberg damping of the step's factorisation */
+  int factorisations;         /* KKT factorisations so far (line search and damping retries included) */
+  int curvature;              /* the step had the constraint curvature (constraint_curvature) */
 } mocap_gn_iteration;
 
 /* Called after every iteration; return non-zero to stop the solve. */

@@ -75,6 +75,8 @@ typedef struct {
   double *scratch;   /* term evaluation */
   double *save;      /* ambient values of all blocks at the start of a step */
   size_t *save_off;  /* per block offset into save */
+  double fact_mu;    /* damping of the last successful factorisation */
+  int fact_curv;     /* ... and whether it had the constraint curvature */
 } ws_t;
 
 /* |r_pd(x, nu)| = |(J^T r + A^T nu, c)| at the current values. */
@@ -239,12 +241,16 @@ static void soc_swap(mocap_problem *p, soc_wrap_t *wr, const double *e, int on) 
  * damping a hundredfold and tries again, up to MOCAP_GN_MAX_DAMPING. */
 /* Factorises at the current values, raising the damping while singular;
  * nu: the multipliers of the constraint curvature (NULL: none). */
-static int factor_damped(mocap__kkt_riccati *ric, const double *nu, double *mu, double *cost, double *viol) {
+static int factor_damped(ws_t *w, mocap__kkt_riccati *ric, const double *nu, double *mu, double *cost, double *viol) {
   mocap__kkt_riccati_set_multipliers(ric, nu);
   int st = mocap__kkt_riccati_factor(ric, *mu, cost, viol);
   while (st == MOCAP_SINGULAR && *mu < MOCAP_GN_MAX_DAMPING) {
     *mu = fmin(MOCAP_GN_MAX_DAMPING, fmax(100.0 * *mu, 1e-12));
     st = mocap__kkt_riccati_factor(ric, *mu, cost, viol);
+  }
+  if (st == MOCAP_OK) {
+    w->fact_mu = *mu;
+    w->fact_curv = nu != NULL;
   }
   return st;
 }
@@ -264,7 +270,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   mocap__layout L = {0};
   mocap__kkt_riccati *ric = NULL;
   mocap__kkt_cholmod *chol = NULL;
-  ws_t w = {p, &L, NULL, NULL, NULL, NULL};
+  ws_t w = {p, &L, NULL, NULL, NULL, NULL, 0.0, 0};
   double *dx = NULL, *nu = NULL, *nu_new = NULL, *nu_try = NULL, *soc_e = NULL, *soc_dx = NULL, *soc_nu = NULL;
   soc_wrap_t *soc_w = NULL;
   if ((st = mocap__layout_init(&L, p))) goto out_nomem;
@@ -341,7 +347,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
    * curvature misleads more than it helps (docs/solver.md). */
   int curv_on = 0;
   if (ric) {
-    st = factor_damped(ric, curv_on ? nu : NULL, &mu, &cost, &viol);
+    st = factor_damped(&w, ric, curv_on ? nu : NULL, &mu, &cost, &viol);
     sum->factorisations++;
     if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu, &pd);
     if (st == MOCAP_SINGULAR) {
@@ -361,7 +367,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     double ta = now_s();
     if (ric) {
       if (!have_factor) {
-        st = factor_damped(ric, curv_on ? nu : NULL, &mu, &cost, &viol);
+        st = factor_damped(&w, ric, curv_on ? nu : NULL, &mu, &cost, &viol);
         sum->factorisations++;
       }
       if (st == MOCAP_OK) st = mocap__kkt_riccati_step(ric, dx, nu_new);
@@ -370,8 +376,12 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       mocap__kkt_cholmod_set_multipliers(chol, curv_on ? nu : NULL);
       st = mocap__kkt_cholmod_solve(chol, mu, dx, nu_new, &cost, &viol);
       sum->factorisations++;
+      w.fact_mu = mu;
+      w.fact_curv = curv_on;
     }
     tl += now_s() - ta;
+    const double step_mu = w.fact_mu;
+    const int step_curv = w.fact_curv;
     if (st) {
       if (st == MOCAP_SINGULAR) mocap_error_set(err, st, NULL, 0, "gn: the KKT system is singular at iteration %d", it);
       else goto out_eval;
@@ -420,7 +430,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
          * of the way along it (docs/accuracy.md). factor_damped raises it
          * again if the factorisation is still singular. */
         mu = fmax(opt.damping, mu * MOCAP_GN_DAMPING_DECREASE);
-        st = factor_damped(ric, curv_on ? nu_try : NULL, &mu, &cost_new, &viol_new);
+        st = factor_damped(&w, ric, curv_on ? nu_try : NULL, &mu, &cost_new, &viol_new);
         sum->factorisations++;
         if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
         have_factor = st == MOCAP_OK;
@@ -444,7 +454,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
           double c_unused, v_unused;
           soc_swap(p, soc_w, soc_e, 1);
           if (ric) {
-            sc = factor_damped(ric, curv_on ? nu : NULL, &mu, &c_unused, &v_unused);
+            sc = factor_damped(&w, ric, curv_on ? nu : NULL, &mu, &c_unused, &v_unused);
             if (sc == MOCAP_OK) sc = mocap__kkt_riccati_step(ric, soc_dx, soc_nu);
           } else {
             mocap__kkt_cholmod_set_multipliers(chol, curv_on ? nu : NULL);
@@ -458,7 +468,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
           retract(&w, soc_dx, 1.0);
           for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu_new[i] + soc_nu[i];
           if (ric) {
-            sc = factor_damped(ric, curv_on ? nu_try : NULL, &mu, &cost_new, &viol_new);
+            sc = factor_damped(&w, ric, curv_on ? nu_try : NULL, &mu, &cost_new, &viol_new);
             sum->factorisations++;
             if (sc == MOCAP_OK) sc = mocap__kkt_riccati_pd_norm(ric, nu_try, &pd_new);
           } else {
@@ -495,7 +505,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     prev_cost = cost;
     sum->iterations = it + 1;
     if (opt.callback) {
-      mocap_gn_iteration log = {it, cost, viol, pd, step, s, now_s() - t0};
+      mocap_gn_iteration log = {it, cost, viol, pd, step, s, now_s() - t0, step_mu, sum->factorisations, step_curv};
       if (opt.callback(opt.callback_user, &log)) {
         sum->message = "stopped by the callback";
         break;
