@@ -102,9 +102,9 @@ static int cancelled(const job_ctx *c) { return c->job->cancel && *c->job->cance
 static int gn_cb(void *user, const mocap_gn_iteration *it) {
   job_ctx *c = user;
   if (c->job->print_progress)
-    fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  %.3f s\n",
+    fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  damped stages %d  %.3f s\n",
             it->iteration, it->cost, it->max_violation, it->step_norm, it->step_size, it->damping,
-            it->curvature ? " +curv" : "", it->factorisations, it->time_s);
+            it->curvature ? " +curv" : "", it->factorisations, it->stages_damped, it->time_s);
   hist_row *r = hist_push(c);
   if (r)
     *r = (hist_row){it->iteration, -1, -1, it->cost, it->max_violation, it->step_norm, it->step_size, NAN, it->time_s, 1,

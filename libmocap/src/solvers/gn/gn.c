@@ -76,7 +76,8 @@ typedef struct {
   double *save;      /* ambient values of all blocks at the start of a step */
   size_t *save_off;  /* per block offset into save */
   double fact_mu;    /* damping of the last successful factorisation */
-  int fact_curv;     /* ... and whether it had the constraint curvature */
+  int fact_curv;     /* ... whether it had the constraint curvature */
+  int fact_stages;   /* ... and its stages with a damping of their own */
 } ws_t;
 
 /* |r_pd(x, nu)| = |(J^T r + A^T nu, c)| at the current values. */
@@ -251,6 +252,7 @@ static int factor_damped(ws_t *w, mocap__kkt_riccati *ric, const double *nu, dou
   if (st == MOCAP_OK) {
     w->fact_mu = *mu;
     w->fact_curv = nu != NULL;
+    mocap__kkt_riccati_stage_damping(ric, &w->fact_stages, NULL);
   }
   return st;
 }
@@ -270,7 +272,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   mocap__layout L = {0};
   mocap__kkt_riccati *ric = NULL;
   mocap__kkt_cholmod *chol = NULL;
-  ws_t w = {p, &L, NULL, NULL, NULL, NULL, 0.0, 0};
+  ws_t w = {p, &L, NULL, NULL, NULL, NULL, 0.0, 0, 0};
   double *dx = NULL, *nu = NULL, *nu_new = NULL, *nu_try = NULL, *soc_e = NULL, *soc_dx = NULL, *soc_nu = NULL;
   soc_wrap_t *soc_w = NULL;
   if ((st = mocap__layout_init(&L, p))) goto out_nomem;
@@ -346,6 +348,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
    * solution's (their largest change is as large as they are) and their
    * curvature misleads more than it helps (docs/solver.md). */
   int curv_on = 0;
+  int soc_expected = 0; /* the last step was accepted with its second-order correction */
   if (ric) {
     st = factor_damped(&w, ric, curv_on ? nu : NULL, &mu, &cost, &viol);
     sum->factorisations++;
@@ -381,7 +384,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
     }
     tl += now_s() - ta;
     const double step_mu = w.fact_mu;
-    const int step_curv = w.fact_curv;
+    const int step_curv = w.fact_curv, step_stages = w.fact_stages;
     if (st) {
       if (st == MOCAP_SINGULAR) mocap_error_set(err, st, NULL, 0, "gn: the KKT system is singular at iteration %d", it);
       else goto out_eval;
@@ -412,16 +415,22 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
      * first trial point is factorised for the next iteration, unless the
      * convergence looks about to end there (the step fell so fast that, at
      * the same rate, the next would be below step_tol): then a plain
-     * evaluation of r_pd is cheaper than a factorisation nobody would use. */
+     * evaluation of r_pd is cheaper than a factorisation nobody would use.
+     * Likewise when the last step needed its second-order correction: along
+     * a curved valley (the weakly determined heading of a long recording)
+     * the full steps are refused one after another, and the correction
+     * factorises at the start point and at the corrected point anyway, so
+     * a factorisation of the full step's point would be thrown away. */
     double s = 1.0, pd_new = pd, cost_new = cost, viol_new = viol;
     int accepted = 0;
     int last_likely = prev_step > 0 && step * step <= opt.step_tol * prev_step;
+    const int corrections_before = sum->second_order_corrections;
     prev_step = step;
     save_values(&w);
     for (int bt = 0; bt <= opt.max_backtracks; ++bt) {
       retract(&w, dx, s);
       for (size_t i = 0; i < L.n_con; ++i) nu_try[i] = nu[i] + s * (nu_new[i] - nu[i]);
-      if (ric && bt == 0 && !last_likely) {
+      if (ric && bt == 0 && !last_likely && !(soc_expected && use_soc)) {
         /* A damping raised for one singular factorisation is lowered again
          * (x0.01 per iteration, down to opt.damping): left at its raised
          * value it outweighs the curvature of the weakly determined
@@ -500,12 +509,13 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       break;
     }
     memcpy(nu, nu_try, L.n_con * sizeof *nu);
+    soc_expected = sum->second_order_corrections > corrections_before;
     if (s < 1.0) curv_on = 0; /* a refused full step: plain Gauss-Newton until the multipliers settle again */
     pd = pd_new;
     prev_cost = cost;
     sum->iterations = it + 1;
     if (opt.callback) {
-      mocap_gn_iteration log = {it, cost, viol, pd, step, s, now_s() - t0, step_mu, sum->factorisations, step_curv};
+      mocap_gn_iteration log = {it, cost, viol, pd, step, s, now_s() - t0, step_mu, sum->factorisations, step_curv, step_stages};
       if (opt.callback(opt.callback_user, &log)) {
         sum->message = "stopped by the callback";
         break;

@@ -114,6 +114,8 @@ struct mocap__kkt_riccati {
   double *ck, *store;
   int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
+  int stage_damped;            /* stages of the last factorisation that needed a damping of their own */
+  double stage_damping_max;    /* ... and the largest one */
   double *nucur;               /* n_con: the multipliers of the constraint curvature (set_multipliers) */
   /* per constraint term: its curvature state (problem_internal.h), and
    * whether its curvature was in the last factorisation (what a chunk's
@@ -989,7 +991,37 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
             s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)(nb + j) * (size_t)n2 + (size_t)(nb + i)];
       }
     }
-    if (mocap__chol(nx, s->Hxx)) return MOCAP_SINGULAR;
+    {
+      /* D_t's Cholesky. A pivot that fails (a direction of x_t the costs
+       * barely fix: the drift of a long recording's positions and
+       * velocities) is met by damping this stage alone: D_t + delta I with
+       * delta raised a hundredfold from 100 reg (at least 1e-12) until the
+       * factorisation succeeds, up to MOCAP_GN_MAX_DAMPING; only then does
+       * the factorisation fail and the solver raise the damping of every
+       * stage. A per-stage damping is still a Levenberg step, with a
+       * diagonal scaling that differs by stage; it spares the
+       * re-factorisation of the whole recording that a global raise costs
+       * (a chunked one with it) and leaves the other stages' curvature alone.
+       * D_t's lower triangle is kept in T3 (free after the Schur update) for
+       * the retry; a chunk's re-factorisation meets the same pivots and
+       * repeats the same retries. */
+      double *Dk = k->T3;
+      for (int j = 0; j < nx; ++j)
+        memcpy(Dk + (size_t)j * (size_t)nx + j, s->Hxx + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
+      double delta = 0.0;
+      while (mocap__chol(nx, s->Hxx)) {
+        delta = delta > 0.0 ? 100.0 * delta : fmax(100.0 * reg, 1e-12);
+        if (delta > MOCAP_GN_MAX_DAMPING) return MOCAP_SINGULAR;
+        for (int j = 0; j < nx; ++j) {
+          memcpy(s->Hxx + (size_t)j * (size_t)nx + j, Dk + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
+          s->Hxx[(size_t)j * (size_t)nx + j] += delta;
+        }
+      }
+      if (delta > 0.0 && !k->recompute) {
+        k->stage_damped++;
+        k->stage_damping_max = fmax(k->stage_damping_max, delta);
+      }
+    }
     {
       /* C_t by its column ranges, for the backward sweep (U_t x = L_t^-1 C_t x). */
       double *cc = store_of(k, t).Cc;
@@ -1245,6 +1277,8 @@ int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, d
   k->recompute = 0;
   k->reg = reg;
   k->pd_sq = 0.0;
+  k->stage_damped = 0;
+  k->stage_damping_max = 0.0;
   memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
   memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
   memset(k->gbf, 0, (size_t)k->nb * sizeof *k->gbf);
@@ -1307,6 +1341,11 @@ int mocap__kkt_riccati_pd_norm(const mocap__kkt_riccati *k, const double *nu, do
   }
   *out = sqrt(sq);
   return isfinite(*out) ? MOCAP_OK : MOCAP_NAN;
+}
+
+void mocap__kkt_riccati_stage_damping(const mocap__kkt_riccati *k, int *stages, double *max_delta) {
+  if (stages) *stages = k ? k->stage_damped : 0;
+  if (max_delta) *max_delta = k ? k->stage_damping_max : 0.0;
 }
 
 void mocap__kkt_riccati_set_multipliers(mocap__kkt_riccati *k, const double *nu) {
