@@ -60,6 +60,7 @@ typedef struct tprob {
   int nb, nt, cap_b, cap_t;
   double (*val)[TS_MAX];
   int *size, *type, *constant;
+  int *stage;         /* per block, MOCAP_STAGE_NONE unless set */
   tterm *t;
 } tprob;
 
@@ -71,6 +72,8 @@ static tprob *tp_new(int cap_b, int cap_t) {
   tp->size = calloc((size_t)cap_b, sizeof(int));
   tp->type = calloc((size_t)cap_b, sizeof(int));
   tp->constant = calloc((size_t)cap_b, sizeof(int));
+  tp->stage = malloc((size_t)cap_b * sizeof(int));
+  for (int i = 0; i < cap_b; ++i) tp->stage[i] = MOCAP_STAGE_NONE;
   tp->t = calloc((size_t)cap_t, sizeof *tp->t);
   return tp;
 }
@@ -80,6 +83,7 @@ static void tp_free(tprob *tp) {
   free(tp->size);
   free(tp->type);
   free(tp->constant);
+  free(tp->stage);
   free(tp->t);
   free(tp);
 }
@@ -232,7 +236,7 @@ static mocap_problem *tp_build(tprob *tp) {
   mocap_problem *p = NULL;
   ck_assert_int_eq(mocap_problem_create(&p), MOCAP_OK);
   for (int i = 0; i < tp->nb; ++i) {
-    ck_assert_int_eq(mocap_problem_add_block(p, tp->val[i], tp->size[i], tp->type[i], MOCAP_STAGE_NONE), i);
+    ck_assert_int_eq(mocap_problem_add_block(p, tp->val[i], tp->size[i], tp->type[i], tp->stage[i]), i);
     if (tp->constant[i]) ck_assert_int_eq(mocap_problem_set_constant(p, i, 1), MOCAP_OK);
   }
   for (int j = 0; j < tp->nt; ++j) {
@@ -754,6 +758,66 @@ START_TEST(test_banded_large_timing) {
 }
 END_TEST
 
+/* A stage whose coupled block is singular (a block y_2 seen by one rank-1
+ * term only, and no damping): the Riccati back end damps that stage alone
+ * (factor_stage) instead of failing, reports it, and gives the step of the
+ * system damped there: on the x blocks the same, to round-off, as with the
+ * damping on every stage (the other stages are well determined). */
+START_TEST(test_riccati_stage_damping) {
+  unsigned rs = 21;
+  const int S = 6;
+  tprob *tp = tp_new(S + 1, 3 * S + 2);
+  int x[6];
+  for (int t = 0; t < S; ++t) {
+    x[t] = tp_euc(tp, &rs, 3);
+    tp->stage[x[t]] = t;
+    int b1[1] = {x[t]};
+    tp_lin(tp, &rs, 0, 3, 1, b1);
+    if (t > 0) {
+      int b2[2] = {x[t - 1], x[t]};
+      tp_lin(tp, &rs, 0, 3, 2, b2);
+    }
+  }
+  int y = tp_euc(tp, &rs, 2);
+  tp->stage[y] = 2;
+  int by[2] = {y, x[3]};
+  tp_lin(tp, &rs, 0, 1, 2, by); /* one row: y's other direction has no curvature */
+  mocap_problem *p = tp_build(tp);
+  mocap__layout L;
+  ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__kkt_riccati *k = NULL;
+  ck_assert_int_eq(mocap__kkt_riccati_create(p, &L, &k), MOCAP_OK);
+  double *dx0 = calloc(L.n_var + 1, sizeof *dx0), *dx1 = calloc(L.n_var + 1, sizeof *dx1), nu[1], c, v;
+  int stages = -1;
+  double delta = -1.0;
+  ck_assert_int_eq(mocap__kkt_riccati_solve(k, 0.0, dx0, nu, &c, &v), MOCAP_OK);
+  mocap__kkt_riccati_stage_damping(k, &stages, &delta);
+  ck_assert_int_eq(stages, 1);
+  ck_assert_double_eq(delta, 1e-12);
+  ck_assert_int_eq(mocap__kkt_riccati_solve(k, 1e-12, dx1, nu, &c, &v), MOCAP_OK);
+  mocap__kkt_riccati_stage_damping(k, &stages, &delta);
+  ck_assert_int_eq(stages, 0);
+  /* On the x blocks: y's undetermined direction gets whatever round-off of
+   * its right-hand side the damping of 1e-12 divides. */
+  double md = 0.0, mx = 0.0;
+  for (size_t i = 0; i < L.n_var; ++i) ck_assert(isfinite(dx0[i]));
+  for (int t = 0; t < S; ++t)
+    for (int a = 0; a < 3; ++a) {
+      const int i = L.var_off[x[t]] + a;
+      md = fmax(md, fabs(dx0[i] - dx1[i]));
+      mx = fmax(mx, fabs(dx1[i]));
+    }
+  printf("stage damping: |dx_x| %.3e, difference to the damping on every stage %.3e\n", mx, md);
+  ck_assert_double_gt(mx, 1e-3);
+  ck_assert_double_le(md, 1e-8 * mx);
+  free(dx0), free(dx1);
+  mocap__kkt_riccati_destroy(&k);
+  mocap__layout_free(&L);
+  mocap_problem_destroy(&p);
+  tp_free(tp);
+}
+END_TEST
+
 /* ---- the Riccati back end's chunked mode ---- */
 
 static mocap_estimator *body_estimator(const char *model, double duration, double opt_rate, unsigned seed) {
@@ -1021,6 +1085,7 @@ int main(void) {
   TCase *tr = tcase_create("riccati");
   tcase_set_timeout(tr, 60);
   tcase_add_test(tr, test_riccati_chunks_match);
+  tcase_add_test(tr, test_riccati_stage_damping);
   tcase_add_test(tr, test_riccati_chunks_curvature);
   tcase_add_test(tr, test_riccati_unsensed_segments);
   suite_add_tcase(s, tr);
