@@ -4,7 +4,7 @@
  *
  *   bench_solve [--reps N] [--body lower_body] [--linear-solver riccati|cholmod]
  *               [--case paper|walk37|scaling|fullbody|all] [--durations S,S,...]
- *               [--max-iterations N] [--no-curvature] [--mem-limit-gb G]
+ *               [--max-iterations N] [--no-curvature] [--verbose] [--mem-limit-gb G]
  *
  * "paper": 7 sensors, 10 s, optimisation at 10 Hz (Kok et al. 2014, sec. 6);
  * "walk37": 37 s walk at 30 Hz; "scaling": 10 s to 10 min at 30 Hz;
@@ -60,6 +60,16 @@ static int g_imu_rate_given = 0;
 static mocap_gn_linear_solver g_ls = MOCAP_GN_AUTO;
 static int g_max_iter = MOCAP_GN_DEFAULT_MAX_ITERATIONS;
 static int g_curvature = 1;
+static int g_verbose = 0;
+
+/* --verbose: one line per Gauss-Newton iteration on stderr. */
+static int print_iteration(void *user, const mocap_gn_iteration *it) {
+  (void)user;
+  fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  %.1f s\n", it->iteration,
+          it->cost, it->max_violation, it->step_norm, it->step_size, it->damping, it->curvature ? " +curv" : "",
+          it->factorisations, it->time_s);
+  return 0;
+}
 static double g_mem_limit_gb = 12.0;
 static double g_durations[16];
 static int g_n_durations = 0;
@@ -101,6 +111,7 @@ static int run_case(double duration, double rate, int reps, result *out) {
     go.linear_solver = g_ls;
     go.max_iterations = g_max_iter;
     go.constraint_curvature = g_curvature;
+    if (g_verbose) go.callback = print_iteration;
     mocap_gn_summary sum;
     int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
     double t2 = now_s(), c2 = cpu_s();
@@ -216,6 +227,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[i], "--max-iterations") && i + 1 < argc) g_max_iter = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--in-process")) g_in_process = 1;
     else if (!strcmp(argv[i], "--no-curvature")) g_curvature = 0;
+    else if (!strcmp(argv[i], "--verbose")) g_verbose = 1;
     else if (!strcmp(argv[i], "--mem-limit-gb") && i + 1 < argc) g_mem_limit_gb = atof(argv[++i]);
     else if (!strcmp(argv[i], "--durations") && i + 1 < argc) {
       char *p = argv[++i], *end = NULL;
@@ -231,7 +243,7 @@ int main(int argc, char **argv) {
       ++i;
       g_ls = !strcmp(argv[i], "cholmod") ? MOCAP_GN_CHOLMOD : !strcmp(argv[i], "riccati") ? MOCAP_GN_RICCATI : MOCAP_GN_AUTO;
     } else {
-      fprintf(stderr, "usage: bench_solve [--reps N] [--case paper|walk37|scaling|fullbody|all] [--body NAME] [--imu-rate HZ] [--linear-solver riccati|cholmod] [--max-iterations N] [--no-curvature] [--durations S,S,...] [--mem-limit-gb G] [--in-process]\n");
+      fprintf(stderr, "usage: bench_solve [--reps N] [--case paper|walk37|scaling|fullbody|all] [--body NAME] [--imu-rate HZ] [--linear-solver riccati|cholmod] [--max-iterations N] [--no-curvature] [--verbose] [--durations S,S,...] [--mem-limit-gb G] [--in-process]\n");
       return 2;
     }
   }
