@@ -65,9 +65,9 @@ static int g_verbose = 0;
 /* --verbose: one line per Gauss-Newton iteration on stderr. */
 static int print_iteration(void *user, const mocap_gn_iteration *it) {
   (void)user;
-  fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  %.1f s\n", it->iteration,
+  fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  damped stages %d  %.1f s\n", it->iteration,
           it->cost, it->max_violation, it->step_norm, it->step_size, it->damping, it->curvature ? " +curv" : "",
-          it->factorisations, it->time_s);
+          it->factorisations, it->stages_damped, it->time_s);
   return 0;
 }
 static double g_mem_limit_gb = 12.0;
@@ -115,6 +115,9 @@ static int run_case(double duration, double rate, int reps, result *out) {
     mocap_gn_summary sum;
     int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
     double t2 = now_s(), c2 = cpu_s();
+    if (g_verbose)
+      fprintf(stderr, "  %s after %d iterations, %d factorisations (%d corrected steps)\n", sum.message, sum.iterations,
+              sum.factorisations, sum.second_order_corrections);
     cs[r] = c1 - c0;
     cv[r] = c2 - c1;
     if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {

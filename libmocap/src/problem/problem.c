@@ -310,7 +310,7 @@ int mocap__term_curvature_gated(const mocap_problem *p, const mocap__term *t, co
     if (kd > 0.0) ratio = fmax(ratio, hd > 0.0 ? kd / hd : INFINITY);
   }
   st->next = ratio >= MOCAP__CURVATURE_WEAK ? 1 : 2;
-  return n;
+  return st->next == 1 ? n : 0; /* a weak term is never added, not even this once */
 }
 
 double mocap__loss_apply(const mocap_loss *loss, double *r, int n, double **J, const int *cols, int n_blocks) {

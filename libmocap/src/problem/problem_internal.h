@@ -93,7 +93,7 @@ typedef struct mocap__curvature_state {
  * add it: a term whose curvature is weak next to the cost's in its blocks (no
  * diagonal entry of K at least MOCAP__CURVATURE_WEAK of hdiag's at its first
  * evaluation: a plain Gauss-Newton step errs there by about that ratio) is
- * left out from then on, as its differences would cost an assembly's worth of
+ * left out (this time too, and from then on), as its differences would cost an assembly's worth of
  * callbacks for nothing (the lower body's joints: every segment has its
  * sensor). hdiag: the cost's Gauss-Newton diagonal at the term's free tangent
  * coordinates, in term order (read at the first evaluation only; may be NULL
