@@ -858,6 +858,98 @@ START_TEST(test_riccati_unsensed_segments) {
 }
 END_TEST
 
+/* The tree elimination of the local blocks (riccati.c, tree_stage; docs/
+ * local_elimination.md) against the dense one in the problem's block order:
+ * on the full body (23 segments in a tree, 6 without a sensor) and the lower
+ * body, over three Gauss-Newton steps, the same step and multipliers (to
+ * 1e-10 relative), cost and primal-dual residual; also with chunks of 7
+ * stages (re-factorised in the step pass, to 1e-12 of the unchunked tree
+ * path). Every stage of these bodies is a tree. The factorisation times are
+ * printed for information. */
+#define TOL_TREE 1e-10
+static void tree_vs_dense(const char *model, double duration, double opt_rate, unsigned seed) {
+  mocap_estimator *e = body_estimator(model, duration, opt_rate, seed);
+  mocap_problem *p = mocap_estimator_problem(e);
+  mocap__layout L;
+  ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__kkt_riccati *dn = NULL, *tr = NULL, *trc = NULL;
+  ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, MOCAP__RICCATI_DEFAULT_BUDGET, MOCAP__RICCATI_LOCAL_DENSE, &dn),
+                   MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, MOCAP__RICCATI_DEFAULT_BUDGET, MOCAP__RICCATI_LOCAL_TREE, &tr),
+                   MOCAP_OK);
+  const int S = mocap__kkt_riccati_chunk(tr);
+  ck_assert_int_eq(S, (int)mocap_estimator_num_steps(e));
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(dn), 0);
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(tr), S);
+  /* A budget of about 7 stages' store. */
+  size_t per = mocap__kkt_riccati_bytes(tr) / (size_t)S;
+  ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, 7 * per / 2, MOCAP__RICCATI_LOCAL_TREE, &trc), MOCAP_OK);
+  ck_assert_int_lt(mocap__kkt_riccati_chunk(trc), S);
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(trc), S);
+  size_t nv = L.n_var, nc = L.n_con;
+  double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
+  double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
+  double *dx2 = calloc(nv, sizeof *dx2), *nu2 = calloc(nc + 1, sizeof *nu2);
+  double *nut = calloc(nc + 1, sizeof *nut);
+  double td = 0.0, tt = 0.0;
+  for (int it = 0; it < 3; ++it) {
+    const double reg = 1e-9;
+    double c0, v0, c1, v1, c2, v2, pd0, pd1, pd2;
+    double a = now();
+    ck_assert_int_eq(mocap__kkt_riccati_factor(dn, reg, &c0, &v0), MOCAP_OK);
+    double b = now();
+    ck_assert_int_eq(mocap__kkt_riccati_factor(tr, reg, &c1, &v1), MOCAP_OK);
+    double c = now();
+    if (it > 0) td += b - a, tt += c - b; /* the first touches the stores' pages */
+    ck_assert_int_eq(mocap__kkt_riccati_factor(trc, reg, &c2, &v2), MOCAP_OK);
+    for (size_t i = 0; i < nc; ++i) nut[i] = 0.5 * nu0[i] + 1e-3 * (double)(i % 5);
+    ck_assert_int_eq(mocap__kkt_riccati_pd_norm(dn, nut, &pd0), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_pd_norm(tr, nut, &pd1), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_pd_norm(trc, nut, &pd2), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_step(dn, dx0, nu0), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_step(tr, dx1, nu1), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_step(trc, dx2, nu2), MOCAP_OK);
+    double mx = 0, mn = 0, md = 0, mdn = 0, mdc = 0, mdnc = 0;
+    for (size_t i = 0; i < nv; ++i) {
+      mx = fmax(mx, fabs(dx0[i]));
+      md = fmax(md, fabs(dx1[i] - dx0[i]));
+      mdc = fmax(mdc, fabs(dx2[i] - dx1[i]));
+    }
+    for (size_t i = 0; i < nc; ++i) {
+      mn = fmax(mn, fabs(nu0[i]));
+      mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
+      mdnc = fmax(mdnc, fabs(nu2[i] - nu1[i]));
+    }
+    printf("%s tree vs dense, step %d: |dx| %.3e diff %.3e, |nu| %.3e diff %.3e; chunked tree diff %.3e, %.3e\n", model,
+           it, mx, md, mn, mdn, mdc, mdnc);
+    ck_assert_double_gt(mx, 0.0);
+    ck_assert_double_le(md, TOL_TREE * fmax(1.0, mx));
+    ck_assert_double_le(mdn, TOL_TREE * fmax(1.0, mn));
+    ck_assert_double_le(mdc, 1e-12 * fmax(1.0, mx));
+    ck_assert_double_le(mdnc, 1e-12 * fmax(1.0, mn));
+    ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
+    ck_assert_double_eq_tol(c2, c1, 1e-12 * fmax(1.0, c1));
+    ck_assert_double_eq_tol(v1, v0, 1e-15);
+    ck_assert_double_eq_tol(pd1, pd0, TOL_TREE * fmax(1.0, pd0));
+    ck_assert_double_eq_tol(pd2, pd1, 1e-12 * fmax(1.0, pd1));
+    apply_step(p, &L, dx1);
+  }
+  printf("%s: %d stages, factorisation (assembly included) dense %.2f ms, tree %.2f ms\n", model, S, 1e3 * td / 2,
+         1e3 * tt / 2);
+  free(dx0), free(nu0), free(dx1), free(nu1), free(dx2), free(nu2), free(nut);
+  mocap__kkt_riccati_destroy(&dn);
+  mocap__kkt_riccati_destroy(&tr);
+  mocap__kkt_riccati_destroy(&trc);
+  mocap__layout_free(&L);
+  mocap_estimator_destroy(&e);
+}
+
+START_TEST(test_riccati_tree_matches_dense) {
+  tree_vs_dense("models/full_body.json", 3.0, 30.0, 3);
+  tree_vs_dense("models/lower_body.json", 3.0, 20.0, 4);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("kkt");
   TCase *tc = tcase_create("cholmod");
@@ -875,6 +967,7 @@ int main(void) {
   tcase_set_timeout(tr, 60);
   tcase_add_test(tr, test_riccati_chunks_match);
   tcase_add_test(tr, test_riccati_unsensed_segments);
+  tcase_add_test(tr, test_riccati_tree_matches_dense);
   suite_add_tcase(s, tr);
   return tu_run_suite(s);
 }

@@ -50,6 +50,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "solvers/gn/riccati.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -81,6 +82,14 @@ typedef struct {
   int *wlo;                   /* nlx: first row of l_t each compressed H_lx column can meet, non-decreasing */
   size_t ccnt;                /* entries of C_t in those ranges */
   double rho;                 /* augmented-Lagrangian weight of the last factorisation (factor_stage) */
+  /* The tree elimination (tree_stage): nn nodes; tn holds off[nn+1] (first
+   * local coordinate of each node, in postorder), par[nn] (parent or -1),
+   * the ranges [wlo, whi) of compressed H_lx columns and [vlo, vhi) of
+   * constraint rows nonzero at each node after L^-1, and [olo, ohi) the
+   * constraint rows whose lowest node it is. */
+  int tree, nn;
+  size_t tno;
+  const int *tn;
   /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
@@ -112,6 +121,8 @@ struct mocap__kkt_riccati {
   size_t mbuf, rbuf, sbuf, ckbuf;
   double *ck, *store;
   int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
+  int *tnbuf, ntree;           /* the stages' node arrays; stages eliminated along their tree */
+  size_t tnlen;
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
   int factored;
@@ -126,6 +137,7 @@ static double now_s(void) {
 
 size_t mocap__kkt_riccati_bytes(const mocap__kkt_riccati *k) { return k ? k->bytes : 0; }
 int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k) { return k ? k->K : 0; }
+int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k) { return k ? k->ntree : 0; }
 void mocap__kkt_riccati_times(const mocap__kkt_riccati *k, double *a, double *l) {
   if (a) *a = k ? k->t_asm : 0.0;
   if (l) *l = k ? k->t_lin : 0.0;
@@ -162,6 +174,7 @@ void mocap__kkt_riccati_destroy(mocap__kkt_riccati **kp) {
   free(k->store);
   free(k->cbuf);
   free(k->wbuf);
+  free(k->tnbuf);
   free(k->xoff);
   free(k);
   *kp = NULL;
@@ -254,12 +267,421 @@ static void bind_stage(mocap__kkt_riccati *k, int t) {
   s->c = g;
 }
 
+/* ---- The local blocks' tree (create; docs/local_elimination.md) ----
+ *
+ * Per stage, the pattern of H_ll + rho A^T A is read off the terms: two
+ * local blocks are adjacent when a residual or a constraint holds both (a
+ * constraint through A^T A, and through the constraint curvature that other
+ * changes may add to H_ll: the same blocks). Blocks with the same closed
+ * neighbourhood are merged into one node (a segment's position and
+ * orientation); when the node graph is a forest, a postorder of it (children
+ * before parents, the root of each tree chosen to make the subtrees that
+ * carry many columns small) is an elimination order without fill: the
+ * Cholesky factor has blocks only on the diagonal and at (parent, child),
+ * and L^-1 applied to a column that meets node j fills only j's ancestors.
+ * The stage's local blocks are then laid out in that order, its constraint
+ * rows by the lowest node they meet and the compressed H_lx columns by the
+ * lowest node they meet, so the columns nonzero at a node are one range;
+ * factor_stage works node by node on those ranges. A stage whose pattern is
+ * not a forest keeps the problem's order and the dense elimination. */
+
+typedef struct {
+  int max_nbl, *lb_start, *lb_list, *xb_start, *xb_list;
+  int *rank, *key;            /* per block: rank in its stage's local list (-1); x blocks: lowest node met */
+  unsigned char *adj, *nadj;  /* max_nbl^2 */
+  int *w, *sz, *nid, *nw, *comp, *stk, *par, *sub, *ord, *pos, *cur, *cnt, *tmp;
+  /* the signature (block sizes, adjacency, weights) and result of the last full analysis */
+  int c_nbl, c_ok, c_nn;
+  unsigned char *c_adj;
+  int *c_w, *c_sz, *c_node, *c_par, *c_order;
+  int *tn;                    /* the node arrays of all stages (s->tno indexes), grown as needed */
+  size_t tlen, tcap;
+} tree_ws;
+
+static void tree_ws_free(tree_ws *w) {
+  free(w->lb_start), free(w->lb_list), free(w->xb_start), free(w->xb_list), free(w->rank), free(w->key);
+  free(w->adj), free(w->nadj), free(w->w), free(w->sz), free(w->nid), free(w->nw), free(w->comp), free(w->stk);
+  free(w->par), free(w->sub), free(w->ord), free(w->pos), free(w->cur), free(w->cnt), free(w->tmp);
+  free(w->c_adj), free(w->c_w), free(w->c_sz), free(w->c_node), free(w->c_par), free(w->c_order);
+  free(w->tn);
+}
+
+/* Buckets the local and coupled blocks by stage. */
+static int tree_ws_init(tree_ws *w, const mocap__kkt_riccati *k) {
+  const mocap_problem *p = k->p;
+  const int S = k->S;
+  const size_t nblk = p->n_blocks ? p->n_blocks : 1;
+  memset(w, 0, sizeof *w);
+  w->lb_start = calloc((size_t)S + 1, sizeof(int));
+  w->xb_start = calloc((size_t)S + 1, sizeof(int));
+  w->lb_list = malloc(nblk * sizeof(int));
+  w->xb_list = malloc(nblk * sizeof(int));
+  w->rank = malloc(nblk * sizeof(int));
+  w->key = malloc(nblk * sizeof(int));
+  if (!w->lb_start || !w->xb_start || !w->lb_list || !w->xb_list || !w->rank || !w->key) return 0;
+  for (size_t i = 0; i < p->n_blocks; ++i) {
+    const slot_t *s = &k->slot[i];
+    w->rank[i] = -1;
+    if (s->kind == K_L) w->lb_start[s->stage + 1]++;
+    if (s->kind == K_X) w->xb_start[s->stage + 1]++;
+  }
+  for (int t = 0; t < S; ++t) {
+    if (w->lb_start[t + 1] > w->max_nbl) w->max_nbl = w->lb_start[t + 1];
+    w->lb_start[t + 1] += w->lb_start[t];
+    w->xb_start[t + 1] += w->xb_start[t];
+  }
+  {
+    int *fl = calloc((size_t)S, sizeof(int)), *fx = calloc((size_t)S, sizeof(int));
+    if (!fl || !fx) {
+      free(fl), free(fx);
+      return 0;
+    }
+    for (size_t i = 0; i < p->n_blocks; ++i) {
+      const slot_t *s = &k->slot[i];
+      if (s->kind == K_L) w->lb_list[w->lb_start[s->stage] + fl[s->stage]++] = (int)i;
+      if (s->kind == K_X) w->xb_list[w->xb_start[s->stage] + fx[s->stage]++] = (int)i;
+    }
+    free(fl), free(fx);
+  }
+  const size_t m = (size_t)w->max_nbl + 1, m2 = m * m;
+  w->adj = malloc(m2), w->nadj = malloc(m2), w->c_adj = malloc(m2);
+  int **iv[] = {&w->w, &w->sz, &w->nid, &w->nw, &w->comp, &w->stk, &w->par, &w->sub, &w->ord, &w->pos,
+                &w->cur, &w->cnt, &w->tmp, &w->c_w, &w->c_sz, &w->c_node, &w->c_par, &w->c_order};
+  for (size_t i = 0; i < sizeof iv / sizeof *iv; ++i)
+    if (!(*iv[i] = malloc((m + 1) * sizeof(int)))) return 0;
+  if (!w->adj || !w->nadj || !w->c_adj) return 0;
+  w->c_nbl = -1;
+  return 1;
+}
+
+/* Cost of rooting a tree at r: sum over nodes of (weight of the subtree)^2,
+ * roughly the work of the per-node range updates. */
+static double tree_root_cost(tree_ws *w, int nn, int r) {
+  int qh = 0, qt = 0;
+  w->stk[qt++] = r;
+  w->par[r] = -1;
+  while (qh < qt) {
+    int a = w->stk[qh++];
+    for (int b = 0; b < nn; ++b)
+      if (w->nadj[(size_t)a * (size_t)nn + (size_t)b] && b != w->par[a]) w->par[b] = a, w->stk[qt++] = b;
+  }
+  double cost = 0.0;
+  for (int i = 0; i < qt; ++i) w->sub[w->stk[i]] = w->nw[w->stk[i]];
+  for (int i = qt - 1; i >= 0; --i) {
+    int a = w->stk[i];
+    cost += (double)w->sub[a] * (double)w->sub[a];
+    if (w->par[a] >= 0) w->sub[w->par[a]] += w->sub[a];
+  }
+  return cost;
+}
+
+/* The full analysis of the pattern in w->adj (nbl blocks): nodes, the forest
+ * test, the roots and the postorder; the result goes to the cache. */
+static void tree_full(tree_ws *w, int nbl) {
+  int nn = 0;
+  for (int i = 0; i < nbl; ++i) w->nid[i] = -1;
+  for (int i = 0; i < nbl; ++i) {
+    if (w->nid[i] >= 0) continue;
+    w->nid[i] = nn;
+    for (int j = i + 1; j < nbl; ++j)
+      if (w->nid[j] < 0 && !memcmp(w->adj + (size_t)i * (size_t)nbl, w->adj + (size_t)j * (size_t)nbl, (size_t)nbl))
+        w->nid[j] = nn;
+    ++nn;
+  }
+  memset(w->nadj, 0, (size_t)nn * (size_t)nn);
+  int edges = 0;
+  for (int a = 0; a < nn; ++a) w->nw[a] = 0;
+  for (int i = 0; i < nbl; ++i) {
+    w->nw[w->nid[i]] += w->w[i];
+    for (int j = i + 1; j < nbl; ++j) {
+      int a = w->nid[i], b = w->nid[j];
+      if (!w->adj[(size_t)i * (size_t)nbl + (size_t)j] || a == b || w->nadj[(size_t)a * (size_t)nn + (size_t)b]) continue;
+      w->nadj[(size_t)a * (size_t)nn + (size_t)b] = w->nadj[(size_t)b * (size_t)nn + (size_t)a] = 1;
+      ++edges;
+    }
+  }
+  int ncomp = 0;
+  for (int a = 0; a < nn; ++a) w->comp[a] = -1;
+  for (int a0 = 0; a0 < nn; ++a0) {
+    if (w->comp[a0] >= 0) continue;
+    int sp = 0;
+    w->stk[sp++] = a0;
+    w->comp[a0] = ncomp;
+    while (sp) {
+      int a = w->stk[--sp];
+      for (int b = 0; b < nn; ++b)
+        if (w->nadj[(size_t)a * (size_t)nn + (size_t)b] && w->comp[b] < 0) w->comp[b] = ncomp, w->stk[sp++] = b;
+    }
+    ++ncomp;
+  }
+  w->c_ok = nn > 1 && edges == nn - ncomp;
+  w->c_nn = nn;
+  if (!w->c_ok) return;
+  /* The root of each tree: the cheapest (ties: the first node). */
+  int np = 0;
+  for (int c = 0; c < ncomp; ++c) {
+    int root = -1;
+    double best = 0.0;
+    for (int r = 0; r < nn; ++r) {
+      if (w->comp[r] != c) continue;
+      double cost = tree_root_cost(w, nn, r);
+      if (root < 0 || cost < best) root = r, best = cost;
+    }
+    /* Postorder from the root, children in ascending order. */
+    w->par[root] = -1;
+    w->cur[root] = 0;
+    int sp = 0;
+    w->stk[sp++] = root;
+    while (sp) {
+      int a = w->stk[sp - 1], b = w->cur[a];
+      while (b < nn && !(w->nadj[(size_t)a * (size_t)nn + (size_t)b] && b != w->par[a])) ++b;
+      if (b < nn) {
+        w->cur[a] = b + 1;
+        w->par[b] = a, w->cur[b] = 0;
+        w->stk[sp++] = b;
+      } else {
+        w->pos[a] = np++;
+        --sp;
+      }
+    }
+  }
+  for (int a = 0; a < nn; ++a) w->c_par[w->pos[a]] = w->par[a] >= 0 ? w->pos[w->par[a]] : -1;
+  for (int i = 0; i < nbl; ++i) w->c_node[i] = w->pos[w->nid[i]];
+  /* Ranks in elimination order: by node position, then rank. */
+  for (int a = 0; a <= nn; ++a) w->cnt[a] = 0;
+  for (int i = 0; i < nbl; ++i) w->cnt[w->c_node[i] + 1]++;
+  for (int a = 0; a < nn; ++a) w->cnt[a + 1] += w->cnt[a];
+  for (int i = 0; i < nbl; ++i) w->c_order[w->cnt[w->c_node[i]]++] = i;
+}
+
+/* Appends n ints to the node pool; returns the offset or -1. */
+static long tree_push(tree_ws *w, const int *v, size_t n) {
+  if (w->tlen + n > w->tcap) {
+    size_t cap = w->tcap ? 2 * w->tcap : 4096;
+    while (cap < w->tlen + n) cap *= 2;
+    int *q = realloc(w->tn, cap * sizeof *q);
+    if (!q) return -1;
+    w->tn = q, w->tcap = cap;
+  }
+  memcpy(w->tn + w->tlen, v, n * sizeof *v);
+  w->tlen += n;
+  return (long)(w->tlen - n);
+}
+
+/* Estimated seconds of the local elimination of a stage, dense or along its
+ * tree (the parts both share left out): flops at the rate the BLAS reaches on
+ * the dense blocks and on the small node blocks, and a cost per call
+ * (measured on this machine, docs/local_elimination.md). */
+#define MOCAP__TREE_RATE_DENSE 15e9
+#define MOCAP__TREE_RATE_SMALL 4e9
+#define MOCAP__TREE_CALL_S 0.15e-6
+
+/* Analyses stage t and, when its pattern is a forest, lays out its local
+ * blocks, constraint rows and compressed H_lx columns along it and records
+ * the node arrays (s->tree, s->nn, s->tno). Returns 0 when out of memory. */
+static int tree_stage(mocap__kkt_riccati *k, tree_ws *w, int t, int mode) {
+  const mocap_problem *p = k->p;
+  stage_t *s = &k->st[t];
+  const int l0 = w->lb_start[t], nbl = w->lb_start[t + 1] - l0;
+  s->tree = 0;
+  if (nbl < 2 || (s->nc == 0 && s->nlx == 0)) return 1;
+  for (int i = 0; i < nbl; ++i) w->rank[w->lb_list[l0 + i]] = i;
+  memset(w->adj, 0, (size_t)nbl * (size_t)nbl);
+  for (int i = 0; i < nbl; ++i) w->adj[(size_t)i * (size_t)nbl + (size_t)i] = 1, w->w[i] = 0, w->sz[i] = k->slot[w->lb_list[l0 + i]].size;
+  for (int pass = 0; pass < 2; ++pass) {
+    const int n0 = pass ? k->con_start[t] : k->res_start[t], n1 = pass ? k->con_start[t + 1] : k->res_start[t + 1];
+    for (int n = n0; n < n1; ++n) {
+      const mocap__term *tm = pass ? &p->con[k->con_order[n]] : &p->res[k->res_order[n]];
+      const int *bl = mocap__term_blocks(p, tm);
+      int xw = 0;
+      for (int i = 0; i < tm->n_blocks; ++i) {
+        const slot_t *si = &k->slot[bl[i]];
+        if (si->kind == K_X && si->stage == t && si->lxoff >= 0) xw += si->size;
+      }
+      for (int i = 0; i < tm->n_blocks; ++i) {
+        int a = k->slot[bl[i]].kind == K_L ? w->rank[bl[i]] : -1;
+        if (a < 0) continue;
+        w->w[a] += pass ? tm->n_res : xw;
+        for (int j = 0; j < tm->n_blocks; ++j) {
+          int b = k->slot[bl[j]].kind == K_L ? w->rank[bl[j]] : -1;
+          if (b >= 0) w->adj[(size_t)a * (size_t)nbl + (size_t)b] = 1;
+        }
+      }
+    }
+  }
+  int same = w->c_nbl == nbl && !memcmp(w->c_adj, w->adj, (size_t)nbl * (size_t)nbl) &&
+             !memcmp(w->c_w, w->w, (size_t)nbl * sizeof(int)) && !memcmp(w->c_sz, w->sz, (size_t)nbl * sizeof(int));
+  if (!same) {
+    tree_full(w, nbl);
+    w->c_nbl = nbl;
+    memcpy(w->c_adj, w->adj, (size_t)nbl * (size_t)nbl);
+    memcpy(w->c_w, w->w, (size_t)nbl * sizeof(int));
+    memcpy(w->c_sz, w->sz, (size_t)nbl * sizeof(int));
+  }
+  int ok = w->c_ok, reserved = 0;
+  const int nn = w->c_nn;
+  const size_t need = 8 * (size_t)nn + 1;
+  if (!ok) goto done;
+  /* Node arrays: off[nn+1], par, wlo, whi, vlo, vhi, olo, ohi. */
+  {
+    long o = tree_push(w, w->c_par, need); /* reserve; filled below */
+    if (o < 0) return 0;
+    s->tno = (size_t)o;
+    reserved = 1;
+  }
+  int *arr = w->tn + s->tno;
+  int *noff = arr, *npar = arr + nn + 1, *wlo = npar + nn, *whi = wlo + nn, *vlo = whi + nn, *vhi = vlo + nn,
+      *olo = vhi + nn, *ohi = olo + nn;
+  memcpy(npar, w->c_par, (size_t)nn * sizeof(int));
+  for (int a = 0; a < nn; ++a) wlo[a] = vlo[a] = olo[a] = INT_MAX, whi[a] = vhi[a] = ohi[a] = 0;
+  /* Local blocks in node order. */
+  {
+    int off = 0;
+    for (int a = 0; a <= nn; ++a) noff[a] = -1;
+    for (int i = 0; i < nbl; ++i) {
+      int r = w->c_order[i], a = w->c_node[r];
+      slot_t *sl = &k->slot[w->lb_list[l0 + r]];
+      if (noff[a] < 0) noff[a] = off;
+      sl->off = off;
+      off += sl->size;
+    }
+    noff[nn] = off;
+  }
+  /* Constraint rows by their lowest node; each must meet only that node and its parent. */
+  {
+    const int n0 = k->con_start[t], n1 = k->con_start[t + 1];
+    for (int a = 0; a <= nn; ++a) w->cnt[a] = 0;
+    for (int n = n0; n < n1 && ok; ++n) {
+      int c = k->con_order[n];
+      const mocap__term *tm = &p->con[c];
+      const int *bl = mocap__term_blocks(p, tm);
+      int lo = nn;
+      for (int i = 0; i < tm->n_blocks; ++i)
+        if (k->slot[bl[i]].kind == K_L && w->c_node[w->rank[bl[i]]] < lo) lo = w->c_node[w->rank[bl[i]]];
+      for (int i = 0; i < tm->n_blocks; ++i)
+        if (k->slot[bl[i]].kind == K_L) {
+          int a = w->c_node[w->rank[bl[i]]];
+          if (a != lo && a != npar[lo]) ok = 0;
+        }
+      k->con_row[c] = lo; /* for now: the node */
+      w->cnt[lo + 1] += tm->n_res;
+    }
+    if (!ok) goto done;
+    for (int a = 0; a < nn; ++a) w->cnt[a + 1] += w->cnt[a];
+    for (int a = 0; a < nn; ++a) olo[a] = w->cnt[a], ohi[a] = w->cnt[a + 1];
+    for (int n = n0; n < n1; ++n) {
+      int c = k->con_order[n], a = k->con_row[c];
+      k->con_row[c] = w->cnt[a];
+      w->cnt[a] += p->con[c].n_res;
+    }
+    for (int a = 0; a < nn; ++a) {
+      if (olo[a] == ohi[a]) continue;
+      for (int b = a; b >= 0; b = npar[b]) {
+        if (olo[a] < vlo[b]) vlo[b] = olo[a];
+        if (ohi[a] > vhi[b]) vhi[b] = ohi[a];
+      }
+    }
+  }
+  /* Compressed H_lx columns by the lowest node they meet, then each node's range. */
+  {
+    const int x0 = w->xb_start[t], x1 = w->xb_start[t + 1];
+    for (int i = x0; i < x1; ++i) w->key[w->xb_list[i]] = nn;
+    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n) {
+      const mocap__term *tm = &p->res[k->res_order[n]];
+      const int *bl = mocap__term_blocks(p, tm);
+      int lo = nn;
+      for (int i = 0; i < tm->n_blocks; ++i)
+        if (k->slot[bl[i]].kind == K_L && k->slot[bl[i]].stage == t && w->c_node[w->rank[bl[i]]] < lo)
+          lo = w->c_node[w->rank[bl[i]]];
+      for (int i = 0; i < tm->n_blocks; ++i) {
+        const slot_t *si = &k->slot[bl[i]];
+        if (si->kind == K_X && si->stage == t && si->lxoff >= 0 && lo < w->key[bl[i]]) w->key[bl[i]] = lo;
+      }
+    }
+    for (int a = 0; a <= nn; ++a) w->cnt[a] = 0;
+    for (int i = x0; i < x1; ++i)
+      if (k->slot[w->xb_list[i]].lxoff >= 0) w->cnt[w->key[w->xb_list[i]] + 1] += k->slot[w->xb_list[i]].size;
+    for (int a = 0; a < nn; ++a) w->cnt[a + 1] += w->cnt[a];
+    for (int i = x0; i < x1; ++i) {
+      slot_t *sl = &k->slot[w->xb_list[i]];
+      if (sl->lxoff < 0) continue;
+      sl->lxoff = w->cnt[w->key[w->xb_list[i]]];
+      w->cnt[w->key[w->xb_list[i]]] += sl->size;
+    }
+    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n) {
+      const mocap__term *tm = &p->res[k->res_order[n]];
+      const int *bl = mocap__term_blocks(p, tm);
+      for (int i = 0; i < tm->n_blocks; ++i) {
+        const slot_t *si = &k->slot[bl[i]];
+        if (si->kind != K_X || si->stage != t || si->lxoff < 0) continue;
+        for (int j = 0; j < tm->n_blocks; ++j) {
+          const slot_t *sj = &k->slot[bl[j]];
+          if (sj->kind != K_L || sj->stage != t) continue;
+          for (int b = w->c_node[w->rank[bl[j]]]; b >= 0; b = npar[b]) {
+            if (si->lxoff < wlo[b]) wlo[b] = si->lxoff;
+            if (si->lxoff + si->size > whi[b]) whi[b] = si->lxoff + si->size;
+          }
+        }
+      }
+    }
+  }
+  for (int a = 0; a < nn; ++a) {
+    if (wlo[a] >= whi[a]) wlo[a] = whi[a] = 0;
+    if (vlo[a] >= vhi[a]) vlo[a] = vhi[a] = 0;
+  }
+  /* Worth it? The local elimination's flops both ways (docs/local_elimination.md). */
+  {
+    const double nl = s->nl, nc = s->nc, nlx = s->nlx;
+    double fd = nl * nl * nl / 3 + nl * nl * nlx + nl * nlx * nlx + 2 * nl * nl * nc + nl * nc * nc + 2 * nl * nc * nlx;
+    double ft = 0.0;
+    int calls = 0;
+    for (int a = 0; a < nn; ++a) {
+      const double nj = noff[a + 1] - noff[a], np = npar[a] >= 0 ? noff[npar[a] + 1] - noff[npar[a]] : 0;
+      const double wr = whi[a] - wlo[a], vr = vhi[a] - vlo[a], rr = ohi[a] - olo[a];
+      ft += nj * nj * nj / 3 + np * nj * nj + np * np * nj + rr * (nj + np) * (nj + np) +
+            (wr + vr) * (nj * nj + 2 * np * nj) + nj * (wr + vr) * (wr + vr);
+      calls += 10;
+    }
+    double td = fd / MOCAP__TREE_RATE_DENSE, tt = ft / MOCAP__TREE_RATE_SMALL + calls * MOCAP__TREE_CALL_S;
+    if (mode == MOCAP__RICCATI_LOCAL_AUTO && tt >= td) ok = 0;
+  }
+  if (!ok) goto done;
+  /* Share the node arrays with the previous stage when equal. */
+  {
+    const stage_t *pv = t > 0 ? &k->st[t - 1] : NULL;
+    if (pv && pv->tree && pv->nn == nn && !memcmp(w->tn + pv->tno, arr, need * sizeof(int))) {
+      w->tlen -= need;
+      s->tno = pv->tno;
+    }
+  }
+  s->tree = 1;
+  s->nn = nn;
+done:
+  if (!ok) {
+    /* The dense elimination takes any order of the local blocks and the
+     * compressed columns, but the constraint rows go back to theirs. */
+    if (reserved) w->tlen -= need;
+    int row = 0;
+    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n) {
+      k->con_row[k->con_order[n]] = row;
+      row += p->con[k->con_order[n]].n_res;
+    }
+  }
+  for (int i = 0; i < nbl; ++i) w->rank[w->lb_list[l0 + i]] = -1;
+  return 1;
+}
+
 int mocap__kkt_riccati_create(const mocap_problem *p, const mocap__layout *L, mocap__kkt_riccati **out) {
   return mocap__kkt_riccati_create_budget(p, L, MOCAP__RICCATI_DEFAULT_BUDGET, out);
 }
 
 int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout *L, size_t budget,
                                      mocap__kkt_riccati **out) {
+  return mocap__kkt_riccati_create_opts(p, L, budget, MOCAP__RICCATI_LOCAL_AUTO, out);
+}
+
+int mocap__kkt_riccati_create_opts(const mocap_problem *p, const mocap__layout *L, size_t budget, int local_mode,
+                                   mocap__kkt_riccati **out) {
   *out = NULL;
   int S = 0;
   for (size_t i = 0; i < p->n_blocks; ++i)
@@ -434,6 +856,20 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
     }
   }
   free(meets_l);
+  /* 4b. The local blocks' tree, stage by stage (tree_stage): it may reorder
+   * the stage's local blocks, constraint rows and compressed columns. */
+  if (local_mode != MOCAP__RICCATI_LOCAL_DENSE) {
+    tree_ws tw;
+    int okw = tree_ws_init(&tw, k);
+    for (int t = 0; t < S && okw; ++t) okw = tree_stage(k, &tw, t, local_mode);
+    if (okw) {
+      k->tnbuf = tw.tn, k->tnlen = tw.tlen, tw.tn = NULL;
+      for (int t = 0; t < S; ++t)
+        if (k->st[t].tree) k->st[t].tn = k->tnbuf + k->st[t].tno, k->ntree++;
+    }
+    tree_ws_free(&tw);
+    if (!okw) goto nomem;
+  }
   size_t n_lx = 0, max_nx = 0, max_nc = 0, max_nl = 0, max_nlx = 0, nxsum = 0;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
@@ -632,7 +1068,7 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
   k->xoff[S] = xo;
   k->bytes = (k->mlen + k->rlen + (size_t)k->K * sbuf + nck * k->ckbuf + nxsum + 2 * nlsum + ncsum + nb * nb + 3 * nb + tsz +
               max_nc * (max_nlx + nb) + ntmp + max_term) * sizeof(double) +
-             (n_lx + 2 * nxsum) * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
+             (n_lx + 2 * nxsum + k->tnlen) * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
   *out = k;
   return MOCAP_OK;
 nomem:
@@ -765,12 +1201,20 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
   return MOCAP_OK;
 }
 
-/* Hxx (lower) += alpha * T (nlx x nlx, lower) scattered through lxmap. */
+/* Hxx (lower) += alpha * T (nlx x nlx, lower) scattered through lxmap
+ * (which the tree layout may leave unsorted: each entry goes to the lower
+ * triangle). */
 static void scatter_sym(stage_t *s, const double *T, double alpha) {
   const int n = s->nlx, ld = s->nx;
   for (int j = 0; j < n; ++j) {
-    double *col = s->Hxx + (size_t)s->lxmap[j] * (size_t)ld;
-    for (int i = j; i < n; ++i) col[s->lxmap[i]] += alpha * T[(size_t)j * (size_t)n + (size_t)i];
+    const int xj = s->lxmap[j];
+    double *col = s->Hxx + (size_t)xj * (size_t)ld;
+    for (int i = j; i < n; ++i) {
+      const int xi = s->lxmap[i];
+      const double v = alpha * T[(size_t)j * (size_t)n + (size_t)i];
+      if (xi >= xj) col[xi] += v;
+      else s->Hxx[(size_t)xi * (size_t)ld + (size_t)xj] += v;
+    }
   }
 }
 
@@ -832,6 +1276,131 @@ static void syrk_panels(int k, int n0, int m, const int *lo, const double *B, do
   }
 }
 
+/* ---- The tree elimination of a stage's local block (s->tree; tree_stage) ----
+ * The local coordinates are in postorder of the nodes, so the Cholesky factor
+ * of H_ll + rho A^T A has nonzero blocks only at (j, j) and (par j, j), and
+ * L^-1 B for a block of columns B touches, at node j, only the columns
+ * nonzero in j's subtree (a range, by the layout). All blocks stay in their
+ * dense arrays (the entries outside the tree are zero), so the store, the
+ * forward substitution and the backward sweep are those of the dense path. */
+
+/* Lower Cholesky of the small n x n block at a (leading dimension ld);
+ * nonzero when not positive definite. */
+static int chol_small(int n, double *a, int ld) {
+  for (int j = 0; j < n; ++j) {
+    double *cj = a + (size_t)j * (size_t)ld;
+    double d = cj[j];
+    for (int q = 0; q < j; ++q) d -= a[(size_t)q * (size_t)ld + (size_t)j] * a[(size_t)q * (size_t)ld + (size_t)j];
+    if (!(d > 0.0)) return 1;
+    d = sqrt(d);
+    cj[j] = d;
+    for (int i = j + 1; i < n; ++i) {
+      double v = cj[i];
+      for (int q = 0; q < j; ++q) v -= a[(size_t)q * (size_t)ld + (size_t)i] * a[(size_t)q * (size_t)ld + (size_t)j];
+      cj[i] = v / d;
+    }
+  }
+  return 0;
+}
+
+#define TN_OFF(s) ((s)->tn)
+#define TN_PAR(s) ((s)->tn + (s)->nn + 1)
+#define TN_WLO(s) ((s)->tn + 2 * (s)->nn + 1)
+#define TN_WHI(s) ((s)->tn + 3 * (s)->nn + 1)
+#define TN_VLO(s) ((s)->tn + 4 * (s)->nn + 1)
+#define TN_VHI(s) ((s)->tn + 5 * (s)->nn + 1)
+#define TN_OLO(s) ((s)->tn + 6 * (s)->nn + 1)
+#define TN_OHI(s) ((s)->tn + 7 * (s)->nn + 1)
+
+/* H_ll += rho A^T A: the rows whose lowest node is j meet only j and its
+ * parent. */
+static void tree_al(const stage_t *s, double rho) {
+  const int nn = s->nn, nl = s->nl, nc = s->nc;
+  const int *off = TN_OFF(s), *par = TN_PAR(s), *olo = TN_OLO(s), *ohi = TN_OHI(s);
+  const double one = 1.0;
+  for (int a = 0; a < nn; ++a) {
+    int rr = ohi[a] - olo[a], nj = off[a + 1] - off[a];
+    if (rr <= 0) continue;
+    const double *Aj = s->A + (size_t)off[a] * (size_t)nc + (size_t)olo[a];
+    double *Hjj = s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[a];
+    dsyrk_("L", "T", &nj, &rr, &rho, Aj, &nc, &one, Hjj, &nl);
+    if (par[a] < 0) continue;
+    const int q = par[a], np = off[q + 1] - off[q];
+    const double *Ap = s->A + (size_t)off[q] * (size_t)nc + (size_t)olo[a];
+    dgemm_("T", "N", &np, &nj, &rr, &rho, Ap, &nc, Aj, &nc, &one, s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[q],
+           &nl);
+    dsyrk_("L", "T", &np, &rr, &rho, Ap, &nc, &one, s->Hll + (size_t)off[q] * (size_t)nl + (size_t)off[q], &nl);
+  }
+}
+
+/* Cholesky of H_ll node by node: L_jj, L_pj = H_pj L_jj^-T, H_pp -= L_pj L_pj^T. */
+static int tree_chol(const stage_t *s) {
+  const int nn = s->nn, nl = s->nl;
+  const int *off = TN_OFF(s), *par = TN_PAR(s);
+  const double one = 1.0, mone = -1.0;
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a];
+    double *Ljj = s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[a];
+    if (chol_small(nj, Ljj, nl)) return 1;
+    if (par[a] < 0) continue;
+    const int q = par[a];
+    int np = off[q + 1] - off[q];
+    double *Lpj = s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[q];
+    dtrsm_("R", "L", "T", "N", &np, &nj, &one, Ljj, &nl, Lpj, &nl);
+    dsyrk_("L", "N", &np, &nj, &mone, Lpj, &nl, &one, s->Hll + (size_t)off[q] * (size_t)nl + (size_t)off[q], &nl);
+  }
+  return 0;
+}
+
+/* B <- L^-1 B (B nl x m, leading dimension nl); at node j only the columns
+ * [lo[j], hi[j]) (all m when lo is NULL) can be nonzero. */
+static void tree_solve(const stage_t *s, double *B, int m, const int *lo, const int *hi) {
+  const int nn = s->nn, nl = s->nl;
+  const int *off = TN_OFF(s), *par = TN_PAR(s);
+  const double one = 1.0, mone = -1.0;
+  for (int a = 0; a < nn; ++a) {
+    int c0 = lo ? lo[a] : 0, nc = (lo ? hi[a] : m) - c0, nj = off[a + 1] - off[a];
+    if (nc <= 0) continue;
+    const double *Ljj = s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[a];
+    double *Bj = B + (size_t)c0 * (size_t)nl + (size_t)off[a];
+    dtrsm_("L", "L", "N", "N", &nj, &nc, &one, Ljj, &nl, Bj, &nl);
+    if (par[a] < 0) continue;
+    const int q = par[a];
+    int np = off[q + 1] - off[q];
+    dgemm_("N", "N", &np, &nc, &nj, &mone, s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[q], &nl, Bj, &nl, &one,
+           B + (size_t)c0 * (size_t)nl + (size_t)off[q], &nl);
+  }
+}
+
+/* T (m x m, lower) = B^T B for B as left by tree_solve: one rank-n_j update
+ * per node on its range. */
+static void tree_syrk(const stage_t *s, const double *B, int m, const int *lo, const int *hi, double *T) {
+  const int nn = s->nn, nl = s->nl;
+  const int *off = TN_OFF(s);
+  const double one = 1.0;
+  memset(T, 0, (size_t)m * (size_t)m * sizeof *T);
+  for (int a = 0; a < nn; ++a) {
+    int c0 = lo[a], nc = hi[a] - c0, nj = off[a + 1] - off[a];
+    if (nc <= 0) continue;
+    dsyrk_("L", "T", &nc, &nj, &one, B + (size_t)c0 * (size_t)nl + (size_t)off[a], &nl, &one,
+           T + (size_t)c0 * (size_t)m + (size_t)c0, &m);
+  }
+}
+
+/* Z (nc x nlx, zeroed here) = V^T W, node by node on the ranges. */
+static void tree_gemm(const stage_t *s, const double *V, const double *W, double *Z) {
+  const int nn = s->nn, nl = s->nl, nc = s->nc;
+  const int *off = TN_OFF(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *vlo = TN_VLO(s), *vhi = TN_VHI(s);
+  const double one = 1.0;
+  memset(Z, 0, (size_t)nc * (size_t)s->nlx * sizeof *Z);
+  for (int a = 0; a < nn; ++a) {
+    int mv = vhi[a] - vlo[a], mw = whi[a] - wlo[a], nj = off[a + 1] - off[a];
+    if (mv <= 0 || mw <= 0) continue;
+    dgemm_("T", "N", &mv, &mw, &nj, &one, V + (size_t)vlo[a] * (size_t)nl + (size_t)off[a], &nl,
+           W + (size_t)wlo[a] * (size_t)nl + (size_t)off[a], &nl, &one, Z + (size_t)wlo[a] * (size_t)nc + (size_t)vlo[a], &nc);
+  }
+}
+
 /* Factorises stage t (its blocks assembled, stage t-1 factorised). */
 static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
   const int nb = k->nb;
@@ -864,14 +1433,22 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
       }
       if (amax > 0.0 && hmax > 0.0 && isfinite(hmax)) {
         s->rho = MOCAP__RICCATI_AL_SCALE * hmax / amax;
-        mocap__syrk_t(nl, nc, s->rho, s->A, s->Hll);
+        if (s->tree) tree_al(s, s->rho);
+        else mocap__syrk_t(nl, nc, s->rho, s->A, s->Hll);
       }
     }
     if (nl > 0) {
-      if (mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
-      trsm_runs(nl, s->Hll, 0, nlx, s->wlo, s->Hlx); /* W = L^-1 H_lx */
-      if (s->has_lb) mocap__trsm_lln(nl, nb, s->Hll, s->Hlb);
-      syrk_panels(nl, 0, nlx, s->wlo, s->Hlx, k->T1);
+      if (s->tree ? tree_chol(s) : mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
+      /* W = L^-1 H_lx, Wb = L^-1 H_lb, T1 = W^T W */
+      if (s->tree) {
+        tree_solve(s, s->Hlx, nlx, TN_WLO(s), TN_WHI(s));
+        if (s->has_lb) tree_solve(s, s->Hlb, nb, NULL, NULL);
+        tree_syrk(s, s->Hlx, nlx, TN_WLO(s), TN_WHI(s), k->T1);
+      } else {
+        trsm_runs(nl, s->Hll, 0, nlx, s->wlo, s->Hlx);
+        if (s->has_lb) mocap__trsm_lln(nl, nb, s->Hll, s->Hlb);
+        syrk_panels(nl, 0, nlx, s->wlo, s->Hlx, k->T1);
+      }
       scatter_sym(s, k->T1, -1.0);
       if (s->has_lb) {
         memset(k->T1, 0, (size_t)nlx * (size_t)nb * sizeof *k->T1);
@@ -882,14 +1459,21 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
       if (nc > 0) {
         for (int a = 0; a < nc; ++a)
           for (int b = 0; b < nl; ++b) s->V[(size_t)a * (size_t)nl + (size_t)b] = s->A[(size_t)b * (size_t)nc + (size_t)a];
-        mocap__trsm_lln(nl, nc, s->Hll, s->V);
-        memset(s->M, 0, (size_t)nc * (size_t)nc * sizeof *s->M);
-        mocap__syrk_t(nc, nl, 1.0, s->V, s->M);
-        if (mocap__chol(nc, s->M)) return MOCAP_SINGULAR;
         /* Z = L_M^-1 V^T W (nc x nlx), Zb = L_M^-1 V^T Wb. */
         double *Z = k->T2, *Zb = k->T2 + (size_t)nc * (size_t)nlx;
-        memset(Z, 0, (size_t)nc * (size_t)nlx * sizeof *Z);
-        mocap__gemm_tn(nc, nlx, nl, 1.0, s->V, s->Hlx, Z);
+        if (s->tree) {
+          tree_solve(s, s->V, nc, TN_VLO(s), TN_VHI(s));
+          tree_syrk(s, s->V, nc, TN_VLO(s), TN_VHI(s), s->M);
+          if (mocap__chol(nc, s->M)) return MOCAP_SINGULAR;
+          tree_gemm(s, s->V, s->Hlx, Z);
+        } else {
+          mocap__trsm_lln(nl, nc, s->Hll, s->V);
+          memset(s->M, 0, (size_t)nc * (size_t)nc * sizeof *s->M);
+          mocap__syrk_t(nc, nl, 1.0, s->V, s->M);
+          if (mocap__chol(nc, s->M)) return MOCAP_SINGULAR;
+          memset(Z, 0, (size_t)nc * (size_t)nlx * sizeof *Z);
+          mocap__gemm_tn(nc, nlx, nl, 1.0, s->V, s->Hlx, Z);
+        }
         mocap__trsm_lln(nc, nlx, s->M, Z);
         memset(k->T1, 0, (size_t)nlx * (size_t)nlx * sizeof *k->T1);
         mocap__syrk_t(nlx, nc, 1.0, Z, k->T1);
