@@ -90,6 +90,7 @@ typedef struct {
   int tree, nn;
   size_t tno;
   const int *tn;
+  size_t sLl, sW, sV;         /* doubles of L_ll, W and V in the store (compact for a tree stage) */
   /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
@@ -200,7 +201,8 @@ static int term_stages(const mocap_problem *p, const mocap__term *t, int *lo, in
 }
 
 /* Stage t's slot of the compact store: the factors packed (lower triangles
- * by columns), C_t by its column ranges, the rest dense. */
+ * by columns), C_t by its column ranges, the rest dense; for a tree stage
+ * L_ll, W and V node by node (store_stage). */
 typedef struct {
   double *Lx, *Cc, *E, *y, *Ll, *W, *Wb, *V, *M, *yl, *c;
 } store_t;
@@ -214,10 +216,10 @@ static store_t store_of(const mocap__kkt_riccati *k, int t) {
   o.Cc = q, q += s->ccnt;
   o.E = q, q += nx * nb;
   o.y = q, q += nx;
-  o.Ll = q, q += nl * (nl + 1) / 2;
-  o.W = q, q += nl * (size_t)s->nlx;
+  o.Ll = q, q += s->sLl;
+  o.W = q, q += s->sW;
   o.Wb = q, q += s->has_lb ? nl * nb : 0;
-  o.V = q, q += nl * nc;
+  o.V = q, q += s->sV;
   o.M = q, q += nc * (nc + 1) / 2;
   o.yl = q, q += nl;
   o.c = q;
@@ -226,8 +228,8 @@ static store_t store_of(const mocap__kkt_riccati *k, int t) {
 
 static size_t store_size(const stage_t *s, size_t nb) {
   const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
-  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + nl * (nl + 1) / 2 + nl * (size_t)s->nlx +
-         (s->has_lb ? nl * nb : 0) + nl * nc + nc * (nc + 1) / 2 + nl + nc;
+  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + s->sLl + s->sW + (s->has_lb ? nl * nb : 0) + s->sV +
+         nc * (nc + 1) / 2 + nl + nc;
 }
 
 /* Lower triangle of the n x n column-major a, packed by columns. */
@@ -1010,7 +1012,21 @@ int mocap__kkt_riccati_create_opts(const mocap_problem *p, const mocap__layout *
    * otherwise chunks of K stages. */
   size_t sbuf = 0;
   for (int t = 0; t < S; ++t) {
-    size_t z = store_size(&k->st[t], nb);
+    stage_t *s = &k->st[t];
+    const size_t nl = (size_t)s->nl;
+    s->sLl = nl * (nl + 1) / 2, s->sW = nl * (size_t)s->nlx, s->sV = nl * (size_t)s->nc;
+    if (s->tree) {
+      const int *off = s->tn, *par = off + s->nn + 1, *wlo = par + s->nn, *whi = wlo + s->nn, *vlo = whi + s->nn,
+                *vhi = vlo + s->nn;
+      s->sLl = s->sW = s->sV = 0;
+      for (int a = 0; a < s->nn; ++a) {
+        size_t nj = (size_t)(off[a + 1] - off[a]), np = par[a] >= 0 ? (size_t)(off[par[a] + 1] - off[par[a]]) : 0;
+        s->sLl += nj * (nj + 1) / 2 + np * nj;
+        s->sW += nj * (size_t)(whi[a] - wlo[a]);
+        s->sV += nj * (size_t)(vhi[a] - vlo[a]);
+      }
+    }
+    size_t z = store_size(s, nb);
     if (z > sbuf) sbuf = z;
   }
   size_t per = sbuf * sizeof(double);
@@ -1583,13 +1599,92 @@ static void store_stage(mocap__kkt_riccati *k, int t) {
   pack_lower(s->nx, s->Hxx, o.Lx);
   memcpy(o.E, s->Hxb, nx * nb * sizeof *o.E);
   memcpy(o.y, s->gx, nx * sizeof *o.y);
-  pack_lower(s->nl, s->Hll, o.Ll);
-  memcpy(o.W, s->Hlx, nl * (size_t)s->nlx * sizeof *o.W);
+  if (s->tree) {
+    /* Node by node: L_jj packed, L_pj, and the rows of W and V on the
+     * node's ranges (the rest of them is zero). */
+    const int nn = s->nn, *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *vlo = TN_VLO(s),
+              *vhi = TN_VHI(s);
+    double *ql = o.Ll, *qw = o.W, *qv = o.V;
+    for (int a = 0; a < nn; ++a) {
+      const int nj = off[a + 1] - off[a], np = par[a] >= 0 ? off[par[a] + 1] - off[par[a]] : 0;
+      const double *col = s->Hll + (size_t)off[a] * nl;
+      for (int c = 0; c < nj; ++c, col += nl)
+        for (int i = c; i < nj; ++i) *ql++ = col[off[a] + i];
+      col = s->Hll + (size_t)off[a] * nl;
+      for (int c = 0; c < nj && np; ++c, col += nl)
+        for (int i = 0; i < np; ++i) *ql++ = col[off[par[a]] + i];
+      for (int c = wlo[a]; c < whi[a]; ++c)
+        for (int i = 0; i < nj; ++i) *qw++ = s->Hlx[(size_t)c * nl + (size_t)(off[a] + i)];
+      for (int c = vlo[a]; c < vhi[a]; ++c)
+        for (int i = 0; i < nj; ++i) *qv++ = s->V[(size_t)c * nl + (size_t)(off[a] + i)];
+    }
+  } else {
+    pack_lower(s->nl, s->Hll, o.Ll);
+    memcpy(o.W, s->Hlx, nl * (size_t)s->nlx * sizeof *o.W);
+    memcpy(o.V, s->V, nl * nc * sizeof *o.V);
+  }
   if (s->has_lb) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
-  memcpy(o.V, s->V, nl * nc * sizeof *o.V);
   pack_lower(s->nc, s->M, o.M);
   memcpy(o.yl, s->gl, nl * sizeof *o.yl);
   memcpy(o.c, s->c, nc * sizeof *o.c);
+}
+
+/* bwd_chunk's local recovery for a tree stage (store_stage's node layout):
+ * u = y_l - W x[lx] - Wb db, nu = M^-1 (V^T u + c), dl = L^-T (u - V nu),
+ * the products node by node on the ranges and L^-T from the root down. */
+static void bwd_local_tree(mocap__kkt_riccati *k, const stage_t *s, const store_t *o, const double *xl, int t) {
+  (void)t;
+  const int nb = k->nb, nn = s->nn, *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s),
+            *vlo = TN_VLO(s), *vhi = TN_VHI(s);
+  double *u = o->yl;
+  const double *qw = o->W;
+  for (int a = 0; a < nn; ++a) {
+    const int nj = off[a + 1] - off[a], wr = whi[a] - wlo[a];
+    if (wr > 0) mocap__gemv(nj, wr, -1.0, qw, xl + wlo[a], u + off[a], 0);
+    qw += (size_t)nj * (size_t)wr;
+  }
+  if (s->has_lb) mocap__gemv(s->nl, nb, -1.0, o->Wb, k->db, u, 0);
+  if (s->nc > 0) {
+    double *z = o->c; /* c becomes this stage's multipliers */
+    const double *qv = o->V;
+    for (int a = 0; a < nn; ++a) {
+      const int nj = off[a + 1] - off[a], vr = vhi[a] - vlo[a];
+      if (vr > 0) mocap__gemv(nj, vr, 1.0, qv, u + off[a], z + vlo[a], 1);
+      qv += (size_t)nj * (size_t)vr;
+    }
+    tpsv(s->nc, o->M, z, 0);
+    tpsv(s->nc, o->M, z, 1);
+    qv = o->V;
+    for (int a = 0; a < nn; ++a) {
+      const int nj = off[a + 1] - off[a], vr = vhi[a] - vlo[a];
+      if (vr > 0) mocap__gemv(nj, vr, -1.0, qv, z + vlo[a], u + off[a], 0);
+      qv += (size_t)nj * (size_t)vr;
+    }
+    memcpy(k->nusol + s->coff, z, (size_t)s->nc * sizeof *z);
+  }
+  /* dl = L^-T u: from the root down, u_j -= L_pj^T u_p, u_j = L_jj^-T u_j. */
+  const double *ql = o->Ll + s->sLl;
+  for (int a = nn - 1; a >= 0; --a) {
+    const int nj = off[a + 1] - off[a], np = par[a] >= 0 ? off[par[a] + 1] - off[par[a]] : 0;
+    ql -= (size_t)nj * (size_t)(nj + 1) / 2 + (size_t)np * (size_t)nj;
+    double *uj = u + off[a];
+    if (np) {
+      const double *Lpj = ql + (size_t)nj * (size_t)(nj + 1) / 2, *up = u + off[par[a]];
+      for (int c = 0; c < nj; ++c) {
+        double acc = 0.0;
+        for (int i = 0; i < np; ++i) acc += Lpj[(size_t)c * (size_t)np + (size_t)i] * up[i];
+        uj[c] -= acc;
+      }
+    }
+    /* L_jj^T packed lower by columns: column c holds L[c..nj-1][c]. */
+    for (int c = nj - 1; c >= 0; --c) {
+      const double *lc = ql + (size_t)c * (size_t)nj - (size_t)c * (size_t)(c - 1) / 2;
+      double v = uj[c];
+      for (int i = c + 1; i < nj; ++i) v -= lc[i - c] * uj[i];
+      uj[c] = v / lc[0];
+    }
+  }
+  memcpy(k->lsol + s->goff, u, (size_t)s->nl * sizeof *u);
 }
 
 /* The backward substitution of stages t1-1 down to t0 (x_{t1} known), from
@@ -1627,6 +1722,10 @@ static void bwd_chunk(mocap__kkt_riccati *k, int t0, int t1) {
     store_t o = store_of(k, t);
     double *u = o.yl, *xl = k->tmp;
     for (int i = 0; i < s->nlx; ++i) xl[i] = x[s->lxmap[i]];
+    if (s->tree) {
+      bwd_local_tree(k, s, &o, xl, t);
+      continue;
+    }
     mocap__gemv(s->nl, s->nlx, -1.0, o.W, xl, u, 0);
     if (s->has_lb) mocap__gemv(s->nl, nb, -1.0, o.Wb, k->db, u, 0);
     if (s->nc > 0) {
