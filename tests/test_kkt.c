@@ -721,7 +721,7 @@ START_TEST(test_riccati_chunks_match) {
   ck_assert_int_eq(mocap__kkt_cholmod_create(p, &L, &chol), MOCAP_OK);
   const int S = mocap__kkt_riccati_chunk(full);
   ck_assert_int_eq(S, (int)mocap_estimator_num_steps(e));
-  const size_t budgets[] = {1, 700000, 1500000};
+  const size_t budgets[] = {1, 400000, 800000};
   mocap__kkt_riccati *ch[3] = {NULL, NULL, NULL};
   for (int i = 0; i < 3; ++i) {
     ck_assert_int_eq(mocap__kkt_riccati_create_budget(p, &L, budgets[i], &ch[i]), MOCAP_OK);

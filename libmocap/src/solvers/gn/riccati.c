@@ -475,8 +475,8 @@ static long tree_push(tree_ws *w, const int *v, size_t n) {
  * the dense blocks and on the small node blocks, and a cost per call
  * (measured on this machine, docs/local_elimination.md). */
 #define MOCAP__TREE_RATE_DENSE 15e9
-#define MOCAP__TREE_RATE_SMALL 4e9
-#define MOCAP__TREE_CALL_S 0.15e-6
+#define MOCAP__TREE_RATE_SMALL 8e9
+#define MOCAP__TREE_CALL_S 0.1e-6
 
 /* Analyses stage t and, when its pattern is a forest, lays out its local
  * blocks, constraint rows and compressed H_lx columns along it and records
@@ -1441,11 +1441,31 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
        * rho scales A^T A to the largest diagonal entry of H_ll (units: those
        * of H_ll over those of A^T A; the joint rows are in metres). */
       double hmax = 0.0, amax = 0.0;
-      for (int i = 0; i < nl; ++i) {
-        hmax = fmax(hmax, s->Hll[(size_t)i * (size_t)nl + (size_t)i]);
-        double a2 = 0.0;
-        for (int a = 0; a < nc; ++a) a2 += s->A[(size_t)i * (size_t)nc + (size_t)a] * s->A[(size_t)i * (size_t)nc + (size_t)a];
-        amax = fmax(amax, a2);
+      if (s->tree) {
+        /* The same, reading only A's blocks: node j's own rows meet j and its parent. */
+        const int *off = TN_OFF(s), *par = TN_PAR(s), *olo = TN_OLO(s), *ohi = TN_OHI(s);
+        double *c2 = k->tmp;
+        memset(c2, 0, (size_t)nl * sizeof *c2);
+        for (int a = 0; a < s->nn; ++a)
+          for (int side = 0; side < 2; ++side) {
+            const int q = side ? par[a] : a;
+            if (q < 0) continue;
+            for (int i = off[q]; i < off[q + 1]; ++i) {
+              const double *col = s->A + (size_t)i * (size_t)nc;
+              for (int r = olo[a]; r < ohi[a]; ++r) c2[i] += col[r] * col[r];
+            }
+          }
+        for (int i = 0; i < nl; ++i) {
+          hmax = fmax(hmax, s->Hll[(size_t)i * (size_t)nl + (size_t)i]);
+          amax = fmax(amax, c2[i]);
+        }
+      } else {
+        for (int i = 0; i < nl; ++i) {
+          hmax = fmax(hmax, s->Hll[(size_t)i * (size_t)nl + (size_t)i]);
+          double a2 = 0.0;
+          for (int a = 0; a < nc; ++a) a2 += s->A[(size_t)i * (size_t)nc + (size_t)a] * s->A[(size_t)i * (size_t)nc + (size_t)a];
+          amax = fmax(amax, a2);
+        }
       }
       if (amax > 0.0 && hmax > 0.0 && isfinite(hmax)) {
         s->rho = MOCAP__RICCATI_AL_SCALE * hmax / amax;
@@ -1542,6 +1562,73 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
   return MOCAP_OK;
 }
 
+/* fwd_stage's local part for a tree stage: the same operations node by node
+ * on the ranges (tree_solve's structure): r_l + rho A^T r_c, y_l = L^-1 r_l,
+ * r_x[lx] -= W^T y_l, z = L_M^-1 (V^T y_l + c), r_x[lx] += W^T V L_M^-T z. */
+static void fwd_local_tree(mocap__kkt_riccati *k, stage_t *s, double *gbf) {
+  const int nb = k->nb, nn = s->nn, nl = s->nl, nc = s->nc, nlx = s->nlx, inc = 1;
+  const int *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *vlo = TN_VLO(s), *vhi = TN_VHI(s),
+            *olo = TN_OLO(s), *ohi = TN_OHI(s);
+  const double one = 1.0, mone = -1.0, mrho = -s->rho;
+  double *gl = s->gl;
+  if (nc > 0 && s->rho > 0.0)
+    for (int a = 0; a < nn; ++a) {
+      int rr = ohi[a] - olo[a], nj = off[a + 1] - off[a];
+      if (rr <= 0) continue;
+      dgemv_("T", &rr, &nj, &mrho, s->A + (size_t)off[a] * (size_t)nc + (size_t)olo[a], &nc, s->c + olo[a], &inc, &one,
+             gl + off[a], &inc);
+      if (par[a] < 0) continue;
+      int np = off[par[a] + 1] - off[par[a]];
+      dgemv_("T", &rr, &np, &mrho, s->A + (size_t)off[par[a]] * (size_t)nc + (size_t)olo[a], &nc, s->c + olo[a], &inc,
+             &one, gl + off[par[a]], &inc);
+    }
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a];
+    dtrsv_("L", "N", "N", &nj, s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[a], &nl, gl + off[a], &inc);
+    if (par[a] < 0) continue;
+    int np = off[par[a] + 1] - off[par[a]];
+    dgemv_("N", &np, &nj, &mone, s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[par[a]], &nl, gl + off[a], &inc, &one,
+           gl + off[par[a]], &inc);
+  }
+  double *u = k->tmp; /* nlx (or nb) values */
+  memset(u, 0, (size_t)(nlx > nb ? nlx : nb) * sizeof *u);
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a], wr = whi[a] - wlo[a];
+    if (wr > 0)
+      dgemv_("T", &nj, &wr, &one, s->Hlx + (size_t)wlo[a] * (size_t)nl + (size_t)off[a], &nl, gl + off[a], &inc, &one,
+             u + wlo[a], &inc);
+  }
+  for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
+  if (s->has_lb && gbf) mocap__gemv(nl, nb, -1.0, s->Hlb, gl, gbf, 1);
+  if (nc == 0) return;
+  double *w1 = k->tmp + (nlx > nb ? nlx : nb), *w2 = w1 + nc;
+  memcpy(w1, s->c, (size_t)nc * sizeof *w1);
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a], vr = vhi[a] - vlo[a];
+    if (vr > 0)
+      dgemv_("T", &nj, &vr, &one, s->V + (size_t)vlo[a] * (size_t)nl + (size_t)off[a], &nl, gl + off[a], &inc, &one,
+             w1 + vlo[a], &inc);
+  }
+  mocap__trsv(nc, s->M, w1, 0);
+  mocap__trsv(nc, s->M, w1, 1);
+  memset(w2, 0, (size_t)nl * sizeof *w2);
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a], vr = vhi[a] - vlo[a];
+    if (vr > 0)
+      dgemv_("N", &nj, &vr, &one, s->V + (size_t)vlo[a] * (size_t)nl + (size_t)off[a], &nl, w1 + vlo[a], &inc, &one,
+             w2 + off[a], &inc);
+  }
+  memset(u, 0, (size_t)nlx * sizeof *u);
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a], wr = whi[a] - wlo[a];
+    if (wr > 0)
+      dgemv_("T", &nj, &wr, &one, s->Hlx + (size_t)wlo[a] * (size_t)nl + (size_t)off[a], &nl, w2 + off[a], &inc, &one,
+             u + wlo[a], &inc);
+  }
+  for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] += u[i];
+  if (s->has_lb && gbf) mocap__gemv(nl, nb, 1.0, s->Hlb, w2, gbf, 1);
+}
+
 /* The forward substitution of stage t (factorised, stage t-1 done): the
  * right-hand sides (-g_x, -g_l, c) become y in place; the border's updates go
  * to gbf (not while re-factorising a chunk: they were made in the sweep). */
@@ -1550,7 +1637,9 @@ static void fwd_stage(mocap__kkt_riccati *k, int t) {
   stage_t *s = &k->st[t];
   const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
   double *gbf = k->recompute ? NULL : k->gbf;
-  if (nl > 0) {
+  if (s->tree) {
+    fwd_local_tree(k, s, gbf);
+  } else if (nl > 0) {
     /* r_l + rho A^T r_c (factor_stage; s->c holds -r_c) */
     if (nc > 0 && s->rho > 0.0) mocap__gemv(nc, nl, -s->rho, s->A, s->c, s->gl, 1);
     mocap__trsv(nl, s->Hll, s->gl, 0); /* y_l */
