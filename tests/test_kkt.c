@@ -950,6 +950,109 @@ START_TEST(test_riccati_tree_matches_dense) {
 }
 END_TEST
 
+/* r = w (sum_i c_i x_i - b) over Euclidean 3-blocks x_i (a test term). */
+typedef struct {
+  int n;
+  double c[3], w, b[3];
+} lin3_term;
+
+static int lin3_cost(void *user, double **params, double *res, double **jac) {
+  const lin3_term *lt = user;
+  for (int a = 0; a < 3; ++a) {
+    res[a] = -lt->b[a];
+    for (int i = 0; i < lt->n; ++i) res[a] += lt->c[i] * params[i][a];
+    res[a] *= lt->w;
+  }
+  if (!jac) return 1;
+  for (int i = 0; i < lt->n; ++i)
+    if (jac[i]) {
+      memset(jac[i], 0, 9 * sizeof(double));
+      for (int a = 0; a < 3; ++a) jac[i][4 * a] = lt->w * lt->c[i];
+    }
+  return 1;
+}
+
+/* The problem's block index of the values at v (-1 if none). */
+static int block_of(const mocap_problem *p, const double *v) {
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi;
+    mocap_problem_block_info(p, b, &bi);
+    if (bi.values == v) return b;
+  }
+  return -1;
+}
+
+/* The tree elimination's fallback and its border: on the full body, a term
+ * tying the two hands' positions at one stage closes a cycle in that
+ * stage's pattern (the stage falls back to the dense elimination), and a
+ * global block g (held by a prior) tied to the head's position at another
+ * stage gives a tree stage a border block H_lb. The step agrees with the
+ * dense path (1e-10) and with CHOLMOD (1e-6), over two Gauss-Newton steps. */
+START_TEST(test_riccati_tree_fallback_and_border) {
+  mocap_estimator *e = body_estimator("models/full_body.json", 3.0, 30.0, 6);
+  mocap_problem *p = mocap_estimator_problem(e);
+  /* Segments: 6 head, 10 r_hand, 14 l_hand (models/full_body.json). */
+  const size_t t1 = 20, t2 = 40;
+  int rh = block_of(p, mocap_estimator_segment_pos(e, t1, 10)), lh = block_of(p, mocap_estimator_segment_pos(e, t1, 14));
+  int hd = block_of(p, mocap_estimator_segment_pos(e, t2, 6));
+  ck_assert_int_ge(rh, 0);
+  ck_assert_int_ge(lh, 0);
+  ck_assert_int_ge(hd, 0);
+  double g[3] = {0.1, -0.2, 1.5};
+  int gb = mocap_problem_add_block(p, g, 3, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
+  ck_assert_int_ge(gb, 0);
+  lin3_term hands = {2, {1.0, -1.0, 0.0}, 10.0, {0.0, 0.4, 0.0}}, head = {2, {1.0, -1.0, 0.0}, 3.0, {0.0, 0.0, 0.0}},
+            prior = {1, {1.0, 0.0, 0.0}, 1.0, {0.0, 0.0, 1.6}};
+  int b1[2] = {rh, lh}, b2[2] = {hd, gb}, b3[1] = {gb};
+  ck_assert_int_ge(mocap_problem_add_residual(p, lin3_cost, &hands, 3, 2, b1, NULL), 0);
+  ck_assert_int_ge(mocap_problem_add_residual(p, lin3_cost, &head, 3, 2, b2, NULL), 0);
+  ck_assert_int_ge(mocap_problem_add_residual(p, lin3_cost, &prior, 3, 1, b3, NULL), 0);
+  mocap__layout L;
+  ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__kkt_riccati *dn = NULL, *tr = NULL;
+  mocap__kkt_cholmod *chol = NULL;
+  ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, MOCAP__RICCATI_DEFAULT_BUDGET, MOCAP__RICCATI_LOCAL_DENSE, &dn),
+                   MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, MOCAP__RICCATI_DEFAULT_BUDGET, MOCAP__RICCATI_LOCAL_TREE, &tr),
+                   MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_cholmod_create(p, &L, &chol), MOCAP_OK);
+  const int S = mocap__kkt_riccati_chunk(tr);
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(tr), S - 1);
+  size_t nv = L.n_var, nc = L.n_con;
+  double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
+  double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
+  double *dxc = calloc(nv, sizeof *dxc), *nuc = calloc(nc + 1, sizeof *nuc);
+  for (int it = 0; it < 2; ++it) {
+    const double reg = 1e-9;
+    double c0, v0, c1, v1, cc, vc;
+    ck_assert_int_eq(mocap__kkt_riccati_solve(dn, reg, dx0, nu0, &c0, &v0), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_riccati_solve(tr, reg, dx1, nu1, &c1, &v1), MOCAP_OK);
+    ck_assert_int_eq(mocap__kkt_cholmod_solve(chol, reg, dxc, nuc, &cc, &vc), MOCAP_OK);
+    double mx = 0, mn = 0, md = 0, mdn = 0, mdc = 0;
+    for (size_t i = 0; i < nv; ++i) {
+      mx = fmax(mx, fabs(dx0[i]));
+      md = fmax(md, fabs(dx1[i] - dx0[i]));
+      mdc = fmax(mdc, fabs(dxc[i] - dx1[i]));
+    }
+    for (size_t i = 0; i < nc; ++i) mn = fmax(mn, fabs(nu0[i])), mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
+    printf("fallback and border, step %d: |dx| %.3e tree-dense %.3e cholmod-tree %.3e, |nu| %.3e tree-dense %.3e\n", it,
+           mx, md, mdc, mn, mdn);
+    ck_assert_double_gt(fabs(dx1[L.var_off[gb]]), 0.0);
+    ck_assert_double_le(md, TOL_TREE * fmax(1.0, mx));
+    ck_assert_double_le(mdn, TOL_TREE * fmax(1.0, mn));
+    ck_assert_double_le(mdc, 1e-6 * fmax(1.0, mx));
+    ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
+    apply_step(p, &L, dx1);
+  }
+  free(dx0), free(nu0), free(dx1), free(nu1), free(dxc), free(nuc);
+  mocap__kkt_riccati_destroy(&dn);
+  mocap__kkt_riccati_destroy(&tr);
+  mocap__kkt_cholmod_destroy(&chol);
+  mocap__layout_free(&L);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("kkt");
   TCase *tc = tcase_create("cholmod");
@@ -968,6 +1071,7 @@ int main(void) {
   tcase_add_test(tr, test_riccati_chunks_match);
   tcase_add_test(tr, test_riccati_unsensed_segments);
   tcase_add_test(tr, test_riccati_tree_matches_dense);
+  tcase_add_test(tr, test_riccati_tree_fallback_and_border);
   suite_add_tcase(s, tr);
   return tu_run_suite(s);
 }
