@@ -934,8 +934,11 @@ static void tree_vs_dense(const char *model, double duration, double opt_rate, u
     ck_assert_double_eq_tol(pd2, pd1, 1e-12 * fmax(1.0, pd1));
     apply_step(p, &L, dx1);
   }
-  printf("%s: %d stages, factorisation (assembly included) dense %.2f ms, tree %.2f ms\n", model, S, 1e3 * td / 2,
-         1e3 * tt / 2);
+  printf("%s: %d stages, factorisation (assembly included) dense %.2f ms, tree %.2f ms; workspace per stage dense %.1f kB, "
+         "tree %.1f kB\n",
+         model, S, 1e3 * td / 2, 1e3 * tt / 2, 1e-3 * (double)mocap__kkt_riccati_bytes(dn) / S,
+         1e-3 * (double)mocap__kkt_riccati_bytes(tr) / S);
+  ck_assert_uint_lt(mocap__kkt_riccati_bytes(tr), mocap__kkt_riccati_bytes(dn));
   free(dx0), free(nu0), free(dx1), free(nu1), free(dx2), free(nu2), free(nut);
   mocap__kkt_riccati_destroy(&dn);
   mocap__kkt_riccati_destroy(&tr);
