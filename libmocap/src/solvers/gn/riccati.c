@@ -24,6 +24,13 @@
  * [E U]^T [E U], are one symmetric rank-k update per row panel, each on the
  * prefix of the columns that are nonzero there (docs/solver.md).
  *
+ * The local block itself has the sparsity of the kinematic tree: found at
+ * create from the block pattern (tree_stage), a stage whose pattern is a
+ * forest gets its local blocks laid out in postorder and is eliminated node
+ * by node (no fill; L^-1 of a column fills only its node's ancestors), with
+ * L_ll, W and V stored node by node; other stages keep the dense elimination
+ * (docs/local_elimination.md).
+ *
  * Factorisation and solve are separate passes: the solver factorises at a
  * trial point of its line search, reads the primal-dual residual from that
  * assembly, and, when the point is accepted, solves with the factorisation
