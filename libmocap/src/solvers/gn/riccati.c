@@ -1500,8 +1500,22 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
         if (!k->recompute) mocap__syrk_t(nb, nl, -1.0, s->Hlb, k->Hbb);
       }
       if (nc > 0) {
-        for (int a = 0; a < nc; ++a)
-          for (int b = 0; b < nl; ++b) s->V[(size_t)a * (size_t)nl + (size_t)b] = s->A[(size_t)b * (size_t)nc + (size_t)a];
+        if (s->tree) {
+          /* V = A^T from A's blocks (node j's own rows meet j and its parent). */
+          const int *off = TN_OFF(s), *par = TN_PAR(s), *olo = TN_OLO(s), *ohi = TN_OHI(s);
+          memset(s->V, 0, (size_t)nl * (size_t)nc * sizeof *s->V);
+          for (int a = 0; a < s->nn; ++a)
+            for (int side = 0; side < 2; ++side) {
+              const int q = side ? par[a] : a;
+              if (q < 0) continue;
+              for (int r = olo[a]; r < ohi[a]; ++r)
+                for (int i = off[q]; i < off[q + 1]; ++i)
+                  s->V[(size_t)r * (size_t)nl + (size_t)i] = s->A[(size_t)i * (size_t)nc + (size_t)r];
+            }
+        } else {
+          for (int a = 0; a < nc; ++a)
+            for (int b = 0; b < nl; ++b) s->V[(size_t)a * (size_t)nl + (size_t)b] = s->A[(size_t)b * (size_t)nc + (size_t)a];
+        }
         /* Z = L_M^-1 V^T W (nc x nlx), Zb = L_M^-1 V^T Wb. */
         double *Z = k->T2, *Zb = k->T2 + (size_t)nc * (size_t)nlx;
         if (s->tree) {
