@@ -867,31 +867,42 @@ END_TEST
  * path). Every stage of these bodies is a tree. The factorisation times are
  * printed for information. */
 #define TOL_TREE 1e-10
+/* The KKT tree elimination (constraints eliminated node by node, not
+ * through the dense M) rounds differently: measured 3e-10 relative on these
+ * problems, where the dense path and CHOLMOD agree to 2e-10 - 2e-9. */
+#define TOL_TREE_KKT 1e-9
 static void tree_vs_dense(const char *model, double duration, double opt_rate, unsigned seed) {
   mocap_estimator *e = body_estimator(model, duration, opt_rate, seed);
   mocap_problem *p = mocap_estimator_problem(e);
   mocap__layout L;
   ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
-  mocap__kkt_riccati *dn = NULL, *tr = NULL, *trc = NULL;
+  mocap__kkt_riccati *dn = NULL, *tr = NULL, *trc = NULL, *rs = NULL;
   ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, MOCAP__RICCATI_DEFAULT_BUDGET, MOCAP__RICCATI_LOCAL_DENSE, &dn),
+                   MOCAP_OK);
+  ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, MOCAP__RICCATI_DEFAULT_BUDGET, MOCAP__RICCATI_LOCAL_TREE_RS, &rs),
                    MOCAP_OK);
   ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, MOCAP__RICCATI_DEFAULT_BUDGET, MOCAP__RICCATI_LOCAL_TREE, &tr),
                    MOCAP_OK);
   const int S = mocap__kkt_riccati_chunk(tr);
   ck_assert_int_eq(S, (int)mocap_estimator_num_steps(e));
-  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(dn), 0);
-  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(tr), S);
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(dn, NULL), 0);
+  int nkkt = 0;
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(tr, &nkkt), S);
+  ck_assert_int_eq(nkkt, S);
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(rs, &nkkt), S);
+  ck_assert_int_eq(nkkt, 0);
   /* A budget of about 7 stages' store. */
   size_t per = mocap__kkt_riccati_bytes(tr) / (size_t)S;
   ck_assert_int_eq(mocap__kkt_riccati_create_opts(p, &L, 7 * per / 2, MOCAP__RICCATI_LOCAL_TREE, &trc), MOCAP_OK);
   ck_assert_int_lt(mocap__kkt_riccati_chunk(trc), S);
-  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(trc), S);
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(trc, NULL), S);
   size_t nv = L.n_var, nc = L.n_con;
   double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
   double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
   double *dx2 = calloc(nv, sizeof *dx2), *nu2 = calloc(nc + 1, sizeof *nu2);
   double *nut = calloc(nc + 1, sizeof *nut);
-  double td = 0.0, tt = 0.0;
+  double td = 0.0, tt = 0.0, trs = 0.0;
+  double *dx3 = calloc(nv, sizeof *dx3), *nu3 = calloc(nc + 1, sizeof *nu3);
   for (int it = 0; it < 3; ++it) {
     const double reg = 1e-9;
     double c0, v0, c1, v1, c2, v2, pd0, pd1, pd2;
@@ -902,6 +913,10 @@ static void tree_vs_dense(const char *model, double duration, double opt_rate, u
     double c = now();
     if (it > 0) td += b - a, tt += c - b; /* the first touches the stores' pages */
     ck_assert_int_eq(mocap__kkt_riccati_factor(trc, reg, &c2, &v2), MOCAP_OK);
+    double c3, v3, d0 = now();
+    ck_assert_int_eq(mocap__kkt_riccati_factor(rs, reg, &c3, &v3), MOCAP_OK);
+    if (it > 0) trs += now() - d0;
+    ck_assert_int_eq(mocap__kkt_riccati_step(rs, dx3, nu3), MOCAP_OK);
     for (size_t i = 0; i < nc; ++i) nut[i] = 0.5 * nu0[i] + 1e-3 * (double)(i % 5);
     ck_assert_int_eq(mocap__kkt_riccati_pd_norm(dn, nut, &pd0), MOCAP_OK);
     ck_assert_int_eq(mocap__kkt_riccati_pd_norm(tr, nut, &pd1), MOCAP_OK);
@@ -909,40 +924,48 @@ static void tree_vs_dense(const char *model, double duration, double opt_rate, u
     ck_assert_int_eq(mocap__kkt_riccati_step(dn, dx0, nu0), MOCAP_OK);
     ck_assert_int_eq(mocap__kkt_riccati_step(tr, dx1, nu1), MOCAP_OK);
     ck_assert_int_eq(mocap__kkt_riccati_step(trc, dx2, nu2), MOCAP_OK);
-    double mx = 0, mn = 0, md = 0, mdn = 0, mdc = 0, mdnc = 0;
+    double mx = 0, mn = 0, md = 0, mdn = 0, mdc = 0, mdnc = 0, mdr = 0, mdnr = 0;
     for (size_t i = 0; i < nv; ++i) {
       mx = fmax(mx, fabs(dx0[i]));
       md = fmax(md, fabs(dx1[i] - dx0[i]));
       mdc = fmax(mdc, fabs(dx2[i] - dx1[i]));
+      mdr = fmax(mdr, fabs(dx3[i] - dx0[i]));
     }
     for (size_t i = 0; i < nc; ++i) {
       mn = fmax(mn, fabs(nu0[i]));
       mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
       mdnc = fmax(mdnc, fabs(nu2[i] - nu1[i]));
+      mdnr = fmax(mdnr, fabs(nu3[i] - nu0[i]));
     }
-    printf("%s tree vs dense, step %d: |dx| %.3e diff %.3e, |nu| %.3e diff %.3e; chunked tree diff %.3e, %.3e\n", model,
-           it, mx, md, mn, mdn, mdc, mdnc);
+    printf("%s vs dense, step %d: |dx| %.3e, |nu| %.3e; range-space tree diff %.3e, %.3e; KKT tree diff %.3e, %.3e; "
+           "chunked KKT tree diff %.3e, %.3e\n",
+           model, it, mx, mn, mdr, mdnr, md, mdn, mdc, mdnc);
     ck_assert_double_gt(mx, 0.0);
-    ck_assert_double_le(md, TOL_TREE * fmax(1.0, mx));
-    ck_assert_double_le(mdn, TOL_TREE * fmax(1.0, mn));
+    ck_assert_double_le(mdr, TOL_TREE * fmax(1.0, mx));
+    ck_assert_double_le(mdnr, TOL_TREE * fmax(1.0, mn));
+    ck_assert_double_eq_tol(c3, c0, 1e-12 * fmax(1.0, c0));
+    ck_assert_double_le(md, TOL_TREE_KKT * fmax(1.0, mx));
+    ck_assert_double_le(mdn, TOL_TREE_KKT * fmax(1.0, mn));
     ck_assert_double_le(mdc, 1e-12 * fmax(1.0, mx));
     ck_assert_double_le(mdnc, 1e-12 * fmax(1.0, mn));
     ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
     ck_assert_double_eq_tol(c2, c1, 1e-12 * fmax(1.0, c1));
     ck_assert_double_eq_tol(v1, v0, 1e-15);
-    ck_assert_double_eq_tol(pd1, pd0, TOL_TREE * fmax(1.0, pd0));
+    ck_assert_double_eq_tol(pd1, pd0, TOL_TREE_KKT * fmax(1.0, pd0));
     ck_assert_double_eq_tol(pd2, pd1, 1e-12 * fmax(1.0, pd1));
     apply_step(p, &L, dx1);
   }
-  printf("%s: %d stages, factorisation (assembly included) dense %.2f ms, tree %.2f ms; workspace per stage dense %.1f kB, "
+  printf("%s: %d stages, factorisation (assembly included) dense %.2f ms, tree %.2f ms (range-space %.2f ms); workspace per stage dense %.1f kB, "
          "tree %.1f kB\n",
-         model, S, 1e3 * td / 2, 1e3 * tt / 2, 1e-3 * (double)mocap__kkt_riccati_bytes(dn) / S,
+         model, S, 1e3 * td / 2, 1e3 * tt / 2, 1e3 * trs / 2, 1e-3 * (double)mocap__kkt_riccati_bytes(dn) / S,
          1e-3 * (double)mocap__kkt_riccati_bytes(tr) / S);
   ck_assert_uint_lt(mocap__kkt_riccati_bytes(tr), mocap__kkt_riccati_bytes(dn));
   free(dx0), free(nu0), free(dx1), free(nu1), free(dx2), free(nu2), free(nut);
   mocap__kkt_riccati_destroy(&dn);
   mocap__kkt_riccati_destroy(&tr);
   mocap__kkt_riccati_destroy(&trc);
+  mocap__kkt_riccati_destroy(&rs);
+  free(dx3), free(nu3);
   mocap__layout_free(&L);
   mocap_estimator_destroy(&e);
 }
@@ -1010,6 +1033,18 @@ START_TEST(test_riccati_tree_fallback_and_border) {
   ck_assert_int_ge(mocap_problem_add_residual(p, lin3_cost, &hands, 3, 2, b1, NULL), 0);
   ck_assert_int_ge(mocap_problem_add_residual(p, lin3_cost, &head, 3, 2, b2, NULL), 0);
   ck_assert_int_ge(mocap_problem_add_residual(p, lin3_cost, &prior, 3, 1, b3, NULL), 0);
+  /* A constraint p_neck = its current value on the head's and the neck's
+   * positions at stage t3: its lowest node is the head, where its rows are
+   * zero, so the KKT tree elimination meets a rank-deficient A_jj there and
+   * that stage falls back to the range-space tree at the first factorisation. */
+  const size_t t3 = 30;
+  int hd3 = block_of(p, mocap_estimator_segment_pos(e, t3, 6)), nk3 = block_of(p, mocap_estimator_segment_pos(e, t3, 5));
+  ck_assert_int_ge(hd3, 0);
+  ck_assert_int_ge(nk3, 0);
+  const double *pn = mocap_estimator_segment_pos(e, t3, 5);
+  lin3_term fixn = {2, {0.0, 1.0, 0.0}, 1.0, {pn[0], pn[1], pn[2]}};
+  int b4[2] = {hd3, nk3};
+  ck_assert_int_ge(mocap_problem_add_constraint(p, lin3_cost, &fixn, 3, 2, b4), 0);
   mocap__layout L;
   ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
   mocap__kkt_riccati *dn = NULL, *tr = NULL;
@@ -1020,7 +1055,9 @@ START_TEST(test_riccati_tree_fallback_and_border) {
                    MOCAP_OK);
   ck_assert_int_eq(mocap__kkt_cholmod_create(p, &L, &chol), MOCAP_OK);
   const int S = mocap__kkt_riccati_chunk(tr);
-  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(tr), S - 1);
+  int nkkt = 0;
+  ck_assert_int_eq(mocap__kkt_riccati_tree_stages(tr, &nkkt), S - 1);
+  ck_assert_int_eq(nkkt, S - 2); /* t2 has a border block: the range-space tree */
   size_t nv = L.n_var, nc = L.n_con;
   double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
   double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
@@ -1040,9 +1077,11 @@ START_TEST(test_riccati_tree_fallback_and_border) {
     for (size_t i = 0; i < nc; ++i) mn = fmax(mn, fabs(nu0[i])), mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
     printf("fallback and border, step %d: |dx| %.3e tree-dense %.3e cholmod-tree %.3e, |nu| %.3e tree-dense %.3e\n", it,
            mx, md, mdc, mn, mdn);
+    ck_assert_int_eq(mocap__kkt_riccati_tree_stages(tr, &nkkt), S - 1);
+    ck_assert_int_eq(nkkt, S - 3); /* and t3 switched to it */
     ck_assert_double_gt(fabs(dx1[L.var_off[gb]]), 0.0);
-    ck_assert_double_le(md, TOL_TREE * fmax(1.0, mx));
-    ck_assert_double_le(mdn, TOL_TREE * fmax(1.0, mn));
+    ck_assert_double_le(md, TOL_TREE_KKT * fmax(1.0, mx));
+    ck_assert_double_le(mdn, TOL_TREE_KKT * fmax(1.0, mn));
     ck_assert_double_le(mdc, 1e-6 * fmax(1.0, mx));
     ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
     apply_step(p, &L, dx1);

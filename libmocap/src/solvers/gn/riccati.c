@@ -74,6 +74,12 @@
 
 enum { K_CONST = 0, K_X = 1, K_L = 2, K_B = 3 };
 
+/* factor_stage's internal outcome: the KKT tree elimination of stage
+ * k->rank_stage met a node whose own constraint rows are rank-deficient in
+ * its coordinates; mocap__kkt_riccati_factor switches the stage to the
+ * range-space tree elimination and starts over. Never returned. */
+#define RICCATI_RANK 1000
+
 typedef struct {
   int kind, stage, off, size; /* size = tangent size */
   int lxoff;                  /* X blocks: offset in the stage's compressed H_lx columns, -1 if none */
@@ -97,7 +103,7 @@ typedef struct {
   int tree, nn;
   size_t tno;
   const int *tn;
-  size_t sLl, sW, sV;         /* doubles of L_ll, W and V in the store (compact for a tree stage) */
+  size_t sLl, sW, sV, sM;     /* doubles of L_ll, W, V and L_M in the store (compact for a tree stage) */
   /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
@@ -130,6 +136,7 @@ struct mocap__kkt_riccati {
   double *ck, *store;
   int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
   int *tnbuf, ntree;           /* the stages' node arrays; stages eliminated along their tree */
+  int rank_stage;              /* the stage whose KKT tree elimination met a rank-deficient A_jj */
   size_t tnlen;
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
@@ -145,7 +152,13 @@ static double now_s(void) {
 
 size_t mocap__kkt_riccati_bytes(const mocap__kkt_riccati *k) { return k ? k->bytes : 0; }
 int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k) { return k ? k->K : 0; }
-int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k) { return k ? k->ntree : 0; }
+int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k, int *kkt) {
+  if (kkt) {
+    *kkt = 0;
+    for (int t = 0; k && t < k->S; ++t) *kkt += k->st[t].tree == 2;
+  }
+  return k ? k->ntree : 0;
+}
 void mocap__kkt_riccati_times(const mocap__kkt_riccati *k, double *a, double *l) {
   if (a) *a = k ? k->t_asm : 0.0;
   if (l) *l = k ? k->t_lin : 0.0;
@@ -216,7 +229,7 @@ typedef struct {
 
 static store_t store_of(const mocap__kkt_riccati *k, int t) {
   const stage_t *s = &k->st[t];
-  const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
+  const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl;
   double *q = k->store + (size_t)(t % k->K) * k->sbuf;
   store_t o;
   o.Lx = q, q += nx * (nx + 1) / 2;
@@ -227,7 +240,7 @@ static store_t store_of(const mocap__kkt_riccati *k, int t) {
   o.W = q, q += s->sW;
   o.Wb = q, q += s->has_lb ? nl * nb : 0;
   o.V = q, q += s->sV;
-  o.M = q, q += nc * (nc + 1) / 2;
+  o.M = q, q += s->sM;
   o.yl = q, q += nl;
   o.c = q;
   return o;
@@ -236,7 +249,31 @@ static store_t store_of(const mocap__kkt_riccati *k, int t) {
 static size_t store_size(const stage_t *s, size_t nb) {
   const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
   return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + s->sLl + s->sW + (s->has_lb ? nl * nb : 0) + s->sV +
-         nc * (nc + 1) / 2 + nl + nc;
+         s->sM + nl + nc;
+}
+
+/* The store's sizes of L_ll, W, V and L_M for stage s (store_of). */
+static void set_store_sizes(stage_t *s) {
+  const size_t nl = (size_t)s->nl;
+  s->sLl = nl * (nl + 1) / 2, s->sW = nl * (size_t)s->nlx, s->sV = nl * (size_t)s->nc;
+  s->sM = (size_t)s->nc * (size_t)(s->nc + 1) / 2;
+  if (!s->tree) return;
+  const int *off = s->tn, *par = off + s->nn + 1, *wlo = par + s->nn, *whi = wlo + s->nn, *vlo = whi + s->nn,
+            *vhi = vlo + s->nn, *olo = vhi + s->nn, *ohi = olo + s->nn;
+  s->sLl = s->sW = s->sV = 0;
+  if (s->tree == 2) s->sM = 0;
+  for (int a = 0; a < s->nn; ++a) {
+    size_t nj = (size_t)(off[a + 1] - off[a]), np = par[a] >= 0 ? (size_t)(off[par[a] + 1] - off[par[a]]) : 0;
+    size_t rj = (size_t)(ohi[a] - olo[a]), wr = (size_t)(whi[a] - wlo[a]);
+    if (s->tree == 2) {
+      s->sLl += nj * (nj + 1) / 2 + rj * nj + rj * (rj + 1) / 2 + np * (nj + rj);
+      s->sW += (nj + rj) * wr;
+    } else {
+      s->sLl += nj * (nj + 1) / 2 + np * nj;
+      s->sW += nj * wr;
+      s->sV += nj * (size_t)(vhi[a] - vlo[a]);
+    }
+  }
 }
 
 /* Lower triangle of the n x n column-major a, packed by columns. */
@@ -665,6 +702,13 @@ static int tree_stage(mocap__kkt_riccati *k, tree_ws *w, int t, int mode) {
   }
   s->tree = 1;
   s->nn = nn;
+  if (mode != MOCAP__RICCATI_LOCAL_TREE_RS && !s->has_lb && s->nc > 0) {
+    /* The KKT tree elimination (factor_local_kkt) needs at most as many own
+     * constraint rows per node as the node has coordinates. */
+    int kkt = 1;
+    for (int a = 0; a < nn && kkt; ++a) kkt = ohi[a] - olo[a] <= noff[a + 1] - noff[a];
+    if (kkt) s->tree = 2;
+  }
 done:
   if (!ok) {
     /* The dense elimination takes any order of the local blocks and the
@@ -1020,20 +1064,15 @@ int mocap__kkt_riccati_create_opts(const mocap_problem *p, const mocap__layout *
   size_t sbuf = 0;
   for (int t = 0; t < S; ++t) {
     stage_t *s = &k->st[t];
-    const size_t nl = (size_t)s->nl;
-    s->sLl = nl * (nl + 1) / 2, s->sW = nl * (size_t)s->nlx, s->sV = nl * (size_t)s->nc;
-    if (s->tree) {
-      const int *off = s->tn, *par = off + s->nn + 1, *wlo = par + s->nn, *whi = wlo + s->nn, *vlo = whi + s->nn,
-                *vhi = vlo + s->nn;
-      s->sLl = s->sW = s->sV = 0;
-      for (int a = 0; a < s->nn; ++a) {
-        size_t nj = (size_t)(off[a + 1] - off[a]), np = par[a] >= 0 ? (size_t)(off[par[a] + 1] - off[par[a]]) : 0;
-        s->sLl += nj * (nj + 1) / 2 + np * nj;
-        s->sW += nj * (size_t)(whi[a] - wlo[a]);
-        s->sV += nj * (size_t)(vhi[a] - vlo[a]);
-      }
+    size_t z = 0;
+    if (s->tree == 2) { /* room for the range-space layout too (RICCATI_RANK) */
+      s->tree = 1;
+      set_store_sizes(s);
+      z = store_size(s, nb);
+      s->tree = 2;
     }
-    size_t z = store_size(s, nb);
+    set_store_sizes(s);
+    if (store_size(s, nb) > z) z = store_size(s, nb);
     if (z > sbuf) sbuf = z;
   }
   size_t per = sbuf * sizeof(double);
@@ -1424,6 +1463,201 @@ static void tree_gemm(const stage_t *s, const double *V, const double *W, double
   }
 }
 
+/* ---- The tree elimination of the whole local KKT block (s->tree == 2) ----
+ * Instead of the range-space Schur complement (H_ll^-1, then the dense
+ * M = A H_ll^-1 A^T), each node j is eliminated together with its own
+ * constraint rows nu_j (those whose lowest node it is; they meet only j and
+ * its parent): a block LDL^T of the local KKT matrix in postorder, with the
+ * 2 x 2 pivot P_j = [H_jj A_jj^T; A_jj 0] = L_P D L_P^T, L_P = [L1 0; B L2],
+ * D = diag(I, -I), L1 L1^T = H_jj (updated by the children), B = A_jj L1^-T,
+ * L2 L2^T = B B^T (needs A_jj of full row rank: a joint's rows have the
+ * child's position block +-I). The parent's row of L is X D with
+ * X = [X1 X2] = [H_pj A_jp^T] L_P^-T: X1 = H_pj L1^-T,
+ * X2 = (A_jp^T - X1 B^T) L2^-T, and H_pp -= X1 X1^T - X2 X2^T. The coupled
+ * columns G = [H_lx; 0] give w_j = L_P^-1 G_j = [Y1; Y2], Y1 = L1^-1 G_j,
+ * Y2 = -L2^-1 B Y1, G_p -= X1 Y1 - X2 Y2, and the Schur complement onto x is
+ * H_xx -= sum_j (Y1^T Y1 - Y2^T Y2): per node ranks n_j and r_j instead of
+ * the dense 66 x 102 products with M. Working storage: L1 and X1 in H_ll, B
+ * over A_jj, L2 in M's diagonal block of the node's rows, X2 in V (rows of
+ * the parent, columns of the node's rows), Y1 in H_lx, Y2 in T2 (rows of the
+ * node's rows). The right-hand side's rho A^T r_c is added here, before A is
+ * overwritten (fwd_stage runs right after). */
+static int factor_local_kkt(mocap__kkt_riccati *k, stage_t *s) {
+  const int nn = s->nn, nl = s->nl, nc = s->nc, nlx = s->nlx, inc = 1;
+  const int *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *olo = TN_OLO(s), *ohi = TN_OHI(s);
+  const double one = 1.0, mone = -1.0, zero = 0.0, mrho = -s->rho;
+  double *H = s->Hll, *A = s->A, *Y2 = k->T2, *T = k->T1;
+  if (s->rho > 0.0)
+    for (int a = 0; a < nn; ++a) {
+      int rr = ohi[a] - olo[a], nj = off[a + 1] - off[a];
+      if (rr <= 0) continue;
+      dgemv_("T", &rr, &nj, &mrho, A + (size_t)off[a] * (size_t)nc + (size_t)olo[a], &nc, s->c + olo[a], &inc, &one,
+             s->gl + off[a], &inc);
+      if (par[a] < 0) continue;
+      int np = off[par[a] + 1] - off[par[a]];
+      dgemv_("T", &rr, &np, &mrho, A + (size_t)off[par[a]] * (size_t)nc + (size_t)olo[a], &nc, s->c + olo[a], &inc,
+             &one, s->gl + off[par[a]], &inc);
+    }
+  memset(T, 0, (size_t)nlx * (size_t)nlx * sizeof *T);
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a], rj = ohi[a] - olo[a], wr = whi[a] - wlo[a];
+    const int q = par[a];
+    int np = q >= 0 ? off[q + 1] - off[q] : 0;
+    double *L1 = H + (size_t)off[a] * (size_t)nl + (size_t)off[a];
+    double *B = A + (size_t)off[a] * (size_t)nc + (size_t)olo[a];
+    double *L2 = s->M + (size_t)olo[a] * (size_t)nc + (size_t)olo[a];
+    double *X1 = q >= 0 ? H + (size_t)off[a] * (size_t)nl + (size_t)off[q] : NULL;
+    double *X2 = q >= 0 ? s->V + (size_t)olo[a] * (size_t)nl + (size_t)off[q] : NULL;
+    double *Hpp = q >= 0 ? H + (size_t)off[q] * (size_t)nl + (size_t)off[q] : NULL;
+    if (chol_small(nj, L1, nl)) return 1;
+    if (rj > 0) {
+      dtrsm_("R", "L", "T", "N", &rj, &nj, &one, L1, &nl, B, &nc);
+      dsyrk_("L", "N", &rj, &nj, &one, B, &nc, &zero, L2, &nc);
+      if (chol_small(rj, L2, nc)) return 2; /* A_jj not of full row rank */
+    }
+    if (q >= 0) {
+      dtrsm_("R", "L", "T", "N", &np, &nj, &one, L1, &nl, X1, &nl);
+      dsyrk_("L", "N", &np, &nj, &mone, X1, &nl, &one, Hpp, &nl);
+      if (rj > 0) {
+        const double *Ajp = A + (size_t)off[q] * (size_t)nc + (size_t)olo[a];
+        for (int r = 0; r < rj; ++r)
+          for (int i = 0; i < np; ++i) X2[(size_t)r * (size_t)nl + (size_t)i] = Ajp[(size_t)i * (size_t)nc + (size_t)r];
+        dgemm_("N", "T", &np, &rj, &nj, &mone, X1, &nl, B, &nc, &one, X2, &nl);
+        dtrsm_("R", "L", "T", "N", &np, &rj, &one, L2, &nc, X2, &nl);
+        dsyrk_("L", "N", &np, &rj, &one, X2, &nl, &one, Hpp, &nl);
+      }
+    }
+    if (wr > 0) {
+      double *Y1 = s->Hlx + (size_t)wlo[a] * (size_t)nl + (size_t)off[a];
+      double *Y2j = Y2 + (size_t)wlo[a] * (size_t)nc + (size_t)olo[a];
+      double *Tr = T + (size_t)wlo[a] * (size_t)nlx + (size_t)wlo[a];
+      dtrsm_("L", "L", "N", "N", &nj, &wr, &one, L1, &nl, Y1, &nl);
+      dsyrk_("L", "T", &wr, &nj, &one, Y1, &nl, &one, Tr, &nlx);
+      if (rj > 0) {
+        dgemm_("N", "N", &rj, &wr, &nj, &mone, B, &nc, Y1, &nl, &zero, Y2j, &nc);
+        dtrsm_("L", "L", "N", "N", &rj, &wr, &one, L2, &nc, Y2j, &nc);
+        dsyrk_("L", "T", &wr, &rj, &mone, Y2j, &nc, &one, Tr, &nlx);
+      }
+      if (q >= 0) {
+        double *Gp = s->Hlx + (size_t)wlo[a] * (size_t)nl + (size_t)off[q];
+        dgemm_("N", "N", &np, &wr, &nj, &mone, X1, &nl, Y1, &nl, &one, Gp, &nl);
+        if (rj > 0) dgemm_("N", "N", &np, &wr, &rj, &one, X2, &nl, Y2j, &nc, &one, Gp, &nl);
+      }
+    }
+  }
+  scatter_sym(s, T, -1.0);
+  return 0;
+}
+
+/* fwd_stage's local part for s->tree == 2: v_j = L_P^-1 [g_j; -c_j] node by
+ * node (v1 in g_l, v2 in c), g_p -= X1 v1 - X2 v2, r_x -= Y1^T v1 - Y2^T v2. */
+static void fwd_local_kkt(mocap__kkt_riccati *k, stage_t *s) {
+  const int nn = s->nn, nl = s->nl, nc = s->nc, nlx = s->nlx, inc = 1;
+  const int *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *olo = TN_OLO(s), *ohi = TN_OHI(s);
+  const double one = 1.0, mone = -1.0;
+  double *gl = s->gl, *c = s->c, *u = k->tmp;
+  memset(u, 0, (size_t)nlx * sizeof *u);
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a], rj = ohi[a] - olo[a], wr = whi[a] - wlo[a];
+    const int q = par[a];
+    int np = q >= 0 ? off[q + 1] - off[q] : 0;
+    double *v1 = gl + off[a], *v2 = c + olo[a];
+    dtrsv_("L", "N", "N", &nj, s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[a], &nl, v1, &inc);
+    if (rj > 0) {
+      for (int r = 0; r < rj; ++r) v2[r] = -v2[r];
+      dgemv_("N", &rj, &nj, &mone, s->A + (size_t)off[a] * (size_t)nc + (size_t)olo[a], &nc, v1, &inc, &one, v2, &inc);
+      dtrsv_("L", "N", "N", &rj, s->M + (size_t)olo[a] * (size_t)nc + (size_t)olo[a], &nc, v2, &inc);
+    }
+    if (q >= 0) {
+      dgemv_("N", &np, &nj, &mone, s->Hll + (size_t)off[a] * (size_t)nl + (size_t)off[q], &nl, v1, &inc, &one,
+             gl + off[q], &inc);
+      if (rj > 0)
+        dgemv_("N", &np, &rj, &one, s->V + (size_t)olo[a] * (size_t)nl + (size_t)off[q], &nl, v2, &inc, &one, gl + off[q],
+               &inc);
+    }
+    if (wr > 0) {
+      dgemv_("T", &nj, &wr, &one, s->Hlx + (size_t)wlo[a] * (size_t)nl + (size_t)off[a], &nl, v1, &inc, &one, u + wlo[a],
+             &inc);
+      if (rj > 0)
+        dgemv_("T", &rj, &wr, &mone, k->T2 + (size_t)wlo[a] * (size_t)nc + (size_t)olo[a], &nc, v2, &inc, &one, u + wlo[a],
+               &inc);
+    }
+  }
+  for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
+}
+
+/* store_stage for s->tree == 2, node by node: L1 packed, B (r_j x n_j), L2
+ * packed, X = [X1 X2] (n_p x (n_j + r_j)) in o.Ll; w_j = [Y1; Y2]
+ * ((n_j + r_j) x range) in o.W; v1 in o.yl and v2 in o.c. */
+static void store_local_kkt(const mocap__kkt_riccati *k, const stage_t *s, store_t *o) {
+  const int nn = s->nn, nl = s->nl, nc = s->nc;
+  const int *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *olo = TN_OLO(s), *ohi = TN_OHI(s);
+  double *ql = o->Ll, *qw = o->W;
+  for (int a = 0; a < nn; ++a) {
+    const int nj = off[a + 1] - off[a], rj = ohi[a] - olo[a], q = par[a], np = q >= 0 ? off[q + 1] - off[q] : 0;
+    const double *col = s->Hll + (size_t)off[a] * (size_t)nl;
+    for (int c = 0; c < nj; ++c, col += nl)
+      for (int i = c; i < nj; ++i) *ql++ = col[off[a] + i];
+    for (int c = 0; c < nj; ++c)
+      for (int r = 0; r < rj; ++r) *ql++ = s->A[(size_t)(off[a] + c) * (size_t)nc + (size_t)(olo[a] + r)];
+    for (int c = 0; c < rj; ++c)
+      for (int r = c; r < rj; ++r) *ql++ = s->M[(size_t)(olo[a] + c) * (size_t)nc + (size_t)(olo[a] + r)];
+    for (int c = 0; c < nj && np; ++c)
+      for (int i = 0; i < np; ++i) *ql++ = s->Hll[(size_t)(off[a] + c) * (size_t)nl + (size_t)(off[q] + i)];
+    for (int c = 0; c < rj && np; ++c)
+      for (int i = 0; i < np; ++i) *ql++ = s->V[(size_t)(olo[a] + c) * (size_t)nl + (size_t)(off[q] + i)];
+    for (int c = wlo[a]; c < whi[a]; ++c) {
+      for (int i = 0; i < nj; ++i) *qw++ = s->Hlx[(size_t)c * (size_t)nl + (size_t)(off[a] + i)];
+      for (int r = 0; r < rj; ++r) *qw++ = k->T2[(size_t)c * (size_t)nc + (size_t)(olo[a] + r)];
+    }
+  }
+}
+
+/* x <- L^-T x for L packed lower by columns (n x n). */
+static void packed_ltsolve(int n, const double *Lp, double *x) {
+  for (int c = n - 1; c >= 0; --c) {
+    const double *lc = Lp + (size_t)c * (size_t)n - (size_t)c * (size_t)(c - 1) / 2;
+    double v = x[c];
+    for (int i = c + 1; i < n; ++i) v -= lc[i - c] * x[i];
+    x[c] = v / lc[0];
+  }
+}
+
+/* bwd_chunk's local recovery for s->tree == 2, from the root down:
+ * t = v_j - w_j dx - X^T dl_p, nu_j = L2^-T (-t2), dl_j = L1^-T (t1 - B^T nu_j). */
+static void bwd_local_kkt(mocap__kkt_riccati *k, const stage_t *s, const store_t *o, const double *xl) {
+  const int nn = s->nn, inc = 1;
+  const int *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *olo = TN_OLO(s), *ohi = TN_OHI(s);
+  const double one = 1.0, mone = -1.0;
+  double *dl = o->yl, *nu = o->c, *t = k->tmp + s->nlx;
+  const double *ql = o->Ll + s->sLl, *qw = o->W + s->sW;
+  for (int a = nn - 1; a >= 0; --a) {
+    const int nj = off[a + 1] - off[a], rj = ohi[a] - olo[a], q = par[a], np = q >= 0 ? off[q + 1] - off[q] : 0;
+    int nt = nj + rj, wr = whi[a] - wlo[a];
+    const size_t sl1 = (size_t)nj * (size_t)(nj + 1) / 2, sb = (size_t)rj * (size_t)nj,
+                 sl2 = (size_t)rj * (size_t)(rj + 1) / 2, sx = (size_t)np * (size_t)nt;
+    ql -= sl1 + sb + sl2 + sx;
+    qw -= (size_t)nt * (size_t)wr;
+    const double *L1 = ql, *B = ql + sl1, *L2 = B + sb, *X = L2 + sl2;
+    memcpy(t, dl + off[a], (size_t)nj * sizeof *t);
+    memcpy(t + nj, nu + olo[a], (size_t)rj * sizeof *t);
+    if (wr > 0) dgemv_("N", &nt, &wr, &mone, qw, &nt, xl + wlo[a], &inc, &one, t, &inc);
+    if (np > 0) dgemv_("T", &np, &nt, &mone, X, &np, dl + off[q], &inc, &one, t, &inc);
+    double *t1 = t, *t2 = t + nj;
+    if (rj > 0) {
+      for (int r = 0; r < rj; ++r) t2[r] = -t2[r];
+      packed_ltsolve(rj, L2, t2);
+      /* t1 -= B^T nu_j */
+      dgemv_("T", &rj, &nj, &mone, B, &rj, t2, &inc, &one, t1, &inc);
+      memcpy(nu + olo[a], t2, (size_t)rj * sizeof *t2);
+    }
+    packed_ltsolve(nj, L1, t1);
+    memcpy(dl + off[a], t1, (size_t)nj * sizeof *t1);
+  }
+  if (s->nc > 0) memcpy(k->nusol + s->coff, nu, (size_t)s->nc * sizeof *nu);
+  memcpy(k->lsol + s->goff, dl, (size_t)s->nl * sizeof *dl);
+}
+
 /* Factorises stage t (its blocks assembled, stage t-1 factorised). */
 static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
   const int nb = k->nb;
@@ -1480,7 +1714,14 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
         else mocap__syrk_t(nl, nc, s->rho, s->A, s->Hll);
       }
     }
-    if (nl > 0) {
+    if (s->tree == 2) {
+      int f = factor_local_kkt(k, s);
+      if (f == 2) {
+        k->rank_stage = t;
+        return RICCATI_RANK;
+      }
+      if (f) return MOCAP_SINGULAR;
+    } else if (nl > 0) {
       if (s->tree ? tree_chol(s) : mocap__chol(nl, s->Hll)) return MOCAP_SINGULAR;
       /* W = L^-1 H_lx, Wb = L^-1 H_lb, T1 = W^T W */
       if (s->tree) {
@@ -1658,7 +1899,9 @@ static void fwd_stage(mocap__kkt_riccati *k, int t) {
   stage_t *s = &k->st[t];
   const int nx = s->nx, nl = s->nl, nc = s->nc, nlx = s->nlx;
   double *gbf = k->recompute ? NULL : k->gbf;
-  if (s->tree) {
+  if (s->tree == 2) {
+    fwd_local_kkt(k, s);
+  } else if (s->tree) {
     fwd_local_tree(k, s, gbf);
   } else if (nl > 0) {
     /* r_l + rho A^T r_c (factor_stage; s->c holds -r_c) */
@@ -1709,7 +1952,9 @@ static void store_stage(mocap__kkt_riccati *k, int t) {
   pack_lower(s->nx, s->Hxx, o.Lx);
   memcpy(o.E, s->Hxb, nx * nb * sizeof *o.E);
   memcpy(o.y, s->gx, nx * sizeof *o.y);
-  if (s->tree) {
+  if (s->tree == 2) {
+    store_local_kkt(k, s, &o);
+  } else if (s->tree) {
     /* Node by node: L_jj packed, L_pj, and the rows of W and V on the
      * node's ranges (the rest of them is zero). */
     const int nn = s->nn, *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s), *vlo = TN_VLO(s),
@@ -1734,7 +1979,7 @@ static void store_stage(mocap__kkt_riccati *k, int t) {
     memcpy(o.V, s->V, nl * nc * sizeof *o.V);
   }
   if (s->has_lb) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
-  pack_lower(s->nc, s->M, o.M);
+  if (s->tree != 2) pack_lower(s->nc, s->M, o.M);
   memcpy(o.yl, s->gl, nl * sizeof *o.yl);
   memcpy(o.c, s->c, nc * sizeof *o.c);
 }
@@ -1832,6 +2077,10 @@ static void bwd_chunk(mocap__kkt_riccati *k, int t0, int t1) {
     store_t o = store_of(k, t);
     double *u = o.yl, *xl = k->tmp;
     for (int i = 0; i < s->nlx; ++i) xl[i] = x[s->lxmap[i]];
+    if (s->tree == 2) {
+      bwd_local_kkt(k, s, &o, xl);
+      continue;
+    }
     if (s->tree) {
       bwd_local_tree(k, s, &o, xl, t);
       continue;
@@ -1970,6 +2219,8 @@ int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, d
   double t_fact = 0.0, t0 = now_s();
   int st = MOCAP_OK;
   double c_sum = 0.0, v_max = 0.0;
+again:
+  c_sum = 0.0, v_max = 0.0;
   k->factored = 0;
   k->recompute = 0;
   k->reg = reg;
@@ -1982,7 +2233,15 @@ int mocap__kkt_riccati_factor(mocap__kkt_riccati *k, double reg, double *cost, d
     if ((st = acc_residual(k, (size_t)k->res_order[n], &c_sum))) goto done;
   bind_stage(k, 0);
   zero_stage(k, 0);
-  if ((st = sweep(k, 0, S, &c_sum, &v_max, &t_fact))) goto done;
+  st = sweep(k, 0, S, &c_sum, &v_max, &t_fact);
+  if (st == RICCATI_RANK) {
+    /* Once per such stage: its store slot was sized for both layouts. */
+    stage_t *s = &k->st[k->rank_stage];
+    s->tree = 1;
+    set_store_sizes(s);
+    goto again;
+  }
+  if (st) goto done;
   if (!isfinite(c_sum) || !isfinite(v_max)) {
     st = MOCAP_NAN;
     goto done;

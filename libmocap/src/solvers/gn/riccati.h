@@ -26,12 +26,18 @@ int mocap__kkt_riccati_create_budget(const mocap_problem *p, const mocap__layout
  * forest and the estimated cost is lower, DENSE always the dense range-space
  * elimination in the problem's block order, TREE the tree elimination
  * wherever the pattern is a forest (tests compare the two). */
-enum { MOCAP__RICCATI_LOCAL_AUTO = 0, MOCAP__RICCATI_LOCAL_DENSE = 1, MOCAP__RICCATI_LOCAL_TREE = 2 };
+enum {
+  MOCAP__RICCATI_LOCAL_AUTO = 0,
+  MOCAP__RICCATI_LOCAL_DENSE = 1,
+  MOCAP__RICCATI_LOCAL_TREE = 2,
+  MOCAP__RICCATI_LOCAL_TREE_RS = 3 /* the tree, but constraints by the range-space Schur complement (dense M) */
+};
 /* The same with a budget and a local elimination mode. */
 int mocap__kkt_riccati_create_opts(const mocap_problem *p, const mocap__layout *L, size_t budget, int local_mode,
                                    mocap__kkt_riccati **out);
-/* Stages whose local block is eliminated along its tree. */
-int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k);
+/* Stages whose local block is eliminated along its tree; *kkt (if not NULL)
+ * gets those of them that eliminate the constraints node by node too. */
+int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k, int *kkt);
 /* Stages per chunk: the number of stages when every factor is kept. */
 int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k);
 /* Assembles H, g, A, c at the current values and factorises; also returns
