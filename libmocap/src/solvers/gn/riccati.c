@@ -500,7 +500,8 @@ static void tree_full(tree_ws *w, int nbl) {
   for (int i = 0; i < nbl; ++i) w->c_order[w->cnt[w->c_node[i]]++] = i;
 }
 
-/* Appends n ints to the node pool; returns the offset or -1. */
+/* Appends n ints (v, or zeros when v is NULL) to the node pool; returns the
+ * offset or -1. */
 static long tree_push(tree_ws *w, const int *v, size_t n) {
   if (w->tlen + n > w->tcap) {
     size_t cap = w->tcap ? 2 * w->tcap : 4096;
@@ -509,7 +510,8 @@ static long tree_push(tree_ws *w, const int *v, size_t n) {
     if (!q) return -1;
     w->tn = q, w->tcap = cap;
   }
-  memcpy(w->tn + w->tlen, v, n * sizeof *v);
+  if (v) memcpy(w->tn + w->tlen, v, n * sizeof *v);
+  else memset(w->tn + w->tlen, 0, n * sizeof *w->tn);
   w->tlen += n;
   return (long)(w->tlen - n);
 }
@@ -570,7 +572,7 @@ static int tree_stage(mocap__kkt_riccati *k, tree_ws *w, int t, int mode) {
   if (!ok) goto done;
   /* Node arrays: off[nn+1], par, wlo, whi, vlo, vhi, olo, ohi. */
   {
-    long o = tree_push(w, w->c_par, need); /* reserve; filled below */
+    long o = tree_push(w, NULL, need); /* reserve; filled below */
     if (o < 0) return 0;
     s->tno = (size_t)o;
     reserved = 1;
@@ -1987,8 +1989,7 @@ static void store_stage(mocap__kkt_riccati *k, int t) {
 /* bwd_chunk's local recovery for a tree stage (store_stage's node layout):
  * u = y_l - W x[lx] - Wb db, nu = M^-1 (V^T u + c), dl = L^-T (u - V nu),
  * the products node by node on the ranges and L^-T from the root down. */
-static void bwd_local_tree(mocap__kkt_riccati *k, const stage_t *s, const store_t *o, const double *xl, int t) {
-  (void)t;
+static void bwd_local_tree(mocap__kkt_riccati *k, const stage_t *s, const store_t *o, const double *xl) {
   const int nb = k->nb, nn = s->nn, *off = TN_OFF(s), *par = TN_PAR(s), *wlo = TN_WLO(s), *whi = TN_WHI(s),
             *vlo = TN_VLO(s), *vhi = TN_VHI(s);
   double *u = o->yl;
@@ -2082,7 +2083,7 @@ static void bwd_chunk(mocap__kkt_riccati *k, int t0, int t1) {
       continue;
     }
     if (s->tree) {
-      bwd_local_tree(k, s, &o, xl, t);
+      bwd_local_tree(k, s, &o, xl);
       continue;
     }
     mocap__gemv(s->nl, s->nlx, -1.0, o.W, xl, u, 0);
