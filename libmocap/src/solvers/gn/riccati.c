@@ -136,7 +136,7 @@ struct mocap__kkt_riccati {
   double *ck, *store;
   int *cbuf, *wbuf;            /* the C_t and H_lx patterns */
   int *tnbuf, ntree;           /* the stages' node arrays; stages eliminated along their tree */
-  int rank_stage;              /* the stage whose KKT tree elimination met a rank-deficient A_jj */
+  int rank_stage, nrank;       /* the stage whose KKT tree elimination met a rank-deficient A_jj; restarts */
   size_t tnlen;
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   size_t bytes;
@@ -2190,7 +2190,7 @@ static int solve_rhs(mocap__kkt_riccati *k, double *dx, double *nu) {
       int t0 = c * k->K, t1 = t0 + k->K < S ? t0 + k->K : S;
       if (c < nchunks - 1) { /* the last chunk is still in its buffers */
         int st = refactor_chunk(k, t0, t1);
-        if (st) return st;
+        if (st) return st == RICCATI_RANK ? MOCAP_SINGULAR : st; /* not met: the sweep's operations again */
       }
       bwd_chunk(k, t0, t1);
     }
@@ -2236,10 +2236,17 @@ again:
   zero_stage(k, 0);
   st = sweep(k, 0, S, &c_sum, &v_max, &t_fact);
   if (st == RICCATI_RANK) {
-    /* Once per such stage: its store slot was sized for both layouts. */
-    stage_t *s = &k->st[k->rank_stage];
-    s->tree = 1;
-    set_store_sizes(s);
+    /* The stage, and every stage with the same pattern, switch for good
+     * (their store slots were sized for both layouts); after a few such
+     * restarts all of them, so that at most a few sweeps are repeated. */
+    const int *tn = k->st[k->rank_stage].tn, all = ++k->nrank > 2;
+    for (int t = 0; t < S; ++t) {
+      stage_t *s = &k->st[t];
+      if (s->tree == 2 && (all || s->tn == tn)) {
+        s->tree = 1;
+        set_store_sizes(s);
+      }
+    }
     goto again;
   }
   if (st) goto done;
