@@ -30,12 +30,12 @@
  * the estimator and the solver's vectors as a n, and the Riccati back end's
  * store of the stages' factors as s n + b n^2, capped at its budget
  * (MOCAP_GN_RICCATI_FACTOR_BUDGET; beyond it the factors are re-computed in
- * chunks). Fitted to lower_body (n = 14: 19.6 + 65 kB per step) and
- * full_body (n = 40: 56 + 456 kB per step), 151 to 7201 steps, rounded
- * up. */
+ * chunks). Fitted to lower_body (n = 14: 22 + 48 kB per step) and
+ * full_body (n = 40: 60 + 237 kB per step; the store along the kinematic
+ * tree, docs/local_elimination.md), 151 to 7201 steps, rounded up. */
 #define BATCH_BYTES_PER_STEP_N 1550.0   /* a: bytes per step per sensor or segment */
-#define BATCH_STORE_PER_STEP_N 1004.0   /* s: store bytes per step per sensor or segment */
-#define BATCH_STORE_PER_STEP_N2 260.0   /* b: store bytes per step per (sensor or segment)^2 */
+#define BATCH_STORE_PER_STEP_N 2150.0   /* s: store bytes per step per sensor or segment */
+#define BATCH_STORE_PER_STEP_N2 100.0   /* b: store bytes per step per (sensor or segment)^2 */
 #define BATCH_BYTES_BASE (14.0 * 1024 * 1024) /* per solve, independent of its size */
 /* The pipe of a worker process (--worker-fd). */
 #define BATCH_WORKER_FD 3
