@@ -1921,6 +1921,23 @@ static int factor_stage(mocap__kkt_riccati *k, int t, double reg) {
   return MOCAP_OK;
 }
 
+/* The products with a matrix M (leading dimension nl) whose node a's rows
+ * [off[a], off[a+1]) meet only the columns [lo[a], hi[a]): trans != 0:
+ * y[cols] += M^T x (x over the rows), else y[rows] += M x (x over the
+ * columns), one gemv per node on its range. */
+static void node_gemv(int trans, int nn, const int *off, const int *lo, const int *hi, const double *M, int nl,
+                      const double *x, double *y) {
+  const double one = 1.0;
+  const int inc = 1;
+  for (int a = 0; a < nn; ++a) {
+    int nj = off[a + 1] - off[a], r = hi[a] - lo[a];
+    if (r <= 0) continue;
+    const double *Ma = M + (size_t)lo[a] * (size_t)nl + (size_t)off[a];
+    if (trans) dgemv_("T", &nj, &r, &one, Ma, &nl, x + off[a], &inc, &one, y + lo[a], &inc);
+    else dgemv_("N", &nj, &r, &one, Ma, &nl, x + lo[a], &inc, &one, y + off[a], &inc);
+  }
+}
+
 /* fwd_stage's local part for a tree stage: the same operations node by node
  * on the ranges (tree_solve's structure): r_l + rho A^T r_c, y_l = L^-1 r_l,
  * r_x[lx] -= W^T y_l, z = L_M^-1 (V^T y_l + c), r_x[lx] += W^T V L_M^-T z. */
@@ -1951,39 +1968,19 @@ static void fwd_local_tree(mocap__kkt_riccati *k, stage_t *s, double *gbf) {
   }
   double *u = k->tmp; /* nlx (or nb) values */
   memset(u, 0, (size_t)(nlx > nb ? nlx : nb) * sizeof *u);
-  for (int a = 0; a < nn; ++a) {
-    int nj = off[a + 1] - off[a], wr = whi[a] - wlo[a];
-    if (wr > 0)
-      dgemv_("T", &nj, &wr, &one, s->Hlx + (size_t)wlo[a] * (size_t)nl + (size_t)off[a], &nl, gl + off[a], &inc, &one,
-             u + wlo[a], &inc);
-  }
+  node_gemv(1, nn, off, wlo, whi, s->Hlx, nl, gl, u);
   for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] -= u[i];
   if (s->has_lb && gbf) mocap__gemv(nl, nb, -1.0, s->Hlb, gl, gbf, 1);
   if (nc == 0) return;
   double *w1 = k->tmp + (nlx > nb ? nlx : nb), *w2 = w1 + nc;
   memcpy(w1, s->c, (size_t)nc * sizeof *w1);
-  for (int a = 0; a < nn; ++a) {
-    int nj = off[a + 1] - off[a], vr = vhi[a] - vlo[a];
-    if (vr > 0)
-      dgemv_("T", &nj, &vr, &one, s->V + (size_t)vlo[a] * (size_t)nl + (size_t)off[a], &nl, gl + off[a], &inc, &one,
-             w1 + vlo[a], &inc);
-  }
+  node_gemv(1, nn, off, vlo, vhi, s->V, nl, gl, w1);
   mocap__trsv(nc, s->M, w1, 0);
   mocap__trsv(nc, s->M, w1, 1);
   memset(w2, 0, (size_t)nl * sizeof *w2);
-  for (int a = 0; a < nn; ++a) {
-    int nj = off[a + 1] - off[a], vr = vhi[a] - vlo[a];
-    if (vr > 0)
-      dgemv_("N", &nj, &vr, &one, s->V + (size_t)vlo[a] * (size_t)nl + (size_t)off[a], &nl, w1 + vlo[a], &inc, &one,
-             w2 + off[a], &inc);
-  }
+  node_gemv(0, nn, off, vlo, vhi, s->V, nl, w1, w2);
   memset(u, 0, (size_t)nlx * sizeof *u);
-  for (int a = 0; a < nn; ++a) {
-    int nj = off[a + 1] - off[a], wr = whi[a] - wlo[a];
-    if (wr > 0)
-      dgemv_("T", &nj, &wr, &one, s->Hlx + (size_t)wlo[a] * (size_t)nl + (size_t)off[a], &nl, w2 + off[a], &inc, &one,
-             u + wlo[a], &inc);
-  }
+  node_gemv(1, nn, off, wlo, whi, s->Hlx, nl, w2, u);
   for (int i = 0; i < nlx; ++i) s->gx[s->lxmap[i]] += u[i];
   if (s->has_lb && gbf) mocap__gemv(nl, nb, 1.0, s->Hlb, w2, gbf, 1);
 }
