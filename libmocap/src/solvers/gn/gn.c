@@ -236,12 +236,13 @@ static void soc_swap(mocap_problem *p, soc_wrap_t *wr, const double *e, int on) 
   }
 }
 
-/* A Riccati factorisation that, when a pivot fails (the problem is
- * numerically singular in a weakly determined direction, such as the
- * position drift of a long inertial-only recording), raises the Levenberg
- * damping a hundredfold and tries again, up to MOCAP_GN_MAX_DAMPING. */
-/* Factorises at the current values, raising the damping while singular;
- * nu: the multipliers of the constraint curvature (NULL: none). */
+/* A Riccati factorisation at the current values (nu: the multipliers of the
+ * constraint curvature, NULL: none) that, when a pivot fails even after the
+ * back end damped the failing stage alone (the problem is numerically
+ * singular in a weakly determined direction, such as the position drift of
+ * a long inertial-only recording), raises the Levenberg damping of every
+ * stage a hundredfold and tries again, up to MOCAP_GN_MAX_DAMPING. Records
+ * the damping, curvature and stage damping of the factorisation in w. */
 static int factor_damped(ws_t *w, mocap__kkt_riccati *ric, const double *nu, double *mu, double *cost, double *viol) {
   mocap__kkt_riccati_set_multipliers(ric, nu);
   int st = mocap__kkt_riccati_factor(ric, *mu, cost, viol);
@@ -350,7 +351,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   int curv_on = 0;
   int soc_expected = 0; /* the last step was accepted with its second-order correction */
   if (ric) {
-    st = factor_damped(&w, ric, curv_on ? nu : NULL, &mu, &cost, &viol);
+    st = factor_damped(&w, ric, NULL, &mu, &cost, &viol); /* nu = 0: no curvature yet */
     sum->factorisations++;
     if (st == MOCAP_OK) st = mocap__kkt_riccati_pd_norm(ric, nu, &pd);
     if (st == MOCAP_SINGULAR) {
