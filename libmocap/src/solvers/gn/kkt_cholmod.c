@@ -604,7 +604,7 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
     }
   }
   /* The constraint curvature sum_a nu_a grad^2 c_a (problem_internal.h:
-   * weak terms are left out after their first evaluation), on H's upper
+   * weak terms, found at their first evaluation, are never added), on H's upper
    * triangle through the constraint terms' block maps. */
   for (size_t t = 0; k->curv && finite && t < p->n_con; ++t) {
     const mocap__term *T = &p->con[t];

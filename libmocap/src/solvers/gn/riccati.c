@@ -1285,7 +1285,7 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
         s->A[(size_t)(si->off + b) * (size_t)s->nc + (size_t)(row0 + a)] += J[i][a * si->size + b];
   }
   /* The constraint curvature sum_a nu_a grad^2 c_a (problem_internal.h:
-   * weak terms are left out after their first evaluation) joins the
+   * weak terms, found at their first evaluation, are never added) joins the
    * Gauss-Newton matrix: H_ll is then the Hessian of the Lagrangian in the
    * constraints' blocks (the local blocks of one stage, create), and the step
    * Newton's on the KKT conditions. Its block (i, j) is E_i^T K_j, E_i the
