@@ -1288,38 +1288,39 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
    * weak terms, found at their first evaluation, are never added) joins the
    * Gauss-Newton matrix: H_ll is then the Hessian of the Lagrangian in the
    * constraints' blocks (the local blocks of one stage, create), and the step
-   * Newton's on the KKT conditions. Its block (i, j) is E_i^T K_j, E_i the
-   * identity rows of block i. The re-factorisation of a chunk repeats the
-   * last factorisation's choices. */
+   * Newton's on the KKT conditions. The re-factorisation of a chunk repeats
+   * the last factorisation's choices. */
   const int use = k->recompute ? k->cused[n] : (k->curv && k->cstate[n].next != 2);
   if (use) {
-    double K[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX], E[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX],
-        Kj[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX], hd[MOCAP__CURVATURE_MAX];
+    double K[MOCAP__CURVATURE_MAX * MOCAP__CURVATURE_MAX], hd[MOCAP__CURVATURE_MAX];
     int nh = 0;
-    for (int i = 0; i < t->n_blocks; ++i) {
+    for (int i = 0; !k->recompute && i < t->n_blocks; ++i) {
       const slot_t *si = &k->slot[bl[i]];
       for (int a = 0; si->kind != K_CONST && a < si->size && nh < MOCAP__CURVATURE_MAX; ++a)
         hd[nh++] = s->Hll[(size_t)(si->off + a) * (size_t)s->nl + si->off + a];
     }
     mocap__curvature_state cs = k->cstate[n];
     if (k->recompute) cs.next = 1; /* repeat what the last factorisation added */
-    const int nk = mocap__term_curvature_gated(p, t, k->nucur + k->L->con_off[n], K, &cs, hd);
+    const int nk = mocap__term_curvature_gated(p, t, k->nucur + k->L->con_off[n], K, &cs, k->recompute ? NULL : hd);
     if (nk < 0) return MOCAP_E_INVALID;
     if (!k->recompute) {
       k->cstate[n] = cs;
       k->cused[n] = nk > 0;
     }
+    /* K's block (i, j) into H_ll's lower triangle, as acc_pair places a
+     * residual's J_i^T J_j: where off_i >= off_j (the tree layout does not
+     * keep block order). */
     for (int i = 0, oi = 0; nk > 0 && i < t->n_blocks; ++i) {
       const slot_t *si = &k->slot[bl[i]];
       if (si->kind == K_CONST) continue;
-      memset(E, 0, (size_t)nk * (size_t)si->size * sizeof *E);
-      for (int a = 0; a < si->size; ++a) E[(oi + a) * si->size + a] = 1.0;
       for (int j = 0, oj = 0; j < t->n_blocks; ++j) {
         const slot_t *sj = &k->slot[bl[j]];
         if (sj->kind == K_CONST) continue;
-        for (int r = 0; r < nk; ++r)
-          for (int b = 0; b < sj->size; ++b) Kj[r * sj->size + b] = K[r * nk + oj + b];
-        acc_pair(k, si, sj, E, Kj, nk);
+        if (si->off >= sj->off)
+          for (int b = 0; b < sj->size; ++b) {
+            double *col = s->Hll + (size_t)(sj->off + b) * (size_t)s->nl + si->off;
+            for (int a = 0; a < si->size; ++a) col[a] += K[(oi + a) * nk + oj + b];
+          }
         oj += sj->size;
       }
       oi += si->size;
