@@ -66,7 +66,7 @@ typedef struct mocap_gn_iteration {
   double time_s;              /* wall time since the solve started */
   double damping;             /* Levenberg damping of the step's factorisation */
   int factorisations;         /* KKT factorisations so far (line search and damping retries included) */
-  int curvature;              /* the step had the constraint curvature (constraint_curvature) */
+  int curvature;              /* the step's matrix had some constraint's curvature (constraint_curvature) */
   int stages_damped;          /* Riccati: stages whose coupled block needed a damping of its own in the step's
                                * factorisation (a failed pivot, docs/solver.md) */
 } mocap_gn_iteration;

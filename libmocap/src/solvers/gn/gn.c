@@ -252,7 +252,7 @@ static int factor_damped(ws_t *w, mocap__kkt_riccati *ric, const double *nu, dou
   }
   if (st == MOCAP_OK) {
     w->fact_mu = *mu;
-    w->fact_curv = nu != NULL;
+    w->fact_curv = mocap__kkt_riccati_curvature_terms(ric) > 0;
     mocap__kkt_riccati_stage_damping(ric, &w->fact_stages, NULL);
   }
   return st;
@@ -381,7 +381,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
       st = mocap__kkt_cholmod_solve(chol, mu, dx, nu_new, &cost, &viol);
       sum->factorisations++;
       w.fact_mu = mu;
-      w.fact_curv = curv_on;
+      w.fact_curv = mocap__kkt_cholmod_curvature_terms(chol) > 0;
     }
     tl += now_s() - ta;
     const double step_mu = w.fact_mu;

@@ -83,6 +83,7 @@ struct mocap__kkt_cholmod {
   size_t *res_map_at;        /* residual terms, then constraint terms (n_res + t) */
   double *nucur;             /* n_con: the multipliers of the constraint curvature (set_multipliers) */
   int curv;                  /* add the constraint curvature to H */
+  size_t curv_terms;         /* constraint terms whose curvature the last solve added */
   mocap__curvature_state *cstate; /* per constraint term */
   int *con_map;
   size_t *con_map_at;
@@ -506,6 +507,8 @@ static void ldl_solve(const cholmod_factor *F, double *y) {
 
 static const double *nu_curv(const mocap__kkt_cholmod *k, size_t t) { return k->nucur + k->L->con_off[t]; }
 
+size_t mocap__kkt_cholmod_curvature_terms(const mocap__kkt_cholmod *k) { return k ? k->curv_terms : 0; }
+
 void mocap__kkt_cholmod_set_multipliers(mocap__kkt_cholmod *k, const double *nu) {
   k->curv = nu != NULL && k->n_con > 0;
   if (k->curv) memcpy(k->nucur, nu, k->n_con * sizeof *nu);
@@ -524,6 +527,7 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
 
   if (k->n) {
     memset(k->Kx, 0, (size_t)k->Kp[k->n] * sizeof *k->Kx);
+    k->curv_terms = 0;
     memset(k->rhs, 0, k->n * sizeof *k->rhs);
   }
 
@@ -620,6 +624,7 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
     }
     const int nk = mocap__term_curvature_gated(p, T, nu_curv(k, t), K, &k->cstate[t], hd);
     if (nk < 0) return MOCAP_E_INVALID;
+    k->curv_terms += nk > 0;
     const int *map = k->res_map + k->res_map_at[p->n_res + t];
     for (int j = 0; nk > 0 && j < nb; ++j) {
       const int oj = L->var_off[bl[j]], tj = p->blocks[bl[j]].tsize;

@@ -37,6 +37,8 @@ int mocap__kkt_cholmod_solve(mocap__kkt_cholmod *k, double reg, double *dx, doub
  * grad^2 c_a the next solves add to H, as the Riccati back end does
  * (riccati.h); NULL: none (plain Gauss-Newton). */
 void mocap__kkt_cholmod_set_multipliers(mocap__kkt_cholmod *k, const double *nu);
+/* The constraint terms whose curvature the last solve added. */
+size_t mocap__kkt_cholmod_curvature_terms(const mocap__kkt_cholmod *k);
 void mocap__kkt_cholmod_destroy(mocap__kkt_cholmod **k);
 
 #endif

@@ -140,6 +140,7 @@ struct mocap__kkt_riccati {
   size_t tnlen;
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   int stage_damped;            /* stages of the last factorisation that needed a damping of their own */
+  size_t curv_terms;           /* constraint terms whose curvature the last factorisation added */
   double stage_damping_max;    /* ... and the largest one */
   double *nucur;               /* n_con: the multipliers of the constraint curvature (set_multipliers) */
   /* per constraint term: its curvature state (problem_internal.h), and
@@ -1306,6 +1307,7 @@ static int acc_constraint(mocap__kkt_riccati *k, size_t n, double *viol) {
     if (!k->recompute) {
       k->cstate[n] = cs;
       k->cused[n] = nk > 0;
+      k->curv_terms += nk > 0;
     }
     /* K's block (i, j) into H_ll's lower triangle, as acc_pair places a
      * residual's J_i^T J_j: where off_i >= off_j (the tree layout does not
@@ -2320,6 +2322,7 @@ again:
   k->reg = reg;
   k->pd_sq = 0.0;
   k->stage_damped = 0;
+  k->curv_terms = 0;
   k->stage_damping_max = 0.0;
   memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
   memset(k->gb, 0, (size_t)k->nb * sizeof *k->gb);
@@ -2404,6 +2407,8 @@ void mocap__kkt_riccati_stage_damping(const mocap__kkt_riccati *k, int *stages, 
   if (stages) *stages = k ? k->stage_damped : 0;
   if (max_delta) *max_delta = k ? k->stage_damping_max : 0.0;
 }
+
+size_t mocap__kkt_riccati_curvature_terms(const mocap__kkt_riccati *k) { return k ? k->curv_terms : 0; }
 
 void mocap__kkt_riccati_set_multipliers(mocap__kkt_riccati *k, const double *nu) {
   k->curv = nu != NULL;

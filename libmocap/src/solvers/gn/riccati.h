@@ -45,6 +45,8 @@ int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k);
  * sum nu_a grad^2 c_a the next factorisations add to H (the Hessian of the
  * Lagrangian in the constrained blocks); NULL: none (plain Gauss-Newton). */
 void mocap__kkt_riccati_set_multipliers(mocap__kkt_riccati *k, const double *nu);
+/* The constraint terms whose curvature the last factorisation added. */
+size_t mocap__kkt_riccati_curvature_terms(const mocap__kkt_riccati *k);
 /* The stages of the last factorisation whose coupled block needed a damping
  * of its own (factor_stage), and the largest such damping. */
 void mocap__kkt_riccati_stage_damping(const mocap__kkt_riccati *k, int *stages, double *max_delta);
