@@ -140,6 +140,17 @@ int cmd_calibrate(int argc, char **argv) {
              r->still_residual, r->axis_rms, r->position_rms, r->change_deg,
              r->offset_functional ? r->offset_joints : "template", r->offset[0], r->offset[1], r->offset[2]);
   }
+  for (size_t s = 0; s < rep->n_sensors; s++) {
+    const mocap_calib_sensor_report *r = &rep->sensors[s];
+    if (r->offset_refused)
+      fprintf(stderr, "mocap: warning: %s: sensor '%s': the joint-position fit put it %.3f m from its segment's axis, "
+                      "beyond the segment's radius plus %.2f m (%.3f m): refused, the template's offset kept\n",
+              rec_arg, cal->sensors[s].name, r->offset_axis_distance, MOCAP_CALIB_OFFSET_MARGIN, r->offset_limit);
+    if (r->poor_fit)
+      fprintf(stderr, "mocap: warning: %s: sensor '%s': joint-position fit residual %.2f m/s^2, far above noise (%.1f): "
+                      "its calibration is uncertain (standard deviations doubled)\n",
+              rec_arg, cal->sensors[s].name, r->position_rms, MOCAP_CALIB_POSITION_RMS_MAX);
+  }
   app_info("body:   %s\nreport: %s\n", out, report);
 
 done:

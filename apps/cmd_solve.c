@@ -34,9 +34,17 @@ static void help(void) {
       "  --damping MU         Levenberg damping of the Gauss-Newton matrix (default %g)\n"
       "  --no-curvature       plain Gauss-Newton: leave out the joint constraints' curvature\n"
       "                       (gn with the Riccati back end; docs/solver.md)\n"
+      "  --no-still           no zero-velocity and zero-rate priors in the detected still phases\n"
+      "  --no-stance          no zero-velocity priors on the feet in their detected stance phases\n"
+      "  --magnetometer       the magnetometer term at every step, with a robust loss (needs MAGN)\n"
+      "  --self-calibration M auto (default: on when the body states an uncertain calibration, as\n"
+      "                       `mocap calibrate` writes it) | fixed | rotation | rotation+offset\n"
+      "  --fix-calibration    the same as --self-calibration fixed\n"
       "  --out DIR            output folder (created)\n"
       "  -q, -v               quiet, verbose\n\n"
-      "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json.\n"
+      "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json (with what was\n"
+      "detected in the recording and which priors it supports), and DIR/body.json with the\n"
+      "estimated calibration when self-calibration is on.\n"
       "Exit status 3 when the solver does not converge (outputs are still written).\n",
       MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS, MOCAP_GN_DEFAULT_STEP_TOL,
       MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_FUNCTION_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL, MOCAP_GN_DEFAULT_DAMPING);
@@ -60,6 +68,11 @@ int cmd_solve(int argc, char **argv) {
                                            {"constraint-tol", required_argument, 0, 'K'},
                                            {"damping", required_argument, 0, 'D'},
                                            {"no-curvature", no_argument, 0, 'V'},
+                                           {"no-still", no_argument, 0, 'S'},
+                                           {"no-stance", no_argument, 0, 'P'},
+                                           {"magnetometer", no_argument, 0, 'G'},
+                                           {"self-calibration", required_argument, 0, 'A'},
+                                           {"fix-calibration", no_argument, 0, 'X'},
                                            {"out", required_argument, 0, 'o'},
                                            {"threads", required_argument, 0, 'j'},
                                            APP_COMMON_LONGOPTS,
@@ -97,6 +110,17 @@ int cmd_solve(int argc, char **argv) {
       case 'H': set.eo.use_hinge = 0; break;
       case 'V': set.go.constraint_curvature = 0; break;
       case 'M': set.eo.use_mean_acc = 0; break;
+      case 'S': set.eo.use_still = 0; break;
+      case 'P': set.eo.use_stance = 0; break;
+      case 'G': set.eo.use_magnetometer = 1; break;
+      case 'X': set.eo.self_calibration = MOCAP_SELFCAL_FIXED; break;
+      case 'A':
+        if (!strcmp(optarg, "auto")) set.eo.self_calibration = MOCAP_SELFCAL_AUTO;
+        else if (!strcmp(optarg, "fixed")) set.eo.self_calibration = MOCAP_SELFCAL_FIXED;
+        else if (!strcmp(optarg, "rotation")) set.eo.self_calibration = MOCAP_SELFCAL_ROTATION;
+        else if (!strcmp(optarg, "rotation+offset")) set.eo.self_calibration = MOCAP_SELFCAL_ROTATION_OFFSET;
+        else return app_usage("solve", "--self-calibration: unknown '%s' (auto, fixed, rotation, rotation+offset)", optarg);
+        break;
       case 'i':
         if (!strcmp(optarg, "kinematic")) set.eo.init = MOCAP_INIT_KINEMATIC;
         else if (!strcmp(optarg, "zero")) set.eo.init = MOCAP_INIT_ZERO;

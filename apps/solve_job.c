@@ -4,6 +4,7 @@
  * instead of being printed. */
 #define _POSIX_C_SOURCE 200809L
 #include "solve_job.h"
+#include "solve_report.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -42,8 +43,9 @@ void app_solve_settings_text(const app_solve_settings *s, char *buf, size_t cap)
   do {                                                                    \
     if (k < cap) k += (size_t)snprintf(buf + k, cap - k, __VA_ARGS__);    \
   } while (0)
-  ST_ADD("solver=%s rate=%.17g hinge=%d mean_acc=%d init=%d", s->solver, e->rate_hz, e->use_hinge, e->use_mean_acc,
-         (int)e->init);
+  ST_ADD("solver=%s rate=%.17g hinge=%d mean_acc=%d init=%d still=%d stance=%d mag=%d selfcal=%d imu_input=%d", s->solver,
+         e->rate_hz, e->use_hinge, e->use_mean_acc, (int)e->init, e->use_still, e->use_stance, e->use_magnetometer,
+         (int)e->self_calibration, (int)e->imu_input);
   /* The noise parameters are hashed as bytes by the caller (the file); the
    * solver's own settings follow. */
   if (!strcmp(s->solver, "gn"))
@@ -166,8 +168,8 @@ static void write_history(FILE *f, const job_ctx *c) {
  * penalty weight. */
 static int write_ceres_summary(const char *path, const char *solver, const mocap_ceres_options *o,
                                const mocap_ceres_summary *s, const mocap_estimator *e, double duration, double rate,
-                               double setup_s, const char *body, const char *rec, const job_ctx *c,
-                               mocap_error *err) {
+                               double setup_s, const char *body, const char *rec, const mocap_recording *r,
+                               const job_ctx *c, mocap_error *err) {
   app_file out;
   if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
   FILE *f = out.fp;
@@ -188,13 +190,14 @@ static int write_ceres_summary(const char *path, const char *solver, const mocap
           s->time_residual_s, s->time_jacobian_s, s->time_preprocess_s, o->threads, mocap_ceres_version(),
           s->n_variables, s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration,
           app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
+  app_solve_report_json(f, e, r);
   write_history(f, c);
   return app_file_commit(&out, err);
 }
 
 static int write_summary(const char *path, const char *solver, const mocap_gn_summary *s, const mocap_estimator *e,
                          double duration, double rate, double setup_s, const char *body, const char *rec,
-                         const job_ctx *c, mocap_error *err) {
+                         const mocap_recording *r, const job_ctx *c, mocap_error *err) {
   char jb[8192], jr[8192];
   app_file out;
   if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
@@ -212,6 +215,7 @@ static int write_summary(const char *path, const char *solver, const mocap_gn_su
           s->max_violation, s->wall_time_s, setup_s, s->time_evaluate_s, s->time_linear_s, s->time_line_search_s, s->n_variables,
           s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, s->final_damping,
           app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
+  app_solve_report_json(f, e, r);
   write_history(f, c);
   return app_file_commit(&out, err);
 }
@@ -268,6 +272,7 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
       app_info("note: tracked point '%s' is not a sensor of the body; ignored\n", rec->ignored[i]);
   if (job->print_info && rec->dq && eo.imu_input != MOCAP_IMU_INPUT_RAW)
     app_info("IMU input: device increments (DELTAQ/DELTAV)\n");
+  app_solve_report_before(est, rec, job->print_info);
   res->setup_s = app_now() - t0;
   res->steps = mocap_estimator_num_steps(est);
   mocap_gn_summary sum;
@@ -296,6 +301,7 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     goto done;
   }
   if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) goto fail;
+  app_solve_report_after(est, rec, job->print_info);
   if (ctx.oom) {
     mocap_error_set(&err, MOCAP_E_NOMEM, job->out, 0, "out of memory for the iteration history");
     goto fail;
@@ -314,12 +320,26 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     snprintf(path, sizeof path, "%s/%s", job->out, outs[i].name);
     if (mocap_table_write(outs[i].t, path, 0, &err)) goto fail;
   }
+  /* The estimated calibration, as a body file a later solve can reuse. */
+  mocap_estimator_usage usage;
+  mocap_estimator_usage_get(est, &usage);
+  if (usage.self_calibration != MOCAP_SELFCAL_FIXED) {
+    mocap_body *cal = NULL;
+    snprintf(path, sizeof path, "%s/body.json", job->out);
+    if (mocap_estimator_body(est, &cal)) {
+      mocap_error_set(&err, MOCAP_E_NOMEM, job->out, 0, "out of memory for the calibrated body");
+      goto fail;
+    }
+    int bst = mocap_body_save(cal, path, &err);
+    mocap_body_destroy(&cal);
+    if (bst) goto fail;
+  }
   snprintf(path, sizeof path, "%s/summary.json", job->out);
   const char *bname = body->path ? body->path : job->body_display ? job->body_display : job->body_path;
   if (use_ceres ? write_ceres_summary(path, set->solver, &co, &csum, est, duration, eo.rate_hz, res->setup_s, bname,
-                                      job->recording, &ctx, &err)
+                                      job->recording, rec, &ctx, &err)
                 : write_summary(path, set->solver, &sum, est, duration, eo.rate_hz, res->setup_s, bname,
-                                job->recording, &ctx, &err))
+                                job->recording, rec, &ctx, &err))
     goto fail;
   res->exit_code = sum.converged ? APP_EXIT_OK : APP_EXIT_NOT_CONVERGED;
   goto done;

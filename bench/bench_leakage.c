@@ -75,7 +75,7 @@ int main(int argc, char **argv) {
     eo.rate_hz = OPT_RATE_HZ;
     eo.use_mean_acc = use_ma;
     if (weak) {
-      eo.still_s = 0.0;
+      eo.use_still = 0;
       eo.noise.init_inclination = WEAK_INCLINATION_DEG * MOCAP_DEG2RAD;
     }
     mocap_estimator *e = NULL;

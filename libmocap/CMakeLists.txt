@@ -26,6 +26,14 @@ set(MOCAP_SOURCES
   src/solvers/ceres/constrained.c
   src/estimator/noise.c
   src/estimator/estimator.c
+  src/estimator/initial_point.c
+  src/estimator/model_terms.c
+  src/estimator/motion_priors.c
+  src/estimator/self_calibration.c
+  src/detect/detect.c
+  src/detect/still.c
+  src/detect/stance.c
+  src/detect/faults.c
   src/terms/dynamics.c
   src/terms/placement.c
   src/terms/hinge.c
@@ -33,6 +41,7 @@ set(MOCAP_SOURCES
   src/terms/mean_acc.c
   src/terms/joint.c
   src/terms/rel_ori.c
+  src/terms/magnetometer.c
   src/terms/rotation_error.c
   src/sim/rng.c
   src/sim/gait.c
@@ -42,6 +51,7 @@ set(MOCAP_SOURCES
   src/eval/evaluate.c
   src/calib/seel.c
   src/calib/calib.c
+  src/calib/plausibility.c
   src/eval/allan.c
 )
 add_library(mocap ${MOCAP_SOURCES})

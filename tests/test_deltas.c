@@ -675,7 +675,7 @@ START_TEST(test_solve_increments) {
   tu_assert_one_line_error(e, "--imu-input: unknown 'magic'");
   free(e);
   ck_assert_int_eq(tu_run_app(&e, "solve --body lower_body --recording %s/sub-s_task-walk_tracksys-imu_motion.tsv "
-                                  "--rate 30 --out %s/o3 2>&1 | grep -q 'IMU input: device increments'",
+                                  "--rate 30 --out %s/o3 2>&1 | grep 'IMU input: device increments' >/dev/null",
                               dir, dir),
                    0);
   free(e);

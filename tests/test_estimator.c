@@ -197,13 +197,20 @@ START_TEST(test_ablations) {
   ck_assert_msg(mocap_estimator_create(body, res->rec, &full, &ef, &err) == MOCAP_OK, "%s", err.msg);
   size_t res_full = mocap_problem_num_residuals(mocap_estimator_problem(ef));
   size_t var_full = mocap_problem_num_variables(mocap_estimator_problem(ef));
+  mocap_estimator_usage uf;
+  mocap_estimator_usage_get(ef, &uf);
   mocap_estimator_destroy(&ef);
+  /* The simulator stands 2.5 s: every sensor starts still. */
+  ck_assert_uint_eq(uf.start_still_sensors, body->n_sensors);
+  ck_assert_uint_gt(uf.still_velocity_terms, body->n_sensors * 30);
+  ck_assert_uint_gt(uf.still_rate_terms, body->n_sensors * 29);
   for (int v = 0; v < 4; ++v) {
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.use_hinge = v != 0;
     eo.use_mean_acc = v != 1;
     if (v == 2) eo.init = MOCAP_INIT_ZERO;
-    eo.use_still_velocity = v != 3;
+    eo.use_still = v != 3;
+    eo.use_stance = v != 3;
     mocap_gn_summary sum;
     mocap_estimator *e = estimate(body, res->rec, &eo, &sum);
     size_t nr = mocap_problem_num_residuals(mocap_estimator_problem(e));
@@ -216,11 +223,9 @@ START_TEST(test_ablations) {
       ck_assert_uint_eq(nv, var_full - 3 * N);
       ck_assert_uint_eq(nr, res_full - 3 * N - 3 * (N - 1));
     } else if (v == 3) {
-      /* Without the still-start zero-velocity priors: every sensor starts
-       * still (the simulator stands 2.5 s), the window [0, 1 s) has 30 steps
-       * at 30 Hz, and the root keeps its step-0 prior. */
-      size_t n_still = (size_t)ceil(eo.still_s * eo.rate_hz - 1e-9);
-      ck_assert_uint_eq(nr, res_full - 3 * (body->n_sensors * n_still - 1));
+      /* Without the still-phase priors: no zero velocity and no zero rate,
+       * and the root keeps a step-0 velocity prior as the gauge. */
+      ck_assert_uint_eq(nr, res_full - 3 * (uf.still_velocity_terms - 1) - 3 * uf.still_rate_terms - 3 * uf.stance_terms);
     } else {
       ck_assert_uint_eq(nr, res_full);
     }

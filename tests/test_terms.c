@@ -182,6 +182,7 @@ typedef struct tcase {
     mocap_term_mean_acc macc;
     mocap_term_joint joint;
     mocap_term_rel_ori rel;
+    mocap_term_magnetometer mag;
   } u;
 } tcase;
 
@@ -362,7 +363,42 @@ static void gen_rel_ori(rng *r, int i, tcase *c) {
   quat_perturb(qn, phi, qn);
 }
 
-enum { T_DYN, T_PPOS, T_PORI, T_HINGE, T_OPRIOR, T_VPRIOR, T_MACC, T_JOINT, T_REL, N_TERMS };
+/* Self-calibration: the offset (r) as a block. */
+static void gen_placement_pos_cal(rng *r, int i, tcase *c) {
+  static const int sz[4] = {3, 3, 4, 3}, qt[4] = {0, 0, 1, 0};
+  gen_placement_pos(r, i, c);
+  tc_setup(c, "placement_pos_cal", mocap_term_placement_pos_cal_eval, 3, 4, sz, qt);
+  nvec(r, 0.2, c->vals[3], 3);
+}
+
+/* Self-calibration: q^{BS} as a block. */
+static void gen_placement_ori_cal(rng *r, int i, tcase *c) {
+  static const int sz[3] = {4, 4, 4}, qt[3] = {1, 1, 1};
+  tc_setup(c, "placement_ori_cal", mocap_term_placement_ori_cal_eval, 3, 3, sz, qt);
+  mocap_term_placement_ori *t = &c->u.pori;
+  t->sigma = urange(r, 0.02, 0.2);
+  double *qS = c->vals[0], *qB = c->vals[1], *qBS = c->vals[2], phi[3];
+  rand_quat(r, i, qB);
+  rand_quat(r, i + 2, qBS);
+  rand_rotvec(r, i % 5, 1.5, phi);
+  mocap_quat_mul(qB, qBS, qS);
+  quat_perturb(qS, phi, qS);
+}
+
+static void gen_magnetometer(rng *r, int i, tcase *c) {
+  static const int sz[2] = {4, 3}, qt[2] = {1, 0};
+  tc_setup(c, "magnetometer", mocap_term_magnetometer_eval, 3, 2, sz, qt);
+  mocap_term_magnetometer *t = &c->u.mag;
+  t->sigma = urange(r, 0.02, 0.3);
+  rand_quat(r, i, c->vals[0]);
+  nvec(r, 1.0, c->vals[1], 3);
+  nvec(r, 1.0, t->m_meas, 3);
+  double n = mocap_vec3_norm(t->m_meas);
+  if (n > 0) mocap_vec3_scale(t->m_meas, 1.0 / n, t->m_meas);
+}
+
+enum { T_DYN, T_PPOS, T_PORI, T_HINGE, T_OPRIOR, T_VPRIOR, T_MACC, T_JOINT, T_REL, T_PPOS_CAL, T_PORI_CAL, T_MAG,
+       N_TERMS };
 
 static void gen_term(int term, rng *r, int i, const mocap_preint *pool, tcase *c) {
   switch (term) {
@@ -374,6 +410,9 @@ static void gen_term(int term, rng *r, int i, const mocap_preint *pool, tcase *c
     case T_VPRIOR: gen_vec_prior(r, i, c); break;
     case T_MACC: gen_mean_acc(r, i, c); break;
     case T_JOINT: gen_joint(r, i, c); break;
+    case T_PPOS_CAL: gen_placement_pos_cal(r, i, c); break;
+    case T_PORI_CAL: gen_placement_ori_cal(r, i, c); break;
+    case T_MAG: gen_magnetometer(r, i, c); break;
     default: gen_rel_ori(r, i, c); break;
   }
 }

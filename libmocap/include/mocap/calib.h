@@ -30,7 +30,11 @@
  *     see (along a hinge axis) is held by a weak prior on the template values;
  *  5. segment lengths: joint offsets scaled by height_m / template_height_m,
  *     and/or set from measured joint centres (mean distances of POS channels
- *     named after the joints).
+ *     named after the joints);
+ *  6. plausibility: an offset off the segment is refused, a poor fit flagged
+ *     (the report says which), and each sensor's orientation_sigma and
+ *     offset_sigma are set from how its calibration was found, so that
+ *     `mocap solve` estimates the calibration further (self-calibration).
  *
  * Frames: q^{BS} maps sensor-frame vectors to the segment frame, Hamilton
  * [w,x,y,z]; offsets are metres in the segment frame (docs/models.md).
@@ -68,6 +72,24 @@ MOCAP_BEGIN_DECLS
  * per sqrt(sample): 0.3 holds the unobservable direction along a hinge axis
  * and barely moves the observable ones. */
 #define MOCAP_CALIB_DEFAULT_OFFSET_PRIOR 3.0
+
+/* Plausibility (docs/calibration.md): a functional offset farther than the
+ * segment's radius (body file) plus this margin from the segment's long axis
+ * (origin to distal joint), or from its origin for a segment with no or
+ * several distal joints (twice the radius), cannot be on the skin: it is
+ * refused and the template's kept, with a warning. A position fit whose RMS
+ * residual exceeds MOCAP_CALIB_POSITION_RMS_MAX is far above what noise and
+ * soft tissue give (1-2 m/s^2 on real gait): a warning, and the sensor's
+ * calibration standard deviations are doubled. */
+#define MOCAP_CALIB_OFFSET_MARGIN 0.05        /* m */
+#define MOCAP_CALIB_POSITION_RMS_MAX 3.0      /* m/s^2 */
+/* The calibration's standard deviations written to the body file (the
+ * self-calibration's priors, estimator.h), by how each part was found. */
+#define MOCAP_CALIB_SIGMA_ORI_FUNCTIONAL (5.0 * 0.017453292519943295)
+#define MOCAP_CALIB_SIGMA_ORI_MAGNETOMETER (10.0 * 0.017453292519943295)
+#define MOCAP_CALIB_SIGMA_ORI_TEMPLATE (20.0 * 0.017453292519943295)
+#define MOCAP_CALIB_SIGMA_OFFSET_FUNCTIONAL 0.03 /* m */
+#define MOCAP_CALIB_SIGMA_OFFSET_TEMPLATE 0.05   /* m */
 
 /* The root's heading: the walking direction over this window after the
  * still phase, if its mean horizontal speed reaches walk_min_speed. */
@@ -121,6 +143,10 @@ typedef struct mocap_calib_sensor_report {
   double q_bs[4];             /* calibrated q^{BS} */
   double change_deg;          /* angle between the template's and the calibrated q^{BS} */
   double offset_change;       /* |calibrated - template offset|, m */
+  int offset_refused;         /* 1: the functional offset was off the segment (the template's kept) */
+  double offset_axis_distance; /* m, of the functional offset from the segment's axis (or origin); -1 unchecked */
+  double offset_limit;        /* m, the largest plausible such distance; -1 unchecked */
+  int poor_fit;               /* 1: the position fit's residual exceeds MOCAP_CALIB_POSITION_RMS_MAX */
 } mocap_calib_sensor_report;
 
 typedef struct mocap_calib_report {

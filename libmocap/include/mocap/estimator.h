@@ -6,16 +6,21 @@
  *   the mean-acceleration state m_t (3) of one sensor (the root's)     stage t
  *   per segment j: p^L_{B_j,t} (3), q^{L B_j}_t (4)                    stage t
  *   per sensor i: gyroscope bias b_{omega,S_i} (3)                      global
+ *   self-calibration (when on): per sensor q^{B S_i} (4), and with
+ *   offsets r^B_{S_i} (3)                                               global
  * Terms (terms.h): dynamics (6a-6c) per sensor and interval; placement (4a,
- * 4b) per sensor and step; hinge (5) per hinge joint and step (switchable);
- * the first-orientation prior of each sensor (accelerometer + magnetometer,
- * the only use of the magnetometer) and the first-position prior of one
- * sensor, and (our addition) the first velocity of that sensor, since a
- * constant velocity of the whole body is as unobservable from inertial data
- * as its position; the gyroscope-bias prior; the mean-acceleration model (switchable);
- * a weak relative-orientation prior for segments that carry no sensor; and
- * the joint constraints (3) as equality constraints. docs/model.md gives the
- * equations, the noise defaults and their sources, and the initial point.
+ * 4b) per sensor and step (with the calibration as blocks when
+ * self-calibration is on); hinge (5) per hinge joint and step (switchable);
+ * the gauge priors (first position, heading and a velocity gauge of the root
+ * sensor); the priors the data support, from what the detect module found
+ * (detect.h): zero velocity and zero angular rate in each sensor's still
+ * phases, zero velocity of the foot sensors in stance, the inclination of
+ * the first orientation only when the recording starts still; the gyroscope
+ * bias prior; the calibration priors; the mean-acceleration model
+ * (switchable); a weak relative-orientation prior for segments without a
+ * sensor; an optional magnetometer term; and the joint constraints (3) as
+ * equality constraints. docs/model.md gives the equations, when each prior is
+ * used, the noise defaults and their sources, and the initial point.
  *
  * The estimator owns the variable memory the problem points to. */
 #ifndef MOCAP_ESTIMATOR_H
@@ -23,6 +28,7 @@
 
 #include <stddef.h>
 #include "mocap/body.h"
+#include "mocap/detect.h"
 #include "mocap/export.h"
 #include "mocap/problem.h"
 #include "mocap/recording.h"
@@ -47,7 +53,12 @@ typedef struct mocap_noise {
   double init_pos;          /* m, first position of the root sensor */
   double init_vel;          /* m/s, first velocity of the root sensor (fixes the velocity gauge) */
   double gyro_bias;         /* rad/s, bias prior N(0, sigma^2) */
-  double gyro_bias_still;   /* rad/s, bias prior around the still-start estimate, when there is one */
+  double init_vel_moving;   /* m/s, the root's first velocity when the recording does not start still (a gauge) */
+  double still_rate;        /* rad/s, angular rate of a sensor in a still phase (zero-rate prior) */
+  double stance_vel;        /* m/s, velocity of a foot sensor in stance (zero-velocity prior) */
+  double calib_ori;         /* rad, prior on q^{BS} when the body gives no orientation_sigma */
+  double calib_offset;      /* m, prior on the sensor offsets when the body gives no offset_sigma */
+  double mag;               /* magnetometer direction residual (unit vector), with a Cauchy loss */
   double mean_acc;          /* m/s^2, the mean acceleration is about zero */
   double mean_acc_dyn;      /* m/s^2, the low-pass defining the mean acceleration */
   double mean_acc_tau;      /* s, its time constant */
@@ -68,9 +79,39 @@ typedef enum mocap_init_kind {
 } mocap_init_kind;
 
 #define MOCAP_ESTIMATOR_DEFAULT_RATE_HZ 30.0
-#define MOCAP_ESTIMATOR_DEFAULT_STILL_S 1.0   /* still window at the start for the initial bias and orientation */
-#define MOCAP_ESTIMATOR_STILL_GYRO_TOL 0.15   /* rad/s: max deviation from the mean rate to count as still */
+/* The rate at which mocap_noise's per-step and per-interval values are
+ * stated; other rates scale them so that the information per second stays
+ * the same (docs/model.md, "Noise defaults"). */
+#define MOCAP_ESTIMATOR_NOISE_REF_RATE_HZ 30.0
 #define MOCAP_ESTIMATOR_DR_S 10.0            /* s of dead reckoning of the root in the initial point */
+/* The heading of the root sensor at step 0 defines L's x axis: a gauge held
+ * by a prior this tight (rad). */
+#define MOCAP_ESTIMATOR_GAUGE_HEADING 1e-3
+/* Model noise of a dynamics interval that overlaps a stuck or saturated
+ * stretch of its sensor (detect.h): the increments there are not measurements. */
+#define MOCAP_ESTIMATOR_FAULT_DYN_Q 0.1      /* rad */
+#define MOCAP_ESTIMATOR_FAULT_DYN_V 1.0      /* m/s */
+#define MOCAP_ESTIMATOR_FAULT_DYN_P 0.1      /* m */
+/* The Cauchy loss scale of the magnetometer term (in units of noise.mag). */
+#define MOCAP_ESTIMATOR_MAG_LOSS_SCALE 1.0
+
+/* Self-calibration (docs/model.md): the sensor-to-segment rotations, and
+ * optionally the sensor offsets, as unknown constant blocks with priors from
+ * the body file (orientation_sigma, offset_sigma) or noise.calib_*. AUTO is
+ * ROTATION_OFFSET when some sensor of the body states a calibration standard
+ * deviation above MOCAP_ESTIMATOR_CALIB_CERTAIN_ORI or ..._OFFSET (as
+ * `mocap calibrate` writes them), FIXED when the body states none (a
+ * template or hand-measured mountings: the paper's assumption) or only
+ * smaller ones. */
+typedef enum mocap_selfcal {
+  MOCAP_SELFCAL_AUTO = 0,
+  MOCAP_SELFCAL_FIXED = 1,          /* the body's calibration is taken as exact (the paper) */
+  MOCAP_SELFCAL_ROTATION = 2,       /* q^{BS} estimated */
+  MOCAP_SELFCAL_ROTATION_OFFSET = 3 /* q^{BS} and the offsets estimated */
+} mocap_selfcal;
+#define MOCAP_ESTIMATOR_CALIB_CERTAIN_ORI (6.0 * 0.017453292519943295) /* rad: a functional calibration is certain */
+#define MOCAP_ESTIMATOR_CALIB_CERTAIN_OFFSET 0.04                      /* m: ... and so is a functional offset */
+MOCAP_API const char *mocap_selfcal_name(mocap_selfcal s);
 
 /* What the pre-integration is built from (docs/preintegration.md): the
  * recording's device increments DELTAQ/DELTAV when it has them (auto), always
@@ -86,11 +127,19 @@ typedef struct mocap_estimator_options {
   int use_hinge;            /* eq. 5 on hinge joints */
   int use_mean_acc;         /* section 4.2 */
   mocap_init_kind init;
-  double still_s;           /* seconds at the start used to initialise biases and orientations */
-  /* Zero-velocity priors in the still start (default 1, docs/model.md): every
-   * sensor whose start was detected still gets v ~ N(0, noise.init_vel^2) at
-   * each step of the still window, not only the root at step 0. */
-  int use_still_velocity;
+  /* Priors from the detected still phases (default 1, docs/model.md): every
+   * step of a sensor's still phase gets zero velocity, v ~ N(0,
+   * noise.init_vel^2), and every interval inside it zero rotation (rate
+   * noise.still_rate). */
+  int use_still;
+  /* Zero velocity of the foot sensors in their detected stance phases,
+   * v ~ N(0, noise.stance_vel^2) (default 1). */
+  int use_stance;
+  /* The magnetometer term at every step (default 0: magnetometer-free but
+   * for the paper's first-sample heading; needs MAGN channels). */
+  int use_magnetometer;
+  mocap_selfcal self_calibration;   /* default MOCAP_SELFCAL_AUTO */
+  mocap_detect_options detect;
   mocap_noise noise;
   mocap_imu_input imu_input; /* default MOCAP_IMU_INPUT_AUTO */
 } mocap_estimator_options;
@@ -126,6 +175,37 @@ MOCAP_API const double *mocap_estimator_segment_pos(const mocap_estimator *e, si
 MOCAP_API const double *mocap_estimator_sensor_quat(const mocap_estimator *e, size_t t, size_t sensor);
 MOCAP_API const double *mocap_estimator_sensor_pos(const mocap_estimator *e, size_t t, size_t sensor);
 MOCAP_API const double *mocap_estimator_gyro_bias(const mocap_estimator *e, size_t sensor);
+
+/* What the estimator found in the recording (owned by the estimator) and
+ * which priors and blocks it used because of it (docs/model.md). */
+typedef struct mocap_estimator_usage {
+  size_t start_still_sensors;      /* sensors still at step 0: their first-orientation inclination prior is used */
+  size_t filter_init_sensors;      /* sensors whose initial orientations came from the orientation filter */
+  size_t still_velocity_terms;     /* zero-velocity priors in still phases (steps x sensors) */
+  size_t still_rate_terms;         /* zero-rate priors in still phases (intervals x sensors) */
+  size_t stance_terms;             /* zero-velocity priors of foot sensors in stance */
+  size_t fault_intervals;          /* dynamics intervals with inflated model noise (faults) */
+  mocap_selfcal self_calibration;  /* in effect (never AUTO) */
+  size_t mag_terms;                /* magnetometer terms (0 unless use_magnetometer) */
+  int root_moving_start;           /* the root sensor does not start still: its velocity gauge is wide */
+} mocap_estimator_usage;
+MOCAP_API void mocap_estimator_usage_get(const mocap_estimator *e, mocap_estimator_usage *u);
+MOCAP_API const mocap_detection *mocap_estimator_detection(const mocap_estimator *e);
+
+/* The body with the current calibration estimate (q^{BS} and offsets; the
+ * sigma fields those of the priors used): a new body the caller destroys. */
+MOCAP_API int mocap_estimator_body(const mocap_estimator *e, mocap_body **out);
+/* How far sensor s's calibration estimate lies from its prior: the rotation
+ * angle (rad) and the offset distance (m), and both in units of the prior's
+ * standard deviation (0 when that part is fixed). */
+typedef struct mocap_calib_change {
+  double ori_rad, ori_sigmas;
+  double offset_m, offset_sigmas;
+} mocap_calib_change;
+MOCAP_API int mocap_estimator_calibration_change(const mocap_estimator *e, size_t sensor, mocap_calib_change *out);
+/* A calibration that moved by more than this many prior standard deviations
+ * contradicts the data (reported by `mocap solve`). */
+#define MOCAP_ESTIMATOR_CALIB_CONTRADICTS 3.0
 
 /* The baseline the paper contrasts with: each sensor's orientation by
  * integrating its gyroscope alone from the same first orientation and

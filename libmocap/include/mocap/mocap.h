@@ -10,6 +10,7 @@
 #include "mocap/body.h"
 #include "mocap/table.h"
 #include "mocap/recording.h"
+#include "mocap/detect.h"
 #include "mocap/preint.h"
 #include "mocap/sim.h"
 #include "mocap/angles.h"

@@ -55,6 +55,15 @@ typedef struct mocap_term_placement_ori {
 } mocap_term_placement_ori;
 MOCAP_API int mocap_term_placement_ori_eval(void *user, double **params, double *residuals, double **jacobians);
 
+/* ---- The same with the calibration as parameters (self-calibration) --------
+ * placement_pos_cal: blocks p_S(3) p_B(3) q_B(4) r(3), e = (p_S - p_B - R^{LB} r) / sigma
+ * (the struct's offset unused). placement_ori_cal: blocks q_S(4) q_B(4) q_BS(4),
+ * e = Log( (q^{LB} (x) q^{BS})^c (x) q^{LS} ) / sigma (the struct's q_bs unused).
+ * q^{BS} and r are global blocks, constant over the recording, with priors
+ * (mocap_term_ori_prior, mocap_term_vec_prior) from the calibration. */
+MOCAP_API int mocap_term_placement_pos_cal_eval(void *user, double **params, double *residuals, double **jacobians);
+MOCAP_API int mocap_term_placement_ori_cal_eval(void *user, double **params, double *residuals, double **jacobians);
+
 /* ---- Hinge joint, eq. (5) ---------------------------------------------------
  * Blocks: q_m(4) (parent) q_n(4) (child); 2 residuals
  *   e = [n1^T; n3^T] R^{B_m L} R^{L B_n} n2 / sigma
@@ -99,6 +108,19 @@ typedef struct mocap_term_mean_acc {
   double sigma;   /* m/s^2 */
 } mocap_term_mean_acc;
 MOCAP_API int mocap_term_mean_acc_eval(void *user, double **params, double *residuals, double **jacobians);
+
+/* ---- Magnetometer (optional, our addition) -----------------------------------
+ * Blocks: q = q^{LS}(4) m(3), m the magnetic field direction in L (a global
+ * block, about unit; its heading relative to L is free); 3 residuals
+ *   e = (R^{SL} m - m_meas) / sigma
+ * m_meas the measured unit field direction in S (mean over the step's
+ * samples, normalised). Used with a Cauchy loss: indoor fields are disturbed
+ * near steel and floors, and a disturbed sample must not pull the heading. */
+typedef struct mocap_term_magnetometer {
+  double m_meas[3];
+  double sigma;
+} mocap_term_magnetometer;
+MOCAP_API int mocap_term_magnetometer_eval(void *user, double **params, double *residuals, double **jacobians);
 
 /* ---- Joint connection, eq. (3): an equality constraint ----------------------
  * Blocks: p_m(3) q_m(4) p_n(3) q_n(4); 3 rows

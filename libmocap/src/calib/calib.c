@@ -737,6 +737,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     sr->offset_change = mocap_vec3_norm(d);
   }
 
+  mocap__calib_plausibility(tmpl, b, rep, opt);
   free(fits);
   free(up);
   free(ws);
@@ -805,8 +806,11 @@ int mocap_calib_report_write(const mocap_calib_report *rep, const mocap_body *bo
     json_vec(fp, r->offset, 3);
     fprintf(fp, ", \"orientation\": ");
     json_vec(fp, r->q_bs, 4);
-    fprintf(fp, ",\n     \"orientation_change_deg\": %.6g, \"offset_change_m\": %.6g}%s\n", r->change_deg,
-            r->offset_change, s + 1 < rep->n_sensors ? "," : "");
+    fprintf(fp, ",\n     \"orientation_change_deg\": %.6g, \"offset_change_m\": %.6g", r->change_deg, r->offset_change);
+    fprintf(fp, ",\n     \"offset_axis_distance_m\": %.6g, \"offset_limit_m\": %.6g, \"offset_refused\": %s, \"poor_fit\": %s",
+            r->offset_axis_distance, r->offset_limit, r->offset_refused ? "true" : "false", r->poor_fit ? "true" : "false");
+    fprintf(fp, ",\n     \"orientation_sigma_deg\": %.6g, \"offset_sigma_m\": %.6g}%s\n",
+            body->sensors[s].ori_sigma * MOCAP_RAD2DEG, body->sensors[s].offset_sigma, s + 1 < rep->n_sensors ? "," : "");
   }
   fprintf(fp, "  ]\n}\n");
   return mocap__atomic_commit(&f, err);

@@ -5,6 +5,8 @@
 
 #include <stddef.h>
 
+#include "mocap/calib.h"
+
 /* The samples of one joint: two sensors, one on each side, in their own
  * frames. Arrays are [n][3]: g angular rate (rad/s), dg its time derivative
  * (rad/s^2), a specific force (m/s^2). */
@@ -36,5 +38,11 @@ int mocap__calib_fit_axis(const mocap__calib_pair *p, int max_iterations, double
  * residuals (m/s^2). Returns the iterations used, or -1. */
 int mocap__calib_fit_position(const mocap__calib_pair *p, int max_iterations, double prior, const double p1[3],
                               const double p2[3], double o1[3], double o2[3], double *rms);
+
+/* plausibility.c: refuses offsets off the segment (the template's, tmpl,
+ * kept), flags poor position fits, and sets every sensor's ori_sigma and
+ * offset_sigma in b from how rep says it was calibrated. */
+void mocap__calib_plausibility(const mocap_body *tmpl, mocap_body *b, mocap_calib_report *rep,
+                               const mocap_calib_options *opt);
 
 #endif

@@ -34,16 +34,27 @@ mocap_noise mocap_noise_default(void) {
   n.init_inclination = 1.0 * MOCAP_DEG2RAD;
   n.init_heading = 10.0 * MOCAP_DEG2RAD;
   n.init_pos = 0.01;
-  /* Every recording starts standing still (the simulator's contract, and the
-   * usual N-pose or T-pose of a real trial), so the first velocity is ~0. A
-   * constant velocity of the whole body is otherwise unobservable (a
-   * Galilean boost), and the KKT system singular in it. */
+  /* Zero velocity where a sensor is detected still (and the root's first
+   * velocity when the recording starts still): a quiet stance sways by
+   * centimetres per second. A constant velocity of the whole body is
+   * otherwise unobservable (a Galilean boost), and the KKT system singular
+   * in it; a recording that starts moving gets the wide init_vel_moving, the
+   * pace of a person, as that gauge instead. */
   n.init_vel = 0.05;
+  n.init_vel_moving = 2.0;
+  /* A still sensor turns by its sway only: ~0.5 deg/s (tuning). */
+  n.still_rate = 0.5 * MOCAP_DEG2RAD;
+  /* A flat foot in stance rolls slowly about its contact: a sensor on the
+   * instep moves at centimetres per second (tuning). */
+  n.stance_vel = 0.1;
+  /* Self-calibration priors when the body file gives none: a template's
+   * mountings, or a calibration without its uncertainty. */
+  n.calib_ori = 10.0 * MOCAP_DEG2RAD;
+  n.calib_offset = 0.05;
+  /* Magnetometer direction (unit vector) with a Cauchy loss: ~6 deg. */
+  n.mag = 0.1;
   /* MTw gyroscope bias stability: in-run bias ~0.2 deg/s; the prior is wide. */
   n.gyro_bias = 1.0 * MOCAP_DEG2RAD;
-  /* Around the mean rate of a still start: the white noise averages to
-   * ~0.01 deg/s over 1 s; the margin allows for bias drift over a trial. */
-  n.gyro_bias_still = 0.05 * MOCAP_DEG2RAD;
   /* Mean acceleration (section 4.2): our formulation, docs/model.md. */
   n.mean_acc = 0.3;
   n.mean_acc_dyn = 0.05;
@@ -66,7 +77,12 @@ mocap_noise mocap_noise_default(void) {
   X(init_pos)            \
   X(init_vel)            \
   X(gyro_bias)           \
-  X(gyro_bias_still)     \
+  X(init_vel_moving)     \
+  X(still_rate)          \
+  X(stance_vel)          \
+  X(calib_ori)           \
+  X(calib_offset)        \
+  X(mag)                 \
   X(mean_acc)            \
   X(mean_acc_dyn)        \
   X(mean_acc_tau)        \

@@ -70,5 +70,44 @@ int mocap_term_placement_ori_eval(void *user, double **params, double *residuals
   if (!all_finite(params[0], 4) || !all_finite(params[1], 4)) return 0;
   /* blocks (q_S, q_B): e = Log((q_B (x) q_BS)^c (x) q_S) / sigma */
   return mocap__rotation_error(params[1], t->q_bs, params[0], t->sigma, residuals, jacobians ? jacobians[1] : NULL,
-                               jacobians ? jacobians[0] : NULL, jacobians != NULL);
+                               jacobians ? jacobians[0] : NULL, NULL, jacobians != NULL);
+}
+
+/* Sensor position on its segment with the offset as a parameter (eq. 4a,
+ * self-calibration).
+ *
+ * Blocks: 0 p_S (3, m)   1 p_B (3, m)   2 q_B = q^{LB} (4)   3 r = r_S^B (3, m,
+ * segment frame B)
+ * Residuals (3): e = (p_S - p_B - R^{LB} r) / sigma; user data's offset is
+ * not used (the block holds it).
+ * Jacobians: as mocap_term_placement_pos_eval, and r: -R^{LB} / sigma. */
+int mocap_term_placement_pos_cal_eval(void *user, double **params, double *residuals, double **jacobians) {
+  const mocap_term_placement_pos *t = (const mocap_term_placement_pos *)user;
+  if (!t || !params || !params[3] || !all_finite(params[3], 3)) return 0;
+  mocap_term_placement_pos u = *t;
+  memcpy(u.offset, params[3], sizeof u.offset);
+  if (!mocap_term_placement_pos_eval(&u, params, residuals, jacobians)) return 0;
+  if (jacobians && jacobians[3]) {
+    double R[9];
+    mocap_quat_to_rotmat(params[2], R);
+    for (int i = 0; i < 9; ++i) jacobians[3][i] = -R[i] / t->sigma;
+  }
+  return 1;
+}
+
+/* Sensor orientation on its segment with q^{BS} as a parameter (eq. 4b,
+ * self-calibration).
+ *
+ * Blocks: 0 q_S = q^{LS} (4)   1 q_B = q^{LB} (4)   2 q_BS = q^{BS} (4)
+ * Residuals (3): e = Log( (q^{LB} (x) q^{BS})^c (x) q^{LS} ) / sigma; user
+ * data's q_bs is not used (the block holds it).
+ * Jacobians: q_S and q_B as mocap_term_placement_ori_eval; q_BS:
+ * -Jr^{-1} R(E)^T / sigma (rotation_error.h). */
+int mocap_term_placement_ori_cal_eval(void *user, double **params, double *residuals, double **jacobians) {
+  const mocap_term_placement_ori *t = (const mocap_term_placement_ori *)user;
+  if (!t || !params || !residuals || !params[0] || !params[1] || !params[2]) return 0;
+  if (!(t->sigma > 0.0) || !isfinite(t->sigma)) return 0;
+  if (!all_finite(params[0], 4) || !all_finite(params[1], 4) || !all_finite(params[2], 4)) return 0;
+  return mocap__rotation_error(params[1], params[2], params[0], t->sigma, residuals, jacobians ? jacobians[1] : NULL,
+                               jacobians ? jacobians[0] : NULL, jacobians ? jacobians[2] : NULL, jacobians != NULL);
 }

@@ -32,5 +32,5 @@ int mocap_term_rel_ori_eval(void *user, double **params, double *residuals, doub
   if (!all_finite(params[0], 4) || !all_finite(params[1], 4)) return 0;
   /* blocks (q_m, q_n): e = Log((q_m (x) q_rel)^c (x) q_n) / sigma */
   return mocap__rotation_error(params[0], t->q_rel, params[1], t->sigma, residuals, jacobians ? jacobians[0] : NULL,
-                               jacobians ? jacobians[1] : NULL, jacobians != NULL);
+                               jacobians ? jacobians[1] : NULL, NULL, jacobians != NULL);
 }

@@ -6,7 +6,8 @@
 #include "terms/rotation_error.h"
 
 int mocap__rotation_error(const double q_a[4], const double q_off[4], const double q_b[4], double sigma,
-                          double residuals[3], double *jac_a, double *jac_b, int want_jacobians) {
+                          double residuals[3], double *jac_a, double *jac_b, double *jac_off,
+                          int want_jacobians) {
   const double w = 1.0 / sigma;
   double qp[4], E[4], phi[3];
   mocap_quat_mul(q_a, q_off, qp);
@@ -30,6 +31,17 @@ int mocap__rotation_error(const double q_a[4], const double q_off[4], const doub
     mocap_mat3_mul(Jri, A, M);
     for (int i = 0; i < 9; ++i) M[i] = -M[i];
     mocap_quat_lift_jacobian(q_a, M, 3, jac_a);
+  }
+  if (jac_off) {
+    double RE[9], M[9];
+    mocap_quat_to_rotmat(E, RE);
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) {
+        double v = 0.0;
+        for (int k = 0; k < 3; ++k) v += Jri[3 * i + k] * RE[3 * j + k]; /* Jri R(E)^T */
+        M[3 * i + j] = -v;
+      }
+    mocap_quat_lift_jacobian(q_off, M, 3, jac_off);
   }
   return 1;
 }
