@@ -42,8 +42,12 @@ mocap_noise mocap_noise_default(void) {
    * pace of a person, as that gauge instead. */
   n.init_vel = 0.05;
   n.init_vel_moving = 2.0;
-  /* A still sensor turns by its sway only: ~0.5 deg/s (tuning). */
-  n.still_rate = 0.5 * MOCAP_DEG2RAD;
+  /* The rate of a still sensor as a random walk between steps (tuning): the
+   * zero-rate priors that carry the bias over a still phase. Quiet standing
+   * sways by 1-2 deg/s back and forth, which averages out over a phase; the
+   * bias the phases measure is what ends the heading drift of a long
+   * recording (0.5 deg/s: a 5-minute walk took 36 iterations, 0.2 deg/s 17). */
+  n.still_rate = 0.2 * MOCAP_DEG2RAD;
   /* A flat foot in stance rolls slowly about its contact: a sensor on the
    * instep moves at centimetres per second (tuning). */
   n.stance_vel = 0.1;
