@@ -169,7 +169,7 @@ static void write_history(FILE *f, const job_ctx *c) {
 static int write_ceres_summary(const char *path, const char *solver, const mocap_ceres_options *o,
                                const mocap_ceres_summary *s, const mocap_estimator *e, double duration, double rate,
                                double setup_s, const char *body, const char *rec, const mocap_recording *r,
-                               const job_ctx *c, mocap_error *err) {
+                               const mocap_body *b, const mocap_table *ja, const job_ctx *c, mocap_error *err) {
   app_file out;
   if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
   FILE *f = out.fp;
@@ -190,14 +190,15 @@ static int write_ceres_summary(const char *path, const char *solver, const mocap
           s->time_residual_s, s->time_jacobian_s, s->time_preprocess_s, o->threads, mocap_ceres_version(),
           s->n_variables, s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration,
           app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
-  app_solve_report_json(f, e, r);
+  app_solve_report_json(f, e, r, b, ja);
   write_history(f, c);
   return app_file_commit(&out, err);
 }
 
 static int write_summary(const char *path, const char *solver, const mocap_gn_summary *s, const mocap_estimator *e,
                          double duration, double rate, double setup_s, const char *body, const char *rec,
-                         const mocap_recording *r, const job_ctx *c, mocap_error *err) {
+                         const mocap_recording *r, const mocap_body *b, const mocap_table *ja, const job_ctx *c,
+                         mocap_error *err) {
   char jb[8192], jr[8192];
   app_file out;
   if (app_file_open(&out, path, err)) return err ? err->status : MOCAP_E_IO;
@@ -215,7 +216,7 @@ static int write_summary(const char *path, const char *solver, const mocap_gn_su
           s->max_violation, s->wall_time_s, setup_s, s->time_evaluate_s, s->time_linear_s, s->time_line_search_s, s->n_variables,
           s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, s->final_damping,
           app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
-  app_solve_report_json(f, e, r);
+  app_solve_report_json(f, e, r, b, ja);
   write_history(f, c);
   return app_file_commit(&out, err);
 }
@@ -314,6 +315,7 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     job_fail(res, "%s: cannot build the output tables", job->out);
     goto done;
   }
+  app_solve_report_anatomy(body, ja, job->print_info);
   const struct { const char *name; mocap_table *t; } outs[3] = {
       {"joint_angles.tsv", ja}, {"segments.tsv", seg}, {"sensors.tsv", sen}};
   for (int i = 0; i < 3; ++i) {
@@ -337,9 +339,9 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
   snprintf(path, sizeof path, "%s/summary.json", job->out);
   const char *bname = body->path ? body->path : job->body_display ? job->body_display : job->body_path;
   if (use_ceres ? write_ceres_summary(path, set->solver, &co, &csum, est, duration, eo.rate_hz, res->setup_s, bname,
-                                      job->recording, rec, &ctx, &err)
+                                      job->recording, rec, body, ja, &ctx, &err)
                 : write_summary(path, set->solver, &sum, est, duration, eo.rate_hz, res->setup_s, bname,
-                                job->recording, rec, &ctx, &err))
+                                job->recording, rec, body, ja, &ctx, &err))
     goto fail;
   res->exit_code = sum.converged ? APP_EXIT_OK : APP_EXIT_NOT_CONVERGED;
   goto done;

@@ -7,6 +7,7 @@
  * batch` through solve_job.c. */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "solve_report.h"
@@ -89,7 +90,45 @@ static void json_range(FILE *f, const mocap_detection *d, const mocap_interval *
   fprintf(f, "[%.6f, %.6f]", t_of(d, iv->begin), t_of(d, iv->end));
 }
 
-void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_recording *rec) {
+static const char *DOF_NAME[3] = {"flexion", "abduction", "rotation"};
+
+void app_solve_report_anatomy(const mocap_body *body, const mocap_table *angles, int print_info) {
+  mocap_anatomy_angle *a = NULL;
+  size_t n_out = 0;
+  if (!print_info || app_verbosity < 1 || !angles ||
+      mocap_anatomy_check(body, angles, &a, &n_out, NULL) != MOCAP_OK)
+    return;
+  for (size_t i = 0; i < 3 * body->n_joints; ++i)
+    if (a[i].outside)
+      fprintf(stderr,
+              "mocap: warning: %s.%s leaves its anatomical range [%.0f, %.0f] deg in %zu of %zu steps (%.3f-%.3f s; "
+              "%.1f..%.1f deg)\n",
+              body->joints[a[i].joint].name, DOF_NAME[a[i].dof], a[i].lo, a[i].hi, a[i].outside, angles->n_rows,
+              a[i].first_s, a[i].last_s, a[i].min, a[i].max);
+  free(a);
+}
+
+static void json_anatomy(FILE *f, const mocap_body *body, const mocap_table *angles) {
+  mocap_anatomy_angle *a = NULL;
+  size_t n_out = 0;
+  if (mocap_anatomy_check(body, angles, &a, &n_out, NULL) != MOCAP_OK) return;
+  char name[1024];
+  fprintf(f, ",\n  \"anatomy\": {\"angles_outside\": %zu, \"angles\": [", n_out);
+  for (size_t i = 0; i < 3 * body->n_joints; ++i) {
+    const mocap_anatomy_angle *x = &a[i];
+    fprintf(f, "%s\n    {\"joint\": \"%s\", \"angle\": \"%s\", \"p01_deg\": %.3f, \"p99_deg\": %.3f, \"min_deg\": %.3f, "
+               "\"max_deg\": %.3f",
+            i ? "," : "", app_json_escape(body->joints[x->joint].name, name, sizeof name), DOF_NAME[x->dof], x->p01,
+            x->p99, x->min, x->max);
+    if (x->known) fprintf(f, ", \"range_deg\": [%.0f, %.0f], \"steps_outside\": %zu", x->lo, x->hi, x->outside);
+    fputc('}', f);
+  }
+  fputs("\n  ]}", f);
+  free(a);
+}
+
+void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_recording *rec, const mocap_body *body,
+                           const mocap_table *angles) {
   const mocap_detection *d = mocap_estimator_detection(e);
   mocap_estimator_usage u;
   mocap_estimator_usage_get(e, &u);
@@ -143,4 +182,5 @@ void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_record
                 : "false");
   }
   fputs("]\n  }", f);
+  if (angles) json_anatomy(f, body, angles);
 }

@@ -14,8 +14,12 @@ void app_solve_report_before(const mocap_estimator *e, const mocap_recording *re
  * moved by more than MOCAP_ESTIMATOR_CALIB_CONTRADICTS prior standard
  * deviations; with -v each change. Nothing when print_info is 0. */
 void app_solve_report_after(const mocap_estimator *e, const mocap_recording *rec, int print_info);
-/* The "detection" and "model" members of summary.json (each preceded by a
- * comma), at the current estimate. */
-void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_recording *rec);
+/* The joint angles against their anatomical ranges (anatomy.h): a warning
+ * for each angle with rows outside (print_info). */
+void app_solve_report_anatomy(const mocap_body *body, const mocap_table *angles, int print_info);
+/* The "detection", "model" and (angles non-NULL) "anatomy" members of
+ * summary.json (each preceded by a comma), at the current estimate. */
+void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_recording *rec, const mocap_body *body,
+                           const mocap_table *angles);
 
 #endif

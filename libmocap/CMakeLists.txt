@@ -47,6 +47,7 @@ set(MOCAP_SOURCES
   src/sim/gait.c
   src/sim/sim.c
   src/eval/angles.c
+  src/eval/anatomy.c
   src/eval/compare.c
   src/eval/evaluate.c
   src/calib/seel.c

@@ -8,7 +8,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "mocap/anatomy.h"
 #include "mocap/angles.h"
+#include "mocap/sim.h"
 #include "mocap/body.h"
 #include "mocap/quat.h"
 #include "sim/rng.h"
@@ -188,6 +190,62 @@ START_TEST(test_table_layout) {
 }
 END_TEST
 
+/* The anatomical ranges: mirrored for the left side, unknown joints
+ * unchecked, a simulated full-body walk inside every range, and an angle
+ * pushed outside reported with its rows and times. */
+START_TEST(test_anatomy) {
+  double lo, hi, lo2, hi2;
+  ck_assert(mocap_anatomy_range("r_knee", 0, &lo, &hi) && lo < 0 && hi >= 140);
+  ck_assert(mocap_anatomy_range("r_hip", 1, &lo, &hi) && mocap_anatomy_range("l_hip", 1, &lo2, &hi2));
+  ck_assert(lo2 == -hi && hi2 == -lo);
+  ck_assert(mocap_anatomy_range("l_hip", 0, &lo2, &hi2) && mocap_anatomy_range("r_hip", 0, &lo, &hi));
+  ck_assert(lo2 == lo && hi2 == hi); /* flexion is not mirrored */
+  ck_assert(mocap_anatomy_range("l5s1", 0, &lo, &hi) && mocap_anatomy_range("t1c7", 2, &lo, &hi));
+  ck_assert(!mocap_anatomy_range("tail", 0, &lo, &hi));
+  ck_assert(!mocap_anatomy_range("r_knee", 3, &lo, &hi));
+  char *path = tu_src("models/full_body.json");
+  mocap_body *body = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
+  free(path);
+  mocap_sim_options so = mocap_sim_options_default();
+  so.duration_s = 6.0;
+  so.imu_rate_hz = 60.0;
+  mocap_sim_result *res = NULL;
+  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_table *t = NULL;
+  ck_assert_int_eq(mocap_angles_table(body, res->n_samples, res->time, res->seg_quat, &t), MOCAP_OK);
+  mocap_anatomy_angle *a = NULL;
+  size_t n_out = 99;
+  ck_assert_int_eq(mocap_anatomy_check(body, t, &a, &n_out, &err), MOCAP_OK);
+  ck_assert_uint_eq(n_out, 0);
+  free(a);
+  /* Bend the right knee backwards beyond its range in rows 10-19. */
+  int c = mocap_table_find(t, "r_knee.flexion"), j = mocap_body_find_joint(body, "r_knee");
+  ck_assert(c > 0 && j >= 0);
+  for (size_t r = 10; r < 20; ++r) *mocap_table_at(t, r, (size_t)c) = -40.0;
+  ck_assert_int_eq(mocap_anatomy_check(body, t, &a, &n_out, &err), MOCAP_OK);
+  ck_assert_uint_eq(n_out, 1);
+  const mocap_anatomy_angle *x = &a[3 * (size_t)j];
+  ck_assert_int_eq(x->dof, 0);
+  ck_assert_uint_eq(x->outside, 10);
+  ck_assert_double_eq_tol(x->first_s, res->time[10], 1e-12);
+  ck_assert_double_eq_tol(x->last_s, res->time[19], 1e-12);
+  ck_assert_double_eq(x->min, -40.0);
+  free(a);
+  /* A table without the body's columns is refused by name. */
+  mocap_table *bad = NULL;
+  const char *names[2] = {"time", "x"};
+  ck_assert_int_eq(mocap_table_create(3, 2, names, &bad), MOCAP_OK);
+  ck_assert_int_eq(mocap_anatomy_check(body, bad, &a, &n_out, &err), MOCAP_E_INVALID);
+  ck_assert(strstr(err.msg, "l5s1.flexion") != NULL);
+  mocap_table_destroy(&bad);
+  mocap_table_destroy(&t);
+  mocap_sim_destroy(&res);
+  mocap_body_destroy(&body);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("angles");
   TCase *tc = tcase_create("angles");
@@ -196,6 +254,7 @@ int main(void) {
   tcase_add_test(tc, test_flexion_signs);
   tcase_add_test(tc, test_gimbal_clamp);
   tcase_add_test(tc, test_table_layout);
+  tcase_add_test(tc, test_anatomy);
   suite_add_tcase(s, tc);
   return tu_run_suite(s);
 }

@@ -14,6 +14,7 @@
 #include "mocap/preint.h"
 #include "mocap/sim.h"
 #include "mocap/angles.h"
+#include "mocap/anatomy.h"
 #include "mocap/problem.h"
 #include "mocap/terms.h"
 #include "mocap/gn.h"
