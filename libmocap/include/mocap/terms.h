@@ -110,8 +110,9 @@ typedef struct mocap_term_mean_acc {
 MOCAP_API int mocap_term_mean_acc_eval(void *user, double **params, double *residuals, double **jacobians);
 
 /* ---- Magnetometer (optional, our addition) -----------------------------------
- * Blocks: q = q^{LS}(4) m(3), m the magnetic field direction in L (a global
- * block, about unit; its heading relative to L is free); 3 residuals
+ * Blocks: q = q^{LS}(4) m(3), m the magnetic field direction in L as this
+ * sensor sees it (a global block, about unit; its heading relative to L is
+ * free, so the term measures the sensor's heading changes); 3 residuals
  *   e = (R^{SL} m - m_meas) / sigma
  * m_meas the measured unit field direction in S (mean over the step's
  * samples, normalised). Used with a Cauchy loss: indoor fields are disturbed

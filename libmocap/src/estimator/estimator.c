@@ -93,12 +93,13 @@ static int check_sensor_data(const mocap_recording *rec, size_t s, mocap_error *
 
 static void blocks_free(mocap__est_blocks *b) {
   free(b->bp), free(b->bv), free(b->bq), free(b->bm), free(b->gp), free(b->gq), free(b->bb), free(b->cq), free(b->cr);
+  free(b->mf);
 }
 
 static int blocks_alloc(const mocap_estimator *e, mocap__est_blocks *b) {
   const size_t N = e->N, ns = e->ns, nseg = e->nseg;
   memset(b, 0, sizeof *b);
-  b->mf = -1;
+  b->mf = NULL;
   b->bp = malloc((N * ns + 1) * sizeof *b->bp);
   b->bv = malloc((N * ns + 1) * sizeof *b->bv);
   b->bq = malloc((N * ns + 1) * sizeof *b->bq);
@@ -120,8 +121,15 @@ static int build_problem(mocap_estimator *e) {
   if (!st) st = mocap__est_add_blocks(e, &b);
   if (!st) st = mocap__est_add_calibration(e, &b);
   if (!st && e->mag) {
-    b.mf = mocap_problem_add_block(e->problem, mocap__est_mag_field(e), 3, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
-    st = b.mf < 0 ? b.mf : MOCAP_OK;
+    /* One field per sensor: a sensor's constant misalignment or its own
+     * constant disturbance then turns its field, not its heading; the term
+     * measures how each sensor's heading changes (the drift). */
+    b.mf = malloc((e->ns + 1) * sizeof *b.mf);
+    if (!b.mf) st = MOCAP_E_NOMEM;
+    for (size_t s = 0; !st && s < e->ns; ++s) {
+      b.mf[s] = mocap_problem_add_block(e->problem, mocap__est_mag_field(e, s), 3, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
+      st = b.mf[s] < 0 ? b.mf[s] : MOCAP_OK;
+    }
   }
   if (!st) st = mocap__est_add_priors(e, &b);
   if (!st) st = mocap__est_add_model_terms(e, &b);

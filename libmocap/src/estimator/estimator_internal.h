@@ -22,7 +22,8 @@
 
 /* Per step: sensors p v q (10 each), the mean-acceleration state (3),
  * segments p q (7 each). After all steps: the biases (3 per sensor), the
- * calibration (q^{BS} 4 and offset 3 per sensor), the magnetic field (3). */
+ * calibration (q^{BS} 4 and offset 3 per sensor), the magnetic field each
+ * sensor sees (3 per sensor). */
 #define MOCAP__EST_SENSOR_DOF 10
 #define MOCAP__EST_SEGMENT_DOF 7
 
@@ -69,7 +70,7 @@ typedef struct mocap__est_blocks {
   int *gp, *gq;       /* [N][nseg] segment p, q */
   int *bb;            /* [ns] biases */
   int *cq, *cr;       /* [ns] calibration q^{BS}, offset (-1 when fixed) */
-  int mf;             /* magnetic field (-1 when off) */
+  int *mf;            /* [ns] the magnetic field each sensor sees (NULL when off) */
 } mocap__est_blocks;
 
 static inline double *mocap__est_sensor_p(const mocap_estimator *e, size_t t, size_t s) {
@@ -97,11 +98,11 @@ static inline double *mocap__est_cal_q(const mocap_estimator *e, size_t s) {
 static inline double *mocap__est_cal_r(const mocap_estimator *e, size_t s) {
   return e->x + e->N * e->step_len + 7 * e->ns + 3 * s;
 }
-static inline double *mocap__est_mag_field(const mocap_estimator *e) {
-  return e->x + e->N * e->step_len + 10 * e->ns;
+static inline double *mocap__est_mag_field(const mocap_estimator *e, size_t s) {
+  return e->x + e->N * e->step_len + 10 * e->ns + 3 * s;
 }
 /* Doubles of all variables. */
-static inline size_t mocap__est_x_len(const mocap_estimator *e) { return e->N * e->step_len + 10 * e->ns + 3; }
+static inline size_t mocap__est_x_len(const mocap_estimator *e) { return e->N * e->step_len + 13 * e->ns; }
 
 /* The per-step and per-interval values of mocap_noise are stated at the
  * rate MOCAP_ESTIMATOR_NOISE_REF_RATE_HZ and scaled to the solve's step T so

@@ -71,8 +71,9 @@ int mocap__est_prior_data(mocap_estimator *e, const mocap_recording *rec, mocap_
       }
     e->mag_loss.type = MOCAP_LOSS_CAUCHY;
     e->mag_loss.scale = MOCAP_ESTIMATOR_MAG_LOSS_SCALE;
-    /* The field in L as the first sensor sees it at the initial point. */
-    mocap_quat_rotate(mocap__est_sensor_q(e, 0, 0), e->mag[0].m_meas, mocap__est_mag_field(e));
+    /* Each sensor's field in L as it sees it at the initial point. */
+    for (size_t s = 0; s < e->ns; ++s)
+      mocap_quat_rotate(mocap__est_sensor_q(e, 0, s), e->mag[s].m_meas, mocap__est_mag_field(e, s));
   }
   return MOCAP_OK;
 }
@@ -136,7 +137,7 @@ int mocap__est_add_priors(mocap_estimator *e, const mocap__est_blocks *b) {
         e->usage.stance_terms++;
       }
       if (e->mag) {
-        int b2[2] = {b->bq[t * ns + s], b->mf};
+        int b2[2] = {b->bq[t * ns + s], b->mf[s]};
         ADD(mocap_problem_add_residual(P, mocap_term_magnetometer_eval, &e->mag[t * ns + s], 3, 2, b2, &e->mag_loss));
         e->usage.mag_terms++;
       }
