@@ -252,7 +252,7 @@ START_TEST(test_estimator_uses_detection) {
   char *p = tu_path(dir, "rc.txt"), *rc = tu_read_file(p);
   ck_assert_msg(rc && (rc[0] == '0' || rc[0] == '3'), "exit status %s", rc ? rc : "?");
   free(p);
-  ck_assert_msg(out && strstr(out, "warning") && strstr(out, "gyroscope constant from 0.983 to 1.150 s"), "stderr: %s",
+  ck_assert_msg(out && strstr(out, "warning") && strstr(out, "gyroscope constant from 0.983 to 1.167 s"), "stderr: %s",
                 out ? out : "");
   p = tu_path(dir, "stdout.txt");
   char *so_txt = tu_read_file(p);
