@@ -68,7 +68,7 @@ void app_solve_report_before(const mocap_estimator *e, const mocap_recording *re
 void app_solve_report_after(const mocap_estimator *e, const mocap_recording *rec, int print_info) {
   mocap_estimator_usage u;
   mocap_estimator_usage_get(e, &u);
-  if (u.self_calibration == MOCAP_SELFCAL_FIXED || !print_info) return;
+  if (!print_info) return;
   const char *path = rec->path ? rec->path : "recording";
   for (size_t s = 0; s < rec->n_sensors; ++s) {
     mocap_calib_change c;
@@ -76,12 +76,13 @@ void app_solve_report_after(const mocap_estimator *e, const mocap_recording *rec
     if ((c.ori_sigmas > MOCAP_ESTIMATOR_CALIB_CONTRADICTS || c.offset_sigmas > MOCAP_ESTIMATOR_CALIB_CONTRADICTS) &&
         app_verbosity > 0)
       fprintf(stderr,
-              "mocap: warning: %s: sensor '%s': the data moved its calibration by %.1f deg and %.3f m (%.1f and %.1f "
-              "prior standard deviations): the calibration given contradicts the data\n",
-              path, rec->sensor_names[s], c.ori_rad / MOCAP_DEG2RAD, c.offset_m, c.ori_sigmas, c.offset_sigmas);
+              "mocap: warning: %s: sensor '%s': the data %s its calibration by %.1f deg and %.3f m (%.1f and %.1f "
+              "standard deviations of the calibration): the calibration given contradicts the data\n",
+              path, rec->sensor_names[s], u.self_calibration == MOCAP_SELFCAL_FIXED ? "pull" : "moved",
+              c.ori_rad / MOCAP_DEG2RAD, c.offset_m, c.ori_sigmas, c.offset_sigmas);
     else if (app_verbosity > 1)
-      fprintf(stdout, "  %s: calibration moved %.2f deg, %.4f m\n", rec->sensor_names[s], c.ori_rad / MOCAP_DEG2RAD,
-              c.offset_m);
+      fprintf(stdout, "  %s: calibration %s %.2f deg, %.4f m\n", rec->sensor_names[s],
+              u.self_calibration == MOCAP_SELFCAL_FIXED ? "pulled by" : "moved", c.ori_rad / MOCAP_DEG2RAD, c.offset_m);
   }
   fflush(stdout);
 }
@@ -169,7 +170,7 @@ void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_record
           "    \"magnetometer_terms\": %zu,\n    \"self_calibration\": \"%s\",\n    \"calibration\": [",
           u.start_still_sensors, u.root_moving_start ? "true" : "false", u.still_velocity_terms, u.still_rate_terms,
           u.stance_terms, u.fault_intervals, u.mag_terms, mocap_selfcal_name(u.self_calibration));
-  for (size_t s = 0; u.self_calibration != MOCAP_SELFCAL_FIXED && s < rec->n_sensors; ++s) {
+  for (size_t s = 0; s < rec->n_sensors; ++s) {
     mocap_calib_change c;
     if (mocap_estimator_calibration_change(e, s, &c)) continue;
     fprintf(f,

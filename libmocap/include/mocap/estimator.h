@@ -197,7 +197,11 @@ MOCAP_API const mocap_detection *mocap_estimator_detection(const mocap_estimator
 MOCAP_API int mocap_estimator_body(const mocap_estimator *e, mocap_body **out);
 /* How far sensor s's calibration estimate lies from its prior: the rotation
  * angle (rad) and the offset distance (m), and both in units of the prior's
- * standard deviation (0 when that part is fixed). */
+ * standard deviation (0 for a part held fixed). With the calibration fixed
+ * (MOCAP_SELFCAL_FIXED), how far the data pull it instead: the mean over the
+ * steps of the rotation and offset by which the segment sits off its sensor
+ * (soft tissue averages out, a wrong calibration does not), in units of the
+ * body's stated standard deviations or noise.calib_*. */
 typedef struct mocap_calib_change {
   double ori_rad, ori_sigmas;
   double offset_m, offset_sigmas;

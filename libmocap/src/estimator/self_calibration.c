@@ -110,12 +110,43 @@ int mocap_estimator_body(const mocap_estimator *e, mocap_body **out) {
   return MOCAP_OK;
 }
 
+/* With the calibration fixed, the data's pull on it: the mean over the steps
+ * of the sensor-to-segment residuals, the rotation (sensor frame) and the
+ * offset (segment frame) by which the segments sit off their sensors on
+ * average. Soft tissue averages out; a wrong calibration does not. */
+static void fixed_pull(const mocap_estimator *e, size_t s, double *rot, double *off) {
+  const mocap_sensor *S = &e->body->sensors[s];
+  double mr[3] = {0, 0, 0}, mp[3] = {0, 0, 0};
+  for (size_t t = 0; t < e->N; ++t) {
+    const double *qb = mocap__est_seg_q(e, t, (size_t)S->segment), *pb = mocap__est_seg_p(e, t, (size_t)S->segment);
+    double qp[4], E[4], phi[3], d[3], r[3], dl[3];
+    mocap_quat_mul(qb, S->q_bs, qp);
+    mocap_quat_conj(qp, qp);
+    mocap_quat_mul(qp, mocap__est_sensor_q(e, t, s), E);
+    mocap_quat_log(E, phi);
+    mocap_vec3_add(mr, phi, mr);
+    mocap_quat_rotate(qb, S->offset, r);
+    mocap_vec3_sub(mocap__est_sensor_p(e, t, s), pb, d);
+    mocap_vec3_sub(d, r, dl);
+    mocap_quat_rotate_inv(qb, dl, d);
+    mocap_vec3_add(mp, d, mp);
+  }
+  *rot = mocap_vec3_norm(mr) / (double)e->N;
+  *off = mocap_vec3_norm(mp) / (double)e->N;
+}
+
 int mocap_estimator_calibration_change(const mocap_estimator *e, size_t s, mocap_calib_change *out) {
   if (!e || !out || s >= e->ns) return MOCAP_E_INVALID;
   memset(out, 0, sizeof *out);
   const mocap_sensor *S = &e->body->sensors[s];
   const mocap_selfcal mode = e->usage.self_calibration;
-  if (mode != MOCAP_SELFCAL_FIXED) {
+  if (mode == MOCAP_SELFCAL_FIXED) {
+    fixed_pull(e, s, &out->ori_rad, &out->offset_m);
+    out->ori_sigmas = out->ori_rad / sigma_ori(e, s);
+    out->offset_sigmas = out->offset_m / sigma_off(e, s);
+    return MOCAP_OK;
+  }
+  {
     double c[4], d[4], phi[3];
     mocap_quat_conj(S->q_bs, c);
     mocap_quat_mul(c, mocap__est_cal_q(e, s), d);
