@@ -18,7 +18,7 @@ target_include_directories(mocap_testprob PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mocap_testprob PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
 target_compile_options(mocap_testprob PRIVATE ${MOCAP_WARNINGS})
 
-set(MOCAP_TEST_MODULES core body table recording preint sim angles terms problem kkt riccati apps gn estimator detect custom_term ceres import evaluate calib batch allan plot deltas)
+set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator detect custom_term ceres import evaluate calib batch allan plot deltas)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
