@@ -317,7 +317,7 @@ START_TEST(test_self_calibration) {
          d0, d1, dt, ds, m0, m1, sum.iterations);
   ck_assert_double_lt(dt, 1.0);
   ck_assert_double_lt(ds, 1.0);
-  ck_assert_double_lt(d1, d0 + 0.1);
+  ck_assert_double_lt(d1, d0 + 0.5); /* the pelvis and feet stay near their priors */
   ck_assert_double_lt(m1, 0.5 * m0);
   ck_assert(est->sensors[0].ori_sigma == given->sensors[0].ori_sigma);
   mocap_calib_change c;

@@ -8,13 +8,16 @@
  * angular rate in a sensor's still phases and a foot sensor's stance phases,
  * the first-orientation inclination only when the recording starts still, and
  * less trust in the increments of a faulty stretch. Everything detected is
- * reported (summary.json, `mocap solve -v`, `mocap inspect`).
+ * reported (summary.json, `mocap solve -v`).
  *
  * Still (per sensor): sample k is still when some window of still_window_s
  * containing it has, at every sample, a gyroscope norm of at most
  * still_gyro_max, a rate within still_gyro_dev of the window's mean rate
- * and a specific force within still_acc_dev of the window's mean; a still phase is a run of still samples of at least still_min_s.
- * The body is still where every sensor is.
+ * and a specific force within still_acc_dev of the window's mean. A still
+ * phase is a run of still samples, less still_margin_s at each end that is
+ * not an end of the recording (the motion around it starts and stops slowly:
+ * too slowly to fail the test, fast enough to contradict a zero-rate prior),
+ * of at least still_min_s. The body is still where every sensor is.
  *
  * Stance (sensors on ground-contact segments only): the same test with the
  * short window stance_window_s, the looser stance_gyro_max, and the specific
@@ -53,6 +56,7 @@ MOCAP_BEGIN_DECLS
 #define MOCAP_DETECT_DEFAULT_STILL_GYRO_DEV 0.05   /* rad/s from the window's mean: quiet standing sways 1-2 deg/s */
 #define MOCAP_DETECT_DEFAULT_STILL_ACC_DEV 0.3     /* m/s^2 from the window's mean specific force */
 #define MOCAP_DETECT_DEFAULT_STILL_MIN_S 0.5
+#define MOCAP_DETECT_DEFAULT_STILL_MARGIN_S 0.25  /* s taken off each inner end of a still phase */
 #define MOCAP_DETECT_DEFAULT_STANCE_WINDOW_S 0.1
 #define MOCAP_DETECT_DEFAULT_STANCE_GYRO_MAX 0.6   /* rad/s: a flat foot rolls slowly */
 #define MOCAP_DETECT_DEFAULT_STANCE_ACC_DEV 1.0    /* m/s^2 of |f| from gravity */
@@ -65,7 +69,7 @@ MOCAP_BEGIN_DECLS
 #define MOCAP_DETECT_SAT_GYR 5.0                   /* rad/s: nor below ~300 deg/s */
 
 typedef struct mocap_detect_options {
-  double still_window_s, still_gyro_max, still_gyro_dev, still_acc_dev, still_min_s;
+  double still_window_s, still_gyro_max, still_gyro_dev, still_acc_dev, still_min_s, still_margin_s;
   double stance_window_s, stance_gyro_max, stance_acc_dev, stance_min_s;
   double fault_min_s;
 } mocap_detect_options;

@@ -16,6 +16,7 @@ mocap_detect_options mocap_detect_options_default(void) {
   o.still_gyro_dev = MOCAP_DETECT_DEFAULT_STILL_GYRO_DEV;
   o.still_acc_dev = MOCAP_DETECT_DEFAULT_STILL_ACC_DEV;
   o.still_min_s = MOCAP_DETECT_DEFAULT_STILL_MIN_S;
+  o.still_margin_s = MOCAP_DETECT_DEFAULT_STILL_MARGIN_S;
   o.stance_window_s = MOCAP_DETECT_DEFAULT_STANCE_WINDOW_S;
   o.stance_gyro_max = MOCAP_DETECT_DEFAULT_STANCE_GYRO_MAX;
   o.stance_acc_dev = MOCAP_DETECT_DEFAULT_STANCE_ACC_DEV;
@@ -35,6 +36,9 @@ int mocap_detect_options_validate(const mocap_detect_options *o, mocap_error *er
              {"stance_window_s", o->stance_window_s}, {"stance_gyro_max", o->stance_gyro_max},
              {"stance_acc_dev", o->stance_acc_dev},   {"stance_min_s", o->stance_min_s},
              {"fault_min_s", o->fault_min_s}};
+  if (!(o->still_margin_s >= 0) || !isfinite(o->still_margin_s))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "detect options: still_margin_s must be >= 0 (got %g)",
+                           o->still_margin_s);
   for (size_t i = 0; i < sizeof pos / sizeof pos[0]; ++i)
     if (!(pos[i].v > 0) || !isfinite(pos[i].v))
       return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "detect options: %s must be a positive number (got %g)",
@@ -116,6 +120,23 @@ void mocap_detect_destroy(mocap_detection **dp) {
   *dp = NULL;
 }
 
+/* Shrinks every run of mask by m samples at each end that is not an end of
+ * the recording: the first and last still windows of a phase also hold the
+ * start of the motion around it, which is too slow to fail the still test
+ * yet fast enough to contradict a zero-rate prior. */
+static void erode(unsigned char *mask, size_t n, size_t m) {
+  for (size_t k = 0; k < n && m > 0;) {
+    if (!mask[k]) {
+      ++k;
+      continue;
+    }
+    size_t b = k;
+    while (k < n && mask[k]) ++k;
+    const size_t lo = b > 0 ? b + m : b, hi = k < n ? (k > m ? k - m : 0) : k;
+    for (size_t i = b; i < k; ++i) mask[i] = i >= lo && i < hi;
+  }
+}
+
 /* Gravity as this recording's accelerometers measure it: the median of the
  * mean |f| over every sensor's still phases (scale errors of a few per cent
  * are common), MOCAP_DETECT_GRAVITY without a still phase. */
@@ -171,8 +192,10 @@ int mocap_detect_run(const mocap_recording *rec, const mocap_body *body, const m
   if (!d->still || !d->stance || !d->ground_contact || !d->n_faults || !d->faults) goto nomem;
   memset(all, 1, n + 1);
   const size_t still_min = mocap__detect_samples(opt.still_min_s, rec->rate_hz, 2);
+  const size_t margin = (size_t)floor(opt.still_margin_s * rec->rate_hz + 0.5);
   for (size_t s = 0; s < ns; ++s) {
     mocap__detect_still_mask(rec, s, &opt, mask);
+    erode(mask, n, margin);
     for (size_t k = 0; k < n; ++k) all[k] &= mask[k];
     if (mocap__detect_runs(mask, n, still_min, &d->still[s])) goto nomem;
     if (mocap__detect_faults(rec, s, &opt, &d->faults[s], &d->n_faults[s])) goto nomem;
