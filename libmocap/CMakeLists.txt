@@ -71,6 +71,7 @@ set(MOCAP_SOURCES
   src/calib/seel.c
   src/calib/calib.c
   src/calib/plausibility.c
+  src/calib/signs.c
   src/eval/allan.c
 )
 add_library(mocap ${MOCAP_SOURCES})

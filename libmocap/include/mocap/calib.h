@@ -31,7 +31,11 @@
  *  5. segment lengths: joint offsets scaled by height_m / template_height_m,
  *     and/or set from measured joint centres (mean distances of POS channels
  *     named after the joints);
- *  6. plausibility: an offset off the segment is refused, a poor fit flagged
+ *  6. the half-turn check: the motion replayed from the still phase's N-pose
+ *     must give joint angles a body makes; a segment turned round relative to
+ *     its parent (a joint rotation near 180 deg), or the whole body facing
+ *     backwards (flexion and abduction of the wrong sign), is turned back;
+ *  7. plausibility: an offset off the segment is refused, a poor fit flagged
  *     (the report says which), and each sensor's orientation_sigma and
  *     offset_sigma are set from how its calibration was found, so that
  *     `mocap solve` estimates the calibration further (self-calibration).
@@ -147,6 +151,7 @@ typedef struct mocap_calib_sensor_report {
   double offset_axis_distance; /* m, of the functional offset from the segment's axis (or origin); -1 unchecked */
   double offset_limit;        /* m, the largest plausible such distance; -1 unchecked */
   int poor_fit;               /* 1: the position fit's residual exceeds MOCAP_CALIB_POSITION_RMS_MAX */
+  int half_turned;            /* 1: the anatomical check turned its heading by 180 deg (signs.c) */
 } mocap_calib_sensor_report;
 
 typedef struct mocap_calib_report {
@@ -157,6 +162,7 @@ typedef struct mocap_calib_report {
   double walk_speed;          /* root's mean horizontal speed after the still phase, m/s */
   double length_scale;        /* factor applied to the joint offsets (1 if none) */
   int lengths_from_joint_centres;
+  double anatomical_fraction; /* of the replayed flexion and abduction angles within their ranges (anatomy.h) */
   size_t n_sensors;           /* = body sensors, body order */
   mocap_calib_sensor_report *sensors;
 } mocap_calib_report;

@@ -675,6 +675,12 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   free(qmag);
   free(mag_ok);
 
+  /* 7b. The half-turns no axis fit can see (signs.c). */
+  if ((rc = mocap__calib_anatomical_signs(b, rec, k0, k1, rep, opt)) != MOCAP_OK) {
+    rc = mocap_error_set(err, rc, NULL, 0, "calibration: out of memory");
+    goto fail;
+  }
+
   /* 8. Sensor offsets from the joint centres (Seel's position fit) with the
    * calibrated orientations; priors are the template's offsets. */
   for (size_t j = 0; j < nj && opt->functional; j++) {
@@ -785,6 +791,7 @@ int mocap_calib_report_write(const mocap_calib_report *rep, const mocap_body *bo
           rep->still_detected ? "true" : "false", rep->still_t0, rep->still_t1, rep->still_samples);
   fprintf(fp, "  \"motion_s\": %.6g,\n  \"length_scale\": %.10g,\n  \"lengths_from_joint_centres\": %d,\n",
           rep->motion_s, rep->length_scale, rep->lengths_from_joint_centres);
+  fprintf(fp, "  \"anatomical_fraction\": %.6g,\n", rep->anatomical_fraction);
   fprintf(fp, "  \"sensors\": [\n");
   for (size_t s = 0; s < rep->n_sensors; s++) {
     const mocap_calib_sensor_report *r = &rep->sensors[s];
@@ -809,6 +816,7 @@ int mocap_calib_report_write(const mocap_calib_report *rep, const mocap_body *bo
     fprintf(fp, ",\n     \"orientation_change_deg\": %.6g, \"offset_change_m\": %.6g", r->change_deg, r->offset_change);
     fprintf(fp, ",\n     \"offset_axis_distance_m\": %.6g, \"offset_limit_m\": %.6g, \"offset_refused\": %s, \"poor_fit\": %s",
             r->offset_axis_distance, r->offset_limit, r->offset_refused ? "true" : "false", r->poor_fit ? "true" : "false");
+    fprintf(fp, ", \"half_turned\": %s", r->half_turned ? "true" : "false");
     fprintf(fp, ",\n     \"orientation_sigma_deg\": %.6g, \"offset_sigma_m\": %.6g}%s\n",
             body->sensors[s].ori_sigma * MOCAP_RAD2DEG, body->sensors[s].offset_sigma, s + 1 < rep->n_sensors ? "," : "");
   }

@@ -39,6 +39,12 @@ int mocap__calib_fit_axis(const mocap__calib_pair *p, int max_iterations, double
 int mocap__calib_fit_position(const mocap__calib_pair *p, int max_iterations, double prior, const double p1[3],
                               const double p2[3], double o1[3], double o2[3], double *rms);
 
+/* signs.c: turns by 180 deg about z the segments (the q^{BS} of their
+ * sensors in b) whose replayed joint angles show them turned round, and the
+ * whole body when it faces backwards; the still phase is [k0, k1). */
+int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, size_t k0, size_t k1,
+                                  mocap_calib_report *rep, const mocap_calib_options *opt);
+
 /* plausibility.c: refuses offsets off the segment (the template's, tmpl,
  * kept), flags poor position fits, and sets every sensor's ori_sigma and
  * offset_sigma in b from how rep says it was calibrated. */

@@ -1,0 +1,177 @@
+/* signs.c: the half-turn a functional calibration cannot see (calib.h,
+ * docs/calibration.md, step 7b). The joint-axis fits give each segment's
+ * heading up to the sign of its axis, and the references that decide the
+ * sign (the walking direction after the still phase, the magnetometer, the
+ * template) can all be missing or wrong: a recording whose still phase is at
+ * its end, sensors mounted any way round. A segment turned by 180 degrees
+ * about its vertical (z in the N-pose) then shows in the joint angles the
+ * motion produces, which no body makes:
+ *   - relative to its parent, as a joint rotation of about 180 degrees;
+ *   - for the whole body at once, as flexion and abduction of the opposite
+ *     sign at every joint (a conjugation by the half-turn keeps the rotation):
+ *     knees that bend forwards, hips that flex backwards.
+ * So the motion is replayed from the N-pose of the still phase (each sensor's
+ * gyroscope less its still-phase mean, integrated from q^{LB} = identity),
+ * each segment whose joint with its parent has a median |rotation| above 90
+ * degrees is turned (parents first), and then the whole body is turned if the
+ * angles of the turned body lie within the anatomical ranges (anatomy.h)
+ * clearly more often than those of the body as it is. Reads the recording,
+ * changes only the sensors' q^{BS} in b. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "calib/calib_internal.h"
+#include "mocap/anatomy.h"
+#include "mocap/angles.h"
+#include "mocap/quat.h"
+#include "mocap/vec3.h"
+
+/* At most this many samples of the replay are kept (evenly spread). */
+#define SIGNS_MAX_SAMPLES 20000
+/* A joint whose median |rotation| exceeds this has a segment turned round. */
+#define SIGNS_TURNED_DEG 90.0
+/* The whole body is turned when the turned body's fraction of angles within
+ * their ranges beats the body's own by this much. */
+#define SIGNS_GLOBAL_MARGIN 0.1
+
+static int cmp_double(const void *a, const void *b) {
+  const double x = *(const double *)a, y = *(const double *)b;
+  return x < y ? -1 : x > y;
+}
+
+/* q := q (x) Exp(w dt): one gyroscope step. */
+static void step(double q[4], const double w[3], double dt) {
+  double v[3] = {w[0] * dt, w[1] * dt, w[2] * dt}, e[4], t[4];
+  mocap_quat_exp(v, e);
+  mocap_quat_mul(q, e, t);
+  mocap_quat_normalize(t);
+  memcpy(q, t, sizeof t);
+}
+
+/* The half-turn about z. */
+static const double HALF_TURN[4] = {0.0, 0.0, 0.0, 1.0};
+
+/* Turns segment j of the replay and the q^{BS} of its sensors in b. */
+static void turn_segment(mocap_body *b, double *seg_q, size_t n_rows, int j) {
+  for (size_t r = 0; r < n_rows; ++r) {
+    double *q = seg_q + (r * b->n_segments + (size_t)j) * 4, t[4];
+    mocap_quat_mul(q, HALF_TURN, t); /* q^{LB'} = q^{LB} Rz(pi): the segment frame turned */
+    memcpy(q, t, sizeof t);
+  }
+  for (size_t s = 0; s < b->n_sensors; ++s) {
+    if (b->sensors[s].segment != j) continue;
+    double t[4];
+    mocap_quat_mul(HALF_TURN, b->sensors[s].q_bs, t); /* q^{B'S} = Rz(pi)^c q^{BS} (Rz(pi) is its own inverse up to sign) */
+    mocap_quat_normalize(t);
+    memcpy(b->sensors[s].q_bs, t, sizeof t);
+  }
+}
+
+/* Fraction of (flexion, abduction) values within their anatomical ranges,
+ * over every joint of a known kind, as they are (sign +1) or negated (-1). */
+static double in_range(const mocap_body *b, const double *seg_q, size_t n_rows, double sign) {
+  size_t in = 0, all = 0;
+  for (size_t j = 0; j < b->n_joints; ++j) {
+    const mocap_joint *J = &b->joints[j];
+    double lo[2], hi[2];
+    if (!mocap_anatomy_range(J->name, 0, &lo[0], &hi[0]) || !mocap_anatomy_range(J->name, 1, &lo[1], &hi[1])) continue;
+    for (size_t r = 0; r < n_rows; ++r) {
+      double deg[3];
+      mocap_angles_joint(seg_q + (r * b->n_segments + (size_t)J->parent) * 4,
+                         seg_q + (r * b->n_segments + (size_t)J->child) * 4, deg);
+      for (int d = 0; d < 2; ++d) in += sign * deg[d] >= lo[d] && sign * deg[d] <= hi[d];
+      all += 2;
+    }
+  }
+  return all ? (double)in / (double)all : 0.0;
+}
+
+int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, size_t k0, size_t k1,
+                                  mocap_calib_report *rep, const mocap_calib_options *opt) {
+  const size_t ns = b->n_sensors, nseg = b->n_segments, n = rec->n_samples;
+  if (b->n_joints == 0 || n < 2 || k1 <= k0) return MOCAP_OK;
+  const size_t stride = n / SIGNS_MAX_SAMPLES + 1, n_rows = (n + stride - 1) / stride;
+  double *seg_q = malloc(n_rows * nseg * 4 * sizeof *seg_q), *q = malloc(4 * ns * sizeof *q);
+  double *bias = calloc(3 * ns + 1, sizeof *bias), *v = malloc((n_rows + 1) * sizeof *v);
+  int *first = malloc((nseg + 1) * sizeof *first);
+  if (!seg_q || !q || !bias || !v || !first) {
+    free(seg_q), free(q), free(bias), free(v), free(first);
+    return MOCAP_E_NOMEM;
+  }
+  const double dt = 1.0 / rec->rate_hz;
+  for (size_t j = 0; j < nseg; ++j) first[j] = -1;
+  for (size_t s = ns; s-- > 0;) first[b->sensors[s].segment] = (int)s;
+  for (size_t s = 0; s < ns; ++s) {
+    for (size_t k = k0; k < k1; ++k) mocap_vec3_add(bias + 3 * s, MOCAP_REC_GYR(rec, s, k), bias + 3 * s);
+    mocap_vec3_scale(bias + 3 * s, 1.0 / (double)(k1 - k0), bias + 3 * s);
+  }
+  /* The replay: forwards from the still phase's start, then backwards. Each
+   * sensor starts at q^{LS} = q^{BS} (its segment upright and facing L's x). */
+  for (int dir = 1; dir >= -1; dir -= 2) {
+    for (size_t s = 0; s < ns; ++s) memcpy(q + 4 * s, b->sensors[s].q_bs, 4 * sizeof(double));
+    for (size_t k = k0;;) {
+      if (k % stride == 0)
+        for (size_t j = 0; j < nseg; ++j) {
+          double *out = seg_q + ((k / stride) * nseg + j) * 4;
+          if (first[j] < 0) {
+            mocap_quat_identity(out);
+            continue;
+          }
+          double qsb[4];
+          mocap_quat_conj(b->sensors[first[j]].q_bs, qsb);
+          mocap_quat_mul(q + 4 * (size_t)first[j], qsb, out);
+        }
+      if (dir > 0 ? k + 1 >= n : k == 0) break;
+      for (size_t s = 0; s < ns; ++s) {
+        /* forwards: the rate of sample k carries k to k+1; backwards the
+         * rate of k-1 carries k-1 to k, undone */
+        const size_t kk = dir > 0 ? k : k - 1;
+        double w[3];
+        mocap_vec3_sub(MOCAP_REC_GYR(rec, s, kk), bias + 3 * s, w);
+        step(q + 4 * s, w, dir * dt);
+      }
+      k = dir > 0 ? k + 1 : k - 1;
+    }
+  }
+  /* Segments without a sensor follow their parent. */
+  for (size_t i = 0; i < b->n_joints; ++i) {
+    const mocap_joint *J = &b->joints[b->joint_order[i]];
+    if (first[J->child] >= 0) continue;
+    for (size_t r = 0; r < n_rows; ++r)
+      memcpy(seg_q + (r * nseg + (size_t)J->child) * 4, seg_q + (r * nseg + (size_t)J->parent) * 4, 4 * sizeof(double));
+  }
+  /* Relative half-turns, parents first. */
+  for (size_t i = 0; i < b->n_joints; ++i) {
+    const mocap_joint *J = &b->joints[b->joint_order[i]];
+    if (first[J->child] < 0 || first[J->parent] < 0) continue;
+    for (size_t r = 0; r < n_rows; ++r) {
+      double deg[3];
+      mocap_angles_joint(seg_q + (r * nseg + (size_t)J->parent) * 4, seg_q + (r * nseg + (size_t)J->child) * 4, deg);
+      v[r] = fabs(deg[2]);
+    }
+    qsort(v, n_rows, sizeof *v, cmp_double);
+    if (v[n_rows / 2] > SIGNS_TURNED_DEG) {
+      if (opt->log)
+        opt->log(opt->log_user, "%s: median |rotation| %.0f deg: segment '%s' is turned round; turned back", J->name,
+                 v[n_rows / 2], b->segments[J->child].name);
+      turn_segment(b, seg_q, n_rows, J->child);
+      for (size_t s = 0; s < ns; ++s)
+        if (b->sensors[s].segment == J->child) rep->sensors[s].half_turned ^= 1;
+    }
+  }
+  /* The whole body. */
+  const double keep = in_range(b, seg_q, n_rows, 1.0), flip = in_range(b, seg_q, n_rows, -1.0);
+  if (flip > keep + SIGNS_GLOBAL_MARGIN) {
+    if (opt->log)
+      opt->log(opt->log_user,
+               "the body faces backwards: %.0f %% of its flexion and abduction angles are anatomical, %.0f %% turned "
+               "round; every segment turned",
+               100.0 * keep, 100.0 * flip);
+    for (size_t j = 0; j < nseg; ++j) turn_segment(b, seg_q, n_rows, (int)j);
+    for (size_t s = 0; s < ns; ++s) rep->sensors[s].half_turned ^= 1;
+  }
+  rep->anatomical_fraction = fmax(keep, flip);
+  free(seg_q), free(q), free(bias), free(v), free(first);
+  return MOCAP_OK;
+}
