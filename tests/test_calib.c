@@ -166,6 +166,58 @@ START_TEST(test_recovery_walk) {
 }
 END_TEST
 
+/* Sensors mounted any way round and a still phase with no forward walk after
+ * it (`mixed`, no still start): the references that decide the axis signs
+ * are missing, and the whole body came out facing backwards before the
+ * half-turn check (signs.c). With it every rotation is back within a few
+ * degrees; the report says which sensors were turned. The sensors' stated
+ * standard deviations follow how each was found, and a poor or implausible
+ * fit is flagged (plausibility.c). */
+START_TEST(test_random_mountings_half_turn) {
+  mocap_body *tmpl = load_model("models/lower_body.json");
+  mocap_sim_options so = mocap_sim_options_default();
+  so.motion = MOCAP_SIM_MIXED;
+  so.duration_s = 120.0;
+  so.imu_rate_hz = 40.0;
+  so.device_rate_hz = 600.0;
+  so.no_still_start = 1;
+  so.mounting = MOCAP_SIM_MOUNT_RANDOM;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = 1;
+  mocap_sim_result *r = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_sim_run(tmpl, &so, &r, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_calib_options o = mocap_calib_options_default();
+  mocap_body *cal = NULL;
+  mocap_calib_report *rep = NULL;
+  calibrate_ok(tmpl, r->rec, NULL, &o, &cal, &rep);
+  double ori, off, mean;
+  errors(r->truth_body, cal, "random mountings, mixed, no still start", &ori, &off, &mean);
+  ck_assert_msg(ori < ORI_TOL_DEG, "orientation error %.2f deg", ori);
+  int turned = 0;
+  for (size_t s = 0; s < cal->n_sensors; s++) {
+    turned += rep->sensors[s].half_turned;
+    ck_assert(cal->sensors[s].ori_sigma > 0 && cal->sensors[s].offset_sigma > 0);
+    const double expect = rep->sensors[s].heading == MOCAP_CALIB_HEADING_FUNCTIONAL ? MOCAP_CALIB_SIGMA_ORI_FUNCTIONAL
+                          : rep->sensors[s].heading == MOCAP_CALIB_HEADING_MAGNETOMETER
+                              ? MOCAP_CALIB_SIGMA_ORI_MAGNETOMETER
+                              : MOCAP_CALIB_SIGMA_ORI_TEMPLATE;
+    ck_assert_double_eq_tol(cal->sensors[s].ori_sigma, expect * (rep->sensors[s].poor_fit ? 2 : 1), 1e-15);
+    if (rep->sensors[s].offset_refused) {
+      ck_assert(!rep->sensors[s].offset_functional);
+      ck_assert_double_gt(rep->sensors[s].offset_axis_distance, rep->sensors[s].offset_limit);
+    }
+  }
+  printf("half-turned sensors: %d, anatomical fraction %.2f\n", turned, rep->anatomical_fraction);
+  ck_assert_int_gt(turned, 0);
+  ck_assert_double_gt(rep->anatomical_fraction, 0.9);
+  mocap_calib_report_destroy(&rep);
+  mocap_body_destroy(&cal);
+  mocap_sim_destroy(&r);
+  mocap_body_destroy(&tmpl);
+}
+END_TEST
+
 START_TEST(test_recovery_noise_free) {
   mocap_body *truth = load_model("models/lower_body.json");
   mocap_body *tmpl = perturbed(truth, 5);
@@ -644,6 +696,7 @@ int main(void) {
   tcase_set_timeout(tc, 120);
   tcase_add_test(tc, test_recovery_walk);
   tcase_add_test(tc, test_recovery_noise_free);
+  tcase_add_test(tc, test_random_mountings_half_turn);
   tcase_add_test(tc, test_magnetometer_fallback);
   tcase_add_test(tc, test_lengths);
   tcase_add_test(tc, test_app_solve_with_calibrated_body);
