@@ -1,7 +1,9 @@
 /* cmd_evaluate.c: `mocap evaluate`, joint angles of an estimate scored
  * against a reference after the field's alignment (evaluate.h,
  * docs/evaluate.md). The estimate is a segment table, a joint-angle table or
- * a BVH; the reference a Motion-BIDS recording with ORNT channels or a table. */
+ * a BVH; the reference a Motion-BIDS recording with ORNT channels or a table.
+ * With --inclination, one sensor's inclination error instead (the BROAD
+ * measure): the estimate a pose table, the reference ORNT channels. */
 #define _GNU_SOURCE
 #include <ctype.h>
 #include <getopt.h>
@@ -34,9 +36,20 @@ static void help(void) {
       "                     the segment's own name, then the built-in MVN names)\n"
       "  --from T, --to T   reference time window, s\n"
       "  -q, -v             quiet, verbose\n\n"
+      "  --inclination      score one sensor's inclination instead (no --body needed):\n"
+      "                     the angle between the estimated and the reference \"up\" in\n"
+      "                     the sensor frame; writes DIR/inclination.tsv and\n"
+      "                     inclination_error.tsv\n"
+      "  --sensor NAME      with --inclination: the estimate's <NAME>.qw.. columns and the\n"
+      "                     reference's ORNT tracked point (default: the only one)\n"
+      "  --mask CHANNEL     with --inclination: score only the reference rows where\n"
+      "                     CHANNEL is 1 (default '%s' when the reference has it;\n"
+      "                     'none': every row)\n"
+      "                     --max-lag applies to --inclination too, default 0 there\n"
+      "                     (BROAD's definition: no lag)\n\n"
       "Lag > 0: the estimate is late (the reference at t is compared with the\n"
       "estimate at t + lag). BVH time is frame index x frame time.\n",
-      MOCAP_EVAL_DEFAULT_MAX_LAG_S);
+      MOCAP_EVAL_DEFAULT_MAX_LAG_S, MOCAP_EVAL_INCLINATION_MASK);
 }
 
 static int ends_with(const char *s, const char *suf) {
@@ -119,6 +132,82 @@ static int read_map(const char *path, char **bvh, char **seg, size_t *n, mocap_e
   return st;
 }
 
+/* An inclination track from a Motion-BIDS recording (ORNT channels) or a
+ * pose table. mask: the reference's mask channel (NULL: none; "" : the
+ * default if present). */
+static int load_track(const char *path, const char *sensor, const char *mask, mocap_eval_track **out,
+                      mocap_error *err) {
+  int st;
+  if (ends_with(path, "_motion.tsv")) {
+    mocap_channels *ch = NULL;
+    st = mocap_channels_load(path, &ch, err);
+    if (!st && mask && !*mask) {
+      mask = NULL;
+      for (size_t c = 0; c < ch->n_channels; ++c)
+        if (strcmp(ch->name[c], MOCAP_EVAL_INCLINATION_MASK) == 0) mask = MOCAP_EVAL_INCLINATION_MASK;
+    }
+    if (!st) st = mocap_eval_track_from_channels(ch, sensor, mask, path, out, err);
+    mocap_channels_destroy(&ch);
+    return st;
+  }
+  mocap_table *t = NULL;
+  st = mocap_table_read(path, &t, err);
+  if (!st) st = mocap_eval_track_from_table(t, sensor, path, out, err);
+  mocap_table_destroy(&t);
+  return st;
+}
+
+/* mocap evaluate --inclination: writes inclination.tsv (the summary) and
+ * inclination_error.tsv (per reference row) into out. */
+static int run_inclination(const char *est_arg, const char *ref_arg, const char *sensor, const char *mask,
+                           double max_lag_s, const char *out) {
+  mocap_eval_inclination_options io = mocap_eval_inclination_options_default();
+  io.max_lag_s = max_lag_s;
+  mocap_error err;
+  mocap_error_clear(&err);
+  mocap_eval_track *est = NULL, *ref = NULL;
+  mocap_eval_inclination *res = NULL;
+  int rc = APP_EXIT_OK;
+  char path[4096];
+  if (load_track(est_arg, sensor, NULL, &est, &err) || load_track(ref_arg, sensor, mask, &ref, &err) ||
+      mocap_eval_inclination_run(est, ref, &io, &res, &err) || app_mkdir_p(out, &err)) {
+    rc = app_fail(&err);
+    goto done;
+  }
+  snprintf(path, sizeof path, "%s/inclination_error.tsv", out);
+  if (mocap_eval_inclination_write(res, path, &err)) {
+    rc = app_fail(&err);
+    goto done;
+  }
+  snprintf(path, sizeof path, "%s/inclination.tsv", out);
+  app_file f;
+  if (app_file_open(&f, path, &err)) {
+    rc = app_fail(&err);
+    goto done;
+  }
+  fprintf(f.fp, "sensor\trmse_deg\tmean_deg\tmax_deg\tlag_s\trmse_lag0_deg\tn\tn_masked\tn_no_reference\tn_no_estimate\n");
+  fprintf(f.fp, "%s\t%.6f\t%.6f\t%.6f\t%.6f\t%.6f\t%zu\t%zu\t%zu\t%zu\n", ref->name, res->rmse_deg, res->mean_deg,
+          res->max_deg, res->lag_s, res->rmse_lag0_deg, res->n_used, res->n_masked, res->n_no_reference,
+          res->n_no_estimate);
+  if (app_file_commit(&f, &err)) {
+    rc = app_fail(&err);
+    goto done;
+  }
+  app_info("inclination of '%s', estimate %s vs reference %s (mask %s): RMSE %.3f deg, mean %.3f deg, max %.3f deg"
+           " over %zu rows (%zu outside the mask, %zu without a reference, %zu without an estimate)\n",
+           ref->name, est_arg, ref_arg, ref->mask ? (mask && *mask ? mask : MOCAP_EVAL_INCLINATION_MASK) : "none",
+           res->rmse_deg, res->mean_deg, res->max_deg, res->n_used, res->n_masked, res->n_no_reference,
+           res->n_no_estimate);
+  if (max_lag_s > 0)
+    app_info("lag %+.4f s (the estimate is late when > 0); RMSE at lag 0: %.3f deg\n", res->lag_s, res->rmse_lag0_deg);
+  app_info("wrote %s/inclination.tsv, inclination_error.tsv\n", out);
+done:
+  mocap_eval_inclination_destroy(&res);
+  mocap_eval_track_destroy(&est);
+  mocap_eval_track_destroy(&ref);
+  return rc;
+}
+
 int cmd_evaluate(int argc, char **argv) {
   static const struct option longopts[] = {{"body", required_argument, 0, 'b'},
                                            {"estimate", required_argument, 0, 'e'},
@@ -130,9 +219,14 @@ int cmd_evaluate(int argc, char **argv) {
                                            {"map", required_argument, 0, 'm'},
                                            {"from", required_argument, 0, 'F'},
                                            {"to", required_argument, 0, 'T'},
+                                           {"inclination", no_argument, 0, 'I'},
+                                           {"sensor", required_argument, 0, 'S'},
+                                           {"mask", required_argument, 0, 'K'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *body_arg = NULL, *est_arg = NULL, *ref_arg = NULL, *out = NULL, *joints_arg = NULL, *map_arg = NULL;
+  const char *sensor = NULL, *mask = "";
+  int inclination = 0, lag_given = 0;
   mocap_eval_options o = mocap_eval_options_default();
   int c;
   optind = 1;
@@ -145,9 +239,13 @@ int cmd_evaluate(int argc, char **argv) {
       case 'o': out = optarg; break;
       case 'j': joints_arg = optarg; break;
       case 'm': map_arg = optarg; break;
+      case 'I': inclination = 1; break;
+      case 'S': sensor = optarg; break;
+      case 'K': mask = strcmp(optarg, "none") == 0 ? NULL : optarg; break;
       case 'l':
         if (app_parse_double(optarg, &o.max_lag_s) || o.max_lag_s < 0)
           return app_usage("evaluate", "--max-lag: expected seconds >= 0, got '%s'", optarg);
+        lag_given = 1;
         break;
       case 'a':
         if (strcmp(optarg, "joint") == 0)
@@ -170,6 +268,14 @@ int cmd_evaluate(int argc, char **argv) {
     }
   }
   if (optind < argc) return app_usage("evaluate", "unexpected argument '%s'", argv[optind]);
+  if (inclination) {
+    if (!est_arg) return app_usage("evaluate", "--estimate is required");
+    if (!ref_arg) return app_usage("evaluate", "--reference is required");
+    if (!out) return app_usage("evaluate", "--out is required");
+    if (joints_arg || map_arg) return app_usage("evaluate", "--joints and --map do not apply to --inclination");
+    return run_inclination(est_arg, ref_arg, sensor, mask, lag_given ? o.max_lag_s : 0.0, out);
+  }
+  if (sensor || !mask || *mask) return app_usage("evaluate", "--sensor and --mask need --inclination");
   if (!body_arg) return app_usage("evaluate", "--body is required");
   if (!est_arg) return app_usage("evaluate", "--estimate is required");
   if (!ref_arg) return app_usage("evaluate", "--reference is required");

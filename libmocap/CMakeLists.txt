@@ -40,6 +40,7 @@ set(MOCAP_SOURCES
   src/eval/angles.c
   src/eval/compare.c
   src/eval/evaluate.c
+  src/eval/inclination.c
   src/calib/seel.c
   src/calib/calib.c
   src/eval/allan.c

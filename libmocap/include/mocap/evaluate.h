@@ -151,6 +151,93 @@ MOCAP_API int mocap_eval_write_alignment(const mocap_eval_result *res, const cha
 
 MOCAP_API void mocap_eval_result_destroy(mocap_eval_result **res);
 
+/* ---- Inclination of one sensor (docs/evaluate.md, "Inclination") -------------
+ * The heading-free orientation error of a single IMU, as the BROAD benchmark
+ * defines it (Laidig et al. 2021): at each reference sample, the angle
+ * between the reference's and the estimate's "up" direction seen in the
+ * sensor frame, u = R^{SL} e_z (the third row of R^{LS}, L z up). Neither the
+ * heading of L nor a constant rotation about the vertical changes it, so the
+ * estimate's own heading gauge needs no alignment.
+ *
+ * A track is one sensor's orientation q^{LS} on its own time base, with an
+ * optional mask (the reference's movement phase). The estimate is
+ * interpolated at the reference times (slerp between its two neighbouring
+ * rows); reference rows outside the estimate's time range, without a
+ * reference orientation (NaN: "n/a" in Motion-BIDS) or with mask 0 are not
+ * scored. */
+
+/* The default mask channel of a Motion-BIDS reference (BROAD's). */
+#define MOCAP_EVAL_INCLINATION_MASK "movement"
+
+typedef struct mocap_eval_track {
+  size_t n;             /* rows */
+  double *time;         /* [n] s, increasing */
+  double *quat;         /* [n][4] q^{LS}, Hamilton [w,x,y,z]; NaN where unknown */
+  unsigned char *mask;  /* [n] 1: score this row; NULL: every row */
+  char *name;           /* sensor or tracked point, for messages */
+  char *source;         /* the file it came from, for messages */
+} mocap_eval_track;
+
+/* An empty track of n rows (times 0, quaternions NaN), with a mask of ones if
+ * with_mask; name and source are copied (either may be NULL). */
+MOCAP_API int mocap_eval_track_create(size_t n, int with_mask, const char *name, const char *source,
+                                      mocap_eval_track **out);
+/* From a pose table (sensors.tsv, segments.tsv, truth_sensors.tsv): `time`
+ * and `<name>.qw .qx .qy .qz`. name NULL: the table must hold exactly one
+ * such set, which is taken. */
+MOCAP_API int mocap_eval_track_from_table(const mocap_table *t, const char *name, const char *source,
+                                          mocap_eval_track **out, mocap_error *err);
+/* From a Motion-BIDS recording: the ORNT channels (components quat_w ..
+ * quat_z, or w .. z) of tracked point `name` (NULL: the only tracked point
+ * with ORNT channels); time from a LATENCY channel named `time`, else sample
+ * / rate; the mask from the channel named mask_channel (NULL: no mask; a
+ * name the recording lacks is an error), 1 where the value is 1, 0 where it
+ * is 0 or n/a. */
+MOCAP_API int mocap_eval_track_from_channels(const mocap_channels *ch, const char *name, const char *mask_channel,
+                                             const char *source, mocap_eval_track **out, mocap_error *err);
+MOCAP_API void mocap_eval_track_destroy(mocap_eval_track **t);
+
+/* The inclination error between two orientations q^{LS}, rad in [0, pi]. */
+MOCAP_API double mocap_eval_inclination_angle(const double q_ref[4], const double q_est[4]);
+
+/* The lag search of the inclination (as the joint-angle evaluation's): the
+ * reference at time t is compared with the estimate at t + lag, one lag for
+ * the whole track, on the grid k dt_ref, |k dt_ref| <= max_lag_s, refined
+ * between grid points by a parabola through the three best; the lag of least
+ * squared error wins, every lag scored on the same rows. max_lag_s = 0 (the
+ * default) is BROAD's definition: no lag. */
+typedef struct mocap_eval_inclination_options {
+  double max_lag_s; /* >= 0 */
+} mocap_eval_inclination_options;
+
+MOCAP_API mocap_eval_inclination_options mocap_eval_inclination_options_default(void);
+MOCAP_API int mocap_eval_inclination_options_validate(const mocap_eval_inclination_options *o, mocap_error *err);
+
+typedef struct mocap_eval_inclination {
+  size_t n_rows;          /* the reference's rows */
+  double *time;           /* [n_rows] reference times, s */
+  double *error_deg;      /* [n_rows] inclination error at the lag chosen, deg; NaN where unknown */
+  unsigned char *used;    /* [n_rows] 1 where scored */
+  size_t n_used;          /* rows scored */
+  size_t n_masked;        /* rows left out by the mask */
+  size_t n_no_reference;  /* rows in the mask without a reference orientation */
+  size_t n_no_estimate;   /* rows in the mask with a reference but no estimate (at some lag) */
+  double lag_s;           /* the lag chosen (0 without a search) */
+  double rmse_deg, mean_deg, max_deg; /* over the rows scored, at lag_s */
+  double rmse_lag0_deg;   /* the RMSE at lag 0 over the same rows */
+} mocap_eval_inclination;
+
+/* Scores est against ref (masked by ref->mask); opt NULL: the defaults.
+ * Errors: times not finite or not increasing (naming the row), fewer than
+ * MOCAP_EVAL_MIN_ROWS rows scored ("no overlap"). */
+MOCAP_API int mocap_eval_inclination_run(const mocap_eval_track *est, const mocap_eval_track *ref,
+                                         const mocap_eval_inclination_options *opt, mocap_eval_inclination **out,
+                                         mocap_error *err);
+/* Writes `time used error_deg`, one row per reference row (error n/a where
+ * unknown), atomically. */
+MOCAP_API int mocap_eval_inclination_write(const mocap_eval_inclination *r, const char *path, mocap_error *err);
+MOCAP_API void mocap_eval_inclination_destroy(mocap_eval_inclination **r);
+
 MOCAP_END_DECLS
 
 #endif
