@@ -41,6 +41,9 @@ set(MOCAP_SOURCES
   src/eval/compare.c
   src/eval/evaluate.c
   src/eval/inclination.c
+  src/filter/lowpass.c
+  src/filter/orientation_filter.c
+  src/filter/smoother.c
   src/calib/seel.c
   src/calib/calib.c
   src/eval/allan.c

@@ -12,7 +12,7 @@ target_compile_definitions(mocap_testutil PUBLIC
   MOCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
   MOCAP_APP="$<TARGET_FILE:mocap_app>")
 
-set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch allan plot deltas)
+set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch allan plot deltas filter)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)

@@ -24,6 +24,7 @@
 #include "mocap/evaluate.h"
 #include "mocap/calib.h"
 #include "mocap/allan.h"
+#include "mocap/filter.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 
