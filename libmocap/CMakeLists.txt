@@ -33,6 +33,7 @@ set(MOCAP_SOURCES
   src/terms/mean_acc.c
   src/terms/joint.c
   src/terms/rel_ori.c
+  src/terms/acc_prior.c
   src/terms/rotation_error.c
   src/sim/rng.c
   src/sim/gait.c

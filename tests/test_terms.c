@@ -182,6 +182,7 @@ typedef struct tcase {
     mocap_term_mean_acc macc;
     mocap_term_joint joint;
     mocap_term_rel_ori rel;
+    mocap_term_acc_prior accp;
   } u;
 } tcase;
 
@@ -333,6 +334,16 @@ static void gen_mean_acc(rng *r, int i, tcase *c) {
   nvec(r, 0.5, c->vals[3], 3);
 }
 
+static void gen_acc_prior(rng *r, int i, tcase *c) {
+  static const int sz[2] = {3, 3}, qt[2] = {0, 0};
+  tc_setup(c, "acc_prior", mocap_term_acc_prior_eval, 3, 2, sz, qt);
+  mocap_term_acc_prior *t = &c->u.accp;
+  t->T = i % 2 ? 1.0 / 285.714 : 1.0 / 30.0;
+  t->sigma = urange(r, 0.1, 5.0);
+  nvec(r, 1.5, c->vals[0], 3);
+  nvec(r, 1.5, c->vals[1], 3);
+}
+
 static void gen_joint(rng *r, int i, tcase *c) {
   static const int sz[4] = {3, 4, 3, 4}, qt[4] = {0, 1, 0, 1};
   tc_setup(c, "joint", mocap_term_joint_eval, 3, 4, sz, qt);
@@ -362,7 +373,7 @@ static void gen_rel_ori(rng *r, int i, tcase *c) {
   quat_perturb(qn, phi, qn);
 }
 
-enum { T_DYN, T_PPOS, T_PORI, T_HINGE, T_OPRIOR, T_VPRIOR, T_MACC, T_JOINT, T_REL, N_TERMS };
+enum { T_DYN, T_PPOS, T_PORI, T_HINGE, T_OPRIOR, T_VPRIOR, T_MACC, T_JOINT, T_REL, T_ACCP, N_TERMS };
 
 static void gen_term(int term, rng *r, int i, const mocap_preint *pool, tcase *c) {
   switch (term) {
@@ -374,6 +385,7 @@ static void gen_term(int term, rng *r, int i, const mocap_preint *pool, tcase *c
     case T_VPRIOR: gen_vec_prior(r, i, c); break;
     case T_MACC: gen_mean_acc(r, i, c); break;
     case T_JOINT: gen_joint(r, i, c); break;
+    case T_ACCP: gen_acc_prior(r, i, c); break;
     default: gen_rel_ori(r, i, c); break;
   }
 }
@@ -771,6 +783,15 @@ START_TEST(test_prior_values) {
     m1[0] += 0.1;
     ck_assert_int_eq(mocap_term_mean_acc_eval(&ma, pm, res, NULL), 1);
     ck_assert_double_eq_tol(res[0], 0.1 / ma.sigma, TOL_VALUE);
+
+    /* acc_prior: equal velocities give 0; a change dv over T gives dv / (T sigma). */
+    mocap_term_acc_prior ap = {0.02, 2.0};
+    double *pa[2] = {v0, v0};
+    ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pa, res, NULL), 1);
+    ck_assert_double_le(max_abs(res, 3), TOL_ZERO);
+    pa[1] = v1;
+    ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pa, res, NULL), 1);
+    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(res[k], (v1[k] - v0[k]) / (ap.T * ap.sigma), TOL_VALUE);
   }
   /* Bad settings are refused. */
   mocap_term_vec_prior vp = {0};
@@ -785,6 +806,10 @@ START_TEST(test_prior_values) {
   mocap_term_mean_acc ma = {0.0, 0.2, 0.5};
   double *pm[4] = {x, x, x, x};
   ck_assert_int_eq(mocap_term_mean_acc_eval(&ma, pm, res, NULL), 0); /* T = 0 */
+  mocap_term_acc_prior ap = {0.02, 0.0};
+  ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pm, res, NULL), 0); /* sigma = 0 */
+  ap.sigma = 1.0, ap.T = -1.0;
+  ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pm, res, NULL), 0); /* T < 0 */
 }
 END_TEST
 
@@ -863,9 +888,13 @@ START_TEST(test_problem_check) {
   ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_vec_prior_eval, &pprior, 3, 1, &ip[0], NULL), 0);
   ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_vec_prior_eval, &bprior, 3, 1, &ib, NULL), 0);
   ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_mean_acc_eval, &macc, 3, 4, bm, NULL), 0);
+  /* The acceleration prior with the Cauchy loss the single-sensor study used. */
+  mocap_term_acc_prior accp = {dyn.iv->dt, 2.0};
+  mocap_loss cauchy = {MOCAP_LOSS_CAUCHY, 1.0};
+  ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_acc_prior_eval, &accp, 3, 2, iv, &cauchy), 0);
   ck_assert_int_ge(mocap_problem_add_constraint(pr, mocap_term_joint_eval, &joint, 3, 4, bj), 0);
-  ck_assert_int_eq(mocap_problem_num_residual_blocks(pr), 13);
-  ck_assert_uint_eq(mocap_problem_num_residuals(pr), 9 + 2 * (3 + 3 + 3) + 2 + 3 + 3 + 3 + 3 + 3);
+  ck_assert_int_eq(mocap_problem_num_residual_blocks(pr), 14);
+  ck_assert_uint_eq(mocap_problem_num_residuals(pr), 9 + 2 * (3 + 3 + 3) + 2 + 3 + 3 + 3 + 3 + 3 + 3);
   ck_assert_uint_eq(mocap_problem_num_constraints(pr), 3);
 
   double cost = -1.0, viol = -1.0;

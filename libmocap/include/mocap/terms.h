@@ -119,6 +119,18 @@ typedef struct mocap_term_rel_ori {
 } mocap_term_rel_ori;
 MOCAP_API int mocap_term_rel_ori_eval(void *user, double **params, double *residuals, double **jacobians);
 
+/* ---- Acceleration prior of one sensor (our addition) -------------------------
+ * Blocks: v_t(3) v_{t+T}(3); 3 residuals e = (v_{t+T} - v_t) / (T sigma):
+ * the sensor's mean acceleration over the step is about zero, so its
+ * specific force is about gravity and the accelerometer holds the
+ * inclination (a body without joints; docs/terms.md). Used with a robust
+ * loss. */
+typedef struct mocap_term_acc_prior {
+  double T;       /* s */
+  double sigma;   /* m/s^2 */
+} mocap_term_acc_prior;
+MOCAP_API int mocap_term_acc_prior_eval(void *user, double **params, double *residuals, double **jacobians);
+
 MOCAP_END_DECLS
 
 #endif
