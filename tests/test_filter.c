@@ -2,7 +2,8 @@
  * filter on analytic cases (still and tilted, constant rotation about the
  * vertical, a known bias), rest detection, the offline smoother, the online
  * API against the batch one, bad input, and both variants on simulated data
- * (mocap_sim_run gives the truth). */
+ * (mocap_sim_run gives the truth); and the MAP of a single sensor (the
+ * estimator's free-sensor model) against the filter. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <mocap/mocap.h>
@@ -23,6 +24,9 @@
 /* How much worse than the online variant the offline one may be on one
  * simulated sensor (it is better on most), deg. */
 #define TOL_OFFLINE_WORSE_DEG 0.05
+/* The single-sensor MAP's inclination RMSE on a simulated squat with a bias
+ * step (measured 0.30 deg), deg. */
+#define TOL_SINGLE_MAP_DEG 0.5
 /* A bias measured at rest for 20 s (noise-free), rad/s. */
 #define TOL_REST_BIAS 1e-5
 
@@ -404,6 +408,75 @@ START_TEST(test_simulated) {
 }
 END_TEST
 
+/* The MAP of a body without joints (models/single_imu.json, the estimator's
+ * free-sensor model, docs/model.md "Single sensor") holds the inclination by
+ * gravity: a simulated squat whose gyroscope bias steps by 0.3 deg/s per
+ * axis after the standing start (so the still-start bias prior is wrong by
+ * six of its sigmas). The MAP stays within TOL_SINGLE_MAP_DEG and below half
+ * the error of the model without the free-sensor terms, which trusts the
+ * gyroscope for the whole minute. (The offline filter, whose bias prior is
+ * loose, does better still here: docs/model.md.) */
+START_TEST(test_single_sensor_map) {
+  char *model = tu_src("models/single_imu.json");
+  mocap_body *body = NULL;
+  mocap_error err;
+  ck_assert_int_eq(mocap_body_load(model, &body, &err), MOCAP_OK);
+  ck_assert_int_eq((int)body->n_joints, 0);
+  mocap_sim_options so = mocap_sim_options_default();
+  so.motion = MOCAP_SIM_SQUAT;
+  so.duration_s = 60.0;
+  so.imu_rate_hz = 100.0;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = 2;
+  mocap_sim_result *sim = NULL;
+  ck_assert_int_eq(mocap_sim_run(body, &so, &sim, &err), MOCAP_OK);
+  size_t n = sim->n_samples;
+  for (size_t k = (size_t)(3.0 * so.imu_rate_hz); k < n; ++k)
+    for (int i = 0; i < 3; ++i) MOCAP_REC_GYR(sim->rec, 0, k)[i] += 0.3 * DEG;
+  double *qf = malloc(n * 4 * sizeof *qf), *qt = malloc(n * 4 * sizeof *qt);
+  ck_assert(qf && qt);
+  memcpy(qt, sim->sensor_quat, n * 4 * sizeof *qt);
+  mocap_filter_options fo = mocap_filter_options_default(so.imu_rate_hz);
+  ck_assert_int_eq(mocap_filter_smooth(&fo, n, sim->rec->gyr, sim->rec->acc, qf, NULL, NULL, &err), MOCAP_OK);
+  double filt = rms_incl(n, 0, qt, qf), map[2];
+  for (int off = 0; off < 2; ++off) {
+    mocap_estimator_options eo = mocap_estimator_options_default();
+    eo.rate_hz = 50.0;
+    if (off) eo.free_sensor.mode = MOCAP_FREE_SENSOR_OFF;
+    mocap_estimator *e = NULL;
+    ck_assert_msg(mocap_estimator_create(body, sim->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
+    mocap_gn_summary sum;
+    ck_assert_int_eq(mocap_gn_solve(mocap_estimator_problem(e), NULL, &sum, &err), MOCAP_OK);
+    ck_assert_int_le(sum.iterations, 10);
+    size_t N = mocap_estimator_num_steps(e), k = (size_t)(so.imu_rate_hz / eo.rate_hz + 0.5);
+    double ss = 0;
+    for (size_t t = 0; t < N; ++t) {
+      double d = incl_deg(qt + 4 * t * k, mocap_estimator_sensor_quat(e, t, 0));
+      ss += d * d;
+    }
+    map[off] = sqrt(ss / (double)N);
+    mocap_estimator_destroy(&e);
+  }
+  printf("single sensor, simulated squat with a bias step: inclination RMSE MAP %.3f deg (without the free-sensor "
+         "model %.3f deg), offline filter %.3f deg\n",
+         map[0], map[1], filt);
+  ck_assert_double_lt(map[0], TOL_SINGLE_MAP_DEG);
+  ck_assert_double_lt(map[0], 0.5 * map[1]);
+  /* A wrong mode is refused by the options' validation. */
+  mocap_estimator_options eo = mocap_estimator_options_default();
+  eo.free_sensor.mode = (mocap_free_sensor_mode)7;
+  ck_assert_int_eq(mocap_estimator_options_validate(&eo, &err), MOCAP_E_INVALID);
+  eo = mocap_estimator_options_default();
+  eo.free_sensor.gyro_rw = 0;
+  ck_assert_int_eq(mocap_estimator_options_validate(&eo, &err), MOCAP_E_INVALID);
+  ck_assert_msg(strstr(err.msg, "free_sensor"), "%s", err.msg);
+  free(qf), free(qt);
+  mocap_sim_destroy(&sim);
+  mocap_body_destroy(&body);
+  free(model);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("filter");
   TCase *ta = tcase_create("analytic");
@@ -418,6 +491,7 @@ int main(void) {
   TCase *tsim = tcase_create("simulated");
   tcase_set_timeout(tsim, 120);
   tcase_add_test(tsim, test_simulated);
+  tcase_add_test(tsim, test_single_sensor_map);
   suite_add_tcase(s, tsim);
   return tu_run_suite(s);
 }

@@ -72,6 +72,38 @@ typedef enum mocap_init_kind {
 #define MOCAP_ESTIMATOR_STILL_GYRO_TOL 0.15   /* rad/s: max deviation from the mean rate to count as still */
 #define MOCAP_ESTIMATOR_DR_S 10.0            /* s of dead reckoning of the root in the initial point */
 
+/* The model of a free sensor (docs/model.md, "Single sensor"; our choice): a
+ * sensor that no joint connects to other segments, in a body without joints.
+ * Nothing but the accelerometer's gravity can then hold its inclination, as
+ * in an orientation filter, so the model says what such a filter assumes:
+ *  - the gyroscope is trusted over seconds, not minutes: an orientation
+ *    random walk of density gyro_rw stands for its motion-induced errors
+ *    (scale factor, misalignment, g-sensitivity, shocks), Sigma_q += gyro_rw^2 T I;
+ *  - the acceleration averages to zero over mean_acc_tau: the
+ *    mean-acceleration model (section 4.2) with that time constant, its
+ *    prior of density mean_acc (per step mean_acc / sqrt(T)) and its
+ *    process noise of density mean_acc_dyn (per step mean_acc_dyn sqrt(T)),
+ *    so that it means the same at every rate.
+ * AUTO: on for a body without joints. */
+typedef enum mocap_free_sensor_mode {
+  MOCAP_FREE_SENSOR_AUTO = 0,
+  MOCAP_FREE_SENSOR_OFF = 1,
+  MOCAP_FREE_SENSOR_ON = 2
+} mocap_free_sensor_mode;
+
+#define MOCAP_ESTIMATOR_FREE_GYRO_RW (0.5 * 0.017453292519943295) /* rad/sqrt(s) */
+#define MOCAP_ESTIMATOR_FREE_MEAN_ACC_TAU 5.0                     /* s */
+#define MOCAP_ESTIMATOR_FREE_MEAN_ACC 0.1                         /* m/s^2 sqrt(s) */
+#define MOCAP_ESTIMATOR_FREE_MEAN_ACC_DYN 0.05                    /* m/s^2 / sqrt(s) */
+
+typedef struct mocap_free_sensor_model {
+  mocap_free_sensor_mode mode;
+  double gyro_rw;       /* rad/sqrt(s), > 0 */
+  double mean_acc_tau;  /* s, > 0 */
+  double mean_acc;      /* m/s^2 sqrt(s), > 0 */
+  double mean_acc_dyn;  /* m/s^2 / sqrt(s), > 0 */
+} mocap_free_sensor_model;
+
 /* What the pre-integration is built from (docs/preintegration.md): the
  * recording's device increments DELTAQ/DELTAV when it has them (auto), always
  * them (an error when absent), or always the accelerometer and gyroscope. */
@@ -93,6 +125,12 @@ typedef struct mocap_estimator_options {
   int use_still_velocity;
   mocap_noise noise;
   mocap_imu_input imu_input; /* default MOCAP_IMU_INPUT_AUTO */
+  mocap_free_sensor_model free_sensor; /* a body without joints (above) */
+  /* The per-step acceleration prior of every sensor (terms.h; docs/model.md,
+   * "Single sensor": measured, not used by default): its standard deviation
+   * in m/s^2 (0: off, the default) and its loss (NULL type NONE). */
+  double acc_prior_sigma;
+  mocap_loss acc_prior_loss;
 } mocap_estimator_options;
 
 MOCAP_API mocap_estimator_options mocap_estimator_options_default(void);

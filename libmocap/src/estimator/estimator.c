@@ -46,6 +46,7 @@ struct mocap_estimator {
   mocap_term_vec_prior *bprior;   /* [ns] */
   mocap_term_mean_acc ma_dyn;
   mocap_term_rel_ori *rel;   /* [nseg] */
+  mocap_term_acc_prior acc_prior;
 };
 
 static double *sensor_p(const mocap_estimator *e, size_t t, size_t s) { return e->x + t * e->step_len + s * SENSOR_DOF; }
@@ -68,6 +69,11 @@ mocap_estimator_options mocap_estimator_options_default(void) {
   o.init = MOCAP_INIT_KINEMATIC;
   o.still_s = MOCAP_ESTIMATOR_DEFAULT_STILL_S;
   o.noise = mocap_noise_default();
+  o.free_sensor.mode = MOCAP_FREE_SENSOR_AUTO;
+  o.free_sensor.gyro_rw = MOCAP_ESTIMATOR_FREE_GYRO_RW;
+  o.free_sensor.mean_acc_tau = MOCAP_ESTIMATOR_FREE_MEAN_ACC_TAU;
+  o.free_sensor.mean_acc = MOCAP_ESTIMATOR_FREE_MEAN_ACC;
+  o.free_sensor.mean_acc_dyn = MOCAP_ESTIMATOR_FREE_MEAN_ACC_DYN;
   return o;
 }
 
@@ -82,6 +88,14 @@ int mocap_estimator_options_validate(const mocap_estimator_options *o, mocap_err
   if (o->imu_input != MOCAP_IMU_INPUT_AUTO && o->imu_input != MOCAP_IMU_INPUT_INCREMENTS &&
       o->imu_input != MOCAP_IMU_INPUT_RAW)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "unknown imu_input %d", (int)o->imu_input);
+  const mocap_free_sensor_model *f = &o->free_sensor;
+  if (f->mode != MOCAP_FREE_SENSOR_AUTO && f->mode != MOCAP_FREE_SENSOR_OFF && f->mode != MOCAP_FREE_SENSOR_ON)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "unknown free_sensor.mode %d", (int)f->mode);
+  if (!(f->gyro_rw > 0) || !(f->mean_acc_tau > 0) || !(f->mean_acc > 0) || !(f->mean_acc_dyn > 0) ||
+      !isfinite(f->gyro_rw + f->mean_acc_tau + f->mean_acc + f->mean_acc_dyn))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "free_sensor: gyro_rw, mean_acc_tau, mean_acc and mean_acc_dyn must be positive");
+  if (!(o->acc_prior_sigma >= 0) || !isfinite(o->acc_prior_sigma))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "acc_prior_sigma must be >= 0 m/s^2 (got %g)", o->acc_prior_sigma);
   return mocap_noise_validate(&o->noise, err);
 }
 
@@ -404,6 +418,11 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
   /* ---- term user data ---- */
   const mocap_noise *nz = &opt.noise;
   const mocap_body *B = e->body;
+  /* A free sensor (estimator.h, docs/model.md "Single sensor"; our choice):
+   * the orientation random walk of its gyroscope's motion-induced errors. */
+  const int free_sensor = opt.free_sensor.mode == MOCAP_FREE_SENSOR_ON ||
+                          (opt.free_sensor.mode == MOCAP_FREE_SENSOR_AUTO && e->nj == 0);
+  const double free_q2 = free_sensor ? opt.free_sensor.gyro_rw * opt.free_sensor.gyro_rw * e->T : 0.0;
   for (size_t s = 0; s < e->ns; ++s) {
     memcpy(e->ppos[s].offset, B->sensors[s].offset, sizeof e->ppos[s].offset);
     e->ppos[s].sigma = nz->placement_pos;
@@ -437,7 +456,7 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
       double Sig[81];
       memcpy(Sig, dt->iv->cov, sizeof Sig);
       for (int a = 0; a < 3; ++a) {
-        Sig[10 * a] += nz->dyn_q * nz->dyn_q;
+        Sig[10 * a] += nz->dyn_q * nz->dyn_q + free_q2;
         Sig[10 * (a + 3)] += nz->dyn_v * nz->dyn_v;
         Sig[10 * (a + 6)] += nz->dyn_p * nz->dyn_p;
       }
@@ -463,6 +482,11 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
   e->ma_dyn.T = e->T;
   e->ma_dyn.alpha = e->T / nz->mean_acc_tau;
   e->ma_dyn.sigma = nz->mean_acc_dyn;
+  if (free_sensor) { /* its mean acceleration: the same at every rate (estimator.h) */
+    e->ma_dyn.alpha = e->T / opt.free_sensor.mean_acc_tau;
+    e->ma_dyn.sigma = opt.free_sensor.mean_acc_dyn * sqrt(e->T);
+    for (int a = 0; a < 3; ++a) e->ma_prior.sigma[a] = opt.free_sensor.mean_acc / sqrt(e->T);
+  }
   char *has_sensor = calloc(e->nseg + 1, 1);
   if (!has_sensor) goto nomem;
   for (size_t s = 0; s < e->ns; ++s) has_sensor[B->sensors[s].segment] = 1;
@@ -569,6 +593,16 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
       TRY(mocap_problem_add_constraint(P, mocap_term_joint_eval, &e->joint[jj], 3, 4, b4));
     }
   }
+  /* The per-step acceleration prior (docs/model.md, "Single sensor"; off by
+   * default: measured, it did not beat the mean acceleration). */
+  e->acc_prior.T = e->T;
+  e->acc_prior.sigma = opt.acc_prior_sigma;
+  for (size_t s = 0; opt.acc_prior_sigma > 0 && s < ns; ++s)
+    for (size_t t = 0; t + 1 < N; ++t) {
+      int b2[2] = {bv[t * ns + s], bv[(t + 1) * ns + s]};
+      TRY(mocap_problem_add_residual(P, mocap_term_acc_prior_eval, &e->acc_prior, 3, 2, b2,
+                                     opt.acc_prior_loss.type == MOCAP_LOSS_NONE ? NULL : &opt.acc_prior_loss));
+    }
   free(bp), free(bv), free(bq), free(bm), free(gp), free(gq), free(bb), free(has_sensor);
   *out = e;
   return MOCAP_OK;
