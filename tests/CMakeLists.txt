@@ -49,3 +49,14 @@ endif()
 # The cluster recipe of docs/batch.md: 3 shards through GNU parallel, merged.
 add_test(NAME batch_shards COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/batch_shards.sh $<TARGET_FILE:mocap_app>)
 set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+
+# The single-sensor target on the real BROAD trials (issue 11, item 5; the
+# benchmark bench/bench_broad.c built as a test, since benches are not built
+# everywhere): libmocap's MAP inclination RMSE at or below its own filter's
+# and <= 1 deg on each trial. Skipped (exit 77) without ../shared/data/broad.
+add_executable(broad_check ${PROJECT_SOURCE_DIR}/bench/bench_broad.c)
+target_link_libraries(broad_check PRIVATE mocap ${MOCAP_LIBM})
+target_compile_options(broad_check PRIVATE ${MOCAP_WARNINGS})
+target_compile_definitions(broad_check PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_test(NAME broad COMMAND broad_check --check --data ${MOCAP_SHARED_DIR}/data/broad)
+set_tests_properties(broad PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
