@@ -41,7 +41,8 @@ static void help(void) {
       "                     the sensor frame; writes DIR/inclination.tsv and\n"
       "                     inclination_error.tsv\n"
       "  --sensor NAME      with --inclination: the estimate's <NAME>.qw.. columns and the\n"
-      "                     reference's ORNT tracked point (default: the only one)\n"
+      "                     reference's ORNT tracked point (default: the reference's only\n"
+      "                     tracked point, or the estimate's only orientation)\n"
       "  --mask CHANNEL     with --inclination: score only the reference rows where\n"
       "                     CHANNEL is 1 (default '%s' when the reference has it;\n"
       "                     'none': every row)\n"
@@ -169,8 +170,14 @@ static int run_inclination(const char *est_arg, const char *ref_arg, const char 
   mocap_eval_inclination *res = NULL;
   int rc = APP_EXIT_OK;
   char path[4096];
-  if (load_track(est_arg, sensor, NULL, &est, &err) || load_track(ref_arg, sensor, mask, &ref, &err) ||
-      mocap_eval_inclination_run(est, ref, &io, &res, &err) || app_mkdir_p(out, &err)) {
+  /* Without --sensor: the reference's only tracked point names the
+   * estimate's columns too, or the estimate's only orientation is taken. */
+  int st = load_track(ref_arg, sensor, mask, &ref, &err);
+  if (!st) {
+    st = load_track(est_arg, sensor ? sensor : ref->name, NULL, &est, &err);
+    if (st && !sensor) st = load_track(est_arg, NULL, NULL, &est, &err);
+  }
+  if (st || mocap_eval_inclination_run(est, ref, &io, &res, &err) || app_mkdir_p(out, &err)) {
     rc = app_fail(&err);
     goto done;
   }

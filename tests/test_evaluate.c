@@ -1,6 +1,6 @@
 /* test_evaluate.c: the BVH reader and writer (bvh.h), the evaluation with
- * its A/B alignment and lag search (evaluate.h), and the `mocap export` and
- * `mocap evaluate` apps, on synthetic rotations, the simulator's truth and
+ * its A/B alignment and lag search (evaluate.h), the inclination of one
+ * sensor, and the `mocap export` and `mocap evaluate` apps, on synthetic rotations, the simulator's truth and
  * (when ../shared is present) the real MVN BVH against the Vicon reference. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -862,6 +862,269 @@ START_TEST(test_real_mvn_vs_vicon) {
 }
 END_TEST
 
+/* ---- inclination (one sensor, BROAD's measure) --------------------------- */
+
+/* Tolerance of exact inclination angles, rad. */
+#define TOL_INCL_RAD 1e-12
+/* A lag recovered by the grid search and its parabola, s (a tenth of the
+ * 10 ms grid). */
+#define TOL_INCL_LAG_S 1e-3
+
+/* Rz(psi) (x) q: the same inclination whatever psi; Exp(theta n_h) (x) q
+ * with n_h horizontal: an inclination error of theta, up to pi. */
+START_TEST(test_inclination_angle) {
+  double q[4], qe[4], r[4], phi[3] = {0.3, -1.1, 0.7};
+  mocap_quat_exp(phi, q);
+  for (int i = 0; i < 8; ++i) {
+    double psi = -3.0 + 0.8 * i, z[3] = {0, 0, psi};
+    mocap_quat_exp(z, r);
+    mocap_quat_mul(r, q, qe);
+    ck_assert_double_lt(mocap_eval_inclination_angle(q, qe), TOL_INCL_RAD);
+    double th = 0.44 * i, n[3] = {th * cos(psi), th * sin(psi), 0.0};
+    mocap_quat_exp(n, r);
+    mocap_quat_mul(r, q, qe);
+    ck_assert_double_eq_tol(mocap_eval_inclination_angle(q, qe), th, 1e-9);
+  }
+  /* Upside down: pi; not a unit quaternion: normalised; zero: NaN. */
+  double flip[3] = {3.14159265358979323846, 0, 0};
+  mocap_quat_exp(flip, r);
+  mocap_quat_mul(r, q, qe);
+  ck_assert_double_eq_tol(mocap_eval_inclination_angle(q, qe), 3.14159265358979323846, 1e-9);
+  for (int c = 0; c < 4; ++c) qe[c] = 2.0 * q[c];
+  ck_assert_double_lt(mocap_eval_inclination_angle(q, qe), TOL_INCL_RAD);
+  double zero[4] = {0, 0, 0, 0};
+  ck_assert(isnan(mocap_eval_inclination_angle(q, zero)));
+}
+END_TEST
+
+/* A reference track of n rows at 100 Hz following motion_quat, and an
+ * estimate of it late by lag_s, tilted by tilt (rad about L's x) and turned
+ * by a constant heading. */
+static mocap_eval_track *incl_track(size_t n, double dt, double lag_s, double tilt, int with_mask) {
+  mocap_eval_track *t = NULL;
+  ck_assert_int_eq(mocap_eval_track_create(n, with_mask, "imu", "test", &t), MOCAP_OK);
+  double rz[4], rx[4], r[4], z[3] = {0, 0, 1.2}, x[3] = {tilt, 0, 0};
+  mocap_quat_exp(z, rz);
+  mocap_quat_exp(x, rx);
+  mocap_quat_mul(rx, rz, r);
+  for (size_t k = 0; k < n; ++k) {
+    double q[4];
+    t->time[k] = (double)k * dt;
+    motion_quat(t->time[k] - lag_s, q);
+    mocap_quat_mul(r, q, t->quat + 4 * k);
+  }
+  return t;
+}
+
+START_TEST(test_inclination_run) {
+  mocap_error err;
+  mocap_eval_track *ref = incl_track(500, 0.01, 0.0, 0.0, 1), *est = incl_track(200, 0.025, 0.0, 0.0, 0);
+  mocap_eval_inclination *r = NULL;
+  /* Itself at another rate and heading: 0 (up to the slerp between rows). */
+  ck_assert_int_eq(mocap_eval_inclination_run(est, ref, NULL, &r, &err), MOCAP_OK);
+  ck_assert_double_lt(r->rmse_deg, 0.05);
+  ck_assert_double_eq(r->lag_s, 0.0);
+  ck_assert_uint_eq(r->n_used + r->n_no_estimate, 500);
+  ck_assert_uint_eq(r->n_no_estimate, 500 - 498); /* the estimate ends at 4.975 s */
+  mocap_eval_inclination_destroy(&r);
+  mocap_eval_track_destroy(&est);
+  /* A constant tilt of 2 deg: RMSE, mean and max all 2 deg. */
+  est = incl_track(500, 0.01, 0.0, 2.0 * 3.14159265358979323846 / 180.0, 0);
+  /* The mask and missing references: left out and counted. */
+  for (size_t k = 0; k < 100; ++k) ref->mask[k] = 0;
+  for (size_t k = 200; k < 210; ++k) ref->quat[4 * k + 1] = NAN;
+  ck_assert_int_eq(mocap_eval_inclination_run(est, ref, NULL, &r, &err), MOCAP_OK);
+  ck_assert_double_eq_tol(r->rmse_deg, 2.0, 1e-9);
+  ck_assert_double_eq_tol(r->mean_deg, 2.0, 1e-9);
+  ck_assert_double_eq_tol(r->max_deg, 2.0, 1e-9);
+  ck_assert_uint_eq(r->n_masked, 100);
+  ck_assert_uint_eq(r->n_no_reference, 10);
+  ck_assert_uint_eq(r->n_used, 390);
+  ck_assert(!r->used[5] && r->used[150] && !r->used[205]);
+  ck_assert(isfinite(r->error_deg[5]) && isnan(r->error_deg[205])); /* the series covers the masked rows too */
+  /* The per-row file: a header, one row per reference row, n/a where unknown. */
+  char *dir = tu_mkdtemp(), *path = tu_path(dir, "inclination_error.tsv");
+  ck_assert_int_eq(mocap_eval_inclination_write(r, path, &err), MOCAP_OK);
+  char *text = tu_read_file(path);
+  ck_assert_ptr_nonnull(text);
+  double t0, e0;
+  int u0;
+  ck_assert(strncmp(text, "time\tused\terror_deg\n", 20) == 0);
+  ck_assert_int_eq(sscanf(text + 20, "%lf %d %lf", &t0, &u0, &e0), 3);
+  ck_assert(t0 == 0.0 && u0 == 0);
+  ck_assert_double_eq_tol(e0, 2.0, 1e-6);
+  ck_assert_ptr_nonnull(strstr(text, "\t0\tn/a\n"));
+  free(text);
+  mocap_eval_inclination_destroy(&r);
+  mocap_eval_track_destroy(&est);
+  /* A late estimate (13 ms, between grid points): lag 0 has an error, the
+   * lag search finds the lag and no error. */
+  est = incl_track(500, 0.01, 0.013, 0.0, 0);
+  mocap_eval_inclination_options o = mocap_eval_inclination_options_default();
+  ck_assert_double_eq(o.max_lag_s, 0.0);
+  o.max_lag_s = 0.05;
+  ck_assert_int_eq(mocap_eval_inclination_run(est, ref, &o, &r, &err), MOCAP_OK);
+  ck_assert_double_eq_tol(r->lag_s, 0.013, TOL_INCL_LAG_S);
+  ck_assert_double_lt(r->rmse_deg, 0.1 * r->rmse_lag0_deg);
+  ck_assert_double_gt(r->rmse_lag0_deg, 0.1);
+  mocap_eval_inclination_destroy(&r);
+  /* Errors: options, times, no overlap. */
+  o.max_lag_s = -1;
+  ck_assert_int_eq(mocap_eval_inclination_run(est, ref, &o, &r, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_null(r);
+  ck_assert_ptr_nonnull(strstr(err.msg, "max_lag_s"));
+  for (size_t k = 0; k < 500; ++k) est->time[k] += 100.0;
+  ck_assert_int_eq(mocap_eval_inclination_run(est, ref, NULL, &r, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_nonnull(strstr(err.msg, "do not overlap"));
+  est->time[7] = est->time[6];
+  ck_assert_int_eq(mocap_eval_inclination_run(est, ref, NULL, &r, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "test: time: not increasing at row 8"));
+  ck_assert_int_eq(mocap_eval_inclination_run(NULL, ref, NULL, &r, &err), MOCAP_E_INVALID);
+  mocap_eval_inclination_destroy(&r); /* NULL: a no-op */
+  mocap_eval_track_destroy(&est);
+  mocap_eval_track_destroy(&ref);
+  mocap_eval_track_destroy(&ref);
+  free(path);
+  char cmd[4200];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  tu_run(cmd, NULL);
+  free(dir);
+}
+END_TEST
+
+/* Tracks from a pose table and from Motion-BIDS channels, and their errors. */
+START_TEST(test_inclination_tracks) {
+  mocap_error err;
+  mocap_eval_track *t = NULL;
+  const char *names[9] = {"time", "a.qw", "a.qx", "a.qy", "a.qz", "b.qw", "b.qx", "b.qy", "b.qz"};
+  mocap_table *tab = NULL;
+  ck_assert_int_eq(mocap_table_create(3, 9, names, &tab), MOCAP_OK);
+  for (size_t r = 0; r < 3; ++r) {
+    tab->data[r * 9] = 0.1 * (double)r;
+    tab->data[r * 9 + 1] = tab->data[r * 9 + 5] = 1.0;
+  }
+  ck_assert_int_eq(mocap_eval_track_from_table(tab, NULL, "x.tsv", &t, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "x.tsv:1: more than one orientation ('a', 'b')"));
+  ck_assert_int_eq(mocap_eval_track_from_table(tab, "c", "x.tsv", &t, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "no column 'c.qw'"));
+  ck_assert_int_eq(mocap_eval_track_from_table(tab, "b", "x.tsv", &t, &err), MOCAP_OK);
+  ck_assert_uint_eq(t->n, 3);
+  ck_assert_double_eq(t->time[2], 0.2);
+  ck_assert_double_eq(t->quat[4], 1.0);
+  ck_assert_str_eq(t->name, "b");
+  ck_assert_ptr_null(t->mask);
+  mocap_eval_track_destroy(&t);
+  mocap_table_destroy(&tab);
+  const char *one[5] = {"t", "a.qw", "a.qx", "a.qy", "a.qz"};
+  ck_assert_int_eq(mocap_table_create(3, 5, one, &tab), MOCAP_OK);
+  ck_assert_int_eq(mocap_eval_track_from_table(tab, NULL, "y.tsv", &t, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "y.tsv:1: no 'time' column"));
+  mocap_table_destroy(&tab);
+  /* Channels: ORNT of tracked point "imu" with an n/a, a movement mask. */
+  char *dir = tu_mkdtemp(), *mot = tu_path(dir, "sub-x_tracksys-omc_motion.tsv");
+  char *chn = tu_path(dir, "sub-x_tracksys-omc_channels.tsv"), *js = tu_path(dir, "sub-x_tracksys-omc_motion.json");
+  ck_assert_int_eq(tu_write_file(js, "{\"SamplingFrequency\": 50}\n"), 0);
+  ck_assert_int_eq(tu_write_file(chn, "name\tcomponent\ttype\ttracked_point\tunits\n"
+                                      "w\tquat_w\tORNT\timu\tn/a\nx\tquat_x\tORNT\timu\tn/a\n"
+                                      "y\tquat_y\tORNT\timu\tn/a\nz\tquat_z\tORNT\timu\tn/a\n"
+                                      "movement\tn/a\tMISC\tn/a\tn/a\n"),
+                   0);
+  ck_assert_int_eq(tu_write_file(mot, "n/a\tn/a\tn/a\tn/a\t0\n1\t0\t0\t0\t1\n1\t0\t0\t0\tn/a\n"), 0);
+  mocap_channels *ch = NULL;
+  ck_assert_int_eq(mocap_channels_load(mot, &ch, &err), MOCAP_OK);
+  ck_assert_int_eq(mocap_eval_track_from_channels(ch, NULL, "movement", mot, &t, &err), MOCAP_OK);
+  ck_assert_str_eq(t->name, "imu");
+  ck_assert_double_eq(t->time[1], 0.02);
+  ck_assert(isnan(t->quat[0]) && t->quat[4] == 1.0);
+  ck_assert(t->mask[0] == 0 && t->mask[1] == 1 && t->mask[2] == 0);
+  mocap_eval_track_destroy(&t);
+  ck_assert_int_eq(mocap_eval_track_from_channels(ch, "imu", "moving", mot, &t, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "no channel 'moving' (the mask)"));
+  ck_assert_int_eq(mocap_eval_track_from_channels(ch, "box", NULL, mot, &t, &err), MOCAP_E_PARSE);
+  ck_assert_ptr_nonnull(strstr(err.msg, "tracked point 'box': no ORNT channel of component quat_w"));
+  ck_assert_ptr_null(t);
+  mocap_channels_destroy(&ch);
+  char cmd[4200];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  tu_run(cmd, NULL);
+  free(dir), free(mot), free(chn), free(js);
+}
+END_TEST
+
+/* Reads inclination.tsv: its header and one row for pelvis_imu. */
+static void read_inclination(const char *path, double *rmse, double *lag, size_t *n, size_t *n_masked) {
+  char *text = tu_read_file(path);
+  ck_assert_ptr_nonnull(text);
+  const char *head = "sensor\trmse_deg\tmean_deg\tmax_deg\tlag_s\trmse_lag0_deg\tn\tn_masked\tn_no_reference\tn_no_estimate\n";
+  ck_assert(strncmp(text, head, strlen(head)) == 0);
+  double mean, mx, r0;
+  ck_assert_int_eq(sscanf(text + strlen(head), "pelvis_imu %lf %lf %lf %lf %lf %zu %zu", rmse, &mean, &mx, lag, &r0, n,
+                          n_masked),
+                   7);
+  free(text);
+}
+
+/* mocap evaluate --inclination: the truth's sensor table against a
+ * Motion-BIDS reference made from it gives 0; its errors. */
+START_TEST(test_app_inclination) {
+  char *sen = sim_file("truth_sensors.tsv");
+  char dir[4200], cmd[20000], out[4300];
+  snprintf(dir, sizeof dir, "%s/sim/incl", g_dir);
+  /* Columns of truth_sensors.tsv: time, then per sensor px py pz qw qx qy qz vx vy vz. */
+  snprintf(cmd, sizeof cmd,
+           "mkdir -p %s && awk 'NR>1' %s | cut -f5-8 | awk -v OFS='\t' '{print $0, (NR > 50)}' "
+           "> %s/sub-x_tracksys-omc_motion.tsv && "
+           "printf '{\"SamplingFrequency\": 100}\\n' > %s/sub-x_tracksys-omc_motion.json",
+           dir, sen, dir, dir);
+  ck_assert_int_eq(tu_run(cmd, NULL), 0);
+  char chan[4300];
+  snprintf(chan, sizeof chan, "%s/sub-x_tracksys-omc_channels.tsv", dir);
+  ck_assert_int_eq(tu_write_file(chan, "name\tcomponent\ttype\ttracked_point\tunits\n"
+                                       "w\tquat_w\tORNT\tpelvis_imu\tn/a\nx\tquat_x\tORNT\tpelvis_imu\tn/a\n"
+                                       "y\tquat_y\tORNT\tpelvis_imu\tn/a\nz\tquat_z\tORNT\tpelvis_imu\tn/a\n"
+                                       "movement\tn/a\tMISC\tn/a\tn/a\n"),
+                   0);
+  snprintf(out, sizeof out, "%s/ev", dir);
+  app_expect(0, NULL, "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s -q",
+             sen, dir, out);
+  char p[4400];
+  snprintf(p, sizeof p, "%s/inclination.tsv", out);
+  double rmse, lag;
+  size_t n, n_masked;
+  read_inclination(p, &rmse, &lag, &n, &n_masked);
+  ck_assert_double_lt(rmse, 1e-6);
+  ck_assert_uint_eq(n_masked, 50);
+  snprintf(p, sizeof p, "%s/inclination_error.tsv", out);
+  ck_assert(tu_exists(p));
+  /* --mask none scores the first 50 rows too; --max-lag searches. */
+  app_expect(0, NULL,
+             "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s "
+             "--mask none --max-lag 0.02 --sensor pelvis_imu -q",
+             sen, dir, out);
+  snprintf(p, sizeof p, "%s/inclination.tsv", out);
+  read_inclination(p, &rmse, &lag, &n, &n_masked);
+  ck_assert_uint_eq(n_masked, 0);
+  ck_assert_double_lt(fabs(lag), 1e-3);
+  /* Errors. */
+  app_expect(1, "tracked point 'nosuch': no ORNT channel",
+             "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s --sensor nosuch",
+             sen, dir, out);
+  app_expect(1, "more than one orientation ('pelvis_imu', 'r_upper_leg_imu')",
+             "evaluate --inclination --estimate %s --reference %s --out %s", sen, sen, out);
+  app_expect(1, "no channel 'moving' (the mask)",
+             "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s "
+             "--sensor pelvis_imu --mask moving",
+             sen, dir, out);
+  app_expect(2, "--joints and --map do not apply to --inclination",
+             "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s --joints r_knee",
+             sen, dir, out);
+  app_expect(2, "--sensor and --mask need --inclination",
+             "evaluate --body lower_body --estimate %s --reference %s --out %s --sensor pelvis_imu", sen, sen, out);
+  app_expect(2, "--reference is required", "evaluate --inclination --estimate %s --out %s", sen, out);
+  free(sen);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("evaluate");
   TCase *tb = tcase_create("bvh");
@@ -883,7 +1146,13 @@ int main(void) {
   tcase_add_test(tc, test_eval_errors);
   tcase_add_test(tc, test_app_evaluate);
   tcase_add_test(tc, test_app_motion_bids_reference);
+  tcase_add_test(tc, test_app_inclination);
   suite_add_tcase(s, tc);
+  TCase *ti = tcase_create("inclination");
+  tcase_add_test(ti, test_inclination_angle);
+  tcase_add_test(ti, test_inclination_run);
+  tcase_add_test(ti, test_inclination_tracks);
+  suite_add_tcase(s, ti);
   TCase *tr = tcase_create("real");
   tcase_add_test(tr, test_real_mvn_vs_vicon);
   suite_add_tcase(s, tr);
