@@ -25,7 +25,7 @@
  * simulated sensor (it is better on most), deg. */
 #define TOL_OFFLINE_WORSE_DEG 0.05
 /* The single-sensor MAP's inclination RMSE on a simulated squat with a bias
- * step (measured 0.30 deg), deg. */
+ * step (measured 0.27 deg), deg. */
 #define TOL_SINGLE_MAP_DEG 0.5
 /* A bias measured at rest for 20 s (noise-free), rad/s. */
 #define TOL_REST_BIAS 1e-5

@@ -91,8 +91,10 @@ typedef enum mocap_free_sensor_mode {
   MOCAP_FREE_SENSOR_ON = 2
 } mocap_free_sensor_mode;
 
-#define MOCAP_ESTIMATOR_FREE_GYRO_RW (0.5 * 0.017453292519943295) /* rad/sqrt(s) */
-#define MOCAP_ESTIMATOR_FREE_MEAN_ACC_TAU 5.0                     /* s */
+/* Its defaults, chosen by measurement on the real BROAD trials and simulated
+ * single sensors (docs/model.md, "Single sensor": the rule and the grid). */
+#define MOCAP_ESTIMATOR_FREE_GYRO_RW (0.4 * 0.017453292519943295) /* rad/sqrt(s) */
+#define MOCAP_ESTIMATOR_FREE_MEAN_ACC_TAU 4.0                     /* s */
 #define MOCAP_ESTIMATOR_FREE_MEAN_ACC 0.1                         /* m/s^2 sqrt(s) */
 #define MOCAP_ESTIMATOR_FREE_MEAN_ACC_DYN 0.05                    /* m/s^2 / sqrt(s) */
 
