@@ -983,7 +983,7 @@ START_TEST(test_inclination_run) {
   mocap_eval_inclination_destroy(&r); /* NULL: a no-op */
   mocap_eval_track_destroy(&est);
   mocap_eval_track_destroy(&ref);
-  mocap_eval_track_destroy(&ref);
+  mocap_eval_track_destroy(&ref); /* NULLed: a no-op */
   free(path);
   char cmd[4200];
   snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);

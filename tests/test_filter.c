@@ -355,13 +355,12 @@ START_TEST(test_motion_bias) {
 }
 END_TEST
 
-/* The simulator's truth: one sensor of a squat and of a walk of the lower
- * body (MTw noise, a standing start, then motion). The offline variant is at
- * least as good as the online one, and both within bounds measured with a
- * margin (docs/filter.md has the numbers), the offline one no more than
- * TOL_OFFLINE_WORSE_DEG worse than the online one. A walk's curved path (a sustained
- * centripetal acceleration, docs/simulator.md) is the case a filter cannot
- * tell from a tilt: bounded, not small. */
+/* The simulator's truth: every sensor of a squat and of a walk of the lower
+ * body (MTw noise, a standing start, then motion). Both variants within
+ * bounds measured with a margin (docs/filter.md has the numbers), the offline
+ * one no more than TOL_OFFLINE_WORSE_DEG worse than the online one. A walk's
+ * curved path (a sustained centripetal acceleration, docs/simulator.md) is the
+ * case a filter cannot tell from a tilt: bounded, not small. */
 START_TEST(test_simulated) {
   char *model = tu_src("models/lower_body.json");
   mocap_body *body = NULL;
