@@ -98,12 +98,14 @@ START_TEST(test_lowpass) {
     ck_assert_double_eq_tol(y[1], -1.5, TOL_EXACT);
   }
   mocap__lowpass_reset(&lp);
-  double x = 1.0, y;
-  mocap__lowpass_step(&lp, &x, &y);
-  ck_assert_double_eq_tol(y, 1.0, TOL_EXACT);
-  x = 3.0;
-  mocap__lowpass_step(&lp, &x, &y);
-  ck_assert_double_eq_tol(y, 2.0, TOL_EXACT); /* the mean of 1 and 3 */
+  double x2[2] = {1.0, -1.0}, y2[2];
+  mocap__lowpass_step(&lp, x2, y2);
+  ck_assert_double_eq_tol(y2[0], 1.0, TOL_EXACT);
+  x2[0] = 3.0;
+  mocap__lowpass_step(&lp, x2, y2);
+  ck_assert_double_eq_tol(y2[0], 2.0, TOL_EXACT); /* the mean of 1 and 3 */
+  ck_assert_double_eq_tol(y2[1], -1.0, TOL_EXACT);
+  double x, y;
   /* A step after the warm-up: monotone rise (no more than Butterworth's 4 %
    * overshoot), half-way within a time of the order of tau. */
   mocap__lowpass_init(&lp, 1, tau, ts);
