@@ -53,6 +53,7 @@ set(MOCAP_SOURCES
   src/terms/joint.c
   src/terms/rel_ori.c
   src/terms/magnetometer.c
+  src/terms/acc_prior.c
   src/terms/rotation_error.c
   src/sim/rng.c
   src/sim/gait.c
@@ -68,6 +69,10 @@ set(MOCAP_SOURCES
   src/eval/anatomy.c
   src/eval/compare.c
   src/eval/evaluate.c
+  src/eval/inclination.c
+  src/filter/lowpass.c
+  src/filter/orientation_filter.c
+  src/filter/smoother.c
   src/calib/seel.c
   src/calib/calib.c
   src/calib/plausibility.c

@@ -26,6 +26,11 @@ mocap_estimator_options mocap_estimator_options_default(void) {
   o.init = MOCAP_INIT_KINEMATIC;
   o.detect = mocap_detect_options_default();
   o.noise = mocap_noise_default();
+  o.free_sensor.mode = MOCAP_FREE_SENSOR_AUTO;
+  o.free_sensor.gyro_rw = MOCAP_ESTIMATOR_FREE_GYRO_RW;
+  o.free_sensor.mean_acc_tau = MOCAP_ESTIMATOR_FREE_MEAN_ACC_TAU;
+  o.free_sensor.mean_acc = MOCAP_ESTIMATOR_FREE_MEAN_ACC;
+  o.free_sensor.mean_acc_dyn = MOCAP_ESTIMATOR_FREE_MEAN_ACC_DYN;
   return o;
 }
 
@@ -40,6 +45,16 @@ int mocap_estimator_options_validate(const mocap_estimator_options *o, mocap_err
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "unknown imu_input %d", (int)o->imu_input);
   if (o->self_calibration < MOCAP_SELFCAL_AUTO || o->self_calibration > MOCAP_SELFCAL_ROTATION_OFFSET)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "unknown self_calibration %d", (int)o->self_calibration);
+  const mocap_free_sensor_model *f = &o->free_sensor;
+  if (f->mode != MOCAP_FREE_SENSOR_AUTO && f->mode != MOCAP_FREE_SENSOR_OFF && f->mode != MOCAP_FREE_SENSOR_ON)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "unknown free_sensor.mode %d", (int)f->mode);
+  if (!(f->gyro_rw > 0) || !(f->mean_acc_tau > 0) || !(f->mean_acc > 0) || !(f->mean_acc_dyn > 0) ||
+      !isfinite(f->gyro_rw + f->mean_acc_tau + f->mean_acc + f->mean_acc_dyn))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
+                           "free_sensor: gyro_rw, mean_acc_tau, mean_acc and mean_acc_dyn must be positive");
+  if (!(o->acc_prior_sigma >= 0) || !isfinite(o->acc_prior_sigma))
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "acc_prior_sigma must be >= 0 m/s^2 (got %g)",
+                           o->acc_prior_sigma);
   int st = mocap_detect_options_validate(&o->detect, err);
   if (st) return st;
   return mocap_noise_validate(&o->noise, err);
@@ -178,6 +193,9 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
   if (e->ma_sensor < 0 && e->ns > 0) e->ma_sensor = 0;
   if (mocap_body_copy(body, &e->body) != MOCAP_OK) goto nomem;
   e->usage.self_calibration = mocap__est_selfcal_mode(body, opt.self_calibration);
+  /* A free sensor (estimator.h, docs/model.md "Single sensor"). */
+  e->free_sensor = opt.free_sensor.mode == MOCAP_FREE_SENSOR_ON ||
+                   (opt.free_sensor.mode == MOCAP_FREE_SENSOR_AUTO && e->nj == 0);
   /* 1. What the recording shows: still and stance phases, faults. */
   if ((st = mocap_detect_run(rec, body, &opt.detect, &e->det, err))) goto fail;
   /* 2. Initial biases, the pre-integration at them, first orientations. */

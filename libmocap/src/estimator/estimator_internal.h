@@ -61,6 +61,8 @@ struct mocap_estimator {
   mocap_term_vec_prior *cal_rprior; /* [ns] */
   mocap_term_magnetometer *mag;   /* [N][ns] when the magnetometer term is on */
   mocap_loss mag_loss;
+  int free_sensor;                /* the free-sensor model (a body without joints) */
+  mocap_term_acc_prior acc_prior; /* the optional per-step acceleration prior */
 };
 
 /* Block indices of the problem, filled in order by the builders. */

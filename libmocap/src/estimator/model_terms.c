@@ -85,6 +85,9 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
   const char *path = rec->path ? rec->path : "recording";
   const mocap_noise *nz = &e->opt.noise;
   const mocap_body *B = e->body;
+  /* A free sensor (estimator.h, docs/model.md "Single sensor"; our choice):
+   * the orientation random walk of its gyroscope's motion-induced errors. */
+  const double free_q2 = e->free_sensor ? e->opt.free_sensor.gyro_rw * e->opt.free_sensor.gyro_rw * e->T : 0.0;
   for (size_t s = 0; s < e->ns; ++s) {
     memcpy(e->ppos[s].offset, B->sensors[s].offset, sizeof e->ppos[s].offset);
     e->ppos[s].sigma = mocap__est_per_step(e, nz->placement_pos);
@@ -104,7 +107,7 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
       double Sig[81];
       memcpy(Sig, dt->iv->cov, sizeof Sig);
       for (int a = 0; a < 3; ++a) {
-        Sig[10 * a] += sq * sq;
+        Sig[10 * a] += sq * sq + free_q2;
         Sig[10 * (a + 3)] += sv * sv;
         Sig[10 * (a + 6)] += sp * sp;
       }
@@ -125,6 +128,11 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
   e->ma_dyn.T = e->T;
   e->ma_dyn.alpha = e->T / nz->mean_acc_tau;
   e->ma_dyn.sigma = mocap__est_per_interval(e, nz->mean_acc_dyn);
+  if (e->free_sensor) { /* its mean acceleration, as densities: the same at every rate (estimator.h) */
+    e->ma_dyn.alpha = e->T / e->opt.free_sensor.mean_acc_tau;
+    e->ma_dyn.sigma = e->opt.free_sensor.mean_acc_dyn * sqrt(e->T);
+    for (int a = 0; a < 3; ++a) e->ma_prior.sigma[a] = e->opt.free_sensor.mean_acc / sqrt(e->T);
+  }
   for (size_t j = 0; j < e->nseg; ++j) {
     mocap_quat_identity(e->rel[j].q_rel);
     e->rel[j].sigma = mocap__est_per_step(e, nz->rel_ori);

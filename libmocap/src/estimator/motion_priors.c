@@ -28,6 +28,8 @@ int mocap__est_prior_data(mocap_estimator *e, const mocap_recording *rec, mocap_
   vec_prior(&e->vstance, mocap__est_per_step(e, nz->stance_vel));
   mocap_quat_identity(e->zrate.q_rel);
   e->zrate.sigma = mocap__est_rate_interval(e, nz->still_rate);
+  e->acc_prior.T = e->T;
+  e->acc_prior.sigma = e->opt.acc_prior_sigma;
   const int mag_term = e->opt.use_magnetometer;
   if (mag_term && !rec->mag)
     return mocap_error_set(err, MOCAP_E_INVALID, rec->path ? rec->path : "recording", 0,
@@ -135,6 +137,13 @@ int mocap__est_add_priors(mocap_estimator *e, const mocap__est_blocks *b) {
       } else if (e->opt.use_stance && mocap_detect_in(&e->det->stance[s], k)) {
         ADD(mocap_problem_add_residual(P, mocap_term_vec_prior_eval, &e->vstance, 3, 1, bv, NULL));
         e->usage.stance_terms++;
+      }
+      if (e->opt.acc_prior_sigma > 0 && t + 1 < N) {
+        /* The per-step acceleration prior (docs/model.md, "Single sensor";
+         * off by default: measured, it did not beat the mean acceleration). */
+        const mocap_loss *lo = e->opt.acc_prior_loss.type == MOCAP_LOSS_NONE ? NULL : &e->opt.acc_prior_loss;
+        int b2[2] = {b->bv[t * ns + s], b->bv[(t + 1) * ns + s]};
+        ADD(mocap_problem_add_residual(P, mocap_term_acc_prior_eval, &e->acc_prior, 3, 2, b2, lo));
       }
       if (e->mag) {
         int b2[2] = {b->bq[t * ns + s], b->mf[s]};
