@@ -445,6 +445,11 @@ static int mock_step(void *impl, double *dx, double *nu) {
   (void)impl, (void)dx, (void)nu;
   return MOCAP_OK;
 }
+static int mock_model(const void *impl, const double *dx, const double *nu, double *gdx, double *nuc) {
+  (void)impl, (void)dx, (void)nu;
+  *gdx = -1.0, *nuc = 0.0;
+  return MOCAP_OK;
+}
 static void mock_stats(const void *impl, mocap__backend_stats *o) {
   (void)impl;
   memset(o, 0, sizeof *o);
@@ -452,8 +457,8 @@ static void mock_stats(const void *impl, mocap__backend_stats *o) {
   o->stages_damped = 3;
 }
 static void mock_destroy(void *impl) { (void)impl; }
-static const mocap__backend_ops mock_ops = {"mock", mock_set_multipliers, mock_factor, mock_pd_norm,
-                                            mock_step, mock_stats,        mock_destroy};
+static const mocap__backend_ops mock_ops = {"mock",    mock_set_multipliers, mock_factor, mock_pd_norm,
+                                            mock_step, mock_model,           mock_stats,  mock_destroy};
 
 /* A policy for the options o and n constraint terms. */
 static mocap__policy policy_of(const mocap_gn_options *o, size_t n) {

@@ -360,6 +360,8 @@ END_TEST
  * path). Every stage of these bodies is a tree. The factorisation times are
  * printed for information. */
 #define TOL_TREE 1e-10
+/* The KKT tree against CHOLMOD, relative to the largest entry (test_gn's TOL_BACKENDS). */
+#define TOL_BACKENDS 1e-6
 /* The KKT tree elimination (constraints eliminated node by node, not
  * through the dense M) rounds differently: measured 3e-10 relative on these
  * problems, where the dense path and CHOLMOD agree to 2e-10 - 2e-9. */
@@ -368,11 +370,33 @@ END_TEST
  * problem has the still phases' zero-rate priors and the tight heading gauge
  * (docs/model.md): the range the dense path and CHOLMOD agree in. */
 #define TOL_TREE_KKT_NU 3e-9
-static void tree_vs_dense(const char *model, double duration, double opt_rate, unsigned seed) {
-  mocap_estimator *e = body_estimator(model, duration, opt_rate, seed);
+/* A simulated walk's estimator with the self-calibration mode sc. */
+static mocap_estimator *selfcal_estimator(const char *model, double duration, double opt_rate, unsigned seed,
+                                          mocap_selfcal sc) {
+  char *path = tu_src(model);
+  mocap_body *body = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
+  free(path);
+  mocap_sim_options so = mocap_sim_options_default();
+  so.duration_s = duration, so.imu_rate_hz = 60.0, so.noise = MOCAP_SIM_NOISE_MTW, so.seed = seed;
+  mocap_sim_result *res = NULL;
+  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_estimator_options eo = mocap_estimator_options_default();
+  eo.rate_hz = opt_rate, eo.self_calibration = sc;
+  mocap_estimator *e = NULL;
+  ck_assert_msg(mocap_estimator_create(body, res->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_sim_destroy(&res);
+  mocap_body_destroy(&body);
+  return e;
+}
+
+static void tree_vs_dense(const char *model, double duration, double opt_rate, unsigned seed, mocap_selfcal sc) {
+  mocap_estimator *e = selfcal_estimator(model, duration, opt_rate, seed, sc);
   mocap_problem *p = mocap_estimator_problem(e);
   mocap__layout L;
   ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__backend *chol = chol_new(p, &L);
   mocap__backend *dn = ric_new(p, &L, MOCAP_GN_RICCATI_FACTOR_BUDGET, MOCAP__RICCATI_LOCAL_DENSE);
   mocap__backend *rs = ric_new(p, &L, MOCAP_GN_RICCATI_FACTOR_BUDGET, MOCAP__RICCATI_LOCAL_TREE_RS);
   mocap__backend *tr = ric_new(p, &L, MOCAP_GN_RICCATI_FACTOR_BUDGET, MOCAP__RICCATI_LOCAL_TREE), *trc;
@@ -396,9 +420,11 @@ static void tree_vs_dense(const char *model, double duration, double opt_rate, u
   double *nut = calloc(nc + 1, sizeof *nut);
   double td = 0.0, tt = 0.0, trs = 0.0;
   double *dx3 = calloc(nv, sizeof *dx3), *nu3 = calloc(nc + 1, sizeof *nu3);
+  double *dx4 = calloc(nv, sizeof *dx4), *nu4 = calloc(nc + 1, sizeof *nu4);
   for (int it = 0; it < 3; ++it) {
     const double reg = 1e-9;
-    double c0, v0, c1, v1, c2, v2, pd0, pd1, pd2;
+    double c0, v0, c1, v1, c2, v2, pd0, pd1, pd2, c4, v4;
+    ck_assert_int_eq(mocap__backend_solve(chol, reg, dx4, nu4, &c4, &v4), MOCAP_OK);
     double a = now();
     ck_assert_int_eq(mocap__backend_factor(dn, reg, NULL, &c0, &v0), MOCAP_OK);
     double b = now();
@@ -417,22 +443,28 @@ static void tree_vs_dense(const char *model, double duration, double opt_rate, u
     ck_assert_int_eq(mocap__backend_step(dn, dx0, nu0), MOCAP_OK);
     ck_assert_int_eq(mocap__backend_step(tr, dx1, nu1), MOCAP_OK);
     ck_assert_int_eq(mocap__backend_step(trc, dx2, nu2), MOCAP_OK);
-    double mx = 0, mn = 0, md = 0, mdn = 0, mdc = 0, mdnc = 0, mdr = 0, mdnr = 0;
+    double mx = 0, mn = 0, md = 0, mdn = 0, mdc = 0, mdnc = 0, mdr = 0, mdnr = 0, mdh = 0, mdnh = 0;
     for (size_t i = 0; i < nv; ++i) {
       mx = fmax(mx, fabs(dx0[i]));
       md = fmax(md, fabs(dx1[i] - dx0[i]));
       mdc = fmax(mdc, fabs(dx2[i] - dx1[i]));
       mdr = fmax(mdr, fabs(dx3[i] - dx0[i]));
+      mdh = fmax(mdh, fabs(dx4[i] - dx1[i]));
     }
     for (size_t i = 0; i < nc; ++i) {
       mn = fmax(mn, fabs(nu0[i]));
       mdn = fmax(mdn, fabs(nu1[i] - nu0[i]));
       mdnc = fmax(mdnc, fabs(nu2[i] - nu1[i]));
       mdnr = fmax(mdnr, fabs(nu3[i] - nu0[i]));
+      mdnh = fmax(mdnh, fabs(nu4[i] - nu1[i]));
     }
-    printf("%s vs dense, step %d: |dx| %.3e, |nu| %.3e; range-space tree diff %.3e, %.3e; KKT tree diff %.3e, %.3e; "
-           "chunked KKT tree diff %.3e, %.3e\n",
-           model, it, mx, mn, mdr, mdnr, md, mdn, mdc, mdnc);
+    printf("%s%s vs dense, step %d: |dx| %.3e, |nu| %.3e; range-space tree diff %.3e, %.3e; KKT tree diff %.3e, %.3e; "
+           "chunked KKT tree diff %.3e, %.3e; CHOLMOD vs KKT tree %.3e, %.3e\n",
+           model, sc == MOCAP_SELFCAL_FIXED ? "" : " (self-calibration)", it, mx, mn, mdr, mdnr, md, mdn, mdc, mdnc, mdh,
+           mdnh);
+    ck_assert_double_le(mdh, TOL_BACKENDS * fmax(1.0, mx));
+    ck_assert_double_le(mdnh, TOL_BACKENDS * fmax(1.0, mn));
+    ck_assert_double_eq_tol(c4, c1, 1e-9 * fmax(1.0, c1));
     ck_assert_double_gt(mx, 0.0);
     ck_assert_double_le(mdr, TOL_TREE * fmax(1.0, mx));
     ck_assert_double_le(mdnr, TOL_TREE * fmax(1.0, mn));
@@ -458,14 +490,26 @@ static void tree_vs_dense(const char *model, double duration, double opt_rate, u
   mocap__backend_destroy(&tr);
   mocap__backend_destroy(&trc);
   mocap__backend_destroy(&rs);
-  free(dx3), free(nu3);
+  free(dx3), free(nu3), free(dx4), free(nu4);
+  mocap__backend_destroy(&chol);
   mocap__layout_free(&L);
   mocap_estimator_destroy(&e);
 }
 
 START_TEST(test_riccati_tree_matches_dense) {
-  tree_vs_dense("models/full_body.json", 3.0, 30.0, 3);
-  tree_vs_dense("models/lower_body.json", 3.0, 20.0, 4);
+  tree_vs_dense("models/full_body.json", 3.0, 30.0, 3, MOCAP_SELFCAL_FIXED);
+  tree_vs_dense("models/lower_body.json", 3.0, 20.0, 4, MOCAP_SELFCAL_FIXED);
+}
+END_TEST
+
+/* Self-calibration puts each sensor's rotation and offset in the border,
+ * in terms with its segment: every stage's local blocks meet the border
+ * (H_lb). The KKT tree carries those columns as it carries the coupled ones
+ * (local_kkt.c), so every stage keeps it: the same step as the dense path,
+ * the range-space tree, the chunked KKT tree and CHOLMOD, as above. */
+START_TEST(test_riccati_tree_border_selfcal) {
+  tree_vs_dense("models/full_body.json", 3.0, 30.0, 3, MOCAP_SELFCAL_ROTATION_OFFSET);
+  tree_vs_dense("models/lower_body.json", 3.0, 20.0, 4, MOCAP_SELFCAL_ROTATION);
 }
 END_TEST
 
@@ -545,7 +589,7 @@ START_TEST(test_riccati_tree_fallback_and_border) {
   const int S = chunk_of(tr);
   int nkkt = 0;
   ck_assert_int_eq(tree_of(tr, &nkkt), S - 1);
-  ck_assert_int_eq(nkkt, S - 2); /* t2 has a border block: the range-space tree */
+  ck_assert_int_eq(nkkt, S - 1); /* t2 has a border block, which the KKT tree carries */
   size_t nv = L.n_var, nc = L.n_con;
   double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
   double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
@@ -566,7 +610,7 @@ START_TEST(test_riccati_tree_fallback_and_border) {
     printf("fallback and border, step %d: |dx| %.3e tree-dense %.3e cholmod-tree %.3e, |nu| %.3e tree-dense %.3e\n", it,
            mx, md, mdc, mn, mdn);
     ck_assert_int_eq(tree_of(tr, &nkkt), S - 1);
-    ck_assert_int_eq(nkkt, S - 3); /* and t3 switched to it */
+    ck_assert_int_eq(nkkt, S - 2); /* t3 switched to the range-space tree */
     ck_assert_double_gt(fabs(dx1[L.var_off[gb]]), 0.0);
     ck_assert_double_le(md, TOL_TREE_KKT * fmax(1.0, mx));
     ck_assert_double_le(mdn, TOL_TREE_KKT_NU * fmax(1.0, mn));
@@ -593,6 +637,7 @@ int main(void) {
   tcase_add_test(tr, test_riccati_chunks_curvature);
   tcase_add_test(tr, test_riccati_unsensed_segments);
   tcase_add_test(tr, test_riccati_tree_matches_dense);
+  tcase_add_test(tr, test_riccati_tree_border_selfcal);
   tcase_add_test(tr, test_riccati_tree_fallback_and_border);
   suite_add_tcase(s, tr);
   return tu_run_suite(s);

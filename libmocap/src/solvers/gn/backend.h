@@ -25,6 +25,11 @@
  *   pd_norm(nu)      |(J^T r + A^T nu, c)| at the point of the last factor
  *   step(dx, nu)     the solution with the last factorisation, once per
  *                    factorisation
+ *   model(dx, nu)    g^T dx and nu^T c with the gradient g = J^T r of the
+ *                    cost and the constraint values c at the point of the
+ *                    last factorisation made without an override (what the
+ *                    merit function's model needs, gn.c); valid until the
+ *                    next factor, also after step
  *   stats            times, bytes, what the last factorisation did
  *   destroy          frees; accepts NULL
  *
@@ -106,6 +111,7 @@ typedef struct mocap__backend_stats {
   int stages_damped;           /* stages of the last factorisation damped on their own (stage_pivot) */
   double max_stage_damping;    /* ... and the largest of those dampings */
   mocap__pivot_failure failure; /* of the last factorisation, when it returned MOCAP_SINGULAR */
+  double con_sq;               /* |c|^2 at the last factorisation's point (of the override when it had one) */
 } mocap__backend_stats;
 
 typedef struct mocap__backend_ops {
@@ -114,6 +120,7 @@ typedef struct mocap__backend_ops {
   int (*factor)(void *impl, double reg, const double *r_override, double *cost, double *max_violation);
   int (*pd_norm)(void *impl, const double *nu, double *pd);
   int (*step)(void *impl, double *dx, double *nu);
+  int (*model)(const void *impl, const double *dx, const double *nu, double *gdx, double *nuc);
   void (*stats)(const void *impl, mocap__backend_stats *out);
   void (*destroy)(void *impl);
 } mocap__backend_ops;
@@ -145,6 +152,10 @@ static inline int mocap__backend_pd_norm(mocap__backend *be, const double *nu, d
 }
 static inline int mocap__backend_step(mocap__backend *be, double *dx, double *nu) {
   return be->ops->step(be->impl, dx, nu);
+}
+static inline int mocap__backend_model(const mocap__backend *be, const double *dx, const double *nu, double *gdx,
+                                       double *nuc) {
+  return be->ops->model(be->impl, dx, nu, gdx, nuc);
 }
 static inline void mocap__backend_stats_of(const mocap__backend *be, mocap__backend_stats *out) {
   be->ops->stats(be->impl, out);

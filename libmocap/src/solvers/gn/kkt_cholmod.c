@@ -442,9 +442,21 @@ static int kkt_pd_norm(void *impl, const double *nu, double *pd) {
   return mocap__pd_norm_terms(k->p, k->L, nu, k->grad, k->pscratch, pd, NULL, NULL);
 }
 
+/* g^T dx and nu^T c from the right-hand side -[g; c] (kept for the
+ * refinement). */
+static int kkt_model(const void *impl, const double *dx, const double *nu, double *gdx, double *nuc) {
+  const mocap__kkt_cholmod *k = impl;
+  double a = 0.0, b = 0.0;
+  for (size_t j = 0; j < k->n_var; ++j) a -= k->rhs[j] * dx[j];
+  for (size_t j = 0; j < k->n_con; ++j) b -= k->rhs[k->n_var + j] * nu[j];
+  *gdx = a, *nuc = b;
+  return isfinite(a) && isfinite(b) ? MOCAP_OK : MOCAP_NAN;
+}
+
 static void kkt_stats(const void *impl, mocap__backend_stats *o) {
   const mocap__kkt_cholmod *k = impl;
   memset(o, 0, sizeof *o);
+  for (size_t j = 0; j < k->n_con; ++j) o->con_sq += k->rhs[k->n_var + j] * k->rhs[k->n_var + j];
   o->assemble_s = k->t_asm;
   o->linear_s = k->t_lin;
   o->curvature_terms = mocap__curv_gate_added(k->gate);
@@ -452,5 +464,5 @@ static void kkt_stats(const void *impl, mocap__backend_stats *o) {
 }
 
 static const mocap__backend_ops kkt_ops = {"cholmod", kkt_set_multipliers, kkt_factor, kkt_pd_norm, kkt_step,
-                                           kkt_stats, kkt_destroy};
+                                           kkt_model, kkt_stats,           kkt_destroy};
 

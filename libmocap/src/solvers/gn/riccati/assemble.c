@@ -131,6 +131,7 @@ int mocap__ric_acc_constraint(ric_t *k, size_t n, double *viol) {
     s->c[row0 + a] = r[a];
     if (!(fabs(r[a]) <= *viol)) *viol = fabs(r[a]);
   }
+  if (!k->recompute) memcpy(k->cval + k->L->con_off[n], r, (size_t)t->n_res * sizeof *r);
   for (int i = 0; i < t->n_blocks; ++i) {
     const ric_slot *si = &k->slot[bl[i]];
     if (si->kind == RIC_CONST) continue;

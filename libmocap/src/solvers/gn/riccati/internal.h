@@ -86,10 +86,17 @@ typedef struct ric_stage {
 #define TN_VHI(s) ((s)->tn + 5 * (s)->nn + 1)
 #define TN_OLO(s) ((s)->tn + 6 * (s)->nn + 1)
 #define TN_OHI(s) ((s)->tn + 7 * (s)->nn + 1)
+#define TN_BLO(s) ((s)->tn + 8 * (s)->nn + 1)
+#define TN_BHI(s) ((s)->tn + 9 * (s)->nn + 1)
 
 /* Stage t's slot of the compact store: the factors packed (lower triangles
  * by columns), C_t by its column ranges, the rest dense; for a tree stage
  * L_ll, W and V node by node (the variant's store). */
+/* Whether stage s's store keeps H_lb's eliminated columns dense (Wb): the
+ * dense and range-space variants do; the KKT tree keeps them node by node
+ * with its W. */
+static inline int mocap__ric_keeps_wb(const ric_stage *s) { return s->has_lb && s->variant != RIC_TREE_KKT; }
+
 typedef struct ric_store {
   double *Lx, *Cc, *E, *y, *Ll, *W, *Wb, *V, *M, *yl, *c;
 } ric_store;
@@ -119,7 +126,10 @@ struct mocap__kkt_riccati {
    * one term's evaluation. */
   double *scratch, *tmp_vec, *tmp_lx, *tmp_c, *tmp_schur;
   double *xsol, *lsol, *nusol; /* per stage: x, local and multiplier solutions */
-  double *glo;                 /* per stage: the assembled -g_l (for pd_norm) */
+  double *glo;                 /* per stage: the assembled -g_l (for pd_norm and model) */
+  double *gxo;                 /* per stage: the assembled -g_x (model), at xoff */
+  double *cval;                /* n_con: the constraint values in layout order (model) */
+  double con_sq;               /* |c|^2 at the last factorisation's point */
   double *gbf;                 /* border right-hand side: the forward sweep's updates */
   size_t *xoff;                /* per stage: offset of x_t in xsol */
   /* The compact store of what the backward sweep needs: chunk slots of

@@ -159,7 +159,7 @@ static void store_stage(ric_t *k, int t) {
   memcpy(o.E, s->Hxb, nx * nb * sizeof *o.E);
   memcpy(o.y, s->gx, nx * sizeof *o.y);
   mocap__ric_local(s->variant)->store(k, s, &o);
-  if (s->has_lb) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
+  if (mocap__ric_keeps_wb(s)) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
   memcpy(o.yl, s->gl, nl * sizeof *o.yl);
   memcpy(o.c, s->c, nc * sizeof *o.c);
 }
@@ -222,11 +222,13 @@ static int sweep(ric_t *k, int t0, int t1, double *c_sum, double *v_max, double 
       if ((st = mocap__ric_acc_constraint(k, (size_t)k->con_order[n], v_max))) return st;
     ric_stage *s = &k->stage[t];
     if (!k->recompute) {
-      double sq = 0.0;
+      double sq = 0.0, csq = 0.0;
       for (int i = 0; i < s->nx; ++i) sq += s->gx[i] * s->gx[i];
-      for (int i = 0; i < s->nc; ++i) sq += s->c[i] * s->c[i];
-      k->pd_sq += sq;
+      for (int i = 0; i < s->nc; ++i) csq += s->c[i] * s->c[i];
+      k->pd_sq += sq + csq;
+      k->con_sq += csq;
       memcpy(k->glo + s->goff, s->gl, (size_t)s->nl * sizeof *s->gl);
+      memcpy(k->gxo + k->xoff[t], s->gx, (size_t)s->nx * sizeof *s->gx);
     }
     double tf = now_s();
     st = factor_stage(k, t, k->reg);
@@ -360,6 +362,7 @@ static int factor_sweep(ric_t *k, double reg, double *c_sum, double *v_max, doub
   k->recompute = 0;
   k->reg = reg;
   k->pd_sq = 0.0;
+  k->con_sq = 0.0;
   k->stage_damped = 0;
   k->stage_damping_max = 0.0;
   k->failure = (mocap__pivot_failure){-1, MOCAP__PIVOT_NONE};
@@ -432,6 +435,26 @@ static int ric_step(void *impl, double *dx, double *nu) {
   return st;
 }
 
+/* g^T dx and nu^T c from the assembled right-hand sides kept by the sweep
+ * (gxo, glo and gb hold -g). */
+static int ric_model(const void *impl, const double *dx, const double *nu, double *gdx, double *nuc) {
+  const ric_t *k = impl;
+  const mocap_problem *p = k->p;
+  double a = 0.0, b = 0.0;
+  for (size_t i = 0; i < p->n_blocks; ++i) {
+    const ric_slot *sl = &k->slot[i];
+    if (sl->kind == RIC_CONST) continue;
+    const double *g = sl->kind == RIC_B ? k->gb + sl->off
+                      : sl->kind == RIC_X ? k->gxo + k->xoff[sl->stage] + sl->off
+                                        : k->glo + k->stage[sl->stage].goff + sl->off;
+    const double *d = dx + k->L->var_off[i];
+    for (int j = 0; j < sl->size; ++j) a -= g[j] * d[j];
+  }
+  for (size_t i = 0; i < k->L->n_con; ++i) b += nu[i] * k->cval[i];
+  *gdx = a, *nuc = b;
+  return isfinite(a) && isfinite(b) ? MOCAP_OK : MOCAP_NAN;
+}
+
 static void ric_stats(const void *impl, mocap__backend_stats *o) {
   const ric_t *k = impl;
   o->assemble_s = k->t_asm;
@@ -441,10 +464,11 @@ static void ric_stats(const void *impl, mocap__backend_stats *o) {
   o->stages_damped = k->stage_damped;
   o->max_stage_damping = k->stage_damping_max;
   o->failure = k->failure;
+  o->con_sq = k->con_sq;
 }
 
 const mocap__backend_ops mocap__ric_ops = {"riccati", ric_set_multipliers, ric_factor, ric_pd_norm,
-                                           ric_step,  ric_stats,          mocap__ric_destroy};
+                                           ric_step,  ric_model,          ric_stats, mocap__ric_destroy};
 
 mocap__kkt_riccati *mocap__riccati_of(const mocap__backend *be) {
   return be && be->ops == &mocap__ric_ops ? be->impl : NULL;

@@ -47,7 +47,7 @@ ric_store mocap__ric_store_of(const ric_t *k, int t) {
   o.y = q, q += nx;
   o.Ll = q, q += s->sLl;
   o.W = q, q += s->sW;
-  o.Wb = q, q += s->has_lb ? nl * nb : 0;
+  o.Wb = q, q += mocap__ric_keeps_wb(s) ? nl * nb : 0;
   o.V = q, q += s->sV;
   o.M = q, q += s->sM;
   o.yl = q, q += nl;
@@ -57,8 +57,8 @@ ric_store mocap__ric_store_of(const ric_t *k, int t) {
 
 size_t mocap__ric_store_size(const ric_stage *s, size_t nb) {
   const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
-  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + s->sLl + s->sW + (s->has_lb ? nl * nb : 0) + s->sV +
-         s->sM + nl + nc;
+  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + s->sLl + s->sW + (mocap__ric_keeps_wb(s) ? nl * nb : 0) +
+         s->sV + s->sM + nl + nc;
 }
 
 /* Points stage t's blocks into its working buffer (t mod n_work), in the
@@ -91,7 +91,7 @@ void mocap__ric_destroy(void *impl) {
                   k->db,        k->work_mpool, k->work_rpool, k->scratch, k->tmp_vec,    k->tmp_lx,
                   k->tmp_c,     k->tmp_schur, k->xsol,     k->lsol,       k->nusol,      k->glo,
                   k->gbf,       k->ckpt,      k->store,    k->cpat_pool,  k->wpat_pool,  k->node_pool,
-                  k->xoff};
+                  k->xoff,      k->gxo,       k->cval};
   for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
   free(k);
 }
@@ -405,8 +405,10 @@ static size_t store_slot_len(ric_t *k) {
     ric_stage *s = &k->stage[t];
     size_t z = 0;
     if (s->variant == RIC_TREE_KKT) {
+      s->variant = RIC_TREE_RS;
       mocap__ric_local(RIC_TREE_RS)->store_sizes(s);
       z = mocap__ric_store_size(s, nb);
+      s->variant = RIC_TREE_KKT;
     }
     mocap__ric_local(s->variant)->store_sizes(s);
     if (mocap__ric_store_size(s, nb) > z) z = mocap__ric_store_size(s, nb);
@@ -452,6 +454,8 @@ static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
   k->xsol = mocap__alloc_large((d->nxsum + 1) * sizeof *k->xsol);
   k->lsol = mocap__alloc_large((nlsum + 1) * sizeof *k->lsol);
   k->glo = mocap__alloc_large((nlsum + 1) * sizeof *k->glo);
+  k->gxo = mocap__alloc_large((d->nxsum + 1) * sizeof *k->gxo);
+  k->cval = malloc((k->L->n_con + 1) * sizeof *k->cval);
   k->nusol = mocap__alloc_large((ncsum + 1) * sizeof *k->nusol);
   k->Hbb = malloc((nb * nb + 1) * sizeof *k->Hbb);
   k->gb = malloc((nb + 1) * sizeof *k->gb);
@@ -471,7 +475,7 @@ static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
   k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
   k->nucur = malloc((k->L->n_con + 1) * sizeof *k->nucur);
   if (!k->store || !k->work_mpool || !k->work_rpool || !k->ckpt || !k->xoff || !k->xsol || !k->lsol || !k->glo ||
-      !k->nusol || !k->Hbb || !k->gb || !k->gbf || !k->db || !k->tmp_lx || !k->tmp_c || !k->tmp_schur ||
+      !k->gxo || !k->cval || !k->nusol || !k->Hbb || !k->gb || !k->gbf || !k->db || !k->tmp_lx || !k->tmp_c || !k->tmp_schur ||
       !k->tmp_vec || !k->scratch || !k->nucur)
     return MOCAP_E_NOMEM;
   size_t xo = 0;
@@ -480,7 +484,7 @@ static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
     xo += (size_t)k->stage[t].nx;
   }
   k->xoff[S] = xo;
-  k->bytes = (k->mlen + k->rlen + (size_t)k->chunk * sbuf + nck * k->ck_len + d->nxsum + 2 * nlsum + ncsum + nb * nb +
+  k->bytes = (k->mlen + k->rlen + (size_t)k->chunk * sbuf + nck * k->ck_len + 2 * d->nxsum + 2 * nlsum + ncsum + k->L->n_con + nb * nb +
               3 * nb + tsz + max_nc * (max_nlx + nb) + ntmp + max_term) * sizeof(double) +
              (d->n_lx + 2 * d->nxsum + k->node_len) * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
   return MOCAP_OK;

@@ -258,13 +258,13 @@ static void tree_cached(tree_ws *w, int nbl) {
 
 /* A stage's node arrays: off[nn+1], par, wlo, whi, vlo, vhi, olo, ohi. */
 typedef struct {
-  int nn, *off, *par, *wlo, *whi, *vlo, *vhi, *olo, *ohi;
+  int nn, *off, *par, *wlo, *whi, *vlo, *vhi, *olo, *ohi, *blo, *bhi;
 } tree_nodes;
 
 static tree_nodes nodes_at(int *arr, int nn) {
   tree_nodes n;
   n.nn = nn, n.off = arr, n.par = arr + nn + 1, n.wlo = n.par + nn, n.whi = n.wlo + nn, n.vlo = n.whi + nn;
-  n.vhi = n.vlo + nn, n.olo = n.vhi + nn, n.ohi = n.olo + nn;
+  n.vhi = n.vlo + nn, n.olo = n.vhi + nn, n.ohi = n.olo + nn, n.blo = n.ohi + nn, n.bhi = n.blo + nn;
   return n;
 }
 
@@ -368,9 +368,29 @@ static void layout_columns(ric_t *k, tree_ws *w, int t, const tree_nodes *nd) {
       }
     }
   }
+  /* The border columns of H_lb (in the border's order) each node's subtree
+   * meets: a range, from the first to the last (the KKT tree carries them
+   * as it carries the compressed columns, local_kkt.c). */
+  for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n) {
+    const mocap__term *tm = &p->res[k->res_order[n]];
+    const int *bl = mocap__term_blocks(p, tm);
+    for (int i = 0; i < tm->n_blocks; ++i) {
+      const ric_slot *si = &k->slot[bl[i]];
+      if (si->kind != RIC_B) continue;
+      for (int j = 0; j < tm->n_blocks; ++j) {
+        const ric_slot *sj = &k->slot[bl[j]];
+        if (sj->kind != RIC_L || sj->stage != t) continue;
+        for (int b = w->c_node[w->rank[bl[j]]]; b >= 0; b = nd->par[b]) {
+          if (si->off < nd->blo[b]) nd->blo[b] = si->off;
+          if (si->off + si->size > nd->bhi[b]) nd->bhi[b] = si->off + si->size;
+        }
+      }
+    }
+  }
   for (int a = 0; a < nn; ++a) {
     if (nd->wlo[a] >= nd->whi[a]) nd->wlo[a] = nd->whi[a] = 0;
     if (nd->vlo[a] >= nd->vhi[a]) nd->vlo[a] = nd->vhi[a] = 0;
+    if (nd->blo[a] >= nd->bhi[a]) nd->blo[a] = nd->bhi[a] = 0;
   }
 }
 
@@ -407,7 +427,7 @@ static int tree_stage(ric_t *k, tree_ws *w, int t, mocap__riccati_local mode) {
   tree_cached(w, tree_pattern(k, w, t));
   int ok = w->c_ok, reserved = 0;
   const int nn = w->c_nn;
-  const size_t need = 8 * (size_t)nn + 1;
+  const size_t need = 10 * (size_t)nn + 1;
   tree_nodes nd;
   if (ok) {
     long o = tree_push(w, NULL, need); /* reserve; filled below */
@@ -416,7 +436,8 @@ static int tree_stage(ric_t *k, tree_ws *w, int t, mocap__riccati_local mode) {
     reserved = 1;
     nd = nodes_at(w->tn + s->tno, nn);
     memcpy(nd.par, w->c_par, (size_t)nn * sizeof(int));
-    for (int a = 0; a < nn; ++a) nd.wlo[a] = nd.vlo[a] = nd.olo[a] = INT_MAX, nd.whi[a] = nd.vhi[a] = nd.ohi[a] = 0;
+    for (int a = 0; a < nn; ++a)
+      nd.wlo[a] = nd.vlo[a] = nd.olo[a] = nd.blo[a] = INT_MAX, nd.whi[a] = nd.vhi[a] = nd.ohi[a] = nd.bhi[a] = 0;
     layout_blocks(k, w, t, &nd);
     ok = layout_rows(k, w, t, &nd);
   }
@@ -433,7 +454,7 @@ static int tree_stage(ric_t *k, tree_ws *w, int t, mocap__riccati_local mode) {
     }
     s->variant = RIC_TREE_RS;
     s->nn = nn;
-    if (mode != MOCAP__RICCATI_LOCAL_TREE_RS && !s->has_lb && s->nc > 0) {
+    if (mode != MOCAP__RICCATI_LOCAL_TREE_RS && s->nc > 0) {
       /* The KKT tree elimination (local_kkt.c) needs at most as many own
        * constraint rows per node as the node has coordinates. */
       int kkt = 1;
