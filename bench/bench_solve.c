@@ -65,9 +65,9 @@ static int g_verbose = 0;
 /* --verbose: one line per Gauss-Newton iteration on stderr. */
 static int print_iteration(void *user, const mocap_gn_iteration *it) {
   (void)user;
-  fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  damped stages %d  %.1f s\n", it->iteration,
+  fprintf(stderr, "  iter %3d  cost %.9e  max |c| %.3e m  step %.3e  s %.3g  mu %.0e%s  fact %d  %.1f s\n", it->iteration,
           it->cost, it->max_violation, it->step_norm, it->step_size, it->damping, it->curvature ? " +curv" : "",
-          it->factorisations, it->stages_damped, it->time_s);
+          it->factorisations, it->time_s);
   return 0;
 }
 static double g_mem_limit_gb = 12.0;

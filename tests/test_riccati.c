@@ -1,6 +1,6 @@
 /* test_riccati.c: the structured (Riccati) back end of the Gauss-Newton
- * solver (solvers/gn/riccati/, through backend.h): its damping of a single
- * stage, its chunked mode (checkpoints and re-factorisation when the stages
+ * solver (solvers/gn/riccati/, through backend.h): where a singular
+ * factorisation fails, its chunked mode (checkpoints and re-factorisation when the stages
  * exceed its memory budget) against its all-in-memory mode and against
  * CHOLMOD, the constraint curvature, the augmented-Lagrangian term for
  * segments without a sensor, and the local elimination along the kinematic
@@ -53,14 +53,6 @@ static size_t bytes_of(const mocap__backend *b) {
   return s.bytes;
 }
 
-/* The stages of the last factorisation damped on their own, and the largest such damping. */
-static void stage_damping_of(const mocap__backend *b, int *stages, double *delta) {
-  mocap__backend_stats s;
-  mocap__backend_stats_of(b, &s);
-  *stages = s.stages_damped;
-  *delta = s.max_stage_damping;
-}
-
 static double now(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -68,11 +60,11 @@ static double now(void) {
 }
 
 /* A stage whose coupled block is singular (a block y_2 seen by one rank-1
- * term only, and no damping): the Riccati back end damps that stage alone
- * (the stage_pivot hook of backend.h, the policy's rule) instead of failing, reports it, and gives the step of the
- * system damped there: on the x blocks the same, to round-off, as with the
- * damping on every stage (the other stages are well determined). */
-START_TEST(test_riccati_stage_damping) {
+ * term only, and no damping): the factorisation fails and says where (the
+ * solver then raises its damping, policy.c); with a damping it succeeds, and
+ * the step on the x blocks is that of a larger damping, to round-off (the
+ * other stages are well determined). */
+START_TEST(test_riccati_singular_stage) {
   const int S = 6;
   int x[6], y;
   tprob *tp = tp_singular_stage(21, S, x, &y);
@@ -81,17 +73,15 @@ START_TEST(test_riccati_stage_damping) {
   ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
   mocap__backend *k = ric_default(p, &L);
   double *dx0 = calloc(L.n_var + 1, sizeof *dx0), *dx1 = calloc(L.n_var + 1, sizeof *dx1), nu[1], c, v;
-  int stages = -1;
-  double delta = -1.0;
-  ck_assert_int_eq(mocap__backend_solve(k, 0.0, dx0, nu, &c, &v), MOCAP_OK);
-  stage_damping_of(k, &stages, &delta);
-  ck_assert_int_eq(stages, 1);
-  ck_assert_double_eq(delta, 1e-12);
-  ck_assert_int_eq(mocap__backend_solve(k, 1e-12, dx1, nu, &c, &v), MOCAP_OK);
-  stage_damping_of(k, &stages, &delta);
-  ck_assert_int_eq(stages, 0);
+  ck_assert_int_eq(mocap__backend_factor(k, 0.0, NULL, &c, &v), MOCAP_SINGULAR);
+  mocap__backend_stats bs;
+  mocap__backend_stats_of(k, &bs);
+  ck_assert_int_eq(bs.failure.kind, MOCAP__PIVOT_COUPLED);
+  ck_assert_int_eq(bs.failure.stage, 2);
+  ck_assert_int_eq(mocap__backend_solve(k, 1e-12, dx0, nu, &c, &v), MOCAP_OK);
+  ck_assert_int_eq(mocap__backend_solve(k, 1e-10, dx1, nu, &c, &v), MOCAP_OK);
   /* On the x blocks: y's undetermined direction gets whatever round-off of
-   * its right-hand side the damping of 1e-12 divides. */
+   * its right-hand side the damping divides. */
   double md = 0.0, mx = 0.0;
   for (size_t i = 0; i < L.n_var; ++i) ck_assert(isfinite(dx0[i]));
   for (int t = 0; t < S; ++t)
@@ -100,7 +90,7 @@ START_TEST(test_riccati_stage_damping) {
       md = fmax(md, fabs(dx0[i] - dx1[i]));
       mx = fmax(mx, fabs(dx1[i]));
     }
-  printf("stage damping: |dx_x| %.3e, difference to the damping on every stage %.3e\n", mx, md);
+  printf("singular stage: |dx_x| %.3e, difference between the dampings 1e-12 and 1e-10 %.3e\n", mx, md);
   ck_assert_double_gt(mx, 1e-3);
   ck_assert_double_le(md, 1e-8 * mx);
   free(dx0), free(dx1);
@@ -633,7 +623,7 @@ int main(void) {
   TCase *tr = tcase_create("riccati");
   tcase_set_timeout(tr, 60);
   tcase_add_test(tr, test_riccati_chunks_match);
-  tcase_add_test(tr, test_riccati_stage_damping);
+  tcase_add_test(tr, test_riccati_singular_stage);
   tcase_add_test(tr, test_riccati_chunks_curvature);
   tcase_add_test(tr, test_riccati_unsensed_segments);
   tcase_add_test(tr, test_riccati_tree_matches_dense);

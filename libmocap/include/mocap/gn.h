@@ -5,12 +5,15 @@
  * point and solves the KKT system of the Gauss-Newton model
  *   [J^T J + mu I   A^T] [dx ]     [J^T r]
  *   [A              0  ] [nu+] = - [c    ]
- * then backtracks on the norm of the primal-dual residual
- *   r_pd(x, nu) = ( J^T r + A^T nu ,  c )
- * until it has fallen by the Armijo factor, and updates x [+] s dx (quaternion
- * blocks on their manifold) and nu + s (nu+ - nu). It stops converged when
- * the largest constraint violation is below constraint_tol and the largest
- * step component below step_tol (docs/solver.md).
+ * with a Levenberg-Marquardt damping mu. The step is accepted on the merit
+ * function phi = f + sigma |c|_2 (f the cost, sigma at least |nu+|) when
+ * the actual decrease of phi is at least armijo of what the model predicts
+ * (the gain ratio, which also sets the next mu); a refused full step is
+ * retried with its second-order correction, then backtracked, so that every
+ * iteration that moves decreases phi. Quaternion blocks are updated on
+ * their manifold. It stops converged when the largest constraint violation
+ * is below constraint_tol and the largest step component below step_tol
+ * (docs/solver.md, "The globalisation").
  *
  * Linear algebra: MOCAP_GN_RICCATI eliminates each stage's local variables
  * (blocks that never appear in a term spanning two stages, and the
@@ -46,15 +49,19 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_STEP_TOL 1e-4        /* largest |dx| component (m, m/s, rad) of the last step */
 #define MOCAP_GN_DEFAULT_REL_COST_TOL 1e-8    /* |cost change| / cost of the last step, with feasibility */
 #define MOCAP_GN_DEFAULT_FUNCTION_TOL 1e-6    /* decrease of a full step, and the estimated rest, / cost (Ceres's default) */
-#define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu, Levenberg damping on J^T J (raised when singular) */
-#define MOCAP_GN_MAX_DAMPING 1e-3             /* default max_damping: a singular factorisation raises the damping up to this */
-#define MOCAP_GN_DEFAULT_DAMPING_INCREASE 100.0 /* ... by this factor per singular factorisation, */
-#define MOCAP_GN_DEFAULT_DAMPING_FLOOR 1e-12  /* ... to at least this (from a damping of 0), */
-#define MOCAP_GN_DAMPING_DECREASE 0.01        /* default damping_decrease: lowered by this factor per iteration back to damping */
+/* The Levenberg-Marquardt damping mu (docs/solver.md, "The globalisation").
+ * (Issue 11: the same names once set a damping escalation, x100 per singular
+ * factorisation up to 1e-3 and x0.01 per iteration back; their defaults
+ * changed with their meaning.) */
+#define MOCAP_GN_DEFAULT_DAMPING 1e-9         /* mu's start and floor */
+#define MOCAP_GN_MAX_DAMPING 1e10             /* default max_damping: past it no step is looked for (the solve stops) */
+#define MOCAP_GN_DEFAULT_DAMPING_INCREASE 2.0 /* mu's first raise after a refused step or a singular factorisation; doubled per raise */
+#define MOCAP_GN_DEFAULT_DAMPING_FLOOR 1e-12  /* ... from a damping of 0, the first raise goes to this */
+#define MOCAP_GN_DAMPING_DECREASE (1.0 / 3.0) /* default damping_decrease: the most a good step lowers mu by (Nielsen's 1/3) */
 #define MOCAP_GN_CURVATURE_SETTLED 0.5        /* default curvature_settled: curvature once max|nu_new - nu| <= this x max|nu_new| */
 #define MOCAP_GN_DEFAULT_CURVATURE_WEAK 0.1   /* a constraint's curvature below this of the cost's is never added */
 #define MOCAP_GN_DEFAULT_ROTATION_STEP_TOL 1e-6 /* rad: largest rotation step of quaternion blocks */
-#define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
+#define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* the least gain ratio accepted, and alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
 #define MOCAP_GN_DEFAULT_MAX_BACKTRACKS 30
 
@@ -65,13 +72,13 @@ typedef struct mocap_gn_iteration {
   double max_violation;       /* largest |c| before the step */
   double pd_norm;             /* |r_pd| before the step */
   double step_norm;           /* largest |dx| component of the full step */
-  double step_size;           /* s accepted by the line search */
+  double step_size;           /* s accepted along the step (0: refused, the next iteration solves again with a
+                               * larger damping) */
   double time_s;              /* wall time since the solve started */
-  double damping;             /* Levenberg damping of the step's factorisation */
-  int factorisations;         /* KKT factorisations so far (line search and damping retries included) */
+  double damping;             /* Levenberg-Marquardt damping of the step's factorisation */
+  int factorisations;         /* KKT factorisations so far (second-order corrections included) */
   int curvature;              /* the step's matrix had some constraint's curvature (constraint_curvature) */
-  int stages_damped;          /* Riccati: stages whose coupled block needed a damping of its own in the step's
-                               * factorisation (a failed pivot, docs/solver.md) */
+  int stages_damped;          /* (removed with the per-stage damping, issue 11: always 0) */
 } mocap_gn_iteration;
 
 /* Called after every iteration; return non-zero to stop the solve. */
@@ -92,14 +99,15 @@ typedef struct mocap_gn_options {
    * recordings, and no orientation (hence no joint angle) depends on them. */
   double rotation_step_tol;
   double damping;
+  /* Accepted: a full step whose gain ratio is at least armijo; a backtracked
+   * step s whose merit function fell by armijo s times its slope. */
   double armijo;
   double backtrack;
   int max_backtracks;
   /* Second-order correction (default 1, on; docs/accuracy.md): when the full
-   * step fails the line search, retry it corrected for the residuals'
-   * second-order remainder along it, at the price of one more
-   * factorisation, before backtracking. Ignored when a term has a robust
-   * loss. */
+   * step is refused, retry it corrected for the residuals' second-order
+   * remainder along it, at the price of one more factorisation, before
+   * backtracking. Ignored when a term has a robust loss. */
   int second_order_correction;
   /* Adds the curvature of the constraints, sum nu_a grad^2 c_a at the
    * current multipliers (by differences of the constraint Jacobians), to the
@@ -114,11 +122,12 @@ typedef struct mocap_gn_options {
   void *callback_user;
   /* (Added after the fields above, so that code written for them still
    * compiles as it was.) */
-  /* The damping when a factorisation is singular (docs/solver.md, "The
-   * policy"): raised by damping_increase (to at least damping_floor) per
-   * failed factorisation up to max_damping, first for the failing Riccati
-   * stage alone, then for every stage; lowered by damping_decrease per
-   * iteration back to damping. */
+  /* The Levenberg-Marquardt damping (docs/solver.md, "The globalisation";
+   * the defaults above): a refused step or a singular factorisation raises
+   * it by damping_increase, doubled per further raise (from damping_floor
+   * when it is 0), up to max_damping, where the solve stops; a full step
+   * with gain ratio rho lowers it by max(damping_decrease, 1 - (2 rho -
+   * 1)^3), down to damping. */
   double damping_increase;
   double damping_floor;
   double max_damping;
@@ -126,7 +135,7 @@ typedef struct mocap_gn_options {
   /* The constraint curvature's gates: it is added once the last step changed
    * the multipliers by at most curvature_settled of their size, and never
    * for a constraint term whose curvature is below curvature_weak of the
-   * cost's in its blocks at its first evaluation. */
+   * cost's in its blocks at its first evaluation (0 adds every term's). */
   double curvature_settled;
   double curvature_weak;
   /* Bytes of factors the Riccati back end keeps before it works in chunks
@@ -142,16 +151,16 @@ typedef struct mocap_gn_summary {
   int converged;
   int iterations;
   int second_order_corrections; /* steps accepted with their second-order correction */
-  int factorisations;           /* KKT factorisations (with Riccati, one is at the last trial point) */
+  int factorisations;           /* KKT factorisations */
   double initial_cost, final_cost;
   double max_violation;         /* at the end */
   double final_step_norm;
   double estimated_remaining_decrease; /* of the function-tolerance test at the last full step (INFINITY if none) */
-  double final_damping;         /* the damping in use at the end (raised if a factorisation was singular) */
+  double final_damping;         /* the Levenberg-Marquardt damping at the end */
   double wall_time_s;
   double time_evaluate_s;       /* residuals, Jacobians and assembly of the KKT system */
   double time_linear_s;         /* factorisation and solves */
-  double time_line_search_s;    /* evaluations of the primal-dual residual outside an assembly */
+  double time_line_search_s;    /* evaluations of the merit function at trial points (residuals only) */
   double time_setup_s;          /* structure analysis and workspace, before the first iteration */
   mocap_gn_linear_solver linear_solver;  /* the one used */
   size_t n_variables, n_residuals, n_constraints;

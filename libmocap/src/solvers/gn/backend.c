@@ -5,8 +5,7 @@
 #include "solvers/gn/backend.h"
 
 mocap__backend_config mocap__backend_config_default(void) {
-  return (mocap__backend_config){MOCAP_GN_RICCATI_FACTOR_BUDGET, MOCAP__RICCATI_LOCAL_AUTO, mocap__policy_stage_pivot,
-                                 NULL, NULL};
+  return (mocap__backend_config){MOCAP_GN_RICCATI_FACTOR_BUDGET, MOCAP__RICCATI_LOCAL_AUTO, NULL};
 }
 
 int mocap__backend_create(mocap_gn_linear_solver kind, const mocap_problem *p, const mocap__layout *L,

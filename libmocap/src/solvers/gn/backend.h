@@ -35,10 +35,7 @@
  *
  * A factorisation that meets a pivot it cannot take returns MOCAP_SINGULAR
  * and records where (stats.failure): the back end decides nothing about the
- * damping. The one exception is its hook: a Riccati stage whose coupled
- * block fails asks the stage_pivot hook (config) for a damping of that stage
- * alone and retries that stage; the policy (policy.c) implements the hook
- * and the global escalation (docs/solver.md).
+ * damping; the policy (policy.c) raises it (docs/solver.md).
  *
  * The back end keeps pointers to the problem, the layout and the curvature
  * gate: they must outlive it, and the problem's structure must not change
@@ -58,7 +55,7 @@ typedef enum mocap__pivot_kind {
   MOCAP__PIVOT_LOCAL,           /* a stage's local block H_ll (+ rho A^T A) */
   MOCAP__PIVOT_CONSTRAINTS,     /* a stage's constraint block A H_ll^-1 A^T */
   MOCAP__PIVOT_CONSTRAINT_RANK, /* a tree node's own constraint rows are rank-deficient (the KKT tree) */
-  MOCAP__PIVOT_COUPLED,         /* a stage's coupled block D_t, after the stage_pivot hook gave up */
+  MOCAP__PIVOT_COUPLED,         /* a stage's coupled block D_t */
   MOCAP__PIVOT_BORDER,          /* the global blocks' Schur complement */
   MOCAP__PIVOT_WHOLE            /* the whole KKT matrix (CHOLMOD) */
 } mocap__pivot_kind;
@@ -67,14 +64,6 @@ typedef struct mocap__pivot_failure {
   int stage; /* -1: no stage (the border, the whole matrix) */
   mocap__pivot_kind kind;
 } mocap__pivot_failure;
-
-/* The stage_pivot hook: the Cholesky of stage `stage`'s coupled block failed
- * with the damping reg everywhere and *delta on that stage (0 at the first
- * failure); return 1 with the next damping of that stage in *delta to retry
- * it, 0 to fail the factorisation. It must not keep state: the re-factorisation
- * of a chunk in the step pass asks it the same questions and must get the same
- * answers (and a parallel factorisation would ask from several threads). */
-typedef int (*mocap__stage_pivot_fn)(void *user, int stage, double reg, double *delta);
 
 /* How each Riccati stage's local block is eliminated (riccati/, docs/
  * local_elimination.md): AUTO takes the tree elimination where the stage's
@@ -93,23 +82,18 @@ typedef enum mocap__riccati_local {
 typedef struct mocap__backend_config {
   size_t factor_budget;              /* Riccati: bytes of kept factors before chunks (mocap_gn_options) */
   mocap__riccati_local local;        /* Riccati: the local elimination */
-  mocap__stage_pivot_fn stage_pivot; /* NULL: a failed coupled pivot fails the factorisation */
-  void *stage_pivot_user;
   /* The curvature gate (policy.h) the back end asks for each constraint
    * term's curvature; NULL: the back end keeps one with the default ratio. */
   mocap__curv_gate *gate;
 } mocap__backend_config;
 
-/* The defaults: MOCAP_GN_RICCATI_FACTOR_BUDGET, AUTO, the policy's stage
- * pivot rule with mocap_gn_options_default()'s values, no gate. */
+/* The defaults: MOCAP_GN_RICCATI_FACTOR_BUDGET, AUTO, no gate. */
 mocap__backend_config mocap__backend_config_default(void);
 
 typedef struct mocap__backend_stats {
   double assemble_s, linear_s; /* seconds so far: term evaluations and assembly; factorisations and solves */
   size_t bytes;                /* workspace allocated at create (0 for CHOLMOD, which allocates its own) */
   size_t curvature_terms;      /* constraint terms whose curvature the last factorisation added */
-  int stages_damped;           /* stages of the last factorisation damped on their own (stage_pivot) */
-  double max_stage_damping;    /* ... and the largest of those dampings */
   mocap__pivot_failure failure; /* of the last factorisation, when it returned MOCAP_SINGULAR */
   double con_sq;               /* |c|^2 at the last factorisation's point (of the override when it had one) */
 } mocap__backend_stats;

@@ -17,6 +17,10 @@
 #include "solvers/gn/linesearch.h"
 #include "solvers/gn/policy.h"
 
+/* The damping's largest share of the model's curvature along a step that
+ * may still show convergence (gn_iteration). */
+#define MOCAP__STOP_DAMPING 1e-3
+
 mocap_gn_options mocap_gn_options_default(void) {
   mocap_gn_options o;
   memset(&o, 0, sizeof o);
@@ -100,17 +104,18 @@ typedef struct {
   mocap__policy pol;
   mocap__gn_ws w;
   double *dx, *nu, *nu_new, *nu_try;
-  double pd, cost, viol, prev_cost, prev_dec, t0;
+  double cost, con_sq, viol, prev_cost, prev_dec, t0;
   int have_factor; /* the back end holds a factorisation at the current point */
   int st;          /* the solve's outcome (MOCAP_OK while it runs) */
 } gn_t;
 
 /* The stopping test at a point with violation viol after a step with
  * largest component step and rotation rstep that changed the cost by dcost
- * from cost: its message, or NULL when not converged. */
-static const char *converged(const mocap_gn_options *o, double viol, double step, double rstep, double dcost,
-                             double cost) {
-  if (!(viol <= o->constraint_tol) ||
+ * from cost: its message, or NULL when not converged. A step the damping
+ * shortened (undamped 0) proves nothing. */
+static const char *converged(const mocap_gn_options *o, int undamped, double viol, double step, double rstep,
+                             double dcost, double cost) {
+  if (!undamped || !(viol <= o->constraint_tol) ||
       !(step <= o->step_tol || dcost <= o->rel_cost_tol * cost || rstep <= o->rotation_step_tol))
     return NULL;
   return step <= o->step_tol ? "step and constraint violation below tolerance"
@@ -135,7 +140,6 @@ static int gn_setup(gn_t *g, mocap_error *err) {
   if (st) return mocap_error_set(err, st, NULL, 0, "gn: out of memory");
   mocap__backend_config cfg = mocap__backend_config_default();
   cfg.factor_budget = g->opt.factor_budget;
-  cfg.stage_pivot_user = &g->opt;
   cfg.gate = g->pol.gate;
   if ((st = mocap__backend_create(g->opt.linear_solver, p, &g->L, &cfg, &g->be, err))) return st;
   g->sum->linear_solver = g->be->kind;
@@ -166,9 +170,9 @@ static int eval_failed(gn_t *g, int st, mocap_error *err) {
  * A full Gauss-Newton step decreases the cost by what its model predicts
  * (the correction removes the second-order error), so this is the
  * Gauss-Newton decrement; with quadratic convergence rho -> 0. */
-static int function_tol_met(gn_t *g, double s, double cost_new, double viol_new) {
+static int function_tol_met(gn_t *g, int undamped, double s, double cost_new, double viol_new) {
   const double dec = g->cost - cost_new;
-  if (!(s == 1.0 && dec >= 0 && g->opt.function_tol > 0)) {
+  if (!(undamped && s == 1.0 && dec >= 0 && g->opt.function_tol > 0)) {
     g->prev_dec = NAN;
     return 0;
   }
@@ -184,21 +188,39 @@ static int function_tol_met(gn_t *g, double s, double cost_new, double viol_new)
   return 0;
 }
 
-/* One Gauss-Newton iteration: the step from the factorisation at the current
- * point, the stopping test, the line search, the tests at the new point.
- * Returns 1 to go on, 0 to stop (g->st set on failure). */
-static int gn_iteration(gn_t *g, int it, mocap_error *err) {
-  mocap_gn_summary *sum = g->sum;
-  const mocap_gn_options *o = &g->opt;
+/* The factorisation at the current point (its cost, |c|^2 and largest |c|
+ * there), the step, and the model's g^T dx and nu_new^T c. */
+static int factor_and_step(gn_t *g, double *pd, mocap__ls_model *m) {
   int st = MOCAP_OK;
   if (!g->have_factor) {
     st = mocap__policy_factor(&g->pol, g->be, g->nu, NULL, &g->cost, &g->viol);
-    sum->factorisations++;
+    g->sum->factorisations++;
   }
-  if (st == MOCAP_OK) st = mocap__backend_step(g->be, g->dx, g->nu_new);
   g->have_factor = 0;
+  mocap__backend_stats bs;
+  mocap__backend_stats_of(g->be, &bs);
+  g->con_sq = bs.con_sq;
+  *pd = NAN;
+  if (st == MOCAP_OK && g->opt.callback) st = mocap__backend_pd_norm(g->be, g->nu, pd); /* for the log */
+  if (st == MOCAP_OK) st = mocap__backend_step(g->be, g->dx, g->nu_new);
+  if (st == MOCAP_OK) st = mocap__backend_model(g->be, g->dx, g->nu_new, &m->gdx, &m->uc);
+  m->cost = g->cost, m->con_sq = g->con_sq, m->mu = g->pol.fact_mu, m->dx_sq = 0.0;
+  for (size_t i = 0; i < g->L.n_var; ++i) m->dx_sq += g->dx[i] * g->dx[i];
+  return st;
+}
+
+/* One Gauss-Newton iteration: the step from the factorisation at the current
+ * point, the stopping test, the step's acceptance on the merit function and
+ * the damping's update, the tests at the new point. Returns 1 to go on, 0 to
+ * stop (g->st set on failure). */
+static int gn_iteration(gn_t *g, int it, mocap_error *err) {
+  mocap_gn_summary *sum = g->sum;
+  const mocap_gn_options *o = &g->opt;
+  double pd;
+  mocap__ls_model m;
+  int st = factor_and_step(g, &pd, &m);
   const double step_mu = g->pol.fact_mu;
-  const int step_curv = g->pol.fact_curv, step_stages = g->pol.fact_stages;
+  const int step_curv = g->pol.fact_curv;
   if (st == MOCAP_SINGULAR) {
     g->st = mocap_error_set(err, st, NULL, 0, "gn: the KKT system is singular at iteration %d", it);
     return 0;
@@ -212,42 +234,53 @@ static int gn_iteration(gn_t *g, int it, mocap_error *err) {
   mocap__policy_multipliers(&g->pol, g->nu, g->nu_new, g->L.n_con);
   sum->iterations = it;
   sum->final_step_norm = step;
-  const char *msg = converged(o, g->viol, step, rstep, fabs(g->prev_cost - g->cost), g->cost);
+  /* The steps and cost changes judge convergence only where the damping did
+   * not shorten the step: it is the least one, or its share of the model's
+   * curvature along the step, mu |dx|^2 / dx^T (W + mu I) dx, is at most
+   * MOCAP__STOP_DAMPING. */
+  const int undamped = step_mu <= fmax(o->damping, o->damping_floor) ||
+                       step_mu * m.dx_sq <= MOCAP__STOP_DAMPING * (m.uc - m.gdx);
+  const char *msg = converged(o, undamped, g->viol, step, rstep, fabs(g->prev_cost - g->cost), g->cost);
   if (msg) {
     set_converged(g, msg);
     return 0;
   }
   mocap__ls_result ls;
-  mocap__linesearch(&g->w, &g->pol, g->be, g->dx, &step, &rstep, g->nu, g->nu_new, g->nu_try, g->pd,
+  mocap__linesearch(&g->w, &g->pol, g->be, g->dx, &step, &rstep, g->nu, g->nu_new, g->nu_try, &m,
                     &sum->factorisations, &sum->second_order_corrections, &ls);
-  if (!ls.accepted) {
-    sum->message = "line search failed to reduce the primal-dual residual";
-    if (g->viol <= o->constraint_tol) set_converged(g, "feasible; no further decrease of the primal-dual residual");
-    return 0;
-  }
-  g->have_factor = ls.have_factor;
-  memcpy(g->nu, g->nu_try, g->L.n_con * sizeof *g->nu);
-  mocap__policy_accepted(&g->pol, ls.s, ls.corrected);
-  g->pd = ls.pd;
-  g->prev_cost = g->cost;
   sum->iterations = it + 1;
+  if (ls.full) {
+    mocap__policy_gain(&g->pol, ls.rho);
+  } else {
+    mocap__policy_raise(&g->pol);
+  }
   if (o->callback) {
-    mocap_gn_iteration log = {it,        g->cost, g->viol,    g->pd,          step, ls.s, now_s() - g->t0, step_mu,
-                              sum->factorisations, step_curv, step_stages};
+    mocap_gn_iteration log = {it,        g->cost, g->viol,    pd,         step, ls.s, now_s() - g->t0, step_mu,
+                              sum->factorisations, step_curv, 0};
     if (o->callback(o->callback_user, &log)) {
       sum->message = "stopped by the callback";
       return 0;
     }
   }
+  if (!ls.accepted) {
+    /* No point along the step decreased the merit function: the next
+     * iteration solves again here, with the raised damping. */
+    if (g->pol.mu <= o->max_damping) return 1;
+    sum->message = "no step decreases the merit function";
+    if (g->viol <= o->constraint_tol) set_converged(g, "feasible; no step decreases the merit function further");
+    return 0;
+  }
+  memcpy(g->nu, g->nu_try, g->L.n_con * sizeof *g->nu);
+  g->prev_cost = g->cost;
   /* Converged at the new point without another solve: feasible, and the
    * step just taken (or the cost change it made) was small. */
   sum->final_step_norm = ls.s * step;
-  msg = converged(o, ls.max_violation, ls.s * step, ls.s * rstep, fabs(g->cost - ls.cost), ls.cost);
+  msg = converged(o, undamped, ls.max_violation, ls.s * step, ls.s * rstep, fabs(g->cost - ls.cost), ls.cost);
   if (msg) {
     set_converged(g, msg);
     return 0;
   }
-  if (function_tol_met(g, ls.s, ls.cost, ls.max_violation)) return 0;
+  if (function_tol_met(g, undamped, ls.s, ls.cost, ls.max_violation)) return 0;
   g->cost = ls.cost;
   g->viol = ls.max_violation;
   return 1;
@@ -257,7 +290,6 @@ static int gn_iteration(gn_t *g, int it, mocap_error *err) {
 static int gn_start(gn_t *g, mocap_error *err) {
   int st = mocap__policy_factor(&g->pol, g->be, g->nu, NULL, &g->cost, &g->viol);
   g->sum->factorisations++;
-  if (st == MOCAP_OK) st = mocap__backend_pd_norm(g->be, g->nu, &g->pd);
   if (st == MOCAP_SINGULAR) return mocap_error_set(err, st, NULL, 0, "gn: the KKT system is singular at the initial point");
   if (st) return eval_failed(g, st, err);
   g->have_factor = 1;

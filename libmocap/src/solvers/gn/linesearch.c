@@ -38,13 +38,14 @@ int mocap__gn_ws_init(mocap__gn_ws *w, mocap_problem *p, const mocap__layout *L,
     w->soc_e = malloc((L->n_res_rows + L->n_con + 1) * sizeof *w->soc_e);
     w->soc_dx = malloc((L->n_var + 1) * sizeof *w->soc_dx);
     w->soc_nu = malloc((L->n_con + 1) * sizeof *w->soc_nu);
-    if (!w->soc_e || !w->soc_dx || !w->soc_nu) return MOCAP_E_NOMEM;
+    w->ext = malloc((L->n_var + 1) * sizeof *w->ext);
+    if (!w->soc_e || !w->soc_dx || !w->soc_nu || !w->ext) return MOCAP_E_NOMEM;
   }
   return MOCAP_OK;
 }
 
 void mocap__gn_ws_free(mocap__gn_ws *w) {
-  void *bufs[] = {w->save_off, w->save, w->grad, w->scratch, w->soc_e, w->soc_dx, w->soc_nu};
+  void *bufs[] = {w->save_off, w->save, w->grad, w->scratch, w->ext, w->soc_e, w->soc_dx, w->soc_nu};
   for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
   memset(w, 0, sizeof *w);
 }
@@ -52,7 +53,7 @@ void mocap__gn_ws_free(mocap__gn_ws *w) {
 size_t mocap__gn_ws_bytes(const mocap__gn_ws *w) {
   const mocap__layout *L = w->L;
   return (w->n_amb + L->n_var + w->n_scratch) * sizeof(double) +
-         (w->use_soc ? (L->n_res_rows + 2 * L->n_con + L->n_var) * sizeof(double) : 0);
+         (w->use_soc ? (L->n_res_rows + 2 * L->n_con + 2 * L->n_var) * sizeof(double) : 0);
 }
 
 void mocap__gn_save(mocap__gn_ws *w) {
@@ -100,21 +101,55 @@ int mocap__gn_pd_norm(mocap__gn_ws *w, const double *nu, double *pd, double *cos
   return st;
 }
 
+/* The merit function's pieces at the current values from the residuals
+ * alone (no Jacobians): the cost, |c|^2 and the largest |c|; with e, every
+ * term's residuals are also stored there (the stacked vector of layout.h,
+ * before any loss). */
+typedef struct {
+  double f, csq, viol;
+} merit_pt;
+
+static int merit_eval(mocap__gn_ws *w, double *e, merit_pt *out) {
+  const mocap_problem *p = w->p;
+  const double t0 = now_s();
+  double r[MOCAP_PROBLEM_MAX_RESIDUALS], cost = 0.0, csq = 0.0, viol = 0.0;
+  int st = MOCAP_OK;
+  size_t row = 0;
+  for (size_t n = 0; n < p->n_res + p->n_con && st == MOCAP_OK; ++n) {
+    const mocap__term *t = mocap__term_at(p, n);
+    if (!mocap__term_eval(p, t, r, NULL, NULL)) st = MOCAP_E_INVALID;
+    if (e) memcpy(e + row, r, (size_t)t->n_res * sizeof *r);
+    row += (size_t)t->n_res;
+    if (n < p->n_res) {
+      cost += 0.5 * mocap__loss_apply(&t->loss, r, t->n_res, NULL, NULL, 0);
+      continue;
+    }
+    for (int a = 0; a < t->n_res; ++a) {
+      csq += r[a] * r[a];
+      if (!(fabs(r[a]) <= viol)) viol = fabs(r[a]);
+    }
+  }
+  w->time_eval_s += now_s() - t0;
+  out->f = cost, out->csq = csq, out->viol = viol;
+  if (st == MOCAP_OK && !(isfinite(cost) && isfinite(csq))) st = MOCAP_NAN;
+  return st;
+}
+
 /* ---- the second-order correction (docs/accuracy.md) -------------------------
  * When the full step x1 = x0 [+] dx is refused, the residuals' second-order
  * remainder along it, e = r(x1) - r(x0) - J dx (and likewise for the
  * constraints), is computed term by term, and the KKT system at x0 (same
- * matrix) is solved with e in place of r (the back end's residual override):
- * the correction a satisfies
+ * matrix: the same damping and multipliers) is solved with e in place of r
+ * (the back end's residual override): the correction a satisfies
  *   (J^T J + mu I) a + A^T nu_a = -J^T e,   A a = -e_c,
  * and the corrected step dx + a is tried (Nocedal & Wright, Numerical
  * Optimization, 2nd ed., section 18.3: the second-order correction against
  * the Maratos effect; for least squares, the geodesic acceleration of
  * Transtrum & Sethna 2012 with h = 1). */
 
-/* Per term (residuals, then constraints), at the current values: mode 0
- * stores r into e; mode 1 replaces e by e - r - J dx. */
-static int soc_remainder(mocap__gn_ws *w, const double *dx, double *e, int mode) {
+/* Per term (residuals, then constraints), at the current values: e holds
+ * r(x1) and becomes e - r - J dx. */
+static int soc_remainder(mocap__gn_ws *w, const double *dx, double *e) {
   const mocap_problem *p = w->p;
   double r[MOCAP_PROBLEM_MAX_RESIDUALS], *J[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
   int cols[MOCAP_PROBLEM_MAX_TERM_BLOCKS];
@@ -124,97 +159,133 @@ static int soc_remainder(mocap__gn_ws *w, const double *dx, double *e, int mode)
     const int *bl = mocap__term_blocks(p, t);
     if (!mocap__term_eval_free(p, t, r, J, cols, w->scratch, NULL, NULL)) return MOCAP_E_INVALID;
     double *en = e + row;
-    if (mode == 0) {
-      memcpy(en, r, (size_t)t->n_res * sizeof *en);
-    } else {
-      for (int a = 0; a < t->n_res; ++a) {
-        double v = en[a] - r[a];
-        for (int i = 0; i < t->n_blocks; ++i) {
-          if (!J[i]) continue;
-          const double *d = dx + w->L->var_off[bl[i]];
-          for (int b = 0; b < cols[i]; ++b) v -= J[i][a * cols[i] + b] * d[b];
-        }
-        if (!isfinite(v)) return MOCAP_NAN;
-        en[a] = v;
+    for (int a = 0; a < t->n_res; ++a) {
+      double v = en[a] - r[a];
+      for (int i = 0; i < t->n_blocks; ++i) {
+        if (!J[i]) continue;
+        const double *d = dx + w->L->var_off[bl[i]];
+        for (int b = 0; b < cols[i]; ++b) v -= J[i][a * cols[i] + b] * d[b];
       }
+      if (!isfinite(v)) return MOCAP_NAN;
+      en[a] = v;
     }
     row += (size_t)t->n_res;
   }
   return MOCAP_OK;
 }
 
-/* The refused full step (the blocks at x1 = x0 [+] dx) with its second-order
- * correction: the corrected point, factorised, is accepted when it
- * decreases |r_pd| by the Armijo factor. */
-static void corrected_step(mocap__gn_ws *w, mocap__policy *pol, mocap__backend *be, double *dx, double *step,
-                           double *rstep, const double *nu, const double *nu_new, double *nu_try, double pd,
+/* The merit function phi = f + sigma |c|_2 and the search's reference
+ * values: phi0 at the start, pred the model's decrease for the full step,
+ * dphi the directional derivative along the step. */
+typedef struct {
+  double phi0, pred, dphi, sigma;
+} merit_ref;
+
+static double merit_of(const merit_ref *mr, const merit_pt *q) { return q->f + mr->sigma * sqrt(q->csq); }
+
+/* The gain ratio of a trial point. Decreases within the rounding of the
+ * sums (the last steps of a converging solve) count as what the model
+ * predicted. */
+static double gain(const merit_ref *mr, const merit_pt *q) {
+  const double phi = merit_of(mr, q), tiny = MOCAP__MERIT_ROUNDING * fabs(mr->phi0);
+  if (mr->pred <= tiny) return phi <= mr->phi0 + tiny ? 1.0 : -INFINITY;
+  return (mr->phi0 - phi) / mr->pred;
+}
+
+static void take(mocap__ls_result *out, const merit_pt *q, double s, double rho) {
+  out->accepted = 1;
+  out->full = s == 1.0;
+  out->s = s, out->rho = rho;
+  out->cost = q->f, out->con_sq = q->csq, out->max_violation = q->viol;
+}
+
+/* The refused full step (the blocks at x1 = x0 [+] dx, r(x1) in soc_e) with
+ * its second-order correction: the corrected point is accepted when its
+ * gain ratio (the full step's prediction) is at least armijo; soc_dx then
+ * holds the correction. */
+static void corrected_step(mocap__gn_ws *w, mocap__policy *pol, mocap__backend *be, const double *dx,
+                           const double *nu, const double *nu_new, double *nu_try, const merit_ref *mr,
                            int *factorisations, mocap__ls_result *out) {
   const mocap__layout *L = w->L;
-  int sc = soc_remainder(w, dx, w->soc_e, 0); /* r(x1), c(x1) */
   mocap__gn_retract(w, dx, 0.0);
-  if (sc == MOCAP_OK) sc = soc_remainder(w, dx, w->soc_e, 1); /* e = r(x1) - r(x0) - J dx */
+  int sc = soc_remainder(w, dx, w->soc_e); /* e = r(x1) - r(x0) - J dx */
   if (sc == MOCAP_OK) {
+    /* The step's matrix again: its damping and multipliers. */
     double c_unused, v_unused;
-    sc = mocap__policy_factor(pol, be, nu, w->soc_e, &c_unused, &v_unused);
+    mocap__backend_set_multipliers(be, pol->fact_mult ? nu : NULL);
+    sc = mocap__backend_factor(be, pol->fact_mu, w->soc_e, &c_unused, &v_unused);
     if (sc == MOCAP_OK) sc = mocap__backend_step(be, w->soc_dx, w->soc_nu);
     (*factorisations)++;
   }
   if (sc != MOCAP_OK) return;
-  for (size_t i = 0; i < L->n_var; ++i) w->soc_dx[i] += dx[i];
-  mocap__gn_retract(w, w->soc_dx, 1.0);
+  for (size_t i = 0; i < L->n_var; ++i) w->ext[i] = dx[i] + w->soc_dx[i];
+  mocap__gn_retract(w, w->ext, 1.0);
   for (size_t i = 0; i < L->n_con; ++i) nu_try[i] = nu_new[i] + w->soc_nu[i];
-  double pd_new = out->pd, cost_new = out->cost, viol_new = out->max_violation;
-  sc = mocap__policy_factor(pol, be, nu_try, NULL, &cost_new, &viol_new);
-  (*factorisations)++;
-  if (sc == MOCAP_OK) sc = mocap__backend_pd_norm(be, nu_try, &pd_new);
-  out->pd = pd_new, out->cost = cost_new, out->max_violation = viol_new;
-  if (sc == MOCAP_OK && pd_new <= (1.0 - pol->opt->armijo) * pd) {
-    memcpy(dx, w->soc_dx, L->n_var * sizeof *dx); /* the step taken, for the driver's tests */
-    mocap__gn_step_norms(w->p, L, dx, step, rstep);
-    out->accepted = out->corrected = out->have_factor = 1;
+  merit_pt q;
+  if (merit_eval(w, NULL, &q) != MOCAP_OK) return;
+  const double rho = gain(mr, &q);
+  if (rho >= pol->opt->armijo) {
+    take(out, &q, 1.0, rho);
+    out->corrected = 1;
   }
 }
 
+/* The merit function's reference values for the step (docs/solver.md): from
+ * (W + mu I) dx + A^T nu_new = -g and A dx = -c, dx^T W dx = -g^T dx +
+ * nu_new^T c - mu |dx|^2, and the model's decrease of f is -g^T dx -
+ * dx^T W dx / 2; that of |c| is |c|. */
+static merit_ref merit_setup(mocap__policy *pol, const mocap__ls_model *m, const double *nu_new, size_t n_con) {
+  double nn = 0.0;
+  for (size_t i = 0; i < n_con; ++i) nn += nu_new[i] * nu_new[i];
+  const double cnorm = sqrt(m->con_sq), dwd = -m->gdx + m->uc - m->mu * m->dx_sq;
+  mocap__policy_penalty(pol, m->gdx, dwd, cnorm, sqrt(nn));
+  merit_ref mr;
+  mr.sigma = pol->sigma;
+  mr.phi0 = m->cost + mr.sigma * cnorm;
+  mr.pred = -m->gdx - 0.5 * dwd + mr.sigma * cnorm;
+  mr.dphi = m->gdx - mr.sigma * cnorm;
+  return mr;
+}
+
 void mocap__linesearch(mocap__gn_ws *w, mocap__policy *pol, mocap__backend *be, double *dx, double *step,
-                       double *rstep, const double *nu, const double *nu_new, double *nu_try, double pd,
-                       int *factorisations, int *corrections, mocap__ls_result *out) {
+                       double *rstep, const double *nu, const double *nu_new, double *nu_try,
+                       const mocap__ls_model *m, int *factorisations, int *corrections, mocap__ls_result *out) {
   const mocap_gn_options *o = pol->opt;
   const mocap__layout *L = w->L;
-  const int factor_first = mocap__policy_factor_trial(pol, *step);
-  double s = 1.0;
-  out->accepted = out->corrected = out->have_factor = 0;
+  memset(out, 0, sizeof *out);
+  const merit_ref mr = merit_setup(pol, m, nu_new, L->n_con);
+  out->pred = mr.pred;
   mocap__gn_save(w);
-  for (int bt = 0; bt <= o->max_backtracks; ++bt) {
+  merit_pt q;
+  mocap__gn_retract(w, dx, 1.0);
+  memcpy(nu_try, nu_new, L->n_con * sizeof *nu_try);
+  const int st = merit_eval(w, w->use_soc ? w->soc_e : NULL, &q);
+  const double rho = st == MOCAP_OK ? gain(&mr, &q) : -INFINITY;
+  if (rho >= o->armijo) {
+    take(out, &q, 1.0, rho);
+  } else if (w->use_soc && st == MOCAP_OK) {
+    corrected_step(w, pol, be, dx, nu, nu_new, nu_try, &mr, factorisations, out);
+    if (out->accepted) (*corrections)++;
+  }
+  if (out->accepted) {
+    if (out->corrected) {
+      for (size_t i = 0; i < L->n_var; ++i) dx[i] += w->soc_dx[i];
+      mocap__gn_step_norms(w->p, L, dx, step, rstep); /* the step taken, for the driver's tests */
+    }
+    return;
+  }
+  /* The safeguard: backtracking along (dx, nu_new - nu), a descent direction
+   * of phi (the penalty weight makes it one). */
+  double s = 1.0;
+  for (int bt = 1; bt <= o->max_backtracks && mr.dphi < 0.0; ++bt) {
+    s *= o->backtrack;
     mocap__gn_retract(w, dx, s);
     for (size_t i = 0; i < L->n_con; ++i) nu_try[i] = nu[i] + s * (nu_new[i] - nu[i]);
-    int st;
-    if (bt == 0 && factor_first) {
-      /* The next iteration's factorisation, at the first trial point: when
-       * it is accepted (nearly always) its |r_pd| comes from the same
-       * assembly and no evaluation is spent on the line search. */
-      mocap__policy_decay(pol);
-      st = mocap__policy_factor(pol, be, nu_try, NULL, &out->cost, &out->max_violation);
-      (*factorisations)++;
-      if (st == MOCAP_OK) st = mocap__backend_pd_norm(be, nu_try, &out->pd);
-      out->have_factor = st == MOCAP_OK;
-    } else {
-      st = mocap__gn_pd_norm(w, nu_try, &out->pd, &out->cost, &out->max_violation);
-      out->have_factor = 0;
-    }
-    out->s = s;
-    if (st == MOCAP_OK && out->pd <= (1.0 - o->armijo * s) * pd) {
-      out->accepted = 1;
+    if (merit_eval(w, NULL, &q) != MOCAP_OK) continue;
+    if (merit_of(&mr, &q) <= mr.phi0 + o->armijo * s * mr.dphi) {
+      take(out, &q, s, NAN);
       return;
     }
-    out->have_factor = 0;
-    if (bt == 0 && w->use_soc && st == MOCAP_OK) {
-      corrected_step(w, pol, be, dx, step, rstep, nu, nu_new, nu_try, pd, factorisations, out);
-      if (out->accepted) {
-        (*corrections)++;
-        return;
-      }
-    }
-    s *= o->backtrack;
   }
   mocap__gn_retract(w, dx, 0.0); /* none accepted: back to the start of the step */
 }

@@ -1,6 +1,7 @@
-/* linesearch.h (internal): the Gauss-Newton solver's merit-function line
- * search on the primal-dual residual, its second-order correction, and the
- * manifold update x [+] s dx (docs/solver.md, steps 3-4). */
+/* linesearch.h (internal): the Gauss-Newton solver's step acceptance on
+ * the merit function (the gain ratio of the Levenberg-Marquardt damping),
+ * the second-order correction, the backtracking safeguard, and the manifold
+ * update x [+] s dx (docs/solver.md, "The globalisation"). */
 #ifndef MOCAP__GN_LINESEARCH_H
 #define MOCAP__GN_LINESEARCH_H
 
@@ -10,6 +11,11 @@
 #include "solvers/gn/backend.h"
 #include "solvers/gn/layout.h"
 #include "solvers/gn/policy.h"
+
+/* A trial point whose merit function changed by at most this share of it,
+ * where the model predicted no more either, counts as the model predicted:
+ * the sums of many terms are not exact to fewer digits. */
+#define MOCAP__MERIT_ROUNDING 1e-12
 
 /* The driver's workspace, allocated once per solve. */
 typedef struct mocap__gn_ws {
@@ -23,7 +29,7 @@ typedef struct mocap__gn_ws {
   /* The second-order correction (NULL when off): the stacked residual
    * remainder e (layout.h), the correction and its multipliers. */
   int use_soc;
-  double *soc_e, *soc_dx, *soc_nu;
+  double *soc_e, *soc_dx, *soc_nu, *ext; /* ext: the corrected step */
   double time_eval_s; /* evaluations of r_pd outside an assembly */
 } mocap__gn_ws;
 
@@ -44,26 +50,41 @@ void mocap__gn_step_norms(const mocap_problem *p, const mocap__layout *L, const 
  * by term (no factorisation). */
 int mocap__gn_pd_norm(mocap__gn_ws *w, const double *nu, double *pd, double *cost, double *viol);
 
-/* What the line search found. */
+/* The model of the merit function phi = f + sigma |c| at the current
+ * point for the step (dx, nu_new) of a factorisation with damping mu
+ * (docs/solver.md, "The globalisation"). */
+typedef struct mocap__ls_model {
+  double cost, con_sq; /* f and |c|^2 at the current point */
+  double gdx, uc;      /* g^T dx and nu_new^T c there (the back end's model) */
+  double dx_sq;        /* |dx|^2 */
+  double mu;           /* the damping of the step's factorisation */
+} mocap__ls_model;
+
+/* What the search found. */
 typedef struct mocap__ls_result {
-  int accepted;      /* a point that decreased |r_pd| by the Armijo factor */
-  int corrected;     /* ... the full step with its second-order correction */
-  int have_factor;   /* the back end holds a factorisation at the accepted point */
-  double s;          /* its step size */
-  double pd, cost, max_violation; /* there */
+  int accepted;      /* a point that decreased the merit function enough */
+  int full;          /* ... the full step (corrected or not) */
+  int corrected;     /* ... with its second-order correction */
+  double s;          /* its step size (0: none accepted) */
+  double rho;        /* the gain ratio of the accepted full step */
+  double pred;       /* the model's decrease of the merit function for the full step */
+  double cost, con_sq, max_violation; /* at the accepted point */
 } mocap__ls_result;
 
-/* Backtracking on |r_pd| (Boyd & Vandenberghe, algorithm 10.2) from the
- * current point x (saved here) with multipliers nu along (dx, nu_new - nu):
- * x [+] s dx, nu + s (nu_new - nu) for s = 1, beta, beta^2, ... until
- * |r_pd| <= (1 - alpha s) pd; a refused full step is retried with its
- * second-order correction first (then dx becomes the corrected step and
- * step, rstep its norms). The first trial point is factorised for the next
- * iteration when the policy says so. Leaves the accepted point in the
- * blocks and its multipliers in nu_try, or the start point when none was
- * accepted. *factorisations and *corrections count what it did. */
+/* From the current point x (saved here) with multipliers nu along
+ * (dx, nu_new - nu): the merit function phi = f + sigma |c|_2 (sigma from
+ * the policy, raised here when the step needs it) at the full step
+ * x [+] dx, accepted when its gain ratio (actual over predicted decrease)
+ * is at least opt.armijo; a refused full step is retried with its
+ * second-order correction (then dx becomes the corrected step and step,
+ * rstep its norms), then backtracked, s = beta, beta^2, ..., until
+ * phi(x [+] s dx) <= phi(x) + armijo s D phi (the directional derivative).
+ * Trial points are evaluated, never factorised (only the correction
+ * factorises, at x). Leaves the accepted point in the blocks and its
+ * multipliers in nu_try, or the start point when none was accepted.
+ * *factorisations and *corrections count what it did. */
 void mocap__linesearch(mocap__gn_ws *w, mocap__policy *pol, mocap__backend *be, double *dx, double *step,
-                       double *rstep, const double *nu, const double *nu_new, double *nu_try, double pd,
-                       int *factorisations, int *corrections, mocap__ls_result *out);
+                       double *rstep, const double *nu, const double *nu_new, double *nu_try,
+                       const mocap__ls_model *m, int *factorisations, int *corrections, mocap__ls_result *out);
 
 #endif

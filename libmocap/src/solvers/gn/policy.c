@@ -1,5 +1,5 @@
-/* policy.c: the Gauss-Newton solver's damping and curvature rules (policy.h,
- * docs/solver.md). */
+/* policy.c: the Gauss-Newton solver's damping, penalty and curvature rules
+ * (policy.h, docs/solver.md "The globalisation"). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -84,53 +84,58 @@ int mocap__curv_gate_repeat(const mocap__curv_gate *g, const mocap_problem *p, s
 
 size_t mocap__curv_gate_added(const mocap__curv_gate *g) { return g->added; }
 
-/* ---- the damping ---- */
-
-/* The next damping after a failure at damping d (0: none yet) with the
- * damping reg everywhere: the rule of both the stage and the global raise. */
-static double raised(const mocap_gn_options *o, double d, double reg) {
-  return d > 0.0 ? o->damping_increase * d : fmax(o->damping_increase * reg, o->damping_floor);
-}
-
-int mocap__policy_stage_pivot(void *user, int stage, double reg, double *delta) {
-  (void)stage; /* every stage is damped by the same rule */
-  const mocap_gn_options def = user ? *(const mocap_gn_options *)user : mocap_gn_options_default();
-  const double d = raised(&def, *delta, reg);
-  if (d > def.max_damping) return 0;
-  *delta = d;
-  return 1;
-}
+/* ---- the policy ---- */
 
 int mocap__policy_init(mocap__policy *pol, const mocap_gn_options *opt, size_t n_con_terms) {
   memset(pol, 0, sizeof *pol);
   pol->opt = opt;
   pol->mu = opt->damping;
+  pol->grow = opt->damping_increase;
   return mocap__curv_gate_create(n_con_terms, opt->curvature_weak, &pol->gate);
 }
 
 void mocap__policy_free(mocap__policy *pol) { mocap__curv_gate_destroy(&pol->gate); }
 
+void mocap__policy_raise(mocap__policy *pol) {
+  if (!(pol->mu > 0.0)) {
+    pol->mu = pol->opt->damping_floor;
+    return;
+  }
+  pol->mu *= pol->grow;
+  pol->grow *= 2.0;
+}
+
+void mocap__policy_gain(mocap__policy *pol, double rho) {
+  const double t = 2.0 * rho - 1.0;
+  pol->mu = fmax(pol->opt->damping, pol->mu * fmax(pol->opt->damping_decrease, 1.0 - t * t * t));
+  pol->grow = pol->opt->damping_increase;
+}
+
+void mocap__policy_penalty(mocap__policy *pol, double gdx, double dwd, double cnorm, double nu_norm) {
+  if (cnorm > 0.0) {
+    const double need = (gdx + 0.5 * fmax(dwd, 0.0)) / ((1.0 - MOCAP__PENALTY_RHO) * cnorm);
+    if (need > pol->sigma_rule) pol->sigma_rule = need;
+  }
+  pol->sigma = fmax(pol->sigma_rule, nu_norm);
+}
+
 int mocap__policy_factor(mocap__policy *pol, mocap__backend *be, const double *nu, const double *e, double *cost,
                          double *viol) {
-  const mocap_gn_options *o = pol->opt;
-  mocap__backend_set_multipliers(be, pol->curv_on ? nu : NULL);
+  const int mult = pol->curv_on && nu;
+  mocap__backend_set_multipliers(be, mult ? nu : NULL);
   int st = mocap__backend_factor(be, pol->mu, e, cost, viol);
-  while (st == MOCAP_SINGULAR && pol->mu < o->max_damping) {
-    pol->mu = fmin(o->max_damping, fmax(o->damping_increase * pol->mu, o->damping_floor));
+  while (st == MOCAP_SINGULAR && pol->mu < pol->opt->max_damping) {
+    mocap__policy_raise(pol);
     st = mocap__backend_factor(be, pol->mu, e, cost, viol);
   }
   if (st == MOCAP_OK) {
     mocap__backend_stats bs;
     mocap__backend_stats_of(be, &bs);
     pol->fact_mu = pol->mu;
+    pol->fact_mult = mult;
     pol->fact_curv = bs.curvature_terms > 0;
-    pol->fact_stages = bs.stages_damped;
   }
   return st;
-}
-
-void mocap__policy_decay(mocap__policy *pol) {
-  pol->mu = fmax(pol->opt->damping, pol->mu * pol->opt->damping_decrease);
 }
 
 void mocap__policy_multipliers(mocap__policy *pol, const double *nu, const double *nu_new, size_t n) {
@@ -141,18 +146,4 @@ void mocap__policy_multipliers(mocap__policy *pol, const double *nu, const doubl
     nm = fmax(nm, fabs(nu_new[i]));
   }
   pol->curv_on = nm > 0.0 && dn <= pol->opt->curvature_settled * nm;
-}
-
-int mocap__policy_factor_trial(mocap__policy *pol, double step) {
-  /* The convergence looks about to end at the trial point when the step fell
-   * so fast that, at the same rate, the next would be below step_tol: a plain
-   * evaluation of r_pd there is cheaper than a factorisation nobody uses. */
-  const int last_likely = pol->prev_step > 0 && step * step <= pol->opt->step_tol * pol->prev_step;
-  pol->prev_step = step;
-  return !last_likely && !pol->soc_expected;
-}
-
-void mocap__policy_accepted(mocap__policy *pol, double s, int corrected) {
-  pol->soc_expected = corrected;
-  if (s < 1.0) pol->curv_on = 0; /* a refused full step: plain Gauss-Newton until the multipliers settle again */
 }

@@ -1,30 +1,19 @@
-/* policy.h (internal): the Gauss-Newton solver's rules for what the back end
- * is asked to do (docs/solver.md, "The policy"). Every number comes from
- * mocap_gn_options.
+/* policy.h (internal): the Gauss-Newton solver's globalisation rules, what
+ * the back end is asked to do (docs/solver.md, "The globalisation"). Every
+ * number comes from mocap_gn_options or is a named constant below.
  *
- * - The damping: the Levenberg damping mu starts at opt.damping; a
- *   factorisation that fails is repeated with mu raised by
- *   opt.damping_increase (from at least opt.damping_floor) up to
- *   opt.max_damping; before each factorisation at a trial point mu is
- *   lowered by opt.damping_decrease, back to opt.damping. A Riccati stage
- *   whose coupled pivot fails is damped on its own first (the stage_pivot
- *   hook of backend.h, mocap__policy_stage_pivot), with the same increase,
- *   floor and cap.
- * - The curvature gates: the constraint curvature is added once the
- *   multipliers have settled (the last step changed them by at most
- *   opt.curvature_settled of their size), not after a refused full step
- *   until they settle again, and never for a term whose curvature is weak
- *   next to the cost's in its blocks (below opt.curvature_weak at its first
- *   evaluation: the curvature gate, mocap__curv_gate).
- * - Where to factorise: the next iteration's factorisation is made at the
- *   line search's first trial point, except when the convergence looks
- *   about to end there, and except after a step accepted with its
- *   second-order correction (the next full step along a curved valley would
- *   be refused again, and its factorisation thrown away).
- *
- * A globalisation that replaces these (a trust region, Levenberg-Marquardt
- * on the merit function) replaces this module; the back ends only take a
- * damping and report failures. */
+ * - The Levenberg-Marquardt damping mu: it starts at opt.damping; after a
+ *   full step it follows the step's gain ratio (the actual over the
+ *   predicted decrease of the merit function, linesearch.c), down to
+ *   opt.damping; a refused step or a singular factorisation raises it by a
+ *   factor that starts at opt.damping_increase and doubles per raise, up to
+ *   opt.max_damping (Nielsen 1999; Madsen, Nielsen & Tingleff 2004, 3.2).
+ * - The merit function's penalty weight sigma: what the step needs.
+ * - The constraint curvature: added once the multipliers have settled (the
+ *   last step changed them by at most opt.curvature_settled of their size),
+ *   and never for a term whose curvature is weak next to the cost's in its
+ *   blocks (below opt.curvature_weak at its first evaluation: the curvature
+ *   gate, mocap__curv_gate). */
 #ifndef MOCAP__GN_POLICY_H
 #define MOCAP__GN_POLICY_H
 
@@ -32,6 +21,10 @@
 
 #include "mocap/gn.h"
 #include "problem/problem_internal.h"
+
+/* The share of the model's predicted decrease of the merit function that the
+ * penalty weight guarantees to feasibility (Nocedal & Wright, eq. 18.36). */
+#define MOCAP__PENALTY_RHO 0.1
 
 struct mocap__backend;
 
@@ -66,22 +59,17 @@ int mocap__curv_gate_repeat(const mocap__curv_gate *g, const mocap_problem *p, s
 /* The terms whose curvature was added since mocap__curv_gate_begin. */
 size_t mocap__curv_gate_added(const mocap__curv_gate *g);
 
-/* ---- the damping of one stage (the back end's stage_pivot hook) ----
- * user: the const mocap_gn_options * (NULL: the defaults). The next damping
- * of a stage whose coupled pivot failed: increase x *delta, or from 0
- * max(increase x reg, floor); 0 (fail) once it would pass max_damping. */
-int mocap__policy_stage_pivot(void *user, int stage, double reg, double *delta);
-
 /* ---- the policy of one solve ---- */
 typedef struct mocap__policy {
   const mocap_gn_options *opt;
-  double mu;             /* the Levenberg damping now */
+  double mu;             /* the Levenberg-Marquardt damping now */
+  double grow;           /* the factor of its next raise (doubled per raise, reset by a good step) */
+  double sigma;          /* the merit function's penalty weight for the step */
+  double sigma_rule;     /* ... what the steps so far needed (non-decreasing) */
   int curv_on;           /* add the constraint curvature: the multipliers have settled */
-  int soc_expected;      /* the last step was accepted with its second-order correction */
-  double prev_step;      /* the largest component of the last full step (0: none yet) */
   double fact_mu;        /* the last successful factorisation: its damping, */
   int fact_curv;         /* ... whether it had some constraint's curvature, */
-  int fact_stages;       /* ... and its stages with a damping of their own */
+  int fact_mult;         /* ... and whether it was given the multipliers (the curvature on) */
   mocap__curv_gate *gate;
 } mocap__policy;
 
@@ -89,24 +77,32 @@ typedef struct mocap__policy {
 int mocap__policy_init(mocap__policy *pol, const mocap_gn_options *opt, size_t n_con_terms);
 void mocap__policy_free(mocap__policy *pol);
 
-/* A factorisation at the current values, with the curvature of the
- * multipliers nu when the curvature is on (else none) and the residual
- * override e (may be NULL): when it fails, the damping of every stage is
- * raised (opt.damping_increase, at least opt.damping_floor) and it is
- * repeated, up to opt.max_damping. Records the damping, curvature and stage
- * damping of a successful one. */
+/* A factorisation at the current values with the damping mu, the
+ * curvature of the multipliers nu when the curvature is on (else none) and
+ * the residual override e (may be NULL): a singular one raises the damping
+ * (mocap__policy_raise) and is repeated while it stays below
+ * opt.max_damping. Records the damping and the curvature of a successful
+ * one. */
 int mocap__policy_factor(mocap__policy *pol, struct mocap__backend *be, const double *nu, const double *e,
                          double *cost, double *max_violation);
-/* The damping raised for a singular factorisation is lowered again
- * (x opt.damping_decrease per trial point, down to opt.damping). */
-void mocap__policy_decay(mocap__policy *pol);
+/* A refused step or a singular factorisation: mu <- mu x grow, grow <-
+ * 2 grow (from 0: mu <- opt.damping_floor). */
+void mocap__policy_raise(mocap__policy *pol);
+/* A full step accepted with the gain ratio rho: mu <- mu max(d, 1 - (2 rho -
+ * 1)^3) with d = opt.damping_decrease, not below opt.damping, and grow <-
+ * opt.damping_increase. */
+void mocap__policy_gain(mocap__policy *pol, double rho);
+/* The penalty weight of the merit function f + sigma |c| for a step with
+ * g^T dx = gdx and dx^T W dx = dwd from a point with |c| = cnorm, with
+ * multipliers of norm nu_norm: at least what the steps so far needed for the
+ * model's predicted decrease of the merit function to be at least
+ * MOCAP__PENALTY_RHO sigma |c| (Nocedal & Wright, eq. 18.36, with the l2
+ * norm; never lowered), and at least |nu_new| (the exact penalty's bound:
+ * the constrained minimum is then a minimum of the merit function, and the
+ * step a descent direction of it). */
+void mocap__policy_penalty(mocap__policy *pol, double gdx, double dwd, double cnorm, double nu_norm);
 /* After a step with multipliers nu_new from nu (n rows): the curvature is
  * on when they have settled (and opt.constraint_curvature). */
 void mocap__policy_multipliers(mocap__policy *pol, const double *nu, const double *nu_new, size_t n);
-/* Before the line search of a full step whose largest component is step:
- * whether its first trial point is factorised (else only evaluated). */
-int mocap__policy_factor_trial(mocap__policy *pol, double step);
-/* A step was accepted with step size s, corrected or not. */
-void mocap__policy_accepted(mocap__policy *pol, double s, int corrected);
 
 #endif

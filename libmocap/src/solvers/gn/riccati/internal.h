@@ -104,7 +104,7 @@ typedef struct ric_store {
 struct mocap__kkt_riccati {
   const mocap_problem *p;
   const mocap__layout *L;
-  mocap__backend_config cfg;   /* the stage_pivot hook, the budget */
+  mocap__backend_config cfg;   /* the budget, the local elimination */
   mocap__curv_gate *gate;      /* which constraint terms' curvature is added (policy.h) */
   int n_stages, nb;            /* stages; coordinates of the border (the global blocks) */
   ric_stage *stage;
@@ -144,8 +144,6 @@ struct mocap__kkt_riccati {
   int rank_switches;           /* factorisations restarted for a rank-deficient node */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   const double *override;      /* the residual override of the last factorisation (backend.h) */
-  int stage_damped;            /* stages of the last factorisation that needed a damping of their own */
-  double stage_damping_max;    /* ... and the largest one */
   mocap__pivot_failure failure; /* where the last factorisation failed */
   double *nucur;               /* n_con: the multipliers of the constraint curvature (set_multipliers) */
   int curv;                    /* add the constraint curvature to H_ll */

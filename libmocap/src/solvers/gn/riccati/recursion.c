@@ -78,37 +78,10 @@ static int factor_stage(ric_t *k, int t, double reg) {
             s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)(nb + j) * (size_t)n2 + (size_t)(nb + i)];
       }
     }
-    {
-      /* D_t's Cholesky. A pivot that fails (a direction of x_t the costs
-       * barely fix: the drift of a long recording's positions and
-       * velocities) is met by damping this stage alone, D_t + delta I, with
-       * the dampings the stage_pivot hook gives (the policy's rule,
-       * policy.c), until the factorisation succeeds; only when the hook gives
-       * up does the factorisation fail (and the policy raise the damping of
-       * every stage). A per-stage damping is still a Levenberg step, with a
-       * diagonal scaling that differs by stage; it spares the
-       * re-factorisation of the whole recording that a global raise costs
-       * (a chunked one with it) and leaves the other stages' curvature alone.
-       * D_t's lower triangle is kept in tmp_schur (free after the Schur
-       * update) for the retry; a chunk's re-factorisation meets the same
-       * pivots and gets the same dampings. */
-      double *Dk = k->tmp_schur;
-      for (int j = 0; j < nx; ++j)
-        memcpy(Dk + (size_t)j * (size_t)nx + j, s->Hxx + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
-      double delta = 0.0;
-      while (mocap__chol(nx, s->Hxx)) {
-        if (!k->cfg.stage_pivot || !k->cfg.stage_pivot(k->cfg.stage_pivot_user, t, reg, &delta))
-          return mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
-        for (int j = 0; j < nx; ++j) {
-          memcpy(s->Hxx + (size_t)j * (size_t)nx + j, Dk + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
-          s->Hxx[(size_t)j * (size_t)nx + j] += delta;
-        }
-      }
-      if (delta > 0.0 && !k->recompute) {
-        k->stage_damped++;
-        k->stage_damping_max = fmax(k->stage_damping_max, delta);
-      }
-    }
+    /* D_t's Cholesky. A pivot that fails (a direction of x_t the costs
+     * barely fix) fails the factorisation, and the solver raises its
+     * damping (policy.c). */
+    if (mocap__chol(nx, s->Hxx)) return mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
     {
       /* C_t by its column ranges, for the backward sweep (U_t x = L_t^-1 C_t x). */
       double *cc = mocap__ric_store_of(k, t).Cc;
@@ -363,8 +336,6 @@ static int factor_sweep(ric_t *k, double reg, double *c_sum, double *v_max, doub
   k->reg = reg;
   k->pd_sq = 0.0;
   k->con_sq = 0.0;
-  k->stage_damped = 0;
-  k->stage_damping_max = 0.0;
   k->failure = (mocap__pivot_failure){-1, MOCAP__PIVOT_NONE};
   mocap__curv_gate_begin(k->gate);
   memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
@@ -461,8 +432,6 @@ static void ric_stats(const void *impl, mocap__backend_stats *o) {
   o->linear_s = k->t_lin;
   o->bytes = k->bytes;
   o->curvature_terms = mocap__curv_gate_added(k->gate);
-  o->stages_damped = k->stage_damped;
-  o->max_stage_damping = k->stage_damping_max;
   o->failure = k->failure;
   o->con_sq = k->con_sq;
 }
