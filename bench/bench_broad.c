@@ -31,7 +31,8 @@
  * TARGET_RMSE_DEG; exit 77 (CTest: skipped) when the data are absent. The
  * CTest `broad` runs this (tests/CMakeLists.txt).
  * Study options (the measurements of docs/model.md): --no-free (the MAP
- * without the free-sensor model), --gyro-rw DEG_PER_SQRT_S, --ma-tau S,
+ * without the free-sensor model), --no-still, --no-stance (without the
+ * still-phase or stance priors), --gyro-rw DEG_PER_SQRT_S, --ma-tau S,
  * --ma M_S2_SQRT_S, --ma-dyn M_S2_PER_SQRT_S (its parameters),
  * --acc-sigma M_S2 with --acc-loss none|huber|cauchy (the per-step
  * acceleration prior), --noise FILE, --f-tau S, --f-offline-tau S,
@@ -394,7 +395,7 @@ static int case_sim(const mocap_body *single, int repeat) {
 static int usage(void) {
   fprintf(stderr,
           "usage: bench_broad [--case broad|sim|all] [--data DIR] [--rate HZ] [--max-lag S] [--check] [--repeat N]\n"
-          "                   [--dump DIR] [--verbose] [--no-free] [--gyro-rw D] [--ma-tau S] [--ma X] [--ma-dyn X]\n"
+          "                   [--dump DIR] [--verbose] [--no-free] [--no-still] [--no-stance] [--gyro-rw D] [--ma-tau S] [--ma X] [--ma-dyn X]\n"
           "                   [--acc-sigma X] [--acc-loss none|huber|cauchy] [--noise FILE] [--f-tau S]\n"
           "                   [--f-offline-tau S] [--f-sigma-motion D] [--f-no-motion-bias]\n");
   return 2;
@@ -413,12 +414,15 @@ int main(int argc, char **argv) {
   for (int i = 1; i < argc; ++i) {
     const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
     int used = 1; /* the option took the next argument */
-    if (!strcmp(a, "--check") || !strcmp(a, "--verbose") || !strcmp(a, "--no-free") || !strcmp(a, "--f-no-motion-bias")) {
+    if (!strcmp(a, "--check") || !strcmp(a, "--verbose") || !strcmp(a, "--no-free") || !strcmp(a, "--f-no-motion-bias") ||
+        !strcmp(a, "--no-still") || !strcmp(a, "--no-stance")) {
       used = 0;
       if (!strcmp(a, "--check")) check = 1;
       if (!strcmp(a, "--verbose")) g_verbose = 1;
       if (!strcmp(a, "--no-free")) g_eo.free_sensor.mode = MOCAP_FREE_SENSOR_OFF;
       if (!strcmp(a, "--f-no-motion-bias")) g_fo.motion_bias = 0;
+      if (!strcmp(a, "--no-still")) g_eo.use_still = 0;
+      if (!strcmp(a, "--no-stance")) g_eo.use_stance = 0;
     } else if (!v) {
       return usage();
     } else if (!strcmp(a, "--case")) {

@@ -88,10 +88,12 @@ typedef enum mocap_init_kind {
  * by a prior this tight (rad). */
 #define MOCAP_ESTIMATOR_GAUGE_HEADING 1e-3
 /* Model noise of a dynamics interval that overlaps a stuck or saturated
- * stretch of its sensor (detect.h): the increments there are not measurements. */
-#define MOCAP_ESTIMATOR_FAULT_DYN_Q 0.1      /* rad */
-#define MOCAP_ESTIMATOR_FAULT_DYN_V 1.0      /* m/s */
-#define MOCAP_ESTIMATOR_FAULT_DYN_P 0.1      /* m */
+ * stretch of its sensor (detect.h): the increments there are not
+ * measurements, but uncertain by what a human motion can add over the
+ * faulty time d: sigma_v = FAULT_ACC d (+ g FAULT_RATE d for a gyroscope),
+ * sigma_q = FAULT_RATE d, sigma_p = sigma_v T. */
+#define MOCAP_ESTIMATOR_FAULT_ACC (2.0 * MOCAP_G0) /* m/s^2 */
+#define MOCAP_ESTIMATOR_FAULT_RATE 10.0            /* rad/s */
 /* The Cauchy loss scale of the magnetometer term (in units of noise.mag). */
 #define MOCAP_ESTIMATOR_MAG_LOSS_SCALE 1.0
 
@@ -138,6 +140,8 @@ typedef enum mocap_free_sensor_mode {
 #define MOCAP_ESTIMATOR_FREE_MEAN_ACC_TAU 4.0                     /* s */
 #define MOCAP_ESTIMATOR_FREE_MEAN_ACC 0.1                         /* m/s^2 sqrt(s) */
 #define MOCAP_ESTIMATOR_FREE_MEAN_ACC_DYN 0.05                    /* m/s^2 / sqrt(s) */
+/* A free sensor's bias prior around its first still phase's mean rate. */
+#define MOCAP_ESTIMATOR_FREE_BIAS_STILL (0.05 * 0.017453292519943295) /* rad/s */
 
 typedef struct mocap_free_sensor_model {
   mocap_free_sensor_mode mode;
@@ -228,6 +232,7 @@ typedef struct mocap_estimator_usage {
   mocap_selfcal self_calibration;  /* in effect (never AUTO) */
   size_t mag_terms;                /* magnetometer terms (0 unless use_magnetometer) */
   int root_moving_start;           /* the root sensor does not start still: its velocity gauge is wide */
+  size_t still_bias_priors;        /* free sensors whose bias prior is centred on a still phase's mean rate */
 } mocap_estimator_usage;
 MOCAP_API void mocap_estimator_usage_get(const mocap_estimator *e, mocap_estimator_usage *u);
 MOCAP_API const mocap_detection *mocap_estimator_detection(const mocap_estimator *e);

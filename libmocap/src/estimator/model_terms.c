@@ -72,13 +72,18 @@ int mocap__est_preintegrate(mocap_estimator *e, const mocap_recording *rec, moca
 }
 
 /* Whether interval t of sensor s overlaps one of its faults (detect.h). */
-static int interval_faulty(const mocap_estimator *e, size_t s, size_t t) {
+/* How long (s) the accelerometer (acc) and the gyroscope (gyr) of sensor s
+ * are faulty inside interval t's samples. */
+static void interval_faulty(const mocap_estimator *e, size_t s, size_t t, double *acc, double *gyr) {
   const size_t b = mocap__est_sample(e, t), end = mocap__est_sample(e, t + 1) + 1;
+  const double dt = e->T / (double)e->k;
+  *acc = *gyr = 0.0;
   for (size_t i = 0; i < e->det->n_faults[s]; ++i) {
-    const mocap_interval *r = &e->det->faults[s][i].range;
-    if (r->begin < end && b < r->end) return 1;
+    const mocap_fault *f = &e->det->faults[s][i];
+    const size_t lo = f->range.begin > b ? f->range.begin : b, hi = f->range.end < end ? f->range.end : end;
+    if (lo >= hi) continue;
+    *(f->channel == MOCAP_FAULT_GYR ? gyr : acc) += (double)(hi - lo) * dt;
   }
-  return 0;
 }
 
 int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_error *err) {
@@ -99,11 +104,20 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
       memcpy(dt->bias_lin, e->pi[s]->bias_lin, sizeof dt->bias_lin);
       /* Over a stuck or saturated stretch the increments are not
        * measurements: their model noise is that of an unknown motion. */
-      const int bad = interval_faulty(e, s, t);
-      e->usage.fault_intervals += (size_t)bad;
-      const double sq = bad ? MOCAP_ESTIMATOR_FAULT_DYN_Q : mocap__est_per_interval(e, nz->dyn_q),
-                   sv = bad ? MOCAP_ESTIMATOR_FAULT_DYN_V : mocap__est_per_interval(e, nz->dyn_v),
-                   sp = bad ? MOCAP_ESTIMATOR_FAULT_DYN_P : mocap__est_per_interval(e, nz->dyn_p);
+      /* Over a stuck or saturated stretch the samples are not
+       * measurements: the increments are uncertain by an unknown motion over
+       * the faulty time, MOCAP_ESTIMATOR_FAULT_ACC and _RATE at most. A
+       * faulty accelerometer leaves the rotation increment measured; a faulty
+       * gyroscope spoils the velocity and position increments too (the
+       * specific force is rotated through the wrong orientations). */
+      double fa, fg;
+      interval_faulty(e, s, t, &fa, &fg);
+      e->usage.fault_intervals += (size_t)(fa + fg > 0);
+      const double ev = MOCAP_ESTIMATOR_FAULT_ACC * (fa + fg) + MOCAP_ESTIMATOR_FAULT_RATE * fg * MOCAP_G0,
+                   eq = MOCAP_ESTIMATOR_FAULT_RATE * fg;
+      const double sq = hypot(mocap__est_per_interval(e, nz->dyn_q), eq),
+                   sv = hypot(mocap__est_per_interval(e, nz->dyn_v), ev),
+                   sp = hypot(mocap__est_per_interval(e, nz->dyn_p), ev * e->T);
       double Sig[81];
       memcpy(Sig, dt->iv->cov, sizeof Sig);
       for (int a = 0; a < 3; ++a) {

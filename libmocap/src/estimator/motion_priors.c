@@ -59,8 +59,19 @@ int mocap__est_prior_data(mocap_estimator *e, const mocap_recording *rec, mocap_
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) op->sqrt_info[3 * i + j] = d[i] * R[3 * i + j];
     /* The paper's bias prior; the still phases measure the bias through the
-     * zero-rate priors and the dynamics, wherever they are. */
+     * zero-rate priors and the dynamics, wherever they are. A free sensor
+     * gets no zero-rate priors (below), so there its first still phase's
+     * mean rate is the bias measurement itself (to ~0.01 deg/s in 1 s of
+     * MTw noise): the prior is centred on it, MOCAP_ESTIMATOR_FREE_BIAS_STILL
+     * wide. */
     vec_prior(&e->bprior[s], nz->gyro_bias);
+    if (e->free_sensor && e->opt.use_still && e->det->still[s].n > 0) {
+      for (int a = 0; a < 3; ++a) {
+        e->bprior[s].mean[a] = e->bias0[3 * s + a];
+        e->bprior[s].sigma[a] = MOCAP_ESTIMATOR_FREE_BIAS_STILL;
+      }
+      e->usage.still_bias_priors++;
+    }
   }
   if (mag_term) {
     e->mag = calloc(e->N * e->ns + 1, sizeof *e->mag);
@@ -97,6 +108,13 @@ static const mocap_interval *still_at(const mocap_estimator *e, size_t s, size_t
 int mocap__est_add_priors(mocap_estimator *e, const mocap__est_blocks *b) {
   mocap_problem *P = e->problem;
   const size_t N = e->N, ns = e->ns;
+  /* Zero velocity and zero rate in the still phases, except for a free
+   * sensor (no body, docs/model.md "Single sensor"): a box or a hand at rest
+   * is tapped and nudged inside what the detector calls still, and there
+   * those priors fight the gyroscope (measured on BROAD's tapping trial:
+   * 3.19 deg and no convergence in 50 iterations with them, 0.246 deg in 5
+   * without); its mean-acceleration model holds the inclination instead. */
+  const int rest_priors = e->opt.use_still && !e->free_sensor;
   for (size_t s = 0; s < ns; ++s) {
     int b1[1] = {b->bq[s]};
     ADD(mocap_problem_add_residual(P, mocap_term_ori_prior_eval, &e->oprior[s], 3, 1, b1, NULL));
@@ -112,7 +130,7 @@ int mocap__est_add_priors(mocap_estimator *e, const mocap__est_blocks *b) {
     int b1[1] = {b->bp[r]};
     memcpy(e->pprior.mean, mocap__est_sensor_p(e, 0, r), 3 * sizeof(double));
     ADD(mocap_problem_add_residual(P, mocap_term_vec_prior_eval, &e->pprior, 3, 1, b1, NULL));
-    if (!e->start_still[r] || !e->opt.use_still) {
+    if (!e->start_still[r] || !rest_priors) {
       int b2[1] = {b->bv[r]};
       mocap_term_vec_prior *g = e->start_still[r] ? &e->vprior : &e->vprior_moving;
       ADD(mocap_problem_add_residual(P, mocap_term_vec_prior_eval, g, 3, 1, b2, NULL));
@@ -122,7 +140,7 @@ int mocap__est_add_priors(mocap_estimator *e, const mocap__est_blocks *b) {
   for (size_t s = 0; s < ns; ++s) {
     for (size_t t = 0; t < N; ++t) {
       const size_t k = mocap__est_sample(e, t);
-      const mocap_interval *iv = e->opt.use_still ? still_at(e, s, k) : NULL;
+      const mocap_interval *iv = rest_priors ? still_at(e, s, k) : NULL;
       int bv[1] = {b->bv[t * ns + s]};
       if (iv) {
         /* Still: zero velocity at the step, and zero rotation over the
