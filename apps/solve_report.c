@@ -44,11 +44,14 @@ void app_solve_report_before(const mocap_estimator *e, const mocap_recording *re
     app_info("note: %zu of %zu sensors do not start still: their first orientation gets no inclination prior%s\n",
              d->n_sensors - u.start_still_sensors, d->n_sensors,
              u.root_moving_start ? ", and the root's first velocity only a wide gauge prior" : "");
+  if (u.filter_init_sensors)
+    app_info("note: %zu sensor%s never still: %s initial orientations come from the orientation filter (no prior)\n",
+             u.filter_init_sensors, u.filter_init_sensors == 1 ? " is" : "s are", u.filter_init_sensors == 1 ? "its" : "their");
   app_info("detected: still phases on %zu/%zu sensors (%zu of the whole body), stance on %zu foot sensor%s; "
-           "priors: %zu zero-velocity, %zu zero-rate, %zu stance; self-calibration %s%s\n",
+           "priors: %zu zero-velocity, %zu zero-rate, %zu stance; self-calibration %s (%zu rotations, %zu offsets)%s\n",
            still_sensors, d->n_sensors, d->body_still.n, stance_sensors, stance_sensors == 1 ? "" : "s",
            u.still_velocity_terms, u.still_rate_terms, u.stance_terms, mocap_selfcal_name(u.self_calibration),
-           u.mag_terms ? ", magnetometer on" : "");
+           u.selfcal_rotations, u.selfcal_offsets, u.mag_terms ? ", magnetometer on" : "");
   if (app_verbosity < 2) return;
   for (size_t i = 0; i < d->body_still.n; ++i)
     fprintf(stdout, "  body still %.3f-%.3f s\n", t_of(d, d->body_still.v[i].begin), t_of(d, d->body_still.v[i].end));
@@ -167,9 +170,12 @@ void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_record
   fprintf(f,
           "\n    \"start_still_sensors\": %zu,\n    \"root_moving_start\": %s,\n    \"still_velocity_priors\": %zu,\n"
           "    \"still_rate_priors\": %zu,\n    \"stance_velocity_priors\": %zu,\n    \"fault_intervals\": %zu,\n"
-          "    \"magnetometer_terms\": %zu,\n    \"self_calibration\": \"%s\",\n    \"calibration\": [",
+          "    \"magnetometer_terms\": %zu,\n    \"self_calibration\": \"%s\",\n"
+          "    \"self_calibrated_rotations\": %zu,\n    \"self_calibrated_offsets\": %zu,\n"
+          "    \"filter_initialised_sensors\": %zu,\n    \"still_bias_priors\": %zu,\n    \"calibration\": [",
           u.start_still_sensors, u.root_moving_start ? "true" : "false", u.still_velocity_terms, u.still_rate_terms,
-          u.stance_terms, u.fault_intervals, u.mag_terms, mocap_selfcal_name(u.self_calibration));
+          u.stance_terms, u.fault_intervals, u.mag_terms, mocap_selfcal_name(u.self_calibration), u.selfcal_rotations,
+          u.selfcal_offsets, u.filter_init_sensors, u.still_bias_priors);
   for (size_t s = 0; s < rec->n_sensors; ++s) {
     mocap_calib_change c;
     if (mocap_estimator_calibration_change(e, s, &c)) continue;

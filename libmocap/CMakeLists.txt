@@ -38,6 +38,7 @@ set(MOCAP_SOURCES
   src/estimator/noise.c
   src/estimator/estimator.c
   src/estimator/initial_point.c
+  src/estimator/filter_start.c
   src/estimator/model_terms.c
   src/estimator/motion_priors.c
   src/estimator/self_calibration.c

@@ -13,7 +13,9 @@
 #include "mocap/estimator.h"
 #include "mocap/gn.h"
 #include "mocap/recording.h"
+#include "mocap/quat.h"
 #include "mocap/sim.h"
+#include "mocap/vec3.h"
 #include "sim/rng.h"
 #include "test_util.h"
 
@@ -201,7 +203,7 @@ END_TEST
 START_TEST(test_estimator_uses_detection) {
   mocap_body *b = load("models/lower_body.json");
   mocap_sim_options so = mocap_sim_options_default();
-  so.duration_s = 6.0;
+  so.duration_s = 20.0;
   so.imu_rate_hz = 60.0;
   so.noise = MOCAP_SIM_NOISE_MTW;
   mocap_sim_result *res = NULL;
@@ -228,6 +230,36 @@ START_TEST(test_estimator_uses_detection) {
   ck_assert_uint_eq(u.still_rate_terms, 0);
   ck_assert_int_eq(u.root_moving_start, 1);
   ck_assert_int_eq(u.self_calibration, MOCAP_SELFCAL_FIXED);
+  /* Never still: the initial orientations come from the orientation filter,
+   * whose inclination at step 0 is better than the first sample's specific
+   * force (the paper's TRIAD, which takes the walk's acceleration for
+   * gravity), and right to a few degrees over the recording. */
+  ck_assert_uint_eq(u.filter_init_sensors, b->n_sensors);
+  {
+    const size_t steps = mocap_estimator_num_steps(e), ratio = 2; /* 60 Hz recording, 30 Hz steps */
+    double sq = 0.0, first_f = 0.0, first_q = 0.0;
+    for (size_t t = 0; t < steps; ++t)
+      for (size_t s = 0; s < b->n_sensors; ++s) {
+        const double *qe = mocap_estimator_sensor_quat(e, t, s),
+                     *qt = res->sensor_quat + ((k0 + t * ratio) * b->n_sensors + s) * 4;
+        double z[3] = {0, 0, 1}, ze[3], zt[3];
+        mocap_quat_rotate_inv(qe, z, ze);
+        mocap_quat_rotate_inv(qt, z, zt);
+        const double ang = acos(fmin(1.0, mocap_vec3_dot(ze, zt)));
+        sq += ang * ang;
+        if (t == 0) {
+          double f[3];
+          mocap_vec3_scale(MOCAP_REC_ACC(r, s, 0), 1.0 / mocap_vec3_norm(MOCAP_REC_ACC(r, s, 0)), f);
+          first_q += ang / (double)b->n_sensors;
+          first_f += acos(fmin(1.0, mocap_vec3_dot(f, zt))) / (double)b->n_sensors;
+        }
+      }
+    const double rms = sqrt(sq / (double)(steps * b->n_sensors));
+    printf("filter start: initial inclination RMS %.2f deg; at step 0 %.2f deg (the first sample's specific force %.2f)\n",
+           rms / MOCAP_DEG2RAD, first_q / MOCAP_DEG2RAD, first_f / MOCAP_DEG2RAD);
+    ck_assert_double_lt(first_q, first_f);
+    ck_assert_double_lt(rms, 4.0 * MOCAP_DEG2RAD);
+  }
   /* the stuck stretch (samples 59-69 at 60 Hz, steps of 2) touches 6 intervals */
   ck_assert_uint_ge(u.fault_intervals, 5);
   ck_assert_uint_le(u.fault_intervals, 7);

@@ -306,6 +306,8 @@ START_TEST(test_self_calibration) {
   mocap_estimator_usage u;
   mocap_estimator_usage_get(e, &u);
   ck_assert_int_eq(u.self_calibration, MOCAP_SELFCAL_ROTATION_OFFSET);
+  ck_assert_uint_eq(u.selfcal_rotations, given->n_sensors);
+  ck_assert_uint_eq(u.selfcal_offsets, given->n_sensors);
   mocap_body *est = NULL;
   ck_assert_int_eq(mocap_estimator_body(e, &est), MOCAP_OK);
   double d1, m1, dt, ds, mt, ms;
@@ -348,6 +350,29 @@ START_TEST(test_self_calibration) {
   ck_assert_int_eq(mocap_estimator_calibration_change(ef, 0, &c), MOCAP_OK);
   ck_assert_double_gt(c.ori_rad, 0.0); /* the data's pull on a fixed calibration */
   ck_assert_double_lt(c.ori_rad, 6.0 * MOCAP_DEG2RAD);
+  /* AUTO estimates every offset but only the uncertain rotations: a pelvis
+   * rotation stated certain (2 deg) is held exactly as given. */
+  mocap_body *mixed = NULL;
+  ck_assert_int_eq(mocap_body_copy(given, &mixed), MOCAP_OK);
+  mixed->sensors[0].ori_sigma = 2.0 * MOCAP_DEG2RAD;
+  mixed->sensors[0].offset_sigma = 0.01;
+  eo.self_calibration = MOCAP_SELFCAL_AUTO;
+  mocap_estimator *em = estimate(mixed, res->rec, &eo, &sum);
+  mocap_estimator_usage_get(em, &u);
+  ck_assert_int_eq(u.self_calibration, MOCAP_SELFCAL_ROTATION_OFFSET);
+  ck_assert_uint_eq(u.selfcal_rotations, mixed->n_sensors - 1);
+  ck_assert_uint_eq(u.selfcal_offsets, mixed->n_sensors);
+  mocap_body *estm = NULL;
+  ck_assert_int_eq(mocap_estimator_body(em, &estm), MOCAP_OK);
+  for (int a = 0; a < 4; ++a) ck_assert(estm->sensors[0].q_bs[a] == mixed->sensors[0].q_bs[a]);
+  double dm, mm;
+  calib_error_of(truth, estm, "upper_leg", &dm, &mm);
+  ck_assert_double_lt(dm, 1.0);
+  ck_assert_int_eq(mocap_estimator_calibration_change(em, 0, &c), MOCAP_OK);
+  ck_assert_double_gt(c.ori_rad, 0.0); /* the held part reports the data's pull */
+  mocap_body_destroy(&estm);
+  mocap_estimator_destroy(&em);
+  mocap_body_destroy(&mixed);
   /* A body that states no calibration uncertainty (the template) is taken as it is. */
   eo.self_calibration = MOCAP_SELFCAL_AUTO;
   mocap_estimator *et = NULL;

@@ -102,9 +102,10 @@ typedef enum mocap_init_kind {
  * the body file (orientation_sigma, offset_sigma) or noise.calib_*. AUTO is
  * ROTATION_OFFSET when some sensor of the body states a calibration standard
  * deviation above MOCAP_ESTIMATOR_CALIB_CERTAIN_ORI or ..._OFFSET (as
- * `mocap calibrate` writes them), FIXED when the body states none (a
- * template or hand-measured mountings: the paper's assumption) or only
- * smaller ones. */
+ * `mocap calibrate` writes them), and then estimates every offset but only
+ * the uncertain rotations (those within the limit are held as given);
+ * FIXED when the body states none (a template or hand-measured mountings:
+ * the paper's assumption) or only smaller ones. */
 typedef enum mocap_selfcal {
   MOCAP_SELFCAL_AUTO = 0,
   MOCAP_SELFCAL_FIXED = 1,          /* the body's calibration is taken as exact (the paper) */
@@ -233,6 +234,8 @@ typedef struct mocap_estimator_usage {
   size_t mag_terms;                /* magnetometer terms (0 unless use_magnetometer) */
   int root_moving_start;           /* the root sensor does not start still: its velocity gauge is wide */
   size_t still_bias_priors;        /* free sensors whose bias prior is centred on a still phase's mean rate */
+  size_t selfcal_rotations;        /* sensors whose rotation q^{BS} is estimated (AUTO holds the certain ones) */
+  size_t selfcal_offsets;          /* sensors whose offset r^B_S is estimated */
 } mocap_estimator_usage;
 MOCAP_API void mocap_estimator_usage_get(const mocap_estimator *e, mocap_estimator_usage *u);
 MOCAP_API const mocap_detection *mocap_estimator_detection(const mocap_estimator *e);

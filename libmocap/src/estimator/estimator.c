@@ -73,6 +73,9 @@ void mocap_estimator_destroy(mocap_estimator **ep) {
   free(e->q0);
   free(e->bias0);
   free(e->start_still);
+  if (e->filter_q)
+    for (size_t s = 0; s < e->ns; ++s) free(e->filter_q[s]);
+  free(e->filter_q);
   free(e->dyn);
   free(e->ppos);
   free(e->pori);
@@ -203,8 +206,9 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
   e->q0 = calloc(e->ns * 4 + 1, sizeof *e->q0);
   e->bias0 = calloc(e->ns * 3 + 1, sizeof *e->bias0);
   e->start_still = calloc(e->ns + 1, 1);
-  if (!e->pi || !e->q0 || !e->bias0 || !e->start_still) goto nomem;
-  mocap__est_initial_biases(e, rec);
+  e->filter_q = calloc(e->ns + 1, sizeof *e->filter_q);
+  if (!e->pi || !e->q0 || !e->bias0 || !e->start_still || !e->filter_q) goto nomem;
+  if (mocap__est_initial_biases(e, rec)) goto nomem;
   if ((st = mocap__est_preintegrate(e, rec, err))) goto fail;
   if ((st = mocap__est_first_orientations(e, rec, err))) goto fail;
   /* 3. The variables and the terms' data. */

@@ -41,6 +41,7 @@ struct mocap_estimator {
   double *q0;                /* per sensor first orientation of the initial point [4] */
   double *bias0;             /* per sensor initial bias [3] */
   char *start_still;         /* per sensor: step 0 lies in a still phase */
+  double **filter_q;         /* per sensor: the orientation filter's q^{LS} at every sample [n][4], or NULL */
   mocap_detection *det;      /* what the recording showed (detect.h) */
   mocap_estimator_usage usage;
   double cal_sigma_ori_default, cal_sigma_off_default;
@@ -128,9 +129,14 @@ static inline size_t mocap__est_sample(const mocap_estimator *e, size_t t) { ret
 
 /* initial_point.c: biases first (the pre-integration's linearisation point),
  * then, after the pre-integration, the first orientations and the point. */
-void mocap__est_initial_biases(mocap_estimator *e, const mocap_recording *rec);
+int mocap__est_initial_biases(mocap_estimator *e, const mocap_recording *rec);
 int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec, mocap_error *err);
 int mocap__est_initialise(mocap_estimator *e);
+/* filter_start.c: a never-still sensor's bias and orientations from the
+ * offline orientation filter (e->filter_q[s] and e->bias0; kept as they were
+ * when the filter refuses the data), and its trajectory turned onto q0. */
+int mocap__est_filter_start(mocap_estimator *e, const mocap_recording *rec, size_t s);
+void mocap__est_filter_orientations(mocap_estimator *e, size_t s, double *traj);
 /* model_terms.c */
 int mocap__est_preintegrate(mocap_estimator *e, const mocap_recording *rec, mocap_error *err);
 int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_error *err);

@@ -62,17 +62,22 @@ static double heading_to(const double Ra[9], const double Rb[9]) {
 }
 
 /* Biases, the pre-integration's linearisation point: the mean rate of the
- * sensor's first still phase (a constant bias is what the model says), else
- * zero. */
-void mocap__est_initial_biases(mocap_estimator *e, const mocap_recording *rec) {
+ * sensor's first still phase (a constant bias is what the model says); for a
+ * sensor never still, the orientation filter's mean bias estimate, and its
+ * orientations kept for the initial point (filter_start.c). */
+int mocap__est_initial_biases(mocap_estimator *e, const mocap_recording *rec) {
   for (size_t s = 0; s < e->ns; ++s) {
     double g[3], f[3], m[3];
     memset(e->bias0 + 3 * s, 0, 3 * sizeof(double));
-    if (e->det->still[s].n == 0) continue;
+    if (e->det->still[s].n == 0) {
+      if (e->opt.init == MOCAP_INIT_KINEMATIC && mocap__est_filter_start(e, rec, s)) return MOCAP_E_NOMEM;
+      continue;
+    }
     const mocap_interval *iv = &e->det->still[s].v[0];
     means(rec, s, iv->begin, iv->end, g, f, m);
     memcpy(e->bias0 + 3 * s, g, sizeof g);
   }
+  return MOCAP_OK;
 }
 
 int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec, mocap_error *err) {
@@ -101,6 +106,9 @@ int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec
         mocap_quat_mul(q, qc, qt);
         memcpy(q, qt, sizeof q);
       }
+    } else if (e->filter_q[s]) {
+      /* Never still: the orientation filter's first orientation. */
+      memcpy(q, e->filter_q[s], sizeof q);
     } else {
       /* Neither: the first sample (the paper's way), as good as the motion
        * lets the accelerometer see gravity there. */
@@ -179,10 +187,13 @@ int mocap__est_initialise(mocap_estimator *e) {
     goto done;
   }
   /* Orientations: each sensor's gyroscope (less the initial bias) integrated
-   * from its first orientation. */
+   * from its first orientation; a never-still sensor's from the filter. */
   double zero[3] = {0, 0, 0};
   for (size_t s = 0; s < e->ns; ++s) {
-    mocap_preint_chain(e->pi[s], zero, zero, e->q0 + 4 * s, NULL, NULL, chainq);
+    if (e->filter_q[s])
+      mocap__est_filter_orientations(e, s, chainq);
+    else
+      mocap_preint_chain(e->pi[s], zero, zero, e->q0 + 4 * s, NULL, NULL, chainq);
     for (size_t t = 0; t < N; ++t) memcpy(mocap__est_sensor_q(e, t, s), chainq + 4 * t, 4 * sizeof(double));
   }
   if (rootp) mocap_preint_chain(e->pi[e->ma_sensor], zero, zero, e->q0 + 4 * (size_t)e->ma_sensor, rootp, NULL, NULL);
