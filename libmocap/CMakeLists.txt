@@ -5,7 +5,11 @@ set(MOCAP_SOURCES
   src/core/quat.c
   src/core/vec3.c
   src/core/util.c
+  src/core/alloc.c
+  src/core/names.c
   src/io/atomic.c
+  src/io/reader.c
+  src/io/json.c
   src/io/body.c
   src/io/table.c
   src/io/recording.c

@@ -5,6 +5,7 @@
 
 #include "mocap/export.h"
 #include "mocap/status.h"
+#include "mocap/alloc.h"
 #include "mocap/vec3.h"
 #include "mocap/quat.h"
 #include "mocap/body.h"

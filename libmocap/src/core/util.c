@@ -1,4 +1,4 @@
-/* util.c: allocation helpers. */
+/* util.c: string-array helpers and the large-workspace allocation. */
 #define _DEFAULT_SOURCE
 #include "core/util.h"
 
@@ -8,24 +8,13 @@
 #include <stdlib.h>
 #include <string.h>
 
-char *mocap__strdup(const char *s) {
-  if (!s) return NULL;
-  size_t n = strlen(s) + 1;
-  char *d = malloc(n);
-  if (d) memcpy(d, s, n);
-  return d;
-}
-
-void *mocap__calloc(size_t n, size_t size) {
-  if (n == 0 || size == 0) return calloc(1, 1);
-  if (n > SIZE_MAX / size) return NULL;
-  return calloc(n, size);
-}
+/* Defined in alloc.c: 1 while the C library's allocator is in use. */
+int mocap__alloc_is_default(void);
 
 void mocap__free_strings(char **s, size_t n) {
   if (!s) return;
-  for (size_t i = 0; i < n; ++i) free(s[i]);
-  free(s);
+  for (size_t i = 0; i < n; ++i) mocap__free(s[i]);
+  mocap__free(s);
 }
 
 char **mocap__copy_strings(const char *const *s, size_t n) {
@@ -43,8 +32,11 @@ char **mocap__copy_strings(const char *const *s, size_t n) {
 
 void *mocap__alloc_large(size_t bytes) {
   const size_t huge = (size_t)2 << 20;
-  if (bytes < 2 * huge) return malloc(bytes ? bytes : 1);
+  /* posix_memalign memory is freed by the C library's free, which is
+   * mocap__free only with the default allocator. */
+  if (bytes < 2 * huge || !mocap__alloc_is_default()) return mocap__malloc(bytes);
   void *p = NULL;
+  if (bytes > SIZE_MAX - huge) return NULL;
   size_t rounded = (bytes + huge - 1) / huge * huge;
   if (posix_memalign(&p, huge, rounded) != 0) return NULL;
 #ifdef MADV_HUGEPAGE
