@@ -444,7 +444,7 @@ START_TEST(round_trip_exact_numbers) {
       SEG("th\\\"igh") "," SEG("shank"),
       "{\"name\": \"knee\", \"parent\": \"th\\\"igh\", \"child\": \"shank\", "
       "\"parent_offset\": [0.1, 1e-300, -0.43050000000000005], "
-      "\"child_offset\": [3.141592653589793, -2.718281828459045, 1e22], "
+      "\"child_offset\": [3.141592653589793, -2.718281828459045, 1.0000000000000002], "
       "\"type\": \"hinge\", \"axis\": [0.1, 0.7, 0.2]}",
       SENSOR_Q("imu", "shank", "[0.5000001, 0.5, -0.5, 0.5]")));
   ck_assert_str_eq(a->segments[0].name, "th\"igh");

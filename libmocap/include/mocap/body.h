@@ -25,8 +25,11 @@
  *
  * Validation: unique names; known segments; joints form a tree rooted at one
  * segment (every other segment is the child of exactly one joint, no cycles,
- * all connected); hinge joints have a non-zero axis (normalised on load);
- * quaternions are unit within MOCAP_BODY_UNIT_TOL; every sensor on a segment.
+ * all connected); hinge joints have a non-zero axis (normalised on load, in a
+ * way that cannot overflow); quaternions are unit within MOCAP_BODY_UNIT_TOL;
+ * every sensor on a segment; offsets within MOCAP_BODY_MAX_OFFSET_M of the
+ * segment's origin; at most MOCAP_BODY_MAX_SEGMENTS segments and joints and
+ * MOCAP_BODY_MAX_SENSORS sensors.
  *
  * Ownership: mocap_body_load allocates the body; mocap_body_destroy frees it
  * and sets the pointer to NULL (NULL is a no-op). The body keeps no pointer to
@@ -42,6 +45,16 @@ MOCAP_BEGIN_DECLS
 
 /* How far from unit norm a quaternion in a body file may be. */
 #define MOCAP_BODY_UNIT_TOL 1e-6
+/* Limits of a body file (docs/hardening.md): segments (and so joints), and
+ * sensors; a larger array is an error naming the limit. */
+#define MOCAP_BODY_MAX_SEGMENTS 1000000
+#define MOCAP_BODY_MAX_SENSORS 10000
+/* Plausibility: every offset (joint centres, sensor positions) within this
+ * distance of its segment's origin, and a segment's radius and a sensor's
+ * offset_sigma at most this (m); a sensor's orientation_sigma at most pi
+ * (rad). */
+#define MOCAP_BODY_MAX_OFFSET_M 10.0
+#define MOCAP_BODY_MAX_ORI_SIGMA 3.14159265358979323846
 
 typedef enum mocap_joint_type { MOCAP_JOINT_BALL = 0, MOCAP_JOINT_HINGE = 1 } mocap_joint_type;
 

@@ -42,13 +42,20 @@ typedef enum mocap_import_format {
 #define MOCAP_IMPORT_DEFAULT_MAX_GAP 10
 /* Packet counters are 16-bit: they wrap from 65535 to 0. */
 #define MOCAP_IMPORT_COUNTER_MODULUS 65536
-/* Two files' sampling rates agree when they differ by less than this fraction. */
+/* Two files' sampling rates agree when they differ by less than this fraction
+ * (and a --rate given by the caller must agree with the files' too). */
 #define MOCAP_IMPORT_RATE_RTOL 1e-3
+/* The highest plausible sampling rate, Hz (a rate option or header above it
+ * is an error); and packet counters must be below 2^62. */
+#define MOCAP_IMPORT_MAX_RATE_HZ 100000.0
+/* Most entries a mapping file may have (and it is at most 16 MiB). */
+#define MOCAP_IMPORT_MAX_MAPPING 1000000
 
 typedef struct mocap_import_options {
   mocap_import_format format; /* default MOCAP_IMPORT_AUTO */
   size_t max_gap;             /* default MOCAP_IMPORT_DEFAULT_MAX_GAP; 0 makes any gap an error */
-  double rate_hz;             /* 0 (default): from the files' headers or SampleTimeFine */
+  double rate_hz;             /* 0 (default): from the files' headers or SampleTimeFine; else
+                                 it must agree with the rate every file states */
   int allow_missing;          /* a mapped body sensor without a file is left out (default 0: error) */
 } mocap_import_options;
 
@@ -84,7 +91,7 @@ typedef struct mocap_import_file {
 } mocap_import_file;
 
 /* Reads the device ID only (header lines and file name), without parsing
- * the data; *id is malloc'd. Used to skip files the mapping does not name. */
+ * the data; free *id with mocap_free (mocap/alloc.h). */
 MOCAP_API int mocap_import_file_id(const char *path, mocap_import_format format, char **id,
                                    mocap_error *err);
 

@@ -17,6 +17,10 @@
 
 MOCAP_BEGIN_DECLS
 
+/* Most columns a table (or a recording's channels) may have; a longer header
+ * is an error naming the limit. Lines are at most 64 MiB long. */
+#define MOCAP_TABLE_MAX_COLUMNS 1000000
+
 typedef struct mocap_table {
   size_t n_rows, n_cols;
   char **names;     /* n_cols column names */

@@ -6,7 +6,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "io/atomic.h"
+#include "io/json.h"
+#include "io/reader.h"
 #include "mocap/estimator.h"
 #include "mocap/quat.h"
 
@@ -82,30 +85,26 @@ int mocap_noise_validate(const mocap_noise *n, mocap_error *err) {
   return MOCAP_OK;
 }
 
+/* Largest noise file read, bytes (it holds a few numbers). */
+#define NOISE_MAX_BYTES ((size_t)1 << 20)
+
 int mocap_noise_load(const char *path, mocap_noise *out, mocap_error *err) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot read");
-  fseek(f, 0, SEEK_END);
-  long len = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  char *text = malloc((size_t)(len > 0 ? len : 0) + 1);
-  if (!text) {
-    fclose(f);
-    return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
-  }
-  size_t got = fread(text, 1, (size_t)(len > 0 ? len : 0), f);
-  text[got] = '\0';
-  fclose(f);
-  cJSON *root = cJSON_Parse(text);
+  /* Read in chunks, never trusting the file's size (a folder or a pipe has
+   * none that means anything). */
+  char *text = NULL;
+  int st = mocap__read_file(path, "cannot read", NOISE_MAX_BYTES, 1, &text, NULL, err);
+  if (st) return st;
+  const char *ep = NULL;
+  int oom = 0;
+  cJSON *root = mocap__json_parse(text, &ep, 0, &oom);
   if (!root) {
-    const char *ep = cJSON_GetErrorPtr();
     long line = 1;
     for (const char *c = text; ep && c < ep && *c; ++c) line += *c == '\n';
-    free(text);
+    mocap__free(text);
+    if (oom) return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
     return mocap_error_set(err, MOCAP_E_PARSE, path, line, "JSON syntax error");
   }
-  free(text);
-  int st = MOCAP_OK;
+  mocap__free(text);
   mocap_noise n = mocap_noise_default();
   if (!cJSON_IsObject(root)) {
     st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "expected a JSON object of noise parameters");

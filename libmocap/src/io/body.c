@@ -19,13 +19,18 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "core/names.h"
 #include "core/util.h"
 #include "io/atomic.h"
+#include "io/json.h"
+#include "io/reader.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
 
 /* Below this norm a hinge axis has no direction. */
 #define BODY_AXIS_MIN_NORM 1e-12
+/* Largest body file read, bytes (a 10^5-segment body is about 5 MB). */
+#define BODY_MAX_BYTES ((size_t)256 << 20)
 /* How many characters of the text after a JSON syntax error to quote. */
 #define BODY_SNIPPET_LEN 20
 /* Room for a field path such as "joints[12] (r_knee)". */
@@ -36,18 +41,18 @@
 static void body_free(mocap_body *b) {
   if (!b) return;
   if (b->segments)
-    for (size_t i = 0; i < b->n_segments; ++i) free(b->segments[i].name);
+    for (size_t i = 0; i < b->n_segments; ++i) mocap__free(b->segments[i].name);
   if (b->joints)
-    for (size_t i = 0; i < b->n_joints; ++i) free(b->joints[i].name);
+    for (size_t i = 0; i < b->n_joints; ++i) mocap__free(b->joints[i].name);
   if (b->sensors)
-    for (size_t i = 0; i < b->n_sensors; ++i) free(b->sensors[i].name);
-  free(b->segments);
-  free(b->joints);
-  free(b->sensors);
-  free(b->joint_order);
-  free(b->name);
-  free(b->path);
-  free(b);
+    for (size_t i = 0; i < b->n_sensors; ++i) mocap__free(b->sensors[i].name);
+  mocap__free(b->segments);
+  mocap__free(b->joints);
+  mocap__free(b->sensors);
+  mocap__free(b->joint_order);
+  mocap__free(b->name);
+  mocap__free(b->path);
+  mocap__free(b);
 }
 
 void mocap_body_destroy(mocap_body **body) {
@@ -61,6 +66,7 @@ void mocap_body_destroy(mocap_body **body) {
 typedef struct parse_ctx {
   const char *file; /* for messages; may be NULL */
   mocap_error *err;
+  mocap__names seg_index, joint_index, sensor_index; /* name -> index, for unique names and references */
 } parse_ctx;
 
 /* "<file>: <field>: <what>" and returns status. */
@@ -155,8 +161,10 @@ static int get_numbers(const parse_ctx *c, const cJSON *obj, const char *key, co
 }
 
 /* An optional positive finite number: *out untouched when absent. */
-static int get_opt_positive(const parse_ctx *c, const cJSON *obj, const char *key, const char *prefix,
-                            double scale, double *out) {
+/* An optional positive finite number of at most max: *out untouched when
+ * absent. */
+static int get_opt_positive(const parse_ctx *c, const cJSON *obj, const char *key, const char *prefix, double max,
+                            const char *unit, double *out) {
   const cJSON *v = cJSON_GetObjectItemCaseSensitive(obj, key);
   if (!v) return MOCAP_OK;
   char f[BODY_FIELD_MAX + 32];
@@ -164,27 +172,53 @@ static int get_opt_positive(const parse_ctx *c, const cJSON *obj, const char *ke
   if (!cJSON_IsNumber(v)) return fail(c, MOCAP_E_PARSE, f, "expected a number, found %s", json_type_name(v));
   if (!isfinite(v->valuedouble) || !(v->valuedouble > 0))
     return fail(c, MOCAP_E_MODEL, f, "must be a positive number (got %g)", v->valuedouble);
-  *out = v->valuedouble * scale;
+  if (v->valuedouble > max)
+    return fail(c, MOCAP_E_MODEL, f, "%g %s is implausible (at most %g %s)", v->valuedouble, unit, max, unit);
+  *out = v->valuedouble;
   return MOCAP_OK;
 }
 
-/* A required member that is an array; its length in *n. */
-static int get_array(const parse_ctx *c, const cJSON *root, const char *key, const cJSON **arr,
+/* The Euclidean norm of v[0..n), computed on v / max|v_i| so that it cannot
+ * overflow or underflow (a plain sum of squares of 1e308 is infinite). */
+static double safe_norm(const double *v, int n) {
+  double m = 0;
+  for (int i = 0; i < n; ++i)
+    if (fabs(v[i]) > m) m = fabs(v[i]);
+  if (m == 0) return 0;
+  double s = 0;
+  for (int i = 0; i < n; ++i) s += (v[i] / m) * (v[i] / m);
+  return m * sqrt(s);
+}
+
+/* A required offset: 3 finite numbers, at most MOCAP_BODY_MAX_OFFSET_M from
+ * the segment's origin (a body is not larger than that). */
+static int get_offset(const parse_ctx *c, const cJSON *obj, const char *key, const char *prefix, double out[3]) {
+  int rc = get_numbers(c, obj, key, prefix, 3, out);
+  if (rc) return rc;
+  double n = safe_norm(out, 3);
+  if (!(n <= MOCAP_BODY_MAX_OFFSET_M)) {
+    char f[BODY_FIELD_MAX + 32];
+    field_join(f, sizeof f, prefix, key);
+    return fail(c, MOCAP_E_MODEL, f, "%g m from the segment's origin is implausible (at most %g m)", n,
+                MOCAP_BODY_MAX_OFFSET_M);
+  }
+  return MOCAP_OK;
+}
+
+/* A required member that is an array of at most max elements; its length in
+ * *n. */
+static int get_array(const parse_ctx *c, const cJSON *root, const char *key, size_t max, const cJSON **arr,
                      size_t *n) {
   const cJSON *v = cJSON_GetObjectItemCaseSensitive(root, key);
   if (!v) return fail(c, MOCAP_E_PARSE, key, "missing");
   if (!cJSON_IsArray(v))
     return fail(c, MOCAP_E_PARSE, key, "expected an array, found %s", json_type_name(v));
-  int len = cJSON_GetArraySize(v);
+  size_t len = 0;
+  for (const cJSON *e = v->child; e; e = e->next) ++len;
+  if (len > max) return fail(c, MOCAP_E_MODEL, key, "%zu elements, more than the limit of %zu", len, max);
   *arr = v;
-  *n = len < 0 ? 0 : (size_t)len;
+  *n = len;
   return MOCAP_OK;
-}
-
-static int find_segment_n(const mocap_segment *s, size_t n, const char *name) {
-  for (size_t i = 0; i < n; ++i)
-    if (strcmp(s[i].name, name) == 0) return (int)i;
-  return -1;
 }
 
 /* The element's field path: "joints[2] (r_knee)" or "joints[2]" before the
@@ -205,16 +239,17 @@ static int dup_name(const parse_ctx *c, const char *item, const char *name, cons
 }
 
 /* The head every element of segments, joints and sensors shares: an object
- * with a "name" unique in its array. items and stride address the array
- * (each element's struct starts with its name), *count becomes i + 1 once
- * the name is set (so a failure frees what was built), and f names the
- * element, with its name when with_name. */
+ * with a "name" unique in its array (index: the array's names so far). items
+ * and stride address the array (each element's struct starts with its
+ * name), *count becomes i + 1 once the name is set (so a failure frees what
+ * was built), and f names the element, with its name when with_name. */
 _Static_assert(offsetof(mocap_segment, name) == 0 && offsetof(mocap_joint, name) == 0 &&
                    offsetof(mocap_sensor, name) == 0,
                "parse_item_head reads each element's name at its start");
 
 static int parse_item_head(const parse_ctx *c, const cJSON *e, const char *section, size_t i, void *items,
-                           size_t stride, size_t *count, int with_name, char *f, size_t fcap) {
+                           size_t stride, size_t *count, mocap__names *index, int with_name, char *f,
+                           size_t fcap) {
   char **name = (char **)((char *)items + i * stride);
   item_field(f, fcap, section, i, NULL);
   if (!cJSON_IsObject(e)) return fail(c, MOCAP_E_PARSE, f, "expected an object, found %s", json_type_name(e));
@@ -222,21 +257,23 @@ static int parse_item_head(const parse_ctx *c, const cJSON *e, const char *secti
   if (rc) return rc;
   *count = i + 1;
   if (with_name) item_field(f, fcap, section, i, *name);
-  for (size_t k = 0; k < i; ++k)
-    if (strcmp(*(char **)((char *)items + k * stride), *name) == 0) return dup_name(c, f, *name, section, k);
+  long k = mocap__names_add(index, *name, i);
+  if (k == -2) return fail(c, MOCAP_E_NOMEM, f, "out of memory");
+  if (k >= 0) return dup_name(c, f, *name, section, (size_t)k);
   return MOCAP_OK;
 }
 
-static int parse_segments(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
+static int parse_segments(parse_ctx *c, const cJSON *arr, mocap_body *b) {
   size_t i = 0;
   const cJSON *e;
   char f[BODY_FIELD_MAX];
   cJSON_ArrayForEach(e, arr) {
     b->segments[i].parent_joint = -1;
-    int rc = parse_item_head(c, e, "segments", i, b->segments, sizeof *b->segments, &b->n_segments, 0, f, sizeof f);
+    int rc = parse_item_head(c, e, "segments", i, b->segments, sizeof *b->segments, &b->n_segments, &c->seg_index, 0,
+                             f, sizeof f);
     if (rc) return rc;
     item_field(f, sizeof f, "segments", i, b->segments[i].name);
-    if ((rc = get_opt_positive(c, e, "radius", f, 1.0, &b->segments[i].radius))) return rc;
+    if ((rc = get_opt_positive(c, e, "radius", f, MOCAP_BODY_MAX_OFFSET_M, "m", &b->segments[i].radius))) return rc;
     ++i;
   }
   return MOCAP_OK;
@@ -244,31 +281,33 @@ static int parse_segments(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
 
 /* Looks up a segment named by a string member. */
 static int get_segment_ref(const parse_ctx *c, const cJSON *obj, const char *key,
-                           const char *prefix, const mocap_body *b, int *out) {
+                           const char *prefix, int *out) {
   const char *s = NULL;
   int rc = get_string_ref(c, obj, key, prefix, &s);
   if (rc) return rc;
-  *out = find_segment_n(b->segments, b->n_segments, s);
-  if (*out < 0) {
+  long k = mocap__names_find(&c->seg_index, s);
+  if (k < 0) {
     char f[BODY_FIELD_MAX + 32];
     field_join(f, sizeof f, prefix, key);
     return fail(c, MOCAP_E_MODEL, f, "unknown segment '%s'", s);
   }
+  *out = (int)k;
   return MOCAP_OK;
 }
 
-static int parse_joints(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
+static int parse_joints(parse_ctx *c, const cJSON *arr, mocap_body *b) {
   size_t i = 0;
   const cJSON *e;
   char f[BODY_FIELD_MAX];
   cJSON_ArrayForEach(e, arr) {
     mocap_joint *j = &b->joints[i];
-    int rc = parse_item_head(c, e, "joints", i, b->joints, sizeof *b->joints, &b->n_joints, 1, f, sizeof f);
+    int rc = parse_item_head(c, e, "joints", i, b->joints, sizeof *b->joints, &b->n_joints, &c->joint_index, 1, f,
+                             sizeof f);
     if (rc) return rc;
-    if ((rc = get_segment_ref(c, e, "parent", f, b, &j->parent))) return rc;
-    if ((rc = get_segment_ref(c, e, "child", f, b, &j->child))) return rc;
-    if ((rc = get_numbers(c, e, "parent_offset", f, 3, j->parent_offset))) return rc;
-    if ((rc = get_numbers(c, e, "child_offset", f, 3, j->child_offset))) return rc;
+    if ((rc = get_segment_ref(c, e, "parent", f, &j->parent))) return rc;
+    if ((rc = get_segment_ref(c, e, "child", f, &j->child))) return rc;
+    if ((rc = get_offset(c, e, "parent_offset", f, j->parent_offset))) return rc;
+    if ((rc = get_offset(c, e, "child_offset", f, j->child_offset))) return rc;
 
     const char *type = NULL;
     if ((rc = get_string_ref(c, e, "type", f, &type))) return rc;
@@ -282,8 +321,12 @@ static int parse_joints(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
       if (!cJSON_GetObjectItemCaseSensitive(e, "axis"))
         return fail(c, MOCAP_E_MODEL, ff, "a hinge joint needs an axis");
       if ((rc = get_numbers(c, e, "axis", f, 3, j->axis))) return rc;
+      /* Scaled by the largest component first: [0, 1, 1e308] is a direction
+       * too, and its plain squared norm would overflow to infinity. */
+      double m = fmax(fabs(j->axis[0]), fmax(fabs(j->axis[1]), fabs(j->axis[2])));
+      if (m > 0) mocap_vec3_scale(j->axis, 1.0 / m, j->axis);
       double n = mocap_vec3_norm(j->axis);
-      if (!(n >= BODY_AXIS_MIN_NORM))
+      if (!(m * n >= BODY_AXIS_MIN_NORM))
         return fail(c, MOCAP_E_MODEL, ff, "zero vector: a hinge axis needs a direction");
       mocap_vec3_scale(j->axis, 1.0 / n, j->axis);
     } else {
@@ -296,19 +339,19 @@ static int parse_joints(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
   return MOCAP_OK;
 }
 
-static int parse_sensors(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
+static int parse_sensors(parse_ctx *c, const cJSON *arr, mocap_body *b) {
   size_t i = 0;
   const cJSON *e;
   char f[BODY_FIELD_MAX];
   cJSON_ArrayForEach(e, arr) {
     mocap_sensor *s = &b->sensors[i];
-    int rc = parse_item_head(c, e, "sensors", i, b->sensors, sizeof *b->sensors, &b->n_sensors, 1, f, sizeof f);
+    int rc = parse_item_head(c, e, "sensors", i, b->sensors, sizeof *b->sensors, &b->n_sensors, &c->sensor_index, 1,
+                             f, sizeof f);
     if (rc) return rc;
-    if ((rc = get_segment_ref(c, e, "segment", f, b, &s->segment))) return rc;
-    if ((rc = get_numbers(c, e, "offset", f, 3, s->offset))) return rc;
+    if ((rc = get_segment_ref(c, e, "segment", f, &s->segment))) return rc;
+    if ((rc = get_offset(c, e, "offset", f, s->offset))) return rc;
     if ((rc = get_numbers(c, e, "orientation", f, 4, s->q_bs))) return rc;
-    double n = sqrt(s->q_bs[0] * s->q_bs[0] + s->q_bs[1] * s->q_bs[1] +
-                    s->q_bs[2] * s->q_bs[2] + s->q_bs[3] * s->q_bs[3]);
+    double n = safe_norm(s->q_bs, 4);
     if (!(fabs(n - 1.0) <= MOCAP_BODY_UNIT_TOL)) {
       char ff[BODY_FIELD_MAX + 32];
       field_join(ff, sizeof ff, f, "orientation");
@@ -317,8 +360,9 @@ static int parse_sensors(const parse_ctx *c, const cJSON *arr, mocap_body *b) {
     }
     /* Within tolerance: make it exactly unit so later maths need not care. */
     for (int k = 0; k < 4; ++k) s->q_bs[k] /= n;
-    if ((rc = get_opt_positive(c, e, "orientation_sigma", f, 1.0, &s->ori_sigma))) return rc;
-    if ((rc = get_opt_positive(c, e, "offset_sigma", f, 1.0, &s->offset_sigma))) return rc;
+    if ((rc = get_opt_positive(c, e, "orientation_sigma", f, MOCAP_BODY_MAX_ORI_SIGMA, "rad", &s->ori_sigma)))
+      return rc;
+    if ((rc = get_opt_positive(c, e, "offset_sigma", f, MOCAP_BODY_MAX_OFFSET_M, "m", &s->offset_sigma))) return rc;
     ++i;
   }
   return MOCAP_OK;
@@ -333,7 +377,9 @@ static void list_append(char *out, size_t n, const char *name, size_t index, siz
 }
 
 /* Checks that the joints form a tree, finds the root and a parents-first joint
- * order (breadth first from the root, in file order at each level). */
+ * order (breadth first from the root, in file order at each level). Linear in
+ * the size of the body: each segment's child joints are listed once
+ * (first_child / next_sibling, in file order). */
 static int build_tree(const parse_ctx *c, mocap_body *b) {
   size_t ns = b->n_segments, nj = b->n_joints;
   char list[MOCAP_ERROR_MAX];
@@ -341,11 +387,14 @@ static int build_tree(const parse_ctx *c, mocap_body *b) {
   int *has_child = mocap__calloc(ns, sizeof *has_child);
   int *reached = mocap__calloc(ns, sizeof *reached);
   int *queue = mocap__calloc(ns, sizeof *queue);
+  int *first_child = mocap__calloc(ns, sizeof *first_child), *last_child = mocap__calloc(ns, sizeof *last_child);
+  int *next_sibling = mocap__calloc(nj, sizeof *next_sibling);
   b->joint_order = mocap__calloc(nj, sizeof *b->joint_order);
-  if (!has_child || !reached || !queue || !b->joint_order) {
+  if (!has_child || !reached || !queue || !first_child || !last_child || !next_sibling || !b->joint_order) {
     rc = fail(c, MOCAP_E_NOMEM, NULL, "out of memory");
     goto done;
   }
+  for (size_t i = 0; i < ns; ++i) first_child[i] = last_child[i] = -1;
 
   for (size_t k = 0; k < nj; ++k) {
     const mocap_joint *j = &b->joints[k];
@@ -365,6 +414,12 @@ static int build_tree(const parse_ctx *c, mocap_body *b) {
     }
     s->parent_joint = (int)k;
     has_child[j->parent] = 1;
+    next_sibling[k] = -1;
+    if (last_child[j->parent] < 0)
+      first_child[j->parent] = (int)k;
+    else
+      next_sibling[last_child[j->parent]] = (int)k;
+    last_child[j->parent] = (int)k;
   }
 
   /* Roots are segments that are no joint's child. A root in no joint at all is
@@ -391,7 +446,7 @@ static int build_tree(const parse_ctx *c, mocap_body *b) {
   if (n_tree_roots > 1) {
     list[0] = '\0';
     size_t k = 0;
-    for (size_t i = 0; i < ns; ++i)
+    for (size_t i = 0; i < ns && k < n_tree_roots; ++i)
       if (b->segments[i].parent_joint < 0 && has_child[i])
         list_append(list, sizeof list, b->segments[i].name, k++, n_tree_roots);
     rc = fail(c, MOCAP_E_MODEL, "joints", "more than one root segment (%s)", list);
@@ -400,7 +455,7 @@ static int build_tree(const parse_ctx *c, mocap_body *b) {
   if (ns > 1 && n_isolated > 0 && root >= 0) {
     list[0] = '\0';
     size_t k = 0;
-    for (size_t i = 0; i < ns; ++i)
+    for (size_t i = 0; i < ns && k < n_isolated; ++i)
       if (b->segments[i].parent_joint < 0 && !has_child[i])
         list_append(list, sizeof list, b->segments[i].name, k++, n_isolated);
     rc = fail(c, MOCAP_E_MODEL, "joints", "segment%s %s %s not connected to the root '%s'",
@@ -417,12 +472,12 @@ static int build_tree(const parse_ctx *c, mocap_body *b) {
   }
   while (head < tail) {
     int s = queue[head++];
-    for (size_t k = 0; k < nj; ++k) {
+    for (int k = first_child[s]; k >= 0; k = next_sibling[k]) {
       const mocap_joint *j = &b->joints[k];
-      if (j->parent != s || reached[j->child]) continue;
+      if (reached[j->child]) continue;
       reached[j->child] = 1;
       queue[tail++] = j->child;
-      b->joint_order[n_order++] = (int)k;
+      b->joint_order[n_order++] = k;
     }
   }
   if (tail < ns) {
@@ -454,9 +509,12 @@ static int build_tree(const parse_ctx *c, mocap_body *b) {
   b->root = root;
 
 done:
-  free(has_child);
-  free(reached);
-  free(queue);
+  mocap__free(has_child);
+  mocap__free(reached);
+  mocap__free(queue);
+  mocap__free(first_child);
+  mocap__free(last_child);
+  mocap__free(next_sibling);
   return rc;
 }
 
@@ -485,7 +543,7 @@ static int syntax_error(const parse_ctx *c, const char *json, const char *pos) {
                          snip);
 }
 
-static int parse_tree(const parse_ctx *c, const cJSON *root, mocap_body *b) {
+static int parse_tree(parse_ctx *c, const cJSON *root, mocap_body *b) {
   int rc;
   if (!cJSON_IsObject(root))
     return fail(c, MOCAP_E_PARSE, NULL, "expected a JSON object at the top level, found %s",
@@ -494,9 +552,9 @@ static int parse_tree(const parse_ctx *c, const cJSON *root, mocap_body *b) {
 
   const cJSON *segs = NULL, *joints = NULL, *sensors = NULL;
   size_t ns = 0, nj = 0, nn = 0;
-  if ((rc = get_array(c, root, "segments", &segs, &ns))) return rc;
-  if ((rc = get_array(c, root, "joints", &joints, &nj))) return rc;
-  if ((rc = get_array(c, root, "sensors", &sensors, &nn))) return rc;
+  if ((rc = get_array(c, root, "segments", MOCAP_BODY_MAX_SEGMENTS, &segs, &ns))) return rc;
+  if ((rc = get_array(c, root, "joints", MOCAP_BODY_MAX_SEGMENTS, &joints, &nj))) return rc;
+  if ((rc = get_array(c, root, "sensors", MOCAP_BODY_MAX_SENSORS, &sensors, &nn))) return rc;
   if (ns == 0) return fail(c, MOCAP_E_MODEL, "segments", "empty: a body needs a segment");
 
   /* Counts stay 0 until elements are filled, so a failure frees only names
@@ -504,7 +562,8 @@ static int parse_tree(const parse_ctx *c, const cJSON *root, mocap_body *b) {
   b->segments = mocap__calloc(ns, sizeof *b->segments);
   b->joints = mocap__calloc(nj, sizeof *b->joints);
   b->sensors = mocap__calloc(nn, sizeof *b->sensors);
-  if (!b->segments || !b->joints || !b->sensors)
+  if (!b->segments || !b->joints || !b->sensors || mocap__names_init(&c->seg_index, ns, 0) ||
+      mocap__names_init(&c->joint_index, nj, 0) || mocap__names_init(&c->sensor_index, nn, 0))
     return fail(c, MOCAP_E_NOMEM, NULL, "out of memory");
   if ((rc = parse_segments(c, segs, b))) return rc;
   if ((rc = parse_joints(c, joints, b))) return rc;
@@ -513,16 +572,20 @@ static int parse_tree(const parse_ctx *c, const cJSON *root, mocap_body *b) {
 }
 
 int mocap_body_parse(const char *json, const char *name, mocap_body **out, mocap_error *err) {
-  parse_ctx c = {name, err};
+  parse_ctx c;
+  memset(&c, 0, sizeof c);
+  c.file = name;
+  c.err = err;
   if (!out) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "no output pointer");
   *out = NULL;
   if (!json) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "no JSON text");
 
   const char *end = NULL;
-  cJSON *root = cJSON_ParseWithOpts(json, &end, 1);
-  if (!root) return syntax_error(&c, json, end);
+  int oom = 0;
+  cJSON *root = mocap__json_parse(json, &end, 1, &oom);
+  if (!root) return oom ? fail(&c, MOCAP_E_NOMEM, NULL, "out of memory") : syntax_error(&c, json, end);
 
-  mocap_body *b = calloc(1, sizeof *b);
+  mocap_body *b = mocap__calloc(1, sizeof *b);
   int rc = b ? MOCAP_OK : fail(&c, MOCAP_E_NOMEM, NULL, "out of memory");
   if (!rc) rc = parse_tree(&c, root, b);
   if (!rc && name) {
@@ -530,6 +593,9 @@ int mocap_body_parse(const char *json, const char *name, mocap_body **out, mocap
     if (!b->path) rc = fail(&c, MOCAP_E_NOMEM, NULL, "out of memory");
   }
   cJSON_Delete(root);
+  mocap__names_free(&c.seg_index);
+  mocap__names_free(&c.joint_index);
+  mocap__names_free(&c.sensor_index);
   if (rc) {
     body_free(b);
     return rc;
@@ -542,41 +608,14 @@ int mocap_body_load(const char *path, mocap_body **out, mocap_error *err) {
   if (!out) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "no output pointer");
   *out = NULL;
   if (!path) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "no body file path");
-  FILE *fp = fopen(path, "rb");
-  if (!fp) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot read: %s", strerror(errno));
-
-  /* Read in chunks rather than trusting ftell, so pipes and /proc work too. */
-  size_t cap = 1 << 14, len = 0;
-  char *text = malloc(cap);
-  int rc = text ? MOCAP_OK : mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
-  while (!rc) {
-    if (len + 1 >= cap) {
-      char *t = cap < ((size_t)-1) / 2 ? realloc(text, cap * 2) : NULL;
-      if (!t) {
-        rc = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
-        break;
-      }
-      text = t;
-      cap *= 2;
-    }
-    size_t got = fread(text + len, 1, cap - len - 1, fp);
-    len += got;
-    if (got == 0) {
-      if (ferror(fp)) rc = mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot read: read error");
-      break;
-    }
-  }
-  fclose(fp);
-  if (!rc) {
-    text[len] = '\0';
-    if (strlen(text) != len)
-      rc = mocap_error_set(err, MOCAP_E_PARSE, path, line_of(text, text + strlen(text)),
-                           "NUL byte in the file");
-  }
-  if (!rc) rc = mocap_body_parse(text, path, out, err);
-  free(text);
+  char *text = NULL;
+  int rc = mocap__read_file(path, "cannot read", BODY_MAX_BYTES, 1, &text, NULL, err);
+  if (rc) return rc;
+  rc = mocap_body_parse(text, path, out, err);
+  mocap__free(text);
   return rc;
 }
+
 
 /* ------------------------------------------------------------------- save */
 
@@ -683,7 +722,7 @@ int mocap_body_copy(const mocap_body *body, mocap_body **out) {
   if (!out) return MOCAP_E_INVALID;
   *out = NULL;
   if (!body) return MOCAP_E_INVALID;
-  mocap_body *b = calloc(1, sizeof *b);
+  mocap_body *b = mocap__calloc(1, sizeof *b);
   if (!b) return MOCAP_E_NOMEM;
   b->root = body->root;
   b->name = mocap__strdup(body->name);
@@ -727,7 +766,9 @@ int mocap_body_copy(const mocap_body *body, mocap_body **out) {
 
 int mocap_body_find_segment(const mocap_body *body, const char *name) {
   if (!body || !name) return -1;
-  return find_segment_n(body->segments, body->n_segments, name);
+  for (size_t i = 0; i < body->n_segments; ++i)
+    if (strcmp(body->segments[i].name, name) == 0) return (int)i;
+  return -1;
 }
 
 int mocap_body_find_joint(const mocap_body *body, const char *name) {

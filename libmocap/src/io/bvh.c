@@ -20,8 +20,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/names.h"
 #include "core/util.h"
 #include "io/atomic.h"
+#include "io/reader.h"
 #include "mocap/quat.h"
 
 /* Deepest nesting of joints accepted (MVN full body is 10 deep). */
@@ -46,6 +48,7 @@ typedef struct {
   mocap_error *err;
   mocap_bvh *b;
   size_t cap_joints;
+  mocap__names joint_index; /* joint name -> index, for unique names */
 } bvh_parser;
 
 /* Next whitespace-separated token into p->tok; 0 at the end of the text. */
@@ -122,7 +125,7 @@ static int add_joint(bvh_parser *p, const char *name, int parent) {
   mocap_bvh *b = p->b;
   if (b->n_joints == p->cap_joints) {
     size_t cap = p->cap_joints ? 2 * p->cap_joints : 32;
-    mocap_bvh_joint *nj = realloc(b->joints, cap * sizeof *nj);
+    mocap_bvh_joint *nj = mocap__realloc_array(b->joints, cap, sizeof *nj);
     if (!nj) return -1;
     b->joints = nj;
     p->cap_joints = cap;
@@ -132,7 +135,9 @@ static int add_joint(bvh_parser *p, const char *name, int parent) {
   j->parent = parent;
   j->name = mocap__strdup(name);
   if (!j->name) return -1;
-  return (int)b->n_joints++;
+  b->n_joints++;
+  if (mocap__names_add(&p->joint_index, j->name, b->n_joints - 1) == -2) return -1;
+  return (int)b->n_joints - 1;
 }
 
 static int parse_joint(bvh_parser *p, int parent, int depth) {
@@ -140,7 +145,7 @@ static int parse_joint(bvh_parser *p, int parent, int depth) {
   if (depth > BVH_MAX_DEPTH) return fail(p, "joints nested deeper than the limit of 256");
   if (!next_token(p)) return fail(p, "expected a joint name, got end of file");
   if (strcmp(p->tok, "{") == 0) return fail(p, "a joint needs a name before '{'");
-  if (mocap_bvh_find_joint(p->b, p->tok) >= 0) return fail(p, "joint '%s': the name is used twice", p->tok);
+  if (mocap__names_find(&p->joint_index, p->tok) >= 0) return fail(p, "joint '%s': the name is used twice", p->tok);
   int idx = add_joint(p, p->tok, parent);
   if (idx < 0) return mocap_error_set(p->err, MOCAP_E_NOMEM, p->name, p->line, "out of memory");
   snprintf(where, sizeof where, "JOINT '%.200s'", p->b->joints[idx].name);
@@ -216,8 +221,13 @@ static int parse_all(bvh_parser *p) {
   mocap_bvh *b = p->b;
   b->n_frames = (size_t)nf;
   b->frame_time = ft;
-  if (b->n_channels > 0 && b->n_frames > SIZE_MAX / sizeof(double) / b->n_channels)
-    return mocap_error_set(p->err, MOCAP_E_NOMEM, p->name, p->line, "Frames: too many");
+  /* The claim is checked against the text that is left before anything is
+   * allocated: each value takes at least two bytes (a digit and a space). */
+  size_t room = (p->len - p->pos) / 2 + 1;
+  if (b->n_channels > 0 && b->n_frames > room / b->n_channels)
+    return mocap_error_set(p->err, MOCAP_E_PARSE, p->name, p->line,
+                           "Frames: %zu frames of %zu channels claimed, but the rest of the file holds at most %zu values",
+                           b->n_frames, b->n_channels, room);
   b->motion = mocap__calloc(b->n_frames * b->n_channels + 1, sizeof *b->motion);
   if (!b->motion) return mocap_error_set(p->err, MOCAP_E_NOMEM, p->name, p->line, "out of memory");
   /* Frames are one per line: a short or long line would shift every later
@@ -255,9 +265,13 @@ int mocap_bvh_parse(const char *text, const char *name, mocap_bvh **out, mocap_e
   *out = NULL;
   if (!text) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "no text");
   bvh_parser p = {.name = name, .s = text, .len = strlen(text), .line = 1, .err = err};
-  p.b = calloc(1, sizeof *p.b);
-  if (!p.b) return mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
+  p.b = mocap__calloc(1, sizeof *p.b);
+  if (!p.b || mocap__names_init(&p.joint_index, 64, 0)) {
+    mocap__free(p.b);
+    return mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
+  }
   int st = parse_all(&p);
+  mocap__names_free(&p.joint_index);
   if (st == MOCAP_OK && name) {
     p.b->path = mocap__strdup(name);
     if (!p.b->path) st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
@@ -274,51 +288,21 @@ int mocap_bvh_load(const char *path, mocap_bvh **out, mocap_error *err) {
   if (!out) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "no output pointer");
   *out = NULL;
   if (!path) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "no BVH path");
-  FILE *f = fopen(path, "rb");
-  if (!f) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot open: %s", strerror(errno));
-  size_t cap = 1 << 16, n = 0;
-  char *buf = malloc(cap);
-  int st = buf ? MOCAP_OK : MOCAP_E_NOMEM;
-  while (st == MOCAP_OK) {
-    if (n + 1 >= cap) {
-      if (cap >= BVH_MAX_BYTES) {
-        st = mocap_error_set(err, MOCAP_E_IO, path, 0, "larger than 2 GiB");
-        break;
-      }
-      char *nb = realloc(buf, cap * 2);
-      if (!nb) {
-        st = MOCAP_E_NOMEM;
-        break;
-      }
-      buf = nb;
-      cap *= 2;
-    }
-    size_t got = fread(buf + n, 1, cap - 1 - n, f);
-    n += got;
-    if (got == 0) {
-      if (ferror(f)) st = mocap_error_set(err, MOCAP_E_IO, path, 0, "read error");
-      break;
-    }
-  }
-  fclose(f);
-  if (st == MOCAP_E_NOMEM) st = mocap_error_set(err, st, path, 0, "out of memory");
-  if (st == MOCAP_OK) {
-    buf[n] = '\0';
-    if (memchr(buf, '\0', n)) st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "not a text file (NUL byte)");
-  }
+  char *buf = NULL;
+  int st = mocap__read_file(path, "cannot open", BVH_MAX_BYTES, 1, &buf, NULL, err);
   if (st == MOCAP_OK) st = mocap_bvh_parse(buf, path, out, err);
-  free(buf);
+  mocap__free(buf);
   return st;
 }
 
 void mocap_bvh_destroy(mocap_bvh **bvh) {
   if (!bvh || !*bvh) return;
   mocap_bvh *b = *bvh;
-  for (size_t i = 0; i < b->n_joints; ++i) free(b->joints[i].name);
-  free(b->joints);
-  free(b->motion);
-  free(b->path);
-  free(b);
+  for (size_t i = 0; i < b->n_joints; ++i) mocap__free(b->joints[i].name);
+  mocap__free(b->joints);
+  mocap__free(b->motion);
+  mocap__free(b->path);
+  mocap__free(b);
   *bvh = NULL;
 }
 
@@ -590,7 +574,7 @@ int mocap_bvh_write(const mocap_body *body, const mocap_table *segments, const c
       }
       fputc('\n', f);
     }
-    free(q);
+    mocap__free(q);
   }
   if (opened) {
     if (st == MOCAP_OK)
@@ -598,8 +582,8 @@ int mocap_bvh_write(const mocap_body *body, const mocap_table *segments, const c
     else
       mocap__atomic_abort(&af);
   }
-  free(qcol);
-  free(order);
-  free(eul);
+  mocap__free(qcol);
+  mocap__free(order);
+  mocap__free(eul);
   return st;
 }

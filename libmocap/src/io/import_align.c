@@ -17,9 +17,11 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <strings.h>
+#include <stdint.h>
 
+#include "core/names.h"
 #include "core/util.h"
+#include "io/import_internal.h"
 #include "mocap/quat.h"
 #include "mocap/table.h"
 
@@ -30,47 +32,56 @@ void mocap_import_result_destroy(mocap_import_result **res) {
   if (!res || !*res) return;
   mocap_import_result *r = *res;
   mocap_recording_destroy(&r->rec);
-  free(r->device_quat);
+  mocap__free(r->device_quat);
   for (size_t i = 0; i < r->n_reports; ++i) {
-    free(r->reports[i].path);
-    free(r->reports[i].device_id);
-    free(r->reports[i].sensor);
+    mocap__free(r->reports[i].path);
+    mocap__free(r->reports[i].device_id);
+    mocap__free(r->reports[i].sensor);
   }
-  free(r->reports);
+  mocap__free(r->reports);
   mocap__free_strings(r->skipped, r->n_skipped);
   mocap__free_strings(r->missing, r->n_missing);
-  free(r);
+  mocap__free(r);
   *res = NULL;
 }
 
+/* Appends a copy of s; the list grows by doubling (its capacity is the next
+ * power of two at or above *n). */
 static int push_string(char ***list, size_t *n, const char *s) {
-  char **l = realloc(*list, (*n + 1) * sizeof *l);
-  if (!l) return -1;
-  *list = l;
-  if (!(l[*n] = mocap__strdup(s))) return -1;
+  if ((*n & (*n - 1)) == 0) { /* 0, 1, 2, 4, ...: full */
+    char **l = mocap__realloc_array(*list, *n ? 2 * *n : 1, sizeof *l);
+    if (!l) return -1;
+    *list = l;
+  }
+  if (!((*list)[*n] = mocap__strdup(s))) return -1;
   ++*n;
   return 0;
 }
 
-static int find_id(const mocap_import_mapping *map, const char *id) {
-  const char *p = id[0] == '_' ? id + 1 : id;
-  for (size_t i = 0; i < map->n; ++i)
-    if (!strcasecmp(map->device_id[i], p)) return (int)i;
-  return -1;
+/* The mapping row of a device ID (case-insensitive, a leading '_' dropped),
+ * or -1. */
+static int find_id(const mocap__names *ids, const char *id, size_t len) {
+  if (len && id[0] == '_') ++id, --len;
+  return (int)mocap__names_findn(ids, id, len);
 }
 
 /* 1 if the file name's `_<ID>.<ext>` suffix is an ID of the mapping. */
-static int name_in_mapping(const mocap_import_mapping *map, const char *path) {
+static int name_in_mapping(const mocap__names *ids, const char *path) {
   const char *base = strrchr(path, '/');
   base = base ? base + 1 : path;
   const char *us = strrchr(base, '_'), *dot = strrchr(base, '.');
   if (!us || !dot || dot <= us + 1) return 0;
-  char id[256];
-  size_t n = (size_t)(dot - us - 1);
-  if (n >= sizeof id) return 0;
-  memcpy(id, us + 1, n);
-  id[n] = 0;
-  return find_id(map, id) >= 0;
+  return find_id(ids, us + 1, (size_t)(dot - us - 1)) >= 0;
+}
+
+/* The 16-bit counter c moved by whole wraps to within half a wrap of ref
+ * (the same moment may be counted before or after a wrap), without a loop
+ * over the wraps. Both are below MOCAP__IMPORT_MAX_COUNTER. */
+static long long near_wrap(long long c, long long ref) {
+  const long long m = MOCAP_IMPORT_COUNTER_MODULUS;
+  long long d = ((c - ref) % m + m) % m; /* in [0, m) */
+  if (d > m / 2) d -= m;
+  return ref + d;
 }
 
 int mocap_import_run(const char *const *paths, const unsigned char *skip_unmapped, size_t n_paths,
@@ -86,29 +97,37 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
   if (n_paths == 0) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "import: no input files");
 
   const size_t ns = body->n_sensors;
-  mocap_import_file **files = calloc(ns ? ns : 1, sizeof *files);
-  int *map_row = malloc((ns ? ns : 1) * sizeof *map_row);
-  long long *first = malloc((ns ? ns : 1) * sizeof *first);
-  mocap_import_result *res = calloc(1, sizeof *res);
+  mocap_import_file **files = mocap__calloc(ns, sizeof *files);
+  int *map_row = mocap__calloc(ns, sizeof *map_row);
+  long long *first = mocap__calloc(ns, sizeof *first);
+  mocap_import_result *res = mocap__calloc(1, sizeof *res);
   char **names = NULL;
   char note[NOTE_MAX];
-  if (!files || !map_row || !first || !res) {
+  mocap__names ids; /* the mapping's device IDs -> rows */
+  int ids_ok = mocap__names_init(&ids, map->n, 1) == 0;
+  if (!files || !map_row || !first || !res || !ids_ok) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
     goto done;
   }
+  for (size_t r = 0; r < map->n; ++r) {
+    const char *id = map->device_id[r];
+    if (mocap__names_add(&ids, id[0] == '_' ? id + 1 : id, r) == -2) goto nomem;
+  }
   for (size_t s = 0; s < ns; ++s) map_row[s] = -1;
 
-  /* Which file is which body sensor. */
+  /* Which file is which body sensor: each file is opened once; its header
+   * says which device it is, and only a wanted file's data are read, from
+   * the same stream. */
   for (size_t i = 0; i < n_paths; ++i) {
     const int skip = skip_unmapped && skip_unmapped[i];
-    char *id = NULL;
+    mocap__xsens_file x;
     mocap_error e2;
     mocap_error_clear(&e2);
-    st = mocap_import_file_id(paths[i], opt->format, &id, &e2);
+    st = mocap__xsens_open(paths[i], opt->format, &x, &e2);
     if (st) {
       /* A file found by scanning whose header cannot be read is skipped,
        * unless its name says it is a mapped device: then the reason matters. */
-      if (!skip || st == MOCAP_E_NOMEM || name_in_mapping(map, paths[i])) {
+      if (!skip || st == MOCAP_E_NOMEM || name_in_mapping(&ids, paths[i])) {
         if (err) *err = e2;
         goto done;
       }
@@ -117,16 +136,17 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
       if (push_string(&res->skipped, &res->n_skipped, note)) goto nomem;
       continue;
     }
-    int row = find_id(map, id);
+    const char *id = x.id;
+    int row = find_id(&ids, id, strlen(id));
     if (row < 0) {
       if (!skip) {
         st = mocap_error_set(err, MOCAP_E_PARSE, paths[i], 0, "sensor ID '%s' is not in the mapping %s",
                              id, map->path ? map->path : "");
-        free(id);
+        mocap__xsens_close(&x);
         goto done;
       }
       snprintf(note, sizeof note, "%s (ID %s is not in the mapping)", paths[i], id);
-      free(id);
+      mocap__xsens_close(&x);
       if (push_string(&res->skipped, &res->n_skipped, note)) goto nomem;
       continue;
     }
@@ -134,7 +154,7 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
     if (s < 0) {
       snprintf(note, sizeof note, "%s (ID %s maps to '%s', not a sensor of body '%s')", paths[i], id,
                map->sensor[row], body->name ? body->name : "");
-      free(id);
+      mocap__xsens_close(&x);
       if (push_string(&res->skipped, &res->n_skipped, note)) goto nomem;
       continue;
     }
@@ -147,11 +167,11 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
                              "sensor IDs '%s' (%s) and '%s' (%s) both map to body sensor '%s'",
                              files[s]->device_id, files[s]->path, id, paths[i],
                              body->sensors[s].name);
-      free(id);
+      mocap__xsens_close(&x);
       goto done;
     }
-    free(id);
-    st = mocap_import_file_read(paths[i], opt, &files[s], err);
+    st = mocap__xsens_read(&x, opt, &files[s], err);
+    mocap__xsens_close(&x);
     if (st) goto done;
     map_row[s] = row;
   }
@@ -186,9 +206,16 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
     goto done;
   }
 
-  /* One sampling rate. */
+  /* One sampling rate: the caller's, or the first file's that states one;
+   * every file that states one must agree with it. */
   double rate = opt->rate_hz;
   const mocap_import_file *rate_src = NULL;
+  for (size_t s = 0; s < ns && rate > 0; ++s)
+    if (files[s] && files[s]->rate_hz > 0 && fabs(files[s]->rate_hz - rate) > MOCAP_IMPORT_RATE_RTOL * rate) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, files[s]->path, 0, "sampling rate %g Hz differs from the %g Hz asked for",
+                           files[s]->rate_hz, rate);
+      goto done;
+    }
   for (size_t s = 0; s < ns && rate <= 0; ++s)
     if (files[s] && files[s]->rate_hz > 0) {
       rate = files[s]->rate_hz;
@@ -219,12 +246,12 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
     if (!f || (f->acc && f->gyr)) continue;
     res->gyr_from_dq = 1;
     if (!f->acc) {
-      f->acc = mocap__calloc(f->n_samples * 3, sizeof(double));
+      f->acc = mocap__calloc(f->n_samples, 3 * sizeof(double));
       if (!f->acc) goto nomem;
       for (size_t k = 0; k < f->n_samples * 3; ++k) f->acc[k] = f->dv[k] * rate;
     }
     if (!f->gyr) {
-      f->gyr = mocap__calloc(f->n_samples * 3, sizeof(double));
+      f->gyr = mocap__calloc(f->n_samples, 3 * sizeof(double));
       if (!f->gyr) goto nomem;
       for (size_t k = 0; k < f->n_samples; ++k) {
         mocap_quat_log(f->dq + 4 * k, f->gyr + 3 * k);
@@ -245,9 +272,7 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
       ref = c;
       have_ref = 1;
     } else if (f->counter_16bit) {
-      /* The same moment may be counted before or after a wrap. */
-      while (c - ref > MOCAP_IMPORT_COUNTER_MODULUS / 2) c -= MOCAP_IMPORT_COUNTER_MODULUS;
-      while (ref - c > MOCAP_IMPORT_COUNTER_MODULUS / 2) c += MOCAP_IMPORT_COUNTER_MODULUS;
+      c = near_wrap(c, ref);
     }
     first[s] = c;
     long long e = c + (long long)f->n_samples;
@@ -270,8 +295,8 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
   const size_t n = (size_t)(end - start);
 
   /* The recording, in body order. */
-  names = calloc(n_in, sizeof *names);
-  res->reports = calloc(n_in, sizeof *res->reports);
+  names = mocap__calloc(n_in, sizeof *names);
+  res->reports = mocap__calloc(n_in, sizeof *res->reports);
   if (!names || !res->reports) goto nomem;
   int with_mag = 1, with_quat = 1, with_deltas = 1;
   {
@@ -288,7 +313,7 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
   if (st) goto nomem;
   if (with_deltas && mocap_recording_add_deltas(res->rec)) goto nomem;
   if (with_quat) {
-    res->device_quat = mocap__calloc(n_in * n * 4, sizeof(double));
+    res->device_quat = n_in > SIZE_MAX / 4 / sizeof(double) ? NULL : mocap__calloc(n, n_in * 4 * sizeof(double));
     if (!res->device_quat) goto nomem;
   }
   res->has_deltas = with_deltas;
@@ -334,10 +359,11 @@ nomem:
 done:
   if (files)
     for (size_t s = 0; s < ns; ++s) mocap_import_file_destroy(&files[s]);
-  free(files);
-  free(map_row);
-  free(first);
-  free(names);
+  mocap__free(files);
+  mocap__free(map_row);
+  mocap__free(first);
+  mocap__free(names);
+  mocap__names_free(&ids);
   mocap_import_result_destroy(&res);
   return st;
 }
@@ -357,31 +383,34 @@ int mocap_import_write_device_orientation(const mocap_import_result *res, const 
   const mocap_recording *rec = res->rec;
   const size_t m = rec->n_sensors, n = rec->n_samples;
   static const char *const COMP[4] = {"qw", "qx", "qy", "qz"};
-  char **names = calloc(1 + 4 * m, sizeof *names);
+  char **names = mocap__calloc(1 + 4 * m, sizeof *names);
+  long *seg_user = mocap__calloc(body->n_segments, sizeof *seg_user); /* 1 + the column set on each segment */
   mocap_table *t = NULL;
-  int st = MOCAP_OK;
-  if (!names || !(names[0] = mocap__strdup("time"))) goto nomem;
+  mocap__names sensors;
+  int st = MOCAP_OK, index_ok = mocap__names_init(&sensors, body->n_sensors, 0) == 0;
+  if (!names || !seg_user || !index_ok || !(names[0] = mocap__strdup("time"))) goto nomem;
+  for (size_t s = 0; s < body->n_sensors; ++s)
+    if (mocap__names_add(&sensors, body->sensors[s].name, s) == -2) goto nomem;
   for (size_t j = 0; j < m; ++j) {
-    int s = mocap_body_find_sensor(body, rec->sensor_names[j]);
+    long s = mocap__names_find(&sensors, rec->sensor_names[j]);
     if (s < 0) {
       st = mocap_error_set(err, MOCAP_E_INVALID, path, 0, "sensor '%s' is not in the body",
                            rec->sensor_names[j]);
       goto done;
     }
-    const char *seg = body->segments[body->sensors[s].segment].name;
-    for (size_t q = 0; q < j; ++q) {
-      int s2 = mocap_body_find_sensor(body, rec->sensor_names[q]);
-      if (body->sensors[s2].segment == body->sensors[s].segment) {
-        st = mocap_error_set(err, MOCAP_E_INVALID, path, 0,
-                             "sensors '%s' and '%s' are both on segment '%s': one column set per "
-                             "segment",
-                             rec->sensor_names[q], rec->sensor_names[j], seg);
-        goto done;
-      }
+    const int sg = body->sensors[s].segment;
+    const char *seg = body->segments[sg].name;
+    if (seg_user[sg]) {
+      st = mocap_error_set(err, MOCAP_E_INVALID, path, 0,
+                           "sensors '%s' and '%s' are both on segment '%s': one column set per "
+                           "segment",
+                           rec->sensor_names[seg_user[sg] - 1], rec->sensor_names[j], seg);
+      goto done;
     }
+    seg_user[sg] = (long)j + 1;
     for (int c = 0; c < 4; ++c) {
       size_t len = strlen(seg) + 4;
-      char *nm = malloc(len);
+      char *nm = mocap__malloc(len);
       if (!nm) goto nomem;
       snprintf(nm, len, "%s.%s", seg, COMP[c]);
       names[1 + 4 * j + (size_t)c] = nm;
@@ -401,6 +430,8 @@ nomem:
   st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
 done:
   if (names) mocap__free_strings(names, 1 + 4 * m);
+  mocap__free(seg_user);
+  mocap__names_free(&sensors);
   mocap_table_destroy(&t);
   return st;
 }

@@ -24,7 +24,9 @@
 #include <string.h>
 #include <strings.h>
 
+#include "core/names.h"
 #include "core/util.h"
+#include "io/reader.h"
 
 /* OpenSim body (Rajagopal / Gait2392 naming) -> bundled lower_body sensor. */
 static const char *const OPENSIM_NAMES[][2] = {
@@ -58,15 +60,18 @@ void mocap_import_mapping_destroy(mocap_import_mapping **m) {
   mocap_import_mapping *p = *m;
   mocap__free_strings(p->device_id, p->n);
   mocap__free_strings(p->sensor, p->n);
-  free(p->line);
-  free(p->path);
-  free(p);
+  mocap__free(p->line);
+  mocap__free(p->path);
+  mocap__free(p);
   *m = NULL;
 }
 
 typedef struct builder {
   mocap_import_mapping *m;
   size_t cap;
+  mocap__names ids;       /* device IDs so far (case-insensitive) -> entry */
+  const char *line_at;    /* line counting for the XML scanner: position ... */
+  long line_no;           /* ... and its line */
 } builder;
 
 /* Appends one entry, checking the ID is new and both fields are sane. */
@@ -87,32 +92,31 @@ static int add_entry(builder *b, const char *path, long line, const char *id, si
                              "sensor name '%.*s' contains a space (expected 'ID<TAB>sensor')",
                              (int)name_len, name);
   mocap_import_mapping *m = b->m;
-  for (size_t i = 0; i < m->n; ++i)
-    if (strlen(m->device_id[i]) == id_len && !strncasecmp(m->device_id[i], id, id_len))
-      return mocap_error_set(err, MOCAP_E_PARSE, path, line,
-                             "sensor ID '%.*s' appears again (first on line %ld)", (int)id_len, id,
-                             m->line[i]);
+  long seen = mocap__names_findn(&b->ids, id, id_len);
+  if (seen >= 0)
+    return mocap_error_set(err, MOCAP_E_PARSE, path, line,
+                           "sensor ID '%.*s' appears again (first on line %ld)", (int)id_len, id,
+                           m->line[seen]);
+  if (m->n >= MOCAP_IMPORT_MAX_MAPPING)
+    return mocap_error_set(err, MOCAP_E_PARSE, path, line, "more than %d entries (the limit of a mapping)",
+                           MOCAP_IMPORT_MAX_MAPPING);
   if (m->n == b->cap) {
     size_t nc = b->cap ? 2 * b->cap : 16;
-    char **a = realloc(m->device_id, nc * sizeof *a);
+    char **a = mocap__realloc_array(m->device_id, nc, sizeof *a);
     if (a) m->device_id = a;
-    char **c = realloc(m->sensor, nc * sizeof *c);
+    char **c = mocap__realloc_array(m->sensor, nc, sizeof *c);
     if (c) m->sensor = c;
-    long *l = realloc(m->line, nc * sizeof *l);
+    long *l = mocap__realloc_array(m->line, nc, sizeof *l);
     if (l) m->line = l;
     if (!a || !c || !l) return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
     b->cap = nc;
   }
-  char *ids = malloc(id_len + 1), *ns = malloc(name_len + 1);
-  if (!ids || !ns) {
-    free(ids);
-    free(ns);
+  char *ids = mocap__strndup(id, id_len), *ns = mocap__strndup(name, name_len);
+  if (!ids || !ns || mocap__names_add(&b->ids, ids, m->n) == -2) {
+    mocap__free(ids);
+    mocap__free(ns);
     return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
   }
-  memcpy(ids, id, id_len);
-  ids[id_len] = 0;
-  memcpy(ns, name, name_len);
-  ns[name_len] = 0;
   m->device_id[m->n] = ids;
   m->sensor[m->n] = ns;
   m->line[m->n] = line;
@@ -124,6 +128,31 @@ static long line_of(const char *text, const char *p) {
   long l = 1;
   for (const char *q = text; q < p; ++q) l += *q == '\n';
   return l;
+}
+
+/* The line of p, counted on from the last position asked for (the scanner
+ * moves forward), so the whole file is counted once. */
+static long line_at(builder *b, const char *text, const char *p) {
+  if (!b->line_at || p < b->line_at) {
+    b->line_at = text;
+    b->line_no = 1;
+  }
+  for (const char *q = b->line_at; q < p; ++q) b->line_no += *q == '\n';
+  b->line_at = p;
+  return b->line_no;
+}
+
+/* The first occurrence of needle in [p, end), or NULL: a search that stops
+ * at the element's end, so a missing child costs the element's length, not
+ * the rest of the file's. */
+static const char *find_in(const char *p, const char *end, const char *needle) {
+  size_t n = strlen(needle);
+  for (const char *q = p; q && q + n <= end; ++q) {
+    q = memchr(q, needle[0], (size_t)(end - q));
+    if (!q || q + n > end) return NULL;
+    if (!memcmp(q, needle, n)) return q;
+  }
+  return NULL;
 }
 
 /* ------------------------------------------------------------ text */
@@ -182,11 +211,11 @@ static const char *child_text(const char *p, const char *end, const char *tag, s
   char open[64], close[64];
   snprintf(open, sizeof open, "<%s>", tag);
   snprintf(close, sizeof close, "</%s>", tag);
-  const char *a = strstr(p, open);
-  if (!a || a >= end) return NULL;
+  const char *a = find_in(p, end, open);
+  if (!a) return NULL;
   a += strlen(open);
-  const char *c = strstr(a, close);
-  if (!c || c > end) return NULL;
+  const char *c = find_in(a, end, close);
+  if (!c) return NULL;
   *len = (size_t)(c - a);
   return a;
 }
@@ -203,7 +232,7 @@ static int parse_xml_elements(builder *b, const char *path, const char *text, co
     if (p[ol] != '>' && p[ol] != ' ' && p[ol] != '\t' && p[ol] != '\n' && p[ol] != '\r' &&
         p[ol] != '/')
       continue; /* a longer tag name, e.g. <ExperimentalSensors> */
-    long line = line_of(text, p);
+    long line = line_at(b, text, p);
     const char *gt = strchr(p, '>');
     if (!gt) return mocap_error_set(err, MOCAP_E_PARSE, path, line, "<%s: unterminated tag", elem);
     const char *end = gt[-1] == '/' ? gt : strstr(gt, close);
@@ -212,8 +241,8 @@ static int parse_xml_elements(builder *b, const char *path, const char *text, co
     /* The ID: a name="..." attribute, else a <name> / <name_in_experiment> child. */
     const char *id = NULL;
     size_t il = 0;
-    const char *attr = strstr(p, "name=");
-    if (attr && attr < gt) {
+    const char *attr = find_in(p, gt, "name=");
+    if (attr) {
       char q = attr[5];
       if (q == '"' || q == '\'') {
         const char *e = strchr(attr + 6, q);
@@ -260,48 +289,17 @@ static int parse_xml(builder *b, const char *path, char *text, mocap_error *err)
 int mocap_import_mapping_load(const char *path, mocap_import_mapping **out, mocap_error *err) {
   if (!path || !out) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "mapping: NULL argument");
   *out = NULL;
-  FILE *fp = fopen(path, "rb");
-  if (!fp) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot open: %s", strerror(errno));
   char *text = NULL;
-  size_t n = 0, cap = 0;
-  int st = MOCAP_OK;
-  for (;;) {
-    if (n + 4096 + 1 > cap) {
-      size_t nc = cap ? 2 * cap : 8192;
-      char *t = realloc(text, nc);
-      if (!t) {
-        st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
-        break;
-      }
-      text = t;
-      cap = nc;
-    }
-    size_t got = fread(text + n, 1, 4096, fp);
-    n += got;
-    if (n > MAPPING_MAX_BYTES) {
-      st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "larger than %u bytes: not a mapping",
-                           MAPPING_MAX_BYTES);
-      break;
-    }
-    if (got < 4096) {
-      if (ferror(fp)) st = mocap_error_set(err, MOCAP_E_IO, path, 0, "read error");
-      break;
-    }
-  }
-  fclose(fp);
-  if (st) {
-    free(text);
-    return st;
-  }
-  text[n] = 0;
-  if (memchr(text, 0, n)) {
-    free(text);
-    return mocap_error_set(err, MOCAP_E_PARSE, path, 0, "contains a NUL byte: not a text file");
-  }
-  builder b = {calloc(1, sizeof(mocap_import_mapping)), 0};
-  if (!b.m || !(b.m->path = mocap__strdup(path))) {
-    free(text);
+  size_t n = 0;
+  int st = mocap__read_file(path, "cannot open", MAPPING_MAX_BYTES, 1, &text, &n, err);
+  if (st) return st;
+  builder b;
+  memset(&b, 0, sizeof b);
+  b.m = mocap__calloc(1, sizeof(mocap_import_mapping));
+  if (!b.m || !(b.m->path = mocap__strdup(path)) || mocap__names_init(&b.ids, 64, 1)) {
+    mocap__free(text);
     mocap_import_mapping_destroy(&b.m);
+    mocap__names_free(&b.ids);
     return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
   }
   char *body = text;
@@ -312,7 +310,8 @@ int mocap_import_mapping_load(const char *path, mocap_import_mapping **out, moca
   while (*t && isspace((unsigned char)*t)) ++t;
   st = *t == '<' ? parse_xml(&b, path, body, err) : parse_text(&b, path, body, err);
   if (!st && b.m->n == 0) st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "no mapping entries");
-  free(text);
+  mocap__free(text);
+  mocap__names_free(&b.ids);
   if (st) {
     mocap_import_mapping_destroy(&b.m);
     return st;

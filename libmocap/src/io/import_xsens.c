@@ -25,11 +25,14 @@
 #include <ctype.h>
 #include <errno.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "core/util.h"
+#include "io/import_internal.h"
+#include "io/reader.h"
 
 #define DEG_TO_RAD (3.14159265358979323846 / 180.0)
 /* SampleTimeFine tick of each format, s. */
@@ -60,6 +63,9 @@ int mocap_import_options_validate(const mocap_import_options *opt, mocap_error *
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
                            "import options: rate_hz must be 0 (from the files) or > 0, got %g",
                            opt->rate_hz);
+  if (opt->rate_hz > MOCAP_IMPORT_MAX_RATE_HZ)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "import options: rate_hz %g is implausible (at most %g Hz)",
+                           opt->rate_hz, MOCAP_IMPORT_MAX_RATE_HZ);
   if (opt->max_gap >= MOCAP_IMPORT_COUNTER_MODULUS / 2)
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
                            "import options: max_gap %zu must be below %d", opt->max_gap,
@@ -86,15 +92,15 @@ const char *mocap_import_format_name(mocap_import_format f) {
 void mocap_import_file_destroy(mocap_import_file **f) {
   if (!f || !*f) return;
   mocap_import_file *p = *f;
-  free(p->path);
-  free(p->device_id);
-  free(p->acc);
-  free(p->gyr);
-  free(p->mag);
-  free(p->quat);
-  free(p->dq);
-  free(p->dv);
-  free(p);
+  mocap__free(p->path);
+  mocap__free(p->device_id);
+  mocap__free(p->acc);
+  mocap__free(p->gyr);
+  mocap__free(p->mag);
+  mocap__free(p->quat);
+  mocap__free(p->dq);
+  mocap__free(p->dv);
+  mocap__free(p);
   *f = NULL;
 }
 
@@ -128,7 +134,7 @@ static size_t split(char *s, char sep, char **fields, size_t cap) {
 }
 
 /* The ID in a file name "..._<ID>.<ext>": the text between the last '_' and
- * the last '.', or NULL (malloc'd). */
+ * the last '.', or NULL (allocated). */
 static char *id_from_name(const char *path) {
   const char *base = strrchr(path, '/');
   base = base ? base + 1 : path;
@@ -136,12 +142,7 @@ static char *id_from_name(const char *path) {
   const char *us = strrchr(base, '_');
   if (!dot) dot = base + strlen(base);
   if (!us || us > dot || dot - us < 2) return NULL;
-  size_t n = (size_t)(dot - us - 1);
-  char *id = malloc(n + 1);
-  if (!id) return NULL;
-  memcpy(id, us + 1, n);
-  id[n] = 0;
-  return id;
+  return mocap__strndup(us + 1, (size_t)(dot - us - 1));
 }
 
 static int ends_with_ci(const char *s, const char *suffix) {
@@ -179,25 +180,17 @@ static int key_is(const char *key, const char *want) {
 
 /* ------------------------------------------------------------ header */
 
-typedef struct header_info {
-  mocap_import_format format;
-  char *device_id;   /* from the header, malloc'd, or NULL */
-  double rate_hz;    /* from the header, or 0 */
-  char *columns;     /* the header row, malloc'd */
-  long columns_line; /* its line number */
-  int saw_mtm, saw_dot;
-} header_info;
-
 /* Reads header lines up to and including the column header row (first field
- * PacketCounter). On success the stream is positioned at the first data row
- * and *line_no is the header row's line. */
-static int read_header(FILE *fp, const char *path, mocap_import_format want, header_info *h,
-                       long *line_no, char **buf, size_t *cap, mocap_error *err) {
+ * PacketCounter). On success the reader is positioned at the first data row
+ * and r->lineno is the header row's line. */
+static int read_header(mocap__reader *rd, const char *path, mocap_import_format want, mocap__xsens_header *h,
+                       mocap_error *err) {
   memset(h, 0, sizeof *h);
-  ssize_t got;
-  while ((got = getline(buf, cap, fp)) >= 0) {
-    ++*line_no;
-    char *line = *buf;
+  int got, eol;
+  char *line;
+  size_t len;
+  while ((got = mocap__reader_line(rd, &line, &len, &eol, err)) > 0) {
+    long *line_no = &rd->lineno;
     chomp(line);
     char *t = trim(line);
     if (*line_no == 1 && (unsigned char)t[0] == 0xEF && (unsigned char)t[1] == 0xBB &&
@@ -250,11 +243,14 @@ static int read_header(FILE *fp, const char *path, mocap_import_format want, hea
           (*end && !(tolower((unsigned char)end[0]) == 'h' && tolower((unsigned char)end[1]) == 'z')))
         return mocap_error_set(err, MOCAP_E_PARSE, path, *line_no,
                                "'%s': expected a rate such as '100.0Hz', got '%s'", key, value);
+      if (r > MOCAP_IMPORT_MAX_RATE_HZ)
+        return mocap_error_set(err, MOCAP_E_PARSE, path, *line_no, "'%s': %g Hz is implausible (at most %g Hz)", key,
+                               r, MOCAP_IMPORT_MAX_RATE_HZ);
       h->rate_hz = r;
     }
   }
+  if (got < 0) return err ? err->status : MOCAP_E_IO;
   if (!h->columns) {
-    if (ferror(fp)) return mocap_error_set(err, MOCAP_E_IO, path, 0, "read error");
     return mocap_error_set(err, MOCAP_E_PARSE, path, 0,
                            "no column header row starting with 'PacketCounter'");
   }
@@ -269,24 +265,21 @@ static int read_header(FILE *fp, const char *path, mocap_import_format want, hea
   return MOCAP_OK;
 }
 
-static void header_free(header_info *h) {
-  free(h->device_id);
-  free(h->columns);
+static void header_free(mocap__xsens_header *h) {
+  mocap__free(h->device_id);
+  mocap__free(h->columns);
+  memset(h, 0, sizeof *h);
 }
 
-static int open_file(const char *path, FILE **fp, mocap_error *err) {
-  *fp = fopen(path, "r");
-  if (!*fp) return mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot open: %s", strerror(errno));
-  return MOCAP_OK;
-}
-
-static int resolve_id(const char *path, header_info *h, char **id, mocap_error *err) {
+static int resolve_id(const char *path, mocap__xsens_header *h, char **id, mocap_error *err) {
   if (h->device_id) {
     *id = h->device_id;
     h->device_id = NULL;
     return MOCAP_OK;
   }
+  unsigned long failures = mocap__alloc_failures();
   *id = id_from_name(path);
+  if (!*id && mocap__alloc_failures() != failures) return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
   if (!*id)
     return mocap_error_set(err, MOCAP_E_PARSE, path, 0,
                            "no device ID: expected a '// DeviceId:' (or DOT 'DeviceTag:') header "
@@ -294,23 +287,34 @@ static int resolve_id(const char *path, header_info *h, char **id, mocap_error *
   return MOCAP_OK;
 }
 
+void mocap__xsens_close(mocap__xsens_file *x) {
+  mocap__reader_close(&x->r);
+  header_free(&x->h);
+  mocap__free(x->id);
+  memset(x, 0, sizeof *x);
+}
+
+int mocap__xsens_open(const char *path, mocap_import_format format, mocap__xsens_file *x, mocap_error *err) {
+  memset(x, 0, sizeof *x);
+  x->path = path;
+  int st = mocap__reader_open(&x->r, path, "cannot open", err);
+  if (!st) st = read_header(&x->r, path, format, &x->h, err);
+  if (!st) st = resolve_id(path, &x->h, &x->id, err);
+  if (st) mocap__xsens_close(x);
+  return st;
+}
+
 int mocap_import_file_id(const char *path, mocap_import_format format, char **id,
                          mocap_error *err) {
   if (!path || !id) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "import: NULL argument");
   *id = NULL;
-  FILE *fp;
-  int st = open_file(path, &fp, err);
+  mocap__xsens_file x;
+  int st = mocap__xsens_open(path, format, &x, err);
   if (st) return st;
-  header_info h;
-  char *buf = NULL;
-  size_t cap = 0;
-  long line = 0;
-  st = read_header(fp, path, format, &h, &line, &buf, &cap, err);
-  if (!st) st = resolve_id(path, &h, id, err);
-  header_free(&h);
-  free(buf);
-  fclose(fp);
-  return st;
+  *id = x.id;
+  x.id = NULL;
+  mocap__xsens_close(&x);
+  return MOCAP_OK;
 }
 
 /* ------------------------------------------------------------ columns */
@@ -350,13 +354,13 @@ typedef struct raw_rows {
 static int rows_push(raw_rows *r) {
   if (r->n < r->cap) return 0;
   size_t nc = r->cap ? 2 * r->cap : 1024;
-  long long *c = realloc(r->counter, nc * sizeof *c);
+  long long *c = mocap__realloc_array(r->counter, nc, sizeof *c);
   if (c) r->counter = c;
-  long *l = realloc(r->line, nc * sizeof *l);
+  long *l = mocap__realloc_array(r->line, nc, sizeof *l);
   if (l) r->line = l;
-  double *s = realloc(r->stf, nc * sizeof *s);
+  double *s = mocap__realloc_array(r->stf, nc, sizeof *s);
   if (s) r->stf = s;
-  double *v = realloc(r->v, nc * N_COLS * sizeof *v);
+  double *v = nc > SIZE_MAX / N_COLS ? NULL : mocap__realloc_array(r->v, nc * N_COLS, sizeof *v);
   if (v) r->v = v;
   if (!c || !l || !s || !v) return -1;
   r->cap = nc;
@@ -364,10 +368,10 @@ static int rows_push(raw_rows *r) {
 }
 
 static void rows_free(raw_rows *r) {
-  free(r->counter);
-  free(r->line);
-  free(r->stf);
-  free(r->v);
+  mocap__free(r->counter);
+  mocap__free(r->line);
+  mocap__free(r->stf);
+  mocap__free(r->v);
 }
 
 static int parse_number(const char *s, double *out) {
@@ -387,7 +391,7 @@ static int parse_counter(const char *s, long long *out) {
   char *end;
   errno = 0;
   long long x = strtoll(s, &end, 10);
-  if (errno || *end) return -1;
+  if (errno || *end || x > MOCAP__IMPORT_MAX_COUNTER) return -1;
   *out = x;
   return 0;
 }
@@ -409,7 +413,8 @@ static void nlerp(const double *a, const double *b, double t, double *out) {
   for (int i = 0; i < 4; ++i) out[i] /= n;
 }
 
-/* Median of the SampleTimeFine step per packet, in ticks; 0 if unknown. */
+/* Rate from the median of the SampleTimeFine step per packet, in Hz; 0 if
+ * unknown, -1 when out of memory. */
 static int cmp_double(const void *a, const void *b) {
   double x = *(const double *)a, y = *(const double *)b;
   return (x > y) - (x < y);
@@ -417,8 +422,8 @@ static int cmp_double(const void *a, const void *b) {
 
 static double stf_rate(const raw_rows *r, const long long *unwrapped, double tick) {
   if (r->n < 2) return 0;
-  double *d = malloc((r->n - 1) * sizeof *d);
-  if (!d) return 0;
+  double *d = mocap__malloc((r->n - 1) * sizeof *d);
+  if (!d) return -1;
   size_t m = 0;
   for (size_t i = 1; i < r->n; ++i) {
     long long dc = unwrapped[i] - unwrapped[i - 1];
@@ -431,8 +436,9 @@ static double stf_rate(const raw_rows *r, const long long *unwrapped, double tic
     double step = d[m / 2] * tick;
     if (step > 0) rate = 1.0 / step;
   }
-  free(d);
-  return rate;
+  mocap__free(d);
+  /* An implausible rate from garbled time stamps counts as unknown. */
+  return rate <= MOCAP_IMPORT_MAX_RATE_HZ ? rate : 0;
 }
 
 int mocap_import_file_read(const char *path, const mocap_import_options *opt,
@@ -443,14 +449,22 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
   if (!opt) opt = &def;
   int st = mocap_import_options_validate(opt, err);
   if (st) return st;
+  mocap__xsens_file x;
+  if ((st = mocap__xsens_open(path, opt->format, &x, err))) return st;
+  st = mocap__xsens_read(&x, opt, out, err);
+  mocap__xsens_close(&x);
+  return st;
+}
 
-  FILE *fp;
-  st = open_file(path, &fp, err);
-  if (st) return st;
-  header_info h;
+int mocap__xsens_read(mocap__xsens_file *x, const mocap_import_options *opt, mocap_import_file **out,
+                      mocap_error *err) {
+  const char *path = x->path;
+  mocap__xsens_header h = x->h;
+  *out = NULL;
+  int st = MOCAP_OK;
   char *buf = NULL;
-  size_t cap = 0;
-  long line_no = 0;
+  size_t buf_len = 0;
+  int eol = 0, got;
   raw_rows rows;
   memset(&rows, 0, sizeof rows);
   long long *unw = NULL;
@@ -460,23 +474,20 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
   int colidx[N_COLS];
   size_t n_hdr = 0;
 
-  st = read_header(fp, path, opt->format, &h, &line_no, &buf, &cap, err);
-  if (st) goto done;
-  f = calloc(1, sizeof *f);
-  if (!f || !(f->path = mocap__strdup(path))) {
+  f = mocap__calloc(1, sizeof *f);
+  if (!f || !(f->path = mocap__strdup(path)) || !(f->device_id = mocap__strdup(x->id))) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
     goto done;
   }
   f->format = h.format;
   f->rate_hz = h.rate_hz;
-  if ((st = resolve_id(path, &h, &f->device_id, err))) goto done;
 
   /* Header row: tab separated if it has a tab, else comma separated. */
   const char sep = strchr(h.columns, '\t') ? '\t' : ',';
   {
     size_t n = 1;
     for (const char *p = h.columns; *p; ++p) n += *p == sep;
-    fields = calloc(n + 1, sizeof *fields);
+    fields = mocap__calloc(n + 1, sizeof *fields);
     if (!fields) {
       st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
       goto done;
@@ -534,14 +545,14 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
 
   /* Data rows. */
   {
-    fields = calloc(n_hdr + 2, sizeof *fields);
+    fields = mocap__calloc(n_hdr + 2, sizeof *fields);
     if (!fields) {
       st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
       goto done;
     }
   }
-  while (getline(&buf, &cap, fp) >= 0) {
-    ++line_no;
+  while ((got = mocap__reader_line(&x->r, &buf, &buf_len, &eol, err)) > 0) {
+    const long line_no = x->r.lineno;
     chomp(buf);
     if (!*trim(buf)) continue;
     size_t n = split(buf, sep, fields, n_hdr + 1);
@@ -586,8 +597,8 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
     }
     rows.n++;
   }
-  if (ferror(fp)) {
-    st = mocap_error_set(err, MOCAP_E_IO, path, 0, "read error");
+  if (got < 0) {
+    st = err ? err->status : MOCAP_E_IO;
     goto done;
   }
   if (rows.n == 0) {
@@ -600,8 +611,8 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
   f->counter_16bit = 1;
   for (size_t i = 0; i < rows.n; ++i)
     if (rows.counter[i] >= MOCAP_IMPORT_COUNTER_MODULUS) f->counter_16bit = 0;
-  unw = malloc(rows.n * sizeof *unw);
-  keep = malloc(rows.n);
+  unw = mocap__calloc(rows.n, sizeof *unw);
+  keep = mocap__malloc(rows.n);
   if (!unw || !keep) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
     goto done;
@@ -652,8 +663,13 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
     f->first_counter = rows.counter[0];
     f->n_samples = (size_t)(last - unw[0] + 1);
   }
-  if (f->rate_hz <= 0 && colidx[C_STF] >= 0)
+  if (f->rate_hz <= 0 && colidx[C_STF] >= 0) {
     f->rate_hz = stf_rate(&rows, unw, f->format == MOCAP_IMPORT_DOT ? DOT_TICK_S : MTM_TICK_S);
+    if (f->rate_hz < 0) {
+      st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+      goto done;
+    }
+  }
 
   /* Dense arrays. */
   {
@@ -661,7 +677,7 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
     double **dst[N_GROUPS] = {&f->acc, &f->gyr, &f->mag, &f->quat, &f->dq, &f->dv};
     for (size_t g = 0; g < N_GROUPS; ++g) {
       if (!have[g]) continue;
-      *dst[g] = mocap__calloc(n * (size_t)GROUPS[g].count, sizeof(double));
+      *dst[g] = mocap__calloc(n, (size_t)GROUPS[g].count * sizeof(double));
       if (!*dst[g]) {
         st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
         goto done;
@@ -723,12 +739,9 @@ int mocap_import_file_read(const char *path, const mocap_import_options *opt,
 done:
   mocap_import_file_destroy(&f);
   rows_free(&rows);
-  free(unw);
-  free(keep);
-  free(fields);
-  free(names);
-  free(buf);
-  header_free(&h);
-  fclose(fp);
+  mocap__free(unw);
+  mocap__free(keep);
+  mocap__free(fields);
+  mocap__free(names);
   return st;
 }

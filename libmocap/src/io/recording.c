@@ -23,14 +23,13 @@
 
 #include <cjson/cJSON.h>
 
+#include "core/names.h"
 #include "core/util.h"
 #include "io/atomic.h"
+#include "io/json.h"
+#include "io/reader.h"
+#include "io/tsv.h"
 #include "mocap/table.h"
-
-/* Defined in table.c (see the comment there). */
-int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char *const *names,
-                    const unsigned char *finite_only, const char *count_what, mocap_table **out,
-                    mocap_error *err);
 
 #define MOTION_SUFFIX "_motion.tsv"
 #define CHANNELS_SUFFIX "_channels.tsv"
@@ -43,6 +42,8 @@ static const char *const REQUIRED_COLS[5] = {"name", "component", "type", "track
 #define MAG_UNIT_TOL (4.0 * DBL_EPSILON)
 /* How many tracked points a "not in the recording" message lists. */
 #define LIST_MAX 8
+/* Largest _motion.json read, bytes (it holds a few fields). */
+#define JSON_MAX_BYTES ((size_t)16 << 20)
 #define DEG_TO_RAD (3.14159265358979323846 / 180.0)
 
 enum { K_ACC = 0, K_GYR = 1, K_MAG = 2, N_KINDS = 3 };
@@ -139,39 +140,6 @@ static double unit_scale(int kind, const char *u) {
   return 0.0;
 }
 
-/* Reads a whole small file (the JSON sidecar). */
-static int read_text(const char *path, char **out, mocap_error *err) {
-  *out = NULL;
-  FILE *fp = fopen(path, "rb");
-  if (!fp)
-    return mocap_error_set(err, MOCAP_E_IO, path, 0, "%s",
-                           errno == ENOENT ? "missing" : strerror(errno));
-  size_t cap = 4096, n = 0;
-  char *buf = malloc(cap);
-  while (buf) {
-    n += fread(buf + n, 1, cap - 1 - n, fp);
-    if (n < cap - 1) break;
-    char *nb = realloc(buf, cap * 2);
-    if (!nb) {
-      free(buf);
-      buf = NULL;
-      break;
-    }
-    buf = nb;
-    cap *= 2;
-  }
-  int bad = ferror(fp);
-  fclose(fp);
-  if (!buf) return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
-  if (bad) {
-    free(buf);
-    return mocap_error_set(err, MOCAP_E_IO, path, 0, "read error");
-  }
-  buf[n] = '\0';
-  *out = buf;
-  return MOCAP_OK;
-}
-
 /* ----------------------------------------------------------- channels.tsv */
 
 void mocap_channels_destroy(mocap_channels **ch) {
@@ -182,8 +150,8 @@ void mocap_channels_destroy(mocap_channels **ch) {
   mocap__free_strings(c->type, c->type ? c->n_channels : 0);
   mocap__free_strings(c->tracked_point, c->tracked_point ? c->n_channels : 0);
   mocap__free_strings(c->units, c->units ? c->n_channels : 0);
-  free(c->data);
-  free(c);
+  mocap__free(c->data);
+  mocap__free(c);
   *ch = NULL;
 }
 
@@ -201,7 +169,7 @@ int mocap_channels_find(const mocap_channels *ch, const char *tracked_point, con
 static int push_string(char ***arr, size_t n, size_t *cap, const char *s) {
   if (n == *cap) {
     size_t nc = *cap ? *cap * 2 : 64;
-    char **na = realloc(*arr, nc * sizeof *na);
+    char **na = mocap__realloc_array(*arr, nc, sizeof *na);
     if (!na) return MOCAP_E_NOMEM;
     *arr = na;
     *cap = nc;
@@ -219,9 +187,9 @@ typedef struct loaded {
 
 static void loaded_free(loaded *L) {
   mocap_channels_destroy(&L->ch);
-  free(L->line);
-  free(L->chan_path);
-  free(L->json_path);
+  mocap__free(L->line);
+  mocap__free(L->chan_path);
+  mocap__free(L->json_path);
   memset(L, 0, sizeof *L);
 }
 
@@ -229,33 +197,33 @@ static void loaded_free(loaded *L) {
  * required columns, the field count of each row and unique channel names. */
 static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *sf_line,
                              mocap_error *err) {
-  FILE *fp = fopen(path, "rb");
-  if (!fp)
-    return mocap_error_set(err, MOCAP_E_IO, path, 0, "%s",
-                           errno == ENOENT ? "missing" : strerror(errno));
-  mocap_channels *ch = calloc(1, sizeof *ch);
+  mocap__reader r;
+  int st = mocap__reader_open(&r, path, NULL, err);
+  if (st) return st;
+  mocap_channels *ch = mocap__calloc(1, sizeof *ch);
   char *line = NULL, **hdr = NULL;
-  size_t line_cap = 0, n_hdr = 0, hdr_cap = 0, cap[5] = {0}, line_cap_n = 0;
-  int col[5] = {-1, -1, -1, -1, -1}, sf = -1, st = MOCAP_OK;
-  long lineno = 0, blank_at = 0;
+  size_t n_hdr = 0, hdr_cap = 0, cap[5] = {0}, line_cap_n = 0, len = 0, fields_cap = 0;
+  int col[5] = {-1, -1, -1, -1, -1}, sf = -1, had_eol, got;
+  long blank_at = 0;
   char ***dst[5];
   char **fields = NULL;
-  ssize_t got;
+  mocap__names names;
+  int names_ok = mocap__names_init(&names, 64, 0) == 0;
   *sf_col = NAN;
   *sf_line = 0;
-  if (!ch) {
-    fclose(fp);
-    return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+  L->ch = ch;
+  if (!ch || !names_ok) {
+    st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+    goto done;
   }
   dst[0] = &ch->name;
   dst[1] = &ch->component;
   dst[2] = &ch->type;
   dst[3] = &ch->tracked_point;
   dst[4] = &ch->units;
-  while ((got = getline(&line, &line_cap, fp)) >= 0) {
-    ++lineno;
-    size_t len = (size_t)got;
-    while (len > 0 && (line[len - 1] == '\n' || line[len - 1] == '\r')) line[--len] = '\0';
+  while ((got = mocap__reader_line(&r, &line, &len, &had_eol, err)) > 0) {
+    const long lineno = r.lineno;
+    while (len > 0 && line[len - 1] == '\r') line[--len] = '\0';
     char *text = line;
     if (lineno == 1 && len >= 3 && memcmp(line, "\xEF\xBB\xBF", 3) == 0) text += 3, len -= 3;
     if (len == 0) {
@@ -268,13 +236,16 @@ static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *
     }
     /* Split in place on tabs. */
     size_t nf = 1;
-    for (char *p = text; *p; ++p) nf += *p == '\t';
-    char **nfields = realloc(fields, nf * sizeof *nfields);
-    if (!nfields) {
-      st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
-      goto done;
+    for (char *p = text; (p = memchr(p, '\t', len - (size_t)(p - text))) != NULL; ++p) ++nf;
+    if (nf > fields_cap) {
+      char **nfields = mocap__realloc_array(fields, nf, sizeof *nfields);
+      if (!nfields) {
+        st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
+        goto done;
+      }
+      fields = nfields;
+      fields_cap = nf;
     }
-    fields = nfields;
     fields[0] = text;
     for (size_t i = 1; i < nf; ++i) {
       char *tab = strchr(fields[i - 1], '\t');
@@ -293,13 +264,13 @@ static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *
           goto done;
         }
         ++n_hdr;
-        for (int r = 0; r < 5; ++r)
-          if (strcmp(fields[i], REQUIRED_COLS[r]) == 0 && col[r] < 0) col[r] = (int)i;
+        for (int c = 0; c < 5; ++c)
+          if (strcmp(fields[i], REQUIRED_COLS[c]) == 0 && col[c] < 0) col[c] = (int)i;
         if (strcmp(fields[i], "sampling_frequency") == 0) sf = (int)i;
       }
-      for (int r = 0; r < 5; ++r)
-        if (col[r] < 0) {
-          st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "missing column '%s'", REQUIRED_COLS[r]);
+      for (int c = 0; c < 5; ++c)
+        if (col[c] < 0) {
+          st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "missing column '%s'", REQUIRED_COLS[c]);
           goto done;
         }
       continue;
@@ -309,26 +280,16 @@ static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *
       goto done;
     }
     size_t c = ch->n_channels;
-    for (size_t d = 0; d < c; ++d)
-      if (strcmp(ch->name[d], fields[col[0]]) == 0) {
-        st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno,
-                             "duplicate channel name '%s' (also line %ld)", fields[col[0]],
-                             L->line[d]);
-        goto done;
-      }
-    for (int r = 0; r < 5; ++r) {
-      size_t capr = cap[r];
-      if ((st = push_string(dst[r], c, &capr, fields[col[r]]))) {
-        /* Keep every array at n_channels strings so destroy frees them all. */
-        for (int q = 0; q < r; ++q) free((*dst[q])[c]);
-        st = mocap_error_set(err, st, path, lineno, "out of memory");
-        goto done;
-      }
-      cap[r] = capr;
+    if (c >= MOCAP_TABLE_MAX_COLUMNS) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "more than %d channels (the limit)",
+                           MOCAP_TABLE_MAX_COLUMNS);
+      goto done;
     }
+    /* Room for the line number first, so that a failure leaves every array
+     * at n_channels entries (destroy frees exactly those). */
     if (c == line_cap_n) {
       size_t nc = line_cap_n ? line_cap_n * 2 : 64;
-      long *nl = realloc(L->line, nc * sizeof *nl);
+      long *nl = mocap__realloc_array(L->line, nc, sizeof *nl);
       if (!nl) {
         st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
         goto done;
@@ -336,8 +297,26 @@ static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *
       L->line = nl;
       line_cap_n = nc;
     }
+    for (int q = 0; q < 5; ++q) {
+      size_t capq = cap[q];
+      if ((st = push_string(dst[q], c, &capq, fields[col[q]]))) {
+        /* The arrays before this one got their string: free it, so that
+         * every array keeps n_channels strings. */
+        for (int p = 0; p < q; ++p) mocap__free((*dst[p])[c]);
+        st = mocap_error_set(err, st, path, lineno, "out of memory");
+        goto done;
+      }
+      cap[q] = capq;
+    }
     L->line[c] = lineno;
     ch->n_channels = c + 1;
+    long d = mocap__names_add(&names, ch->name[c], c);
+    if (d != -1) {
+      st = d == -2 ? mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory")
+                   : mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "duplicate channel name '%s' (also line %ld)",
+                                     ch->name[c], L->line[d]);
+      goto done;
+    }
     if (sf >= 0 && isnan(*sf_col)) { /* the first numeric per-channel rate, checked later */
       char *end;
       double v = strtod(fields[sf], &end);
@@ -347,49 +326,37 @@ static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *
       }
     }
   }
+  if (got < 0) {
+    st = err ? err->status : MOCAP_E_IO;
+    goto done;
+  }
   if (!hdr) {
     st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "empty file, no header");
     goto done;
   }
   if (ch->n_channels == 0) st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "no channels");
 done:
-  free(fields);
-  free(line);
+  mocap__free(fields);
   mocap__free_strings(hdr, n_hdr);
-  fclose(fp);
-  L->ch = ch;
+  mocap__names_free(&names);
+  mocap__reader_close(&r);
   return st;
 }
 
-/* The first line's column count, to tell "channels.tsv and motion.tsv
- * disagree" from a ragged row. Returns 0 if the first line has no newline
- * (a single truncated line is reported as ragged by the parser instead). */
-static size_t first_line_columns(const char *path, mocap_error *err, int *st) {
-  *st = MOCAP_OK;
-  FILE *fp = fopen(path, "rb");
-  if (!fp) {
-    *st = mocap_error_set(err, MOCAP_E_IO, path, 0, "%s",
-                          errno == ENOENT ? "missing" : strerror(errno));
-    return 0;
-  }
-  size_t k = 1;
-  int c, any = 0;
-  while ((c = getc(fp)) != EOF && c != '\n') {
-    k += c == '\t';
-    any = any || (c != '\r');
-  }
-  fclose(fp);
-  return (c == '\n' && any) ? k : 0;
-}
+/* The first numeric per-channel rate of channels.tsv must be SamplingFrequency
+ * (to about 12 significant digits: a writer that prints the JSON number with
+ * 15 digits and the column with 17 still agrees with itself). */
+#define RATE_RTOL 1e-12
 
-/* Loads channels.tsv, motion.json and motion.tsv. */
+/* Loads channels.tsv, motion.json and motion.tsv, each file opened once and
+ * read front to back (so a FIFO works as motion.tsv). */
 static int load_all(const char *motion_tsv, loaded *L, double *rate, mocap_error *err) {
   memset(L, 0, sizeof *L);
   int st;
   if (!motion_tsv) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "no recording path");
   size_t cap = strlen(motion_tsv) + 16;
-  L->chan_path = malloc(cap);
-  L->json_path = malloc(cap);
+  L->chan_path = mocap__malloc(cap);
+  L->json_path = mocap__malloc(cap);
   if (!L->chan_path || !L->json_path) {
     loaded_free(L);
     return mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
@@ -399,95 +366,74 @@ static int load_all(const char *motion_tsv, loaded *L, double *rate, mocap_error
     return st;
   }
   /* The recording itself first, so a wrong path is reported as such rather
-   * than as a missing sidecar. */
-  FILE *probe = fopen(motion_tsv, "rb");
-  if (!probe) {
-    st = mocap_error_set(err, MOCAP_E_IO, motion_tsv, 0, "%s", errno == ENOENT ? "missing" : strerror(errno));
+   * than as a missing sidecar; it stays open for the data below. */
+  mocap__reader motion;
+  if ((st = mocap__reader_open(&motion, motion_tsv, NULL, err))) {
     loaded_free(L);
     return st;
   }
-  fclose(probe);
   double sf_col = NAN;
   long sf_line = 0;
-  if ((st = read_channels_tsv(L->chan_path, L, &sf_col, &sf_line, err))) {
-    loaded_free(L);
-    return st;
-  }
+  char *text = NULL;
+  cJSON *root = NULL;
+  unsigned char *finite = NULL;
+  mocap_table *t = NULL;
+  if ((st = read_channels_tsv(L->chan_path, L, &sf_col, &sf_line, err))) goto done;
   mocap_channels *ch = L->ch;
 
   /* motion.json: SamplingFrequency. */
-  char *text = NULL;
-  if ((st = read_text(L->json_path, &text, err))) {
-    loaded_free(L);
-    return st;
-  }
+  if ((st = mocap__read_file(L->json_path, NULL, JSON_MAX_BYTES, 0, &text, NULL, err))) goto done;
   const char *end = NULL;
-  cJSON *root = cJSON_ParseWithOpts(text, &end, 0);
+  int oom = 0;
+  root = mocap__json_parse(text, &end, 0, &oom);
   if (!root || !cJSON_IsObject(root)) {
     long ln = 1;
     if (!root && end)
       for (const char *p = text; p < end && *p; ++p) ln += *p == '\n';
-    st = mocap_error_set(err, MOCAP_E_PARSE, L->json_path, root ? 0 : ln, "%s",
-                         root ? "not a JSON object" : "not valid JSON");
-    cJSON_Delete(root);
-    free(text);
-    loaded_free(L);
-    return st;
+    st = oom ? mocap_error_set(err, MOCAP_E_NOMEM, L->json_path, 0, "out of memory")
+             : mocap_error_set(err, MOCAP_E_PARSE, L->json_path, root ? 0 : ln, "%s",
+                               root ? "not a JSON object" : "not valid JSON");
+    goto done;
   }
-  free(text);
   const cJSON *sfj = cJSON_GetObjectItemCaseSensitive(root, "SamplingFrequency");
   if (!sfj || !cJSON_IsNumber(sfj) || !(sfj->valuedouble > 0) || !isfinite(sfj->valuedouble)) {
     st = mocap_error_set(err, MOCAP_E_PARSE, L->json_path, 0, "SamplingFrequency: %s",
                          sfj ? "not a positive number" : "missing");
-    cJSON_Delete(root);
-    loaded_free(L);
-    return st;
+    goto done;
   }
   *rate = sfj->valuedouble;
-  cJSON_Delete(root);
-  if (!isnan(sf_col) && sf_col != *rate) {
+  if (!isnan(sf_col) && !(fabs(sf_col - *rate) <= RATE_RTOL * *rate)) {
     st = mocap_error_set(err, MOCAP_E_PARSE, L->chan_path, sf_line,
                          "sampling_frequency %.17g differs from SamplingFrequency %.17g in %s",
                          sf_col, *rate, L->json_path);
-    loaded_free(L);
-    return st;
+    goto done;
   }
   ch->rate_hz = *rate;
 
-  /* motion.tsv: the channel count must match before any row is read. */
-  size_t k = first_line_columns(motion_tsv, err, &st);
-  if (st) {
-    loaded_free(L);
-    return st;
-  }
-  if (k && k != ch->n_channels) {
-    st = mocap_error_set(err, MOCAP_E_PARSE, L->chan_path, 0, "%zu channels but %s has %zu columns",
-                         ch->n_channels, motion_tsv, k);
-    loaded_free(L);
-    return st;
-  }
-  unsigned char *finite = malloc(ch->n_channels);
+  /* motion.tsv: IMU channels must be real numbers; reference systems may
+   * mark missing samples "n/a" (BIDS), read as NaN. A first line of another
+   * width than channels.tsv says is reported against channels.tsv. */
+  finite = mocap__malloc(ch->n_channels);
   if (!finite) {
-    loaded_free(L);
-    return mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+    st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+    goto done;
   }
-  /* IMU channels must be real numbers; reference systems may mark missing
-   * samples "n/a" (BIDS), read as NaN. */
   for (size_t c = 0; c < ch->n_channels; ++c)
     finite[c] = kind_of(ch->type[c]) >= 0 || dkind_of(ch->type[c]) >= 0;
-  mocap_table *t = NULL;
-  st = mocap__tsv_read(motion_tsv, 0, ch->n_channels, (const char *const *)ch->name, finite,
-                       "channels.tsv lists", &t, err);
-  free(finite);
-  if (st) {
-    loaded_free(L);
-    return st;
-  }
+  mocap__tsv_spec spec = {0, ch->n_channels, (const char *const *)ch->name, finite, "channels.tsv lists",
+                          L->chan_path};
+  if ((st = mocap__tsv_read(&motion, &spec, &t, err))) goto done;
   ch->n_samples = t->n_rows;
   ch->data = t->data; /* take the parsed block, no copy */
   t->data = NULL;
+done:
   mocap_table_destroy(&t);
-  return MOCAP_OK;
+  mocap__free(finite);
+  cJSON_Delete(root);
+  mocap__free(text);
+  mocap__reader_close(&motion);
+  if (st) loaded_free(L);
+  return st;
 }
 
 int mocap_channels_load(const char *motion_tsv, mocap_channels **out, mocap_error *err) {
@@ -513,7 +459,7 @@ int mocap_recording_create(size_t n_sensors, size_t n_samples, double rate_hz,
   if ((n_sensors && !sensor_names) || !(rate_hz > 0) || !isfinite(rate_hz))
     return MOCAP_E_INVALID;
   if (n_sensors && n_samples > SIZE_MAX / 3 / sizeof(double) / n_sensors) return MOCAP_E_NOMEM;
-  mocap_recording *r = calloc(1, sizeof *r);
+  mocap_recording *r = mocap__calloc(1, sizeof *r);
   if (!r) return MOCAP_E_NOMEM;
   size_t n = n_sensors * n_samples * 3;
   r->rate_hz = rate_hz;
@@ -552,13 +498,13 @@ void mocap_recording_destroy(mocap_recording **rec) {
   mocap_recording *r = *rec;
   mocap__free_strings(r->sensor_names, r->sensor_names ? r->n_sensors : 0);
   mocap__free_strings(r->ignored, r->ignored ? r->n_ignored : 0);
-  free(r->acc);
-  free(r->gyr);
-  free(r->mag);
-  free(r->dq);
-  free(r->dv);
-  free(r->path);
-  free(r);
+  mocap__free(r->acc);
+  mocap__free(r->gyr);
+  mocap__free(r->mag);
+  mocap__free(r->dq);
+  mocap__free(r->dv);
+  mocap__free(r->path);
+  mocap__free(r);
   *rec = NULL;
 }
 
@@ -625,7 +571,9 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
   tpoint *tp = mocap__calloc(ch->n_channels, sizeof *tp);
   size_t n_tp = 0, *pick = NULL, n_pick = 0;
   mocap_recording *rec = NULL;
-  if (!tp) {
+  mocap__names tp_index; /* tracked point name -> index into tp */
+  int index_ok = mocap__names_init(&tp_index, 64, 0) == 0;
+  if (!tp || !index_ok) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
     goto done;
   }
@@ -643,8 +591,12 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
       }
       continue;
     }
-    size_t i = 0;
-    while (i < n_tp && strcmp(tp[i].name, name) != 0) ++i;
+    long found = mocap__names_add(&tp_index, name, n_tp);
+    if (found == -2) {
+      st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+      goto done;
+    }
+    size_t i = found >= 0 ? (size_t)found : n_tp;
     if (i == n_tp) {
       tp[n_tp].name = name;
       for (int k = 0; k < N_KINDS; ++k)
@@ -711,8 +663,8 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
     const char *bname = body->name ? body->name : "?";
     for (size_t s = 0; s < body->n_sensors; ++s) {
       const char *sname = body->sensors[s].name;
-      size_t i = 0;
-      while (i < n_tp && strcmp(tp[i].name, sname) != 0) ++i;
+      long found = mocap__names_find(&tp_index, sname);
+      size_t i = found >= 0 ? (size_t)found : n_tp;
       if (i == n_tp) {
         char list[256] = "";
         for (size_t j = 0; j < n_tp && j < LIST_MAX; ++j) {
@@ -747,6 +699,11 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
                          "no tracked point has both ACCEL and GYRO channels");
     goto done;
   }
+  if (n_pick > MOCAP_BODY_MAX_SENSORS) {
+    st = mocap_error_set(err, MOCAP_E_PARSE, L.chan_path, 0, "%zu sensors, more than the limit of %d", n_pick,
+                         MOCAP_BODY_MAX_SENSORS);
+    goto done;
+  }
   int with_mag = 1, with_deltas = 1;
   for (size_t j = 0; j < n_pick; ++j) {
     const tpoint *p = &tp[pick[j]];
@@ -767,7 +724,7 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
     }
     for (size_t j = 0; j < n_pick; ++j) names[j] = tp[pick[j]].name;
     st = mocap_recording_create(n_pick, ch->n_samples, rate, names, with_mag, &rec);
-    free(names);
+    mocap__free(names);
     if (!st && with_deltas) st = mocap_recording_add_deltas(rec);
     if (st) {
       st = mocap_error_set(err, st, motion_tsv, 0, "out of memory");
@@ -775,17 +732,21 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
     }
   }
   /* Ignored: tracked points in the file that are not returned. */
-  for (size_t i = 0; i < n_tp; ++i) {
-    if (tp[i].used) continue;
-    size_t cap = rec->n_ignored; /* grow one by one: few names */
-    char **ni = realloc(rec->ignored, (cap + 1) * sizeof *ni);
-    if (!ni || !(ni[cap] = mocap__strdup(tp[i].name))) {
-      if (ni) rec->ignored = ni;
+  if (n_tp > n_pick) {
+    char **ni = mocap__realloc_array(rec->ignored, n_tp - n_pick, sizeof *ni);
+    if (!ni) {
       st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
       goto done;
     }
     rec->ignored = ni;
-    rec->n_ignored = cap + 1;
+  }
+  for (size_t i = 0; i < n_tp; ++i) {
+    if (tp[i].used) continue;
+    if (!(rec->ignored[rec->n_ignored] = mocap__strdup(tp[i].name))) {
+      st = mocap_error_set(err, MOCAP_E_NOMEM, motion_tsv, 0, "out of memory");
+      goto done;
+    }
+    rec->n_ignored++;
   }
   rec->path = mocap__strdup(motion_tsv);
   if (!rec->path) {
@@ -844,8 +805,9 @@ int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_r
   rec = NULL;
 done:
   mocap_recording_destroy(&rec);
-  free(pick);
-  free(tp);
+  mocap__names_free(&tp_index);
+  mocap__free(pick);
+  mocap__free(tp);
   loaded_free(&L);
   return st;
 }
@@ -886,14 +848,20 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
   if (!(rec->rate_hz > 0) || !isfinite(rec->rate_hz))
     return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "rate_hz %g is not a positive number",
                            rec->rate_hz);
-  for (size_t s = 0; s < rec->n_sensors; ++s) {
-    if (bad_field(rec->sensor_names[s]))
-      return mocap_error_set(err, MOCAP_E_INVALID, stem, 0,
-                             "sensor %zu: name is empty or contains a tab or newline", s + 1);
-    for (size_t q = 0; q < s; ++q)
-      if (strcmp(rec->sensor_names[s], rec->sensor_names[q]) == 0)
-        return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "duplicate sensor name '%s'",
-                               rec->sensor_names[s]);
+  {
+    mocap__names idx;
+    if (mocap__names_init(&idx, rec->n_sensors, 0)) return mocap_error_set(err, MOCAP_E_NOMEM, stem, 0, "out of memory");
+    for (size_t s = 0; s < rec->n_sensors; ++s) {
+      long d = bad_field(rec->sensor_names[s]) ? -3 : mocap__names_add(&idx, rec->sensor_names[s], s);
+      if (d == -1) continue;
+      mocap__names_free(&idx);
+      if (d == -3)
+        return mocap_error_set(err, MOCAP_E_INVALID, stem, 0,
+                               "sensor %zu: name is empty or contains a tab or newline", s + 1);
+      if (d == -2) return mocap_error_set(err, MOCAP_E_NOMEM, stem, 0, "out of memory");
+      return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "duplicate sensor name '%s'", rec->sensor_names[s]);
+    }
+    mocap__names_free(&idx);
   }
   if (rec->n_sensors == 0 || rec->n_samples == 0)
     return mocap_error_set(err, MOCAP_E_INVALID, stem, 0, "recording has no %s",
@@ -921,7 +889,7 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
     }
 
   size_t plen = strlen(dir) + sl + 32;
-  char *path[3] = {malloc(plen), malloc(plen), malloc(plen)};
+  char *path[3] = {mocap__malloc(plen), mocap__malloc(plen), mocap__malloc(plen)};
   char task[256];
   mocap__atomic_file f[3];
   int st = MOCAP_OK, opened = 0;
@@ -941,11 +909,20 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
   }
   size_t n_ch = rec->n_sensors * (3 * (size_t)nk + (wd ? 7 : 0));
 
+  /* The rate as the shortest text that reads back to the same double, in
+   * both sidecars: cJSON's own number printing keeps 15 digits when they
+   * are within an epsilon, which is not always the same double. */
+  char rate_txt[40];
+  for (int prec = 15; prec <= 17; ++prec) {
+    snprintf(rate_txt, sizeof rate_txt, "%.*g", prec, rec->rate_hz);
+    if (strtod(rate_txt, NULL) == rec->rate_hz) break;
+  }
   /* motion.json, built with cJSON so the task name is escaped. */
   {
+    mocap__json_hooks();
     cJSON *o = cJSON_CreateObject();
     int ok = o && cJSON_AddStringToObject(o, "TaskName", task) &&
-             cJSON_AddNumberToObject(o, "SamplingFrequency", rec->rate_hz) &&
+             cJSON_AddRawToObject(o, "SamplingFrequency", rate_txt) &&
              cJSON_AddStringToObject(o, "TrackingSystemName", "libmocap") &&
              cJSON_AddNumberToObject(o, "RecordingDuration", (double)rec->n_samples / rec->rate_hz) &&
              cJSON_AddNumberToObject(o, "MotionChannelCount", (double)n_ch) &&
@@ -973,14 +950,13 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
   for (size_t s = 0; s < rec->n_sensors; ++s) {
     for (int k = 0; k < nk; ++k)
       for (int a = 0; a < 3; ++a)
-        fprintf(f[1].fp, "%s_%s_%s\t%s\t%s\t%s\t%s\t%.17g\n", rec->sensor_names[s], KIND_TAG[k],
-                AXIS_NAME[a], AXIS_NAME[a], KIND_TYPE[k], rec->sensor_names[s], units[k],
-                rec->rate_hz);
+        fprintf(f[1].fp, "%s_%s_%s\t%s\t%s\t%s\t%s\t%s\n", rec->sensor_names[s], KIND_TAG[k],
+                AXIS_NAME[a], AXIS_NAME[a], KIND_TYPE[k], rec->sensor_names[s], units[k], rate_txt);
     for (int dk = 0; wd && dk < N_DKINDS; ++dk)
       for (int a = 0; a < DKIND_N[dk]; ++a) {
         const char *comp = dk == D_Q ? DQ_COMP[a] : AXIS_NAME[a];
-        fprintf(f[1].fp, "%s_%s_%s\t%s\t%s\t%s\t%s\t%.17g\n", rec->sensor_names[s], DKIND_TAG[dk], comp,
-                comp, DKIND_TYPE[dk], rec->sensor_names[s], dk == D_Q ? "n/a" : "m/s", rec->rate_hz);
+        fprintf(f[1].fp, "%s_%s_%s\t%s\t%s\t%s\t%s\t%s\n", rec->sensor_names[s], DKIND_TAG[dk], comp,
+                comp, DKIND_TYPE[dk], rec->sensor_names[s], dk == D_Q ? "n/a" : "m/s", rate_txt);
       }
   }
 
@@ -1006,6 +982,6 @@ int mocap_recording_write(const mocap_recording *rec, const char *dir, const cha
 done:
   for (int i = 0; i < opened && i < 3; ++i) mocap__atomic_abort(&f[i]);
   cJSON_free(json);
-  for (int i = 0; i < 3; ++i) free(path[i]);
+  for (int i = 0; i < 3; ++i) mocap__free(path[i]);
   return st;
 }

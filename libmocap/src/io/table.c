@@ -2,8 +2,9 @@
  * streaming parser of numeric TSV files that recording.c also uses for
  * Motion-BIDS _motion.tsv (which has no header row).
  *
- * The parser reads one line at a time with getline (no fixed line buffer, so
- * very long lines work), counts the tabs of a line before parsing it (so a
+ * The parser reads one line at a time (io/reader.h: lines up to
+ * MOCAP__MAX_LINE_BYTES, the file opened and read once), counts the tabs of a
+ * line before parsing it (so a
  * ragged row is reported as such, not as a bad number), and converts cells
  * with strtod in place: no allocation per cell, which keeps a 60000 x 153 file
  * well under a second. Lines may end in "\n" or "\r\n"; trailing blank lines
@@ -20,18 +21,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/names.h"
 #include "core/util.h"
 #include "io/atomic.h"
-
-/* Internal, shared with recording.c (which repeats this declaration): reads a
- * numeric TSV. With has_header the first line gives the column names and
- * their count; otherwise n_cols and names (used in messages and copied into
- * the table) are given. finite_only (n_cols flags, may be NULL) marks columns
- * where NaN, infinity and "n/a" are errors; elsewhere "n/a" reads as NaN.
- * count_what completes the ragged-row message "(<count_what> <n>)". */
-int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char *const *names,
-                    const unsigned char *finite_only, const char *count_what, mocap_table **out,
-                    mocap_error *err);
+#include "io/tsv.h"
 
 /* Longest cell text quoted in a message. */
 #define TABLE_QUOTE_MAX 40
@@ -42,7 +35,7 @@ int mocap_table_create(size_t n_rows, size_t n_cols, const char *const *names, m
   if (!out) return MOCAP_E_INVALID;
   *out = NULL;
   if (n_cols > 0 && n_rows > SIZE_MAX / n_cols) return MOCAP_E_NOMEM;
-  mocap_table *t = calloc(1, sizeof *t);
+  mocap_table *t = mocap__calloc(1, sizeof *t);
   if (!t) return MOCAP_E_NOMEM;
   t->n_rows = n_rows;
   t->n_cols = n_cols;
@@ -72,8 +65,8 @@ int mocap_table_create(size_t n_rows, size_t n_cols, const char *const *names, m
 void mocap_table_destroy(mocap_table **t) {
   if (!t || !*t) return;
   mocap__free_strings((*t)->names, (*t)->names ? (*t)->n_cols : 0);
-  free((*t)->data);
-  free(*t);
+  mocap__free((*t)->data);
+  mocap__free(*t);
   *t = NULL;
 }
 
@@ -98,16 +91,23 @@ int mocap_table_write(const mocap_table *t, const char *path, int precision, moc
   if (precision < 1 || precision > 17)
     return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "precision %d, expected 1..17", precision);
   if (t->n_cols == 0) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "table has no columns");
+  mocap__names idx;
+  if (mocap__names_init(&idx, t->n_cols, 0)) return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
   for (size_t c = 0; c < t->n_cols; ++c) {
-    if (bad_name(t->names[c]))
+    if (bad_name(t->names[c])) {
+      mocap__names_free(&idx);
       return mocap_error_set(err, MOCAP_E_INVALID, path, 0,
                              "column %zu: name is empty or contains a tab or newline", c + 1);
-    for (size_t d = 0; d < c; ++d)
-      if (strcmp(t->names[c], t->names[d]) == 0)
-        return mocap_error_set(err, MOCAP_E_INVALID, path, 0,
-                               "column %zu: duplicate name '%s' (also column %zu)", c + 1,
-                               t->names[c], d + 1);
+    }
+    long d = mocap__names_add(&idx, t->names[c], c);
+    if (d != -1) {
+      mocap__names_free(&idx);
+      if (d == -2) return mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
+      return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "column %zu: duplicate name '%s' (also column %ld)",
+                             c + 1, t->names[c], d + 1);
+    }
   }
+  mocap__names_free(&idx);
   mocap__atomic_file f;
   int st = mocap__atomic_open(&f, path, err);
   if (st) return st;
@@ -158,8 +158,10 @@ static double parse_double(const char *p, char **endp) {
   }
   if (*s == '.') {
     ++s;
+    /* Leading zeros of the fraction: the exponent saturates (it is checked
+     * below; an int counter of a 2 GB cell of zeros would overflow). */
     if (nd == 0)
-      while (*s == '0') ++s, --e, any = 1;
+      while (*s == '0') ++s, e -= e > -100000, any = 1;
     for (; (unsigned)(*s - '0') < 10; ++s, any = 1) {
       if (nd == 19) goto slow;
       m = m * 10 + (uint64_t)(*s - '0'), ++nd, --e;
@@ -270,61 +272,64 @@ static int parse_row(char *line, size_t n, double *row, const char *path, long l
 
 /* Splits a header line into n names (copied), rejecting empty and duplicate
  * names so that mocap_table_find is unambiguous. */
-static int parse_header(char *line, size_t len, const char *path, char ***names_out,
-                        size_t *n_out, mocap_error *err) {
+static int parse_header(char *line, size_t len, const char *path, long lineno, char ***names_out, size_t *n_out,
+                        mocap_error *err) {
   size_t n = count_fields(line, len);
+  if (n > MOCAP_TABLE_MAX_COLUMNS)
+    return mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "%zu columns, more than the limit of %d", n,
+                           MOCAP_TABLE_MAX_COLUMNS);
   char **names = mocap__calloc(n, sizeof *names);
-  if (!names) return mocap_error_set(err, MOCAP_E_NOMEM, path, 1, "out of memory");
+  mocap__names idx;
+  if (!names || mocap__names_init(&idx, n, 0)) {
+    mocap__free(names);
+    return mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
+  }
   char *p = line;
-  for (size_t c = 0; c < n; ++c) {
+  int st = MOCAP_OK;
+  for (size_t c = 0; c < n && !st; ++c) {
     char *tab = strchr(p, '\t');
     if (tab) *tab = '\0';
     if (!*p) {
-      mocap__free_strings(names, n);
-      return mocap_error_set(err, MOCAP_E_PARSE, path, 1, "column %zu: empty column name", c + 1);
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "column %zu: empty column name", c + 1);
+      break;
     }
-    for (size_t d = 0; d < c; ++d)
-      if (strcmp(names[d], p) == 0) {
-        mocap__free_strings(names, n);
-        return mocap_error_set(err, MOCAP_E_PARSE, path, 1,
-                               "column %zu: duplicate column name '%s' (also column %zu)", c + 1,
-                               p, d + 1);
-      }
-    names[c] = mocap__strdup(p);
-    if (!names[c]) {
-      mocap__free_strings(names, n);
-      return mocap_error_set(err, MOCAP_E_NOMEM, path, 1, "out of memory");
-    }
+    long d = mocap__names_add(&idx, p, c);
+    if (d >= 0)
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "column %zu: duplicate column name '%s' (also column %ld)",
+                           c + 1, p, d + 1);
+    else if (d == -2 || !(names[c] = mocap__strdup(p)))
+      st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
     p = tab ? tab + 1 : p + strlen(p);
+  }
+  mocap__names_free(&idx);
+  if (st) {
+    mocap__free_strings(names, n);
+    return st;
   }
   *names_out = names;
   *n_out = n;
   return MOCAP_OK;
 }
 
-int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char *const *names,
-                    const unsigned char *finite_only, const char *count_what, mocap_table **out,
-                    mocap_error *err) {
-  if (!out || !path) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "no path or output");
+int mocap__tsv_read(mocap__reader *r, const mocap__tsv_spec *spec, mocap_table **out, mocap_error *err) {
+  const char *path = r->path;
+  if (!out) return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "no output");
   *out = NULL;
+  const int has_header = spec->has_header;
+  size_t n_cols = spec->n_cols;
+  const char *const *names = spec->names;
+  const char *count_what = spec->count_what ? spec->count_what : "header has";
   if (!has_header && n_cols == 0)
     return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "no columns expected");
-  FILE *fp = fopen(path, "rb");
-  if (!fp)
-    return mocap_error_set(err, MOCAP_E_IO, path, 0, "%s",
-                           errno == ENOENT ? "missing" : strerror(errno));
   char *line = NULL;
-  size_t line_cap = 0;
+  size_t len = 0;
   char **hdr = NULL;
   double *data = NULL;
   size_t n_rows = 0, rows_cap = 0;
-  long lineno = 0, blank_at = 0;
-  int st = MOCAP_OK, last_had_eol = 1;
-  ssize_t got;
-  while ((got = getline(&line, &line_cap, fp)) >= 0) {
-    ++lineno;
-    size_t len = (size_t)got;
-    last_had_eol = len > 0 && line[len - 1] == '\n';
+  long blank_at = 0;
+  int st = MOCAP_OK, had_eol = 1, got;
+  while ((got = mocap__reader_line(r, &line, &len, &had_eol, err)) > 0) {
+    const long lineno = r->lineno;
     len = strip_eol(line, len);
     char *text = line;
     if (lineno == 1 && len >= 3 && memcmp(line, "\xEF\xBB\xBF", 3) == 0) { /* UTF-8 BOM */
@@ -340,20 +345,22 @@ int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char 
       goto done;
     }
     if (has_header && !hdr) {
-      st = parse_header(text, len, path, &hdr, &n_cols, err);
+      st = parse_header(text, len, path, lineno, &hdr, &n_cols, err);
       if (st) goto done;
       names = (const char *const *)hdr;
       continue;
     }
     size_t k = count_fields(text, len);
     if (k != n_cols) {
-      /* Peek: is this the last line? Then a missing newline means the writer
-       * was cut off, which is worth saying. */
-      int c = getc(fp);
-      int truncated = !last_had_eol && c == EOF;
-      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "%zu columns, expected %zu (%s %zu)%s",
-                           k, n_cols, count_what ? count_what : "header has", n_cols,
-                           truncated ? "; last line truncated (no newline at end of file)" : "");
+      if (spec->width_owner && lineno == 1 && had_eol) {
+        st = mocap_error_set(err, MOCAP_E_PARSE, spec->width_owner, 0, "%zu channels but %s has %zu columns", n_cols,
+                             path, k);
+        goto done;
+      }
+      /* Is this the last line? Then a missing newline means the writer was
+       * cut off, which is worth saying. */
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "%zu columns, expected %zu (%s %zu)%s", k, n_cols,
+                           count_what, n_cols, !had_eol ? "; last line truncated (no newline at end of file)" : "");
       goto done;
     }
     if (n_rows == rows_cap) {
@@ -362,7 +369,7 @@ int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char 
         st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "too many rows");
         goto done;
       }
-      double *nd = realloc(data, nc * n_cols * sizeof *nd);
+      double *nd = mocap__realloc(data, nc * n_cols * sizeof *nd);
       if (!nd) {
         st = mocap_error_set(err, MOCAP_E_NOMEM, path, lineno, "out of memory");
         goto done;
@@ -370,12 +377,12 @@ int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char 
       data = nd;
       rows_cap = nc;
     }
-    st = parse_row(text, n_cols, data + n_rows * n_cols, path, lineno, names, finite_only, err);
+    st = parse_row(text, n_cols, data + n_rows * n_cols, path, lineno, names, spec->finite_only, err);
     if (st) goto done;
     ++n_rows;
   }
-  if (ferror(fp)) {
-    st = mocap_error_set(err, MOCAP_E_IO, path, 0, "read error: %s", strerror(errno));
+  if (got < 0) {
+    st = err ? err->status : MOCAP_E_IO;
     goto done;
   }
   if (has_header && !hdr) {
@@ -387,7 +394,7 @@ int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char 
     goto done;
   }
   {
-    mocap_table *t = calloc(1, sizeof *t);
+    mocap_table *t = mocap__calloc(1, sizeof *t);
     char **nm = hdr;
     if (!nm && names) {
       nm = mocap__copy_strings(names, n_cols);
@@ -403,7 +410,7 @@ int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char 
       }
     }
     if (!t || !nm) {
-      free(t);
+      mocap__free(t);
       if (nm != hdr) mocap__free_strings(nm, n_cols);
       st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
       goto done;
@@ -414,7 +421,7 @@ int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char 
     t->names = nm;
     if (n_rows) {
       /* Give back the unused tail of the doubling growth. */
-      double *shrunk = realloc(data, n_rows * n_cols * sizeof *data);
+      double *shrunk = mocap__realloc(data, n_rows * n_cols * sizeof *data);
       t->data = shrunk ? shrunk : data;
       data = NULL;
     } else {
@@ -428,15 +435,20 @@ int mocap__tsv_read(const char *path, int has_header, size_t n_cols, const char 
     *out = t;
   }
 done:
-  free(line);
-  free(data);
+  mocap__free(data);
   mocap__free_strings(hdr, hdr ? n_cols : 0);
-  fclose(fp);
   return st;
 }
 
 int mocap_table_read(const char *path, mocap_table **out, mocap_error *err) {
-  return mocap__tsv_read(path, 1, 0, NULL, NULL, "header has", out, err);
+  if (out) *out = NULL;
+  mocap__reader r;
+  int st = mocap__reader_open(&r, path, NULL, err);
+  if (st) return st;
+  mocap__tsv_spec spec = {1, 0, NULL, NULL, "header has", NULL};
+  st = mocap__tsv_read(&r, &spec, out, err);
+  mocap__reader_close(&r);
+  return st;
 }
 
 int mocap_table_from_poses(size_t n_rows, size_t n_items, const char *const *item_names,
@@ -454,16 +466,16 @@ int mocap_table_from_poses(size_t n_rows, size_t n_items, const char *const *ite
   mocap_table *t = NULL;
   int st = mocap_table_create(n_rows, n_cols, NULL, &t);
   if (st) return st;
-  free(t->names[0]);
+  mocap__free(t->names[0]);
   t->names[0] = mocap__strdup("time");
   if (!t->names[0]) goto nomem;
   for (size_t i = 0; i < n_items; ++i)
     for (size_t j = 0; j < 7; ++j) {
       size_t c = 1 + 7 * i + j, n = strlen(item_names[i]) + 4;
-      char *s = malloc(n);
+      char *s = mocap__malloc(n);
       if (!s) goto nomem;
       snprintf(s, n, "%s%s", item_names[i], suffix[j]);
-      free(t->names[c]);
+      mocap__free(t->names[c]);
       t->names[c] = s;
     }
   for (size_t r = 0; r < n_rows; ++r) {
