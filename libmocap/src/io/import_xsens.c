@@ -572,7 +572,7 @@ int mocap__xsens_read(mocap__xsens_file *x, const mocap_import_options *opt, moc
     const char *cs = fields[colidx[C_COUNTER]];
     if (parse_counter(cs, &rows.counter[r])) {
       st = mocap_error_set(err, MOCAP_E_PARSE, path, line_no,
-                           "column 'PacketCounter': expected a whole number >= 0, got '%s'", cs);
+                           "column 'PacketCounter': expected a whole number from 0 to 2^62, got '%s'", cs);
       goto done;
     }
     rows.stf[r] = NAN;

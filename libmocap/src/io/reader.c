@@ -51,7 +51,8 @@ void mocap__reader_close(mocap__reader *r) {
 
 int mocap__reader_line(mocap__reader *r, char **line, size_t *len, int *had_eol, mocap_error *err) {
   for (;;) {
-    char *start = r->buf + r->pos;
+    if (!r->buf && r->eof) return 0; /* an empty file: no buffer was ever needed */
+    char *start = r->buf ? r->buf + r->pos : NULL;
     char *nl = r->len > r->pos ? memchr(start, '\n', r->len - r->pos) : NULL;
     if (nl) {
       *nl = '\0';

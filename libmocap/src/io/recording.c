@@ -279,6 +279,13 @@ static int read_channels_tsv(const char *path, loaded *L, double *sf_col, long *
       st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "%zu fields, expected %zu", nf, n_hdr);
       goto done;
     }
+    for (int q = 0; q < 5; ++q) /* names are written back: no control characters in them */
+      for (const char *p = fields[col[q]]; *p; ++p)
+        if ((unsigned char)*p < 0x20) {
+          st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "%s: control character 0x%02x", REQUIRED_COLS[q],
+                               (unsigned)(unsigned char)*p);
+          goto done;
+        }
     size_t c = ch->n_channels;
     if (c >= MOCAP_TABLE_MAX_COLUMNS) {
       st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "more than %d channels (the limit)",

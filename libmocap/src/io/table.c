@@ -293,6 +293,14 @@ static int parse_header(char *line, size_t len, const char *path, long lineno, c
       st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "column %zu: empty column name", c + 1);
       break;
     }
+    if (c == 0 && memcmp(p, "\xEF\xBB\xBF", 3) == 0) { /* a second byte-order mark: lost on a round trip */
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "column 1: byte-order mark inside the name");
+      break;
+    }
+    if (strchr(p, '\r')) { /* the writer refuses it too: the name would not survive */
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "column %zu: carriage return inside the name", c + 1);
+      break;
+    }
     long d = mocap__names_add(&idx, p, c);
     if (d >= 0)
       st = mocap_error_set(err, MOCAP_E_PARSE, path, lineno, "column %zu: duplicate column name '%s' (also column %ld)",
