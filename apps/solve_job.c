@@ -302,10 +302,11 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
   }
   double duration = (double)(rec->n_samples - 1) / rec->rate_hz;
   char path[4096];
-  if (app_mkdir_p(job->out, &err) || mocap_estimator_joint_angles(est, &ja) || mocap_estimator_segments(est, &seg) ||
-      mocap_estimator_sensors(est, &sen)) {
+  int tst = 0;
+  if (app_mkdir_p(job->out, &err) || (tst = mocap_estimator_joint_angles(est, &ja)) ||
+      (tst = mocap_estimator_segments(est, &seg)) || (tst = mocap_estimator_sensors(est, &sen))) {
     if (err.msg[0]) goto fail;
-    job_fail(res, "%s: cannot build the output tables", job->out);
+    job_fail(res, "%s: cannot build the output tables: %s", job->out, mocap_status_string(tst));
     goto done;
   }
   const struct { const char *name; mocap_table *t; } outs[3] = {
