@@ -49,3 +49,17 @@ endif()
 # The cluster recipe of docs/batch.md: 3 shards through GNU parallel, merged.
 add_test(NAME batch_shards COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/batch_shards.sh $<TARGET_FILE:mocap_app>)
 set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+
+# Every allocation failed in turn (docs/hardening.md). It runs the solve job
+# of the apps too (one batch row), so it compiles their shared sources.
+add_executable(test_oom test_oom.c ${PROJECT_SOURCE_DIR}/apps/app.c ${PROJECT_SOURCE_DIR}/apps/solve_job.c
+               ${PROJECT_SOURCE_DIR}/apps/batch_input.c)
+target_include_directories(test_oom PRIVATE ${PROJECT_SOURCE_DIR}/apps)
+target_link_libraries(test_oom PRIVATE mocap_testutil)
+target_compile_options(test_oom PRIVATE ${MOCAP_WARNINGS})
+# Registered in the sanitizer build (LeakSanitizer checks each injected
+# failure there); in a normal build run build/tests/test_oom by hand.
+if(MOCAP_SANITIZE)
+  add_test(NAME oom COMMAND test_oom)
+  set_tests_properties(oom PROPERTIES TIMEOUT 1200 ENVIRONMENT "CK_DEFAULT_TIMEOUT=900;OMP_NUM_THREADS=1")
+endif()
