@@ -574,8 +574,8 @@ static void write_inputs(void) {
   mocap_body *b = NULL;
   ck_assert_msg(mocap_body_load(g_body, &b, &e) == MOCAP_OK, "%s", e.msg);
 
-  /* 1 s at 60 Hz, with magnetometer and device increments, plus a tracked
-   * point the body does not have (ignored). */
+  /* 3 s at 60 Hz (the simulator starts with 2.5 s standing), with
+   * magnetometer and device increments. */
   mocap_sim_options so = mocap_sim_options_default();
   so.duration_s = 3.0;
   so.imu_rate_hz = 60;
