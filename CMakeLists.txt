@@ -18,6 +18,12 @@ option(MOCAP_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 option(MOCAP_BUILD_TESTS "Build the Check test suite" ON)
 option(MOCAP_BUILD_BENCH "Build the benchmarks in bench/" ON)
 option(MOCAP_WERROR "Treat warnings as errors" OFF)
+option(MOCAP_BUILD_APPS "Build the mocap command" ON)
+# The libFuzzer harnesses of tests/fuzz (docs/hardening.md): clang only,
+# everything built with ASan + UBSan and libFuzzer's coverage. Configure a
+# build of its own: -DMOCAP_FUZZ=ON -DCMAKE_C_COMPILER=clang
+# -DCMAKE_CXX_COMPILER=clang++ (scripts/fuzz.sh does).
+option(MOCAP_FUZZ "Build the libFuzzer harnesses (needs clang)" OFF)
 # Code for the build machine's processor (-march=native). The library is
 # strict C11, so the compiler contracts no floating-point expressions into
 # FMAs and results do not depend on this; binaries may not run on an older
@@ -30,6 +36,14 @@ if(MOCAP_WERROR)
 endif()
 if(MOCAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(MOCAP_FUZZ)
+  if(NOT CMAKE_C_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "MOCAP_FUZZ needs clang: -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -48,10 +62,16 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(MocapDependencies)
 
 add_subdirectory(libmocap)
-add_subdirectory(apps)
+if(MOCAP_BUILD_APPS)
+  add_subdirectory(apps)
+endif()
 if(MOCAP_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(MOCAP_FUZZ)
+  enable_testing()
+  add_subdirectory(tests/fuzz)
 endif()
 if(MOCAP_BUILD_BENCH)
   add_subdirectory(bench)

@@ -2,6 +2,8 @@
 # setup.sh: installs the Debian 12 packages libmocap needs (only those that are
 # missing, so it is idempotent), then configures and builds into build/.
 # Usage: scripts/setup.sh [build-dir] [extra cmake args...]
+# With -DMOCAP_FUZZ=ON among the arguments it also installs clang and its
+# libFuzzer / sanitizer runtimes and builds with clang (tests/fuzz).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -11,6 +13,10 @@ PACKAGES=(build-essential cmake pkg-config
           check libcjson-dev
           libplplot-dev plplot-driver-cairo
           parallel)
+
+FUZZ=0
+for a in "$@"; do [ "$a" = "-DMOCAP_FUZZ=ON" ] && FUZZ=1; done
+[ $FUZZ -eq 1 ] && PACKAGES+=(clang libclang-rt-dev llvm)
 
 missing=()
 for p in "${PACKAGES[@]}"; do
@@ -26,5 +32,8 @@ fi
 
 BUILD=${1:-build}
 shift || true
-cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo "$@" >/dev/null
+COMPILERS=()
+[ $FUZZ -eq 1 ] && COMPILERS=(-DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DMOCAP_BUILD_TESTS=OFF
+                              -DMOCAP_BUILD_BENCH=OFF -DMOCAP_BUILD_APPS=OFF)
+cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=RelWithDebInfo "${COMPILERS[@]}" "$@" >/dev/null
 cmake --build "$BUILD" -j"$(nproc)"
