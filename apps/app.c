@@ -1,10 +1,17 @@
-/* app.c: shared helpers of the mocap subcommands. */
-#define _POSIX_C_SOURCE 200809L
+/* app.c: shared helpers of the mocap subcommands, and the all-or-nothing
+ * output folders (app_output_*). */
+#define _GNU_SOURCE /* renameat2 */
 #include "app.h"
 
+#include <dirent.h>
 #include <errno.h>
+#include <fcntl.h>
+#include <ftw.h>
+#include <libgen.h>
 #include <math.h>
+#include <signal.h>
 #include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -181,14 +188,223 @@ int app_file_open(app_file *f, const char *path, mocap_error *err) {
   strcpy(f->path, path);
   snprintf(f->tmp, sizeof f->tmp, "%s.tmp.%ld", path, (long)getpid());
   f->fp = fopen(f->tmp, "w");
-  return f->fp ? MOCAP_OK : mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write");
+  return f->fp ? MOCAP_OK : mocap_error_set(err, MOCAP_E_IO, path, 0, "cannot write: %s", strerror(errno));
 }
 
 int app_file_commit(app_file *f, mocap_error *err) {
-  int bad = ferror(f->fp);
-  if (fclose(f->fp) != 0 || bad || rename(f->tmp, f->path) != 0) {
+  /* Every write error shows by now: a full disk in fflush, a deferred one
+   * (NFS) in fsync or fclose. */
+  int bad = fflush(f->fp) != 0 || ferror(f->fp);
+  int e = errno;
+  if (!bad && fsync(fileno(f->fp)) != 0 && errno != EINVAL) bad = 1, e = errno;
+  if (fclose(f->fp) != 0 && !bad) bad = 1, e = errno;
+  if (!bad && rename(f->tmp, f->path) != 0) bad = 1, e = errno;
+  if (bad) {
     remove(f->tmp);
-    return mocap_error_set(err, MOCAP_E_IO, f->path, 0, "write failed");
+    return mocap_error_set(err, MOCAP_E_IO, f->path, 0, "write failed: %s", strerror(e));
   }
   return MOCAP_OK;
+}
+
+/* ---------------------------------------------------------------- outputs */
+
+static int rm_one(const char *p, const struct stat *st, int flag, struct FTW *ftw) {
+  (void)st;
+  (void)flag;
+  (void)ftw;
+  return remove(p) != 0 && errno != ENOENT ? -1 : 0;
+}
+
+int app_remove_tree(const char *path) {
+  struct stat st;
+  if (lstat(path, &st) != 0) return errno == ENOENT ? 0 : -1;
+  if (!S_ISDIR(st.st_mode)) return remove(path);
+  return nftw(path, rm_one, 16, FTW_DEPTH | FTW_PHYS);
+}
+
+/* fsync of a folder, so that the renames in it survive a power loss. */
+static void sync_dir(const char *dir) {
+  int fd = open(dir, O_RDONLY | O_DIRECTORY);
+  if (fd >= 0) {
+    fsync(fd);
+    close(fd);
+  }
+}
+
+static void parent_of(const char *path, char *buf, size_t cap) {
+  char tmp[4096];
+  snprintf(tmp, sizeof tmp, "%s", path);
+  snprintf(buf, cap, "%s", dirname(tmp));
+}
+
+static void base_of(const char *path, char *buf, size_t cap) {
+  char tmp[4096];
+  snprintf(tmp, sizeof tmp, "%s", path);
+  snprintf(buf, cap, "%s", basename(tmp));
+}
+
+int app_dir_exchange(const char *src, const char *dst, mocap_error *err) {
+  struct stat st;
+  if (lstat(dst, &st) != 0) {
+    if (rename(src, dst) != 0)
+      return mocap_error_set(err, MOCAP_E_IO, dst, 0, "cannot move the outputs into place: %s", strerror(errno));
+    return MOCAP_OK;
+  }
+  if (renameat2(AT_FDCWD, src, AT_FDCWD, dst, RENAME_EXCHANGE) == 0) return MOCAP_OK;
+  if (errno != EINVAL && errno != ENOSYS && errno != ENOTSUP)
+    return mocap_error_set(err, MOCAP_E_IO, dst, 0, "cannot move the outputs into place: %s", strerror(errno));
+  /* A file system without the exchange: the old folder goes aside to
+   * <dst>.old-<pid> for a moment; a run killed just then gets it back at the
+   * next start (app_output_begin). */
+  char old[4300];
+  snprintf(old, sizeof old, "%s.old-%ld", dst, (long)getpid());
+  if (rename(dst, old) != 0)
+    return mocap_error_set(err, MOCAP_E_IO, dst, 0, "cannot move the old outputs aside: %s", strerror(errno));
+  if (rename(src, dst) != 0) {
+    int e = errno;
+    rename(old, dst);
+    return mocap_error_set(err, MOCAP_E_IO, dst, 0, "cannot move the outputs into place: %s", strerror(e));
+  }
+  if (rename(old, src) != 0) app_remove_tree(old);
+  return MOCAP_OK;
+}
+
+/* 1 if no process has that id (so its temporary folder is stale). */
+static int pid_gone(long pid) { return pid > 0 && kill((pid_t)pid, 0) != 0 && errno == ESRCH; }
+
+/* Removes <base>.tmp-<pid> of processes that are gone from dir, and puts
+ * back <base>.old-<pid> when <base> is missing (a fallback exchange that was
+ * cut short). */
+static void clean_stale(const char *dir, const char *base) {
+  DIR *d = opendir(dir);
+  if (!d) return;
+  size_t n = strlen(base);
+  struct dirent *e;
+  char p[8400], f[8400];
+  while ((e = readdir(d))) {
+    if (strncmp(e->d_name, base, n) != 0) continue;
+    const char *rest = e->d_name + n;
+    int tmp = !strncmp(rest, ".tmp-", 5), old = !strncmp(rest, ".old-", 5);
+    if (!tmp && !old) continue;
+    char *end;
+    long pid = strtol(rest + 5, &end, 10);
+    if (*end || !pid_gone(pid)) continue;
+    snprintf(p, sizeof p, "%s/%s", dir, e->d_name);
+    snprintf(f, sizeof f, "%s/%s", dir, base);
+    struct stat st;
+    if (old && lstat(f, &st) != 0 && errno == ENOENT)
+      rename(p, f);
+    else
+      app_remove_tree(p);
+  }
+  closedir(d);
+}
+
+static int output_begin(app_output *o, const char *path, int is_dir, mocap_error *err) {
+  memset(o, 0, sizeof *o);
+  o->is_dir = is_dir;
+  if (!path || !*path || strlen(path) + 32 >= sizeof o->final)
+    return mocap_error_set(err, MOCAP_E_INVALID, path, 0, "bad output name");
+  snprintf(o->final, sizeof o->final, "%s", path);
+  size_t n = strlen(o->final);
+  while (n > 1 && o->final[n - 1] == '/') o->final[--n] = '\0';
+  /* A folder named by a symbolic link: replace the folder it points to. */
+  struct stat st;
+  if (is_dir && lstat(o->final, &st) == 0 && S_ISLNK(st.st_mode)) {
+    char real[PATH_MAX];
+    if (realpath(o->final, real) && strlen(real) + 32 < sizeof o->final) snprintf(o->final, sizeof o->final, "%s", real);
+  }
+  if (is_dir && stat(o->final, &st) == 0 && !S_ISDIR(st.st_mode))
+    return mocap_error_set(err, MOCAP_E_IO, o->final, 0, "exists and is not a folder");
+  if (!is_dir && stat(o->final, &st) == 0 && S_ISDIR(st.st_mode))
+    return mocap_error_set(err, MOCAP_E_IO, o->final, 0, "is a folder, not a file");
+  char parent[4096], base[4096];
+  parent_of(o->final, parent, sizeof parent);
+  base_of(o->final, base, sizeof base);
+  int st_ = app_mkdir_p(parent, err);
+  if (st_) return st_;
+  clean_stale(parent, base);
+  /* The outputs replace the folder as a whole: a subfolder in it (someone
+   * else's data) is not something to throw away. */
+  if (is_dir) {
+    DIR *d = opendir(o->final);
+    struct dirent *e;
+    while (d && (e = readdir(d))) {
+      if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
+      char p[8400];
+      snprintf(p, sizeof p, "%s/%s", o->final, e->d_name);
+      if (lstat(p, &st) == 0 && S_ISDIR(st.st_mode)) {
+        closedir(d);
+        return mocap_error_set(err, MOCAP_E_IO, o->final, 0,
+                               "holds a folder '%s': the outputs replace this folder as a whole, give one of "
+                               "their own",
+                               e->d_name);
+      }
+    }
+    if (d) closedir(d);
+  }
+  snprintf(o->tmp, sizeof o->tmp, "%s.tmp-%ld", o->final, (long)getpid());
+  app_remove_tree(o->tmp);
+  if (mkdir(o->tmp, 0777) != 0)
+    return mocap_error_set(err, MOCAP_E_IO, o->tmp, 0, "cannot create the output folder: %s", strerror(errno));
+  return MOCAP_OK;
+}
+
+int app_output_begin_dir(app_output *o, const char *dir, mocap_error *err) { return output_begin(o, dir, 1, err); }
+int app_output_begin_files(app_output *o, const char *file, mocap_error *err) { return output_begin(o, file, 0, err); }
+
+const char *app_output_path(const app_output *o, const char *name, char *buf, size_t cap) {
+  char base[4096];
+  base_of(name, base, sizeof base);
+  snprintf(buf, cap, "%s/%s", o->tmp, base);
+  return buf;
+}
+
+/* Hard links, in the new folder, to the regular files of the old one that
+ * the command did not write, so that they stay. */
+static int keep_foreign(const app_output *o, mocap_error *err) {
+  DIR *d = opendir(o->final);
+  if (!d) return MOCAP_OK;
+  struct dirent *e;
+  int st_ = MOCAP_OK;
+  char from[8400], to[8400];
+  struct stat st;
+  while (!st_ && (e = readdir(d))) {
+    if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
+    snprintf(to, sizeof to, "%s/%s", o->tmp, e->d_name);
+    if (lstat(to, &st) == 0) continue; /* an output: the new one wins */
+    snprintf(from, sizeof from, "%s/%s", o->final, e->d_name);
+    if (lstat(from, &st) != 0 || S_ISDIR(st.st_mode) || strstr(e->d_name, ".tmp.")) continue;
+    if (link(from, to) != 0)
+      st_ = mocap_error_set(err, MOCAP_E_IO, from, 0, "cannot keep this file beside the new outputs: %s",
+                            strerror(errno));
+  }
+  closedir(d);
+  return st_;
+}
+
+int app_output_commit(app_output *o, const char *const *finals, size_t n, mocap_error *err) {
+  int st = MOCAP_OK;
+  char parent[4096];
+  parent_of(o->final, parent, sizeof parent);
+  if (o->is_dir) {
+    sync_dir(o->tmp);
+    st = keep_foreign(o, err);
+    if (!st) st = app_dir_exchange(o->tmp, o->final, err);
+  } else {
+    char from[8400];
+    for (size_t i = 0; i < n && !st; ++i) {
+      app_output_path(o, finals[i], from, sizeof from);
+      if (rename(from, finals[i]) != 0)
+        st = mocap_error_set(err, MOCAP_E_IO, finals[i], 0, "cannot move into place: %s", strerror(errno));
+    }
+  }
+  if (!st) sync_dir(parent);
+  /* After the exchange the temporary folder holds the old outputs. */
+  app_remove_tree(o->tmp);
+  return st;
+}
+
+void app_output_abort(app_output *o) {
+  if (o->tmp[0]) app_remove_tree(o->tmp);
 }

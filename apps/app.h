@@ -70,6 +70,45 @@ int app_file_open(app_file *f, const char *path, mocap_error *err);
  * any failure. */
 int app_file_commit(app_file *f, mocap_error *err);
 
+/* All-or-nothing outputs (docs/hardening.md). A command writes into
+ * <final>.tmp-<pid>/ and moves the result into place at the end:
+ *  - a folder (solve, evaluate): the new folder replaces the old one in one
+ *    atomic exchange (renameat2 RENAME_EXCHANGE), so the folder named
+ *    <final> is at every moment the old complete one or the new complete
+ *    one; regular files in the old folder that the command does not write
+ *    (a user's notes) are kept, by hard links made before the exchange;
+ *  - files (calibrate, export): each is written as tmp/<its file name> and
+ *    renamed onto its final path in the order given, the last one being the
+ *    one that says the job is done (the body file of calibrate).
+ * app_output_begin cleans up after killed runs (the <final>.tmp-<pid>
+ * folders of processes that are gone; the old folder kept aside by a
+ * fallback rename), creates the parent folders and the temporary folder, so
+ * that an unwritable --out fails before any work. */
+typedef struct app_output {
+  int is_dir;
+  char final[4096];   /* the folder, or (files) the first file's path */
+  char tmp[4200];     /* <final>.tmp-<pid> */
+} app_output;
+/* dir: the output folder. */
+int app_output_begin_dir(app_output *o, const char *dir, mocap_error *err);
+/* file: one of the output files (the temporary folder is named after it). */
+int app_output_begin_files(app_output *o, const char *file, mocap_error *err);
+/* Where to write the output of that name (a file name, or for files mode
+ * the final path, whose file name is used) inside the temporary folder. */
+const char *app_output_path(const app_output *o, const char *name, char *buf, size_t cap);
+/* Folder mode: moves the temporary folder into place. Files mode: renames
+ * tmp/<file name of finals[i]> onto finals[i] for i = 0..n-1. Then removes
+ * what is left of the temporary folder. */
+int app_output_commit(app_output *o, const char *const *finals, size_t n, mocap_error *err);
+/* Removes the temporary folder and everything in it (after a failure); the
+ * old outputs are untouched. */
+void app_output_abort(app_output *o);
+/* rm -rf; 0 if the path is gone afterwards. */
+int app_remove_tree(const char *path);
+/* Puts the folder src in place of dst in one step (dst may not exist; an
+ * existing dst ends up at src, for the caller to remove). */
+int app_dir_exchange(const char *src, const char *dst, mocap_error *err);
+
 /* Loads a --noise file into eo (NULL or "mtw": the defaults) and validates
  * the estimator options; returns 0, APP_EXIT_INPUT or APP_EXIT_USAGE with the
  * error printed. */

@@ -4,7 +4,6 @@
 #define _XOPEN_SOURCE 700
 #include <dirent.h>
 #include <errno.h>
-#include <ftw.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -348,16 +347,4 @@ int batch_assign_names(batch_list *l, const char *manifest, char *msg, size_t ca
 
 /* ---------------------------------------------------------------- rm -rf */
 
-static int rm_one(const char *p, const struct stat *st, int flag, struct FTW *ftw) {
-  (void)st;
-  (void)flag;
-  (void)ftw;
-  return remove(p) != 0 && errno != ENOENT ? -1 : 0;
-}
-
-int batch_remove_tree(const char *path) {
-  struct stat st;
-  if (lstat(path, &st) != 0) return errno == ENOENT ? 0 : -1;
-  if (!S_ISDIR(st.st_mode)) return remove(path);
-  return nftw(path, rm_one, 16, FTW_DEPTH | FTW_PHYS);
-}
+int batch_remove_tree(const char *path) { return app_remove_tree(path); }

@@ -445,6 +445,24 @@ static void run_one(batch *b, size_t t) {
   const char *noise = it->noise ? it->noise : b->noise;
   char fp[4096], dst[4200], tmp[4300], p[4400];
   size_t lines = 0;
+  /* Each input is read twice, for the fingerprint and by the solve: a FIFO
+   * or a terminal would give the second reader nothing. */
+  {
+    char ch[4096], js[4096];
+    const char *in[5] = {it->recording, NULL, NULL, it->body, noise && strcmp(noise, "mtw") ? noise : NULL};
+    mocap_error e;
+    if (mocap_recording_sidecars(it->recording, ch, js, sizeof ch, &e) == MOCAP_OK) in[1] = ch, in[2] = js;
+    for (int k = 0; k < 5; ++k) {
+      struct stat sb;
+      if (in[k] && stat(in[k], &sb) == 0 && !S_ISREG(sb.st_mode)) {
+        r->status = ST_FAILED;
+        snprintf(r->message, sizeof r->message,
+                 "%s: not a regular file (mocap batch reads each input twice, for its fingerprint and to solve)",
+                 in[k]);
+        return;
+      }
+    }
+  }
   fingerprint(b, it, &set, noise, fp, sizeof fp, &lines);
   snprintf(dst, sizeof dst, "%s/%s", b->out, it->name);
   if (!b->force && up_to_date(dst, fp)) {
@@ -515,8 +533,9 @@ static void run_one(batch *b, size_t t) {
     }
   }
   if (rc != APP_EXIT_INPUT && !err.msg[0]) {
-    if (batch_remove_tree(dst) != 0 || rename(tmp, dst) != 0)
-      mocap_error_set(&err, MOCAP_E_IO, dst, 0, "cannot move the outputs into place: %s", strerror(errno));
+    /* One exchange: the folder in place is the old one or the new one, never
+     * none; the old one is then removed from the temporary name. */
+    if (app_dir_exchange(tmp, dst, &err) == MOCAP_OK) batch_remove_tree(tmp);
   }
   if (rc == APP_EXIT_INPUT || err.msg[0]) {
     batch_remove_tree(tmp);

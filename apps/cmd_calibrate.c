@@ -112,14 +112,23 @@ int cmd_calibrate(int argc, char **argv) {
   snprintf(dir, sizeof dir, "%s", out);
   snprintf(report, sizeof report, "%s/calibration.json", dirname(dir));
 
-  if ((jc_arg && mocap_channels_load(jc_arg, &jc, &err) != MOCAP_OK) ||
-      mocap_calib_run(body, rec, jc, &opt, &cal, &rep, &err) != MOCAP_OK) {
+  /* Both files are written into <out>.tmp-<pid>/ (created now, so an
+   * unwritable --out fails before the work) and renamed into place, the
+   * report first and the body last. */
+  app_output o;
+  char tmp_body[8400], tmp_report[8400];
+  const char *const finals[2] = {report, out};
+  if (app_output_begin_files(&o, out, &err) != MOCAP_OK) {
     rc = app_fail(&err);
     goto done;
   }
-  snprintf(dir, sizeof dir, "%s", out);
-  if (app_mkdir_p(dirname(dir), &err) != MOCAP_OK || mocap_body_save(cal, out, &err) != MOCAP_OK ||
-      mocap_calib_report_write(rep, cal, report, &err) != MOCAP_OK) {
+  app_output_path(&o, out, tmp_body, sizeof tmp_body);
+  app_output_path(&o, report, tmp_report, sizeof tmp_report);
+  if ((jc_arg && mocap_channels_load(jc_arg, &jc, &err) != MOCAP_OK) ||
+      mocap_calib_run(body, rec, jc, &opt, &cal, &rep, &err) != MOCAP_OK ||
+      mocap_body_save(cal, tmp_body, &err) != MOCAP_OK || mocap_calib_report_write(rep, cal, tmp_report, &err) != MOCAP_OK ||
+      app_output_commit(&o, finals, 2, &err) != MOCAP_OK) {
+    app_output_abort(&o);
     rc = app_fail(&err);
     goto done;
   }

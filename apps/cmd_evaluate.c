@@ -219,22 +219,28 @@ int cmd_evaluate(int argc, char **argv) {
     goto done;
   }
   char path[4096];
-  if (app_mkdir_p(out, &err)) {
+  app_output dst; /* all or nothing: written into <out>.tmp-<pid>/, moved into place at the end */
+  if (app_output_begin_dir(&dst, out, &err)) {
     rc = app_fail(&err);
     goto done;
   }
   static const char *const files[4] = {"evaluation.tsv", "alignment.tsv", "estimate_joint_angles.tsv",
                                        "reference_joint_angles.tsv"};
   for (int i = 0; i < 4; ++i) {
-    snprintf(path, sizeof path, "%s/%s", out, files[i]);
+    app_output_path(&dst, files[i], path, sizeof path);
     int st = i == 0   ? mocap_eval_write(res, path, &err)
              : i == 1 ? mocap_eval_write_alignment(res, path, &err)
              : i == 2 ? mocap_table_write(res->estimate_angles, path, 0, &err)
                       : mocap_table_write(res->reference_angles, path, 0, &err);
     if (st) {
+      app_output_abort(&dst);
       rc = app_fail(&err);
       goto done;
     }
+  }
+  if (app_output_commit(&dst, NULL, 0, &err)) {
+    rc = app_fail(&err);
+    goto done;
   }
   static const char *const an[3] = {"flexion", "abduction", "rotation"};
   const char *al = res->align == MOCAP_EVAL_ALIGN_JOINT  ? "joint"

@@ -66,10 +66,15 @@ int cmd_export(int argc, char **argv) {
   if (!body) return APP_EXIT_INPUT;
   mocap_table *seg = NULL;
   int rc = APP_EXIT_OK;
-  if (mocap_table_read(seg_arg, &seg, &err) != MOCAP_OK ||
-      mocap_bvh_write(body, seg, seg_arg, units, out, &err) != MOCAP_OK)
+  app_output o; /* written into <out>.tmp-<pid>/, renamed into place */
+  char tmp[8400];
+  const char *const finals[1] = {out};
+  if (app_output_begin_files(&o, out, &err) != MOCAP_OK || mocap_table_read(seg_arg, &seg, &err) != MOCAP_OK ||
+      mocap_bvh_write(body, seg, seg_arg, units, app_output_path(&o, out, tmp, sizeof tmp), &err) != MOCAP_OK ||
+      app_output_commit(&o, finals, 1, &err) != MOCAP_OK) {
+    app_output_abort(&o);
     rc = app_fail(&err);
-  else
+  } else
     app_info("wrote %s (%zu frames, %zu joints)\n", out, seg->n_rows, body->n_segments);
   mocap_table_destroy(&seg);
   mocap_body_destroy(&body);

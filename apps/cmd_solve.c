@@ -148,21 +148,28 @@ int cmd_solve(int argc, char **argv) {
   /* Ceres warnings with -v. */
   set.co.verbosity = app_verbosity > 1 ? 1 : 0;
   if (use_ceres && mocap_ceres_options_validate(&set.co, &err) != MOCAP_OK) return app_usage("solve", "%s", err.msg);
+  /* All or nothing: the job writes into <out>.tmp-<pid>/, which replaces
+   * --out once it is complete (created now, so an unwritable --out fails
+   * before the solve). */
+  app_output o;
+  if (app_output_begin_dir(&o, out, &err)) return app_fail(&err);
   app_solve_job job;
   memset(&job, 0, sizeof job);
   job.body_path = app_model_path(body_arg);
   job.body_display = body_arg;
   job.recording = rec_arg;
   job.settings = &set;
-  job.out = out;
+  job.out = o.tmp;
   job.print_progress = (app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1;
   job.print_info = 1;
   app_solve_result res;
   int rc = app_solve_job_run(&job, &res);
   if (rc == APP_EXIT_INPUT) {
+    app_output_abort(&o);
     fprintf(stderr, "mocap: %s\n", res.message);
     return rc;
   }
+  if (app_output_commit(&o, NULL, 0, &err)) return app_fail(&err);
   app_info("%s: %s after %d iterations (%s), cost %.6g, max joint gap %.2e m, %.3f s (+%.3f s setup)\n", set.solver,
            res.converged ? "converged" : "NOT converged", res.iterations, res.solver_message, res.final_cost,
            res.max_violation, res.wall_time_s, res.setup_s);
