@@ -108,14 +108,16 @@ int cmd_inspect(int argc, char **argv) {
     print_body(body);
   }
   if (rec_path) {
+    /* One reading of the files for both views (a FIFO works). */
     mocap_channels *ch = NULL;
-    if (mocap_channels_load(rec_path, &ch, &err) != MOCAP_OK) {
+    mocap_recording *rec = NULL;
+    int st = mocap_recording_load_with_channels(rec_path, body, &rec, &ch, &err);
+    if (!ch) {
       rc = app_fail(&err);
     } else {
       print_channels(ch, rec_path);
       mocap_channels_destroy(&ch);
-      mocap_recording *rec = NULL;
-      if (mocap_recording_load(rec_path, body, &rec, &err) != MOCAP_OK) {
+      if (st != MOCAP_OK) {
         rc = app_fail(&err);
       } else {
         printf("  IMU sensors read: %zu%s\n", rec->n_sensors, body ? " (every sensor of the body is present)" : "");

@@ -109,6 +109,15 @@ MOCAP_API void mocap_channels_destroy(mocap_channels **ch);
 MOCAP_API int mocap_channels_find(const mocap_channels *ch, const char *tracked_point,
                                   const char *type, const char *component);
 
+/* mocap_recording_load and mocap_channels_load in one reading of the files
+ * (each is opened and read once, so motion.tsv may be a FIFO or /dev/stdin).
+ * *channels (when channels is non-NULL) is filled whenever the files read,
+ * even when the IMU recording then fails (a body sensor missing, say): the
+ * status and err are the recording's. */
+MOCAP_API int mocap_recording_load_with_channels(const char *motion_tsv, const mocap_body *body,
+                                                 mocap_recording **out, mocap_channels **channels,
+                                                 mocap_error *err);
+
 MOCAP_END_DECLS
 
 #endif

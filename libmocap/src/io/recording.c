@@ -566,14 +566,11 @@ static int check_triple(const tpoint *p, int kind, const char *chan_path, mocap_
                          p->name, KIND_TYPE[kind], have, miss);
 }
 
-int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_recording **out,
-                         mocap_error *err) {
-  if (!out) return mocap_error_set(err, MOCAP_E_INVALID, motion_tsv, 0, "no output");
-  *out = NULL;
-  loaded L;
-  double rate;
-  int st = load_all(motion_tsv, &L, &rate, err);
-  if (st) return st;
+/* The IMU recording from the channels read (L), in body order with a body. */
+static int build_recording(const char *motion_tsv, const loaded *Lp, double rate, const mocap_body *body,
+                           mocap_recording **out, mocap_error *err) {
+  const loaded L = *Lp;
+  int st = MOCAP_OK;
   mocap_channels *ch = L.ch;
   tpoint *tp = mocap__calloc(ch->n_channels, sizeof *tp);
   size_t n_tp = 0, *pick = NULL, n_pick = 0;
@@ -815,6 +812,28 @@ done:
   mocap__names_free(&tp_index);
   mocap__free(pick);
   mocap__free(tp);
+  return st;
+}
+
+int mocap_recording_load(const char *motion_tsv, const mocap_body *body, mocap_recording **out,
+                         mocap_error *err) {
+  return mocap_recording_load_with_channels(motion_tsv, body, out, NULL, err);
+}
+
+int mocap_recording_load_with_channels(const char *motion_tsv, const mocap_body *body, mocap_recording **out,
+                                       mocap_channels **channels, mocap_error *err) {
+  if (out) *out = NULL;
+  if (channels) *channels = NULL;
+  if (!out) return mocap_error_set(err, MOCAP_E_INVALID, motion_tsv, 0, "no output");
+  loaded L;
+  double rate;
+  int st = load_all(motion_tsv, &L, &rate, err);
+  if (st) return st;
+  st = build_recording(motion_tsv, &L, rate, body, out, err);
+  if (channels) {
+    *channels = L.ch;
+    L.ch = NULL;
+  }
   loaded_free(&L);
   return st;
 }
