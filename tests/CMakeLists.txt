@@ -12,7 +12,7 @@ target_compile_definitions(mocap_testutil PUBLIC
   MOCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
   MOCAP_APP="$<TARGET_FILE:mocap_app>")
 
-set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch allan plot deltas)
+set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch allan plot deltas outputs)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -25,7 +25,7 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
   endif()
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas)
+foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()
