@@ -1,5 +1,6 @@
 # One Check suite per module (tests/test_<module>.c), each registered in CTest.
-# Tests that need ../shared/data skip with a message when it is absent.
+# Tests that need ../shared/data report themselves skipped when it is absent
+# (tu_skip, exit 77 = SKIP_RETURN_CODE), never passed.
 set(MOCAP_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The shared folder with real data")
 
 add_library(mocap_testutil STATIC test_util.c)
@@ -21,8 +22,17 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
     target_include_directories(test_${m} PRIVATE ${PROJECT_SOURCE_DIR}/libmocap/src)
     target_compile_options(test_${m} PRIVATE ${MOCAP_WARNINGS})
     add_test(NAME ${m} COMMAND test_${m})
-    set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240")
+    set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240" SKIP_RETURN_CODE 77)
   endif()
+endforeach()
+# The test cases that need ../shared/data (tagged "shared") run as tests of
+# their own, which CTest reports as skipped (not passed) when the data are
+# absent; the rest of each suite runs without them.
+foreach(m calib evaluate import recording)
+  set_property(TEST ${m} APPEND PROPERTY ENVIRONMENT "CK_EXCLUDE_TAGS=shared")
+  add_test(NAME ${m}_shared COMMAND test_${m})
+  set_tests_properties(${m}_shared PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                       ENVIRONMENT "CK_DEFAULT_TIMEOUT=240;CK_INCLUDE_TAGS=shared")
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
 foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs)

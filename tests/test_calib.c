@@ -519,7 +519,7 @@ static int mtm_read(const char *path, double **data, size_t *n) {
 START_TEST(test_real_trial) {
   const char *shared = tu_shared_dir();
   if (!shared) {
-    printf("real trial: %s absent, skipped\n", "the shared data folder");
+    tu_skip("real trial: the shared data folder is absent");
     return;
   }
   char base[4096];
@@ -648,7 +648,11 @@ int main(void) {
   tcase_add_test(tc, test_lengths);
   tcase_add_test(tc, test_app_solve_with_calibrated_body);
   tcase_add_test(tc, test_app_errors);
-  tcase_add_test(tc, test_real_trial);
   suite_add_tcase(s, tc);
+  TCase *tr = tcase_create("real");
+  tcase_set_tags(tr, TU_SHARED_TAG);
+  tcase_set_timeout(tr, 120);
+  tcase_add_test(tr, test_real_trial);
+  suite_add_tcase(s, tr);
   return tu_run_suite(s);
 }

@@ -801,7 +801,7 @@ END_TEST
 START_TEST(test_real_mvn_vs_vicon) {
   const char *sh = tu_shared_dir();
   if (!sh) {
-    printf("skipped: no shared data folder (../shared/data), real MVN vs Vicon not scored\n");
+    tu_skip("no shared data folder (../shared/data), real MVN vs Vicon not scored");
     return;
   }
   char bvh_path[4200], ref_path[4200];
@@ -809,7 +809,7 @@ START_TEST(test_real_mvn_vs_vicon) {
   snprintf(ref_path, sizeof ref_path,
            "%s/data/neura-sparse-s02-walk1/reference/sub-S02_task-walk_run-1_tracksys-omc_motion.tsv", sh);
   if (!tu_exists(bvh_path) || !tu_exists(ref_path)) {
-    printf("skipped: %s or the reference is absent\n", bvh_path);
+    tu_skip("%s or the reference is absent", bvh_path);
     return;
   }
   mocap_error err;
@@ -885,6 +885,7 @@ int main(void) {
   tcase_add_test(tc, test_app_motion_bids_reference);
   suite_add_tcase(s, tc);
   TCase *tr = tcase_create("real");
+  tcase_set_tags(tr, TU_SHARED_TAG);
   tcase_add_test(tr, test_real_mvn_vs_vicon);
   suite_add_tcase(s, tr);
   return tu_run_suite(s);

@@ -746,13 +746,13 @@ END_TEST
 START_TEST(real_s02_trial) {
   const char *shared = tu_shared_dir();
   if (!shared) {
-    printf("real_s02_trial: skipped, no shared data folder\n");
+    tu_skip("real_s02_trial: no shared data folder");
     return;
   }
   char raw[4096];
   snprintf(raw, sizeof raw, "%s/data/neura-sparse-s02-walk1/rawimu", shared);
   if (!tu_exists(raw)) {
-    printf("real_s02_trial: skipped, %s is absent\n", raw);
+    tu_skip("real_s02_trial: %s is absent", raw);
     return;
   }
   char *dir = tu_mkdtemp(), *out = tu_path(dir, "tsv"), *out_x = tu_path(dir, "xml");
@@ -847,8 +847,12 @@ static Suite *import_suite(void) {
   tcase_add_test(tc, mapping_tsv_and_xml);
   tcase_add_test(tc, different_spans_cut);
   tcase_add_test(tc, app_import_and_errors);
-  tcase_add_test(tc, real_s02_trial);
   suite_add_tcase(s, tc);
+  TCase *tr = tcase_create("real");
+  tcase_set_tags(tr, TU_SHARED_TAG);
+  tcase_set_timeout(tr, 120);
+  tcase_add_test(tr, real_s02_trial);
+  suite_add_tcase(s, tr);
   return s;
 }
 

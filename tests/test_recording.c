@@ -555,7 +555,7 @@ END_TEST
 START_TEST(test_vicon_reference) {
   const char *shared = tu_shared_dir();
   if (!shared) {
-    printf("test_vicon_reference: shared data not found, skipped\n");
+    tu_skip("test_vicon_reference: shared data not found");
     return;
   }
   char path[4096];
@@ -563,7 +563,7 @@ START_TEST(test_vicon_reference) {
            "%s/data/neura-sparse-s02-walk1/reference/sub-S02_task-walk_run-1_tracksys-omc_motion.tsv",
            shared);
   if (!tu_exists(path)) {
-    printf("test_vicon_reference: %s not found, skipped\n", path);
+    tu_skip("test_vicon_reference: %s not found", path);
     return;
   }
   mocap_channels *c = NULL;
@@ -657,9 +657,13 @@ static Suite *recording_suite(void) {
   tcase_add_test(tc, test_body_order_and_ignored);
   tcase_add_test(tc, test_body_sensor_missing);
   tcase_add_test(tc, test_channels_load_generic);
-  tcase_add_test(tc, test_vicon_reference);
   tcase_add_test(tc, test_large_file_speed);
   suite_add_tcase(s, tc);
+  TCase *tr = tcase_create("real");
+  tcase_set_tags(tr, TU_SHARED_TAG);
+  tcase_set_timeout(tr, 60);
+  tcase_add_test(tr, test_vicon_reference);
+  suite_add_tcase(s, tr);
   return s;
 }
 

@@ -85,12 +85,41 @@ const char *tu_shared_dir(void) {
   return buf;
 }
 
+/* The tests run in child processes (Check's fork mode): a skip is written
+ * to a file the runner reads afterwards. */
+static char g_skip_file[4096];
+
+void tu_skip(const char *fmt, ...) {
+  char msg[1024];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(msg, sizeof msg, fmt, ap);
+  va_end(ap);
+  printf("SKIP: %s\n", msg);
+  fflush(stdout);
+  const char *path = getenv("TU_SKIP_FILE");
+  FILE *f = path ? fopen(path, "a") : NULL;
+  if (f) {
+    fprintf(f, "%s\n", msg);
+    fclose(f);
+  }
+}
+
 int tu_run_suite(Suite *s) {
+  snprintf(g_skip_file, sizeof g_skip_file, "%s/mocap-skips-%ld.txt", getenv("TMPDIR") ? getenv("TMPDIR") : "/tmp",
+           (long)getpid());
+  remove(g_skip_file);
+  setenv("TU_SKIP_FILE", g_skip_file, 1);
   SRunner *sr = srunner_create(s);
   srunner_run_all(sr, CK_NORMAL);
   int failed = srunner_ntests_failed(sr);
   srunner_free(sr);
-  return failed == 0 ? EXIT_SUCCESS : EXIT_FAILURE;
+  char *skips = tu_read_file(g_skip_file);
+  remove(g_skip_file);
+  int skipped = skips && skips[0];
+  if (skipped && !failed) printf("skipped (not passed): %s", skips);
+  free(skips);
+  return failed ? EXIT_FAILURE : skipped ? TU_SKIP : EXIT_SUCCESS;
 }
 
 int tu_run_app(char **err_out, const char *fmt, ...) {

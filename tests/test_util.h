@@ -26,6 +26,14 @@ int tu_run(const char *cmd, char **err_out);
 char *tu_src(const char *rel);
 /* The shared data folder if it exists, else NULL (the caller skips). */
 const char *tu_shared_dir(void);
+/* Honest skips: a test that cannot run (its data are absent) calls
+ * tu_skip("why") and returns. The suite then exits with TU_SKIP (CTest's
+ * SKIP_RETURN_CODE) instead of passing, unless a test failed. Tests that
+ * need ../shared sit in a test case tagged TU_SHARED_TAG, which CTest runs
+ * as a test of its own (<module>_shared), so that the others still count. */
+#define TU_SKIP 77
+#define TU_SHARED_TAG "shared"
+void tu_skip(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 /* Runs the mocap command with printf-style arguments (after "mocap ");
  * returns its exit status and its stderr in *err_out (if non-NULL). */
 int tu_run_app(char **err_out, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
@@ -36,7 +44,9 @@ void tu_assert_one_line_error(const char *err, const char *needle);
  * "models/lower_body.json"): duration s, IMU rate and optimisation rate in Hz,
  * MTw noise with the given seed. Fails the test on any error. */
 mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu_rate, double opt_rate, unsigned seed);
-/* Runs a suite with CK_NORMAL output and returns the process exit status. */
+/* Runs a suite with CK_NORMAL output and returns the process exit status:
+ * EXIT_SUCCESS, EXIT_FAILURE, or TU_SKIP when a test was skipped and none
+ * failed. */
 int tu_run_suite(Suite *s);
 
 /* A two-segment body JSON (pelvis and right upper leg, one ball joint
