@@ -27,6 +27,7 @@ scripts/setup.sh "$BUILD" -DMOCAP_FUZZ=ON >/dev/null
 
 run_one() {
   local h=$1
+  shift
   local corpus="$BUILD/corpus/$h" reg="tests/fuzz/regressions/$h"
   if [ ! -d "$corpus" ]; then tests/fuzz/seeds.sh "$h" "$corpus"; fi
   mkdir -p "$reg"
