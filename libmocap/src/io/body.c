@@ -12,6 +12,7 @@
 
 #include <cjson/cJSON.h>
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -190,6 +191,14 @@ static double safe_norm(const double *v, int n) {
   return m * sqrt(s);
 }
 
+/* 1 if v[0..n) is a unit vector to rounding (its squared norm within 4
+ * epsilon of 1): normalising it again would only move its last bits. */
+static int is_unit(const double *v, int n) {
+  double s = 0;
+  for (int i = 0; i < n; ++i) s += v[i] * v[i];
+  return fabs(s - 1.0) <= 4.0 * DBL_EPSILON;
+}
+
 /* A required offset: 3 finite numbers, at most MOCAP_BODY_MAX_OFFSET_M from
  * the segment's origin (a body is not larger than that). */
 static int get_offset(const parse_ctx *c, const cJSON *obj, const char *key, const char *prefix, double out[3]) {
@@ -321,14 +330,16 @@ static int parse_joints(parse_ctx *c, const cJSON *arr, mocap_body *b) {
       if (!cJSON_GetObjectItemCaseSensitive(e, "axis"))
         return fail(c, MOCAP_E_MODEL, ff, "a hinge joint needs an axis");
       if ((rc = get_numbers(c, e, "axis", f, 3, j->axis))) return rc;
-      /* Scaled by the largest component first: [0, 1, 1e308] is a direction
-       * too, and its plain squared norm would overflow to infinity. */
-      double m = fmax(fabs(j->axis[0]), fmax(fabs(j->axis[1]), fabs(j->axis[2])));
-      if (m > 0) mocap_vec3_scale(j->axis, 1.0 / m, j->axis);
-      double n = mocap_vec3_norm(j->axis);
-      if (!(m * n >= BODY_AXIS_MIN_NORM))
-        return fail(c, MOCAP_E_MODEL, ff, "zero vector: a hinge axis needs a direction");
-      mocap_vec3_scale(j->axis, 1.0 / n, j->axis);
+      if (!is_unit(j->axis, 3)) {
+        /* Scaled by the largest component first: [0, 1, 1e308] is a
+         * direction too, and its plain squared norm would overflow. */
+        double m = fmax(fabs(j->axis[0]), fmax(fabs(j->axis[1]), fabs(j->axis[2])));
+        if (m > 0) mocap_vec3_scale(j->axis, 1.0 / m, j->axis);
+        double n = mocap_vec3_norm(j->axis);
+        if (!(m * n >= BODY_AXIS_MIN_NORM))
+          return fail(c, MOCAP_E_MODEL, ff, "zero vector: a hinge axis needs a direction");
+        mocap_vec3_scale(j->axis, 1.0 / n, j->axis);
+      }
     } else {
       field_join(ff, sizeof ff, f, "type");
       return fail(c, MOCAP_E_MODEL, ff, "unknown joint type '%s' (expected \"ball\" or \"hinge\")",
@@ -358,8 +369,11 @@ static int parse_sensors(parse_ctx *c, const cJSON *arr, mocap_body *b) {
       return fail(c, MOCAP_E_MODEL, ff, "quaternion is not unit (norm %.7f, tolerance %g)", n,
                   MOCAP_BODY_UNIT_TOL);
     }
-    /* Within tolerance: make it exactly unit so later maths need not care. */
-    for (int k = 0; k < 4; ++k) s->q_bs[k] /= n;
+    /* Within tolerance: make it unit so later maths need not care (one that
+     * is unit to rounding already is kept bit for bit, so a saved body
+     * reads back the same). */
+    if (!is_unit(s->q_bs, 4))
+      for (int k = 0; k < 4; ++k) s->q_bs[k] /= n;
     if ((rc = get_opt_positive(c, e, "orientation_sigma", f, MOCAP_BODY_MAX_ORI_SIGMA, "rad", &s->ori_sigma)))
       return rc;
     if ((rc = get_opt_positive(c, e, "offset_sigma", f, MOCAP_BODY_MAX_OFFSET_M, "m", &s->offset_sigma))) return rc;
