@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # test.sh: the whole test suite. Sets up, builds and runs the Check suites
-# (CTest) in a normal build and in an AddressSanitizer + UBSan build.
+# (CTest) in a normal build and in an AddressSanitizer + UBSan build (which
+# adds the out-of-memory test, CTest oom), then builds the libFuzzer
+# harnesses with clang and runs each for a short fixed number of executions
+# on its seeds and regression inputs (tests/fuzz, docs/hardening.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CK_TIMEOUT_MULTIPLIER=${CK_TIMEOUT_MULTIPLIER:-1}
@@ -15,3 +18,8 @@ scripts/setup.sh build-asan -DMOCAP_SANITIZE=ON -DMOCAP_WERROR=ON -DMOCAP_BUILD_
 echo "== tests under sanitizers"
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=0 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-asan --output-on-failure -j2
+
+echo "== build the fuzz harnesses (clang, libFuzzer, ASan + UBSan)"
+scripts/setup.sh build-fuzz -DMOCAP_FUZZ=ON -DMOCAP_WERROR=ON
+echo "== fuzz smoke runs (each harness, a fixed number of executions)"
+ctest --test-dir build-fuzz --output-on-failure -j2
