@@ -13,7 +13,7 @@ target_compile_definitions(mocap_testutil PUBLIC
   MOCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
   MOCAP_APP="$<TARGET_FILE:mocap_app>")
 
-set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch allan plot deltas outputs)
+set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch allan plot deltas outputs hardening)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -35,7 +35,7 @@ foreach(m calib evaluate import recording)
                        ENVIRONMENT "CK_DEFAULT_TIMEOUT=240;CK_INCLUDE_TAGS=shared")
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs)
+foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()
