@@ -19,6 +19,7 @@
  * grow) are regression scenarios of their own. The numbers of k tried are
  * printed (docs/hardening.md has them). */
 #define _GNU_SOURCE
+#include <dirent.h>
 #include <dlfcn.h>
 #include <errno.h>
 #include <execinfo.h>
@@ -56,6 +57,13 @@ static long g_fail_at;  /* the one that fails (0: none) */
 static long g_live;     /* blocks not freed */
 static int g_failed;    /* the failure happened */
 static int g_stack_fd = -1; /* where the child writes the failed allocation's stack */
+/* LeakSanitizer costs ~25 ms a check: it runs after every k of the solver
+ * scenarios (CHOLMOD, Ceres and BLAS allocate behind the allocator) and
+ * after every OOM_LSAN_STRIDE-th k of the others, whose every allocation the
+ * test's allocator counts and whose files the descriptor count checks.
+ * OOM_LSAN_EVERY=1 runs it after every k of every scenario. */
+#define OOM_LSAN_STRIDE 16
+static long g_lsan_stride = OOM_LSAN_STRIDE;
 
 static int fail_now(void) {
   if (++g_count != g_fail_at) return 0;
@@ -214,17 +222,23 @@ static int load_rec(const char *path, int with_body, uint64_t *d, char *msg, siz
   return st ? fail_msg(&e, msg, cap, st) : 0;
 }
 
+/* With the body, then without it and with the channel view in the same
+ * reading (mocap_recording_load_with_channels). */
 static int sc_recording(uint64_t *d, char *msg, size_t cap) {
   *d = FNV0;
   int st = load_rec(g_rec, 1, d, msg, cap);
-  if (!st) st = load_rec(g_rec, 0, d, msg, cap);
   if (st) return st;
   mocap_channels *ch = NULL;
+  mocap_recording *r = NULL;
   mocap_error e = {0, ""};
-  if ((st = mocap_channels_load(g_rec, &ch, &e))) return fail_msg(&e, msg, cap, st);
-  *d = fnv(*d, ch->data, ch->n_channels * ch->n_samples * sizeof(double));
+  st = mocap_recording_load_with_channels(g_rec, NULL, &r, &ch, &e);
+  if (!st) {
+    *d = digest_recording(*d, r);
+    *d = fnv(*d, ch->data, ch->n_channels * ch->n_samples * sizeof(double));
+  }
+  mocap_recording_destroy(&r);
   mocap_channels_destroy(&ch);
-  return 0;
+  return st ? fail_msg(&e, msg, cap, st) : 0;
 }
 
 /* D2: 72 channels, so channels.tsv's line-number array grows twice. */
@@ -429,6 +443,7 @@ static int symbolise(void *const *pc, int n, char frames[][512]) {
         line[strcspn(line, "\n")] = '\0';
       }
     }
+    if (!strncmp(line, "in ", 3)) memmove(line, line + 3, strlen(line + 3) + 1); /* the sanitizer's "%F" */
     if (!line[0]) snprintf(line, 512, "?");
     ++k;
     if (strstr(line, "run_k ")) break;
@@ -477,16 +492,31 @@ static void note_site(sweep_stats *st, int d, const char *frame) {
 /* The k-th allocation fails in a child: 0 when the contract holds. The
  * child writes what went wrong to msg_fd and the failed allocation's stack
  * to stack_fd; the parent decides what to print. */
-static void run_k(scenario_fn fn, long k, uint64_t want, int *stack_fd, int *msg_fd, sweep_stats *stats) {
+/* Open file descriptors of this process (a leaked FILE leaves one). */
+static int open_fds(void) {
+  DIR *d = opendir("/proc/self/fd");
+  int n = 0;
+  if (!d) return 0;
+  while (readdir(d)) ++n;
+  closedir(d);
+  return n;
+}
+
+static void run_k(scenario_fn fn, long k, uint64_t want, int *stack_fd, int *msg_fd, long lsan_stride,
+                  sweep_stats *stats) {
   fflush(NULL);
   pid_t pid = fork();
   ck_assert_int_ge(pid, 0);
   if (pid == 0) {
+    /* What the child says (a sanitizer's report too) goes to the parent,
+     * which shows it unless it is a known defect. */
+    dup2(msg_fd[1], STDERR_FILENO);
     g_stack_fd = stack_fd[1];
     g_count = 0;
     g_fail_at = k;
     g_failed = 0;
     long live0 = g_live;
+    int fds0 = open_fds();
     char msg[2048] = "";
     uint64_t dig = 0;
     int st = fn(&dig, msg, sizeof msg);
@@ -500,10 +530,11 @@ static void run_k(scenario_fn fn, long k, uint64_t want, int *stack_fd, int *msg
     else if (st != MOCAP_OK && (st != MOCAP_E_NOMEM || !strstr(msg, "out of memory")))
       SAY("status %d (%s), message '%s' (expected MOCAP_E_NOMEM, 'out of memory'); ", st, mocap_status_string(st), msg);
     if (g_live != live0) SAY("%ld block(s) of the library's allocator not freed; ", g_live - live0);
-    if (__lsan_do_recoverable_leak_check && __lsan_do_recoverable_leak_check()) SAY("LeakSanitizer found a leak; ");
+    if (open_fds() != fds0) SAY("%d file descriptor(s) left open; ", open_fds() - fds0);
+    if (k % lsan_stride == 0 && __lsan_do_recoverable_leak_check && __lsan_do_recoverable_leak_check())
+      SAY("LeakSanitizer found a leak; ");
 #undef SAY
-    ssize_t w = n ? write(msg_fd[1], out, strlen(out)) : 0;
-    (void)w;
+    if (n) fputs(out, stderr);
     _exit(n ? 1 : 0);
   }
   int status = 0;
@@ -511,8 +542,8 @@ static void run_k(scenario_fn fn, long k, uint64_t want, int *stack_fd, int *msg
   }
   void *pc[OOM_STACK];
   ssize_t got = read(stack_fd[0], pc, sizeof pc);
-  char msg[4096] = "";
-  ssize_t m = read(msg_fd[0], msg, sizeof msg - 1);
+  static char msg[1 << 16];
+  ssize_t m = read(msg_fd[0], msg, sizeof msg - 256);
   msg[m > 0 ? m : 0] = '\0';
   char drain[4096];
   while (read(stack_fd[0], drain, sizeof drain) > 0 || read(msg_fd[0], drain, sizeof drain) > 0) {
@@ -594,7 +625,8 @@ static void sweep_from(const char *name, scenario_fn fn, int prepared) {
   ck_assert_int_eq(pipe2(mfd, O_NONBLOCK), 0);
   sweep_stats stats;
   memset(&stats, 0, sizeof stats);
-  for (long k = 1; k <= n; ++k) run_k(fn, k, want, sfd, mfd, &stats);
+  const long lsan_stride = prepared ? 1 : g_lsan_stride;
+  for (long k = 1; k <= n; ++k) run_k(fn, k, want, sfd, mfd, lsan_stride, &stats);
   close(sfd[0]);
   close(sfd[1]);
   close(mfd[0]);
@@ -784,6 +816,7 @@ int main(int argc, char **argv) {
     setenv("OPENBLAS_NUM_THREADS", "1", 1);
     execv("/proc/self/exe", argv);
   }
+  if (getenv("OOM_LSAN_EVERY") && atoi(getenv("OOM_LSAN_EVERY")) > 0) g_lsan_stride = 1;
   Suite *s = suite_create("oom");
   /* One case per scenario, so that one can be run alone (CK_RUN_CASE=gn). */
   const struct {
