@@ -74,6 +74,15 @@ static int name_in_mapping(const mocap__names *ids, const char *path) {
   return find_id(ids, us + 1, (size_t)(dot - us - 1)) >= 0;
 }
 
+/* The body sensor a mapping name means (mocap_import_body_sensor, through
+ * the body's sensor index): the exact name, else its OpenSim translation. */
+static int body_sensor(const mocap__names *sensors, const char *name) {
+  long s = mocap__names_find(sensors, name);
+  if (s >= 0) return (int)s;
+  const char *t = mocap_import_opensim_sensor(name);
+  return t ? (int)mocap__names_find(sensors, t) : -1;
+}
+
 /* The 16-bit counter c moved by whole wraps to within half a wrap of ref
  * (the same moment may be counted before or after a wrap), without a loop
  * over the wraps. Both are below MOCAP__IMPORT_MAX_COUNTER. */
@@ -103,9 +112,9 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
   mocap_import_result *res = mocap__calloc(1, sizeof *res);
   char **names = NULL;
   char note[NOTE_MAX];
-  mocap__names ids; /* the mapping's device IDs -> rows */
-  int ids_ok = mocap__names_init(&ids, map->n, 1) == 0;
-  if (!files || !map_row || !first || !res || !ids_ok) {
+  mocap__names ids, sensors; /* the mapping's device IDs -> rows; the body's sensor names -> index */
+  int ids_ok = mocap__names_init(&ids, map->n, 1) == 0, sensors_ok = mocap__names_init(&sensors, ns, 0) == 0;
+  if (!files || !map_row || !first || !res || !ids_ok || !sensors_ok) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
     goto done;
   }
@@ -113,7 +122,10 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
     const char *id = map->device_id[r];
     if (mocap__names_add(&ids, id[0] == '_' ? id + 1 : id, r) == -2) goto nomem;
   }
-  for (size_t s = 0; s < ns; ++s) map_row[s] = -1;
+  for (size_t s = 0; s < ns; ++s) {
+    map_row[s] = -1;
+    if (mocap__names_add(&sensors, body->sensors[s].name, s) == -2) goto nomem;
+  }
 
   /* Which file is which body sensor: each file is opened once; its header
    * says which device it is, and only a wanted file's data are read, from
@@ -150,7 +162,7 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
       if (push_string(&res->skipped, &res->n_skipped, note)) goto nomem;
       continue;
     }
-    int s = mocap_import_body_sensor(body, map->sensor[row]);
+    int s = body_sensor(&sensors, map->sensor[row]);
     if (s < 0) {
       snprintf(note, sizeof note, "%s (ID %s maps to '%s', not a sensor of body '%s')", paths[i], id,
                map->sensor[row], body->name ? body->name : "");
@@ -189,7 +201,7 @@ int mocap_import_run(const char *const *paths, const unsigned char *skip_unmappe
     }
     int row = -1;
     for (size_t r = 0; r < map->n && row < 0; ++r)
-      if (mocap_import_body_sensor(body, map->sensor[r]) == (int)s) row = (int)r;
+      if (body_sensor(&sensors, map->sensor[r]) == (int)s) row = (int)r;
     if (row >= 0)
       st = mocap_error_set(err, MOCAP_E_PARSE, map->path, map->line[row],
                            "body sensor '%s' (ID '%s') has no input file", body->sensors[s].name,
@@ -364,6 +376,7 @@ done:
   mocap__free(first);
   mocap__free(names);
   mocap__names_free(&ids);
+  mocap__names_free(&sensors);
   mocap_import_result_destroy(&res);
   return st;
 }
