@@ -310,27 +310,51 @@ static char *stem_of(const char *path) {
   return s;
 }
 
+/* Sorting rows by folder name, then by their hash (ties by row order). */
+typedef struct name_ref {
+  const batch_item *it;
+  size_t row;
+  uint64_t hash;
+} name_ref;
+
+static int cmp_name_ref(const void *a, const void *b) {
+  const name_ref *x = a, *y = b;
+  int c = strcmp(x->it->name, y->it->name);
+  if (c) return c;
+  if (x->hash != y->hash) return x->hash < y->hash ? -1 : 1;
+  return x->row < y->row ? -1 : x->row > y->row;
+}
+
 int batch_assign_names(batch_list *l, const char *manifest, char *msg, size_t cap) {
   for (size_t i = 0; i < l->n; ++i)
     if (!(l->items[i].name = stem_of(l->items[i].recording))) return failf(msg, cap, "out of memory");
-  /* Quadratic, but a name comparison is nothing next to a solve. */
+  /* Sorted by name (O(n log n)): a stem that occurs more than once gets the
+   * row's hash; two rows with the same hash are the same recording with the
+   * same settings. */
+  name_ref *by = malloc((l->n ? l->n : 1) * sizeof *by);
   char *clash = calloc(l->n ? l->n : 1, 1);
-  if (!clash) return failf(msg, cap, "out of memory");
-  for (size_t i = 0; i < l->n; ++i)
-    for (size_t j = i + 1; j < l->n; ++j)
-      if (!strcmp(l->items[i].name, l->items[j].name)) clash[i] = clash[j] = 1;
+  if (!by || !clash) {
+    free(by);
+    free(clash);
+    return failf(msg, cap, "out of memory");
+  }
+  for (size_t i = 0; i < l->n; ++i) by[i] = (name_ref){&l->items[i], i, row_hash(&l->items[i])};
+  qsort(by, l->n, sizeof *by, cmp_name_ref);
   int rc = 0;
+  for (size_t k = 1; k < l->n && !rc; ++k) {
+    if (strcmp(by[k - 1].it->name, by[k].it->name)) continue;
+    clash[by[k - 1].row] = clash[by[k].row] = 1;
+    if (by[k - 1].hash == by[k].hash) {
+      const batch_item *first = by[k - 1].it, *again = by[k].it;
+      rc = again->line ? failf(msg, cap, "%s:%d:1: the same recording with the same settings as line %d", manifest,
+                               again->line, first->line)
+                       : failf(msg, cap, "%s: listed twice", again->recording);
+    }
+  }
+  free(by);
   for (size_t i = 0; i < l->n && !rc; ++i) {
     if (!clash[i]) continue;
     uint64_t h = row_hash(&l->items[i]);
-    for (size_t j = 0; j < i; ++j)
-      if (clash[j] && row_hash(&l->items[j]) == h) {
-        rc = l->items[i].line ? failf(msg, cap, "%s:%d:1: the same recording with the same settings as line %d",
-                                      manifest, l->items[i].line, l->items[j].line)
-                              : failf(msg, cap, "%s: listed twice", l->items[i].recording);
-        break;
-      }
-    if (rc) break;
     size_t n = strlen(l->items[i].name) + 18;
     char *s = malloc(n);
     if (!s) {
