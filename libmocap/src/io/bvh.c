@@ -233,7 +233,7 @@ static int parse_all(bvh_parser *p) {
   /* Frames are one per line: a short or long line would shift every later
    * frame, so each line's count is checked. */
   long last_line = p->line;
-  for (size_t k = 0; k < b->n_frames; ++k) {
+  for (size_t k = 0; k < b->n_frames && b->n_channels > 0; ++k) { /* no channels: nothing to read */
     for (size_t c = 0; c < b->n_channels; ++c) {
       char where[96];
       snprintf(where, sizeof where, "frame %zu, channel %zu", k + 1, c + 1);
