@@ -334,11 +334,13 @@ static int output_begin(app_output *o, const char *path, int is_dir, mocap_error
       char p[8400];
       snprintf(p, sizeof p, "%s/%s", o->final, e->d_name);
       if (lstat(p, &st) == 0 && S_ISDIR(st.st_mode)) {
+        /* The message first: the entry belongs to the open folder. */
+        int rc = mocap_error_set(err, MOCAP_E_IO, o->final, 0,
+                                 "holds a folder '%s': the outputs replace this folder as a whole, give one of "
+                                 "their own",
+                                 e->d_name);
         closedir(d);
-        return mocap_error_set(err, MOCAP_E_IO, o->final, 0,
-                               "holds a folder '%s': the outputs replace this folder as a whole, give one of "
-                               "their own",
-                               e->d_name);
+        return rc;
       }
     }
     if (d) closedir(d);
