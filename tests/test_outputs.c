@@ -36,11 +36,11 @@
 static char *g_dir;
 static char g_rec[1024];
 
-/* A 6 s simulated walk of the lower body at 60 Hz. */
+/* A 4 s simulated walk of the lower body at 60 Hz (2.5 s standing, then walking). */
 static void setup(void) {
   g_dir = tu_mkdtemp();
   char *err = NULL;
-  int rc = tu_run_app(&err, "simulate -q --body lower_body --motion walk --duration 6 --imu-rate 60 --seed 2 --out %s/sim",
+  int rc = tu_run_app(&err, "simulate -q --body lower_body --motion walk --duration 4 --imu-rate 60 --seed 2 --out %s/sim",
                       g_dir);
   ck_assert_msg(rc == 0, "simulate: %s", err ? err : "");
   free(err);
@@ -281,7 +281,7 @@ START_TEST(fifo_and_stdin_as_the_recording) {
   char p[4400];
   snprintf(p, sizeof p, "%s/inspect.txt", g_dir);
   char *txt = tu_read_file(p);
-  ck_assert_ptr_nonnull(strstr(txt, "361 samples"));
+  ck_assert_ptr_nonnull(strstr(txt, "241 samples"));
   ck_assert_ptr_nonnull(strstr(txt, "IMU sensors read: 7"));
   free(txt);
   /* batch reads an input twice (fingerprint, solve): a FIFO is refused. */
@@ -326,7 +326,7 @@ START_TEST(calibrate_and_export_through_a_temporary_folder) {
   mocap_bvh *b = NULL;
   mocap_error e;
   ck_assert_msg(mocap_bvh_load(p, &b, &e) == MOCAP_OK, "%s", e.msg);
-  ck_assert_uint_eq(b->n_frames, 121);
+  ck_assert_uint_eq(b->n_frames, 81);
   mocap_bvh_destroy(&b);
   snprintf(cmd, sizeof cmd, "ls -a %s | grep -q 'x.bvh.tmp'", g_dir);
   ck_assert_msg(system(cmd) != 0, "a temporary folder is left beside the BVH");
