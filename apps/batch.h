@@ -37,8 +37,9 @@ int batch_dir_scan(const char *dir, const char *body, batch_list *out, char *msg
 
 /* Output folder names: the recording's stem (its file name without
  * _motion.tsv); stems that occur more than once get "-" and 8 hex digits of
- * the hash of the row (path and settings). Fails (-1, msg) when two rows are
- * the same recording with the same settings. */
+ * the hash of the row (path and settings), and a name that still equals
+ * another gets "-r<row>" too, so that every name is unique. Fails (-1, msg)
+ * when two rows are the same recording with the same settings. */
 int batch_assign_names(batch_list *l, const char *manifest, char *msg, size_t cap);
 
 /* FNV-1a, 64 bits. */

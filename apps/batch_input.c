@@ -366,6 +366,32 @@ int batch_assign_names(batch_list *l, const char *manifest, char *msg, size_t ca
     l->items[i].name = s;
   }
   free(clash);
+  /* A name made so may still equal another row's (a recording whose stem is
+   * "x-1234abcd", or 32 bits of two hashes alike): such a row gets its
+   * position too, until every name is unique. */
+  for (int round = 0; !rc && round < 64; ++round) {
+    name_ref *sorted = malloc((l->n ? l->n : 1) * sizeof *sorted);
+    if (!sorted) return failf(msg, cap, "out of memory");
+    for (size_t i = 0; i < l->n; ++i) sorted[i] = (name_ref){&l->items[i], i, 0};
+    qsort(sorted, l->n, sizeof *sorted, cmp_name_ref);
+    int again = 0;
+    for (size_t k = 1; k < l->n && !rc; ++k) {
+      if (strcmp(sorted[k - 1].it->name, sorted[k].it->name)) continue;
+      batch_item *it = &l->items[sorted[k].row];
+      size_t n = strlen(it->name) + 24;
+      char *s = malloc(n);
+      if (!s) {
+        rc = failf(msg, cap, "out of memory");
+        break;
+      }
+      snprintf(s, n, "%s-r%zu", it->name, sorted[k].row + 1);
+      free(it->name);
+      it->name = s;
+      again = 1;
+    }
+    free(sorted);
+    if (!again) break;
+  }
   return rc;
 }
 
