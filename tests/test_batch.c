@@ -194,9 +194,15 @@ START_TEST(test_batch_failures_resume_force) {
   }
   ck_assert_int_eq(count_tmp(out), 0);
 
-  /* The batch runs the same code as `mocap solve`: the same numbers. */
+  /* The batch runs the same code as `mocap solve`: the same numbers, with
+   * the one thread per solve the batch sets (a threaded BLAS, such as
+   * OpenBLAS's OpenMP build, adds in another order with more threads). */
   char *rec1 = rec_path(dir, 1), *solo = tu_path(dir, "solo");
+  setenv("OMP_NUM_THREADS", "1", 1);
+  setenv("OPENBLAS_NUM_THREADS", "1", 1);
   ck_assert_int_eq(tu_run_app(NULL, "solve -q --body lower_body --recording %s --out %s", rec1, solo), 0);
+  unsetenv("OMP_NUM_THREADS");
+  unsetenv("OPENBLAS_NUM_THREADS");
   char *sp = tu_path(solo, "summary.json"), *bp = NULL, *js = tu_read_file(sp);
   char bname[256];
   snprintf(bname, sizeof bname, REC_FMT "/summary.json", 1);
