@@ -24,6 +24,7 @@
 
 #include <ctype.h>
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -396,6 +397,25 @@ static int parse_counter(const char *s, long long *out) {
   return 0;
 }
 
+/* The norm of v, computed on v / max|v_i| so that it cannot overflow. */
+static double norm3_scaled(const double v[3]) {
+  double m = fmax(fabs(v[0]), fmax(fabs(v[1]), fabs(v[2])));
+  if (!(m > 0) || !isfinite(m)) return m > 0 ? m : 0;
+  double x = v[0] / m, y = v[1] / m, z = v[2] / m;
+  return m * sqrt(x * x + y * y + z * z);
+}
+
+/* v made a unit vector (v must not be zero); one that is unit to rounding
+ * already is kept as it is, so the writer's values read back the same. */
+static void unit3(double v[3]) {
+  double n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+  if (fabs(n2 - 1.0) <= 4.0 * DBL_EPSILON) return;
+  double m = fmax(fabs(v[0]), fmax(fabs(v[1]), fabs(v[2])));
+  for (int a = 0; a < 3; ++a) v[a] /= m;
+  double n = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  for (int a = 0; a < 3; ++a) v[a] /= n;
+}
+
 /* Linear interpolation of n values at fraction t. */
 static void lerp(const double *a, const double *b, double t, int n, double *out) {
   for (int i = 0; i < n; ++i) out[i] = (1.0 - t) * a[i] + t * b[i];
@@ -704,12 +724,15 @@ int mocap__xsens_read(mocap__xsens_file *x, const mocap_import_options *opt, moc
         for (int a = 0; a < 4; ++a) v[c0 + a] /= sqrt(n2);
       }
       if (have[2]) {
-        double n2 = v[C_MAG] * v[C_MAG] + v[C_MAG + 1] * v[C_MAG + 1] + v[C_MAG + 2] * v[C_MAG + 2];
-        if (!(sqrt(n2) > MAG_MIN_NORM)) {
+        /* Only the direction is kept: made unit here, so that huge values
+         * cannot overflow in the norm or in a filled gap. */
+        double nm = norm3_scaled(v + C_MAG);
+        if (!(nm > MAG_MIN_NORM)) {
           st = mocap_error_set(err, MOCAP_E_PARSE, path, rows.line[i],
                                "columns Mag_X..Mag_Z: zero vector has no direction");
           goto done;
         }
+        unit3(v + C_MAG);
       }
       for (size_t g = 0; g < N_GROUPS; ++g) {
         if (!have[g]) continue;
@@ -728,10 +751,16 @@ int mocap__xsens_read(mocap__xsens_file *x, const mocap_import_options *opt, moc
       }
       prev = k;
     }
+    /* Filled samples are blends of unit directions: unit again, and one
+     * between two opposite directions (no direction at all) takes the
+     * sample before it. */
     if (f->mag)
       for (size_t k = 0; k < n; ++k) {
-        double *m = f->mag + 3 * k, nm = sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2]);
-        for (int a = 0; a < 3; ++a) m[a] /= nm;
+        double *m = f->mag + 3 * k;
+        if (norm3_scaled(m) > MAG_MIN_NORM)
+          unit3(m);
+        else if (k > 0)
+          memcpy(m, m - 3, 3 * sizeof *m);
       }
   }
   *out = f;
