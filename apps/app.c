@@ -316,6 +316,14 @@ static int output_begin(app_output *o, const char *path, int is_dir, mocap_error
   }
   if (is_dir && stat(o->final, &st) == 0 && !S_ISDIR(st.st_mode))
     return mocap_error_set(err, MOCAP_E_IO, o->final, 0, "exists and is not a folder");
+  if (is_dir) {
+    /* The folder is replaced as a whole: not the one we are in, nor the root. */
+    char here[PATH_MAX], there[PATH_MAX];
+    if (realpath(o->final, there) && (!strcmp(there, "/") || (getcwd(here, sizeof here) && !strcmp(here, there))))
+      return mocap_error_set(err, MOCAP_E_INVALID, path, 0,
+                             "the outputs replace this folder as a whole: give a folder of their own, not the "
+                             "current one or /");
+  }
   if (!is_dir && stat(o->final, &st) == 0 && S_ISDIR(st.st_mode))
     return mocap_error_set(err, MOCAP_E_IO, o->final, 0, "is a folder, not a file");
   char parent[4096], base[4096];

@@ -228,6 +228,12 @@ START_TEST(out_checked_first_and_kept_apart) {
   ck_assert_int_eq(rc, 1);
   tu_assert_one_line_error(err, "file: not a directory");
   free(err);
+  /* Not the current folder: it would be swapped away from under us. */
+  char cmd[9000];
+  snprintf(cmd, sizeof cmd, "cd %s && %s solve -q --body lower_body --recording %s --out .", g_dir, MOCAP_APP, g_rec);
+  ck_assert_int_eq(tu_run(cmd, &err), 1);
+  tu_assert_one_line_error(err, "not the current one");
+  free(err);
   /* Other files in --out stay; a folder in it is not thrown away. */
   char out[4300];
   snprintf(out, sizeof out, "%s/est", g_dir);
