@@ -23,13 +23,32 @@ set(MOCAP_SOURCES
   src/problem/problem.c
   src/problem/check.c
   src/solvers/gn/layout.c
-  src/solvers/gn/kkt_cholmod.c
-  src/solvers/gn/riccati.c
+  src/solvers/gn/backend.c
+  src/solvers/gn/policy.c
+  src/solvers/gn/linesearch.c
   src/solvers/gn/gn.c
+  src/solvers/gn/dense.c
+  src/solvers/gn/kkt_cholmod.c
+  src/solvers/gn/kkt_pattern.c
+  src/solvers/gn/riccati/structure.c
+  src/solvers/gn/riccati/tree.c
+  src/solvers/gn/riccati/assemble.c
+  src/solvers/gn/riccati/local_dense.c
+  src/solvers/gn/riccati/local_tree.c
+  src/solvers/gn/riccati/local_kkt.c
+  src/solvers/gn/riccati/recursion.c
   src/solvers/ceres/bridge.cc
   src/solvers/ceres/constrained.c
   src/estimator/noise.c
   src/estimator/estimator.c
+  src/estimator/initial_point.c
+  src/estimator/model_terms.c
+  src/estimator/motion_priors.c
+  src/estimator/self_calibration.c
+  src/detect/detect.c
+  src/detect/still.c
+  src/detect/stance.c
+  src/detect/faults.c
   src/terms/dynamics.c
   src/terms/placement.c
   src/terms/hinge.c
@@ -37,15 +56,31 @@ set(MOCAP_SOURCES
   src/terms/mean_acc.c
   src/terms/joint.c
   src/terms/rel_ori.c
+  src/terms/magnetometer.c
+  src/terms/acc_prior.c
   src/terms/rotation_error.c
   src/sim/rng.c
   src/sim/gait.c
+  src/sim/plan.c
+  src/sim/feet.c
+  src/sim/pose.c
+  src/sim/legacy.c
+  src/sim/mount.c
+  src/sim/device.c
   src/sim/sim.c
+  src/sim/write.c
   src/eval/angles.c
+  src/eval/anatomy.c
   src/eval/compare.c
   src/eval/evaluate.c
+  src/eval/inclination.c
+  src/filter/lowpass.c
+  src/filter/orientation_filter.c
+  src/filter/smoother.c
   src/calib/seel.c
   src/calib/calib.c
+  src/calib/plausibility.c
+  src/calib/signs.c
   src/eval/allan.c
 )
 add_library(mocap ${MOCAP_SOURCES})

@@ -1,12 +1,17 @@
 #!/usr/bin/env bash
 # test.sh: the whole test suite. Sets up, builds and runs the Check suites
 # (CTest) in a normal build and in an AddressSanitizer + UBSan build (which
-# adds the out-of-memory test, CTest oom), then builds the libFuzzer
+# adds the out-of-memory test, CTest oom), after the include rules of
+# docs/architecture.md (scripts/check_includes.sh), then builds the libFuzzer
 # harnesses with clang and runs each for a short fixed number of executions
 # on its seeds and regression inputs (tests/fuzz, docs/hardening.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CK_TIMEOUT_MULTIPLIER=${CK_TIMEOUT_MULTIPLIER:-1}
+
+echo "== include rules (docs/architecture.md)"
+scripts/check_includes.sh
+scripts/check_includes.sh --self-test
 
 echo "== build (RelWithDebInfo, -Wall -Wextra -Werror)"
 scripts/setup.sh build -DMOCAP_WERROR=ON

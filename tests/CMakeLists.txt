@@ -13,7 +13,13 @@ target_compile_definitions(mocap_testutil PUBLIC
   MOCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
   MOCAP_APP="$<TARGET_FILE:mocap_app>")
 
-set(MOCAP_TEST_MODULES core body table recording preint sim angles terms kkt apps gn estimator custom_term ceres import evaluate calib batch allan plot deltas outputs hardening)
+# The small test problems of tprob.h (test terms with known Jacobians).
+add_library(mocap_testprob STATIC tprob.c)
+target_include_directories(mocap_testprob PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(mocap_testprob PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
+target_compile_options(mocap_testprob PRIVATE ${MOCAP_WARNINGS})
+
+set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator detect custom_term ceres import evaluate calib batch allan plot deltas filter outputs hardening)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -34,8 +40,13 @@ foreach(m calib evaluate import recording)
   set_tests_properties(${m}_shared PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
                        ENVIRONMENT "CK_DEFAULT_TIMEOUT=240;CK_INCLUDE_TAGS=shared")
 endforeach()
+foreach(t test_problem test_kkt test_riccati test_gn)
+  if(TARGET ${t})
+    target_link_libraries(${t} PRIVATE mocap_testprob)
+  endif()
+endforeach()
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_apps test_gn test_estimator test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)
+foreach(t test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()
@@ -47,6 +58,10 @@ add_test(NAME real_s02 COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/real_s02_check.sh $<T
          ${CMAKE_CURRENT_BINARY_DIR}/real_s02)
 set_tests_properties(real_s02 PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
                      ENVIRONMENT "DATA=${MOCAP_SHARED_DIR}/data/neura-sparse-s02-walk1")
+
+# The solver's size rules (issue 12): no file in src/solvers/gn/ over 700
+# lines, no function over 150.
+add_test(NAME gn_sizes COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_sizes.sh ${PROJECT_SOURCE_DIR}/libmocap/src/solvers/gn)
 
 # The install test: install into a scratch prefix and build a consumer against
 # it (not in a sanitizer build, whose static library needs the sanitizer runtime).
@@ -63,7 +78,7 @@ set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 # Every allocation failed in turn (docs/hardening.md). It runs the solve job
 # of the apps too (one batch row), so it compiles their shared sources.
 add_executable(test_oom test_oom.c ${PROJECT_SOURCE_DIR}/apps/app.c ${PROJECT_SOURCE_DIR}/apps/solve_job.c
-               ${PROJECT_SOURCE_DIR}/apps/batch_input.c)
+               ${PROJECT_SOURCE_DIR}/apps/solve_report.c ${PROJECT_SOURCE_DIR}/apps/batch_input.c)
 target_include_directories(test_oom PRIVATE ${PROJECT_SOURCE_DIR}/apps)
 target_link_libraries(test_oom PRIVATE mocap_testutil)
 target_compile_options(test_oom PRIVATE ${MOCAP_WARNINGS})
@@ -73,3 +88,14 @@ if(MOCAP_SANITIZE)
   add_test(NAME oom COMMAND test_oom)
   set_tests_properties(oom PROPERTIES TIMEOUT 1200 ENVIRONMENT "CK_DEFAULT_TIMEOUT=900;OMP_NUM_THREADS=1")
 endif()
+
+# The single-sensor target on the real BROAD trials (issue 11, item 5; the
+# benchmark bench/bench_broad.c built as a test, since benches are not built
+# everywhere): libmocap's MAP inclination RMSE at or below its own filter's
+# and <= 1 deg on each trial. Skipped (exit 77) without ../shared/data/broad.
+add_executable(broad_check ${PROJECT_SOURCE_DIR}/bench/bench_broad.c)
+target_link_libraries(broad_check PRIVATE mocap ${MOCAP_LIBM})
+target_compile_options(broad_check PRIVATE ${MOCAP_WARNINGS})
+target_compile_definitions(broad_check PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_test(NAME broad COMMAND broad_check --check --data ${MOCAP_SHARED_DIR}/data/broad)
+set_tests_properties(broad PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)

@@ -11,9 +11,11 @@
 #include "mocap/body.h"
 #include "mocap/table.h"
 #include "mocap/recording.h"
+#include "mocap/detect.h"
 #include "mocap/preint.h"
 #include "mocap/sim.h"
 #include "mocap/angles.h"
+#include "mocap/anatomy.h"
 #include "mocap/problem.h"
 #include "mocap/terms.h"
 #include "mocap/gn.h"
@@ -25,6 +27,7 @@
 #include "mocap/evaluate.h"
 #include "mocap/calib.h"
 #include "mocap/allan.h"
+#include "mocap/filter.h"
 
 #define MOCAP_VERSION_STRING "0.1.0"
 
