@@ -91,8 +91,8 @@ const char *mocap_calib_heading_name(mocap_calib_heading h) {
 
 void mocap_calib_report_destroy(mocap_calib_report **rp) {
   if (!rp || !*rp) return;
-  free((*rp)->sensors);
-  free(*rp);
+  mocap__free((*rp)->sensors);
+  mocap__free(*rp);
   *rp = NULL;
 }
 
@@ -107,12 +107,12 @@ static size_t detect_still(const mocap_recording *rec, const mocap_calib_options
   size_t n = rec->n_samples;
   size_t half = (size_t)(0.5 * o->still_window_s * rec->rate_hz);
   if (half < 1) half = 1;
-  unsigned char *still = malloc(n);
+  unsigned char *still = mocap__malloc(n);
   double *pre = mocap__calloc((n + 1) * 7, sizeof(double));
   *k0 = *k1 = 0;
   if (!still || !pre) {
-    free(still);
-    free(pre);
+    mocap__free(still);
+    mocap__free(pre);
     *nomem = 1;
     return 0;
   }
@@ -148,8 +148,8 @@ static size_t detect_still(const mocap_recording *rec, const mocap_calib_options
       *k0 = k + 1 - run;
     }
   }
-  free(still);
-  free(pre);
+  mocap__free(still);
+  mocap__free(pre);
   return best;
 }
 
@@ -432,7 +432,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   }
 
   size_t ns = tmpl->n_sensors;
-  mocap_calib_report *rep = calloc(1, sizeof *rep);
+  mocap_calib_report *rep = mocap__calloc(1, sizeof *rep);
   mocap_body *b = NULL;
   joint_fit *fits = mocap__calloc(tmpl->n_joints ? tmpl->n_joints : 1, sizeof *fits);
   double *up = mocap__calloc(ns ? 3 * ns : 1, sizeof(double));
@@ -517,9 +517,9 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   double *qmag = mocap__calloc(ns ? 4 * ns : 1, sizeof(double));
   unsigned char *mag_ok = mocap__calloc(ns ? ns : 1, 1);
   if (!qref || !qmag || !mag_ok) {
-    free(qref);
-    free(qmag);
-    free(mag_ok);
+    mocap__free(qref);
+    mocap__free(qmag);
+    mocap__free(mag_ok);
     rc = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "calibration: out of memory");
     goto fail;
   }
@@ -671,9 +671,9 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     memcpy(b->sensors[s].q_bs, qmag + 4 * s, 4 * sizeof(double));
     rep->sensors[s].heading = MOCAP_CALIB_HEADING_MAGNETOMETER;
   }
-  free(qref);
-  free(qmag);
-  free(mag_ok);
+  mocap__free(qref);
+  mocap__free(qmag);
+  mocap__free(mag_ok);
 
   /* 7b. The half-turns no axis fit can see (signs.c). */
   if ((rc = mocap__calib_anatomical_signs(b, rec, k0, k1, rep, opt)) != MOCAP_OK) {
@@ -744,17 +744,17 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   }
 
   mocap__calib_plausibility(tmpl, b, rep, opt);
-  free(fits);
-  free(up);
-  free(ws);
+  mocap__free(fits);
+  mocap__free(up);
+  mocap__free(ws);
   *out_body = b;
   *out_report = rep;
   return MOCAP_OK;
 
 fail:
-  free(fits);
-  free(up);
-  free(ws);
+  mocap__free(fits);
+  mocap__free(up);
+  mocap__free(ws);
   mocap_body_destroy(&b);
   mocap_calib_report_destroy(&rep);
   return rc;

@@ -22,6 +22,7 @@
 #include <string.h>
 
 #include "calib/calib_internal.h"
+#include "core/util.h"
 #include "mocap/anatomy.h"
 #include "mocap/angles.h"
 #include "mocap/quat.h"
@@ -92,11 +93,11 @@ int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, siz
   const size_t ns = b->n_sensors, nseg = b->n_segments, n = rec->n_samples;
   if (b->n_joints == 0 || n < 2 || k1 <= k0) return MOCAP_OK;
   const size_t stride = n / SIGNS_MAX_SAMPLES + 1, n_rows = (n + stride - 1) / stride;
-  double *seg_q = malloc(n_rows * nseg * 4 * sizeof *seg_q), *q = malloc(4 * ns * sizeof *q);
-  double *bias = calloc(3 * ns + 1, sizeof *bias), *v = malloc((n_rows + 1) * sizeof *v);
-  int *first = malloc((nseg + 1) * sizeof *first);
+  double *seg_q = mocap__malloc(n_rows * nseg * 4 * sizeof *seg_q), *q = mocap__malloc(4 * ns * sizeof *q);
+  double *bias = mocap__calloc(3 * ns + 1, sizeof *bias), *v = mocap__malloc((n_rows + 1) * sizeof *v);
+  int *first = mocap__malloc((nseg + 1) * sizeof *first);
   if (!seg_q || !q || !bias || !v || !first) {
-    free(seg_q), free(q), free(bias), free(v), free(first);
+    mocap__free(seg_q), mocap__free(q), mocap__free(bias), mocap__free(v), mocap__free(first);
     return MOCAP_E_NOMEM;
   }
   const double dt = 1.0 / rec->rate_hz;
@@ -172,6 +173,6 @@ int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, siz
     for (size_t s = 0; s < ns; ++s) rep->sensors[s].half_turned ^= 1;
   }
   rep->anatomical_fraction = fmax(keep, flip);
-  free(seg_q), free(q), free(bias), free(v), free(first);
+  mocap__free(seg_q), mocap__free(q), mocap__free(bias), mocap__free(v), mocap__free(first);
   return MOCAP_OK;
 }

@@ -64,7 +64,7 @@ int mocap__detect_runs(const unsigned char *mask, size_t n, size_t min_len, moca
     if (k - b < min_len) continue;
     if (out->n == cap) {
       cap = cap ? 2 * cap : 8;
-      mocap_interval *nv = realloc(out->v, cap * sizeof *nv);
+      mocap_interval *nv = mocap__realloc(out->v, cap * sizeof *nv);
       if (!nv) return MOCAP_E_NOMEM;
       out->v = nv;
     }
@@ -106,17 +106,17 @@ void mocap_detect_destroy(mocap_detection **dp) {
   if (!dp || !*dp) return;
   mocap_detection *d = *dp;
   for (size_t s = 0; s < d->n_sensors; ++s) {
-    if (d->still) free(d->still[s].v);
-    if (d->stance) free(d->stance[s].v);
-    if (d->faults) free(d->faults[s]);
+    if (d->still) mocap__free(d->still[s].v);
+    if (d->stance) mocap__free(d->stance[s].v);
+    if (d->faults) mocap__free(d->faults[s]);
   }
-  free(d->still);
-  free(d->stance);
-  free(d->body_still.v);
-  free(d->ground_contact);
-  free(d->n_faults);
-  free(d->faults);
-  free(d);
+  mocap__free(d->still);
+  mocap__free(d->stance);
+  mocap__free(d->body_still.v);
+  mocap__free(d->ground_contact);
+  mocap__free(d->n_faults);
+  mocap__free(d->faults);
+  mocap__free(d);
   *dp = NULL;
 }
 
@@ -144,7 +144,7 @@ static double still_gravity(const mocap_recording *rec, const mocap_detection *d
   size_t n = 0;
   for (size_t s = 0; s < d->n_sensors; ++s) n += d->still[s].n;
   if (n == 0) return MOCAP_DETECT_GRAVITY;
-  double *g = malloc(n * sizeof *g);
+  double *g = mocap__malloc(n * sizeof *g);
   if (!g) return MOCAP_DETECT_GRAVITY;
   size_t m = 0;
   for (size_t s = 0; s < d->n_sensors; ++s)
@@ -162,7 +162,7 @@ static double still_gravity(const mocap_recording *rec, const mocap_detection *d
       g[j - 1] = t;
     }
   double med = m % 2 ? g[m / 2] : 0.5 * (g[m / 2 - 1] + g[m / 2]);
-  free(g);
+  mocap__free(g);
   return med;
 }
 
@@ -177,18 +177,18 @@ int mocap_detect_run(const mocap_recording *rec, const mocap_body *body, const m
     return mocap_error_set(err, MOCAP_E_INVALID, rec->path, 0, "detect: the recording has %zu sensors, the body %zu",
                            rec->n_sensors, body->n_sensors);
   size_t ns = rec->n_sensors, n = rec->n_samples;
-  mocap_detection *d = calloc(1, sizeof *d);
-  unsigned char *mask = malloc(n + 1), *all = malloc(n + 1);
-  char *seg = body ? calloc(body->n_segments + 1, 1) : NULL;
+  mocap_detection *d = mocap__calloc(1, sizeof *d);
+  unsigned char *mask = mocap__malloc(n + 1), *all = mocap__malloc(n + 1);
+  char *seg = body ? mocap__calloc(body->n_segments + 1, 1) : NULL;
   if (!d || !mask || !all || (body && !seg)) goto nomem;
   d->n_sensors = ns;
   d->n_samples = n;
   d->rate_hz = rec->rate_hz;
-  d->still = calloc(ns + 1, sizeof *d->still);
-  d->stance = calloc(ns + 1, sizeof *d->stance);
-  d->ground_contact = calloc(ns + 1, 1);
-  d->n_faults = calloc(ns + 1, sizeof *d->n_faults);
-  d->faults = calloc(ns + 1, sizeof *d->faults);
+  d->still = mocap__calloc(ns + 1, sizeof *d->still);
+  d->stance = mocap__calloc(ns + 1, sizeof *d->stance);
+  d->ground_contact = mocap__calloc(ns + 1, 1);
+  d->n_faults = mocap__calloc(ns + 1, sizeof *d->n_faults);
+  d->faults = mocap__calloc(ns + 1, sizeof *d->faults);
   if (!d->still || !d->stance || !d->ground_contact || !d->n_faults || !d->faults) goto nomem;
   memset(all, 1, n + 1);
   const size_t still_min = mocap__detect_samples(opt.still_min_s, rec->rate_hz, 2);
@@ -214,15 +214,15 @@ int mocap_detect_run(const mocap_recording *rec, const mocap_body *body, const m
       if (mocap__detect_runs(mask, n, stance_min, &d->stance[s])) goto nomem;
     }
   }
-  free(mask);
-  free(all);
-  free(seg);
+  mocap__free(mask);
+  mocap__free(all);
+  mocap__free(seg);
   *out = d;
   return MOCAP_OK;
 nomem:
-  free(mask);
-  free(all);
-  free(seg);
+  mocap__free(mask);
+  mocap__free(all);
+  mocap__free(seg);
   mocap_detect_destroy(&d);
   return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "detect: out of memory");
 }

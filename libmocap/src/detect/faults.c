@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "detect/detect_internal.h"
 
 static int push(mocap_fault **v, size_t *n, size_t b, size_t e, mocap_fault_kind kind, mocap_fault_channel ch,
@@ -14,7 +15,7 @@ static int push(mocap_fault **v, size_t *n, size_t b, size_t e, mocap_fault_kind
   /* Capacity doubles at powers of two. */
   if ((*n & (*n - 1)) == 0) {
     size_t cap = *n ? 2 * *n : 1;
-    mocap_fault *nv = realloc(*v, cap * sizeof *nv);
+    mocap_fault *nv = mocap__realloc(*v, cap * sizeof *nv);
     if (!nv) return MOCAP_E_NOMEM;
     *v = nv;
   }

@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "detect/detect_internal.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
@@ -18,7 +19,7 @@ void mocap__detect_stance_mask(const mocap_recording *rec, size_t s, const mocap
   const size_t w = mocap__detect_samples(o->stance_window_s, rec->rate_hz, 3);
   memset(mask, 0, n);
   /* ok samples; a run of at least w of them is a stance window. */
-  unsigned char *ok = malloc(n + 1);
+  unsigned char *ok = mocap__malloc(n + 1);
   if (!ok) return; /* nothing in stance: the stance priors are left out (the safe side) */
   for (size_t k = 0; k < n; ++k) {
     const double gn = mocap_vec3_norm(MOCAP_REC_GYR(rec, s, k)), fn = mocap_vec3_norm(MOCAP_REC_ACC(rec, s, k));
@@ -33,16 +34,16 @@ void mocap__detect_stance_mask(const mocap_recording *rec, size_t s, const mocap
     while (k < n && ok[k]) ++k;
     if (k - b >= w) memset(mask + b, 1, k - b);
   }
-  free(ok);
+  mocap__free(ok);
 }
 
 int mocap__detect_ground_segments(const mocap_body *body, char *seg) {
   memset(seg, 0, body->n_segments);
   if (body->n_joints == 0 || body->n_segments == 0) return 0;
-  double *q = malloc(body->n_segments * 4 * sizeof *q), *p = malloc(body->n_segments * 3 * sizeof *p);
+  double *q = mocap__malloc(body->n_segments * 4 * sizeof *q), *p = mocap__malloc(body->n_segments * 3 * sizeof *p);
   if (!q || !p) {
-    free(q);
-    free(p);
+    mocap__free(q);
+    mocap__free(p);
     return 0;
   }
   for (size_t j = 0; j < body->n_segments; ++j) mocap_quat_identity(q + 4 * j);
@@ -54,7 +55,7 @@ int mocap__detect_ground_segments(const mocap_body *body, char *seg) {
   if (p[3 * (size_t)body->root + 2] - zmin >= MOCAP_DETECT_GROUND_MIN_DROP)
     for (size_t j = 0; j < body->n_segments; ++j)
       if (p[3 * j + 2] <= zmin + MOCAP_DETECT_GROUND_BAND) seg[j] = 1, any = 1;
-  free(q);
-  free(p);
+  mocap__free(q);
+  mocap__free(p);
   return any;
 }

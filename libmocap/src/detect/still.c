@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "detect/detect_internal.h"
 #include "mocap/vec3.h"
 
@@ -20,13 +21,13 @@ void mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_
   if (n < w) return;
   /* bad[k]: samples before k whose gyroscope norm is above the limit (prefix
    * count), so a window's gyroscope test is one subtraction. */
-  size_t *bad = malloc((n + 1) * sizeof *bad);
-  double *sum = malloc((n + 1) * 3 * sizeof *sum);
+  size_t *bad = mocap__malloc((n + 1) * sizeof *bad);
+  double *sum = mocap__malloc((n + 1) * 3 * sizeof *sum);
   if (!bad || !sum) {
     /* Without memory nothing is detected still: the priors that need a
      * still phase are then left out, which is the safe side. */
-    free(bad);
-    free(sum);
+    mocap__free(bad);
+    mocap__free(sum);
     return;
   }
   bad[0] = 0;
@@ -63,6 +64,6 @@ void mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_
     if (from < i + w) memset(mask + from, 1, i + w - from);
     marked = i + w;
   }
-  free(bad);
-  free(sum);
+  mocap__free(bad);
+  mocap__free(sum);
 }

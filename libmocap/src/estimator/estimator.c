@@ -66,25 +66,25 @@ void mocap_estimator_destroy(mocap_estimator **ep) {
   mocap_problem_destroy(&e->problem);
   if (e->pi)
     for (size_t s = 0; s < e->ns; ++s) mocap_preint_destroy(&e->pi[s]);
-  free(e->pi);
+  mocap__free(e->pi);
   mocap_body_destroy(&e->body);
   mocap_detect_destroy(&e->det);
-  free(e->x);
-  free(e->q0);
-  free(e->bias0);
-  free(e->start_still);
-  free(e->dyn);
-  free(e->ppos);
-  free(e->pori);
-  free(e->hinge);
-  free(e->joint);
-  free(e->oprior);
-  free(e->bprior);
-  free(e->rel);
-  free(e->cal_qprior);
-  free(e->cal_rprior);
-  free(e->mag);
-  free(e);
+  mocap__free(e->x);
+  mocap__free(e->q0);
+  mocap__free(e->bias0);
+  mocap__free(e->start_still);
+  mocap__free(e->dyn);
+  mocap__free(e->ppos);
+  mocap__free(e->pori);
+  mocap__free(e->hinge);
+  mocap__free(e->joint);
+  mocap__free(e->oprior);
+  mocap__free(e->bprior);
+  mocap__free(e->rel);
+  mocap__free(e->cal_qprior);
+  mocap__free(e->cal_rprior);
+  mocap__free(e->mag);
+  mocap__free(e);
   *ep = NULL;
 }
 
@@ -107,23 +107,23 @@ static int check_sensor_data(const mocap_recording *rec, size_t s, mocap_error *
 }
 
 static void blocks_free(mocap__est_blocks *b) {
-  free(b->bp), free(b->bv), free(b->bq), free(b->bm), free(b->gp), free(b->gq), free(b->bb), free(b->cq), free(b->cr);
-  free(b->mf);
+  mocap__free(b->bp), mocap__free(b->bv), mocap__free(b->bq), mocap__free(b->bm), mocap__free(b->gp), mocap__free(b->gq), mocap__free(b->bb), mocap__free(b->cq), mocap__free(b->cr);
+  mocap__free(b->mf);
 }
 
 static int blocks_alloc(const mocap_estimator *e, mocap__est_blocks *b) {
   const size_t N = e->N, ns = e->ns, nseg = e->nseg;
   memset(b, 0, sizeof *b);
   b->mf = NULL;
-  b->bp = malloc((N * ns + 1) * sizeof *b->bp);
-  b->bv = malloc((N * ns + 1) * sizeof *b->bv);
-  b->bq = malloc((N * ns + 1) * sizeof *b->bq);
-  b->bm = malloc((N + 1) * sizeof *b->bm);
-  b->gp = malloc((N * nseg + 1) * sizeof *b->gp);
-  b->gq = malloc((N * nseg + 1) * sizeof *b->gq);
-  b->bb = malloc((ns + 1) * sizeof *b->bb);
-  b->cq = malloc((ns + 1) * sizeof *b->cq);
-  b->cr = malloc((ns + 1) * sizeof *b->cr);
+  b->bp = mocap__malloc((N * ns + 1) * sizeof *b->bp);
+  b->bv = mocap__malloc((N * ns + 1) * sizeof *b->bv);
+  b->bq = mocap__malloc((N * ns + 1) * sizeof *b->bq);
+  b->bm = mocap__malloc((N + 1) * sizeof *b->bm);
+  b->gp = mocap__malloc((N * nseg + 1) * sizeof *b->gp);
+  b->gq = mocap__malloc((N * nseg + 1) * sizeof *b->gq);
+  b->bb = mocap__malloc((ns + 1) * sizeof *b->bb);
+  b->cq = mocap__malloc((ns + 1) * sizeof *b->cq);
+  b->cr = mocap__malloc((ns + 1) * sizeof *b->cr);
   return b->bp && b->bv && b->bq && b->bm && b->gp && b->gq && b->bb && b->cq && b->cr ? MOCAP_OK : MOCAP_E_NOMEM;
 }
 
@@ -139,7 +139,7 @@ static int build_problem(mocap_estimator *e) {
     /* One field per sensor: a sensor's constant misalignment or its own
      * constant disturbance then turns its field, not its heading; the term
      * measures how each sensor's heading changes (the drift). */
-    b.mf = malloc((e->ns + 1) * sizeof *b.mf);
+    b.mf = mocap__malloc((e->ns + 1) * sizeof *b.mf);
     if (!b.mf) st = MOCAP_E_NOMEM;
     for (size_t s = 0; !st && s < e->ns; ++s) {
       b.mf[s] = mocap_problem_add_block(e->problem, mocap__est_mag_field(e, s), 3, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
@@ -179,7 +179,7 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
     return mocap_error_set(err, MOCAP_E_INVALID, path, 0,
                            "recording too short: %zu samples, one interval of T = 1/%g s needs %zu", rec->n_samples,
                            opt.rate_hz, k + 1);
-  mocap_estimator *e = calloc(1, sizeof *e);
+  mocap_estimator *e = mocap__calloc(1, sizeof *e);
   if (!e) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
   e->opt = opt;
   e->ns = body->n_sensors;
@@ -199,25 +199,25 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
   /* 1. What the recording shows: still and stance phases, faults. */
   if ((st = mocap_detect_run(rec, body, &opt.detect, &e->det, err))) goto fail;
   /* 2. Initial biases, the pre-integration at them, first orientations. */
-  e->pi = calloc(e->ns + 1, sizeof *e->pi);
-  e->q0 = calloc(e->ns * 4 + 1, sizeof *e->q0);
-  e->bias0 = calloc(e->ns * 3 + 1, sizeof *e->bias0);
-  e->start_still = calloc(e->ns + 1, 1);
+  e->pi = mocap__calloc(e->ns + 1, sizeof *e->pi);
+  e->q0 = mocap__calloc(e->ns * 4 + 1, sizeof *e->q0);
+  e->bias0 = mocap__calloc(e->ns * 3 + 1, sizeof *e->bias0);
+  e->start_still = mocap__calloc(e->ns + 1, 1);
   if (!e->pi || !e->q0 || !e->bias0 || !e->start_still) goto nomem;
   mocap__est_initial_biases(e, rec);
   if ((st = mocap__est_preintegrate(e, rec, err))) goto fail;
   if ((st = mocap__est_first_orientations(e, rec, err))) goto fail;
   /* 3. The variables and the terms' data. */
   e->step_len = e->ns * MOCAP__EST_SENSOR_DOF + 3 + e->nseg * MOCAP__EST_SEGMENT_DOF;
-  e->x = calloc(mocap__est_x_len(e) + 1, sizeof *e->x);
-  e->dyn = calloc((e->N - 1) * e->ns + 1, sizeof *e->dyn);
-  e->ppos = calloc(e->ns + 1, sizeof *e->ppos);
-  e->pori = calloc(e->ns + 1, sizeof *e->pori);
-  e->hinge = calloc(e->nj + 1, sizeof *e->hinge);
-  e->joint = calloc(e->nj + 1, sizeof *e->joint);
-  e->oprior = calloc(e->ns + 1, sizeof *e->oprior);
-  e->bprior = calloc(e->ns + 1, sizeof *e->bprior);
-  e->rel = calloc(e->nseg + 1, sizeof *e->rel);
+  e->x = mocap__calloc(mocap__est_x_len(e) + 1, sizeof *e->x);
+  e->dyn = mocap__calloc((e->N - 1) * e->ns + 1, sizeof *e->dyn);
+  e->ppos = mocap__calloc(e->ns + 1, sizeof *e->ppos);
+  e->pori = mocap__calloc(e->ns + 1, sizeof *e->pori);
+  e->hinge = mocap__calloc(e->nj + 1, sizeof *e->hinge);
+  e->joint = mocap__calloc(e->nj + 1, sizeof *e->joint);
+  e->oprior = mocap__calloc(e->ns + 1, sizeof *e->oprior);
+  e->bprior = mocap__calloc(e->ns + 1, sizeof *e->bprior);
+  e->rel = mocap__calloc(e->nseg + 1, sizeof *e->rel);
   if (!e->x || !e->dyn || !e->ppos || !e->pori || !e->hinge || !e->joint || !e->oprior || !e->bprior || !e->rel)
     goto nomem;
   if (mocap__est_initialise(e) || mocap__est_calibration_data(e)) goto nomem;
@@ -258,9 +258,9 @@ const double *mocap_estimator_gyro_bias(const mocap_estimator *e, size_t s) { re
 /* Gathers [t][item][n] arrays of one kind of variable. */
 static int gather(const mocap_estimator *e, int sensors, double **pos, double **quat, double **times) {
   size_t n_items = sensors ? e->ns : e->nseg;
-  *pos = malloc(e->N * n_items * 3 * sizeof **pos);
-  *quat = malloc(e->N * n_items * 4 * sizeof **quat);
-  *times = malloc(e->N * sizeof **times);
+  *pos = mocap__malloc(e->N * n_items * 3 * sizeof **pos);
+  *quat = mocap__malloc(e->N * n_items * 4 * sizeof **quat);
+  *times = mocap__malloc(e->N * sizeof **times);
   if (!*pos || !*quat || !*times) return MOCAP_E_NOMEM;
   for (size_t t = 0; t < e->N; ++t) {
     (*times)[t] = (double)t * e->T;
@@ -277,13 +277,13 @@ static int pose_table(const mocap_estimator *e, int sensors, mocap_table **out) 
   int st = gather(e, sensors, &pos, &quat, &times);
   if (st == MOCAP_OK) {
     size_t n = sensors ? e->ns : e->nseg;
-    const char **names = malloc((n + 1) * sizeof *names);
+    const char **names = mocap__malloc((n + 1) * sizeof *names);
     if (!names) st = MOCAP_E_NOMEM;
     for (size_t i = 0; names && i < n; ++i) names[i] = sensors ? e->body->sensors[i].name : e->body->segments[i].name;
     if (names) st = mocap_table_from_poses(e->N, n, names, times, pos, quat, out);
-    free(names);
+    mocap__free(names);
   }
-  free(pos), free(quat), free(times);
+  mocap__free(pos), mocap__free(quat), mocap__free(times);
   return st;
 }
 
@@ -294,15 +294,15 @@ int mocap_estimator_joint_angles(const mocap_estimator *e, mocap_table **out) {
   double *pos = NULL, *quat = NULL, *times = NULL;
   int st = gather(e, 0, &pos, &quat, &times);
   if (st == MOCAP_OK) st = mocap_angles_table(e->body, e->N, times, quat, out);
-  free(pos), free(quat), free(times);
+  mocap__free(pos), mocap__free(quat), mocap__free(times);
   return st;
 }
 
 int mocap_estimator_gyro_baseline(const mocap_estimator *e, mocap_table **out) {
   size_t N = e->N, nseg = e->nseg;
-  double *quat = malloc(N * nseg * 4 * sizeof *quat), *times = malloc(N * sizeof *times);
-  double *chain = malloc(N * 4 * sizeof *chain);
-  char *done = calloc(nseg + 1, 1);
+  double *quat = mocap__malloc(N * nseg * 4 * sizeof *quat), *times = mocap__malloc(N * sizeof *times);
+  double *chain = mocap__malloc(N * 4 * sizeof *chain);
+  char *done = mocap__calloc(nseg + 1, 1);
   int st = MOCAP_E_NOMEM;
   if (quat && times && chain && done) {
     for (size_t i = 0; i < N * nseg; ++i) mocap_quat_identity(quat + 4 * i);
@@ -319,6 +319,6 @@ int mocap_estimator_gyro_baseline(const mocap_estimator *e, mocap_table **out) {
     for (size_t t = 0; t < N; ++t) times[t] = (double)t * e->T;
     st = mocap_angles_table(e->body, N, times, quat, out);
   }
-  free(quat), free(times), free(chain), free(done);
+  mocap__free(quat), mocap__free(times), mocap__free(chain), mocap__free(done);
   return st;
 }

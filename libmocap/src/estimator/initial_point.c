@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "estimator/estimator_internal.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
@@ -77,7 +78,7 @@ void mocap__est_initial_biases(mocap_estimator *e, const mocap_recording *rec) {
 
 int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec, mocap_error *err) {
   const char *path = rec->path ? rec->path : "recording";
-  double *chain = malloc(e->N * 4 * sizeof *chain);
+  double *chain = mocap__malloc(e->N * 4 * sizeof *chain);
   if (!chain) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
   double zero[3] = {0, 0, 0}, ident[4] = {1, 0, 0, 0};
   for (size_t s = 0; s < e->ns; ++s) {
@@ -107,7 +108,7 @@ int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec
       memcpy(f, MOCAP_REC_ACC(rec, s, 0), sizeof f);
       if (rec->mag) memcpy(m, MOCAP_REC_MAG(rec, s, 0), sizeof m);
       if (mocap_vec3_norm(f) < 1e-3) {
-        free(chain);
+        mocap__free(chain);
         return mocap_error_set(err, MOCAP_E_MODEL, path, 0, "sensor '%s': no gravity in its first accelerometer sample",
                                rec->sensor_names[s]);
       }
@@ -117,7 +118,7 @@ int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec
     memcpy(e->q0 + 4 * s, q, sizeof q);
     e->usage.start_still_sensors += (size_t)e->start_still[s];
   }
-  free(chain);
+  mocap__free(chain);
   /* Without a magnetometer every sensor's heading above is its own x axis',
    * unrelated to the others'. The initial point then turns each segment to
    * face the way the root segment faces at step 0 (true of standing, sitting
@@ -148,9 +149,9 @@ int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec
 int mocap__est_initialise(mocap_estimator *e) {
   const mocap_body *B = e->body;
   const size_t N = e->N;
-  double *segq = malloc((e->nseg * 4 + 1) * sizeof *segq), *segp = malloc((e->nseg * 3 + 1) * sizeof *segp);
-  double *chainq = malloc(N * 4 * sizeof *chainq);
-  char *done = malloc(e->nseg + 1);
+  double *segq = mocap__malloc((e->nseg * 4 + 1) * sizeof *segq), *segp = mocap__malloc((e->nseg * 3 + 1) * sizeof *segp);
+  double *chainq = mocap__malloc(N * 4 * sizeof *chainq);
+  char *done = mocap__malloc(e->nseg + 1);
   /* The root sensor's position by dead reckoning from rest at the origin
    * when it starts still, for the first MOCAP_ESTIMATOR_DR_S seconds and then
    * held: over a few seconds it starts the solver metres closer to a walk
@@ -159,9 +160,9 @@ int mocap__est_initialise(mocap_estimator *e) {
    * From a moving start the velocity is unknown, and the origin is kept. */
   const int dr = e->ma_sensor >= 0 && e->start_still[e->ma_sensor] &&
                  B->sensors[e->ma_sensor].segment == B->root && e->opt.init == MOCAP_INIT_KINEMATIC;
-  double *rootp = dr ? malloc(N * 3 * sizeof *rootp) : NULL;
+  double *rootp = dr ? mocap__malloc(N * 3 * sizeof *rootp) : NULL;
   if (!segq || !segp || !chainq || !done || (dr && !rootp)) {
-    free(segq), free(segp), free(chainq), free(done), free(rootp);
+    mocap__free(segq), mocap__free(segp), mocap__free(chainq), mocap__free(done), mocap__free(rootp);
     return MOCAP_E_NOMEM;
   }
   memset(e->x, 0, mocap__est_x_len(e) * sizeof *e->x);
@@ -236,10 +237,10 @@ int mocap__est_initialise(mocap_estimator *e) {
       mocap_vec3_scale(d, 1.0 / ((double)(b - a) * e->T), mocap__est_sensor_v(e, t, s));
     }
 done:
-  free(rootp);
-  free(segq);
-  free(segp);
-  free(chainq);
-  free(done);
+  mocap__free(rootp);
+  mocap__free(segq);
+  mocap__free(segp);
+  mocap__free(chainq);
+  mocap__free(done);
   return MOCAP_OK;
 }

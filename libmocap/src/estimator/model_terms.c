@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "estimator/estimator_internal.h"
 #include "mocap/quat.h"
 
@@ -171,7 +172,7 @@ int mocap__est_add_model_terms(mocap_estimator *e, const mocap__est_blocks *b) {
   mocap_problem *P = e->problem;
   const mocap_body *B = e->body;
   const size_t N = e->N, ns = e->ns, nseg = e->nseg;
-  char *has_sensor = calloc(nseg + 1, 1);
+  char *has_sensor = mocap__calloc(nseg + 1, 1);
   if (!has_sensor) return MOCAP_E_NOMEM;
   for (size_t s = 0; s < ns; ++s) has_sensor[B->sensors[s].segment] = 1;
   int st = MOCAP_OK;
@@ -232,6 +233,6 @@ int mocap__est_add_model_terms(mocap_estimator *e, const mocap__est_blocks *b) {
   }
 #undef ADD
 out:
-  free(has_sensor);
+  mocap__free(has_sensor);
   return st;
 }

@@ -10,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "estimator/estimator_internal.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
@@ -63,7 +64,7 @@ int mocap__est_prior_data(mocap_estimator *e, const mocap_recording *rec, mocap_
     vec_prior(&e->bprior[s], nz->gyro_bias);
   }
   if (mag_term) {
-    e->mag = calloc(e->N * e->ns + 1, sizeof *e->mag);
+    e->mag = mocap__calloc(e->N * e->ns + 1, sizeof *e->mag);
     if (!e->mag) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
     for (size_t t = 0; t < e->N; ++t)
       for (size_t s = 0; s < e->ns; ++s) {

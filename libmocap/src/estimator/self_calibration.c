@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "estimator/estimator_internal.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
@@ -50,8 +51,8 @@ static double sigma_off(const mocap_estimator *e, size_t s) {
 }
 
 int mocap__est_calibration_data(mocap_estimator *e) {
-  e->cal_qprior = calloc(e->ns + 1, sizeof *e->cal_qprior);
-  e->cal_rprior = calloc(e->ns + 1, sizeof *e->cal_rprior);
+  e->cal_qprior = mocap__calloc(e->ns + 1, sizeof *e->cal_qprior);
+  e->cal_rprior = mocap__calloc(e->ns + 1, sizeof *e->cal_rprior);
   if (!e->cal_qprior || !e->cal_rprior) return MOCAP_E_NOMEM;
   for (size_t s = 0; s < e->ns; ++s) {
     const mocap_sensor *S = &e->body->sensors[s];

@@ -79,7 +79,7 @@ int mocap_allan_deviation(const double *x, size_t n, size_t stride, double rate_
     mean += v;
   }
   mean /= (double)n;
-  double *theta = malloc((n + 1) * sizeof(double));
+  double *theta = mocap__malloc((n + 1) * sizeof(double));
   if (!theta) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "allan: out of memory");
   double tau0 = 1.0 / rate_hz;
   theta[0] = 0.0;
@@ -103,7 +103,7 @@ int mocap_allan_deviation(const double *x, size_t n, size_t stride, double rate_
     adev[out] = sqrt(sum / (2.0 * t * t * (double)terms));
     ++out;
   }
-  free(theta);
+  mocap__free(theta);
   *n_tau = out;
   return MOCAP_OK;
 }
@@ -184,7 +184,7 @@ int mocap_allan_fit_curve(const double *tau, const double *adev, size_t n_tau, s
   fit->bias_instability = adev[imin] / MOCAP_ALLAN_BIAS_FACTOR;
   fit->tau_bias = tau[imin];
 
-  double *var = malloc(4 * n_tau * sizeof(double));
+  double *var = mocap__malloc(4 * n_tau * sizeof(double));
   if (!var) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "allan: out of memory");
   double *w = var + n_tau, *tt = w + n_tau, *den = tt + n_tau;
   size_t n = 0;
@@ -199,7 +199,7 @@ int mocap_allan_fit_curve(const double *tau, const double *adev, size_t n_tau, s
     ++n;
   }
   if (n < 3) {
-    free(var);
+    mocap__free(var);
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0,
                            "allan: fewer than 3 cluster times of at least %g samples", opt->fit_min_samples);
   }
@@ -226,7 +226,7 @@ int mocap_allan_fit_curve(const double *tau, const double *adev, size_t n_tau, s
       den[i] = model > 0.0 ? model : var[i];
     }
   }
-  free(var);
+  mocap__free(var);
   if (best < 0.0) return mocap_error_set(err, MOCAP_E_INTERNAL, NULL, 0, "allan: the noise fit failed");
   /* sigma^2 = N^2 / tau: N = sigma(1 s). sigma^2 = K^2 tau / 3: K = sigma(3 s). */
   fit->white = sqrt(a_best[0] / MOCAP_ALLAN_TAU_WHITE);
@@ -239,12 +239,12 @@ void mocap_allan_destroy(mocap_allan_result **res) {
   if (!res || !*res) return;
   mocap_allan_result *r = *res;
   mocap__free_strings(r->sensor_names, r->n_sensors);
-  free(r->tau);
-  free(r->gyr_adev);
-  free(r->acc_adev);
-  free(r->gyr_fit);
-  free(r->acc_fit);
-  free(r);
+  mocap__free(r->tau);
+  mocap__free(r->gyr_adev);
+  mocap__free(r->acc_adev);
+  mocap__free(r->gyr_fit);
+  mocap__free(r->acc_fit);
+  mocap__free(r);
   *res = NULL;
 }
 
@@ -290,7 +290,7 @@ int mocap_allan_recording(const mocap_recording *rec, const char *sensor, const 
   }
   /* Every curve has the same cluster times: compute into a stride of cap,
    * then pack to n_tau. */
-  double *tau = malloc((cap + 1) * sizeof(double));
+  double *tau = mocap__malloc((cap + 1) * sizeof(double));
   if (!tau) {
     mocap_allan_destroy(&r);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "allan: out of memory");
@@ -332,6 +332,6 @@ int mocap_allan_recording(const mocap_recording *rec, const char *sensor, const 
   } else {
     mocap_allan_destroy(&r);
   }
-  free(tau);
+  mocap__free(tau);
   return st;
 }

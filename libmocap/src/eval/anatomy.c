@@ -1,6 +1,7 @@
 /* anatomy.c: the anatomical ranges of motion and the check of a joint-angle
  * table against them (anatomy.h, docs/anatomy.md). */
 #include "mocap/anatomy.h"
+#include "core/util.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -71,11 +72,11 @@ int mocap_anatomy_check(const mocap_body *body, const mocap_table *t, mocap_anat
   *n_outside = 0;
   static const char *DOF[3] = {"flexion", "abduction", "rotation"};
   const int tc = mocap_table_find(t, "time");
-  mocap_anatomy_angle *a = calloc(3 * body->n_joints + 1, sizeof *a);
-  double *v = malloc((t->n_rows + 1) * sizeof *v);
+  mocap_anatomy_angle *a = mocap__calloc(3 * body->n_joints + 1, sizeof *a);
+  double *v = mocap__malloc((t->n_rows + 1) * sizeof *v);
   if (!a || !v) {
-    free(a);
-    free(v);
+    mocap__free(a);
+    mocap__free(v);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "anatomy: out of memory");
   }
   for (size_t j = 0; j < body->n_joints; ++j)
@@ -89,8 +90,8 @@ int mocap_anatomy_check(const mocap_body *body, const mocap_table *t, mocap_anat
       snprintf(name, sizeof name, "%s.%s", body->joints[j].name, DOF[d]);
       const int c = mocap_table_find(t, name);
       if (c < 0) {
-        free(a);
-        free(v);
+        mocap__free(a);
+        mocap__free(v);
         return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "anatomy: the joint-angle table has no column '%s'", name);
       }
       size_t n = 0;
@@ -113,7 +114,7 @@ int mocap_anatomy_check(const mocap_body *body, const mocap_table *t, mocap_anat
       x->p99 = v[(size_t)ceil(0.99 * (double)(n - 1))];
       *n_outside += x->outside > 0;
     }
-  free(v);
+  mocap__free(v);
   *out = a;
   return MOCAP_OK;
 }

@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "mocap/quat.h"
 
 #define MOCAP__DEG (180.0 / 3.14159265358979323846)
@@ -50,16 +51,16 @@ int mocap_angles_table(const mocap_body *body, size_t n_rows, const double *time
   *out = NULL;
   if (!body || (n_rows > 0 && (!times || !seg_quat))) return MOCAP_E_INVALID;
   size_t nc = 1 + 3 * body->n_joints;
-  char **names = calloc(nc, sizeof *names);
+  char **names = mocap__calloc(nc, sizeof *names);
   if (!names) return MOCAP_E_NOMEM;
   int st = MOCAP_OK;
-  names[0] = malloc(5);
+  names[0] = mocap__malloc(5);
   if (names[0]) memcpy(names[0], "time", 5);
   else st = MOCAP_E_NOMEM;
   for (size_t j = 0; j < body->n_joints && st == MOCAP_OK; ++j) {
     for (int c = 0; c < 3; ++c) {
       size_t len = strlen(body->joints[j].name) + strlen(comp[c]) + 2;
-      char *s = malloc(len);
+      char *s = mocap__malloc(len);
       if (!s) {
         st = MOCAP_E_NOMEM;
         break;
@@ -70,8 +71,8 @@ int mocap_angles_table(const mocap_body *body, size_t n_rows, const double *time
   }
   mocap_table *t = NULL;
   if (st == MOCAP_OK) st = mocap_table_create(n_rows, nc, (const char *const *)names, &t);
-  for (size_t i = 0; i < nc; ++i) free(names[i]);
-  free(names);
+  for (size_t i = 0; i < nc; ++i) mocap__free(names[i]);
+  mocap__free(names);
   if (st != MOCAP_OK) return st;
   size_t ns = body->n_segments;
   for (size_t r = 0; r < n_rows; ++r) {

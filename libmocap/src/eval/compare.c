@@ -18,11 +18,11 @@ void mocap_compare_result_destroy(mocap_compare_result **rp) {
   mocap_compare_result *r = *rp;
   mocap__free_strings(r->joint, r->n_columns);
   mocap__free_strings(r->angle, r->n_columns);
-  free(r->rmse_deg);
-  free(r->max_deg);
-  free(r->mean_deg);
-  free(r->n);
-  free(r);
+  mocap__free(r->rmse_deg);
+  mocap__free(r->max_deg);
+  mocap__free(r->mean_deg);
+  mocap__free(r->n);
+  mocap__free(r);
   *rp = NULL;
 }
 
@@ -66,8 +66,8 @@ int mocap_compare_angles(const mocap_table *est, const mocap_table *ref, double 
   }
 
   /* Columns in both tables, in estimate order: ecol[i] and rcol[i]. */
-  int *ecol = malloc((est->n_cols + 1) * sizeof *ecol), *rcol = malloc((est->n_cols + 1) * sizeof *rcol);
-  mocap_compare_result *r = calloc(1, sizeof *r);
+  int *ecol = mocap__malloc((est->n_cols + 1) * sizeof *ecol), *rcol = mocap__malloc((est->n_cols + 1) * sizeof *rcol);
+  mocap_compare_result *r = mocap__calloc(1, sizeof *r);
   int st = MOCAP_OK;
   if (!ecol || !rcol || !r) goto nomem;
   size_t nc = 0;
@@ -85,17 +85,17 @@ int mocap_compare_angles(const mocap_table *est, const mocap_table *ref, double 
     goto fail;
   }
   r->n_columns = nc;
-  r->joint = calloc(nc, sizeof *r->joint);
-  r->angle = calloc(nc, sizeof *r->angle);
-  r->rmse_deg = calloc(nc, sizeof *r->rmse_deg);
-  r->max_deg = calloc(nc, sizeof *r->max_deg);
-  r->mean_deg = calloc(nc, sizeof *r->mean_deg);
-  r->n = calloc(nc, sizeof *r->n);
+  r->joint = mocap__calloc(nc, sizeof *r->joint);
+  r->angle = mocap__calloc(nc, sizeof *r->angle);
+  r->rmse_deg = mocap__calloc(nc, sizeof *r->rmse_deg);
+  r->max_deg = mocap__calloc(nc, sizeof *r->max_deg);
+  r->mean_deg = mocap__calloc(nc, sizeof *r->mean_deg);
+  r->n = mocap__calloc(nc, sizeof *r->n);
   if (!r->joint || !r->angle || !r->rmse_deg || !r->max_deg || !r->mean_deg || !r->n) goto nomem;
   for (size_t i = 0; i < nc; ++i) {
     const char *name = est->names[ecol[i]], *dot = angle_dot(name);
     size_t len = (size_t)(dot - name);
-    r->joint[i] = malloc(len + 1);
+    r->joint[i] = mocap__malloc(len + 1);
     r->angle[i] = mocap__strdup(dot + 1);
     if (!r->joint[i] || !r->angle[i]) goto nomem;
     memcpy(r->joint[i], name, len);
@@ -169,15 +169,15 @@ int mocap_compare_angles(const mocap_table *est, const mocap_table *ref, double 
   }
   r->worst_rmse_deg = r->rmse_deg[r->worst_rmse_column];
   r->worst_max_deg = r->max_deg[r->worst_max_column];
-  free(ecol);
-  free(rcol);
+  mocap__free(ecol);
+  mocap__free(rcol);
   *out = r;
   return MOCAP_OK;
 nomem:
   st = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "compare: out of memory");
 fail:
-  free(ecol);
-  free(rcol);
+  mocap__free(ecol);
+  mocap__free(rcol);
   mocap_compare_result_destroy(&r);
   return st;
 }

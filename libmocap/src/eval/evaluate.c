@@ -70,20 +70,20 @@ int mocap_eval_options_validate(const mocap_eval_options *o, mocap_error *err) {
 void mocap_eval_series_destroy(mocap_eval_series **s) {
   if (!s || !*s) return;
   mocap_eval_series *x = *s;
-  free(x->time);
-  free(x->rot);
-  free(x->angles);
-  free(x->present);
+  mocap__free(x->time);
+  mocap__free(x->rot);
+  mocap__free(x->angles);
+  mocap__free(x->present);
   if (x->missing) mocap__free_strings(x->missing, x->n_joints);
-  free(x->source);
-  free(x);
+  mocap__free(x->source);
+  mocap__free(x);
   *s = NULL;
 }
 
 static int series_alloc(const mocap_body *body, size_t n_rows, const char *name, mocap_eval_series **out,
                         mocap_error *err) {
   *out = NULL;
-  mocap_eval_series *s = calloc(1, sizeof *s);
+  mocap_eval_series *s = mocap__calloc(1, sizeof *s);
   if (!s) return mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   s->n_rows = n_rows;
   s->n_joints = body->n_joints;
@@ -91,8 +91,8 @@ static int series_alloc(const mocap_body *body, size_t n_rows, const char *name,
   s->time = mocap__calloc(n_rows ? n_rows : 1, sizeof *s->time);
   s->rot = mocap__calloc((n_rows ? n_rows : 1) * nj * 4, sizeof *s->rot);
   s->angles = mocap__calloc((n_rows ? n_rows : 1) * nj * 3, sizeof *s->angles);
-  s->present = calloc(nj, 1);
-  s->missing = calloc(nj, sizeof *s->missing);
+  s->present = mocap__calloc(nj, 1);
+  s->missing = mocap__calloc(nj, sizeof *s->missing);
   s->source = mocap__strdup(name ? name : "(memory)");
   if (!s->time || !s->rot || !s->angles || !s->present || !s->missing || !s->source) {
     mocap_eval_series_destroy(&s);
@@ -207,7 +207,7 @@ int mocap_eval_series_from_segments(const mocap_body *body, const mocap_table *t
   if (st) return st;
   size_t ns = body->n_segments, nr = t->n_rows;
   double *q = mocap__calloc((nr ? nr : 1) * ns * 4, sizeof *q);
-  unsigned char *known = calloc(ns ? ns : 1, 1);
+  unsigned char *known = mocap__calloc(ns ? ns : 1, 1);
   if (!q || !known) st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   for (size_t g = 0; g < ns && !st; ++g) {
     int col[4], n_found = 0;
@@ -228,8 +228,8 @@ int mocap_eval_series_from_segments(const mocap_body *body, const mocap_table *t
   if (!st) st = check_times(s, name, err);
   if (!st && series_from_segment_quats(body, s, q, known, "no orientation of segment '%s' (joint %s)"))
     st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
-  free(q);
-  free(known);
+  mocap__free(q);
+  mocap__free(known);
   return series_finish(s, st, out);
 }
 
@@ -297,7 +297,7 @@ int mocap_eval_series_from_bvh(const mocap_body *body, const mocap_bvh *bvh, con
   const char *name = bvh && bvh->path ? bvh->path : "bvh";
   if (!body || !bvh) return mocap_error_set(err, MOCAP_E_INVALID, name, 0, "NULL body or BVH");
   size_t ns = body->n_segments, nf = bvh->n_frames;
-  int *which = malloc((ns ? ns : 1) * sizeof *which);
+  int *which = mocap__malloc((ns ? ns : 1) * sizeof *which);
   if (!which) return mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   int st = MOCAP_OK;
   for (size_t i = 0; i < n_map; ++i) {
@@ -312,7 +312,7 @@ int mocap_eval_series_from_bvh(const mocap_body *body, const mocap_bvh *bvh, con
       break;
     }
   }
-  unsigned char *known = calloc(ns ? ns : 1, 1);
+  unsigned char *known = mocap__calloc(ns ? ns : 1, 1);
   for (size_t g = 0; g < ns && !st && known; ++g) {
     const char *seg = body->segments[g].name;
     which[g] = -1;
@@ -340,10 +340,10 @@ int mocap_eval_series_from_bvh(const mocap_body *body, const mocap_bvh *bvh, con
   }
   if (!st && series_from_segment_quats(body, s, q, known, "no BVH joint for segment '%s' (joint %s; give --map)"))
     st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
-  free(q);
-  free(g);
-  free(which);
-  free(known);
+  mocap__free(q);
+  mocap__free(g);
+  mocap__free(which);
+  mocap__free(known);
   return series_finish(s, st, out);
 }
 
@@ -366,7 +366,7 @@ int mocap_eval_series_from_channels(const mocap_body *body, const mocap_channels
   for (size_t r = 0; r < nr && !st; ++r)
     s->time[r] = tcol >= 0 ? ch->data[r * nc + (size_t)tcol] : (double)r / ch->rate_hz;
   double *q = mocap__calloc((nr ? nr : 1) * ns * 4, sizeof *q);
-  unsigned char *known = calloc(ns ? ns : 1, 1);
+  unsigned char *known = mocap__calloc(ns ? ns : 1, 1);
   if (!st && (!q || !known)) st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
   for (size_t g = 0; g < ns && !st; ++g) {
     int col[4], n_found = 0;
@@ -386,8 +386,8 @@ int mocap_eval_series_from_channels(const mocap_body *body, const mocap_channels
   if (!st) st = check_times(s, name, err);
   if (!st && series_from_segment_quats(body, s, q, known, "no ORNT channels of segment '%s' (joint %s)"))
     st = mocap_error_set(err, MOCAP_E_NOMEM, name, 0, "out of memory");
-  free(q);
-  free(known);
+  mocap__free(q);
+  mocap__free(known);
   return series_finish(s, st, out);
 }
 
@@ -582,21 +582,21 @@ static void est_at(const mocap_eval_series *e, size_t j, double t, double rot[4]
 void mocap_eval_result_destroy(mocap_eval_result **res) {
   if (!res || !*res) return;
   mocap_eval_result *r = *res;
-  free(r->joint);
+  mocap__free(r->joint);
   if (r->joint_name) mocap__free_strings(r->joint_name, r->n_joints);
-  free(r->rmse_deg);
-  free(r->max_abs_deg);
-  free(r->correlation);
-  free(r->mean_deg);
-  free(r->offset_deg);
-  free(r->n);
-  free(r->A);
-  free(r->B);
-  free(r->lags);
-  free(r->lag_rmse_deg);
+  mocap__free(r->rmse_deg);
+  mocap__free(r->max_abs_deg);
+  mocap__free(r->correlation);
+  mocap__free(r->mean_deg);
+  mocap__free(r->offset_deg);
+  mocap__free(r->n);
+  mocap__free(r->A);
+  mocap__free(r->B);
+  mocap__free(r->lags);
+  mocap__free(r->lag_rmse_deg);
   mocap_table_destroy(&r->estimate_angles);
   mocap_table_destroy(&r->reference_angles);
-  free(r);
+  mocap__free(r);
   *res = NULL;
 }
 
@@ -689,7 +689,7 @@ int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const m
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "evaluate: series built for another body");
   size_t n_sel = joints ? n_joints : body->n_joints;
   if (n_sel == 0) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "evaluate: no joints to evaluate");
-  int *sel = malloc(n_sel * sizeof *sel);
+  int *sel = mocap__malloc(n_sel * sizeof *sel);
   if (!sel) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
   for (size_t j = 0; j < n_sel; ++j) sel[j] = joints ? joints[j] : (int)j;
   for (size_t j = 0; j < n_sel && !st; ++j) {
@@ -703,7 +703,7 @@ int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const m
                            s->missing[sel[j]] ? s->missing[sel[j]] : "joint missing");
   }
   if (st) {
-    free(sel);
+    mocap__free(sel);
     return st;
   }
   mocap_eval_align align = o.align;
@@ -716,7 +716,7 @@ int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const m
   /* Reference rows in the window where the estimate exists at every lag. */
   scratch w = {0};
   w.n_sel = n_sel;
-  w.row = malloc((ref->n_rows ? ref->n_rows : 1) * sizeof *w.row);
+  w.row = mocap__malloc((ref->n_rows ? ref->n_rows : 1) * sizeof *w.row);
   if (!w.row) st = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
   double e0 = est->n_rows ? est->time[0] : NAN, e1 = est->n_rows ? est->time[est->n_rows - 1] : NAN;
   double r0 = ref->n_rows ? ref->time[0] : NAN, r1 = ref->n_rows ? ref->time[ref->n_rows - 1] : NAN;
@@ -775,7 +775,7 @@ int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const m
   mocap_eval_result *res = NULL;
   double *est_out = NULL, *err_out = NULL;
   if (!st) {
-    res = calloc(1, sizeof *res);
+    res = mocap__calloc(1, sizeof *res);
     est_out = mocap__calloc(n * n_sel * 3, sizeof *est_out);
     err_out = mocap__calloc(n * 3, sizeof *err_out);
     if (res) {
@@ -864,14 +864,14 @@ int mocap_eval_run(const mocap_body *body, const mocap_eval_series *est, const m
       }
     }
   }
-  free(sel);
-  free(w.row);
-  free(w.erot);
-  free(w.eang);
-  free(w.rrot);
-  free(w.rang);
-  free(est_out);
-  free(err_out);
+  mocap__free(sel);
+  mocap__free(w.row);
+  mocap__free(w.erot);
+  mocap__free(w.eang);
+  mocap__free(w.rrot);
+  mocap__free(w.rang);
+  mocap__free(est_out);
+  mocap__free(err_out);
   if (st) {
     mocap_eval_result_destroy(&res);
     return st;

@@ -24,19 +24,19 @@
 
 void mocap_eval_track_destroy(mocap_eval_track **t) {
   if (!t || !*t) return;
-  free((*t)->time);
-  free((*t)->quat);
-  free((*t)->mask);
-  free((*t)->name);
-  free((*t)->source);
-  free(*t);
+  mocap__free((*t)->time);
+  mocap__free((*t)->quat);
+  mocap__free((*t)->mask);
+  mocap__free((*t)->name);
+  mocap__free((*t)->source);
+  mocap__free(*t);
   *t = NULL;
 }
 
 int mocap_eval_track_create(size_t n, int with_mask, const char *name, const char *source, mocap_eval_track **out) {
   if (!out) return MOCAP_E_INVALID;
   *out = NULL;
-  mocap_eval_track *t = calloc(1, sizeof *t);
+  mocap_eval_track *t = mocap__calloc(1, sizeof *t);
   if (!t) return MOCAP_E_NOMEM;
   t->n = n;
   t->time = mocap__calloc(n ? n : 1, sizeof *t->time);
@@ -205,10 +205,10 @@ static int interpolate(const mocap_eval_track *e, size_t k, double x, double q[4
 
 void mocap_eval_inclination_destroy(mocap_eval_inclination **r) {
   if (!r || !*r) return;
-  free((*r)->time);
-  free((*r)->error_deg);
-  free((*r)->used);
-  free(*r);
+  mocap__free((*r)->time);
+  mocap__free((*r)->error_deg);
+  mocap__free((*r)->used);
+  mocap__free(*r);
   *r = NULL;
 }
 
@@ -261,7 +261,7 @@ int mocap_eval_inclination_run(const mocap_eval_track *est, const mocap_eval_tra
       (st = check_track_times(ref, err)))
     return st;
   const char *src = ref->source ? ref->source : "reference";
-  mocap_eval_inclination *r = calloc(1, sizeof *r);
+  mocap_eval_inclination *r = mocap__calloc(1, sizeof *r);
   if (!r) return mocap_error_set(err, MOCAP_E_NOMEM, src, 0, "out of memory");
   size_t n = ref->n;
   r->n_rows = n;
@@ -320,14 +320,14 @@ int mocap_eval_inclination_run(const mocap_eval_track *est, const mocap_eval_tra
   r->lag_s = lag;
   r->rmse_lag0_deg = sqrt(score_lag(est, ref, 0.0, r->used, 0, NULL) / (double)r->n_used);
   /* The series at that lag on every row with a reference, in the mask or not. */
-  unsigned char *all = malloc(n ? n : 1);
+  unsigned char *all = mocap__malloc(n ? n : 1);
   if (!all) {
     mocap_eval_inclination_destroy(&r);
     return mocap_error_set(err, MOCAP_E_NOMEM, src, 0, "out of memory");
   }
   for (size_t i = 0; i < n; ++i) all[i] = r->used[i] || finite4(ref->quat + 4 * i);
   score_lag(est, ref, lag, all, 0, r->error_deg);
-  free(all);
+  mocap__free(all);
   double sum = 0, sum2 = 0, mx = 0;
   for (size_t i = 0; i < n; ++i) {
     if (!r->used[i]) continue;

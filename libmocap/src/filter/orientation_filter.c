@@ -27,6 +27,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "filter/filter_internal.h"
 #include "filter/lowpass.h"
 #include "mocap/quat.h"
@@ -98,7 +99,7 @@ int mocap_filter_create(const mocap_filter_options *o, mocap_filter **out, mocap
   *out = NULL;
   int st = mocap_filter_options_validate(o, err);
   if (st) return st;
-  mocap_filter *f = calloc(1, sizeof *f);
+  mocap_filter *f = mocap__calloc(1, sizeof *f);
   if (!f) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
   f->opt = *o;
   f->ts = 1.0 / o->rate_hz;
@@ -109,7 +110,7 @@ int mocap_filter_create(const mocap_filter_options *o, mocap_filter **out, mocap
 
 void mocap_filter_destroy(mocap_filter **f) {
   if (!f || !*f) return;
-  free(*f);
+  mocap__free(*f);
   *f = NULL;
 }
 

@@ -16,6 +16,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "filter/filter_internal.h"
 #include "filter/lowpass.h"
 #include "mocap/filter.h"
@@ -39,9 +40,9 @@ int mocap_filter_smooth(const mocap_filter_options *o, size_t n, const double *g
   mocap_filter *f = NULL;
   int st = mocap_filter_create(o, &f, err);
   if (st) return st;
-  double *bf = malloc(n * 3 * sizeof *bf), *bb = malloc(n * 3 * sizeof *bb);
-  double *Pf = malloc(n * 9 * sizeof *Pf), *Pb = malloc(n * 9 * sizeof *Pb), *ai = malloc(n * 3 * sizeof *ai);
-  unsigned char *rf = malloc(n), *rb = malloc(n);
+  double *bf = mocap__malloc(n * 3 * sizeof *bf), *bb = mocap__malloc(n * 3 * sizeof *bb);
+  double *Pf = mocap__malloc(n * 9 * sizeof *Pf), *Pb = mocap__malloc(n * 9 * sizeof *Pb), *ai = mocap__malloc(n * 3 * sizeof *ai);
+  unsigned char *rf = mocap__malloc(n), *rb = mocap__malloc(n);
   if (!bf || !bb || !Pf || !Pb || !ai || !rf || !rb) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "out of memory");
     goto done;
@@ -106,6 +107,6 @@ int mocap_filter_smooth(const mocap_filter_options *o, size_t n, const double *g
   }
 done:
   mocap_filter_destroy(&f);
-  free(bf), free(bb), free(Pf), free(Pb), free(ai), free(rf), free(rb);
+  mocap__free(bf), mocap__free(bb), mocap__free(Pf), mocap__free(Pb), mocap__free(ai), mocap__free(rf), mocap__free(rb);
   return st;
 }

@@ -322,7 +322,7 @@ int mocap__preint_new(const mocap_preint_options *opt, size_t k, size_t n_sample
   if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
   p->iv = mocap__calloc(n_iv, sizeof *p->iv);
   if (!p->iv) {
-    free(p);
+    mocap__free(p);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory for %zu intervals", n_iv);
   }
   p->k = k;
@@ -428,7 +428,7 @@ void mocap_preint_correct(const mocap_preint_interval *iv, const double db[3], d
 
 void mocap_preint_destroy(mocap_preint **p) {
   if (!p || !*p) return;
-  free((*p)->iv);
-  free(*p);
+  mocap__free((*p)->iv);
+  mocap__free(*p);
   *p = NULL;
 }

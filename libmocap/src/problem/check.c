@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "mocap/quat.h"
 #include "problem/problem_internal.h"
 
@@ -21,7 +22,7 @@ int mocap_check_cost(mocap_cost_fn fn, void *user, int n_res, int n_blocks, cons
     if (sizes[i] <= 0 || sizes[i] > MOCAP_PROBLEM_MAX_BLOCK_SIZE) return MOCAP_E_INVALID;
     total += (size_t)n_res * (size_t)sizes[i];
   }
-  double *mem = malloc((total + 3 * (size_t)n_res + 2 * MOCAP_PROBLEM_MAX_BLOCK_SIZE) * sizeof *mem);
+  double *mem = mocap__malloc((total + 3 * (size_t)n_res + 2 * MOCAP_PROBLEM_MAX_BLOCK_SIZE) * sizeof *mem);
   if (!mem) return MOCAP_E_NOMEM;
   double *jac[MOCAP_PROBLEM_MAX_TERM_BLOCKS], *r0 = mem, *rp = r0 + n_res, *rm = rp + n_res;
   double *save = rm + n_res, *jt = save + MOCAP_PROBLEM_MAX_BLOCK_SIZE;
@@ -81,7 +82,7 @@ int mocap_check_cost(mocap_cost_fn fn, void *user, int n_res, int n_blocks, cons
   }
   (void)jt;
 done:
-  free(mem);
+  mocap__free(mem);
   return status;
 }
 

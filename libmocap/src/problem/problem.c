@@ -12,7 +12,7 @@
   do {                                                                  \
     if ((n) == (cap)) {                                                 \
       size_t nc = (cap) ? 2 * (cap) : 64;                               \
-      type *np = realloc((ptr), nc * sizeof(type));                     \
+      type *np = mocap__realloc((ptr), nc * sizeof(type));                     \
       if (!np) return MOCAP_E_NOMEM;                                    \
       (ptr) = np;                                                       \
       (cap) = nc;                                                       \
@@ -21,17 +21,17 @@
 
 int mocap_problem_create(mocap_problem **out) {
   if (!out) return MOCAP_E_INVALID;
-  *out = calloc(1, sizeof **out);
+  *out = mocap__calloc(1, sizeof **out);
   return *out ? MOCAP_OK : MOCAP_E_NOMEM;
 }
 
 void mocap_problem_destroy(mocap_problem **p) {
   if (!p || !*p) return;
-  free((*p)->blocks);
-  free((*p)->res);
-  free((*p)->con);
-  free((*p)->term_blocks);
-  free(*p);
+  mocap__free((*p)->blocks);
+  mocap__free((*p)->res);
+  mocap__free((*p)->con);
+  mocap__free((*p)->term_blocks);
+  mocap__free(*p);
   *p = NULL;
 }
 
@@ -72,7 +72,7 @@ static int add_term(mocap_problem *p, int is_con, mocap_cost_fn fn, void *user, 
     return MOCAP_E_INVALID;
   while (p->n_term_blocks + (size_t)n_blocks > p->cap_term_blocks) {
     size_t nc = p->cap_term_blocks ? 2 * p->cap_term_blocks : 256;
-    int *np = realloc(p->term_blocks, nc * sizeof *np);
+    int *np = mocap__realloc(p->term_blocks, nc * sizeof *np);
     if (!np) return MOCAP_E_NOMEM;
     p->term_blocks = np;
     p->cap_term_blocks = nc;

@@ -11,6 +11,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "mocap/quat.h"
 #include "sim/plan.h"
 
@@ -27,7 +28,7 @@
 static int grow(mocap__plan *p, int f) {
   if (p->n_st[f] < p->cap_st[f]) return 0;
   size_t cap = p->cap_st[f] ? 2 * p->cap_st[f] : 64;
-  mocap__stance *n = realloc(p->st[f], cap * sizeof *n);
+  mocap__stance *n = mocap__realloc(p->st[f], cap * sizeof *n);
   if (!n) return MOCAP_E_NOMEM;
   p->st[f] = n;
   p->cap_st[f] = cap;

@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "mocap/angles.h"
 #include "mocap/quat.h"
 #include "sim/pose.h"
@@ -87,13 +88,13 @@ int mocap__legacy_init(mocap__pose_model *m, const mocap_sim_options *opt, doubl
   mocap__legacy *L = &m->L;
   memset(L, 0, sizeof *L);
   mocap__gait_init(&L->g, opt->motion, opt->standing_s);
-  L->ankles = calloc(m->nj ? m->nj : 1, sizeof(int));
+  L->ankles = mocap__calloc(m->nj ? m->nj : 1, sizeof(int));
   size_t nb = (size_t)ceil(t_end / KNOT_DT) + 4;
-  L->base = calloc(nb, sizeof *L->base);
-  double *sp = calloc(m->nseg * 3, sizeof(double)), *sq = calloc(m->nseg * 4, sizeof(double));
+  L->base = mocap__calloc(nb, sizeof *L->base);
+  double *sp = mocap__calloc(m->nseg * 3, sizeof(double)), *sq = mocap__calloc(m->nseg * 4, sizeof(double));
   if (!L->ankles || !L->base || !sp || !sq) {
-    free(sp);
-    free(sq);
+    mocap__free(sp);
+    mocap__free(sq);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   }
   for (size_t j = 0; j < m->nj; ++j)
@@ -137,14 +138,14 @@ int mocap__legacy_init(mocap__pose_model *m, const mocap_sim_options *opt, doubl
   double root0[3] = {0.0, 0.0, L->z0};
   body_pose(m, &neutral, 0.0, root0, sp, sq);
   ankle_mean(m, sp, sq, L->anchor);
-  free(sp);
-  free(sq);
+  mocap__free(sp);
+  mocap__free(sq);
   return MOCAP_OK;
 }
 
 void mocap__legacy_free(mocap__legacy *L) {
-  free(L->ankles);
-  free(L->base);
+  mocap__free(L->ankles);
+  mocap__free(L->base);
   memset(L, 0, sizeof *L);
 }
 

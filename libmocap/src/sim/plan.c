@@ -9,6 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "sim/gait.h"
 
 #define PI 3.14159265358979323846
@@ -136,7 +137,7 @@ static double envelope(const mocap__act *a, double t) {
   do {                                                                  \
     if ((n) == (cap)) {                                                 \
       size_t nc_ = (cap) ? 2 * (cap) : 16;                              \
-      void *np_ = realloc((arr), nc_ * sizeof *(arr));                  \
+      void *np_ = mocap__realloc((arr), nc_ * sizeof *(arr));                  \
       if (!np_) return MOCAP_E_NOMEM;                                   \
       (arr) = np_;                                                      \
       (cap) = nc_;                                                      \
@@ -144,12 +145,12 @@ static double envelope(const mocap__act *a, double t) {
   } while (0)
 
 void mocap__plan_free(mocap__plan *p) {
-  free(p->act);
-  free(p->turns);
-  free(p->knots);
-  free(p->st[0]);
-  free(p->st[1]);
-  free(p->zk);
+  mocap__free(p->act);
+  mocap__free(p->turns);
+  mocap__free(p->knots);
+  mocap__free(p->st[0]);
+  mocap__free(p->st[1]);
+  mocap__free(p->zk);
   memset(p, 0, sizeof *p);
 }
 
@@ -229,7 +230,7 @@ static int cmp_double(const void *a, const void *b) {
 static int walk_knots(mocap__plan *p, mocap__act *w, double t_last) {
   size_t nb = 0;
   GROW(p->knots, p->n_knots, p->cap_knots);
-  double *br = malloc((6 + 2 * w->n_turn) * sizeof *br);
+  double *br = mocap__malloc((6 + 2 * w->n_turn) * sizeof *br);
   if (!br) return MOCAP_E_NOMEM;
   br[nb++] = w->tb0 + WALK_RAMP_S;
   if (isfinite(w->tb1)) {
@@ -253,9 +254,9 @@ static int walk_knots(mocap__plan *p, mocap__act *w, double t_last) {
     if (next > t_last) next = t_last;
     if (p->n_knots == p->cap_knots) {
       size_t nc = 2 * p->cap_knots;
-      mocap__knot *nk = realloc(p->knots, nc * sizeof *nk);
+      mocap__knot *nk = mocap__realloc(p->knots, nc * sizeof *nk);
       if (!nk) {
-        free(br);
+        mocap__free(br);
         return MOCAP_E_NOMEM;
       }
       p->knots = nk;
@@ -268,7 +269,7 @@ static int walk_knots(mocap__plan *p, mocap__act *w, double t_last) {
     p->knots[p->n_knots++] = kn;
     t = next;
   }
-  free(br);
+  mocap__free(br);
   w->n_knot = p->n_knots - w->knot0;
   return 0;
 }

@@ -14,6 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "mocap/angles.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
@@ -65,11 +66,11 @@ static const double DEFAULT_BALL[3] = {0.14098, 0.0, -0.05075};
 /* Joint order from the root outwards. 0 if the joints do not form a tree. */
 static int make_order(const mocap_body *b, int *order) {
   size_t nj = b->n_joints, n = 0;
-  char *done = calloc(b->n_segments ? b->n_segments : 1, 1);
-  char *used = calloc(nj ? nj : 1, 1);
+  char *done = mocap__calloc(b->n_segments ? b->n_segments : 1, 1);
+  char *used = mocap__calloc(nj ? nj : 1, 1);
   if (!done || !used) {
-    free(done);
-    free(used);
+    mocap__free(done);
+    mocap__free(used);
     return 0;
   }
   done[b->root] = 1;
@@ -85,8 +86,8 @@ static int make_order(const mocap_body *b, int *order) {
       progress = 1;
     }
   }
-  free(done);
-  free(used);
+  mocap__free(done);
+  mocap__free(used);
   return n == nj;
 }
 
@@ -160,9 +161,9 @@ int mocap__pose_init(mocap__pose_model *m, const mocap_body *body, const mocap_s
   m->nseg = body->n_segments;
   m->nj = body->n_joints;
   size_t nj1 = m->nj ? m->nj : 1;
-  m->order = calloc(nj1, sizeof(int));
-  m->kind = calloc(nj1, sizeof(int));
-  m->side = calloc(nj1, sizeof(int));
+  m->order = mocap__calloc(nj1, sizeof(int));
+  m->kind = mocap__calloc(nj1, sizeof(int));
+  m->side = mocap__calloc(nj1, sizeof(int));
   if (!m->order || !m->kind || !m->side)
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   if (!make_order(body, m->order))
@@ -195,9 +196,9 @@ int mocap__pose_init(mocap__pose_model *m, const mocap_body *body, const mocap_s
 
 void mocap__pose_free(mocap__pose_model *m) {
   if (!m) return;
-  free(m->order);
-  free(m->kind);
-  free(m->side);
+  mocap__free(m->order);
+  mocap__free(m->kind);
+  mocap__free(m->side);
   mocap__legacy_free(&m->L);
   mocap__plan_free(&m->plan);
   memset(m, 0, sizeof *m);
@@ -312,7 +313,7 @@ static double contact_height(const mocap__pose_model *m, double t, double theta,
 static int add_zknot(mocap__plan *p, size_t *cap, double t, double z) {
   if (p->n_zk == *cap) {
     size_t nc = *cap ? 2 * *cap : 256;
-    mocap__zknot *n = realloc(p->zk, nc * sizeof *n);
+    mocap__zknot *n = mocap__realloc(p->zk, nc * sizeof *n);
     if (!n) return MOCAP_E_NOMEM;
     p->zk = n;
     *cap = nc;

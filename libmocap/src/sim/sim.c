@@ -264,20 +264,20 @@ static void specific_force(const double q[4], const double acc[3], double f[3]) 
 void mocap_sim_destroy(mocap_sim_result **res) {
   if (!res || !*res) return;
   mocap_sim_result *r = *res;
-  free(r->time);
-  free(r->seg_pos);
-  free(r->seg_quat);
-  free(r->sensor_pos);
-  free(r->sensor_vel);
-  free(r->sensor_quat);
-  free(r->gyro_bias);
-  free(r->gyro_bias_t);
-  free(r->acc_bias);
-  free(r->contact);
-  free(r->contact_point);
+  mocap__free(r->time);
+  mocap__free(r->seg_pos);
+  mocap__free(r->seg_quat);
+  mocap__free(r->sensor_pos);
+  mocap__free(r->sensor_vel);
+  mocap__free(r->sensor_quat);
+  mocap__free(r->gyro_bias);
+  mocap__free(r->gyro_bias_t);
+  mocap__free(r->acc_bias);
+  mocap__free(r->contact);
+  mocap__free(r->contact_point);
   mocap_recording_destroy(&r->rec);
   mocap_body_destroy(&r->truth_body);
-  free(r);
+  mocap__free(r);
   *res = NULL;
 }
 
@@ -301,7 +301,7 @@ static int check_body(const mocap_body *b, mocap_error *err) {
 static int result_alloc(const mocap_body *body, const mocap_sim_options *opt, size_t n,
                         mocap_sim_result **out, mocap_error *err) {
   size_t nseg = body->n_segments, nsen = body->n_sensors;
-  mocap_sim_result *r = calloc(1, sizeof *r);
+  mocap_sim_result *r = mocap__calloc(1, sizeof *r);
   if (!r) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   r->n_samples = n;
   r->n_segments = nseg;
@@ -318,7 +318,7 @@ static int result_alloc(const mocap_body *body, const mocap_sim_options *opt, si
   r->acc_bias = mocap__calloc(nsen * 3 + 1, sizeof(double));
   r->contact = mocap__calloc(n * 2 + 1, 1);
   r->contact_point = mocap__calloc(n * 2 * 3 + 1, sizeof(double));
-  const char **names = calloc(nsen + 1, sizeof *names);
+  const char **names = mocap__calloc(nsen + 1, sizeof *names);
   int st = MOCAP_OK;
   if (!r->time || !r->seg_pos || !r->seg_quat || !r->sensor_pos || !r->sensor_vel ||
       !r->sensor_quat || !r->gyro_bias || !r->gyro_bias_t || !r->acc_bias || !r->contact ||
@@ -329,7 +329,7 @@ static int result_alloc(const mocap_body *body, const mocap_sim_options *opt, si
     st = mocap_recording_create(nsen, n, opt->imu_rate_hz, names, 1, &r->rec);
     if (st == MOCAP_OK && opt->device_rate_hz > 0.0) st = mocap_recording_add_deltas(r->rec);
   }
-  free(names);
+  mocap__free(names);
   if (st != MOCAP_OK) {
     mocap_sim_destroy(&r);
     return mocap_error_set(err, st, NULL, 0, "simulator: cannot allocate the result");
@@ -346,12 +346,12 @@ static int sensor_init(sensor_ctx *c, const mocap_body *tb, const mocap_sim_opti
   memset(c, 0, sizeof *c);
   c->tb = tb;
   c->nsen = tb->n_sensors;
-  c->mag_q = calloc((c->nsen ? c->nsen : 1) * 4, sizeof(double));
+  c->mag_q = mocap__calloc((c->nsen ? c->nsen : 1) * 4, sizeof(double));
   if (!c->mag_q) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   for (size_t i = 0; i < c->nsen; ++i) mocap_quat_identity(c->mag_q + 4 * i);
   if (opt->noise != MOCAP_SIM_NOISE_MTW) return MOCAP_OK;
-  c->wob_f = calloc(c->nsen * 6 * MOCAP__SIM_WOBBLE_N + 1, sizeof(double));
-  c->wob_ph = calloc(c->nsen * 6 * MOCAP__SIM_WOBBLE_N + 1, sizeof(double));
+  c->wob_f = mocap__calloc(c->nsen * 6 * MOCAP__SIM_WOBBLE_N + 1, sizeof(double));
+  c->wob_ph = mocap__calloc(c->nsen * 6 * MOCAP__SIM_WOBBLE_N + 1, sizeof(double));
   if (!c->wob_f || !c->wob_ph)
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   for (int k = 0; k < 6; ++k)
@@ -375,9 +375,9 @@ static int sensor_init(sensor_ctx *c, const mocap_body *tb, const mocap_sim_opti
 }
 
 static void sensor_free(sensor_ctx *c) {
-  free(c->wob_f);
-  free(c->wob_ph);
-  free(c->mag_q);
+  mocap__free(c->wob_f);
+  mocap__free(c->wob_ph);
+  mocap__free(c->mag_q);
 }
 
 /* ---- the run ------------------------------------------------------------------ */
@@ -441,11 +441,11 @@ static void magnetometer(run_ctx *c, size_t i, const double q[4], double *M) {
 static int run_direct(run_ctx *c, double h, mocap_error *err) {
   mocap_sim_result *r = c->r;
   size_t nseg = r->n_segments, nsen = r->n_sensors, n = r->n_samples;
-  double *sp = calloc(FD_N * nseg * 3, sizeof(double)), *sq = calloc(FD_N * nseg * 4, sizeof(double));
-  double *pp = calloc(FD_N * nsen * 3 + 1, sizeof(double)), *pq = calloc(FD_N * nsen * 4 + 1, sizeof(double));
-  double *vel = calloc(nsen * 3 + 1, sizeof(double));
+  double *sp = mocap__calloc(FD_N * nseg * 3, sizeof(double)), *sq = mocap__calloc(FD_N * nseg * 4, sizeof(double));
+  double *pp = mocap__calloc(FD_N * nsen * 3 + 1, sizeof(double)), *pq = mocap__calloc(FD_N * nsen * 4 + 1, sizeof(double));
+  double *vel = mocap__calloc(nsen * 3 + 1, sizeof(double));
   if (!sp || !sq || !pp || !pq || !vel) {
-    free(sp), free(sq), free(pp), free(pq), free(vel);
+    mocap__free(sp), mocap__free(sq), mocap__free(pp), mocap__free(pq), mocap__free(vel);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   }
   double sg = c->mtw ? c->opt->gyro_density * sqrt(c->opt->imu_rate_hz) : 0.0;
@@ -489,7 +489,7 @@ static int run_direct(run_ctx *c, double h, mocap_error *err) {
     store_truth(c, k, t, sp + FD_HALF * nseg * 3, sq + FD_HALF * nseg * 4, pp + FD_HALF * nsen * 3,
                 pq + FD_HALF * nsen * 4, vel);
   }
-  free(sp), free(sq), free(pp), free(pq), free(vel);
+  mocap__free(sp), mocap__free(sq), mocap__free(pp), mocap__free(pq), mocap__free(vel);
   return MOCAP_OK;
 }
 
@@ -505,13 +505,13 @@ static int run_device(run_ctx *c, mocap_error *err) {
   size_t nseg = r->n_segments, nsen = r->n_sensors, n = r->n_samples;
   const long M = lround(c->opt->device_rate_hz / c->opt->imu_rate_hz);
   const double h = 1.0 / c->opt->device_rate_hz, T = (double)M * h;
-  double *sp = calloc(FD_N * nseg * 3, sizeof(double)), *sq = calloc(FD_N * nseg * 4, sizeof(double));
-  double *pp = calloc(FD_N * nsen * 3 + 1, sizeof(double)), *pq = calloc(FD_N * nsen * 4 + 1, sizeof(double));
-  double *vel = calloc(nsen * 3 + 1, sizeof(double)), *prev = calloc(nsen * 12 + 1, sizeof(double));
-  double *qv0 = calloc(nsen * 7 + 1, sizeof(double));
-  mocap__sdi *st = calloc(2 * nsen + 1, sizeof *st);
+  double *sp = mocap__calloc(FD_N * nseg * 3, sizeof(double)), *sq = mocap__calloc(FD_N * nseg * 4, sizeof(double));
+  double *pp = mocap__calloc(FD_N * nsen * 3 + 1, sizeof(double)), *pq = mocap__calloc(FD_N * nsen * 4 + 1, sizeof(double));
+  double *vel = mocap__calloc(nsen * 3 + 1, sizeof(double)), *prev = mocap__calloc(nsen * 12 + 1, sizeof(double));
+  double *qv0 = mocap__calloc(nsen * 7 + 1, sizeof(double));
+  mocap__sdi *st = mocap__calloc(2 * nsen + 1, sizeof *st);
   if (!sp || !sq || !pp || !pq || !vel || !prev || !qv0 || !st) {
-    free(sp), free(sq), free(pp), free(pq), free(vel), free(prev), free(qv0), free(st);
+    mocap__free(sp), mocap__free(sq), mocap__free(pp), mocap__free(pq), mocap__free(vel), mocap__free(prev), mocap__free(qv0), mocap__free(st);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   }
   double sg = c->mtw ? c->opt->gyro_density * sqrt(c->opt->device_rate_hz) : 0.0;
@@ -606,7 +606,7 @@ static int run_device(run_ctx *c, mocap_error *err) {
       mocap__sdi_reset(&st[2 * i + 1]);
     }
   }
-  free(sp), free(sq), free(pp), free(pq), free(vel), free(prev), free(qv0), free(st);
+  mocap__free(sp), mocap__free(sq), mocap__free(pp), mocap__free(pq), mocap__free(vel), mocap__free(prev), mocap__free(qv0), mocap__free(st);
   return MOCAP_OK;
 }
 
@@ -681,7 +681,7 @@ int mocap__sim_run_fd(const mocap_body *body, const mocap_sim_options *opt, doub
   r->mag_field[0] = cos(inc);
   r->mag_field[1] = 0.0;
   r->mag_field[2] = -sin(inc);
-  c.bias = calloc(body->n_sensors * 3 + 1, sizeof(double));
+  c.bias = mocap__calloc(body->n_sensors * 3 + 1, sizeof(double));
   st = c.bias ? MOCAP_OK : mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   if (st == MOCAP_OK) st = mocap__pose_init(&c.pm, r->truth_body, opt, err);
   if (st == MOCAP_OK) st = sensor_init(&c.sc, r->truth_body, opt, &prng, r, err);
@@ -695,7 +695,7 @@ int mocap__sim_run_fd(const mocap_body *body, const mocap_sim_options *opt, doub
     }
     st = opt->device_rate_hz > 0.0 ? run_device(&c, err) : run_direct(&c, fd_step, err);
   }
-  free(c.bias);
+  mocap__free(c.bias);
   sensor_free(&c.sc);
   mocap__pose_free(&c.pm);
   if (st != MOCAP_OK) {

@@ -13,14 +13,14 @@
 
 static char *join_path(const char *dir, const char *name) {
   size_t len = strlen(dir) + strlen(name) + 2;
-  char *p = malloc(len);
+  char *p = mocap__malloc(len);
   if (p) snprintf(p, len, "%s/%s", dir, name);
   return p;
 }
 
 static char *cat2(const char *a, const char *b) {
   size_t len = strlen(a) + strlen(b) + 1;
-  char *p = malloc(len);
+  char *p = mocap__malloc(len);
   if (p) snprintf(p, len, "%s%s", a, b);
   return p;
 }
@@ -30,7 +30,7 @@ static char *cat2(const char *a, const char *b) {
 static int named_table(size_t n_rows, int with_time, size_t n_items, const char *const *items,
                        size_t n_suf, const char *const *suf, mocap_table **out) {
   size_t nc = (with_time ? 1 : 0) + n_items * n_suf;
-  char **names = calloc(nc + 1, sizeof *names);
+  char **names = mocap__calloc(nc + 1, sizeof *names);
   if (!names) return MOCAP_E_NOMEM;
   int st = MOCAP_OK;
   size_t c = 0;
@@ -44,8 +44,8 @@ static int named_table(size_t n_rows, int with_time, size_t n_items, const char 
       if (!names[c++]) st = MOCAP_E_NOMEM;
     }
   if (st == MOCAP_OK) st = mocap_table_create(n_rows, nc, (const char *const *)names, out);
-  for (size_t i = 0; i < nc; ++i) free(names[i]);
-  free(names);
+  for (size_t i = 0; i < nc; ++i) mocap__free(names[i]);
+  mocap__free(names);
   return st;
 }
 
@@ -56,7 +56,7 @@ static int write_table(mocap_table **t, const char *dir, const char *name, mocap
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   }
   int st = mocap_table_write(*t, p, 0, err);
-  free(p);
+  mocap__free(p);
   mocap_table_destroy(t);
   return st;
 }
@@ -127,7 +127,7 @@ static int write_faults(const mocap_sim_result *res, const char *const *sen_name
   if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   mocap__atomic_file f;
   int st = mocap__atomic_open(&f, p, err);
-  free(p);
+  mocap__free(p);
   if (st != MOCAP_OK) return st;
   fprintf(f.fp, "sensor\tt0\tt1\tkind\n");
   for (size_t i = 0; i < res->n_faults; ++i) {
@@ -150,11 +150,11 @@ int mocap_sim_write(const mocap_sim_result *res, const mocap_body *body, const c
   int st = mocap_recording_write(res->rec, dir, stem, err);
   if (st != MOCAP_OK) return st;
   size_t n = res->n_samples, nseg = res->n_segments, nsen = res->n_sensors;
-  const char **seg_names = calloc(nseg + 1, sizeof *seg_names);
-  const char **sen_names = calloc(nsen + 1, sizeof *sen_names);
+  const char **seg_names = mocap__calloc(nseg + 1, sizeof *seg_names);
+  const char **sen_names = mocap__calloc(nsen + 1, sizeof *sen_names);
   if (!seg_names || !sen_names) {
-    free(seg_names);
-    free(sen_names);
+    mocap__free(seg_names);
+    mocap__free(sen_names);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
   }
   for (size_t s = 0; s < nseg; ++s) seg_names[s] = body->segments[s].name;
@@ -205,14 +205,14 @@ int mocap_sim_write(const mocap_sim_result *res, const mocap_body *body, const c
     if (st == MOCAP_OK) st = named_table(1, 0, 1, mag_item, 3, mag_suf, &tm);
     if (st == MOCAP_OK) {
       size_t nc = tb->n_cols + tm->n_cols;
-      const char **all = calloc(nc, sizeof *all);
+      const char **all = mocap__calloc(nc, sizeof *all);
       if (!all) {
         st = MOCAP_E_NOMEM;
       } else {
         for (size_t c = 0; c < tb->n_cols; ++c) all[c] = tb->names[c];
         for (size_t c = 0; c < tm->n_cols; ++c) all[tb->n_cols + c] = tm->names[c];
         st = mocap_table_create(1, nc, all, &t);
-        free(all);
+        mocap__free(all);
       }
     }
     mocap_table_destroy(&tb);
@@ -236,9 +236,9 @@ int mocap_sim_write(const mocap_sim_result *res, const mocap_body *body, const c
     char *p = join_path(dir, "truth_body.json");
     st = p ? mocap_body_save(res->truth_body, p, err)
            : mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "simulator: out of memory");
-    free(p);
+    mocap__free(p);
   }
-  free(seg_names);
-  free(sen_names);
+  mocap__free(seg_names);
+  mocap__free(sen_names);
   return st;
 }

@@ -17,6 +17,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/util.h"
 #include "mocap/ceres_bridge.h"
 #include "mocap/problem.h"
 
@@ -80,7 +81,7 @@ int mocap_ceres_solve(mocap_problem *p, const mocap_ceres_options *opt_in, mocap
     return s->status = mocap_error_set(err, st, NULL, 0, "ceres: the initial point %s",
                                        st == MOCAP_NAN ? "has a non-finite cost or constraint" : "cannot be evaluated");
   const size_t m = s->n_constraints;
-  double *c = m ? calloc(m, sizeof *c) : NULL, *lambda = m ? calloc(m, sizeof *lambda) : NULL;
+  double *c = m ? mocap__calloc(m, sizeof *c) : NULL, *lambda = m ? mocap__calloc(m, sizeof *lambda) : NULL;
   mocap__ceres_ctx *ctx = NULL;
   if (m && (!c || !lambda)) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "ceres: out of memory (%zu constraint rows)", m);
@@ -149,8 +150,8 @@ int mocap_ceres_solve(mocap_problem *p, const mocap_ceres_options *opt_in, mocap
   }
 done:
   mocap__ceres_destroy(&ctx);
-  free(c);
-  free(lambda);
+  mocap__free(c);
+  mocap__free(lambda);
   s->wall_time_s = now_s() - t0;
   s->status = st;
   s->converged = st == MOCAP_OK;

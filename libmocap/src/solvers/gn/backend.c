@@ -2,6 +2,7 @@
  * back end shares (backend.h). */
 #include <stdlib.h>
 
+#include "core/util.h"
 #include "solvers/gn/backend.h"
 
 mocap__backend_config mocap__backend_config_default(void) {
@@ -15,7 +16,7 @@ int mocap__backend_create(mocap_gn_linear_solver kind, const mocap_problem *p, c
   if (!p || !L || !L->var_off || (p->n_con && !L->con_off))
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn: no problem or layout for the back end");
   const mocap__backend_config cfg = cfg_in ? *cfg_in : mocap__backend_config_default();
-  mocap__backend *be = calloc(1, sizeof *be);
+  mocap__backend *be = mocap__calloc(1, sizeof *be);
   if (!be) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "gn: out of memory");
   mocap__curv_gate *gate = cfg.gate;
   int st = MOCAP_OK;
@@ -53,7 +54,7 @@ void mocap__backend_destroy(mocap__backend **bp) {
   mocap__backend *be = *bp;
   if (be->impl) be->ops->destroy(be->impl);
   mocap__curv_gate_destroy(&be->own_gate);
-  free(be);
+  mocap__free(be);
   *bp = NULL;
 }
 

@@ -11,6 +11,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/util.h"
 #include "mocap/gn.h"
 #include "solvers/gn/backend.h"
 #include "solvers/gn/layout.h"
@@ -144,10 +145,10 @@ static int gn_setup(gn_t *g, mocap_error *err) {
   if ((st = mocap__backend_create(g->opt.linear_solver, p, &g->L, &cfg, &g->be, err))) return st;
   g->sum->linear_solver = g->be->kind;
   st = mocap__gn_ws_init(&g->w, p, &g->L, g->opt.second_order_correction);
-  g->dx = calloc(g->L.n_var + 1, sizeof *g->dx);
-  g->nu = calloc(g->L.n_con + 1, sizeof *g->nu);
-  g->nu_new = calloc(g->L.n_con + 1, sizeof *g->nu_new);
-  g->nu_try = calloc(g->L.n_con + 1, sizeof *g->nu_try);
+  g->dx = mocap__calloc(g->L.n_var + 1, sizeof *g->dx);
+  g->nu = mocap__calloc(g->L.n_con + 1, sizeof *g->nu);
+  g->nu_new = mocap__calloc(g->L.n_con + 1, sizeof *g->nu_new);
+  g->nu_try = mocap__calloc(g->L.n_con + 1, sizeof *g->nu_try);
   if (st || !g->dx || !g->nu || !g->nu_new || !g->nu_try)
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "gn: out of memory");
   mocap__backend_stats bs;
@@ -343,9 +344,9 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   mocap__policy_free(&g.pol);
   mocap__gn_ws_free(&g.w);
   mocap__layout_free(&g.L);
-  free(g.dx);
-  free(g.nu);
-  free(g.nu_new);
-  free(g.nu_try);
+  mocap__free(g.dx);
+  mocap__free(g.nu);
+  mocap__free(g.nu_new);
+  mocap__free(g.nu_try);
   return sum->status;
 }

@@ -49,6 +49,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/util.h"
 #include "solvers/gn/kkt_cholmod.h"
 
 /* The dual regularisation -eps I of the factorised matrix (see above). */
@@ -82,8 +83,8 @@ static void kkt_destroy(void *impl) {
   void *bufs[] = {k->pinv, k->newpos, k->res_map, k->res_map_at, k->nucur, k->con_map, k->con_map_at, k->J,
                   k->JT,   k->scratch, k->r,     k->rhs,        k->sol,   k->y,       k->res,        k->grad,
                   k->pscratch};
-  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
-  free(k);
+  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
+  mocap__free(k);
 }
 
 static const mocap__backend_ops kkt_ops;
@@ -98,7 +99,7 @@ int mocap__cholmod_backend_create(const mocap_problem *p, const mocap__layout *L
   (void)cfg; /* nothing to choose: the ordering is CHOLMOD's */
   *impl = NULL;
   *ops = &kkt_ops;
-  mocap__kkt_cholmod *k = calloc(1, sizeof *k);
+  mocap__kkt_cholmod *k = mocap__calloc(1, sizeof *k);
   if (!k) return MOCAP_E_NOMEM;
   k->p = p;
   k->L = L;
@@ -109,13 +110,13 @@ int mocap__cholmod_backend_create(const mocap_problem *p, const mocap__layout *L
   /* CHOLMOD's int interface indexes with int, and so does layout.var_off. */
   if (k->n >= (size_t)INT_MAX) return kkt_fail(k, MOCAP_E_NOMEM);
   const size_t n1 = k->n ? k->n : 1;
-  k->nucur = malloc((k->n_con + 1) * sizeof *k->nucur);
-  k->rhs = malloc(n1 * sizeof *k->rhs);
-  k->sol = malloc(n1 * sizeof *k->sol);
-  k->y = malloc(n1 * sizeof *k->y);
-  k->res = malloc(n1 * sizeof *k->res);
-  k->grad = malloc((k->n_var + 1) * sizeof *k->grad);
-  k->pscratch = malloc((mocap__layout_term_scratch(p) + 1) * sizeof *k->pscratch);
+  k->nucur = mocap__malloc((k->n_con + 1) * sizeof *k->nucur);
+  k->rhs = mocap__malloc(n1 * sizeof *k->rhs);
+  k->sol = mocap__malloc(n1 * sizeof *k->sol);
+  k->y = mocap__malloc(n1 * sizeof *k->y);
+  k->res = mocap__malloc(n1 * sizeof *k->res);
+  k->grad = mocap__malloc((k->n_var + 1) * sizeof *k->grad);
+  k->pscratch = mocap__malloc((mocap__layout_term_scratch(p) + 1) * sizeof *k->pscratch);
   if (!k->nucur || !k->rhs || !k->sol || !k->y || !k->res || !k->grad || !k->pscratch)
     return kkt_fail(k, MOCAP_E_NOMEM);
   if (!cholmod_start(&k->cc)) return kkt_fail(k, MOCAP_E_NOMEM);

@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "solvers/gn/kkt_cholmod.h"
 
 /* ---- pattern construction ---- */
@@ -28,7 +29,7 @@ typedef struct nbr_lists {
 
 static void nbr_free(nbr_lists *N) {
   void *bufs[] = {N->at, N->idx, N->pre, N->len, N->tot};
-  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
+  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
 }
 
 /* Every pair (b, a) of free blocks in a term (residuals, and the constraint
@@ -51,23 +52,23 @@ static void nbr_pairs(const mocap_problem *p, const mocap__layout *L, nbr_lists 
 
 static int nbr_build(const mocap_problem *p, const mocap__layout *L, nbr_lists *N) {
   size_t nb = p->n_blocks;
-  N->at = calloc(nb + 1, sizeof *N->at);
-  N->len = calloc(nb ? nb : 1, sizeof *N->len);
-  N->tot = calloc(nb ? nb : 1, sizeof *N->tot);
+  N->at = mocap__calloc(nb + 1, sizeof *N->at);
+  N->len = mocap__calloc(nb ? nb : 1, sizeof *N->len);
+  N->tot = mocap__calloc(nb ? nb : 1, sizeof *N->tot);
   N->idx = N->pre = NULL;
   if (!N->at || !N->len || !N->tot) return MOCAP_E_NOMEM;
   nbr_pairs(p, L, N, NULL);
   for (size_t b = 0; b < nb; ++b) N->at[b + 1] += N->at[b];
-  N->idx = malloc((N->at[nb] ? N->at[nb] : 1) * sizeof *N->idx);
-  N->pre = malloc((N->at[nb] ? N->at[nb] : 1) * sizeof *N->pre);
-  size_t *fill = malloc((nb ? nb : 1) * sizeof *fill);
+  N->idx = mocap__malloc((N->at[nb] ? N->at[nb] : 1) * sizeof *N->idx);
+  N->pre = mocap__malloc((N->at[nb] ? N->at[nb] : 1) * sizeof *N->pre);
+  size_t *fill = mocap__malloc((nb ? nb : 1) * sizeof *fill);
   if (!N->idx || !N->pre || !fill) {
-    free(fill);
+    mocap__free(fill);
     return MOCAP_E_NOMEM;
   }
   memcpy(fill, N->at, nb * sizeof *fill);
   nbr_pairs(p, L, N, fill);
-  free(fill);
+  mocap__free(fill);
   for (size_t b = 0; b < nb; ++b) {
     int *v = N->idx + N->at[b];
     size_t m = N->at[b + 1] - N->at[b], u = 0;
@@ -114,11 +115,11 @@ static int kkt_analyze(mocap__kkt_cholmod *k) {
   size_t n = k->n, nnz = (size_t)k->Kp[n];
   cholmod_factor *F0 = cholmod_analyze(k->K, cc);
   if (!F0) return cc->status == CHOLMOD_OUT_OF_MEMORY ? MOCAP_E_NOMEM : MOCAP_E_INVALID;
-  k->pinv = malloc(n * sizeof *k->pinv);
-  k->newpos = malloc((nnz ? nnz : 1) * sizeof *k->newpos);
-  int *cnt = calloc(n + 1, sizeof *cnt);
-  int *R = malloc((nnz ? nnz : 1) * sizeof *R), *C = malloc((nnz ? nnz : 1) * sizeof *C);
-  int *byrow = malloc((nnz ? nnz : 1) * sizeof *byrow);
+  k->pinv = mocap__malloc(n * sizeof *k->pinv);
+  k->newpos = mocap__malloc((nnz ? nnz : 1) * sizeof *k->newpos);
+  int *cnt = mocap__calloc(n + 1, sizeof *cnt);
+  int *R = mocap__malloc((nnz ? nnz : 1) * sizeof *R), *C = mocap__malloc((nnz ? nnz : 1) * sizeof *C);
+  int *byrow = mocap__malloc((nnz ? nnz : 1) * sizeof *byrow);
   k->Kperm = cholmod_allocate_sparse(n, n, nnz, 1, 1, 1, CHOLMOD_REAL, cc);
   int ok = k->pinv && k->newpos && cnt && R && C && byrow && k->Kperm;
   if (ok) {
@@ -149,10 +150,10 @@ static int kkt_analyze(mocap__kkt_cholmod *k) {
     }
   }
   cholmod_free_factor(&F0, cc);
-  free(cnt);
-  free(R);
-  free(C);
-  free(byrow);
+  mocap__free(cnt);
+  mocap__free(R);
+  mocap__free(C);
+  mocap__free(byrow);
   if (!ok) return MOCAP_E_NOMEM;
 
   /* Analyse Kperm in its own (natural) order. */
@@ -285,14 +286,14 @@ int mocap__kkt_symbolic(mocap__kkt_cholmod *k) {
     nbr_free(&N);
     return st;
   }
-  k->res_map = malloc((res_map_n ? res_map_n : 1) * sizeof *k->res_map);
-  k->res_map_at = malloc((p->n_res + p->n_con + 1) * sizeof *k->res_map_at);
-  k->con_map = malloc((con_map_n ? con_map_n : 1) * sizeof *k->con_map);
-  k->con_map_at = malloc((p->n_con ? p->n_con : 1) * sizeof *k->con_map_at);
-  k->J = malloc(max_J * sizeof *k->J);
-  k->JT = malloc(max_J * sizeof *k->JT);
-  k->scratch = malloc(max_res * MOCAP_PROBLEM_MAX_BLOCK_SIZE * sizeof *k->scratch);
-  k->r = malloc(max_res * sizeof *k->r);
+  k->res_map = mocap__malloc((res_map_n ? res_map_n : 1) * sizeof *k->res_map);
+  k->res_map_at = mocap__malloc((p->n_res + p->n_con + 1) * sizeof *k->res_map_at);
+  k->con_map = mocap__malloc((con_map_n ? con_map_n : 1) * sizeof *k->con_map);
+  k->con_map_at = mocap__malloc((p->n_con ? p->n_con : 1) * sizeof *k->con_map_at);
+  k->J = mocap__malloc(max_J * sizeof *k->J);
+  k->JT = mocap__malloc(max_J * sizeof *k->JT);
+  k->scratch = mocap__malloc(max_res * MOCAP_PROBLEM_MAX_BLOCK_SIZE * sizeof *k->scratch);
+  k->r = mocap__malloc(max_res * sizeof *k->r);
   if (!k->res_map || !k->res_map_at || !k->con_map || !k->con_map_at || !k->J || !k->JT || !k->scratch || !k->r)
     st = MOCAP_E_NOMEM;
   if (st == MOCAP_OK) kkt_res_maps(k, &N);

@@ -4,12 +4,13 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "solvers/gn/layout.h"
 
 int mocap__layout_init(mocap__layout *L, const mocap_problem *p) {
-  L->var_off = malloc((p->n_blocks ? p->n_blocks : 1) * sizeof *L->var_off);
-  L->con_off = malloc((p->n_con ? p->n_con : 1) * sizeof *L->con_off);
-  L->res_off = malloc((p->n_res ? p->n_res : 1) * sizeof *L->res_off);
+  L->var_off = mocap__malloc((p->n_blocks ? p->n_blocks : 1) * sizeof *L->var_off);
+  L->con_off = mocap__malloc((p->n_con ? p->n_con : 1) * sizeof *L->con_off);
+  L->res_off = mocap__malloc((p->n_res ? p->n_res : 1) * sizeof *L->res_off);
   if (!L->var_off || !L->con_off || !L->res_off) {
     mocap__layout_free(L);
     return MOCAP_E_NOMEM;
@@ -40,9 +41,9 @@ int mocap__layout_init(mocap__layout *L, const mocap_problem *p) {
 }
 
 void mocap__layout_free(mocap__layout *L) {
-  free(L->var_off);
-  free(L->con_off);
-  free(L->res_off);
+  mocap__free(L->var_off);
+  mocap__free(L->con_off);
+  mocap__free(L->res_off);
   L->var_off = NULL;
   L->con_off = NULL;
   L->res_off = NULL;

@@ -6,6 +6,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/util.h"
 #include "mocap/quat.h"
 #include "solvers/gn/linesearch.h"
 
@@ -20,14 +21,14 @@ int mocap__gn_ws_init(mocap__gn_ws *w, mocap_problem *p, const mocap__layout *L,
   w->p = p;
   w->L = L;
   w->n_scratch = mocap__layout_term_scratch(p);
-  w->save_off = malloc((p->n_blocks + 1) * sizeof *w->save_off);
+  w->save_off = mocap__malloc((p->n_blocks + 1) * sizeof *w->save_off);
   for (size_t i = 0; w->save_off && i < p->n_blocks; ++i) {
     w->save_off[i] = w->n_amb;
     w->n_amb += (size_t)p->blocks[i].size;
   }
-  w->save = malloc((w->n_amb + 1) * sizeof *w->save);
-  w->grad = malloc((L->n_var + 1) * sizeof *w->grad);
-  w->scratch = malloc((w->n_scratch + 1) * sizeof *w->scratch);
+  w->save = mocap__malloc((w->n_amb + 1) * sizeof *w->save);
+  w->grad = mocap__malloc((L->n_var + 1) * sizeof *w->grad);
+  w->scratch = mocap__malloc((w->n_scratch + 1) * sizeof *w->scratch);
   if (!w->save_off || !w->save || !w->grad || !w->scratch) return MOCAP_E_NOMEM;
   /* The second-order correction needs plain least-squares terms: a robust
    * loss rescales by the residual, which the override replaces. */
@@ -35,10 +36,10 @@ int mocap__gn_ws_init(mocap__gn_ws *w, mocap_problem *p, const mocap__layout *L,
   for (size_t n = 0; w->use_soc && n < p->n_res; ++n)
     if (p->res[n].loss.type != MOCAP_LOSS_NONE) w->use_soc = 0;
   if (w->use_soc) {
-    w->soc_e = malloc((L->n_res_rows + L->n_con + 1) * sizeof *w->soc_e);
-    w->soc_dx = malloc((L->n_var + 1) * sizeof *w->soc_dx);
-    w->soc_nu = malloc((L->n_con + 1) * sizeof *w->soc_nu);
-    w->ext = malloc((L->n_var + 1) * sizeof *w->ext);
+    w->soc_e = mocap__malloc((L->n_res_rows + L->n_con + 1) * sizeof *w->soc_e);
+    w->soc_dx = mocap__malloc((L->n_var + 1) * sizeof *w->soc_dx);
+    w->soc_nu = mocap__malloc((L->n_con + 1) * sizeof *w->soc_nu);
+    w->ext = mocap__malloc((L->n_var + 1) * sizeof *w->ext);
     if (!w->soc_e || !w->soc_dx || !w->soc_nu || !w->ext) return MOCAP_E_NOMEM;
   }
   return MOCAP_OK;
@@ -46,7 +47,7 @@ int mocap__gn_ws_init(mocap__gn_ws *w, mocap_problem *p, const mocap__layout *L,
 
 void mocap__gn_ws_free(mocap__gn_ws *w) {
   void *bufs[] = {w->save_off, w->save, w->grad, w->scratch, w->ext, w->soc_e, w->soc_dx, w->soc_nu};
-  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
+  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
   memset(w, 0, sizeof *w);
 }
 

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "solvers/gn/backend.h"
 #include "solvers/gn/policy.h"
 
@@ -26,11 +27,11 @@ struct mocap__curv_gate {
 
 int mocap__curv_gate_create(size_t n_terms, double weak_ratio, mocap__curv_gate **out) {
   *out = NULL;
-  mocap__curv_gate *g = calloc(1, sizeof *g);
+  mocap__curv_gate *g = mocap__calloc(1, sizeof *g);
   if (!g) return MOCAP_E_NOMEM;
-  g->t = calloc(n_terms + 1, sizeof *g->t);
+  g->t = mocap__calloc(n_terms + 1, sizeof *g->t);
   if (!g->t) {
-    free(g);
+    mocap__free(g);
     return MOCAP_E_NOMEM;
   }
   g->n = n_terms;
@@ -42,8 +43,8 @@ int mocap__curv_gate_create(size_t n_terms, double weak_ratio, mocap__curv_gate 
 
 void mocap__curv_gate_destroy(mocap__curv_gate **g) {
   if (!g || !*g) return;
-  free((*g)->t);
-  free(*g);
+  mocap__free((*g)->t);
+  mocap__free(*g);
   *g = NULL;
 }
 

@@ -92,8 +92,8 @@ void mocap__ric_destroy(void *impl) {
                   k->tmp_c,     k->tmp_schur, k->xsol,     k->lsol,       k->nusol,      k->glo,
                   k->gbf,       k->ckpt,      k->store,    k->cpat_pool,  k->wpat_pool,  k->node_pool,
                   k->xoff,      k->gxo,       k->cval};
-  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
-  free(k);
+  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
+  mocap__free(k);
 }
 
 /* Step 1. What every block is: constant, global (the border), and of the
@@ -146,9 +146,9 @@ static int constraint_stages(ric_t *k) {
 static int stage_offsets(ric_t *k) {
   const mocap_problem *p = k->p;
   const size_t nblk = p->n_blocks ? p->n_blocks : 1;
-  int *par = malloc(nblk * sizeof *par), *head = malloc(nblk * sizeof *head), *nxt = malloc(nblk * sizeof *nxt);
+  int *par = mocap__malloc(nblk * sizeof *par), *head = mocap__malloc(nblk * sizeof *head), *nxt = mocap__malloc(nblk * sizeof *nxt);
   if (!par || !head || !nxt) {
-    free(par), free(head), free(nxt);
+    mocap__free(par), mocap__free(head), mocap__free(nxt);
     return MOCAP_E_NOMEM;
   }
   for (size_t i = 0; i < p->n_blocks; ++i) par[i] = (int)i, head[i] = -1;
@@ -187,7 +187,7 @@ static int stage_offsets(ric_t *k) {
       k->stage[s->stage].nx += s->size;
     }
   }
-  free(par), free(head), free(nxt);
+  mocap__free(par), mocap__free(head), mocap__free(nxt);
   for (size_t i = 0; i < p->n_blocks; ++i) {
     ric_slot *s = &k->slot[i];
     if (s->kind == RIC_L) {
@@ -238,7 +238,7 @@ static void order_terms(ric_t *k) {
  * the border (H_lb). */
 static int compress_lx(ric_t *k) {
   const mocap_problem *p = k->p;
-  char *meets_l = calloc(p->n_blocks ? p->n_blocks : 1, 1);
+  char *meets_l = mocap__calloc(p->n_blocks ? p->n_blocks : 1, 1);
   if (!meets_l) return MOCAP_E_NOMEM;
   for (size_t r = 0; r < p->n_res; ++r) {
     const mocap__term *t = &p->res[r];
@@ -259,7 +259,7 @@ static int compress_lx(ric_t *k) {
       k->stage[s->stage].nlx += s->size;
     }
   }
-  free(meets_l);
+  mocap__free(meets_l);
   return MOCAP_OK;
 }
 
@@ -284,7 +284,7 @@ static int stage_dims(ric_t *k, ric_dims *d) {
     if ((size_t)s->nlx > d->max_nlx) d->max_nlx = (size_t)s->nlx;
     d->nxsum += (size_t)s->nx;
   }
-  k->lxmap_pool = malloc((d->n_lx + 1) * sizeof *k->lxmap_pool);
+  k->lxmap_pool = mocap__malloc((d->n_lx + 1) * sizeof *k->lxmap_pool);
   if (!k->lxmap_pool) return MOCAP_E_NOMEM;
   int *ip = k->lxmap_pool;
   for (int t = 0; t < S; ++t) {
@@ -346,7 +346,7 @@ static void pair_rows(const ric_t *k, int t, int ki, int tj, int lx, int *lo, in
  * it can meet, made non-decreasing (W = L^-1 H_lx is then zero above it).
  * Stages with the same pattern share it. */
 static int w_patterns(ric_t *k, const ric_dims *d) {
-  k->wpat_pool = malloc((d->n_lx + 2 * d->max_nlx + 1) * sizeof *k->wpat_pool);
+  k->wpat_pool = mocap__malloc((d->n_lx + 2 * d->max_nlx + 1) * sizeof *k->wpat_pool);
   if (!k->wpat_pool) return MOCAP_E_NOMEM;
   int *lo = k->wpat_pool + d->n_lx, *ip = k->wpat_pool;
   for (int t = 0; t < k->n_stages; ++t) {
@@ -375,7 +375,7 @@ static int c_patterns(ric_t *k) {
     if (k->stage[t].nxn > maxn) maxn = k->stage[t].nxn;
   }
   /* Untouched pages of the pool are never resident. */
-  k->cpat_pool = malloc((ncl + 2 * (size_t)maxn + 1) * sizeof *k->cpat_pool);
+  k->cpat_pool = mocap__malloc((ncl + 2 * (size_t)maxn + 1) * sizeof *k->cpat_pool);
   if (!k->cpat_pool) return MOCAP_E_NOMEM;
   int *lo = k->cpat_pool + ncl, *hi = lo + maxn, *ip = k->cpat_pool;
   for (int t = 0; t < k->n_stages; ++t) {
@@ -450,30 +450,30 @@ static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
   k->work_mpool = mocap__alloc_large((k->mlen + 1) * sizeof *k->work_mpool);
   k->work_rpool = mocap__alloc_large((k->rlen + 1) * sizeof *k->work_rpool);
   k->ckpt = mocap__alloc_large((nck * k->ck_len + 1) * sizeof *k->ckpt);
-  k->xoff = malloc((size_t)(S + 1) * sizeof *k->xoff);
+  k->xoff = mocap__malloc((size_t)(S + 1) * sizeof *k->xoff);
   k->xsol = mocap__alloc_large((d->nxsum + 1) * sizeof *k->xsol);
   k->lsol = mocap__alloc_large((nlsum + 1) * sizeof *k->lsol);
   k->glo = mocap__alloc_large((nlsum + 1) * sizeof *k->glo);
   k->gxo = mocap__alloc_large((d->nxsum + 1) * sizeof *k->gxo);
-  k->cval = malloc((k->L->n_con + 1) * sizeof *k->cval);
+  k->cval = mocap__malloc((k->L->n_con + 1) * sizeof *k->cval);
   k->nusol = mocap__alloc_large((ncsum + 1) * sizeof *k->nusol);
-  k->Hbb = malloc((nb * nb + 1) * sizeof *k->Hbb);
-  k->gb = malloc((nb + 1) * sizeof *k->gb);
-  k->gbf = malloc((nb + 1) * sizeof *k->gbf);
-  k->db = malloc((nb + 1) * sizeof *k->db);
+  k->Hbb = mocap__malloc((nb * nb + 1) * sizeof *k->Hbb);
+  k->gb = mocap__malloc((nb + 1) * sizeof *k->gb);
+  k->gbf = mocap__malloc((nb + 1) * sizeof *k->gbf);
+  k->db = mocap__malloc((nb + 1) * sizeof *k->db);
   size_t tsz = max_nlx * max_nlx;
   if (max_nc * (max_nlx + nb) > tsz) tsz = max_nc * (max_nlx + nb);
   if (max_nlx * nb > tsz) tsz = max_nlx * nb;
   if (nb * nb > tsz) tsz = nb * nb;
-  k->tmp_lx = malloc((tsz + 1) * sizeof *k->tmp_lx);
-  k->tmp_c = malloc((max_nc * (max_nlx + nb) + 1) * sizeof *k->tmp_c);
-  k->tmp_schur = malloc(((max_nx + nb) * (max_nx + nb) + 1) * sizeof *k->tmp_schur);
+  k->tmp_lx = mocap__malloc((tsz + 1) * sizeof *k->tmp_lx);
+  k->tmp_c = mocap__malloc((max_nc * (max_nlx + nb) + 1) * sizeof *k->tmp_c);
+  k->tmp_schur = mocap__malloc(((max_nx + nb) * (max_nx + nb) + 1) * sizeof *k->tmp_schur);
   size_t ntmp = max_nl + max_nx + 2 * max_nc + nb + 1;
   if (max_nl + max_nlx > ntmp) ntmp = max_nl + max_nlx;
-  k->tmp_vec = malloc(ntmp * sizeof *k->tmp_vec);
+  k->tmp_vec = mocap__malloc(ntmp * sizeof *k->tmp_vec);
   const size_t max_term = mocap__layout_term_scratch(k->p);
-  k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
-  k->nucur = malloc((k->L->n_con + 1) * sizeof *k->nucur);
+  k->scratch = mocap__malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
+  k->nucur = mocap__malloc((k->L->n_con + 1) * sizeof *k->nucur);
   if (!k->store || !k->work_mpool || !k->work_rpool || !k->ckpt || !k->xoff || !k->xsol || !k->lsol || !k->glo ||
       !k->gxo || !k->cval || !k->nusol || !k->Hbb || !k->gb || !k->gbf || !k->db || !k->tmp_lx || !k->tmp_c || !k->tmp_schur ||
       !k->tmp_vec || !k->scratch || !k->nucur)
@@ -494,14 +494,14 @@ static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
 static int stage_arrays(ric_t *k) {
   const mocap_problem *p = k->p;
   const size_t nblk = p->n_blocks ? p->n_blocks : 1, ncon = p->n_con ? p->n_con : 1, S = (size_t)k->n_stages;
-  k->stage = calloc(S, sizeof *k->stage);
-  k->slot = calloc(nblk, sizeof *k->slot);
-  k->con_stage = malloc(ncon * sizeof *k->con_stage);
-  k->con_row = malloc(ncon * sizeof *k->con_row);
-  k->res_order = malloc((p->n_res ? p->n_res : 1) * sizeof *k->res_order);
-  k->res_start = calloc(S + 2, sizeof *k->res_start);
-  k->con_order = malloc(ncon * sizeof *k->con_order);
-  k->con_start = calloc(S + 1, sizeof *k->con_start);
+  k->stage = mocap__calloc(S, sizeof *k->stage);
+  k->slot = mocap__calloc(nblk, sizeof *k->slot);
+  k->con_stage = mocap__malloc(ncon * sizeof *k->con_stage);
+  k->con_row = mocap__malloc(ncon * sizeof *k->con_row);
+  k->res_order = mocap__malloc((p->n_res ? p->n_res : 1) * sizeof *k->res_order);
+  k->res_start = mocap__calloc(S + 2, sizeof *k->res_start);
+  k->con_order = mocap__malloc(ncon * sizeof *k->con_order);
+  k->con_start = mocap__calloc(S + 1, sizeof *k->con_start);
   return k->stage && k->slot && k->con_stage && k->con_row && k->res_order && k->res_start && k->con_order &&
                  k->con_start
              ? MOCAP_OK
@@ -516,7 +516,7 @@ int mocap__riccati_backend_create(const mocap_problem *p, const mocap__layout *L
   for (size_t i = 0; i < p->n_blocks; ++i)
     if (!p->blocks[i].constant && p->blocks[i].stage + 1 > S) S = p->blocks[i].stage + 1;
   if (S == 0) return MOCAP_E_UNSUPPORTED;
-  ric_t *k = calloc(1, sizeof *k);
+  ric_t *k = mocap__calloc(1, sizeof *k);
   if (!k) return MOCAP_E_NOMEM;
   k->p = p;
   k->L = L;

@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "solvers/gn/riccati/internal.h"
 
 /* ---- The local blocks' tree (create; docs/local_elimination.md) ----
@@ -40,11 +41,11 @@ typedef struct {
 } tree_ws;
 
 static void tree_ws_free(tree_ws *w) {
-  free(w->lb_start), free(w->lb_list), free(w->xb_start), free(w->xb_list), free(w->rank), free(w->key);
-  free(w->adj), free(w->nadj), free(w->w), free(w->sz), free(w->nid), free(w->nw), free(w->comp), free(w->stk);
-  free(w->par), free(w->sub), free(w->ord), free(w->pos), free(w->cur), free(w->cnt), free(w->tmp);
-  free(w->c_adj), free(w->c_w), free(w->c_sz), free(w->c_node), free(w->c_par), free(w->c_order);
-  free(w->tn);
+  mocap__free(w->lb_start), mocap__free(w->lb_list), mocap__free(w->xb_start), mocap__free(w->xb_list), mocap__free(w->rank), mocap__free(w->key);
+  mocap__free(w->adj), mocap__free(w->nadj), mocap__free(w->w), mocap__free(w->sz), mocap__free(w->nid), mocap__free(w->nw), mocap__free(w->comp), mocap__free(w->stk);
+  mocap__free(w->par), mocap__free(w->sub), mocap__free(w->ord), mocap__free(w->pos), mocap__free(w->cur), mocap__free(w->cnt), mocap__free(w->tmp);
+  mocap__free(w->c_adj), mocap__free(w->c_w), mocap__free(w->c_sz), mocap__free(w->c_node), mocap__free(w->c_par), mocap__free(w->c_order);
+  mocap__free(w->tn);
 }
 
 /* Buckets the local and coupled blocks by stage. */
@@ -53,12 +54,12 @@ static int tree_ws_init(tree_ws *w, const ric_t *k) {
   const int S = k->n_stages;
   const size_t nblk = p->n_blocks ? p->n_blocks : 1;
   memset(w, 0, sizeof *w);
-  w->lb_start = calloc((size_t)S + 1, sizeof(int));
-  w->xb_start = calloc((size_t)S + 1, sizeof(int));
-  w->lb_list = malloc(nblk * sizeof(int));
-  w->xb_list = malloc(nblk * sizeof(int));
-  w->rank = malloc(nblk * sizeof(int));
-  w->key = malloc(nblk * sizeof(int));
+  w->lb_start = mocap__calloc((size_t)S + 1, sizeof(int));
+  w->xb_start = mocap__calloc((size_t)S + 1, sizeof(int));
+  w->lb_list = mocap__malloc(nblk * sizeof(int));
+  w->xb_list = mocap__malloc(nblk * sizeof(int));
+  w->rank = mocap__malloc(nblk * sizeof(int));
+  w->key = mocap__malloc(nblk * sizeof(int));
   if (!w->lb_start || !w->xb_start || !w->lb_list || !w->xb_list || !w->rank || !w->key) return 0;
   for (size_t i = 0; i < p->n_blocks; ++i) {
     const ric_slot *s = &k->slot[i];
@@ -72,9 +73,9 @@ static int tree_ws_init(tree_ws *w, const ric_t *k) {
     w->xb_start[t + 1] += w->xb_start[t];
   }
   {
-    int *fl = calloc((size_t)S, sizeof(int)), *fx = calloc((size_t)S, sizeof(int));
+    int *fl = mocap__calloc((size_t)S, sizeof(int)), *fx = mocap__calloc((size_t)S, sizeof(int));
     if (!fl || !fx) {
-      free(fl), free(fx);
+      mocap__free(fl), mocap__free(fx);
       return 0;
     }
     for (size_t i = 0; i < p->n_blocks; ++i) {
@@ -82,14 +83,14 @@ static int tree_ws_init(tree_ws *w, const ric_t *k) {
       if (s->kind == RIC_L) w->lb_list[w->lb_start[s->stage] + fl[s->stage]++] = (int)i;
       if (s->kind == RIC_X) w->xb_list[w->xb_start[s->stage] + fx[s->stage]++] = (int)i;
     }
-    free(fl), free(fx);
+    mocap__free(fl), mocap__free(fx);
   }
   const size_t m = (size_t)w->max_nbl + 1, m2 = m * m;
-  w->adj = malloc(m2), w->nadj = malloc(m2), w->c_adj = malloc(m2);
+  w->adj = mocap__malloc(m2), w->nadj = mocap__malloc(m2), w->c_adj = mocap__malloc(m2);
   int **iv[] = {&w->w, &w->sz, &w->nid, &w->nw, &w->comp, &w->stk, &w->par, &w->sub, &w->ord, &w->pos,
                 &w->cur, &w->cnt, &w->tmp, &w->c_w, &w->c_sz, &w->c_node, &w->c_par, &w->c_order};
   for (size_t i = 0; i < sizeof iv / sizeof *iv; ++i)
-    if (!(*iv[i] = malloc((m + 1) * sizeof(int)))) return 0;
+    if (!(*iv[i] = mocap__malloc((m + 1) * sizeof(int)))) return 0;
   if (!w->adj || !w->nadj || !w->c_adj) return 0;
   w->c_nbl = -1;
   return 1;
@@ -201,7 +202,7 @@ static long tree_push(tree_ws *w, const int *v, size_t n) {
   if (w->tlen + n > w->tcap) {
     size_t cap = w->tcap ? 2 * w->tcap : 4096;
     while (cap < w->tlen + n) cap *= 2;
-    int *q = realloc(w->tn, cap * sizeof *q);
+    int *q = mocap__realloc(w->tn, cap * sizeof *q);
     if (!q) return -1;
     w->tn = q, w->tcap = cap;
   }
