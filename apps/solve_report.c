@@ -106,7 +106,7 @@ void app_solve_report_anatomy(const mocap_body *body, const mocap_table *angles,
               "%.1f..%.1f deg)\n",
               body->joints[a[i].joint].name, DOF_NAME[a[i].dof], a[i].lo, a[i].hi, a[i].outside, angles->n_rows,
               a[i].first_s, a[i].last_s, a[i].min, a[i].max);
-  free(a);
+  mocap_free(a);
 }
 
 static void json_anatomy(FILE *f, const mocap_body *body, const mocap_table *angles) {
@@ -125,7 +125,7 @@ static void json_anatomy(FILE *f, const mocap_body *body, const mocap_table *ang
     fputc('}', f);
   }
   fputs("\n  ]}", f);
-  free(a);
+  mocap_free(a);
 }
 
 void app_solve_report_json(FILE *f, const mocap_estimator *e, const mocap_recording *rec, const mocap_body *body,

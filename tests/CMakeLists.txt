@@ -63,6 +63,13 @@ set_tests_properties(real_s02 PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
 # lines, no function over 150.
 add_test(NAME gn_sizes COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_sizes.sh ${PROJECT_SOURCE_DIR}/libmocap/src/solvers/gn)
 
+# Every allocation of the library through its allocator (docs/hardening.md):
+# the calls scripts/alloc_sweep.py would rename, and its own self-test.
+find_program(MOCAP_PYTHON3 python3)
+if(MOCAP_PYTHON3)
+  add_test(NAME alloc_sweep COMMAND sh -c "'${MOCAP_PYTHON3}' '${PROJECT_SOURCE_DIR}/scripts/alloc_sweep.py' --check && '${MOCAP_PYTHON3}' '${PROJECT_SOURCE_DIR}/scripts/alloc_sweep.py' --self-test")
+endif()
+
 # The install test: install into a scratch prefix and build a consumer against
 # it (not in a sanitizer build, whose static library needs the sanitizer runtime).
 if(NOT MOCAP_SANITIZE)

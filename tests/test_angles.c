@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "mocap/alloc.h"
 #include "mocap/anatomy.h"
 #include "mocap/angles.h"
 #include "mocap/sim.h"
@@ -219,7 +220,7 @@ START_TEST(test_anatomy) {
   size_t n_out = 99;
   ck_assert_int_eq(mocap_anatomy_check(body, t, &a, &n_out, &err), MOCAP_OK);
   ck_assert_uint_eq(n_out, 0);
-  free(a);
+  mocap_free(a);
   /* Bend the right knee backwards beyond its range in rows 10-19. */
   int c = mocap_table_find(t, "r_knee.flexion"), j = mocap_body_find_joint(body, "r_knee");
   ck_assert(c > 0 && j >= 0);
@@ -232,7 +233,7 @@ START_TEST(test_anatomy) {
   ck_assert_double_eq_tol(x->first_s, res->time[10], 1e-12);
   ck_assert_double_eq_tol(x->last_s, res->time[19], 1e-12);
   ck_assert_double_eq(x->min, -40.0);
-  free(a);
+  mocap_free(a);
   /* A table without the body's columns is refused by name. */
   mocap_table *bad = NULL;
   const char *names[2] = {"time", "x"};

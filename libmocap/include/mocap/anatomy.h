@@ -39,8 +39,9 @@ typedef struct mocap_anatomy_angle {
 
 /* Checks every angle column of a joint-angle table (angles.h layout: a
  * `time` column, then <joint>.flexion/.abduction/.rotation) of the body:
- * *out gets 3 n_joints entries (joint-major) the caller frees with free(),
- * and *n_outside the number of angles with a row outside their range. */
+ * *out gets 3 n_joints entries (joint-major) the caller frees with
+ * mocap_free (mocap/alloc.h), and *n_outside the number of angles with a row
+ * outside their range. */
 MOCAP_API int mocap_anatomy_check(const mocap_body *body, const mocap_table *angles, mocap_anatomy_angle **out,
                                   size_t *n_outside, mocap_error *err);
 
