@@ -371,8 +371,9 @@ const char *app_output_path(const app_output *o, const char *name, char *buf, si
 }
 
 /* Hard links, in the new folder, to the regular files of the old one that
- * the command did not write, so that they stay. */
-static int keep_foreign(const app_output *o, mocap_error *err) {
+ * the command did not write and does not own (owned: the n names of every
+ * file it may write, some only in some runs), so that they stay. */
+static int keep_foreign(const app_output *o, const char *const *owned, size_t n, mocap_error *err) {
   DIR *d = opendir(o->final);
   if (!d) return MOCAP_OK;
   struct dirent *e;
@@ -383,6 +384,9 @@ static int keep_foreign(const app_output *o, mocap_error *err) {
     if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
     snprintf(to, sizeof to, "%s/%s", o->tmp, e->d_name);
     if (lstat(to, &st) == 0) continue; /* an output: the new one wins */
+    int ours = 0;
+    for (size_t i = 0; i < n && !ours; ++i) ours = !strcmp(e->d_name, owned[i]);
+    if (ours) continue; /* an older run's output this run did not write */
     snprintf(from, sizeof from, "%s/%s", o->final, e->d_name);
     if (lstat(from, &st) != 0 || S_ISDIR(st.st_mode) || strstr(e->d_name, ".tmp.")) continue;
     if (link(from, to) != 0)
@@ -399,7 +403,7 @@ int app_output_commit(app_output *o, const char *const *finals, size_t n, mocap_
   parent_of(o->final, parent, sizeof parent);
   if (o->is_dir) {
     sync_dir(o->tmp);
-    st = keep_foreign(o, err);
+    st = keep_foreign(o, finals, n, err);
     if (!st) st = app_dir_exchange(o->tmp, o->final, err);
   } else {
     char from[8400];

@@ -96,9 +96,12 @@ int app_output_begin_files(app_output *o, const char *file, mocap_error *err);
 /* Where to write the output of that name (a file name, or for files mode
  * the final path, whose file name is used) inside the temporary folder. */
 const char *app_output_path(const app_output *o, const char *name, char *buf, size_t cap);
-/* Folder mode: moves the temporary folder into place. Files mode: renames
- * tmp/<file name of finals[i]> onto finals[i] for i = 0..n-1. Then removes
- * what is left of the temporary folder. */
+/* Folder mode: moves the temporary folder into place; finals are the names
+ * of every file the command may write (an old file of one of those names is
+ * not kept when this run did not write it: a body.json of an older
+ * self-calibrating solve does not stay beside a new result). Files mode:
+ * renames tmp/<file name of finals[i]> onto finals[i] for i = 0..n-1. Then
+ * removes what is left of the temporary folder. */
 int app_output_commit(app_output *o, const char *const *finals, size_t n, mocap_error *err);
 /* Removes the temporary folder and everything in it (after a failure); the
  * old outputs are untouched. */

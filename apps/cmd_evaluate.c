@@ -177,18 +177,21 @@ static int run_inclination(const char *est_arg, const char *ref_arg, const char 
     st = load_track(est_arg, sensor ? sensor : ref->name, NULL, &est, &err);
     if (st && !sensor) st = load_track(est_arg, NULL, NULL, &est, &err);
   }
-  if (st || mocap_eval_inclination_run(est, ref, &io, &res, &err) || app_mkdir_p(out, &err)) {
+  /* All or nothing, as the joint-angle evaluation: written into
+   * <out>.tmp-<pid>/ (created first, so an unwritable --out fails before the
+   * work) and moved into place at the end. */
+  static const char *const files[2] = {"inclination_error.tsv", "inclination.tsv"};
+  app_output dst;
+  if (app_output_begin_dir(&dst, out, &err) || st || mocap_eval_inclination_run(est, ref, &io, &res, &err) ||
+      mocap_eval_inclination_write(res, app_output_path(&dst, files[0], path, sizeof path), &err)) {
+    app_output_abort(&dst);
     rc = app_fail(&err);
     goto done;
   }
-  snprintf(path, sizeof path, "%s/inclination_error.tsv", out);
-  if (mocap_eval_inclination_write(res, path, &err)) {
-    rc = app_fail(&err);
-    goto done;
-  }
-  snprintf(path, sizeof path, "%s/inclination.tsv", out);
+  app_output_path(&dst, files[1], path, sizeof path);
   app_file f;
   if (app_file_open(&f, path, &err)) {
+    app_output_abort(&dst);
     rc = app_fail(&err);
     goto done;
   }
@@ -196,7 +199,8 @@ static int run_inclination(const char *est_arg, const char *ref_arg, const char 
   fprintf(f.fp, "%s\t%.6f\t%.6f\t%.6f\t%.6f\t%.6f\t%zu\t%zu\t%zu\t%zu\n", ref->name, res->rmse_deg, res->mean_deg,
           res->max_deg, res->lag_s, res->rmse_lag0_deg, res->n_used, res->n_masked, res->n_no_reference,
           res->n_no_estimate);
-  if (app_file_commit(&f, &err)) {
+  if (app_file_commit(&f, &err) || app_output_commit(&dst, files, 2, &err)) {
+    app_output_abort(&dst);
     rc = app_fail(&err);
     goto done;
   }
@@ -351,7 +355,7 @@ int cmd_evaluate(int argc, char **argv) {
       goto done;
     }
   }
-  if (app_output_commit(&dst, NULL, 0, &err)) {
+  if (app_output_commit(&dst, files, 4, &err)) {
     rc = app_fail(&err);
     goto done;
   }

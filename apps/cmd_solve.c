@@ -193,7 +193,8 @@ int cmd_solve(int argc, char **argv) {
     fprintf(stderr, "mocap: %s\n", res.message);
     return rc;
   }
-  if (app_output_commit(&o, NULL, 0, &err)) return app_fail(&err);
+  static const char *const owned[5] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json", "body.json"};
+  if (app_output_commit(&o, owned, 5, &err)) return app_fail(&err);
   app_info("%s: %s after %d iterations (%s), cost %.6g, max joint gap %.2e m, %.3f s (+%.3f s setup)\n", set.solver,
            res.converged ? "converged" : "NOT converged", res.iterations, res.solver_message, res.final_cost,
            res.max_violation, res.wall_time_s, res.setup_s);

@@ -1121,6 +1121,16 @@ START_TEST(test_app_inclination) {
   app_expect(2, "--sensor and --mask need --inclination",
              "evaluate --body lower_body --estimate %s --reference %s --out %s --sensor pelvis_imu", sen, sen, out);
   app_expect(2, "--reference is required", "evaluate --inclination --estimate %s --out %s", sen, out);
+  /* All or nothing (docs/hardening.md): the failed runs left the last
+   * result as it was and no temporary folder; an --out that cannot be made
+   * fails before the work. */
+  read_inclination(p, &rmse, &lag, &n, &n_masked);
+  ck_assert_uint_eq(n_masked, 0);
+  snprintf(cmd, sizeof cmd, "ls -a %s %s | grep -q 'tmp-'", dir, out);
+  ck_assert_int_ne(tu_run(cmd, NULL), 0);
+  app_expect(1, "not a directory",
+             "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s/inclination.tsv/x",
+             sen, dir, out);
   free(sen);
 }
 END_TEST

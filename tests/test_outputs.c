@@ -247,6 +247,17 @@ START_TEST(out_checked_first_and_kept_apart) {
   char *notes = tu_read_file(p);
   ck_assert_str_eq(notes, "mine");
   free(notes);
+  /* An output of an older run that this one does not write (the body.json
+   * of a self-calibrating solve) is not kept beside the new result. */
+  char old[4400];
+  snprintf(old, sizeof old, "%s/body.json", out);
+  ck_assert_int_eq(tu_write_file(old, "{}"), 0);
+  ck_assert_int_eq(tu_run_app(&err, "solve -q --body lower_body --recording %s --rate 30 --fix-calibration --out %s",
+                              g_rec, out), 0);
+  free(err);
+  ck_assert_double_eq(complete_rate(out), 30);
+  ck_assert(!tu_exists(old));
+  ck_assert(tu_exists(p));
   snprintf(p, sizeof p, "%s/sub", out);
   ck_assert_int_eq(mkdir(p, 0777), 0);
   rc = tu_run_app(&err, "solve -q --body lower_body --recording %s --rate 20 --out %s", g_rec, out);
