@@ -194,7 +194,7 @@ int mocap_detect_run(const mocap_recording *rec, const mocap_body *body, const m
   const size_t still_min = mocap__detect_samples(opt.still_min_s, rec->rate_hz, 2);
   const size_t margin = (size_t)floor(opt.still_margin_s * rec->rate_hz + 0.5);
   for (size_t s = 0; s < ns; ++s) {
-    mocap__detect_still_mask(rec, s, &opt, mask);
+    if (mocap__detect_still_mask(rec, s, &opt, mask)) goto nomem;
     erode(mask, n, margin);
     for (size_t k = 0; k < n; ++k) all[k] &= mask[k];
     if (mocap__detect_runs(mask, n, still_min, &d->still[s])) goto nomem;
@@ -202,12 +202,14 @@ int mocap_detect_run(const mocap_recording *rec, const mocap_body *body, const m
   }
   if (mocap__detect_runs(all, n, still_min, &d->body_still)) goto nomem;
   d->gravity = still_gravity(rec, d);
-  if (body && mocap__detect_ground_segments(body, seg)) {
+  const int ground = body ? mocap__detect_ground_segments(body, seg) : 0;
+  if (ground < 0) goto nomem;
+  if (ground) {
     const size_t stance_min = mocap__detect_samples(opt.stance_min_s, rec->rate_hz, 2);
     for (size_t s = 0; s < ns; ++s) {
       if (!seg[body->sensors[s].segment]) continue;
       d->ground_contact[s] = 1;
-      mocap__detect_stance_mask(rec, s, &opt, d->gravity, mask);
+      if (mocap__detect_stance_mask(rec, s, &opt, d->gravity, mask)) goto nomem;
       /* A still foot is a standing foot. */
       for (size_t i = 0; i < d->still[s].n; ++i)
         memset(mask + d->still[s].v[i].begin, 1, d->still[s].v[i].end - d->still[s].v[i].begin);

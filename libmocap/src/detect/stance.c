@@ -13,14 +13,14 @@
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
 
-void mocap__detect_stance_mask(const mocap_recording *rec, size_t s, const mocap_detect_options *o, double g,
-                               unsigned char *mask) {
+int mocap__detect_stance_mask(const mocap_recording *rec, size_t s, const mocap_detect_options *o, double g,
+                              unsigned char *mask) {
   const size_t n = rec->n_samples;
   const size_t w = mocap__detect_samples(o->stance_window_s, rec->rate_hz, 3);
   memset(mask, 0, n);
   /* ok samples; a run of at least w of them is a stance window. */
   unsigned char *ok = mocap__malloc(n + 1);
-  if (!ok) return; /* nothing in stance: the stance priors are left out (the safe side) */
+  if (!ok) return MOCAP_E_NOMEM; /* the caller's error, not a recording without stance */
   for (size_t k = 0; k < n; ++k) {
     const double gn = mocap_vec3_norm(MOCAP_REC_GYR(rec, s, k)), fn = mocap_vec3_norm(MOCAP_REC_ACC(rec, s, k));
     ok[k] = gn <= o->stance_gyro_max && fabs(fn - g) <= o->stance_acc_dev;
@@ -35,6 +35,7 @@ void mocap__detect_stance_mask(const mocap_recording *rec, size_t s, const mocap
     if (k - b >= w) memset(mask + b, 1, k - b);
   }
   mocap__free(ok);
+  return MOCAP_OK;
 }
 
 int mocap__detect_ground_segments(const mocap_body *body, char *seg) {
@@ -44,7 +45,7 @@ int mocap__detect_ground_segments(const mocap_body *body, char *seg) {
   if (!q || !p) {
     mocap__free(q);
     mocap__free(p);
-    return 0;
+    return MOCAP_E_NOMEM;
   }
   for (size_t j = 0; j < body->n_segments; ++j) mocap_quat_identity(q + 4 * j);
   double root[3] = {0, 0, 0};

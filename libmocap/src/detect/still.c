@@ -13,22 +13,22 @@
 #include "detect/detect_internal.h"
 #include "mocap/vec3.h"
 
-void mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_detect_options *o,
-                              unsigned char *mask) {
+int mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_detect_options *o,
+                             unsigned char *mask) {
   const size_t n = rec->n_samples;
   const size_t w = mocap__detect_samples(o->still_window_s, rec->rate_hz, 2);
   memset(mask, 0, n);
-  if (n < w) return;
+  if (n < w) return MOCAP_OK;
   /* bad[k]: samples before k whose gyroscope norm is above the limit (prefix
    * count), so a window's gyroscope test is one subtraction. */
   size_t *bad = mocap__malloc((n + 1) * sizeof *bad);
   double *sum = mocap__malloc((n + 1) * 3 * sizeof *sum);
   if (!bad || !sum) {
-    /* Without memory nothing is detected still: the priors that need a
-     * still phase are then left out, which is the safe side. */
+    /* Out of memory is the caller's error, not a recording without rest
+     * (which would silently change the model: docs/hardening.md). */
     mocap__free(bad);
     mocap__free(sum);
-    return;
+    return MOCAP_E_NOMEM;
   }
   bad[0] = 0;
   sum[0] = sum[1] = sum[2] = 0.0;
@@ -66,4 +66,5 @@ void mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_
   }
   mocap__free(bad);
   mocap__free(sum);
+  return MOCAP_OK;
 }
