@@ -13,8 +13,9 @@
  * recording load (with and without a body, magnetometer and increments), an
  * import (MT Manager and DOT files, both mapping formats, the writers), an
  * estimator create (D1) plus 3 Gauss-Newton iterations on it, a Ceres solve
- * (3 iterations, 2 outer), and one
- * batch row (the manifest and the job of `mocap batch`). D1 (the estimator's
+ * (3 iterations, 2 outer), one batch row (the manifest and the job of
+ * `mocap batch`) and the detectors on the lower body's walk (still phases,
+ * stance, faults). D1 (the estimator's
  * initial point) and D2 (a channels.tsv line-number array that fails to
  * grow) are regression scenarios of their own. The numbers of k tried are
  * printed (docs/hardening.md has them). */
@@ -140,7 +141,7 @@ static uint64_t fnv(uint64_t h, const void *p, size_t n) {
 
 static char *g_dir;       /* scratch folder with the inputs */
 static char g_body[4096], g_rec[4096], g_rec72[4096], g_mtm[4096], g_dot[4096], g_map_tsv[4096],
-    g_map_xml[4096], g_manifest[4096], g_two_body[4096];
+    g_map_xml[4096], g_manifest[4096], g_two_body[4096], g_lower_body[4096], g_lower_rec[4096];
 
 static int fail_msg(const mocap_error *e, char *msg, size_t cap, int st) {
   snprintf(msg, cap, "%s", e->msg);
@@ -318,18 +319,51 @@ static struct {
   mocap_body *body;
   mocap_recording *rec;
   mocap_estimator *est;
+  mocap_body *lower; /* the whole lower body and its walk, for the detectors */
+  mocap_recording *lower_rec;
 } g_prep;
 
 static void prepare(void) {
   mocap_error e = {0, ""};
   uint64_t d = FNV0;
   ck_assert_msg(make_estimator(&g_prep.body, &g_prep.rec, &g_prep.est, &d, &e) == MOCAP_OK, "%s", e.msg);
+  ck_assert_msg(mocap_body_load(g_lower_body, &g_prep.lower, &e) == MOCAP_OK, "%s", e.msg);
+  ck_assert_msg(mocap_recording_load(g_lower_rec, g_prep.lower, &g_prep.lower_rec, &e) == MOCAP_OK, "%s", e.msg);
 }
 
 static void release(void) {
   mocap_estimator_destroy(&g_prep.est);
   mocap_recording_destroy(&g_prep.rec);
   mocap_body_destroy(&g_prep.body);
+  mocap_recording_destroy(&g_prep.lower_rec);
+  mocap_body_destroy(&g_prep.lower);
+}
+
+static uint64_t digest_intervals(uint64_t h, const mocap_intervals *iv) {
+  h = fnv(h, &iv->n, sizeof iv->n);
+  return iv->n ? fnv(h, iv->v, iv->n * sizeof *iv->v) : h;
+}
+
+/* The detectors (still phases, stance of the feet, faults) on the lower
+ * body's walk: a failed allocation must not read as a recording without
+ * rest or stance (which would silently leave priors out). */
+static int sc_detect(uint64_t *d, char *msg, size_t cap) {
+  mocap_error e = {0, ""};
+  mocap_detect_options o = mocap_detect_options_default();
+  mocap_detection *det = NULL;
+  int st = mocap_detect_run(g_prep.lower_rec, g_prep.lower, &o, &det, &e);
+  *d = FNV0;
+  if (!st) {
+    *d = digest_intervals(*d, &det->body_still);
+    for (size_t s = 0; s < det->n_sensors; ++s) {
+      *d = digest_intervals(*d, &det->still[s]);
+      *d = digest_intervals(*d, &det->stance[s]);
+      *d = fnv(*d, &det->ground_contact[s], 1);
+      *d = fnv(*d, &det->n_faults[s], sizeof det->n_faults[s]);
+    }
+  }
+  mocap_detect_destroy(&det);
+  return st ? fail_msg(&e, msg, cap, st) : 0;
 }
 
 static int solved_digest(int st, double cost, uint64_t *d, mocap_error *e) {
@@ -404,21 +438,6 @@ static int sc_batch(uint64_t *d, char *msg, size_t cap) {
 /* ------------------------------------------------------------ the sweep */
 
 /* The k-th allocation fails in a child: 0 when the contract holds. */
-/* Open defects in modules this test does not own, each named by the
- * function and file whose failed allocation breaks the contract. A failure
- * there is counted and reported with its line, not hidden: the summary says
- * how many k hit each one and at which lines; an entry is to be deleted
- * once the summaries stop naming it. Everything else that breaks
- * the contract fails the test. */
-static const struct {
-  const char *id, *function, *file, *what;
-} KNOWN[] = {
-    {"D1", "initialise", "estimator/estimator.c",
-     "initialise() does not check its allocations (a crash, or the root position silently left out); "
-     "the estimator rewrite fixes it"},
-};
-#define N_KNOWN (sizeof KNOWN / sizeof KNOWN[0])
-
 /* The frames of a stack of program counters as text ("function file:line"),
  * symbolised by the sanitizer runtime where it is linked in, else by
  * addr2line; up to the scenario runner. Returns the number of frames. */
@@ -451,43 +470,10 @@ static int symbolise(void *const *pc, int n, char frames[][512]) {
   return k;
 }
 
-/* The known defect a stack lies in, or -1; *at gets its frame. */
-static int known_defect(char frames[][512], int n, const char **at) {
-  for (int i = 0; i < n; ++i)
-    for (size_t d = 0; d < N_KNOWN; ++d) {
-      size_t fl = strlen(KNOWN[d].function);
-      if (!strncmp(frames[i], KNOWN[d].function, fl) && frames[i][fl] == ' ' && strstr(frames[i], KNOWN[d].file)) {
-        *at = frames[i];
-        return (int)d;
-      }
-    }
-  return -1;
-}
-
 typedef struct sweep_stats {
-  long bad;                /* broke the contract elsewhere */
-  long known[N_KNOWN];     /* broke it in a known defect */
-  char sites[N_KNOWN][512]; /* the lines of the known defect that were hit */
-  int shown;               /* stacks printed in full */
+  long bad;  /* broke the contract */
+  int shown; /* stacks printed in full */
 } sweep_stats;
-
-/* Notes a known defect's line ("file:line") once in the list of sites. */
-static void note_site(sweep_stats *st, int d, const char *frame) {
-  const char *colon = strrchr(frame, ':');
-  const char *slash = colon ? colon : frame;
-  while (slash > frame && slash[-1] != ':' && slash[-1] != '/') --slash;
-  char line[64];
-  snprintf(line, sizeof line, "%.*s", colon ? (int)(strcspn(colon + 1, ":")) : 0, colon ? colon + 1 : "");
-  if (!line[0]) return;
-  char key[80];
-  snprintf(key, sizeof key, " %s,", line);
-  char list[520];
-  snprintf(list, sizeof list, " %s,", st->sites[d]);
-  if (strstr(list, key)) return;
-  size_t n = strlen(st->sites[d]);
-  snprintf(st->sites[d] + n, sizeof st->sites[d] - n, "%s%s", n ? ", " : "", line);
-  (void)slash;
-}
 
 /* The k-th allocation fails in a child: 0 when the contract holds. The
  * child writes what went wrong to msg_fd and the failed allocation's stack
@@ -509,7 +495,7 @@ static void run_k(scenario_fn fn, long k, uint64_t want, int *stack_fd, int *msg
   ck_assert_int_ge(pid, 0);
   if (pid == 0) {
     /* What the child says (a sanitizer's report too) goes to the parent,
-     * which shows it unless it is a known defect. */
+     * which shows it. */
     dup2(msg_fd[1], STDERR_FILENO);
     g_stack_fd = stack_fd[1];
     g_count = 0;
@@ -553,13 +539,6 @@ static void run_k(scenario_fn fn, long k, uint64_t want, int *stack_fd, int *msg
     snprintf(msg + strlen(msg), sizeof msg - strlen(msg), "the child died (%s)", strsignal(WTERMSIG(status)));
   char frames[OOM_STACK][512];
   int n = symbolise(pc, got > 0 ? (int)(got / (ssize_t)sizeof *pc) : 0, frames);
-  const char *at = NULL;
-  int d = known_defect(frames, n, &at);
-  if (d >= 0) {
-    stats->known[d]++;
-    note_site(stats, d, at);
-    return;
-  }
   stats->bad++;
   fprintf(stderr, "  k=%ld: %s\n", k, msg);
   if (++stats->shown <= OOM_STACKS_SHOWN) {
@@ -633,10 +612,6 @@ static void sweep_from(const char *name, scenario_fn fn, int prepared) {
   close(mfd[1]);
   if (prepared) release();
   printf("oom: %-10s %5ld allocations, k = 1..%ld tried, %ld broke the contract", name, n, n, stats.bad);
-  for (size_t d = 0; d < N_KNOWN; ++d)
-    if (stats.known[d])
-      printf("; %ld hit the open defect %s (%s, lines %s: %s)", stats.known[d], KNOWN[d].id, KNOWN[d].file,
-             stats.sites[d], KNOWN[d].what);
   printf("\n");
   fflush(stdout);
   ck_assert_msg(stats.bad == 0, "%s: %ld of %ld injected allocation failures broke the contract (above)", name,
@@ -674,30 +649,45 @@ static void write_inputs(void) {
   ck_assert_msg(mocap_body_load(g_body, &b, &e) == MOCAP_OK, "%s", e.msg);
 
   /* 3 s at 60 Hz (the simulator starts with 2.5 s standing), with
-   * magnetometer and device increments. */
+   * magnetometer and device increments: the walk of the whole lower body
+   * (the simulator's planted-foot model needs both legs), of which the
+   * recording keeps the three sensors of this body (same mountings). */
+  mocap_body *lower = NULL;
+  char lower_path[4096];
+  snprintf(lower_path, sizeof lower_path, "%s/models/lower_body.json", MOCAP_SOURCE_DIR);
+  ck_assert_msg(mocap_body_load(lower_path, &lower, &e) == MOCAP_OK, "%s", e.msg);
   mocap_sim_options so = mocap_sim_options_default();
   so.duration_s = 3.0;
   so.imu_rate_hz = 60;
   so.seed = 3;
   mocap_sim_result *res = NULL;
-  ck_assert_msg(mocap_sim_run(b, &so, &res, &e) == MOCAP_OK, "%s", e.msg);
-  mocap_recording *r = res->rec;
-  ck_assert_int_eq(mocap_recording_add_deltas(r), MOCAP_OK);
-  if (!r->mag) {
-    mocap_recording *m = NULL;
-    ck_assert_int_eq(mocap_recording_create(r->n_sensors, r->n_samples, r->rate_hz,
-                                            (const char *const *)r->sensor_names, 1, &m),
-                     MOCAP_OK);
-    size_t n = 3 * r->n_sensors * r->n_samples;
-    memcpy(m->acc, r->acc, n * sizeof(double));
-    memcpy(m->gyr, r->gyr, n * sizeof(double));
-    for (size_t i = 0; i < n; i += 3) m->mag[i] = 1.0;
-    ck_assert_int_eq(mocap_recording_add_deltas(m), MOCAP_OK);
-    r = m;
+  ck_assert_msg(mocap_sim_run(lower, &so, &res, &e) == MOCAP_OK, "%s", e.msg);
+  const mocap_recording *all = res->rec;
+  const char *names3[3];
+  size_t from[3];
+  for (size_t s = 0; s < 3; ++s) {
+    names3[s] = b->sensors[s].name;
+    from[s] = all->n_sensors;
+    for (size_t a = 0; a < all->n_sensors; ++a)
+      if (!strcmp(all->sensor_names[a], names3[s])) from[s] = a;
+    ck_assert_msg(from[s] < all->n_sensors, "lower_body has no sensor '%s'", names3[s]);
   }
+  mocap_recording *r = NULL;
+  ck_assert_int_eq(mocap_recording_create(3, all->n_samples, all->rate_hz, names3, 1, &r), MOCAP_OK);
+  for (size_t k = 0; k < all->n_samples; ++k)
+    for (size_t s = 0; s < 3; ++s) {
+      static const double north[3] = {1.0, 0.0, 0.0}; /* a field when the simulation has none */
+      memcpy(MOCAP_REC_ACC(r, s, k), MOCAP_REC_ACC(all, from[s], k), 3 * sizeof(double));
+      memcpy(MOCAP_REC_GYR(r, s, k), MOCAP_REC_GYR(all, from[s], k), 3 * sizeof(double));
+      memcpy(MOCAP_REC_MAG(r, s, k), all->mag ? MOCAP_REC_MAG(all, from[s], k) : north, 3 * sizeof(double));
+    }
+  ck_assert_int_eq(mocap_recording_add_deltas(r), MOCAP_OK);
+  snprintf(g_lower_body, sizeof g_lower_body, "%s", lower_path);
+  ck_assert_msg(mocap_recording_write(all, g_dir, "sub-3_task-walk_tracksys-imu", &e) == MOCAP_OK, "%s", e.msg);
+  snprintf(g_lower_rec, sizeof g_lower_rec, "%s/sub-3_task-walk_tracksys-imu_motion.tsv", g_dir);
   ck_assert_msg(mocap_recording_write(r, g_dir, "sub-1_task-walk_tracksys-imu", &e) == MOCAP_OK, "%s", e.msg);
   snprintf(g_rec, sizeof g_rec, "%s/sub-1_task-walk_tracksys-imu_motion.tsv", g_dir);
-  if (r != res->rec) mocap_recording_destroy(&r);
+  mocap_recording_destroy(&r);
 
   /* 12 sensors of 6 channels: 72 channels (D2). */
   {
@@ -710,6 +700,7 @@ static void write_inputs(void) {
     mocap_recording_destroy(&w);
   }
   mocap_sim_destroy(&res);
+  mocap_body_destroy(&lower);
   mocap_body_destroy(&b);
 
   /* Import: an MT Manager file (Mag, Quat, dq/dv) and a DOT file. */
@@ -784,6 +775,22 @@ START_TEST(oom_ceres) { sweep_from("ceres", sc_ceres, 1); }
 END_TEST
 START_TEST(oom_batch) { sweep("batch", sc_batch); }
 END_TEST
+START_TEST(oom_detect) {
+  /* The walk must give the feet stance phases, else the stance detector's
+   * allocations are not among those failed. */
+  prepare();
+  mocap_error e = {0, ""};
+  mocap_detect_options o = mocap_detect_options_default();
+  mocap_detection *det = NULL;
+  ck_assert_msg(mocap_detect_run(g_prep.lower_rec, g_prep.lower, &o, &det, &e) == MOCAP_OK, "%s", e.msg);
+  size_t stance = 0;
+  for (size_t s = 0; s < det->n_sensors; ++s) stance += det->stance[s].n;
+  mocap_detect_destroy(&det);
+  release();
+  ck_assert_msg(stance > 0, "the lower body's walk has no stance phase");
+  sweep_from("detect", sc_detect, 1);
+}
+END_TEST
 
 /* The allocator itself: all four or none, and the library's calls go
  * through it. */
@@ -824,7 +831,8 @@ int main(int argc, char **argv) {
     const TTest *test;
   } cases[] = {{"allocator", allocator_contract}, {"body", oom_body}, {"recording", oom_recording},
                {"d2", oom_d2},                    {"import", oom_import}, {"d1", oom_d1},
-               {"gn", oom_gn},                    {"ceres", oom_ceres}, {"batch", oom_batch}};
+               {"gn", oom_gn},                    {"ceres", oom_ceres}, {"batch", oom_batch},
+               {"detect", oom_detect}};
   for (size_t i = 0; i < sizeof cases / sizeof cases[0]; ++i) {
     TCase *tc = tcase_create(cases[i].name);
     tcase_add_checked_fixture(tc, setup, teardown);
