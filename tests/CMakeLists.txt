@@ -1,5 +1,6 @@
 # One Check suite per module (tests/test_<module>.c), each registered in CTest.
-# Tests that need ../shared/data skip with a message when it is absent.
+# Tests that need ../shared/data report themselves skipped when it is absent
+# (tu_skip, exit 77 = SKIP_RETURN_CODE), never passed.
 set(MOCAP_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The shared folder with real data")
 
 add_library(mocap_testutil STATIC test_util.c)
@@ -18,7 +19,7 @@ target_include_directories(mocap_testprob PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mocap_testprob PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
 target_compile_options(mocap_testprob PRIVATE ${MOCAP_WARNINGS})
 
-set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator detect custom_term ceres import evaluate calib batch allan plot deltas filter)
+set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator detect custom_term ceres import evaluate calib batch allan plot deltas filter outputs hardening)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -27,8 +28,17 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
     target_include_directories(test_${m} PRIVATE ${PROJECT_SOURCE_DIR}/libmocap/src)
     target_compile_options(test_${m} PRIVATE ${MOCAP_WARNINGS})
     add_test(NAME ${m} COMMAND test_${m})
-    set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240")
+    set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240" SKIP_RETURN_CODE 77)
   endif()
+endforeach()
+# The test cases that need ../shared/data (tagged "shared") run as tests of
+# their own, which CTest reports as skipped (not passed) when the data are
+# absent; the rest of each suite runs without them.
+foreach(m calib evaluate import recording)
+  set_property(TEST ${m} APPEND PROPERTY ENVIRONMENT "CK_EXCLUDE_TAGS=shared")
+  add_test(NAME ${m}_shared COMMAND test_${m})
+  set_tests_properties(${m}_shared PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                       ENVIRONMENT "CK_DEFAULT_TIMEOUT=240;CK_INCLUDE_TAGS=shared")
 endforeach()
 foreach(t test_problem test_kkt test_riccati test_gn)
   if(TARGET ${t})
@@ -36,7 +46,7 @@ foreach(t test_problem test_kkt test_riccati test_gn)
   endif()
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas)
+foreach(t test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()
@@ -53,6 +63,13 @@ set_tests_properties(real_s02 PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
 # lines, no function over 150.
 add_test(NAME gn_sizes COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_sizes.sh ${PROJECT_SOURCE_DIR}/libmocap/src/solvers/gn)
 
+# Every allocation of the library through its allocator (docs/hardening.md):
+# the calls scripts/alloc_sweep.py would rename, and its own self-test.
+find_program(MOCAP_PYTHON3 python3)
+if(MOCAP_PYTHON3)
+  add_test(NAME alloc_sweep COMMAND sh -c "'${MOCAP_PYTHON3}' '${PROJECT_SOURCE_DIR}/scripts/alloc_sweep.py' --check && '${MOCAP_PYTHON3}' '${PROJECT_SOURCE_DIR}/scripts/alloc_sweep.py' --self-test")
+endif()
+
 # The install test: install into a scratch prefix and build a consumer against
 # it (not in a sanitizer build, whose static library needs the sanitizer runtime).
 if(NOT MOCAP_SANITIZE)
@@ -64,6 +81,20 @@ endif()
 # The cluster recipe of docs/batch.md: 3 shards through GNU parallel, merged.
 add_test(NAME batch_shards COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/batch_shards.sh $<TARGET_FILE:mocap_app>)
 set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+
+# Every allocation failed in turn (docs/hardening.md). It runs the solve job
+# of the apps too (one batch row), so it compiles their shared sources.
+add_executable(test_oom test_oom.c ${PROJECT_SOURCE_DIR}/apps/app.c ${PROJECT_SOURCE_DIR}/apps/solve_job.c
+               ${PROJECT_SOURCE_DIR}/apps/solve_report.c ${PROJECT_SOURCE_DIR}/apps/batch_input.c)
+target_include_directories(test_oom PRIVATE ${PROJECT_SOURCE_DIR}/apps)
+target_link_libraries(test_oom PRIVATE mocap_testutil)
+target_compile_options(test_oom PRIVATE ${MOCAP_WARNINGS})
+# Registered in the sanitizer build (LeakSanitizer checks each injected
+# failure there); in a normal build run build/tests/test_oom by hand.
+if(MOCAP_SANITIZE)
+  add_test(NAME oom COMMAND test_oom)
+  set_tests_properties(oom PROPERTIES TIMEOUT 1200 ENVIRONMENT "CK_DEFAULT_TIMEOUT=900;OMP_NUM_THREADS=1")
+endif()
 
 # The single-sensor target on the real BROAD trials (issue 11, item 5; the
 # benchmark bench/bench_broad.c built as a test, since benches are not built

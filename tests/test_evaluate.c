@@ -801,7 +801,7 @@ END_TEST
 START_TEST(test_real_mvn_vs_vicon) {
   const char *sh = tu_shared_dir();
   if (!sh) {
-    printf("skipped: no shared data folder (../shared/data), real MVN vs Vicon not scored\n");
+    tu_skip("no shared data folder (../shared/data), real MVN vs Vicon not scored");
     return;
   }
   char bvh_path[4200], ref_path[4200];
@@ -809,7 +809,7 @@ START_TEST(test_real_mvn_vs_vicon) {
   snprintf(ref_path, sizeof ref_path,
            "%s/data/neura-sparse-s02-walk1/reference/sub-S02_task-walk_run-1_tracksys-omc_motion.tsv", sh);
   if (!tu_exists(bvh_path) || !tu_exists(ref_path)) {
-    printf("skipped: %s or the reference is absent\n", bvh_path);
+    tu_skip("%s or the reference is absent", bvh_path);
     return;
   }
   mocap_error err;
@@ -1121,6 +1121,16 @@ START_TEST(test_app_inclination) {
   app_expect(2, "--sensor and --mask need --inclination",
              "evaluate --body lower_body --estimate %s --reference %s --out %s --sensor pelvis_imu", sen, sen, out);
   app_expect(2, "--reference is required", "evaluate --inclination --estimate %s --out %s", sen, out);
+  /* All or nothing (docs/hardening.md): the failed runs left the last
+   * result as it was and no temporary folder; an --out that cannot be made
+   * fails before the work. */
+  read_inclination(p, &rmse, &lag, &n, &n_masked);
+  ck_assert_uint_eq(n_masked, 0);
+  snprintf(cmd, sizeof cmd, "ls -a %s %s | grep -q 'tmp-'", dir, out);
+  ck_assert_int_ne(tu_run(cmd, NULL), 0);
+  app_expect(1, "not a directory",
+             "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s/inclination.tsv/x",
+             sen, dir, out);
   free(sen);
 }
 END_TEST
@@ -1154,6 +1164,7 @@ int main(void) {
   tcase_add_test(ti, test_inclination_tracks);
   suite_add_tcase(s, ti);
   TCase *tr = tcase_create("real");
+  tcase_set_tags(tr, TU_SHARED_TAG);
   tcase_add_test(tr, test_real_mvn_vs_vicon);
   suite_add_tcase(s, tr);
   return tu_run_suite(s);

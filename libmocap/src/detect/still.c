@@ -9,25 +9,26 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "detect/detect_internal.h"
 #include "mocap/vec3.h"
 
-void mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_detect_options *o,
-                              unsigned char *mask) {
+int mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_detect_options *o,
+                             unsigned char *mask) {
   const size_t n = rec->n_samples;
   const size_t w = mocap__detect_samples(o->still_window_s, rec->rate_hz, 2);
   memset(mask, 0, n);
-  if (n < w) return;
+  if (n < w) return MOCAP_OK;
   /* bad[k]: samples before k whose gyroscope norm is above the limit (prefix
    * count), so a window's gyroscope test is one subtraction. */
-  size_t *bad = malloc((n + 1) * sizeof *bad);
-  double *sum = malloc((n + 1) * 3 * sizeof *sum);
+  size_t *bad = mocap__malloc((n + 1) * sizeof *bad);
+  double *sum = mocap__malloc((n + 1) * 3 * sizeof *sum);
   if (!bad || !sum) {
-    /* Without memory nothing is detected still: the priors that need a
-     * still phase are then left out, which is the safe side. */
-    free(bad);
-    free(sum);
-    return;
+    /* Out of memory is the caller's error, not a recording without rest
+     * (which would silently change the model: docs/hardening.md). */
+    mocap__free(bad);
+    mocap__free(sum);
+    return MOCAP_E_NOMEM;
   }
   bad[0] = 0;
   sum[0] = sum[1] = sum[2] = 0.0;
@@ -63,6 +64,7 @@ void mocap__detect_still_mask(const mocap_recording *rec, size_t s, const mocap_
     if (from < i + w) memset(mask + from, 1, i + w - from);
     marked = i + w;
   }
-  free(bad);
-  free(sum);
+  mocap__free(bad);
+  mocap__free(sum);
+  return MOCAP_OK;
 }

@@ -12,15 +12,16 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/util.h"
 #include "estimator/estimator_internal.h"
 #include "mocap/filter.h"
 #include "mocap/quat.h"
 
 int mocap__est_filter_start(mocap_estimator *e, const mocap_recording *rec, size_t s) {
   const size_t n = rec->n_samples;
-  double *quat = malloc(n * 4 * sizeof *quat), *bias = malloc(n * 3 * sizeof *bias);
+  double *quat = mocap__malloc(n * 4 * sizeof *quat), *bias = mocap__malloc(n * 3 * sizeof *bias);
   if (!quat || !bias) {
-    free(quat), free(bias);
+    mocap__free(quat), mocap__free(bias);
     return MOCAP_E_NOMEM;
   }
   mocap_filter_options fo = mocap_filter_options_default(rec->rate_hz);
@@ -28,7 +29,7 @@ int mocap__est_filter_start(mocap_estimator *e, const mocap_recording *rec, size
   /* A recording the filter refuses (a zero specific force somewhere) keeps
    * the first-sample start: the filter is a convenience, not a requirement. */
   if (mocap_filter_smooth(&fo, n, MOCAP_REC_GYR(rec, s, 0), MOCAP_REC_ACC(rec, s, 0), quat, bias, NULL, &ferr)) {
-    free(quat), free(bias);
+    mocap__free(quat), mocap__free(bias);
     return MOCAP_OK;
   }
   double b[3] = {0, 0, 0};
@@ -36,7 +37,7 @@ int mocap__est_filter_start(mocap_estimator *e, const mocap_recording *rec, size
     for (int a = 0; a < 3; ++a) b[a] += bias[3 * k + a] / (double)n;
   memcpy(e->bias0 + 3 * s, b, sizeof b);
   for (size_t k = 0; k < n; ++k) mocap_quat_normalize(quat + 4 * k);
-  free(bias);
+  mocap__free(bias);
   e->filter_q[s] = quat; /* at the recording's rate: the steps are not numbered yet */
   e->usage.filter_init_sensors++;
   return MOCAP_OK;
