@@ -33,6 +33,7 @@ set(MOCAP_SOURCES
   src/solvers/gn/riccati/local_tree.c
   src/solvers/gn/riccati/local_kkt.c
   src/solvers/gn/riccati/recursion.c
+  src/solvers/gn/riccati/partition.c
   src/solvers/ceres/bridge.cc
   src/solvers/ceres/constrained.c
   src/estimator/noise.c
@@ -71,6 +72,12 @@ target_include_directories(mocap
           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${MOCAP_SUITESPARSE_INCLUDE})
 target_link_libraries(mocap PRIVATE Ceres::ceres cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${LAPACK_LIBRARIES} ${BLAS_LIBRARIES} ${MOCAP_LIBM})
+# The Riccati back end's two parts run in OpenMP threads (partition.c), so
+# that an OpenMP BLAS stays single-threaded inside them.
+find_package(OpenMP COMPONENTS C)
+if(OpenMP_C_FOUND)
+  target_link_libraries(mocap PRIVATE OpenMP::OpenMP_C)
+endif()
 
 install(TARGETS mocap EXPORT mocapTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}

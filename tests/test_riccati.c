@@ -37,6 +37,17 @@ static mocap__backend *ric_default(const mocap_problem *p, const mocap__layout *
   return ric_new(p, L, MOCAP_GN_RICCATI_FACTOR_BUDGET, MOCAP__RICCATI_LOCAL_AUTO);
 }
 
+/* The Riccati back end in two parts (the horizon from both ends at once,
+ * partition.c), with a factor budget. */
+static mocap__backend *ric_parts(const mocap_problem *p, const mocap__layout *L, size_t budget) {
+  mocap__backend_config c = mocap__backend_config_default();
+  c.factor_budget = budget;
+  c.threads = 2;
+  mocap__backend *b = NULL;
+  ck_assert_int_eq(mocap__backend_create(MOCAP_GN_RICCATI, p, L, &c, &b, NULL), MOCAP_OK);
+  return b;
+}
+
 static mocap__backend *chol_new(const mocap_problem *p, const mocap__layout *L) {
   mocap__backend *b = NULL;
   ck_assert_int_eq(mocap__backend_create(MOCAP_GN_CHOLMOD, p, L, NULL, &b, NULL), MOCAP_OK);
@@ -579,12 +590,101 @@ START_TEST(test_riccati_tree_fallback_and_border) {
 }
 END_TEST
 
+/* ---- the horizon in two parts (partition.c) ---- */
+
+/* Largest |a - b| over n entries and largest |a|. */
+static void max_diff(const double *a, const double *b, size_t n, double *amax, double *dmax) {
+  *amax = 0.0, *dmax = 0.0;
+  for (size_t i = 0; i < n; ++i) *amax = fmax(*amax, fabs(a[i])), *dmax = fmax(*dmax, fabs(a[i] - b[i]));
+}
+
+/* Two parts factorised from both ends at once and joined at the middle stage
+ * give the sequential recursion's step and multipliers to 1e-9 relative (an
+ * exact factorisation in another order: they differ by round-off), its
+ * cost, violation and primal-dual residual, and CHOLMOD's step; chunked (the
+ * parts re-factorising their chunks in the step pass) they give the
+ * unchunked parts' step to 1e-12; with the constraint curvature too. On the
+ * full body (17 sensors, the KKT tree) and the lower body, three
+ * Gauss-Newton steps each. */
+static void parts_match(const char *model, double duration, double rate, unsigned seed) {
+  mocap_estimator *e = body_estimator(model, duration, rate, seed);
+  mocap_problem *p = mocap_estimator_problem(e);
+  mocap__layout L;
+  ck_assert_int_eq(mocap__layout_init(&L, p), MOCAP_OK);
+  mocap__backend *seq = ric_default(p, &L), *two = ric_parts(p, &L, MOCAP_GN_RICCATI_FACTOR_BUDGET);
+  mocap__backend *twoc = ric_parts(p, &L, 400000), *chol = chol_new(p, &L);
+  const size_t nv = L.n_var, nc = L.n_con;
+  double *dx0 = calloc(nv, sizeof *dx0), *nu0 = calloc(nc + 1, sizeof *nu0);
+  double *dx1 = calloc(nv, sizeof *dx1), *nu1 = calloc(nc + 1, sizeof *nu1);
+  double *dx2 = calloc(nv, sizeof *dx2), *nu2 = calloc(nc + 1, sizeof *nu2);
+  double *dxc = calloc(nv, sizeof *dxc), *nuc = calloc(nc + 1, sizeof *nuc);
+  mocap__backend_stats st2;
+  mocap__backend_stats_of(two, &st2);
+  printf("%s: two parts in %d thread(s) (BLAS thread-safe: %d); chunked: %d stages per chunk of part 0\n", model,
+         st2.threads, mocap__riccati_blas_thread_safe(), chunk_of(twoc));
+  ck_assert_int_lt(chunk_of(twoc), (int)mocap_estimator_num_steps(e) / 2);
+  for (int it = 0; it < 3; ++it) {
+    const double reg = 1e-9;
+    double c0, v0, c1, v1, c2, v2, cc, vc, pd0, pd1;
+    if (it == 2) { /* the constraint curvature at the last step's multipliers */
+      mocap__backend_set_multipliers(seq, nu0);
+      mocap__backend_set_multipliers(two, nu0);
+      mocap__backend_set_multipliers(twoc, nu0);
+      mocap__backend_set_multipliers(chol, nu0);
+    }
+    ck_assert_int_eq(mocap__backend_factor(seq, reg, NULL, &c0, &v0), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_factor(two, reg, NULL, &c1, &v1), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_factor(twoc, reg, NULL, &c2, &v2), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_pd_norm(seq, nu0, &pd0), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_pd_norm(two, nu0, &pd1), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_step(seq, dx0, nu0), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_step(two, dx1, nu1), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_step(twoc, dx2, nu2), MOCAP_OK);
+    ck_assert_int_eq(mocap__backend_solve(chol, reg, dxc, nuc, &cc, &vc), MOCAP_OK);
+    double mx, md, mn, mdn, md2, mdn2, mdc, mdnc, t;
+    max_diff(dx0, dx1, nv, &mx, &md);
+    max_diff(nu0, nu1, nc, &mn, &mdn);
+    max_diff(dx1, dx2, nv, &t, &md2);
+    max_diff(nu1, nu2, nc, &t, &mdn2);
+    max_diff(dx0, dxc, nv, &t, &mdc);
+    max_diff(nu0, nuc, nc, &t, &mdnc);
+    printf("  step %d: |dx| %.3e, two parts diff %.3e (chunked %.3e), |nu| %.3e diff %.3e (chunked %.3e); cholmod diff "
+           "%.3e, %.3e; cost %.17g / %.17g\n",
+           it, mx, md, md2, mn, mdn, mdn2, mdc, mdnc, c0, c1);
+    ck_assert_double_gt(mx, 0.0);
+    ck_assert_double_le(md, 1e-9 * fmax(1.0, mx));
+    ck_assert_double_le(mdn, 1e-9 * fmax(1.0, mn));
+    ck_assert_double_le(md2, 1e-12 * fmax(1.0, mx));
+    ck_assert_double_le(mdn2, 1e-12 * fmax(1.0, mn));
+    ck_assert_double_le(mdc, 1e-6 * fmax(1.0, mx));
+    ck_assert_double_eq_tol(c1, c0, 1e-12 * fmax(1.0, c0));
+    ck_assert_double_eq_tol(c2, c0, 1e-12 * fmax(1.0, c0));
+    ck_assert_double_eq_tol(v1, v0, 1e-15);
+    ck_assert_double_eq_tol(pd1, pd0, 1e-12 * fmax(1.0, pd0));
+    apply_step(p, &L, dx0);
+  }
+  free(dx0), free(nu0), free(dx1), free(nu1), free(dx2), free(nu2), free(dxc), free(nuc);
+  mocap__backend_destroy(&seq);
+  mocap__backend_destroy(&two);
+  mocap__backend_destroy(&twoc);
+  mocap__backend_destroy(&chol);
+  mocap__layout_free(&L);
+  mocap_estimator_destroy(&e);
+}
+
+START_TEST(test_riccati_parts_match) {
+  parts_match("models/full_body.json", 3.0, 30.0, 3);
+  parts_match("models/lower_body.json", 3.0, 20.0, 4);
+}
+END_TEST
+
 
 int main(void) {
   Suite *s = suite_create("riccati");
   TCase *tr = tcase_create("riccati");
   tcase_set_timeout(tr, 60);
   tcase_add_test(tr, test_riccati_chunks_match);
+  tcase_add_test(tr, test_riccati_parts_match);
   tcase_add_test(tr, test_riccati_stage_damping);
   tcase_add_test(tr, test_riccati_chunks_curvature);
   tcase_add_test(tr, test_riccati_unsensed_segments);

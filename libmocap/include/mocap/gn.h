@@ -57,6 +57,7 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
 #define MOCAP_GN_DEFAULT_MAX_BACKTRACKS 30
+#define MOCAP_GN_DEFAULT_THREADS 0            /* threads of the factorisation: 0 = the cores available */
 
 /* One line of the per-iteration log. */
 typedef struct mocap_gn_iteration {
@@ -132,6 +133,12 @@ typedef struct mocap_gn_options {
   /* Bytes of factors the Riccati back end keeps before it works in chunks
    * (MOCAP_GN_RICCATI_FACTOR_BUDGET). */
   size_t factor_budget;
+  /* Threads of the Riccati back end's factorisation (docs/solver.md,
+   * "Threads"): 2 or more factorise the two halves of the horizon at once
+   * (the step is the same to round-off), 1 the one sequential recursion, 0
+   * (MOCAP_GN_DEFAULT_THREADS) the cores available. The parts run one after
+   * the other where the BLAS is not thread-safe (Debian's serial OpenBLAS). */
+  int threads;
 } mocap_gn_options;
 
 MOCAP_API mocap_gn_options mocap_gn_options_default(void);
@@ -157,6 +164,7 @@ typedef struct mocap_gn_summary {
   size_t n_variables, n_residuals, n_constraints;
   size_t workspace_bytes;       /* allocated once by the solver */
   const char *message;          /* why it stopped, static text */
+  int threads;                  /* threads the factorisations ran in (after the fields above) */
 } mocap_gn_summary;
 
 /* Solves the problem in place (the parameter blocks' memory is updated).

@@ -6,7 +6,7 @@
 
 mocap__backend_config mocap__backend_config_default(void) {
   return (mocap__backend_config){MOCAP_GN_RICCATI_FACTOR_BUDGET, MOCAP__RICCATI_LOCAL_AUTO, mocap__policy_stage_pivot,
-                                 NULL, NULL};
+                                 NULL, NULL, 1};
 }
 
 int mocap__backend_create(mocap_gn_linear_solver kind, const mocap_problem *p, const mocap__layout *L,

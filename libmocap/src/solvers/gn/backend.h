@@ -93,10 +93,14 @@ typedef struct mocap__backend_config {
   /* The curvature gate (policy.h) the back end asks for each constraint
    * term's curvature; NULL: the back end keeps one with the default ratio. */
   mocap__curv_gate *gate;
+  /* Riccati: the parts of the horizon factorised at once, in as many
+   * threads (partition.c): 1 the one forward recursion, 2 or more its two
+   * halves from both ends at once, 0 the cores available. */
+  int threads;
 } mocap__backend_config;
 
 /* The defaults: MOCAP_GN_RICCATI_FACTOR_BUDGET, AUTO, the policy's stage
- * pivot rule with mocap_gn_options_default()'s values, no gate. */
+ * pivot rule with mocap_gn_options_default()'s values, no gate, 1 thread. */
 mocap__backend_config mocap__backend_config_default(void);
 
 typedef struct mocap__backend_stats {
@@ -104,6 +108,7 @@ typedef struct mocap__backend_stats {
   size_t bytes;                /* workspace allocated at create (0 for CHOLMOD, which allocates its own) */
   size_t curvature_terms;      /* constraint terms whose curvature the last factorisation added */
   int stages_damped;           /* stages of the last factorisation damped on their own (stage_pivot) */
+  int threads;                 /* threads the factorisation runs in (Riccati; 1 otherwise) */
   double max_stage_damping;    /* ... and the largest of those dampings */
   mocap__pivot_failure failure; /* of the last factorisation, when it returned MOCAP_SINGULAR */
 } mocap__backend_stats;

@@ -39,6 +39,7 @@ mocap_gn_options mocap_gn_options_default(void) {
   o.curvature_settled = MOCAP_GN_CURVATURE_SETTLED;
   o.curvature_weak = MOCAP_GN_DEFAULT_CURVATURE_WEAK;
   o.factor_budget = MOCAP_GN_RICCATI_FACTOR_BUDGET;
+  o.threads = MOCAP_GN_DEFAULT_THREADS;
   o.linear_solver = MOCAP_GN_AUTO;
   return o;
 }
@@ -73,6 +74,7 @@ int mocap_gn_options_validate(const mocap_gn_options *o, mocap_error *err) {
     return GN_BAD("curvature_weak must be >= 0 (got %g)", o->curvature_weak);
   if (o->linear_solver < MOCAP_GN_AUTO || o->linear_solver > MOCAP_GN_CHOLMOD)
     return GN_BAD("unknown linear solver %d", (int)o->linear_solver);
+  if (o->threads < 0) return GN_BAD("threads must be >= 0 (got %d)", o->threads);
   return MOCAP_OK;
 }
 
@@ -135,6 +137,7 @@ static int gn_setup(gn_t *g, mocap_error *err) {
   if (st) return mocap_error_set(err, st, NULL, 0, "gn: out of memory");
   mocap__backend_config cfg = mocap__backend_config_default();
   cfg.factor_budget = g->opt.factor_budget;
+  cfg.threads = g->opt.threads;
   cfg.stage_pivot_user = &g->opt;
   cfg.gate = g->pol.gate;
   if ((st = mocap__backend_create(g->opt.linear_solver, p, &g->L, &cfg, &g->be, err))) return st;
@@ -149,6 +152,7 @@ static int gn_setup(gn_t *g, mocap_error *err) {
   mocap__backend_stats bs;
   mocap__backend_stats_of(g->be, &bs);
   g->sum->workspace_bytes = mocap__gn_ws_bytes(&g->w) + (g->L.n_var + 3 * g->L.n_con) * sizeof(double) + bs.bytes;
+  g->sum->threads = bs.threads > 1 ? bs.threads : 1;
   return MOCAP_OK;
 }
 

@@ -20,7 +20,6 @@ typedef struct {
 struct mocap__curv_gate {
   size_t n;
   double weak;
-  size_t added;
   gate_term *t;
 };
 
@@ -48,7 +47,6 @@ void mocap__curv_gate_destroy(mocap__curv_gate **g) {
 }
 
 void mocap__curv_gate_begin(mocap__curv_gate *g) {
-  g->added = 0;
   for (size_t c = 0; c < g->n; ++c) g->t[c].used = 0;
 }
 
@@ -68,10 +66,7 @@ int mocap__curv_gate_eval(mocap__curv_gate *g, const mocap_problem *p, size_t c,
     s->next = ratio >= g->weak ? GATE_ADDED : GATE_WEAK;
     if (s->next == GATE_WEAK) return 0; /* a weak term is never added, not even this once */
   }
-  if (n > 0) {
-    s->used = 1;
-    g->added++;
-  }
+  if (n > 0) s->used = 1; /* only this term's state: the back end's threads evaluate other terms */
   return n;
 }
 
@@ -82,7 +77,11 @@ int mocap__curv_gate_repeat(const mocap__curv_gate *g, const mocap_problem *p, s
   return mocap__term_curvature(p, &p->con[c], nu, K, &linear);
 }
 
-size_t mocap__curv_gate_added(const mocap__curv_gate *g) { return g->added; }
+size_t mocap__curv_gate_added(const mocap__curv_gate *g) {
+  size_t n = 0;
+  for (size_t c = 0; c < g->n; ++c) n += g->t[c].used;
+  return n;
+}
 
 /* ---- the damping ---- */
 

@@ -18,5 +18,8 @@ int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k);
 /* Stages whose local block is eliminated along its tree; *kkt (if not NULL)
  * gets those of them that eliminate the constraints node by node too. */
 int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k, int *kkt);
+/* Whether the process's BLAS may be called from several threads at once
+ * (riccati/partition.c). */
+int mocap__riccati_blas_thread_safe(void);
 
 #endif

@@ -11,6 +11,8 @@
  *   recursion.c    the Riccati recursion over the stages: factor_stage (the
  *                  Schur complement onto x_t, D_t), the sweep, the
  *                  checkpoints and chunks, the step pass; the backend.h ops
+ *   partition.c    the horizon in two parts eliminated from both ends at
+ *                  once (each in a thread), their join at the middle stage
  *
  * Per stage t the variables split into the coupled state x_t (blocks in
  * terms that span stages t and t+1), the local variables l_t (all other
@@ -54,13 +56,17 @@ typedef struct ric_slot {
 
 typedef struct ric_stage {
   int nx, nl, nc, nxn, nlx, has_lb; /* sizes of x_t, l_t, the constraints, x_{t+1}, the compressed H_lx; H_lb != 0 */
+  int nxp;                    /* size of x_{t-1} (0 for the first stage) */
   size_t goff, coff;          /* offsets of the stage's g_l (glo, lsol) and multipliers (nusol) */
   int *lxmap;                 /* nlx: compressed column -> x coordinate */
   /* C_t's column c (x_{t+1} coordinate c) is nonzero only in rows
    * [clo[c], chi[c]) of x_t; clo is non-decreasing (create). */
   int *clo, *chi;
+  /* The same for C_{t-1}^T (rows x_t, columns x_{t-1}: what the recursion
+   * running backwards in time couples stage t to), blo non-decreasing. */
+  int *blo, *bhi;
   int *wlo;                   /* nlx: first row of l_t each compressed H_lx column can meet, non-decreasing */
-  size_t ccnt;                /* entries of C_t in those ranges */
+  size_t ccnt;                /* entries of C_t (or of C_{t-1}^T, the larger) in those ranges */
   double rho;                 /* augmented-Lagrangian weight of the last factorisation */
   /* The local elimination and, for the tree variants (tree.c), nn nodes:
    * tn holds off[nn+1] (first local coordinate of each node, in postorder),
@@ -72,7 +78,8 @@ typedef struct ric_stage {
   size_t tno;
   const int *tn;
   size_t sLl, sW, sV, sM;     /* doubles of L_ll, W, V and L_M in the store (compact for a tree stage) */
-  /* working buffer; Hxb (nx x nb) and C (nx x nxn) are adjacent: [F | C] */
+  /* working buffer; Hxb (nx x nb) and C (nx x max(nxn, nxp)) are adjacent:
+   * [F | C], C holding C_t (forward) or C_{t-1}^T (backward) */
   double *Hxx, *C, *Hxb, *Hll, *Hlx, *Hlb, *A, *V, *M;
   /* right-hand-side pool */
   double *gx, *gl, *c;
@@ -127,8 +134,21 @@ struct mocap__kkt_riccati {
    * checkpoints ckpt of ck_len doubles at their starts). */
   int chunk, chunked, recompute; /* recompute: re-factorising a chunk in the step pass */
   size_t store_len, ck_len;
+  size_t len_lx, len_c, len_schur, len_vec, len_scratch; /* doubles of the scratch buffers */
   double *ckpt, *store;
   int *cpat_pool, *wpat_pool;  /* the C_t and H_lx patterns (clo, chi, wlo) */
+  int *bpat_pool;              /* the C_{t-1}^T patterns (blo, bhi) */
+  /* The recursion this struct runs (partition.c): over the stages
+   * [pt0, pt1), forward in time (dir +1, stage t after t-1) or backward
+   * (dir -1, stage t after t+1). With one part it is the whole horizon,
+   * forward. With two, the back end holds two such structs (parts, each a
+   * copy of this one with its own stage array, buffers, scratch, store and
+   * border accumulators) and joins them at the stage join (partition.c). */
+  int dir, pt0, pt1, join;     /* join: this part's stage that the join finishes (-1: none) */
+  int n_parts;                 /* of the back end: 1 or 2 */
+  int threads;                 /* of the back end: threads the parts run in (1 or 2) */
+  struct mocap__kkt_riccati *parts[2];
+  unsigned char *res_span;     /* per residual: it spans two stages (the join re-assembles those) */
   int *node_pool, ntree;       /* the stages' node arrays; stages eliminated along their tree */
   size_t node_len;
   int rank_switches;           /* factorisations restarted for a rank-deficient node */
@@ -167,6 +187,11 @@ const ric_local_ops *mocap__ric_local(ric_variant v);
 void mocap__ric_destroy(void *impl);
 ric_store mocap__ric_store_of(const ric_t *k, int t);
 size_t mocap__ric_store_size(const ric_stage *s, size_t nb);
+/* A part's buffers: the working stage buffers, its store (all its stages
+ * within budget bytes, else chunks) and checkpoints, the scratch; their
+ * bytes, 0 when out of memory. */
+size_t mocap__ric_part_buffers(ric_t *k, size_t budget);
+void mocap__ric_free_part_buffers(ric_t *k);
 void mocap__ric_bind_stage(ric_t *k, int t);
 /* tree.c: the local blocks' tree of every stage (may reorder the stages'
  * local blocks, constraint rows and compressed columns); MOCAP_E_NOMEM */
@@ -190,6 +215,52 @@ void mocap__ric_rs_z_update(ric_t *k, ric_stage *s);
  * H_ll += rho A^T A on them; g_l += rho A^T (-c) on them. */
 void mocap__ric_tree_al(ric_t *k, ric_stage *s);
 void mocap__ric_tree_al_rhs(ric_stage *s);
+
+/* recursion.c: the stage operations in this part's direction (k->dir),
+ * for partition.c. The predecessor pv of stage t is the stage factorised
+ * before it (t - dir), NULL for the part's first. */
+/* Adds reg, eliminates the local block, and the Schur update from pv. */
+int mocap__ric_factor_begin(ric_t *k, int t, const ric_stage *pv, double reg);
+/* D_t's Cholesky (with its own damping if the pivot fails), [E_t | U_t] on
+ * the nsucc coupled columns (0: no successor); the last stage of the whole
+ * order subtracts its E^T E from the border. */
+int mocap__ric_factor_end(ric_t *k, int t, int nsucc, int last);
+/* The Schur update of stage s from the factorised stage pv (pv's [E | U]
+ * meets s) into s's D_t, F_t and the border. */
+void mocap__ric_schur_update(ric_t *k, ric_stage *s, const ric_stage *pv, int pdir);
+/* The forward substitution's parts: the local one and r_t -= U_pv^T y_pv;
+ * then y_t = L_t^-1 r_t and the border's update. */
+void mocap__ric_fwd_begin(ric_t *k, int t, const ric_stage *pv);
+void mocap__ric_fwd_rhs(ric_stage *s, const ric_stage *pv, int pv_dir);
+void mocap__ric_fwd_end(ric_t *k, int t);
+void mocap__ric_store_stage(ric_t *k, int t);
+/* The sweep over this part's processing indices [i0, i1) (i = 0 is the
+ * part's first stage), and the step pass's backward substitution over them. */
+int mocap__ric_sweep(ric_t *k, int i0, int i1, double *c_sum, double *v_max, double *t_fact);
+void mocap__ric_bwd_chunk(ric_t *k, int i0, int i1);
+/* The step pass over one part: its chunks from the last factorised back,
+ * re-factorising each but the last from its checkpoint. */
+int mocap__ric_part_step(ric_t *k);
+/* The stage of this part at processing index i. */
+static inline int mocap__ric_stage_at(const ric_t *k, int i) { return k->dir > 0 ? k->pt0 + i : k->pt1 - 1 - i; }
+/* The coupled columns of stage s towards the part's successor of it, and their row ranges. */
+static inline int mocap__ric_nsucc(const ric_t *k, const ric_stage *s) { return k->dir > 0 ? s->nxn : s->nxp; }
+static inline const int *mocap__ric_succ_lo(int dir, const ric_stage *s) { return dir > 0 ? s->clo : s->blo; }
+static inline const int *mocap__ric_succ_hi(int dir, const ric_stage *s) { return dir > 0 ? s->chi : s->bhi; }
+
+/* partition.c */
+/* The parts (threads = the configuration's; 1 keeps the back end one
+ * forward recursion); MOCAP_E_NOMEM. Called at the end of create. */
+int mocap__ric_partition_create(ric_t *k, int threads, size_t budget);
+void mocap__ric_partition_destroy(ric_t *k);
+/* The factorisation sweep of both parts (in their threads) and their join;
+ * the cost, violation and times summed. */
+int mocap__ric_partition_factor(ric_t *k, double *c_sum, double *v_max, double *t_fact);
+/* The step pass of both parts, after the border's solution. */
+int mocap__ric_partition_step(ric_t *k);
+/* Whether the BLAS in the process may be called from several threads at
+ * once (partition.c; Debian's serial OpenBLAS may not). */
+int mocap__ric_blas_thread_safe(void);
 
 /* recursion.c: the backend.h interface */
 extern const mocap__backend_ops mocap__ric_ops;

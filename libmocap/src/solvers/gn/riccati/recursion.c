@@ -46,112 +46,121 @@ int mocap__ric_fail(ric_t *k, int stage, mocap__pivot_kind kind) {
   return MOCAP_SINGULAR;
 }
 
-/* Factorises stage t (its blocks assembled, stage t-1 factorised): the
- * local elimination (its variant, local_*.c) onto x_t, the previous stage's
- * Schur update, D_t's Cholesky and [E_t | U_t]. */
-static int factor_stage(ric_t *k, int t, double reg) {
-  const int nb = k->nb;
-  {
-    ric_stage *s = &k->stage[t];
-    for (int i = 0; i < s->nx; ++i) s->Hxx[(size_t)i * (size_t)s->nx + (size_t)i] += reg;
-    for (int i = 0; i < s->nl; ++i) s->Hll[(size_t)i * (size_t)s->nl + (size_t)i] += reg;
-    const int nx = s->nx;
-    const int st = mocap__ric_local(s->variant)->factor(k, s, t);
-    if (st) return st;
-    if (t > 0) {
-      /* [E U]^T [E U] of the previous stage: the border -= E^T E,
-       * F_t -= U^T E and D_t -= U^T U. U's column c is zero above row
-       * clo[c], non-decreasing in c, so row panels [r0, r1) between distinct
-       * clo meet only a prefix of the columns: one symmetric rank-k update
-       * per panel, the last (all columns) first, overwriting T. */
-      const ric_stage *pv = &k->stage[t - 1];
-      const int n2 = nx + nb, kk = pv->nx;
-      double *T = k->tmp_schur;
-      if (n2 > 0 && kk > 0) {
-        mocap__syrk_panels(kk, nb, nx, pv->clo, pv->Hxb, T);
-        for (int j = 0; j < nb && !k->recompute; ++j)
-          for (int i = j; i < nb; ++i) k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
-        for (int j = 0; j < nb; ++j)
-          for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)(nb + i)];
-        for (int j = 0; j < nx; ++j)
-          for (int i = j; i < nx; ++i)
-            s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)(nb + j) * (size_t)n2 + (size_t)(nb + i)];
-      }
-    }
-    {
-      /* D_t's Cholesky. A pivot that fails (a direction of x_t the costs
-       * barely fix: the drift of a long recording's positions and
-       * velocities) is met by damping this stage alone, D_t + delta I, with
-       * the dampings the stage_pivot hook gives (the policy's rule,
-       * policy.c), until the factorisation succeeds; only when the hook gives
-       * up does the factorisation fail (and the policy raise the damping of
-       * every stage). A per-stage damping is still a Levenberg step, with a
-       * diagonal scaling that differs by stage; it spares the
-       * re-factorisation of the whole recording that a global raise costs
-       * (a chunked one with it) and leaves the other stages' curvature alone.
-       * D_t's lower triangle is kept in tmp_schur (free after the Schur
-       * update) for the retry; a chunk's re-factorisation meets the same
-       * pivots and gets the same dampings. */
-      double *Dk = k->tmp_schur;
-      for (int j = 0; j < nx; ++j)
-        memcpy(Dk + (size_t)j * (size_t)nx + j, s->Hxx + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
-      double delta = 0.0;
-      while (mocap__chol(nx, s->Hxx)) {
-        if (!k->cfg.stage_pivot || !k->cfg.stage_pivot(k->cfg.stage_pivot_user, t, reg, &delta))
-          return mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
-        for (int j = 0; j < nx; ++j) {
-          memcpy(s->Hxx + (size_t)j * (size_t)nx + j, Dk + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
-          s->Hxx[(size_t)j * (size_t)nx + j] += delta;
-        }
-      }
-      if (delta > 0.0 && !k->recompute) {
-        k->stage_damped++;
-        k->stage_damping_max = fmax(k->stage_damping_max, delta);
-      }
-    }
-    {
-      /* C_t by its column ranges, for the backward sweep (U_t x = L_t^-1 C_t x). */
-      double *cc = mocap__ric_store_of(k, t).Cc;
-      for (int j = 0; j < s->nxn; ++j) {
-        int lo = s->clo[j], n = s->chi[j] - lo;
-        memcpy(cc, s->C + (size_t)j * (size_t)nx + (size_t)lo, (size_t)n * sizeof *cc);
-        cc += n;
-      }
-    }
-    /* [E_t | U_t] = L_t^-1 [F_t | C_t], skipping the zero rows. */
-    mocap__trsm_runs(nx, s->Hxx, nb, s->nxn, s->clo, s->Hxb);
-    if (t == k->n_stages - 1 && !k->recompute) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
-  }
+/* Adds the damping to stage t's diagonals, eliminates its local block (its
+ * variant, local_*.c) onto x_t and makes the Schur update from pv. */
+int mocap__ric_factor_begin(ric_t *k, int t, const ric_stage *pv, double reg) {
+  ric_stage *s = &k->stage[t];
+  for (int i = 0; i < s->nx; ++i) s->Hxx[(size_t)i * (size_t)s->nx + (size_t)i] += reg;
+  for (int i = 0; i < s->nl; ++i) s->Hll[(size_t)i * (size_t)s->nl + (size_t)i] += reg;
+  const int st = mocap__ric_local(s->variant)->factor(k, s, t);
+  if (st) return st;
+  if (pv) mocap__ric_schur_update(k, s, pv, k->dir);
   return MOCAP_OK;
 }
 
-/* The forward substitution of stage t (factorised, stage t-1 done): the
- * right-hand sides (-g_x, -g_l, c) become y in place; the border's updates go
- * to gbf (not while re-factorising a chunk: they were made in the sweep). */
-static void fwd_stage(ric_t *k, int t) {
+/* [E U]^T [E U] of the predecessor: the border -= E^T E, F_t -= U^T E and
+ * D_t -= U^T U. U's column c is zero above row lo[c] (pv's pattern towards
+ * s), non-decreasing in c, so row panels [r0, r1) between distinct lo meet
+ * only a prefix of the columns: one symmetric rank-k update per panel, the
+ * last (all columns) first, overwriting T. pv was factorised by a recursion
+ * in direction pdir (+1: pv is stage t-1). */
+void mocap__ric_schur_update(ric_t *k, ric_stage *s, const ric_stage *pv, int pdir) {
+  const int nb = k->nb, nx = s->nx, n2 = nx + nb, kk = pv->nx;
+  double *T = k->tmp_schur;
+  if (n2 <= 0 || kk <= 0) return;
+  mocap__syrk_panels(kk, nb, nx, mocap__ric_succ_lo(pdir, pv), pv->Hxb, T);
+  for (int j = 0; j < nb && !k->recompute; ++j)
+    for (int i = j; i < nb; ++i) k->Hbb[(size_t)j * (size_t)nb + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)i];
+  for (int j = 0; j < nb; ++j)
+    for (int i = 0; i < nx; ++i) s->Hxb[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)j * (size_t)n2 + (size_t)(nb + i)];
+  for (int j = 0; j < nx; ++j)
+    for (int i = j; i < nx; ++i) s->Hxx[(size_t)j * (size_t)nx + (size_t)i] -= T[(size_t)(nb + j) * (size_t)n2 + (size_t)(nb + i)];
+}
+
+/* D_t's Cholesky, the coupled columns to the store, [E_t | U_t]. */
+int mocap__ric_factor_end(ric_t *k, int t, int nsucc, int last) {
   const int nb = k->nb;
   ric_stage *s = &k->stage[t];
   const int nx = s->nx;
-  double *gbf = k->recompute ? NULL : k->gbf;
-  mocap__ric_local(s->variant)->fwd(k, s, gbf);
-  if (t > 0) {
-    const ric_stage *pv = &k->stage[t - 1];
-    /* r_t -= U^T y_{t-1} (U's column c is zero above row clo[c]) */
-    for (int c = 0; c < nx; ++c) {
-      const int lo = pv->clo[c];
-      const double *u = pv->C + (size_t)c * (size_t)pv->nx;
-      double acc = 0.0;
-      for (int i = lo; i < pv->nx; ++i) acc += u[i] * pv->gx[i];
-      s->gx[c] -= acc;
+  const double reg = k->reg;
+  {
+    /* D_t's Cholesky. A pivot that fails (a direction of x_t the costs
+     * barely fix: the drift of a long recording's positions and
+     * velocities) is met by damping this stage alone, D_t + delta I, with
+     * the dampings the stage_pivot hook gives (the policy's rule,
+     * policy.c), until the factorisation succeeds; only when the hook gives
+     * up does the factorisation fail (and the policy raise the damping of
+     * every stage). A per-stage damping is still a Levenberg step, with a
+     * diagonal scaling that differs by stage; it spares the
+     * other stages the larger damping, which slowed the long recordings'
+     * convergence. D_t is kept (tmp_schur is free after the Schur
+     * update) for the retry; a chunk's re-factorisation meets the same
+     * pivots and gets the same dampings. */
+    double *Dk = k->tmp_schur;
+    for (int j = 0; j < nx; ++j)
+      memcpy(Dk + (size_t)j * (size_t)nx + j, s->Hxx + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
+    double delta = 0.0;
+    while (mocap__chol(nx, s->Hxx)) {
+      if (!k->cfg.stage_pivot || !k->cfg.stage_pivot(k->cfg.stage_pivot_user, t, reg, &delta))
+        return mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
+      for (int j = 0; j < nx; ++j) {
+        memcpy(s->Hxx + (size_t)j * (size_t)nx + j, Dk + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
+        s->Hxx[(size_t)j * (size_t)nx + j] += delta;
+      }
+    }
+    if (delta > 0.0 && !k->recompute) {
+      k->stage_damped++;
+      k->stage_damping_max = fmax(k->stage_damping_max, delta);
     }
   }
-  mocap__trsv(nx, s->Hxx, s->gx, 0);
-  if (gbf) mocap__gemv(nx, nb, -1.0, s->Hxb, s->gx, gbf, 1);
+  const int *lo = mocap__ric_succ_lo(k->dir, s), *hi = mocap__ric_succ_hi(k->dir, s);
+  {
+    /* The coupled block by its column ranges, for the backward sweep
+     * (U_t x = L_t^-1 C x). */
+    double *cc = mocap__ric_store_of(k, t).Cc;
+    for (int j = 0; j < nsucc; ++j) {
+      int r0 = lo[j], n = hi[j] - r0;
+      memcpy(cc, s->C + (size_t)j * (size_t)nx + (size_t)r0, (size_t)n * sizeof *cc);
+      cc += n;
+    }
+  }
+  /* [E_t | U_t] = L_t^-1 [F_t | C], skipping the zero rows. */
+  mocap__trsm_runs(nx, s->Hxx, nb, nsucc, lo, s->Hxb);
+  if (last && !k->recompute) mocap__syrk_t(nb, nx, -1.0, s->Hxb, k->Hbb); /* the last E^T E */
+  return MOCAP_OK;
+}
+
+/* The forward substitution of stage t (factorised, its predecessor done):
+ * the right-hand sides (-g_x, -g_l, c) become y in place; the border's
+ * updates go to gbf (not while re-factorising a chunk: they were made in
+ * the sweep). In parts: the local part and the predecessor's, then the
+ * triangular solve and the border. */
+void mocap__ric_fwd_begin(ric_t *k, int t, const ric_stage *pv) {
+  ric_stage *s = &k->stage[t];
+  mocap__ric_local(s->variant)->fwd(k, s, k->recompute ? NULL : k->gbf);
+  if (pv) mocap__ric_fwd_rhs(s, pv, k->dir);
+}
+
+/* r_t -= U^T y_pv (U's column c is zero above row lo[c]). */
+void mocap__ric_fwd_rhs(ric_stage *s, const ric_stage *pv, int pv_dir) {
+  const int *lo = mocap__ric_succ_lo(pv_dir, pv);
+  for (int c = 0; c < s->nx; ++c) {
+    const double *u = pv->C + (size_t)c * (size_t)pv->nx;
+    double acc = 0.0;
+    for (int i = lo[c]; i < pv->nx; ++i) acc += u[i] * pv->gx[i];
+    s->gx[c] -= acc;
+  }
+}
+
+void mocap__ric_fwd_end(ric_t *k, int t) {
+  ric_stage *s = &k->stage[t];
+  mocap__trsv(s->nx, s->Hxx, s->gx, 0);
+  if (!k->recompute) mocap__gemv(s->nx, k->nb, -1.0, s->Hxb, s->gx, k->gbf, 1);
 }
 
 /* Copies what the backward sweep needs of stage t (factorised and
- * forward-substituted) to its store slot; C_t was taken by factor_stage. */
-static void store_stage(ric_t *k, int t) {
+ * forward-substituted) to its store slot; C was taken by factor_end. */
+void mocap__ric_store_stage(ric_t *k, int t) {
   const ric_stage *s = &k->stage[t];
   ric_store o = mocap__ric_store_of(k, t);
   const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
@@ -164,82 +173,138 @@ static void store_stage(ric_t *k, int t) {
   memcpy(o.c, s->c, nc * sizeof *o.c);
 }
 
-/* The backward substitution of stages t1-1 down to t0 (x_{t1} known), from
- * the store:
- *   x_t = L_t^-T (y_t - L_t^-1 C_t x_{t+1} - E_t db),
- * then their local variables and multipliers (the variant's bwd). */
-static void bwd_chunk(ric_t *k, int t0, int t1) {
-  const int S = k->n_stages, nb = k->nb;
-  for (int t = t1 - 1; t >= t0; --t) {
+/* Whether stage t was factorised with its coupled columns towards the part's
+ * successor (not the last stage of the order, not the join's stage). */
+static int has_succ(const ric_t *k, int t) {
+  return t != k->join && mocap__ric_nsucc(k, &k->stage[t]) > 0 && t + k->dir >= 0 && t + k->dir < k->n_stages;
+}
+
+/* The backward substitution of this part's processing indices i1-1 down to
+ * i0 (the successor's x known), from the store:
+ *   x_t = L_t^-T (y_t - L_t^-1 C x_succ - E_t db),
+ * then their local variables and multipliers (the variant's bwd). The join's
+ * stage was solved by the join (partition.c). */
+void mocap__ric_bwd_chunk(ric_t *k, int i0, int i1) {
+  const int nb = k->nb;
+  for (int i = i1 - 1; i >= i0; --i) {
+    const int t = mocap__ric_stage_at(k, i);
+    if (t == k->join) continue;
     const ric_stage *s = &k->stage[t];
     ric_store o = mocap__ric_store_of(k, t);
     double *x = k->xsol + k->xoff[t];
     memcpy(x, o.y, (size_t)s->nx * sizeof *x);
-    if (t + 1 < S && s->nxn > 0) {
-      const double *xn = k->xsol + k->xoff[t + 1], *cc = o.Cc;
+    if (has_succ(k, t)) {
+      const int *lo = mocap__ric_succ_lo(k->dir, s), *hi = mocap__ric_succ_hi(k->dir, s);
+      const double *xn = k->xsol + k->xoff[t + k->dir], *cc = o.Cc;
       double *w = k->tmp_vec;
       memset(w, 0, (size_t)s->nx * sizeof *w);
-      for (int j = 0; j < s->nxn; ++j) {
-        const int lo = s->clo[j], n = s->chi[j] - lo;
+      for (int j = 0; j < mocap__ric_nsucc(k, s); ++j) {
+        const int r0 = lo[j], n = hi[j] - r0;
         const double a = xn[j];
-        for (int i = 0; i < n; ++i) w[lo + i] += cc[i] * a;
+        for (int r = 0; r < n; ++r) w[r0 + r] += cc[r] * a;
         cc += n;
       }
       mocap__tpsv(s->nx, o.Lx, w, 0);
-      for (int i = 0; i < s->nx; ++i) x[i] -= w[i];
+      for (int r = 0; r < s->nx; ++r) x[r] -= w[r];
     }
     mocap__gemv(s->nx, nb, -1.0, o.E, k->db, x, 0);
     mocap__tpsv(s->nx, o.Lx, x, 1);
   }
-  for (int t = t0; t < t1; ++t) {
+  for (int i = i0; i < i1; ++i) {
+    const int t = mocap__ric_stage_at(k, i);
     const ric_stage *s = &k->stage[t];
     const double *x = k->xsol + k->xoff[t];
     if (s->nl == 0) continue;
     ric_store o = mocap__ric_store_of(k, t);
     double *xl = k->tmp_vec;
-    for (int i = 0; i < s->nlx; ++i) xl[i] = x[s->lxmap[i]];
+    for (int r = 0; r < s->nlx; ++r) xl[r] = x[s->lxmap[r]];
     mocap__ric_local(s->variant)->bwd(k, s, &o, xl);
   }
 }
 
-/* Assembles and factorises stages t0 .. t1-1 in one sweep: stage t (the
- * terms whose first stage is t also reach into stage t+1) is factorised and
- * forward-substituted while its blocks are still in cache. Stage t0 must be
- * bound and zeroed, and (t0 > 0) stage t0-1 factorised. In the main sweep
- * (not k->recompute) also the cost, the violation, |g_x|^2 + |c|^2 and the
- * assembled -g_l (for pd_norm), and the checkpoints at chunk starts. */
-static int sweep(ric_t *k, int t0, int t1, double *c_sum, double *v_max, double *t_fact) {
-  const int S = k->n_stages;
+/* The residuals of group g into the bound stages (the recursion backwards
+ * at the join's stage takes only those that span into g+1: the others were
+ * assembled by the forward part, and only their stage g needs them). In the
+ * main sweep the cost too. */
+static int assemble_group(ric_t *k, int g, int spanning_only, double *c_sum) {
   int st = MOCAP_OK;
-  for (int t = t0; t < t1; ++t) {
-    if (t + 1 < S) {
-      mocap__ric_bind_stage(k, t + 1);
-      mocap__ric_zero_stage(k, t + 1);
+  for (int n = k->res_start[g]; n < k->res_start[g + 1] && !st; ++n)
+    if (!spanning_only || k->res_span[k->res_order[n]]) st = mocap__ric_acc_residual(k, (size_t)k->res_order[n], c_sum);
+  return st;
+}
+
+/* Backwards, C_{t-1} (assembled in stage t-1's buffer) transposed into
+ * stage t's C, over C_t's entries there (stage t+1 took them before). */
+static void transpose_coupling(ric_t *k, int t) {
+  ric_stage *s = &k->stage[t];
+  const ric_stage *q = &k->stage[t - 1];
+  for (int j = 0; j < s->nxn; ++j)
+    memset(s->C + (size_t)j * (size_t)s->nx + (size_t)s->clo[j], 0, (size_t)(s->chi[j] - s->clo[j]) * sizeof *s->C);
+  for (int c = 0; c < s->nx; ++c)
+    for (int r = q->clo[c]; r < q->chi[c]; ++r)
+      s->C[(size_t)r * (size_t)s->nx + (size_t)c] = q->C[(size_t)c * (size_t)q->nx + (size_t)r];
+}
+
+/* Assembles and factorises this part's processing indices [i0, i1) in one
+ * sweep: stage t is factorised and forward-substituted while its blocks are
+ * still in cache. Forward, the terms whose first stage is t are assembled
+ * with stage t (they also reach into t+1); backward, those of t-1 (which
+ * reach into t), those of t having come with t+1. The part's first stage
+ * must be bound and zeroed (and backward its group assembled), and (i0 > 0)
+ * its predecessor factorised. In the main sweep (not k->recompute) also the
+ * cost, the violation, |g_x|^2 + |c|^2 and the assembled -g_l (for
+ * pd_norm), and the checkpoints at chunk starts. The join's stage is only
+ * begun (partition.c finishes it). */
+int mocap__ric_sweep(ric_t *k, int i0, int i1, double *c_sum, double *v_max, double *t_fact) {
+  const int S = k->n_stages, n = k->pt1 - k->pt0;
+  int st = MOCAP_OK;
+  for (int i = i0; i < i1; ++i) {
+    const int t = mocap__ric_stage_at(k, i), tn = t + k->dir;
+    if (tn >= 0 && tn < S) {
+      mocap__ric_bind_stage(k, tn);
+      mocap__ric_zero_stage(k, tn);
     }
-    for (int n = k->res_start[t]; n < k->res_start[t + 1]; ++n)
-      if ((st = mocap__ric_acc_residual(k, (size_t)k->res_order[n], c_sum))) return st;
-    for (int n = k->con_start[t]; n < k->con_start[t + 1]; ++n)
-      if ((st = mocap__ric_acc_constraint(k, (size_t)k->con_order[n], v_max))) return st;
+    if (k->dir > 0) {
+      st = assemble_group(k, t, 0, c_sum);
+    } else if (t > 0) {
+      /* At the join's stage the spanning terms of t-1 count for the cost
+       * and the border in the forward part. */
+      const int save = k->recompute;
+      double dummy = 0.0;
+      if (t == k->join) k->recompute = 1;
+      st = assemble_group(k, t - 1, t == k->join, t == k->join ? &dummy : c_sum);
+      k->recompute = save;
+    }
+    if (st) return st;
+    for (int m = k->con_start[t]; m < k->con_start[t + 1]; ++m)
+      if ((st = mocap__ric_acc_constraint(k, (size_t)k->con_order[m], v_max))) return st;
+    if (k->dir < 0 && t > 0 && t != k->join) transpose_coupling(k, t);
     ric_stage *s = &k->stage[t];
     if (!k->recompute) {
       double sq = 0.0;
-      for (int i = 0; i < s->nx; ++i) sq += s->gx[i] * s->gx[i];
-      for (int i = 0; i < s->nc; ++i) sq += s->c[i] * s->c[i];
+      for (int r = 0; r < s->nx; ++r) sq += s->gx[r] * s->gx[r];
+      for (int r = 0; r < s->nc; ++r) sq += s->c[r] * s->c[r];
       k->pd_sq += sq;
       memcpy(k->glo + s->goff, s->gl, (size_t)s->nl * sizeof *s->gl);
     }
     double tf = now_s();
-    st = factor_stage(k, t, k->reg);
+    const ric_stage *pv = i > 0 ? &k->stage[t - k->dir] : NULL; /* a chunk's from its checkpoint */
+    st = mocap__ric_factor_begin(k, t, pv, k->reg);
+    if (st == MOCAP_OK && t != k->join)
+      st = mocap__ric_factor_end(k, t, has_succ(k, t) ? mocap__ric_nsucc(k, s) : 0, k->n_parts == 1 && t == S - 1);
     if (st == MOCAP_OK) {
-      fwd_stage(k, t);
-      store_stage(k, t);
+      mocap__ric_fwd_begin(k, t, pv);
+      if (t != k->join) {
+        mocap__ric_fwd_end(k, t);
+        mocap__ric_store_stage(k, t);
+      }
     }
     *t_fact += now_s() - tf;
     if (st) return st;
-    if (k->chunked && !k->recompute && (t + 1) % k->chunk == 0 && t + 1 < S) {
-      /* Checkpoint: what the recursion carries into stage t+1. */
-      double *ck = k->ckpt + (size_t)((t + 1) / k->chunk - 1) * k->ck_len;
-      size_t nue = (size_t)s->nx * (size_t)(s->nxn + k->nb);
+    if (k->chunked && !k->recompute && (i + 1) % k->chunk == 0 && i + 1 < n) {
+      /* Checkpoint: what the recursion carries into the next stage. */
+      double *ck = k->ckpt + (size_t)((i + 1) / k->chunk - 1) * k->ck_len;
+      size_t nue = (size_t)s->nx * (size_t)(mocap__ric_nsucc(k, s) + k->nb);
       memcpy(ck, s->Hxb, nue * sizeof *ck); /* [E | U] */
       memcpy(ck + nue, s->gx, (size_t)s->nx * sizeof *ck);
     }
@@ -247,55 +312,71 @@ static int sweep(ric_t *k, int t0, int t1, double *c_sum, double *v_max, double 
   return st;
 }
 
-/* Re-assembles and re-factorises chunk [t0, t1) from its checkpoint (the
- * values are those of the last factorisation). */
-static int refactor_chunk(ric_t *k, int t0, int t1) {
-  double dummy_c = 0.0, dummy_v = 0.0, t_fact = 0.0;
-  int st = MOCAP_OK;
-  k->recompute = 1;
+/* Binds, zeroes and (backward) assembles the part's first stage of a sweep
+ * from processing index i0: forward, stage t0 (and its predecessor t0-1 as
+ * a scratch that takes the terms of t0-1 reaching into t0); backward, stage
+ * t0 with its own group (and the successor t0+1 as the scratch). */
+static int begin_at(ric_t *k, int i0, double *c_sum) {
+  const int t0 = mocap__ric_stage_at(k, i0), tp = t0 - k->dir;
   mocap__ric_bind_stage(k, t0);
   mocap__ric_zero_stage(k, t0);
-  if (t0 > 0) {
-    /* The terms of stage t0-1 that reach into t0 (into a scratch t0-1), then
-     * the checkpoint over it. */
-    ric_stage *pv = &k->stage[t0 - 1];
-    mocap__ric_bind_stage(k, t0 - 1);
-    mocap__ric_zero_stage(k, t0 - 1);
-    for (int n = k->res_start[t0 - 1]; n < k->res_start[t0] && !st; ++n)
-      st = mocap__ric_acc_residual(k, (size_t)k->res_order[n], &dummy_c);
-    const double *ck = k->ckpt + (size_t)(t0 / k->chunk - 1) * k->ck_len;
-    size_t nue = (size_t)pv->nx * (size_t)(pv->nxn + k->nb);
+  if (i0 > 0) {
+    mocap__ric_bind_stage(k, tp);
+    mocap__ric_zero_stage(k, tp);
+    return assemble_group(k, t0 < tp ? t0 : tp, 0, c_sum);
+  }
+  return k->dir < 0 ? assemble_group(k, t0, 0, c_sum) : MOCAP_OK;
+}
+
+/* Re-assembles and re-factorises the chunk from processing index i0 to i1
+ * from its checkpoint (the values are those of the last factorisation). */
+static int refactor_chunk(ric_t *k, int i0, int i1) {
+  double dummy_c = 0.0, dummy_v = 0.0, t_fact = 0.0;
+  k->recompute = 1;
+  int st = begin_at(k, i0, &dummy_c);
+  if (!st && i0 > 0) {
+    /* The checkpoint over the predecessor. */
+    ric_stage *pv = &k->stage[mocap__ric_stage_at(k, i0) - k->dir];
+    const double *ck = k->ckpt + (size_t)(i0 / k->chunk - 1) * k->ck_len;
+    size_t nue = (size_t)pv->nx * (size_t)(mocap__ric_nsucc(k, pv) + k->nb);
     memcpy(pv->Hxb, ck, nue * sizeof *ck);
     memcpy(pv->gx, ck + nue, (size_t)pv->nx * sizeof *ck);
   }
-  if (!st) st = sweep(k, t0, t1, &dummy_c, &dummy_v, &t_fact);
+  if (!st) st = mocap__ric_sweep(k, i0, i1, &dummy_c, &dummy_v, &t_fact);
   k->recompute = 0;
   return st;
+}
+
+int mocap__ric_part_step(ric_t *k) {
+  const int n = k->pt1 - k->pt0;
+  if (!k->chunked) {
+    mocap__ric_bwd_chunk(k, 0, n);
+    return MOCAP_OK;
+  }
+  const int nchunks = (n + k->chunk - 1) / k->chunk;
+  for (int c = nchunks - 1; c >= 0; --c) {
+    const int i0 = c * k->chunk, i1 = i0 + k->chunk < n ? i0 + k->chunk : n;
+    if (c < nchunks - 1) { /* the last chunk is still in its buffers */
+      int st = refactor_chunk(k, i0, i1);
+      if (st) return st; /* not met: the sweep's operations again */
+    }
+    mocap__ric_bwd_chunk(k, i0, i1);
+  }
+  return MOCAP_OK;
 }
 
 /* The step pass: the border solve, then the backward sweep (chunk by chunk,
  * re-factorising each but the last when chunked); the solution scattered to
  * dx and nu. */
 static int solve_rhs(ric_t *k, double *dx, double *nu) {
-  const int S = k->n_stages, nb = k->nb;
+  const int nb = k->nb;
   if (nb > 0) {
     for (int i = 0; i < nb; ++i) k->db[i] = k->gb[i] + k->gbf[i];
     mocap__trsv(nb, k->Hbb, k->db, 0);
     mocap__trsv(nb, k->Hbb, k->db, 1);
   }
-  if (!k->chunked) {
-    bwd_chunk(k, 0, S);
-  } else {
-    int nchunks = (S + k->chunk - 1) / k->chunk;
-    for (int c = nchunks - 1; c >= 0; --c) {
-      int t0 = c * k->chunk, t1 = t0 + k->chunk < S ? t0 + k->chunk : S;
-      if (c < nchunks - 1) { /* the last chunk is still in its buffers */
-        int st = refactor_chunk(k, t0, t1);
-        if (st) return st; /* not met: the sweep's operations again */
-      }
-      bwd_chunk(k, t0, t1);
-    }
-  }
+  int st = k->n_parts > 1 ? mocap__ric_partition_step(k) : mocap__ric_part_step(k);
+  if (st) return st;
   const mocap_problem *p = k->p;
   for (size_t i = 0; i < p->n_blocks; ++i) {
     const ric_slot *sl = &k->slot[i];
@@ -350,8 +431,8 @@ static int ric_pd_norm(void *impl, const double *nu, double *out) {
 }
 
 /* One sweep of assembly, factorisation and forward substitution over the
- * stages, then the border. The cost, violation and right-hand-side norms are
- * kept for pd_norm. */
+ * stages (with two parts, both at once and their join), then the border.
+ * The cost, violation and right-hand-side norms are kept for pd_norm. */
 static int factor_sweep(ric_t *k, double reg, double *c_sum, double *v_max, double *t_fact) {
   const int S = k->n_stages;
   int st = MOCAP_OK;
@@ -370,9 +451,13 @@ static int factor_sweep(ric_t *k, double reg, double *c_sum, double *v_max, doub
   /* Global terms first: they touch only the border. */
   for (int n = k->res_start[S]; n < k->res_start[S + 1]; ++n)
     if ((st = mocap__ric_acc_residual(k, (size_t)k->res_order[n], c_sum))) return st;
-  mocap__ric_bind_stage(k, 0);
-  mocap__ric_zero_stage(k, 0);
-  if ((st = sweep(k, 0, S, c_sum, v_max, t_fact))) return st;
+  if (k->n_parts > 1) {
+    st = mocap__ric_partition_factor(k, c_sum, v_max, t_fact);
+  } else {
+    if ((st = begin_at(k, 0, c_sum))) return st;
+    st = mocap__ric_sweep(k, 0, S, c_sum, v_max, t_fact);
+  }
+  if (st) return st;
   if (!isfinite(*c_sum) || !isfinite(*v_max)) return MOCAP_NAN;
   double tf = now_s();
   for (int i = 0; i < k->nb; ++i) k->pd_sq += k->gb[i] * k->gb[i];
@@ -439,6 +524,7 @@ static void ric_stats(const void *impl, mocap__backend_stats *o) {
   o->bytes = k->bytes;
   o->curvature_terms = mocap__curv_gate_added(k->gate);
   o->stages_damped = k->stage_damped;
+  o->threads = k->threads;
   o->max_stage_damping = k->stage_damping_max;
   o->failure = k->failure;
 }
@@ -450,7 +536,11 @@ mocap__kkt_riccati *mocap__riccati_of(const mocap__backend *be) {
   return be && be->ops == &mocap__ric_ops ? be->impl : NULL;
 }
 
-int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k) { return k ? k->chunk : 0; }
+int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k) {
+  return !k ? 0 : k->parts[0] ? k->parts[0]->chunk : k->chunk;
+}
+
+int mocap__riccati_blas_thread_safe(void) { return mocap__ric_blas_thread_safe(); }
 
 int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k, int *kkt) {
   if (kkt) {

@@ -39,7 +39,9 @@ static int term_stages(const mocap_problem *p, const mocap__term *t, int *lo, in
 ric_store mocap__ric_store_of(const ric_t *k, int t) {
   const ric_stage *s = &k->stage[t];
   const size_t nb = (size_t)k->nb, nx = (size_t)s->nx, nl = (size_t)s->nl;
-  double *q = k->store + (size_t)(t % k->chunk) * k->store_len;
+  /* The slot of the stage's processing index in its part, modulo the chunk. */
+  const int i = k->dir > 0 ? t - k->pt0 : k->pt1 - 1 - t;
+  double *q = k->store + (size_t)(i % k->chunk) * k->store_len;
   ric_store o;
   o.Lx = q, q += nx * (nx + 1) / 2;
   o.Cc = q, q += s->ccnt;
@@ -70,8 +72,8 @@ void mocap__ric_bind_stage(ric_t *k, int t) {
   const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
   double *q = k->work_mpool + b * k->work_mat, *g = k->work_rpool + b * k->work_rhs;
   s->Hxx = q, q += nx * nx;
-  s->Hxb = q, q += nx * nb; /* [F_t | C_t] side by side */
-  s->C = q, q += nx * (size_t)s->nxn;
+  s->Hxb = q, q += nx * nb; /* [F_t | C_t] side by side (C_{t-1}^T backward) */
+  s->C = q, q += nx * (size_t)(s->nxn > s->nxp ? s->nxn : s->nxp);
   s->Hll = q, q += nl * nl;
   s->Hlx = q, q += nl * nlx;
   s->Hlb = q, q += s->has_lb ? nl * nb : 0;
@@ -83,15 +85,22 @@ void mocap__ric_bind_stage(ric_t *k, int t) {
   s->c = g;
 }
 
+/* The buffers a part owns (mocap__ric_part_buffers). */
+void mocap__ric_free_part_buffers(ric_t *k) {
+  void *bufs[] = {k->work_mpool, k->work_rpool, k->scratch, k->tmp_vec, k->tmp_lx, k->tmp_c,
+                  k->tmp_schur,  k->ckpt,       k->store};
+  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
+}
+
 void mocap__ric_destroy(void *impl) {
   ric_t *k = impl;
   if (!k) return;
-  void *bufs[] = {k->stage,     k->slot,     k->con_order, k->con_start,  k->nucur,      k->res_order,
-                  k->res_start, k->con_stage, k->con_row,  k->lxmap_pool, k->Hbb,        k->gb,
-                  k->db,        k->work_mpool, k->work_rpool, k->scratch, k->tmp_vec,    k->tmp_lx,
-                  k->tmp_c,     k->tmp_schur, k->xsol,     k->lsol,       k->nusol,      k->glo,
-                  k->gbf,       k->ckpt,      k->store,    k->cpat_pool,  k->wpat_pool,  k->node_pool,
-                  k->xoff};
+  mocap__ric_partition_destroy(k);
+  mocap__ric_free_part_buffers(k);
+  void *bufs[] = {k->stage,     k->slot,      k->con_order,  k->con_start, k->nucur, k->res_order,
+                  k->res_start, k->con_stage, k->con_row,    k->lxmap_pool, k->Hbb,  k->gb,
+                  k->db,        k->xsol,      k->lsol,       k->nusol,     k->glo,   k->gbf,
+                  k->cpat_pool, k->wpat_pool, k->bpat_pool,  k->node_pool, k->xoff,  k->res_span};
   for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
   free(k);
 }
@@ -277,6 +286,7 @@ static int stage_dims(ric_t *k, ric_dims *d) {
     ric_stage *s = &k->stage[t];
     if (s->nc > 0 && s->nl == 0) return MOCAP_E_UNSUPPORTED;
     s->nxn = t + 1 < S ? k->stage[t + 1].nx : 0;
+    s->nxp = t > 0 ? k->stage[t - 1].nx : 0;
     d->n_lx += (size_t)s->nlx;
     if ((size_t)s->nx > d->max_nx) d->max_nx = (size_t)s->nx;
     if ((size_t)s->nc > d->max_nc) d->max_nc = (size_t)s->nc;
@@ -362,6 +372,50 @@ static int w_patterns(ric_t *k, const ric_dims *d) {
   return MOCAP_OK;
 }
 
+/* The pattern of each C_{t-1}^T (what a recursion backwards in time
+ * couples stage t to, partition.c), from C_{t-1}'s: for each column (x_{t-1}
+ * coordinate r) the rows [blo, bhi) of x_t whose columns of C_{t-1} meet
+ * row r, blo made non-decreasing. Stages whose C_{t-1} shares its pattern
+ * with C_{t-2}'s share it too. The store's ccnt becomes the larger count. */
+static int b_patterns(ric_t *k) {
+  size_t nbl = 0;
+  int maxn = 0;
+  for (int t = 1; t < k->n_stages; ++t) {
+    nbl += 2 * (size_t)k->stage[t].nxp;
+    if (k->stage[t].nxp > maxn) maxn = k->stage[t].nxp;
+  }
+  k->bpat_pool = malloc((nbl + 2 * (size_t)maxn + 1) * sizeof *k->bpat_pool);
+  if (!k->bpat_pool) return MOCAP_E_NOMEM;
+  int *lo = k->bpat_pool + nbl, *hi = lo + maxn, *ip = k->bpat_pool;
+  for (int t = 1; t < k->n_stages; ++t) {
+    ric_stage *s = &k->stage[t];
+    const ric_stage *c = &k->stage[t - 1], *cp = t > 1 ? &k->stage[t - 2] : NULL;
+    const int nr = s->nxp;
+    if (cp && cp->clo == c->clo && cp->chi == c->chi && k->stage[t - 1].nxp == nr && k->stage[t - 1].nx == s->nx) {
+      s->blo = k->stage[t - 1].blo, s->bhi = k->stage[t - 1].bhi;
+    } else {
+      for (int r = 0; r < nr; ++r) lo[r] = s->nx, hi[r] = 0;
+      for (int col = 0; col < s->nx; ++col)
+        for (int r = c->clo[col]; r < c->chi[col]; ++r) {
+          if (col < lo[r]) lo[r] = col;
+          if (col + 1 > hi[r]) hi[r] = col + 1;
+        }
+      for (int r = nr - 1; r >= 0; --r) {
+        if (r + 1 < nr && lo[r + 1] < lo[r]) lo[r] = lo[r + 1];
+        if (hi[r] < lo[r]) hi[r] = lo[r];
+      }
+      s->blo = ip, ip += nr;
+      s->bhi = ip, ip += nr;
+      memcpy(s->blo, lo, (size_t)nr * sizeof *lo);
+      memcpy(s->bhi, hi, (size_t)nr * sizeof *hi);
+    }
+    size_t cnt = 0;
+    for (int r = 0; r < nr; ++r) cnt += (size_t)(s->bhi[r] - s->blo[r]);
+    if (cnt > s->ccnt) s->ccnt = cnt;
+  }
+  return MOCAP_OK;
+}
+
 /* The pattern of each C_t: for each column (x_{t+1} coordinate) the rows
  * [clo, chi) of x_t it can meet (block pairs of the terms that span t and
  * t+1), clo made non-decreasing (the smallest first row of this and all
@@ -393,7 +447,7 @@ static int c_patterns(ric_t *k) {
     share_pattern(&s->clo, &s->chi, lo, hi, pv ? pv->clo : NULL, pv ? pv->chi : NULL, nn,
                   pv && pv->nxn == nn && pv->nx == s->nx, &ip);
   }
-  return MOCAP_OK;
+  return b_patterns(k);
 }
 
 /* The store slot: the largest stage's, and for a KKT-tree stage room for
@@ -415,39 +469,37 @@ static size_t store_slot_len(ric_t *k) {
   return len;
 }
 
-/* Step 8. Stage buffers (each sized for the largest stage), the store (all
- * stages when they fit in the budget, else chunks of K stages), the
- * per-stage solution vectors, the checkpoints and the scratch. */
-static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
+/* Step 8. The sizes of the stage buffers (each sized for the largest
+ * stage), the store slot and the scratch; the per-stage solution vectors
+ * and the border, allocated here; a part's own buffers are allocated by
+ * mocap__ric_part_buffers (the back end itself with one part). */
+static int buffers(ric_t *k, const ric_dims *d) {
   const int S = k->n_stages;
   const size_t nb = (size_t)k->nb, max_nx = d->max_nx, max_nc = d->max_nc, max_nl = d->max_nl, max_nlx = d->max_nlx;
   size_t mbuf = 0, rbuf = 0, nlsum = 0, ncsum = 0;
   for (int t = 0; t < S; ++t) {
     ric_stage *s = &k->stage[t];
     size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc, nlx = (size_t)s->nlx;
-    size_t m = nx * nx + nx * (size_t)s->nxn + nl * nl + nl * nlx + (s->has_lb ? nl * nb : 0) + nx * nb + nc * nl +
-               nl * nc + nc * nc;
+    size_t ncp = (size_t)(s->nxn > s->nxp ? s->nxn : s->nxp);
+    size_t m = nx * nx + nx * ncp + nl * nl + nl * nlx + (s->has_lb ? nl * nb : 0) + nx * nb + nc * nl + nl * nc + nc * nc;
     if (m > mbuf) mbuf = m;
     if (nx + nl + nc > rbuf) rbuf = nx + nl + nc;
     s->goff = nlsum, s->coff = ncsum;
     nlsum += nl, ncsum += nc;
   }
-  const size_t sbuf = store_slot_len(k), per = sbuf * sizeof(double);
-  k->n_work = 3, k->chunk = S, k->chunked = 0;
-  if ((size_t)S * per > budget) {
-    size_t K = budget / (per ? per : 1);
-    if (K < 1) K = 1;
-    if (K < (size_t)S) k->chunk = (int)K, k->chunked = 1;
-  }
-  k->work_mat = mbuf, k->work_rhs = rbuf, k->store_len = sbuf;
+  k->n_work = 3;
+  k->work_mat = mbuf, k->work_rhs = rbuf, k->store_len = store_slot_len(k);
   k->ck_len = max_nx * (max_nx + nb) + max_nx;
-  const size_t nck = k->chunked ? (size_t)((S - 1) / k->chunk) : 0;
-  k->store = mocap__alloc_large(((size_t)k->chunk * sbuf + 1) * sizeof *k->store);
-  k->mlen = mbuf * (size_t)k->n_work;
-  k->rlen = rbuf * (size_t)k->n_work;
-  k->work_mpool = mocap__alloc_large((k->mlen + 1) * sizeof *k->work_mpool);
-  k->work_rpool = mocap__alloc_large((k->rlen + 1) * sizeof *k->work_rpool);
-  k->ckpt = mocap__alloc_large((nck * k->ck_len + 1) * sizeof *k->ckpt);
+  size_t tsz = max_nlx * max_nlx;
+  if (max_nc * (max_nlx + nb) > tsz) tsz = max_nc * (max_nlx + nb);
+  if (max_nlx * nb > tsz) tsz = max_nlx * nb;
+  if (nb * nb > tsz) tsz = nb * nb;
+  k->len_lx = tsz;
+  k->len_c = max_nc * (max_nlx + nb);
+  k->len_schur = (max_nx + nb) * (max_nx + nb);
+  k->len_vec = max_nl + max_nx + 2 * max_nc + nb + 1;
+  if (max_nl + max_nlx > k->len_vec) k->len_vec = max_nl + max_nlx;
+  k->len_scratch = mocap__layout_term_scratch(k->p) + MOCAP_PROBLEM_MAX_RESIDUALS;
   k->xoff = malloc((size_t)(S + 1) * sizeof *k->xoff);
   k->xsol = mocap__alloc_large((d->nxsum + 1) * sizeof *k->xsol);
   k->lsol = mocap__alloc_large((nlsum + 1) * sizeof *k->lsol);
@@ -457,22 +509,8 @@ static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
   k->gb = malloc((nb + 1) * sizeof *k->gb);
   k->gbf = malloc((nb + 1) * sizeof *k->gbf);
   k->db = malloc((nb + 1) * sizeof *k->db);
-  size_t tsz = max_nlx * max_nlx;
-  if (max_nc * (max_nlx + nb) > tsz) tsz = max_nc * (max_nlx + nb);
-  if (max_nlx * nb > tsz) tsz = max_nlx * nb;
-  if (nb * nb > tsz) tsz = nb * nb;
-  k->tmp_lx = malloc((tsz + 1) * sizeof *k->tmp_lx);
-  k->tmp_c = malloc((max_nc * (max_nlx + nb) + 1) * sizeof *k->tmp_c);
-  k->tmp_schur = malloc(((max_nx + nb) * (max_nx + nb) + 1) * sizeof *k->tmp_schur);
-  size_t ntmp = max_nl + max_nx + 2 * max_nc + nb + 1;
-  if (max_nl + max_nlx > ntmp) ntmp = max_nl + max_nlx;
-  k->tmp_vec = malloc(ntmp * sizeof *k->tmp_vec);
-  const size_t max_term = mocap__layout_term_scratch(k->p);
-  k->scratch = malloc((max_term + MOCAP_PROBLEM_MAX_RESIDUALS) * sizeof *k->scratch);
   k->nucur = malloc((k->L->n_con + 1) * sizeof *k->nucur);
-  if (!k->store || !k->work_mpool || !k->work_rpool || !k->ckpt || !k->xoff || !k->xsol || !k->lsol || !k->glo ||
-      !k->nusol || !k->Hbb || !k->gb || !k->gbf || !k->db || !k->tmp_lx || !k->tmp_c || !k->tmp_schur ||
-      !k->tmp_vec || !k->scratch || !k->nucur)
+  if (!k->xoff || !k->xsol || !k->lsol || !k->glo || !k->nusol || !k->Hbb || !k->gb || !k->gbf || !k->db || !k->nucur)
     return MOCAP_E_NOMEM;
   size_t xo = 0;
   for (int t = 0; t < S; ++t) {
@@ -480,10 +518,38 @@ static int buffers(ric_t *k, const ric_dims *d, size_t budget) {
     xo += (size_t)k->stage[t].nx;
   }
   k->xoff[S] = xo;
-  k->bytes = (k->mlen + k->rlen + (size_t)k->chunk * sbuf + nck * k->ck_len + d->nxsum + 2 * nlsum + ncsum + nb * nb +
-              3 * nb + tsz + max_nc * (max_nlx + nb) + ntmp + max_term) * sizeof(double) +
-             (d->n_lx + 2 * d->nxsum + k->node_len) * sizeof(int) + (max_nx + nb) * (max_nx + nb) * sizeof(double);
+  k->bytes = (d->nxsum + 2 * nlsum + ncsum + nb * nb + 3 * nb) * sizeof(double) +
+             (d->n_lx + 2 * d->nxsum + k->node_len) * sizeof(int);
   return MOCAP_OK;
+}
+
+size_t mocap__ric_part_buffers(ric_t *k, size_t budget) {
+  const int n = k->pt1 - k->pt0;
+  const size_t per = k->store_len * sizeof(double);
+  k->chunk = n, k->chunked = 0;
+  if ((size_t)n * per > budget) {
+    size_t K = budget / (per ? per : 1);
+    if (K < 1) K = 1;
+    if (K < (size_t)n) k->chunk = (int)K, k->chunked = 1;
+  }
+  const size_t nck = k->chunked ? (size_t)((n - 1) / k->chunk) : 0;
+  k->store = mocap__alloc_large(((size_t)k->chunk * k->store_len + 1) * sizeof *k->store);
+  k->mlen = k->work_mat * (size_t)k->n_work;
+  k->rlen = k->work_rhs * (size_t)k->n_work;
+  k->work_mpool = mocap__alloc_large((k->mlen + 1) * sizeof *k->work_mpool);
+  k->work_rpool = mocap__alloc_large((k->rlen + 1) * sizeof *k->work_rpool);
+  k->ckpt = mocap__alloc_large((nck * k->ck_len + 1) * sizeof *k->ckpt);
+  k->tmp_lx = malloc((k->len_lx + 1) * sizeof *k->tmp_lx);
+  k->tmp_c = malloc((k->len_c + 1) * sizeof *k->tmp_c);
+  k->tmp_schur = malloc((k->len_schur + 1) * sizeof *k->tmp_schur);
+  k->tmp_vec = malloc(k->len_vec * sizeof *k->tmp_vec);
+  k->scratch = malloc(k->len_scratch * sizeof *k->scratch);
+  if (!k->store || !k->work_mpool || !k->work_rpool || !k->ckpt || !k->tmp_lx || !k->tmp_c || !k->tmp_schur ||
+      !k->tmp_vec || !k->scratch)
+    return 0;
+  return (k->mlen + k->rlen + (size_t)k->chunk * k->store_len + nck * k->ck_len + k->len_lx + k->len_c +
+          k->len_schur + k->len_vec + k->len_scratch) *
+         sizeof(double);
 }
 
 /* The stages' and terms' arrays (step 0). */
@@ -531,7 +597,8 @@ int mocap__riccati_backend_create(const mocap_problem *p, const mocap__layout *L
   if (!st) st = stage_dims(k, &d);                          /* 7 */
   if (!st) st = w_patterns(k, &d);
   if (!st) st = c_patterns(k);
-  if (!st) st = buffers(k, &d, cfg->factor_budget);         /* 8 */
+  if (!st) st = buffers(k, &d);                             /* 8 */
+  if (!st) st = mocap__ric_partition_create(k, cfg->threads, cfg->factor_budget);
   if (st) {
     mocap__ric_destroy(k);
     return st;
