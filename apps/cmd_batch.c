@@ -624,6 +624,7 @@ int cmd_batch(int argc, char **argv) {
   }
   const char *out = NULL, *body_arg = NULL, *noise = NULL;
   app_solve_settings set = app_solve_settings_default();
+  set.go.threads = 1; /* each solve single-threaded: the workers are the batch's threads */
   long jobs = sysconf(_SC_NPROCESSORS_ONLN);
   unsigned long long shard_i = 0, shard_n = 0;
   int force = 0, in_process = 0, worker_fd = -1;

@@ -17,7 +17,8 @@ static void help(void) {
       "  --recording FILE     Motion-BIDS recording (_motion.tsv)\n"
       "  --rate HZ            optimisation rate, must divide the IMU rate (default %g)\n"
       "  --solver S           gn (default) | ceres-al | ceres-penalty (docs/ceres.md)\n"
-      "  --threads N          Ceres threads (ceres-* only; default 1)\n"
+      "  --threads N          threads: gn's factorisation (default: the cores; docs/solver.md)\n"
+      "                       and the Ceres solvers' (default 1)\n"
       "  --linear-solver L    auto | riccati | cholmod (gn only; default auto)\n"
       "  --noise FILE         noise parameters (JSON; docs/model.md), default MTw-class\n"
       "  --no-hinge           drop the hinge term (eq. 5)\n"
@@ -86,7 +87,7 @@ int cmd_solve(int argc, char **argv) {
       case 'j':
         if (app_parse_u64(optarg, &u) || u < 1 || u > 1024)
           return app_usage("solve", "--threads: expected a whole number >= 1, got '%s'", optarg);
-        set.co.threads = (int)u;
+        set.co.threads = set.go.threads = (int)u;
         break;
       case 'l':
         if (!strcmp(optarg, "auto")) set.go.linear_solver = MOCAP_GN_AUTO;

@@ -205,13 +205,14 @@ static int write_summary(const char *path, const char *solver, const mocap_gn_su
           "  \"max_constraint_violation\": %.17g,\n  \"wall_time_s\": %.6f,\n  \"setup_time_s\": %.6f,\n"
           "  \"assembly_time_s\": %.6f,\n  \"linear_time_s\": %.6f,\n  \"line_search_time_s\": %.6f,\n  \"variables\": %zu,\n  \"residuals\": %zu,\n"
           "  \"constraints\": %zu,\n  \"steps\": %zu,\n  \"rate_hz\": %.17g,\n  \"duration_s\": %.17g,\n"
-          "  \"workspace_bytes\": %zu,\n  \"final_damping\": %.17g,\n  \"body\": \"%s\",\n  \"recording\": \"%s\"",
+          "  \"workspace_bytes\": %zu,\n  \"final_damping\": %.17g,\n  \"threads\": %d,\n  \"body\": \"%s\",\n"
+          "  \"recording\": \"%s\"",
           solver, mocap_gn_linear_solver_name(s->linear_solver), s->converged ? "true" : "false",
           mocap_status_string(s->status), s->message ? s->message : "", s->iterations, s->factorisations, s->initial_cost,
           s->final_cost,
           s->max_violation, s->wall_time_s, setup_s, s->time_evaluate_s, s->time_linear_s, s->time_line_search_s, s->n_variables,
           s->n_residuals, s->n_constraints, mocap_estimator_num_steps(e), rate, duration, s->workspace_bytes, s->final_damping,
-          app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
+          s->threads, app_json_escape(body, jb, sizeof jb), app_json_escape(rec, jr, sizeof jr));
   write_history(f, c);
   return app_file_commit(&out, err);
 }
