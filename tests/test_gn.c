@@ -187,6 +187,59 @@ START_TEST(test_full_body_riccati_converges) {
 }
 END_TEST
 
+/* The parts of the Riccati factorisation (threads >= 2: the horizon from
+ * both ends at once, docs/solver.md "Threads") change the order of the
+ * floating-point operations, not the step: the same iterations and
+ * factorisations as one thread, the final cost to 1e-12 relative and every
+ * value to TOL_THREADS; and each thread count is deterministic (a second run
+ * gives the same bits). Full body 4 s at 30 Hz and the lower body. */
+#define TOL_THREADS 1e-9
+
+static void threads_case(mocap_estimator *e) {
+  mocap_problem *p = mocap_estimator_problem(e);
+  size_t n;
+  double *x0 = snapshot(p, &n);
+  mocap_gn_options o = mocap_gn_options_default();
+  mocap_gn_summary s[3];
+  mocap_error err;
+  double *x[3];
+  const int threads[3] = {1, 2, 2};
+  for (int i = 0; i < 3; ++i) {
+    restore(p, x0);
+    o.threads = threads[i];
+    ck_assert_int_eq(mocap_gn_solve(p, &o, &s[i], &err), MOCAP_OK);
+    x[i] = snapshot(p, &n);
+  }
+  restore(p, x[1]);
+  const double d12 = max_diff(p, x[2]);
+  restore(p, x[0]);
+  const double d01 = max_diff(p, x[1]);
+  printf("threads: 1 -> %d iterations, %d factorisations, cost %.17g; 2 (ran in %d) -> %d, %d, cost %.17g; "
+         "max value difference %.2e, 2 vs 2 %.2e\n",
+         s[0].iterations, s[0].factorisations, s[0].final_cost, s[1].threads, s[1].iterations, s[1].factorisations,
+         s[1].final_cost, d01, d12);
+  ck_assert_int_eq(s[0].threads, 1);
+  ck_assert_int_ge(s[1].threads, 1);
+  ck_assert_int_eq(s[1].iterations, s[0].iterations);
+  ck_assert_int_eq(s[1].factorisations, s[0].factorisations);
+  ck_assert_double_le(fabs(s[1].final_cost - s[0].final_cost), 1e-12 * s[0].final_cost);
+  ck_assert_double_le(d01, TOL_THREADS);
+  ck_assert_double_eq(d12, 0.0);
+  ck_assert(s[2].final_cost == s[1].final_cost);
+  for (int i = 0; i < 3; ++i) free(x[i]);
+  free(x0);
+}
+
+START_TEST(test_threads_same_solution) {
+  mocap_estimator *e = tu_sim_estimator("models/full_body.json", 4.0, 60.0, 30.0, 4);
+  threads_case(e);
+  mocap_estimator_destroy(&e);
+  e = make_estimator(10.0, 60.0, 10.0, 3);
+  threads_case(e);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
 START_TEST(test_constant_blocks_and_limits) {
   mocap_estimator *e = make_estimator(3.0, 60.0, 10.0, 5);
   mocap_problem *p = mocap_estimator_problem(e);
@@ -239,8 +292,8 @@ START_TEST(test_options_and_unsupported) {
   mocap_error err;
   mocap_gn_options o = mocap_gn_options_default();
   ck_assert_int_eq(mocap_gn_options_validate(&o, &err), MOCAP_OK);
-  mocap_gn_options bad[12];
-  for (int i = 0; i < 12; ++i) bad[i] = o;
+  mocap_gn_options bad[13];
+  for (int i = 0; i < 13; ++i) bad[i] = o;
   bad[0].max_iterations = 0;
   bad[1].constraint_tol = -1;
   bad[2].step_tol = 0;
@@ -253,10 +306,12 @@ START_TEST(test_options_and_unsupported) {
   bad[9].damping_decrease = 0.0;
   bad[10].curvature_settled = -0.1;
   bad[11].curvature_weak = NAN;
-  const char *field[12] = {"max_iterations",   "constraint_tol", "step_tol",    "damping",
-                           "armijo",           "backtrack",      "damping_increase", "damping_floor",
-                           "max_damping",      "damping_decrease", "curvature_settled", "curvature_weak"};
-  for (int i = 0; i < 12; ++i) {
+  bad[12].threads = -1;
+  const char *field[13] = {"max_iterations",   "constraint_tol",   "step_tol",          "damping",
+                           "armijo",           "backtrack",        "damping_increase",  "damping_floor",
+                           "max_damping",      "damping_decrease", "curvature_settled", "curvature_weak",
+                           "threads"};
+  for (int i = 0; i < 13; ++i) {
     ck_assert_int_eq(mocap_gn_options_validate(&bad[i], &err), MOCAP_E_INVALID);
     ck_assert_msg(strstr(err.msg, field[i]), "'%s' lacks '%s'", err.msg, field[i]);
   }
@@ -639,6 +694,7 @@ int main(void) {
   tcase_set_timeout(tc, 120);
   tcase_add_test(tc, test_riccati_matches_cholmod_first_step);
   tcase_add_test(tc, test_riccati_and_cholmod_same_solution);
+  tcase_add_test(tc, test_threads_same_solution);
   tcase_add_test(tc, test_full_body_riccati_converges);
   tcase_add_test(tc, test_constant_blocks_and_limits);
   tcase_add_test(tc, test_options_and_unsupported);

@@ -230,7 +230,8 @@ int mocap__ric_partition_factor(ric_t *k, double *c_sum, double *v_max, double *
     }
   const double tf = now_s();
   int st = join(q0, q1);
-  *t_fact += r[0].tf + r[1].tf + (now_s() - tf);
+  /* The parts ran at once: the longer one's factorisation time counts. */
+  *t_fact += (r[0].tf > r[1].tf ? r[0].tf : r[1].tf) + (now_s() - tf);
   if (st) {
     k->failure = q1->failure;
     return st;
