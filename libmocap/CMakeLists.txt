@@ -75,8 +75,10 @@ target_link_libraries(mocap PRIVATE Ceres::ceres cjson ${MOCAP_CHOLMOD} ${MOCAP_
 # The Riccati back end's two parts run in OpenMP threads (partition.c), so
 # that an OpenMP BLAS stays single-threaded inside them.
 find_package(OpenMP COMPONENTS C)
+set(MOCAP_PC_OPENMP "")
 if(OpenMP_C_FOUND)
   target_link_libraries(mocap PRIVATE OpenMP::OpenMP_C)
+  set(MOCAP_PC_OPENMP "${OpenMP_C_FLAGS}")
 endif()
 
 install(TARGETS mocap EXPORT mocapTargets

@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 
 PACKAGES=(build-essential cmake pkg-config
           libceres-dev libgoogle-glog-dev libgflags-dev libeigen3-dev libsuitesparse-dev
-          libopenblas0-serial
+          libopenblas0-openmp
           check libcjson-dev
           libplplot-dev plplot-driver-cairo
           parallel)
@@ -23,6 +23,23 @@ if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
+
+# The BLAS: OpenBLAS's OpenMP build (docs/solver.md, "Threads"). The Riccati
+# back end calls it from two threads at once; the serial build has no locks
+# around its buffers and gave wrong results there (docs/batch.md), and the
+# OpenMP build runs single-threaded inside the back end's OpenMP threads. The
+# alternatives would otherwise keep a serial OpenBLAS installed earlier.
+arch=$(dpkg-architecture -qDEB_HOST_MULTIARCH 2>/dev/null || echo x86_64-linux-gnu)
+for lib in libblas.so.3 liblapack.so.3; do
+  want=/usr/lib/$arch/openblas-openmp/$lib
+  now=$(update-alternatives --query "$lib-$arch" 2>/dev/null | sed -n 's/^Value: //p')
+  if [ -e "$want" ] && [ "$now" != "$want" ]; then
+    echo "setup: $lib -> $want"
+    SUDO=""
+    [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    $SUDO update-alternatives --set "$lib-$arch" "$want" >/dev/null
+  fi
+done
 
 BUILD=${1:-build}
 shift || true

@@ -196,7 +196,7 @@ START_TEST(test_batch_failures_resume_force) {
 
   /* The batch runs the same code as `mocap solve`: the same numbers. */
   char *rec1 = rec_path(dir, 1), *solo = tu_path(dir, "solo");
-  ck_assert_int_eq(tu_run_app(NULL, "solve -q --body lower_body --recording %s --out %s", rec1, solo), 0);
+  ck_assert_int_eq(tu_run_app(NULL, "solve -q --threads 1 --body lower_body --recording %s --out %s", rec1, solo), 0);
   char *sp = tu_path(solo, "summary.json"), *bp = NULL, *js = tu_read_file(sp);
   char bname[256];
   snprintf(bname, sizeof bname, REC_FMT "/summary.json", 1);
