@@ -15,3 +15,7 @@ add_executable(bench_leakage bench_leakage.c)
 target_link_libraries(bench_leakage PRIVATE mocap)
 target_compile_options(bench_leakage PRIVATE ${MOCAP_WARNINGS})
 target_compile_definitions(bench_leakage PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The figure of docs/scale.md from the measured table bench/scaling.tsv.
+add_executable(plot_scaling plot_scaling.c)
+target_link_libraries(plot_scaling PRIVATE PkgConfig::PLPLOT ${MOCAP_LIBM})
+target_compile_options(plot_scaling PRIVATE ${MOCAP_WARNINGS})
