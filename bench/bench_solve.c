@@ -26,6 +26,7 @@
  * --threads N alone sets it (default 0: the cores). The full-body case runs
  * --reps repetitions when a list is given, else one. */
 #define _POSIX_C_SOURCE 200809L
+#define _DEFAULT_SOURCE /* getloadavg */
 #include <mocap/mocap.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -226,6 +227,16 @@ static int child_case(double duration, double rate, int reps, result *out) {
   return (got == len && WIFEXITED(status) && WEXITSTATUS(status) == 0) ? 0 : 1;
 }
 
+/* The machine's load average and the threading environment, for the record
+ * (the machine is shared: docs/benchmarks.md). */
+static void print_load(const char *when) {
+  double la[3] = {0, 0, 0};
+  const char *wp = getenv("OMP_WAIT_POLICY"), *nt = getenv("OMP_NUM_THREADS");
+  if (getloadavg(la, 3) < 0) la[0] = la[1] = la[2] = -1;
+  printf("load average at the %s: %.2f %.2f %.2f (OMP_NUM_THREADS=%s, OMP_WAIT_POLICY=%s)\n", when, la[0], la[1], la[2],
+         nt ? nt : "unset", wp ? wp : "unset");
+}
+
 static void header(void) {
   printf("| case | threads | duration s | rate Hz | steps | variables | iterations | setup ms | solve ms | total ms | solver setup ms | assembly ms | linear ms | line search ms | ms/step/iter | peak MB | total CPU ms |\n");
   printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
@@ -308,6 +319,7 @@ int main(int argc, char **argv) {
     }
   }
   if (reps < 1) reps = 1;
+  print_load("start");
   printf("libmocap bench_solve: body %s, IMU %g Hz (paper's case: 30 Hz), MTw noise, seed 1, linear solver %s, median of %d, at most %d iterations\n\n",
          g_body, g_imu_rate, mocap_gn_linear_solver_name(g_ls), reps, g_max_iter);
   if (strcmp(which, "fullbody")) header();
@@ -359,5 +371,6 @@ int main(int argc, char **argv) {
     g_body = keep_body;
     g_imu_rate = keep_rate;
   }
+  print_load("end");
   return bad;
 }
