@@ -36,7 +36,7 @@
 #define BATCH_BYTES_PER_STEP_N 1550.0   /* a: bytes per step per sensor or segment */
 #define BATCH_STORE_PER_STEP_N 2150.0   /* s: store bytes per step per sensor or segment */
 #define BATCH_STORE_PER_STEP_N2 100.0   /* b: store bytes per step per (sensor or segment)^2 */
-#define BATCH_BYTES_BASE (14.0 * 1024 * 1024) /* per solve, independent of its size */
+#define BATCH_BYTES_BASE (18.0 * 1024 * 1024) /* per solve, independent of its size (the gn's 2 parts: docs/batch.md) */
 /* The pipe of a worker process (--worker-fd). */
 #define BATCH_WORKER_FD 3
 /* Where the --max-memory cap defaults to none. */

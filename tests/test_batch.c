@@ -488,9 +488,9 @@ START_TEST(test_shards_directory_memory) {
     const char *e = strstr(q, "MiB, ");
     ck_assert_ptr_nonnull(e);
     ck_assert_msg(!strncmp(e, "MiB, 0.0 MiB in use by 0 running", 32), "a solve started beside another: %.120s", q);
-    /* The documented estimate: 14 MiB + steps 1550 n + min(768 MiB, steps (2150 n + 100 n^2)),
-     * 121 steps, n = 14: 22.2 MiB. */
-    ck_assert_msg(strstr(q, "(estimate 22.2 MiB"), "estimate: %.80s", q);
+    /* The documented estimate: 18 MiB + steps 1550 n + min(768 MiB, steps (2150 n + 100 n^2)),
+     * 121 steps, n = 14: 26.2 MiB. */
+    ck_assert_msg(strstr(q, "(estimate 26.2 MiB"), "estimate: %.80s", q);
   }
   ck_assert_int_eq(starts, n);
   free(err);
