@@ -80,7 +80,7 @@ int main(int argc, char **argv) {
   plenv(log10(dmin) - 0.1, log10(dmax) + 0.1, log10(smin) - 0.2, log10(smax) + 0.2, 0, 30);
   pllab("recording duration (s)", "wall time per Gauss-Newton iteration (s)",
         "time per iteration against duration (60 Hz full body, 30 Hz lower body)");
-  const PLINT colours[MAX_LINES] = {9, 3, 13, 2, 4, 8, 10, 12};
+  const PLINT colours[MAX_LINES] = {9, 3, 13, 8, 4, 10, 12, 1};
   const char *legend[MAX_LINES];
   char text[MAX_LINES][96];
   PLINT opt[MAX_LINES], lc[MAX_LINES], ls[MAX_LINES], sym_c[MAX_LINES], sym_n[MAX_LINES];
