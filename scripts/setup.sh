@@ -28,9 +28,11 @@ fi
 # back end calls it from two threads at once; the serial build has no locks
 # around its buffers and gave wrong results there (docs/batch.md), and the
 # OpenMP build runs single-threaded inside the back end's OpenMP threads. The
-# alternatives would otherwise keep a serial OpenBLAS installed earlier.
+# alternatives would otherwise keep a serial OpenBLAS installed earlier. All
+# three links go together: libblas.so.3 and liblapack.so.3 of one build load
+# libopenblas.so.0 through its own link, and a mix fails to load.
 arch=$(dpkg-architecture -qDEB_HOST_MULTIARCH 2>/dev/null || echo x86_64-linux-gnu)
-for lib in libblas.so.3 liblapack.so.3; do
+for lib in libopenblas.so.0 libblas.so.3 liblapack.so.3; do
   want=/usr/lib/$arch/openblas-openmp/$lib
   now=$(update-alternatives --query "$lib-$arch" 2>/dev/null | sed -n 's/^Value: //p')
   if [ -e "$want" ] && [ "$now" != "$want" ]; then
