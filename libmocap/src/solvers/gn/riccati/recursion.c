@@ -25,7 +25,14 @@
  * chunk but the last from its checkpoint (the same operations on the same
  * inputs, so the same factors) before its backward substitution. That costs
  * up to one more assembly and factorisation per step and bounds the memory
- * by the budget, the per-stage solution vectors and S / K checkpoints. */
+ * by the budget, the per-stage solution vectors and S / K checkpoints.
+ *
+ * Direction (partition.c): the same recursion runs backwards in time over a
+ * part of the stages, stage t after t+1, with C_{t-1}^T (rows x_t, its
+ * pattern blo/bhi) in place of C_t; every operation below takes the part's
+ * direction k->dir and its processing index i (the part's i-th stage,
+ * mocap__ric_stage_at), and with one part (forward over all stages) does
+ * exactly what it did before the parts. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <string.h>
