@@ -192,3 +192,15 @@ int app_file_commit(app_file *f, mocap_error *err) {
   }
   return MOCAP_OK;
 }
+
+void app_single_threaded_libraries(int argc, char **argv) {
+  if (getenv("OMP_NUM_THREADS") || setenv("OMP_NUM_THREADS", "1", 1) != 0) return;
+  if (!getenv("OPENBLAS_NUM_THREADS")) setenv("OPENBLAS_NUM_THREADS", "1", 1);
+  char **args = calloc((size_t)argc + 2, sizeof *args);
+  if (!args) return;
+  args[0] = "mocap";
+  for (int k = 0; k < argc; ++k) args[k + 1] = argv[k];
+  fflush(NULL);
+  execv("/proc/self/exe", args);
+  free(args); /* exec failed: carry on with the threads as they are */
+}

@@ -36,6 +36,12 @@ int app_parse_positive(const char *cmd, const char *opt, const char *what, const
 
 /* Monotonic wall clock, s. */
 double app_now(void);
+/* When the user set no OMP_NUM_THREADS: sets it and OPENBLAS_NUM_THREADS to 1
+ * and starts the command again (argv as the command got it; the libraries
+ * read them when they load), so that OpenBLAS and CHOLMOD run their calls
+ * single-threaded (the Gauss-Newton's threads are its own, docs/solver.md
+ * "Threads"). Returns only when nothing was to be done or the exec failed. */
+void app_single_threaded_libraries(int argc, char **argv);
 
 /* mkdir -p; fills err on failure. */
 int app_mkdir_p(const char *path, mocap_error *err);

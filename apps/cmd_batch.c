@@ -611,17 +611,7 @@ int cmd_batch(int argc, char **argv) {
   /* Each solve single-threaded: CHOLMOD's OpenMP and OpenBLAS read their
    * thread counts when the libraries load, so when the user set none, set 1
    * and start again (once: the variable is then set). */
-  if (!getenv("OMP_NUM_THREADS") && setenv("OMP_NUM_THREADS", "1", 1) == 0) {
-    if (!getenv("OPENBLAS_NUM_THREADS")) setenv("OPENBLAS_NUM_THREADS", "1", 1);
-    char **args = calloc((size_t)argc + 2, sizeof *args);
-    if (args) {
-      args[0] = "mocap";
-      for (int k = 0; k < argc; ++k) args[k + 1] = argv[k];
-      fflush(NULL);
-      execv("/proc/self/exe", args);
-      free(args); /* exec failed: carry on with the threads as they are */
-    }
-  }
+  app_single_threaded_libraries(argc, argv);
   const char *out = NULL, *body_arg = NULL, *noise = NULL;
   app_solve_settings set = app_solve_settings_default();
   set.go.threads = 1; /* each solve single-threaded: the workers are the batch's threads */

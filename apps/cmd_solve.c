@@ -70,6 +70,9 @@ int cmd_solve(int argc, char **argv) {
   int c;
   optind = 1;
   opterr = 0;
+  /* The Gauss-Newton's threads are its own (--threads); OpenBLAS and
+   * CHOLMOD run single-threaded under them (docs/solver.md, "Threads"). */
+  app_single_threaded_libraries(argc, argv);
   while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
     unsigned long long u;
     switch (c) {

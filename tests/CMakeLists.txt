@@ -27,7 +27,10 @@ foreach(m IN LISTS MOCAP_TEST_MODULES)
     target_include_directories(test_${m} PRIVATE ${PROJECT_SOURCE_DIR}/libmocap/src)
     target_compile_options(test_${m} PRIVATE ${MOCAP_WARNINGS})
     add_test(NAME ${m} COMMAND test_${m})
-    set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240")
+    # OpenBLAS and CHOLMOD single-threaded, as mocap solve and batch run them
+    # (an OpenMP OpenBLAS would otherwise thread each call; the gn's threads
+    # are its own, docs/solver.md "Threads").
+    set_tests_properties(${m} PROPERTIES TIMEOUT 300 ENVIRONMENT "CK_DEFAULT_TIMEOUT=240;OMP_NUM_THREADS=1")
   endif()
 endforeach()
 foreach(t test_problem test_kkt test_riccati test_gn)
