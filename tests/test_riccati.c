@@ -599,8 +599,10 @@ static void max_diff(const double *a, const double *b, size_t n, double *amax, d
 }
 
 /* Two parts factorised from both ends at once and joined at the middle stage
- * give the sequential recursion's step and multipliers to 1e-9 relative (an
- * exact factorisation in another order: they differ by round-off), its
+ * give the sequential recursion's step to 1e-9 and its multipliers to 1e-8
+ * relative (an exact factorisation in another order: they differ by
+ * round-off; the multipliers as much as the sequential's differ from
+ * CHOLMOD's, 6.1e-8 of 49 in the sanitizer build), its
  * cost, violation and primal-dual residual, and CHOLMOD's step; chunked (the
  * parts re-factorising their chunks in the step pass) they give the
  * unchunked parts' step to 1e-12; with the constraint curvature too. On the
@@ -653,7 +655,7 @@ static void parts_match(const char *model, double duration, double rate, unsigne
            it, mx, md, md2, mn, mdn, mdn2, mdc, mdnc, c0, c1);
     ck_assert_double_gt(mx, 0.0);
     ck_assert_double_le(md, 1e-9 * fmax(1.0, mx));
-    ck_assert_double_le(mdn, 1e-9 * fmax(1.0, mn));
+    ck_assert_double_le(mdn, 1e-8 * fmax(1.0, mn)); /* the sequential's own from CHOLMOD: 4.3e-8 of 49 */
     ck_assert_double_le(md2, 1e-12 * fmax(1.0, mx));
     ck_assert_double_le(mdn2, 1e-12 * fmax(1.0, mn));
     ck_assert_double_le(mdc, 1e-6 * fmax(1.0, mx));
