@@ -24,24 +24,22 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
-# The BLAS: OpenBLAS's OpenMP build (docs/solver.md, "Threads"). The Riccati
+# The BLAS: OpenBLAS's OpenMP build (docs/solver.md, "Threads"), which the
+# alternatives select on a machine without another OpenBLAS. The Riccati
 # back end calls it from two threads at once; the serial build has no locks
 # around its buffers and gave wrong results there (docs/batch.md), and the
-# OpenMP build runs single-threaded inside the back end's OpenMP threads. The
-# alternatives would otherwise keep a serial OpenBLAS installed earlier. All
-# three links go together: libblas.so.3 and liblapack.so.3 of one build load
-# libopenblas.so.0 through its own link, and a mix fails to load.
+# OpenMP build runs single-threaded inside the back end's OpenMP threads.
+# (choice) A BLAS chosen by hand is left alone: switching it changes every
+# program on the machine (an OpenMP OpenBLAS threads each call unless
+# OMP_NUM_THREADS=1). With the serial one the back end runs its two parts
+# one after the other; to select the OpenMP build (all three links together):
+#   for l in libopenblas.so.0 libblas.so.3 liblapack.so.3; do
+#     update-alternatives --set $l-x86_64-linux-gnu /usr/lib/x86_64-linux-gnu/openblas-openmp/$l; done
 arch=$(dpkg-architecture -qDEB_HOST_MULTIARCH 2>/dev/null || echo x86_64-linux-gnu)
-for lib in libopenblas.so.0 libblas.so.3 liblapack.so.3; do
-  want=/usr/lib/$arch/openblas-openmp/$lib
-  now=$(update-alternatives --query "$lib-$arch" 2>/dev/null | sed -n 's/^Value: //p')
-  if [ -e "$want" ] && [ "$now" != "$want" ]; then
-    echo "setup: $lib -> $want"
-    SUDO=""
-    [ "$(id -u)" -eq 0 ] || SUDO="sudo"
-    $SUDO update-alternatives --set "$lib-$arch" "$want" >/dev/null
-  fi
-done
+now=$(update-alternatives --query "libblas.so.3-$arch" 2>/dev/null | sed -n 's/^Value: //p')
+case $now in
+  */openblas-serial/*) echo "setup: the BLAS is OpenBLAS's serial build ($now): gn's two parts run one after the other (scripts/setup.sh says how to select the OpenMP build)" ;;
+esac
 
 BUILD=${1:-build}
 shift || true
