@@ -182,6 +182,8 @@ typedef struct tcase {
     mocap_term_mean_acc macc;
     mocap_term_joint joint;
     mocap_term_rel_ori rel;
+    mocap_term_magnetometer mag;
+    mocap_term_acc_prior accp;
   } u;
 } tcase;
 
@@ -333,6 +335,16 @@ static void gen_mean_acc(rng *r, int i, tcase *c) {
   nvec(r, 0.5, c->vals[3], 3);
 }
 
+static void gen_acc_prior(rng *r, int i, tcase *c) {
+  static const int sz[2] = {3, 3}, qt[2] = {0, 0};
+  tc_setup(c, "acc_prior", mocap_term_acc_prior_eval, 3, 2, sz, qt);
+  mocap_term_acc_prior *t = &c->u.accp;
+  t->T = i % 2 ? 1.0 / 285.714 : 1.0 / 30.0;
+  t->sigma = urange(r, 0.1, 5.0);
+  nvec(r, 1.5, c->vals[0], 3);
+  nvec(r, 1.5, c->vals[1], 3);
+}
+
 static void gen_joint(rng *r, int i, tcase *c) {
   static const int sz[4] = {3, 4, 3, 4}, qt[4] = {0, 1, 0, 1};
   tc_setup(c, "joint", mocap_term_joint_eval, 3, 4, sz, qt);
@@ -362,7 +374,42 @@ static void gen_rel_ori(rng *r, int i, tcase *c) {
   quat_perturb(qn, phi, qn);
 }
 
-enum { T_DYN, T_PPOS, T_PORI, T_HINGE, T_OPRIOR, T_VPRIOR, T_MACC, T_JOINT, T_REL, N_TERMS };
+/* Self-calibration: the offset (r) as a block. */
+static void gen_placement_pos_cal(rng *r, int i, tcase *c) {
+  static const int sz[4] = {3, 3, 4, 3}, qt[4] = {0, 0, 1, 0};
+  gen_placement_pos(r, i, c);
+  tc_setup(c, "placement_pos_cal", mocap_term_placement_pos_cal_eval, 3, 4, sz, qt);
+  nvec(r, 0.2, c->vals[3], 3);
+}
+
+/* Self-calibration: q^{BS} as a block. */
+static void gen_placement_ori_cal(rng *r, int i, tcase *c) {
+  static const int sz[3] = {4, 4, 4}, qt[3] = {1, 1, 1};
+  tc_setup(c, "placement_ori_cal", mocap_term_placement_ori_cal_eval, 3, 3, sz, qt);
+  mocap_term_placement_ori *t = &c->u.pori;
+  t->sigma = urange(r, 0.02, 0.2);
+  double *qS = c->vals[0], *qB = c->vals[1], *qBS = c->vals[2], phi[3];
+  rand_quat(r, i, qB);
+  rand_quat(r, i + 2, qBS);
+  rand_rotvec(r, i % 5, 1.5, phi);
+  mocap_quat_mul(qB, qBS, qS);
+  quat_perturb(qS, phi, qS);
+}
+
+static void gen_magnetometer(rng *r, int i, tcase *c) {
+  static const int sz[2] = {4, 3}, qt[2] = {1, 0};
+  tc_setup(c, "magnetometer", mocap_term_magnetometer_eval, 3, 2, sz, qt);
+  mocap_term_magnetometer *t = &c->u.mag;
+  t->sigma = urange(r, 0.02, 0.3);
+  rand_quat(r, i, c->vals[0]);
+  nvec(r, 1.0, c->vals[1], 3);
+  nvec(r, 1.0, t->m_meas, 3);
+  double n = mocap_vec3_norm(t->m_meas);
+  if (n > 0) mocap_vec3_scale(t->m_meas, 1.0 / n, t->m_meas);
+}
+
+enum { T_DYN, T_PPOS, T_PORI, T_HINGE, T_OPRIOR, T_VPRIOR, T_MACC, T_JOINT, T_REL, T_PPOS_CAL, T_PORI_CAL, T_MAG,
+       T_ACCP, N_TERMS };
 
 static void gen_term(int term, rng *r, int i, const mocap_preint *pool, tcase *c) {
   switch (term) {
@@ -374,6 +421,10 @@ static void gen_term(int term, rng *r, int i, const mocap_preint *pool, tcase *c
     case T_VPRIOR: gen_vec_prior(r, i, c); break;
     case T_MACC: gen_mean_acc(r, i, c); break;
     case T_JOINT: gen_joint(r, i, c); break;
+    case T_PPOS_CAL: gen_placement_pos_cal(r, i, c); break;
+    case T_PORI_CAL: gen_placement_ori_cal(r, i, c); break;
+    case T_MAG: gen_magnetometer(r, i, c); break;
+    case T_ACCP: gen_acc_prior(r, i, c); break;
     default: gen_rel_ori(r, i, c); break;
   }
 }
@@ -771,6 +822,15 @@ START_TEST(test_prior_values) {
     m1[0] += 0.1;
     ck_assert_int_eq(mocap_term_mean_acc_eval(&ma, pm, res, NULL), 1);
     ck_assert_double_eq_tol(res[0], 0.1 / ma.sigma, TOL_VALUE);
+
+    /* acc_prior: equal velocities give 0; a change dv over T gives dv / (T sigma). */
+    mocap_term_acc_prior ap = {0.02, 2.0};
+    double *pa[2] = {v0, v0};
+    ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pa, res, NULL), 1);
+    ck_assert_double_le(max_abs(res, 3), TOL_ZERO);
+    pa[1] = v1;
+    ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pa, res, NULL), 1);
+    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(res[k], (v1[k] - v0[k]) / (ap.T * ap.sigma), TOL_VALUE);
   }
   /* Bad settings are refused. */
   mocap_term_vec_prior vp = {0};
@@ -785,6 +845,10 @@ START_TEST(test_prior_values) {
   mocap_term_mean_acc ma = {0.0, 0.2, 0.5};
   double *pm[4] = {x, x, x, x};
   ck_assert_int_eq(mocap_term_mean_acc_eval(&ma, pm, res, NULL), 0); /* T = 0 */
+  mocap_term_acc_prior ap = {0.02, 0.0};
+  ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pm, res, NULL), 0); /* sigma = 0 */
+  ap.sigma = 1.0, ap.T = -1.0;
+  ck_assert_int_eq(mocap_term_acc_prior_eval(&ap, pm, res, NULL), 0); /* T < 0 */
 }
 END_TEST
 
@@ -863,9 +927,13 @@ START_TEST(test_problem_check) {
   ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_vec_prior_eval, &pprior, 3, 1, &ip[0], NULL), 0);
   ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_vec_prior_eval, &bprior, 3, 1, &ib, NULL), 0);
   ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_mean_acc_eval, &macc, 3, 4, bm, NULL), 0);
+  /* The acceleration prior with the Cauchy loss the single-sensor study used. */
+  mocap_term_acc_prior accp = {dyn.iv->dt, 2.0};
+  mocap_loss cauchy = {MOCAP_LOSS_CAUCHY, 1.0};
+  ck_assert_int_ge(mocap_problem_add_residual(pr, mocap_term_acc_prior_eval, &accp, 3, 2, iv, &cauchy), 0);
   ck_assert_int_ge(mocap_problem_add_constraint(pr, mocap_term_joint_eval, &joint, 3, 4, bj), 0);
-  ck_assert_int_eq(mocap_problem_num_residual_blocks(pr), 13);
-  ck_assert_uint_eq(mocap_problem_num_residuals(pr), 9 + 2 * (3 + 3 + 3) + 2 + 3 + 3 + 3 + 3 + 3);
+  ck_assert_int_eq(mocap_problem_num_residual_blocks(pr), 14);
+  ck_assert_uint_eq(mocap_problem_num_residuals(pr), 9 + 2 * (3 + 3 + 3) + 2 + 3 + 3 + 3 + 3 + 3 + 3);
   ck_assert_uint_eq(mocap_problem_num_constraints(pr), 3);
 
   double cost = -1.0, viol = -1.0;

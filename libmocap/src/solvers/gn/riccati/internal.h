@@ -93,10 +93,17 @@ typedef struct ric_stage {
 #define TN_VHI(s) ((s)->tn + 5 * (s)->nn + 1)
 #define TN_OLO(s) ((s)->tn + 6 * (s)->nn + 1)
 #define TN_OHI(s) ((s)->tn + 7 * (s)->nn + 1)
+#define TN_BLO(s) ((s)->tn + 8 * (s)->nn + 1)
+#define TN_BHI(s) ((s)->tn + 9 * (s)->nn + 1)
 
 /* Stage t's slot of the compact store: the factors packed (lower triangles
  * by columns), C_t by its column ranges, the rest dense; for a tree stage
  * L_ll, W and V node by node (the variant's store). */
+/* Whether stage s's store keeps H_lb's eliminated columns dense (Wb): the
+ * dense and range-space variants do; the KKT tree keeps them node by node
+ * with its W. */
+static inline int mocap__ric_keeps_wb(const ric_stage *s) { return s->has_lb && s->variant != RIC_TREE_KKT; }
+
 typedef struct ric_store {
   double *Lx, *Cc, *E, *y, *Ll, *W, *Wb, *V, *M, *yl, *c;
 } ric_store;
@@ -104,7 +111,7 @@ typedef struct ric_store {
 struct mocap__kkt_riccati {
   const mocap_problem *p;
   const mocap__layout *L;
-  mocap__backend_config cfg;   /* the stage_pivot hook, the budget */
+  mocap__backend_config cfg;   /* the budget, the local elimination */
   mocap__curv_gate *gate;      /* which constraint terms' curvature is added (policy.h) */
   int n_stages, nb;            /* stages; coordinates of the border (the global blocks) */
   ric_stage *stage;
@@ -126,7 +133,10 @@ struct mocap__kkt_riccati {
    * one term's evaluation. */
   double *scratch, *tmp_vec, *tmp_lx, *tmp_c, *tmp_schur;
   double *xsol, *lsol, *nusol; /* per stage: x, local and multiplier solutions */
-  double *glo;                 /* per stage: the assembled -g_l (for pd_norm) */
+  double *glo;                 /* per stage: the assembled -g_l (for pd_norm and model) */
+  double *gxo;                 /* per stage: the assembled -g_x (model), at xoff */
+  double *cval;                /* n_con: the constraint values in layout order (model) */
+  double con_sq;               /* |c|^2 at the last factorisation's point */
   double *gbf;                 /* border right-hand side: the forward sweep's updates */
   size_t *xoff;                /* per stage: offset of x_t in xsol */
   /* The compact store of what the backward sweep needs: chunk slots of
@@ -154,8 +164,6 @@ struct mocap__kkt_riccati {
   int rank_switches;           /* factorisations restarted for a rank-deficient node */
   double reg, pd_sq;           /* damping of the last factorisation; |g_x|^2 + |c|^2 + |g_b|^2 there */
   const double *override;      /* the residual override of the last factorisation (backend.h) */
-  int stage_damped;            /* stages of the last factorisation that needed a damping of their own */
-  double stage_damping_max;    /* ... and the largest one */
   mocap__pivot_failure failure; /* where the last factorisation failed */
   double *nucur;               /* n_con: the multipliers of the constraint curvature (set_multipliers) */
   int curv;                    /* add the constraint curvature to H_ll */
@@ -221,7 +229,7 @@ void mocap__ric_tree_al_rhs(ric_stage *s);
  * before it (t - dir), NULL for the part's first. */
 /* Adds reg, eliminates the local block, and the Schur update from pv. */
 int mocap__ric_factor_begin(ric_t *k, int t, const ric_stage *pv, double reg);
-/* D_t's Cholesky (with its own damping if the pivot fails), [E_t | U_t] on
+/* D_t's Cholesky (a failed pivot fails the factorisation), [E_t | U_t] on
  * the nsucc coupled columns (0: no successor); the last stage of the whole
  * order subtracts its E^T E from the border. */
 int mocap__ric_factor_end(ric_t *k, int t, int nsucc, int last);

@@ -153,7 +153,7 @@ static double now_s(void) {
  * zero accumulators. */
 static void part_begin(const ric_t *k, ric_t *q) {
   q->reg = k->reg, q->override = k->override, q->curv = k->curv;
-  q->recompute = 0, q->pd_sq = 0.0, q->stage_damped = 0, q->stage_damping_max = 0.0;
+  q->recompute = 0, q->pd_sq = 0.0, q->con_sq = 0.0;
   q->failure = (mocap__pivot_failure){-1, MOCAP__PIVOT_NONE};
   for (int t = 0; t < k->n_stages; ++t) {
     ric_stage *d = &q->stage[t];
@@ -244,8 +244,7 @@ int mocap__ric_partition_factor(ric_t *k, double *c_sum, double *v_max, double *
   for (int p = 0; p < 2; ++p) {
     const ric_t *q = k->parts[p];
     k->pd_sq += q->pd_sq;
-    k->stage_damped += q->stage_damped;
-    k->stage_damping_max = q->stage_damping_max > k->stage_damping_max ? q->stage_damping_max : k->stage_damping_max;
+    k->con_sq += q->con_sq;
     for (int j = 0; j < nb; ++j) {
       k->gb[j] += q->gb[j];
       k->gbf[j] += q->gbf[j];

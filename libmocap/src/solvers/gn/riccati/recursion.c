@@ -89,37 +89,10 @@ int mocap__ric_factor_end(ric_t *k, int t, int nsucc, int last) {
   const int nb = k->nb;
   ric_stage *s = &k->stage[t];
   const int nx = s->nx;
-  const double reg = k->reg;
-  {
-    /* D_t's Cholesky. A pivot that fails (a direction of x_t the costs
-     * barely fix: the drift of a long recording's positions and
-     * velocities) is met by damping this stage alone, D_t + delta I, with
-     * the dampings the stage_pivot hook gives (the policy's rule,
-     * policy.c), until the factorisation succeeds; only when the hook gives
-     * up does the factorisation fail (and the policy raise the damping of
-     * every stage). A per-stage damping is still a Levenberg step, with a
-     * diagonal scaling that differs by stage; it spares the
-     * other stages the larger damping, which slowed the long recordings'
-     * convergence. D_t is kept (tmp_schur is free after the Schur
-     * update) for the retry; a chunk's re-factorisation meets the same
-     * pivots and gets the same dampings. */
-    double *Dk = k->tmp_schur;
-    for (int j = 0; j < nx; ++j)
-      memcpy(Dk + (size_t)j * (size_t)nx + j, s->Hxx + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
-    double delta = 0.0;
-    while (mocap__chol(nx, s->Hxx)) {
-      if (!k->cfg.stage_pivot || !k->cfg.stage_pivot(k->cfg.stage_pivot_user, t, reg, &delta))
-        return mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
-      for (int j = 0; j < nx; ++j) {
-        memcpy(s->Hxx + (size_t)j * (size_t)nx + j, Dk + (size_t)j * (size_t)nx + j, (size_t)(nx - j) * sizeof *Dk);
-        s->Hxx[(size_t)j * (size_t)nx + j] += delta;
-      }
-    }
-    if (delta > 0.0 && !k->recompute) {
-      k->stage_damped++;
-      k->stage_damping_max = fmax(k->stage_damping_max, delta);
-    }
-  }
+  /* D_t's Cholesky. A pivot that fails (a direction of x_t the costs barely
+   * fix) fails the factorisation, and the solver raises its damping
+   * (policy.c); a chunk's re-factorisation meets the same pivots. */
+  if (mocap__chol(nx, s->Hxx)) return mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
   const int *lo = mocap__ric_succ_lo(k->dir, s), *hi = mocap__ric_succ_hi(k->dir, s);
   {
     /* The coupled block by its column ranges, for the backward sweep
@@ -175,7 +148,7 @@ void mocap__ric_store_stage(ric_t *k, int t) {
   memcpy(o.E, s->Hxb, nx * nb * sizeof *o.E);
   memcpy(o.y, s->gx, nx * sizeof *o.y);
   mocap__ric_local(s->variant)->store(k, s, &o);
-  if (s->has_lb) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
+  if (mocap__ric_keeps_wb(s)) memcpy(o.Wb, s->Hlb, nl * nb * sizeof *o.Wb);
   memcpy(o.yl, s->gl, nl * sizeof *o.yl);
   memcpy(o.c, s->c, nc * sizeof *o.c);
 }
@@ -288,11 +261,13 @@ int mocap__ric_sweep(ric_t *k, int i0, int i1, double *c_sum, double *v_max, dou
     if (k->dir < 0 && t > 0 && t != k->join) transpose_coupling(k, t);
     ric_stage *s = &k->stage[t];
     if (!k->recompute) {
-      double sq = 0.0;
+      double sq = 0.0, csq = 0.0;
       for (int r = 0; r < s->nx; ++r) sq += s->gx[r] * s->gx[r];
-      for (int r = 0; r < s->nc; ++r) sq += s->c[r] * s->c[r];
-      k->pd_sq += sq;
+      for (int r = 0; r < s->nc; ++r) csq += s->c[r] * s->c[r];
+      k->pd_sq += sq + csq;
+      k->con_sq += csq;
       memcpy(k->glo + s->goff, s->gl, (size_t)s->nl * sizeof *s->gl);
+      memcpy(k->gxo + k->xoff[t], s->gx, (size_t)s->nx * sizeof *s->gx);
     }
     double tf = now_s();
     const ric_stage *pv = i > 0 ? &k->stage[t - k->dir] : NULL; /* a chunk's from its checkpoint */
@@ -448,8 +423,7 @@ static int factor_sweep(ric_t *k, double reg, double *c_sum, double *v_max, doub
   k->recompute = 0;
   k->reg = reg;
   k->pd_sq = 0.0;
-  k->stage_damped = 0;
-  k->stage_damping_max = 0.0;
+  k->con_sq = 0.0;
   k->failure = (mocap__pivot_failure){-1, MOCAP__PIVOT_NONE};
   mocap__curv_gate_begin(k->gate);
   memset(k->Hbb, 0, (size_t)k->nb * (size_t)k->nb * sizeof *k->Hbb);
@@ -524,20 +498,39 @@ static int ric_step(void *impl, double *dx, double *nu) {
   return st;
 }
 
+/* g^T dx and nu^T c from the assembled right-hand sides kept by the sweep
+ * (gxo, glo and gb hold -g). */
+static int ric_model(const void *impl, const double *dx, const double *nu, double *gdx, double *nuc) {
+  const ric_t *k = impl;
+  const mocap_problem *p = k->p;
+  double a = 0.0, b = 0.0;
+  for (size_t i = 0; i < p->n_blocks; ++i) {
+    const ric_slot *sl = &k->slot[i];
+    if (sl->kind == RIC_CONST) continue;
+    const double *g = sl->kind == RIC_B ? k->gb + sl->off
+                      : sl->kind == RIC_X ? k->gxo + k->xoff[sl->stage] + sl->off
+                                        : k->glo + k->stage[sl->stage].goff + sl->off;
+    const double *d = dx + k->L->var_off[i];
+    for (int j = 0; j < sl->size; ++j) a -= g[j] * d[j];
+  }
+  for (size_t i = 0; i < k->L->n_con; ++i) b += nu[i] * k->cval[i];
+  *gdx = a, *nuc = b;
+  return isfinite(a) && isfinite(b) ? MOCAP_OK : MOCAP_NAN;
+}
+
 static void ric_stats(const void *impl, mocap__backend_stats *o) {
   const ric_t *k = impl;
   o->assemble_s = k->t_asm;
   o->linear_s = k->t_lin;
   o->bytes = k->bytes;
   o->curvature_terms = mocap__curv_gate_added(k->gate);
-  o->stages_damped = k->stage_damped;
   o->threads = k->threads;
-  o->max_stage_damping = k->stage_damping_max;
   o->failure = k->failure;
+  o->con_sq = k->con_sq;
 }
 
 const mocap__backend_ops mocap__ric_ops = {"riccati", ric_set_multipliers, ric_factor, ric_pd_norm,
-                                           ric_step,  ric_stats,          mocap__ric_destroy};
+                                           ric_step,  ric_model,          ric_stats, mocap__ric_destroy};
 
 mocap__kkt_riccati *mocap__riccati_of(const mocap__backend *be) {
   return be && be->ops == &mocap__ric_ops ? be->impl : NULL;

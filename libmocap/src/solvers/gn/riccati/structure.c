@@ -49,7 +49,7 @@ ric_store mocap__ric_store_of(const ric_t *k, int t) {
   o.y = q, q += nx;
   o.Ll = q, q += s->sLl;
   o.W = q, q += s->sW;
-  o.Wb = q, q += s->has_lb ? nl * nb : 0;
+  o.Wb = q, q += mocap__ric_keeps_wb(s) ? nl * nb : 0;
   o.V = q, q += s->sV;
   o.M = q, q += s->sM;
   o.yl = q, q += nl;
@@ -59,8 +59,8 @@ ric_store mocap__ric_store_of(const ric_t *k, int t) {
 
 size_t mocap__ric_store_size(const ric_stage *s, size_t nb) {
   const size_t nx = (size_t)s->nx, nl = (size_t)s->nl, nc = (size_t)s->nc;
-  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + s->sLl + s->sW + (s->has_lb ? nl * nb : 0) + s->sV +
-         s->sM + nl + nc;
+  return nx * (nx + 1) / 2 + s->ccnt + nx * nb + nx + s->sLl + s->sW + (mocap__ric_keeps_wb(s) ? nl * nb : 0) +
+         s->sV + s->sM + nl + nc;
 }
 
 /* Points stage t's blocks into its working buffer (t mod n_work), in the
@@ -100,7 +100,8 @@ void mocap__ric_destroy(void *impl) {
   void *bufs[] = {k->stage,     k->slot,      k->con_order,  k->con_start, k->nucur, k->res_order,
                   k->res_start, k->con_stage, k->con_row,    k->lxmap_pool, k->Hbb,  k->gb,
                   k->db,        k->xsol,      k->lsol,       k->nusol,     k->glo,   k->gbf,
-                  k->cpat_pool, k->wpat_pool, k->bpat_pool,  k->node_pool, k->xoff,  k->res_span};
+                  k->cpat_pool, k->wpat_pool, k->bpat_pool,  k->node_pool, k->xoff,  k->res_span,
+                  k->gxo,       k->cval};
   for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) free(bufs[i]);
   free(k);
 }
@@ -459,8 +460,10 @@ static size_t store_slot_len(ric_t *k) {
     ric_stage *s = &k->stage[t];
     size_t z = 0;
     if (s->variant == RIC_TREE_KKT) {
+      s->variant = RIC_TREE_RS;
       mocap__ric_local(RIC_TREE_RS)->store_sizes(s);
       z = mocap__ric_store_size(s, nb);
+      s->variant = RIC_TREE_KKT;
     }
     mocap__ric_local(s->variant)->store_sizes(s);
     if (mocap__ric_store_size(s, nb) > z) z = mocap__ric_store_size(s, nb);
@@ -504,13 +507,16 @@ static int buffers(ric_t *k, const ric_dims *d) {
   k->xsol = mocap__alloc_large((d->nxsum + 1) * sizeof *k->xsol);
   k->lsol = mocap__alloc_large((nlsum + 1) * sizeof *k->lsol);
   k->glo = mocap__alloc_large((nlsum + 1) * sizeof *k->glo);
+  k->gxo = mocap__alloc_large((d->nxsum + 1) * sizeof *k->gxo);
+  k->cval = malloc((k->L->n_con + 1) * sizeof *k->cval);
   k->nusol = mocap__alloc_large((ncsum + 1) * sizeof *k->nusol);
   k->Hbb = malloc((nb * nb + 1) * sizeof *k->Hbb);
   k->gb = malloc((nb + 1) * sizeof *k->gb);
   k->gbf = malloc((nb + 1) * sizeof *k->gbf);
   k->db = malloc((nb + 1) * sizeof *k->db);
   k->nucur = malloc((k->L->n_con + 1) * sizeof *k->nucur);
-  if (!k->xoff || !k->xsol || !k->lsol || !k->glo || !k->nusol || !k->Hbb || !k->gb || !k->gbf || !k->db || !k->nucur)
+  if (!k->xoff || !k->xsol || !k->lsol || !k->glo || !k->gxo || !k->cval || !k->nusol || !k->Hbb || !k->gb ||
+      !k->gbf || !k->db || !k->nucur)
     return MOCAP_E_NOMEM;
   size_t xo = 0;
   for (int t = 0; t < S; ++t) {
@@ -518,7 +524,7 @@ static int buffers(ric_t *k, const ric_dims *d) {
     xo += (size_t)k->stage[t].nx;
   }
   k->xoff[S] = xo;
-  k->bytes = (d->nxsum + 2 * nlsum + ncsum + nb * nb + 3 * nb) * sizeof(double) +
+  k->bytes = (2 * d->nxsum + 2 * nlsum + ncsum + k->L->n_con + nb * nb + 3 * nb) * sizeof(double) +
              (d->n_lx + 2 * d->nxsum + k->node_len) * sizeof(int);
   return MOCAP_OK;
 }
