@@ -25,7 +25,11 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 # The BLAS: OpenBLAS's OpenMP build (docs/solver.md, "Threads"), which the
-# alternatives select on a machine without another OpenBLAS. The Riccati
+# alternatives select on a machine without another OpenBLAS. On a fresh
+# Debian 12 the packages above bring ATLAS (libceres-dev needs
+# libatlas-base-dev; priority 35), the reference BLAS (libcholmod3's first
+# choice, libblas3; 10) and this one (95): libblas.so.3, liblapack.so.3 and
+# libopenblas.so.0 all go to openblas-openmp in auto mode. The Riccati
 # back end calls it from two threads at once; the serial build has no locks
 # around its buffers and gave wrong results there (docs/batch.md), and the
 # OpenMP build runs single-threaded inside the back end's OpenMP threads.
