@@ -422,3 +422,15 @@ int app_output_commit(app_output *o, const char *const *finals, size_t n, mocap_
 void app_output_abort(app_output *o) {
   if (o->tmp[0]) app_remove_tree(o->tmp);
 }
+
+void app_single_threaded_libraries(int argc, char **argv) {
+  if (getenv("OMP_NUM_THREADS") || setenv("OMP_NUM_THREADS", "1", 1) != 0) return;
+  if (!getenv("OPENBLAS_NUM_THREADS")) setenv("OPENBLAS_NUM_THREADS", "1", 1);
+  char **args = calloc((size_t)argc + 2, sizeof *args);
+  if (!args) return;
+  args[0] = "mocap";
+  for (int k = 0; k < argc; ++k) args[k + 1] = argv[k];
+  fflush(NULL);
+  execv("/proc/self/exe", args);
+  free(args); /* exec failed: carry on with the threads as they are */
+}

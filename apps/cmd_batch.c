@@ -36,7 +36,7 @@
 #define BATCH_BYTES_PER_STEP_N 1550.0   /* a: bytes per step per sensor or segment */
 #define BATCH_STORE_PER_STEP_N 2150.0   /* s: store bytes per step per sensor or segment */
 #define BATCH_STORE_PER_STEP_N2 100.0   /* b: store bytes per step per (sensor or segment)^2 */
-#define BATCH_BYTES_BASE (14.0 * 1024 * 1024) /* per solve, independent of its size */
+#define BATCH_BYTES_BASE (18.0 * 1024 * 1024) /* per solve, independent of its size (the gn's 2 parts: docs/batch.md) */
 /* The pipe of a worker process (--worker-fd). */
 #define BATCH_WORKER_FD 3
 /* Where the --max-memory cap defaults to none. */
@@ -630,19 +630,10 @@ int cmd_batch(int argc, char **argv) {
   /* Each solve single-threaded: CHOLMOD's OpenMP and OpenBLAS read their
    * thread counts when the libraries load, so when the user set none, set 1
    * and start again (once: the variable is then set). */
-  if (!getenv("OMP_NUM_THREADS") && setenv("OMP_NUM_THREADS", "1", 1) == 0) {
-    if (!getenv("OPENBLAS_NUM_THREADS")) setenv("OPENBLAS_NUM_THREADS", "1", 1);
-    char **args = calloc((size_t)argc + 2, sizeof *args);
-    if (args) {
-      args[0] = "mocap";
-      for (int k = 0; k < argc; ++k) args[k + 1] = argv[k];
-      fflush(NULL);
-      execv("/proc/self/exe", args);
-      free(args); /* exec failed: carry on with the threads as they are */
-    }
-  }
+  app_single_threaded_libraries(argc, argv);
   const char *out = NULL, *body_arg = NULL, *noise = NULL;
   app_solve_settings set = app_solve_settings_default();
+  set.go.threads = 1; /* each solve single-threaded: the workers are the batch's threads */
   long jobs = sysconf(_SC_NPROCESSORS_ONLN);
   unsigned long long shard_i = 0, shard_n = 0;
   int force = 0, in_process = 0, worker_fd = -1;

@@ -18,6 +18,11 @@ target_compile_definitions(bench_leakage PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOU
 add_executable(bench_parsers bench_parsers.c)
 target_link_libraries(bench_parsers PRIVATE mocap)
 target_compile_options(bench_parsers PRIVATE ${MOCAP_WARNINGS})
+
+# The figure of docs/scale.md from the measured table bench/scaling.tsv.
+add_executable(plot_scaling plot_scaling.c)
+target_link_libraries(plot_scaling PRIVATE PkgConfig::PLPLOT ${MOCAP_LIBM})
+target_compile_options(plot_scaling PRIVATE ${MOCAP_WARNINGS})
 add_executable(bench_unseen bench_unseen.c)
 target_link_libraries(bench_unseen PRIVATE mocap ${MOCAP_LIBM})
 target_compile_options(bench_unseen PRIVATE ${MOCAP_WARNINGS})

@@ -200,7 +200,7 @@ START_TEST(test_batch_failures_resume_force) {
   char *rec1 = rec_path(dir, 1), *solo = tu_path(dir, "solo");
   setenv("OMP_NUM_THREADS", "1", 1);
   setenv("OPENBLAS_NUM_THREADS", "1", 1);
-  ck_assert_int_eq(tu_run_app(NULL, "solve -q --body lower_body --recording %s --out %s", rec1, solo), 0);
+  ck_assert_int_eq(tu_run_app(NULL, "solve -q --threads 1 --body lower_body --recording %s --out %s", rec1, solo), 0);
   unsetenv("OMP_NUM_THREADS");
   unsetenv("OPENBLAS_NUM_THREADS");
   char *sp = tu_path(solo, "summary.json"), *bp = NULL, *js = tu_read_file(sp);
@@ -494,9 +494,9 @@ START_TEST(test_shards_directory_memory) {
     const char *e = strstr(q, "MiB, ");
     ck_assert_ptr_nonnull(e);
     ck_assert_msg(!strncmp(e, "MiB, 0.0 MiB in use by 0 running", 32), "a solve started beside another: %.120s", q);
-    /* The documented estimate: 14 MiB + steps 1550 n + min(768 MiB, steps (2150 n + 100 n^2)),
-     * 121 steps, n = 14: 22.2 MiB. */
-    ck_assert_msg(strstr(q, "(estimate 22.2 MiB"), "estimate: %.80s", q);
+    /* The documented estimate: 18 MiB + steps 1550 n + min(768 MiB, steps (2150 n + 100 n^2)),
+     * 121 steps, n = 14: 26.2 MiB. */
+    ck_assert_msg(strstr(q, "(estimate 26.2 MiB"), "estimate: %.80s", q);
   }
   ck_assert_int_eq(starts, n);
   free(err);

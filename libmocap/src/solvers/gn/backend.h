@@ -85,15 +85,20 @@ typedef struct mocap__backend_config {
   /* The curvature gate (policy.h) the back end asks for each constraint
    * term's curvature; NULL: the back end keeps one with the default ratio. */
   mocap__curv_gate *gate;
+  /* Riccati: the parts of the horizon factorised at once, in as many
+   * threads (partition.c): 1 the one forward recursion, 2 or more its two
+   * halves from both ends at once, 0 the cores available. */
+  int threads;
 } mocap__backend_config;
 
-/* The defaults: MOCAP_GN_RICCATI_FACTOR_BUDGET, AUTO, no gate. */
+/* The defaults: MOCAP_GN_RICCATI_FACTOR_BUDGET, AUTO, no gate, 1 thread. */
 mocap__backend_config mocap__backend_config_default(void);
 
 typedef struct mocap__backend_stats {
   double assemble_s, linear_s; /* seconds so far: term evaluations and assembly; factorisations and solves */
   size_t bytes;                /* workspace allocated at create (0 for CHOLMOD, which allocates its own) */
   size_t curvature_terms;      /* constraint terms whose curvature the last factorisation added */
+  int threads;                 /* threads the factorisation runs in (Riccati; 1 otherwise) */
   mocap__pivot_failure failure; /* of the last factorisation, when it returned MOCAP_SINGULAR */
   double con_sq;               /* |c|^2 at the last factorisation's point (of the override when it had one) */
 } mocap__backend_stats;
