@@ -162,7 +162,7 @@ typedef struct mocap_calib_report {
   double walk_speed;          /* root's mean horizontal speed after the still phase, m/s */
   double length_scale;        /* factor applied to the joint offsets (1 if none) */
   int lengths_from_joint_centres;
-  double anatomical_fraction; /* of the replayed flexion and abduction angles within their ranges (anatomy.h) */
+  double anatomical_fraction; /* of the replayed flexion and abduction angles within their ranges (anatomy.h), as calibrated; joints with a sensor on both sides */
   size_t n_sensors;           /* = body sensors, body order */
   mocap_calib_sensor_report *sensors;
 } mocap_calib_report;

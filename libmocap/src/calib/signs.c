@@ -14,9 +14,12 @@
  * gyroscope less its still-phase mean, integrated from q^{LB} = identity),
  * each segment whose joint with its parent has a median |rotation| above 90
  * degrees is turned (parents first), and then the whole body is turned if the
- * angles of the turned body lie within the anatomical ranges (anatomy.h)
- * clearly more often than those of the body as it is. Reads the recording,
- * changes only the sensors' q^{BS} in b. */
+ * angles of the turned body leave the anatomical ranges (anatomy.h) clearly
+ * less often than those of the body as it is. A segment without a sensor
+ * follows its parent in the replay: its joints' angles are zero (or the sum
+ * of several joints'), so they say nothing and only joints with a sensor on
+ * both sides are counted. Reads the recording, changes only the sensors'
+ * q^{BS} in b. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -32,9 +35,14 @@
 #define SIGNS_MAX_SAMPLES 20000
 /* A joint whose median |rotation| exceeds this has a segment turned round. */
 #define SIGNS_TURNED_DEG 90.0
-/* The whole body is turned when the turned body's fraction of angles within
- * their ranges beats the body's own by this much. */
-#define SIGNS_GLOBAL_MARGIN 0.1
+/* The whole body is turned when the turned body's fraction of angles outside
+ * their ranges is below SIGNS_GLOBAL_RATIO times the body's own, and below it
+ * by at least SIGNS_GLOBAL_MARGIN. A ratio, not a difference of the fractions
+ * in range, because how often a wrong body leaves its ranges depends on the
+ * motion (knees bent forwards only while they bend): 8 % of the angles on 2
+ * minutes of the simulated full-body `mixed`, against 0 % turned round. */
+#define SIGNS_GLOBAL_RATIO 0.5
+#define SIGNS_GLOBAL_MARGIN 0.02
 
 static int cmp_double(const void *a, const void *b) {
   const double x = *(const double *)a, y = *(const double *)b;
@@ -53,6 +61,18 @@ static void step(double q[4], const double w[3], double dt) {
 /* The half-turn about z. */
 static const double HALF_TURN[4] = {0.0, 0.0, 0.0, 1.0};
 
+/* Segments without a sensor (first[j] < 0) follow their parent, parents
+ * first; those with no sensor above them keep the identity. */
+static void follow_parents(const mocap_body *b, const int *first, double *seg_q, size_t n_rows) {
+  for (size_t i = 0; i < b->n_joints; ++i) {
+    const mocap_joint *J = &b->joints[b->joint_order[i]];
+    if (first[J->child] >= 0) continue;
+    for (size_t r = 0; r < n_rows; ++r)
+      memcpy(seg_q + (r * b->n_segments + (size_t)J->child) * 4, seg_q + (r * b->n_segments + (size_t)J->parent) * 4,
+             4 * sizeof(double));
+  }
+}
+
 /* Turns segment j of the replay and the q^{BS} of its sensors in b. */
 static void turn_segment(mocap_body *b, double *seg_q, size_t n_rows, int j) {
   for (size_t r = 0; r < n_rows; ++r) {
@@ -69,23 +89,28 @@ static void turn_segment(mocap_body *b, double *seg_q, size_t n_rows, int j) {
   }
 }
 
-/* Fraction of (flexion, abduction) values within their anatomical ranges,
- * over every joint of a known kind, as they are (sign +1) or negated (-1). */
-static double in_range(const mocap_body *b, const double *seg_q, size_t n_rows, double sign) {
-  size_t in = 0, all = 0;
+/* Fraction of (flexion, abduction) values outside their anatomical ranges,
+ * over every joint of a known kind with a sensor on both sides, as they are
+ * (sign +1) or negated (-1); *n_joints is how many joints were counted. */
+static double out_of_range(const mocap_body *b, const int *first, const double *seg_q, size_t n_rows, double sign,
+                           int *n_joints) {
+  size_t out = 0, all = 0;
+  *n_joints = 0;
   for (size_t j = 0; j < b->n_joints; ++j) {
     const mocap_joint *J = &b->joints[j];
     double lo[2], hi[2];
+    if (first[J->parent] < 0 || first[J->child] < 0) continue;
     if (!mocap_anatomy_range(J->name, 0, &lo[0], &hi[0]) || !mocap_anatomy_range(J->name, 1, &lo[1], &hi[1])) continue;
+    ++*n_joints;
     for (size_t r = 0; r < n_rows; ++r) {
       double deg[3];
       mocap_angles_joint(seg_q + (r * b->n_segments + (size_t)J->parent) * 4,
                          seg_q + (r * b->n_segments + (size_t)J->child) * 4, deg);
-      for (int d = 0; d < 2; ++d) in += sign * deg[d] >= lo[d] && sign * deg[d] <= hi[d];
+      for (int d = 0; d < 2; ++d) out += sign * deg[d] < lo[d] || sign * deg[d] > hi[d];
       all += 2;
     }
   }
-  return all ? (double)in / (double)all : 0.0;
+  return all ? (double)out / (double)all : 0.0;
 }
 
 int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, size_t k0, size_t k1,
@@ -135,17 +160,20 @@ int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, siz
       k = dir > 0 ? k + 1 : k - 1;
     }
   }
-  /* Segments without a sensor follow their parent. */
+  /* Relative half-turns, parents first. A segment whose parent has no
+   * sensor is compared with the nearest segment above it that has one (the
+   * parent follows it): the joints between add up, but a median rotation of
+   * more than 90 degrees about the long axis is still no body's (the upper
+   * arm against the trunk where the shoulders have no sensor). */
+  follow_parents(b, first, seg_q, n_rows);
   for (size_t i = 0; i < b->n_joints; ++i) {
     const mocap_joint *J = &b->joints[b->joint_order[i]];
-    if (first[J->child] >= 0) continue;
-    for (size_t r = 0; r < n_rows; ++r)
-      memcpy(seg_q + (r * nseg + (size_t)J->child) * 4, seg_q + (r * nseg + (size_t)J->parent) * 4, 4 * sizeof(double));
-  }
-  /* Relative half-turns, parents first. */
-  for (size_t i = 0; i < b->n_joints; ++i) {
-    const mocap_joint *J = &b->joints[b->joint_order[i]];
-    if (first[J->child] < 0 || first[J->parent] < 0) continue;
+    int above = J->parent;
+    while (above >= 0 && first[above] < 0) {
+      const int pj = b->segments[above].parent_joint;
+      above = pj >= 0 ? b->joints[pj].parent : -1;
+    }
+    if (first[J->child] < 0 || above < 0) continue;
     for (size_t r = 0; r < n_rows; ++r) {
       double deg[3];
       mocap_angles_joint(seg_q + (r * nseg + (size_t)J->parent) * 4, seg_q + (r * nseg + (size_t)J->child) * 4, deg);
@@ -157,22 +185,26 @@ int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, siz
         opt->log(opt->log_user, "%s: median |rotation| %.0f deg: segment '%s' is turned round; turned back", J->name,
                  v[n_rows / 2], b->segments[J->child].name);
       turn_segment(b, seg_q, n_rows, J->child);
+      follow_parents(b, first, seg_q, n_rows);
       for (size_t s = 0; s < ns; ++s)
         if (b->sensors[s].segment == J->child) rep->sensors[s].half_turned ^= 1;
     }
   }
   /* The whole body. */
-  const double keep = in_range(b, seg_q, n_rows, 1.0), flip = in_range(b, seg_q, n_rows, -1.0);
-  if (flip > keep + SIGNS_GLOBAL_MARGIN) {
-    if (opt->log)
-      opt->log(opt->log_user,
-               "the body faces backwards: %.0f %% of its flexion and abduction angles are anatomical, %.0f %% turned "
-               "round; every segment turned",
-               100.0 * keep, 100.0 * flip);
+  int n_counted;
+  const double keep = out_of_range(b, first, seg_q, n_rows, 1.0, &n_counted),
+               flip = out_of_range(b, first, seg_q, n_rows, -1.0, &n_counted);
+  const int turn = flip < SIGNS_GLOBAL_RATIO * keep && flip < keep - SIGNS_GLOBAL_MARGIN;
+  if (opt->log)
+    opt->log(opt->log_user,
+             "half-turn check: %.1f %% of the flexion and abduction angles of %d joints outside their anatomical "
+             "ranges, %.1f %% with the body turned round%s",
+             100.0 * keep, n_counted, 100.0 * flip, turn ? ": the body faces backwards; every segment turned" : "");
+  if (turn) {
     for (size_t j = 0; j < nseg; ++j) turn_segment(b, seg_q, n_rows, (int)j);
     for (size_t s = 0; s < ns; ++s) rep->sensors[s].half_turned ^= 1;
   }
-  rep->anatomical_fraction = fmax(keep, flip);
+  rep->anatomical_fraction = 1.0 - (turn ? flip : keep);
   mocap__free(seg_q), mocap__free(q), mocap__free(bias), mocap__free(v), mocap__free(first);
   return MOCAP_OK;
 }
