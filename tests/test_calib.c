@@ -218,6 +218,51 @@ START_TEST(test_random_mountings_half_turn) {
 }
 END_TEST
 
+/* The same on the full body (a 60 s cut at 60 Hz): the spine, neck and toes
+ * have no sensor and replay as zero angles, in range either way, so the
+ * check once counted them and the body stayed facing backwards (every sensor
+ * 178-180 deg off). Only joints with a sensor on both sides count now. The
+ * head (no sensor on the neck: its heading is the magnetometer's) and the
+ * hands (the simulated wrists do not move, so their axis fits say nothing)
+ * are left out of the tolerance: their errors are not half-turns. */
+START_TEST(test_full_body_half_turn) {
+  mocap_body *tmpl = load_model("models/full_body.json");
+  mocap_sim_options so = mocap_sim_options_default();
+  so.motion = MOCAP_SIM_MIXED;
+  so.duration_s = 60.0;
+  so.imu_rate_hz = 60.0;
+  so.device_rate_hz = 600.0;
+  so.no_still_start = 1;
+  so.mounting = MOCAP_SIM_MOUNT_RANDOM;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = 1;
+  mocap_sim_result *r = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_sim_run(tmpl, &so, &r, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_calib_options o = mocap_calib_options_default();
+  mocap_body *cal = NULL;
+  mocap_calib_report *rep = NULL;
+  calibrate_ok(tmpl, r->rec, NULL, &o, &cal, &rep);
+  double ori, off, mean;
+  errors(r->truth_body, cal, "full body, random mountings, mixed, no still start, 60 s", &ori, &off, &mean);
+  int turned = 0;
+  for (size_t s = 0; s < cal->n_sensors; s++) {
+    const char *seg = cal->segments[cal->sensors[s].segment].name;
+    turned += rep->sensors[s].half_turned;
+    if (!strcmp(seg, "head") || strstr(seg, "hand")) continue;
+    const double a = mocap_quat_angle_between(r->truth_body->sensors[s].q_bs, cal->sensors[s].q_bs) * MOCAP_RAD2DEG;
+    ck_assert_msg(a < ORI_TOL_DEG, "%s: orientation error %.2f deg", cal->sensors[s].name, a);
+  }
+  printf("half-turned sensors: %d of %zu, anatomical fraction %.3f\n", turned, cal->n_sensors, rep->anatomical_fraction);
+  ck_assert_int_ge(turned, (int)cal->n_sensors - 3);
+  ck_assert_double_gt(rep->anatomical_fraction, 0.95);
+  mocap_calib_report_destroy(&rep);
+  mocap_body_destroy(&cal);
+  mocap_sim_destroy(&r);
+  mocap_body_destroy(&tmpl);
+}
+END_TEST
+
 START_TEST(test_recovery_noise_free) {
   mocap_body *truth = load_model("models/lower_body.json");
   mocap_body *tmpl = perturbed(truth, 5);
@@ -697,6 +742,7 @@ int main(void) {
   tcase_add_test(tc, test_recovery_walk);
   tcase_add_test(tc, test_recovery_noise_free);
   tcase_add_test(tc, test_random_mountings_half_turn);
+  tcase_add_test(tc, test_full_body_half_turn);
   tcase_add_test(tc, test_magnetometer_fallback);
   tcase_add_test(tc, test_lengths);
   tcase_add_test(tc, test_app_solve_with_calibrated_body);
