@@ -83,6 +83,7 @@ set(MOCAP_SOURCES
   src/calib/calib.c
   src/calib/plausibility.c
   src/calib/signs.c
+  src/calib/rigid.c
   src/eval/allan.c
 )
 add_library(mocap ${MOCAP_SOURCES})

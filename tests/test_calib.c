@@ -221,10 +221,12 @@ END_TEST
 /* The same on the full body (a 60 s cut at 60 Hz): the spine, neck and toes
  * have no sensor and replay as zero angles, in range either way, so the
  * check once counted them and the body stayed facing backwards (every sensor
- * 178-180 deg off). Only joints with a sensor on both sides count now. The
- * head (no sensor on the neck: its heading is the magnetometer's) and the
- * hands (the simulated wrists do not move, so their axis fits say nothing)
- * are left out of the tolerance: their errors are not half-turns. */
+ * 178-180 deg off). Only joints with a sensor on both sides count now. Also
+ * here: the head, with no sensor on the neck, takes its heading from the fit
+ * across the neck (it was the magnetometer's, 37 deg off), and the hands and
+ * shoulders, whose joints do not move in the simulation (an axis fit says
+ * nothing there: a hand came out 127 deg off), take the forearm's and the
+ * trunk's through the joint (rigid.c). */
 START_TEST(test_full_body_half_turn) {
   mocap_body *tmpl = load_model("models/full_body.json");
   mocap_sim_options so = mocap_sim_options_default();
@@ -249,7 +251,8 @@ START_TEST(test_full_body_half_turn) {
   for (size_t s = 0; s < cal->n_sensors; s++) {
     const char *seg = cal->segments[cal->sensors[s].segment].name;
     turned += rep->sensors[s].half_turned;
-    if (!strcmp(seg, "head") || strstr(seg, "hand")) continue;
+    ck_assert_int_eq(rep->sensors[s].heading, MOCAP_CALIB_HEADING_FUNCTIONAL);
+    if (!strcmp(seg, "r_hand") || !strcmp(seg, "r_shoulder")) ck_assert(strstr(rep->sensors[s].heading_joints, "(rigid)"));
     const double a = mocap_quat_angle_between(r->truth_body->sensors[s].q_bs, cal->sensors[s].q_bs) * MOCAP_RAD2DEG;
     ck_assert_msg(a < ORI_TOL_DEG, "%s: orientation error %.2f deg", cal->sensors[s].name, a);
   }

@@ -250,6 +250,10 @@ static double walk_yaw(const mocap_recording *rec, int s, size_t k0, size_t k1, 
 /* What one joint's functional fits found (joints with a sensor on both sides). */
 typedef struct joint_fit {
   int sp, sc;            /* sensor indices on the parent and child segment, or -1 */
+  int across;            /* sp is on the nearest segment above the parent (which has none) */
+  int rigid;             /* the joint does not move (rigid.c): the child's heading is the parent's */
+  double rigid_yaw, rigid_ratio;
+  double axis_rel;       /* axis_rms over the rate RMS of its samples */
   size_t n;              /* samples used */
   int axis_ok;
   double jp[3], jc[3];   /* axis in each sensor frame, signs matched to the template */
@@ -262,6 +266,16 @@ typedef struct joint_fit {
 static int first_sensor_on(const mocap_body *b, int seg) {
   for (size_t s = 0; s < b->n_sensors; s++)
     if (b->sensors[s].segment == seg) return (int)s;
+  return -1;
+}
+
+/* The first sensor on the nearest segment above seg that has one, or -1. */
+static int sensor_above(const mocap_body *b, int seg) {
+  for (int s = first_sensor_on(b, seg); seg >= 0; s = first_sensor_on(b, seg)) {
+    if (s >= 0) return s;
+    const int pj = b->segments[seg].parent_joint;
+    seg = pj >= 0 ? b->joints[pj].parent : -1;
+  }
   return -1;
 }
 
@@ -515,10 +529,12 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
    *  - the tilt-corrected template. */
   double *qref = mocap__calloc(ns ? 4 * ns : 1, sizeof(double));
   double *qmag = mocap__calloc(ns ? 4 * ns : 1, sizeof(double));
+  double *qtilt = mocap__calloc(ns ? 4 * ns : 1, sizeof(double));
   unsigned char *mag_ok = mocap__calloc(ns ? ns : 1, 1);
-  if (!qref || !qmag || !mag_ok) {
+  if (!qref || !qmag || !qtilt || !mag_ok) {
     mocap__free(qref);
     mocap__free(qmag);
+    mocap__free(qtilt);
     mocap__free(mag_ok);
     rc = mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "calibration: out of memory");
     goto fail;
@@ -561,14 +577,19 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
                speed);
   }
 
-  /* 5. Joint axes. */
+  /* 5. Joint axes. A child whose parent segment has no sensor (the head
+   * under the neck) is paired with the nearest sensor above it; such a fit
+   * only serves the child's heading (the joints between add up). The
+   * tilt-corrected orientations are kept for the joints that do not move. */
   size_t nj = tmpl->n_joints;
   double motion_max = 0;
+  for (size_t s = 0; s < ns; s++) memcpy(qtilt + 4 * s, b->sensors[s].q_bs, 4 * sizeof(double));
   for (size_t j = 0; j < nj; j++) {
     joint_fit *f = &fits[j];
     const mocap_joint *J = &tmpl->joints[j];
     f->sp = first_sensor_on(tmpl, J->parent);
     f->sc = first_sensor_on(tmpl, J->child);
+    if (f->sp < 0 && f->sc >= 0) f->across = (f->sp = sensor_above(tmpl, J->parent)) >= 0;
     if (!opt->functional || f->sp < 0 || f->sc < 0) continue;
     mocap__calib_pair pr;
     size_t count = gather_pair(rec, opt, k0, k1, f->sp, f->sc, ws, cap, &pr);
@@ -576,6 +597,16 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     double ms = (double)count / rec->rate_hz;
     if (ms > motion_max) motion_max = ms;
     if (ms < opt->motion_min_s) continue;
+    if (mocap__calib_rigid_yaw(&pr, qtilt + 4 * f->sp, qtilt + 4 * f->sc, &f->rigid_yaw, &f->rigid_ratio) &&
+        f->rigid_ratio <= MOCAP_CALIB_RIGID_MAX_RATIO) {
+      f->rigid = 1;
+      if (opt->log)
+        opt->log(opt->log_user,
+                 "%s: the segments turn together (residual %.3f of the rate RMS): the joint does not move, its axis "
+                 "is not fitted",
+                 J->name, f->rigid_ratio);
+      continue;
+    }
     const double *ax = J->type == MOCAP_JOINT_HINGE ? J->axis : BALL_FLEXION_AXIS;
     double jp0[3], jc0[3];
     mocap_quat_rotate_inv(qref + 4 * f->sp, ax, jp0);
@@ -609,6 +640,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     for (size_t k = 0; k < pr.n; k++)
       g2 += 0.5 * (mocap_vec3_dot(pr.g1 + 3 * k, pr.g1 + 3 * k) + mocap_vec3_dot(pr.g2 + 3 * k, pr.g2 + 3 * k));
     double grms = sqrt(g2 / (double)pr.n);
+    f->axis_rel = f->axis_rms / grms;
     f->axis_ok = f->axis_rms <= opt->axis_max_rms * grms;
     if (opt->log)
       opt->log(opt->log_user, "axis fit %s: %zu samples, RMS %.4f rad/s = %.3f of the rate RMS %.3f rad/s%s",
@@ -617,21 +649,30 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   rep->motion_s = motion_max;
 
   /* 6. Headings: hinge joints first, else the parent joint, else the child
-   * joints (the root); the least-squares rotation about e_z that maps the
+   * joints (the root), else the one fit across a segment without a sensor,
+   * on either side, that fits best (the trunk: the spine's twist spoils the
+   * fit to the pelvis, 3-10 deg off in simulation, the neck's to the head
+   * does not); the least-squares rotation about e_z that maps the
    * tilt-corrected axes onto the segment's axes. */
   for (size_t s = 0; s < ns && opt->functional; s++) {
     int seg = tmpl->sensors[s].segment;
     if (first_sensor_on(tmpl, seg) != (int)s) continue;
     mocap_calib_sensor_report *sr = &rep->sensors[s];
     if ((int)s == root_s && walk_ok) continue;
-    for (int pass = 0; pass < 3; pass++) {
+    int best_across = -1;
+    for (size_t j = 0; j < nj; j++)
+      if (fits[j].across && fits[j].axis_ok && (tmpl->joints[j].child == seg || tmpl->sensors[fits[j].sp].segment == seg) &&
+          (best_across < 0 || fits[j].axis_rel < fits[best_across].axis_rel))
+        best_across = (int)j;
+    for (int pass = 0; pass < 4; pass++) {
       double sx = 0, sy = 0, mean[3] = {0, 0, 0}, rms2 = 0;
       int used = 0;
       for (size_t j = 0; j < nj; j++) {
         const mocap_joint *J = &tmpl->joints[j];
         joint_fit *f = &fits[j];
         if (!f->axis_ok) continue;
-        int is_child = J->child == seg, is_parent = J->parent == seg;
+        if (f->across != (pass == 3) || (pass == 3 && (int)j != best_across)) continue;
+        int is_child = J->child == seg, is_parent = J->parent == seg || (f->across && tmpl->sensors[f->sp].segment == seg);
         if (!is_child && !is_parent) continue;
         if (pass == 0 && J->type != MOCAP_JOINT_HINGE) continue;
         if (pass == 1 && !is_child) continue;
@@ -675,6 +716,26 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   mocap__free(qmag);
   mocap__free(mag_ok);
 
+  /* 7a. Across a joint that does not move, the child's heading is its
+   * parent's (both share one frame in the N-pose), parents first. */
+  for (size_t i = 0; i < nj && opt->functional; i++) {
+    const size_t j = (size_t)tmpl->joint_order[i];
+    const joint_fit *f = &fits[j];
+    if (!f->rigid || first_sensor_on(tmpl, tmpl->joints[j].child) != f->sc) continue;
+    double d[4], qc[4], qz[4], q[4];
+    mocap_quat_conj(qtilt + 4 * f->sp, qc);
+    mocap_quat_mul(b->sensors[f->sp].q_bs, qc, d); /* the parent's heading since the tilt: a rotation about z */
+    quat_yaw(2.0 * atan2(d[3], d[0]) + f->rigid_yaw, qz);
+    mocap_quat_mul(qz, qtilt + 4 * f->sc, q);
+    mocap_quat_normalize(q);
+    memcpy(b->sensors[f->sc].q_bs, q, sizeof q);
+    mocap_calib_sensor_report *sr = &rep->sensors[f->sc];
+    sr->heading = MOCAP_CALIB_HEADING_FUNCTIONAL;
+    snprintf(sr->heading_joints, sizeof sr->heading_joints, "%s (rigid)", tmpl->joints[j].name);
+    sr->axis_rms = -1;
+  }
+  mocap__free(qtilt);
+
   /* 7b. The half-turns no axis fit can see (signs.c). */
   if ((rc = mocap__calib_anatomical_signs(b, rec, k0, k1, rep, opt)) != MOCAP_OK) {
     rc = mocap_error_set(err, rc, NULL, 0, "calibration: out of memory");
@@ -686,7 +747,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   for (size_t j = 0; j < nj && opt->functional; j++) {
     joint_fit *f = &fits[j];
     const mocap_joint *J = &b->joints[j];
-    if (f->sp < 0 || f->sc < 0) continue;
+    if (f->sp < 0 || f->sc < 0 || f->across) continue;
     mocap__calib_pair pr;
     size_t count = gather_pair(rec, opt, k0, k1, f->sp, f->sc, ws, cap, &pr);
     if ((double)count / rec->rate_hz < opt->motion_min_s) continue;

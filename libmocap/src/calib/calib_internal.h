@@ -39,6 +39,19 @@ int mocap__calib_fit_axis(const mocap__calib_pair *p, int max_iterations, double
 int mocap__calib_fit_position(const mocap__calib_pair *p, int max_iterations, double prior, const double p1[3],
                               const double p2[3], double o1[3], double o2[3], double *rms);
 
+/* rigid.c: for a joint that does not move, the rotation psi about the
+ * segment's z such that Rz(psi) R(q2) g2 = R(q1) g1 in the least-squares sense
+ * (q1, q2 the two sensors' tilt-corrected q^{BS}), and *ratio the RMS of that
+ * residual over the RMS rate (small: the segments turn together). Returns 0
+ * where the rates are nearly vertical (they then say nothing of psi). */
+/* A joint whose rigid residual is at most this (of the rate RMS) does not
+ * move. Measured on the simulated full body, `mixed`, seeds 1-3: 0.11-0.16
+ * for the wrists and clavicles, which do not move there; 0.50-0.55 for the
+ * spine and neck, 0.63 the elbows, 0.67 the ankles, above 1 the rest. */
+#define MOCAP_CALIB_RIGID_MAX_RATIO 0.3
+int mocap__calib_rigid_yaw(const mocap__calib_pair *p, const double q1[4], const double q2[4], double *yaw,
+                           double *ratio);
+
 /* signs.c: turns by 180 deg about z the segments (the q^{BS} of their
  * sensors in b) whose replayed joint angles show them turned round, and the
  * whole body when it faces backwards; the still phase is [k0, k1). */
