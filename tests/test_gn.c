@@ -176,8 +176,11 @@ START_TEST(test_full_body_riccati_converges) {
   ck_assert_int_le(abs(s1.iterations - s2.iterations), 1);
   ck_assert_double_le(fabs(s1.final_cost - s2.final_cost), 1e-7 * s2.final_cost);
   ck_assert_double_le(d, TOL_SOLUTIONS);
-  /* The constraint curvature (on by default) is what saves the iterations:
-   * plain Gauss-Newton with the same back end needs more, to the same point. */
+  /* The constraint curvature (on by default) must not cost iterations, and
+   * reaches the same point as plain Gauss-Newton with the same back end. It
+   * saved some here while the segments without a sensor had only the prior
+   * to their parent; with the prior on both sides of them (model_terms.c,
+   * issue 11) both take 4 iterations on this 4 s case. */
   double *xr = snapshot(p, &n);
   mocap_gn_summary s3;
   restore(p, x0);
@@ -185,7 +188,7 @@ START_TEST(test_full_body_riccati_converges) {
   ck_assert_int_eq(mocap_gn_solve(p, &o, &s3, &err), MOCAP_OK);
   printf("full body: riccati without the constraint curvature %d iterations cost %.9g, max value difference %.2e\n",
          s3.iterations, s3.final_cost, max_diff(p, xr));
-  ck_assert_int_lt(s1.iterations, s3.iterations);
+  ck_assert_int_le(s1.iterations, s3.iterations);
   ck_assert_double_le(fabs(s1.final_cost - s3.final_cost), 1e-7 * s3.final_cost);
   ck_assert_double_le(max_diff(p, xr), TOL_SOLUTIONS_CURVATURE);
   free(x0), free(xc), free(xr);

@@ -237,7 +237,12 @@ int mocap__est_add_model_terms(mocap_estimator *e, const mocap__est_blocks *b) {
         int b2[2] = {b->gq[t * nseg + m], b->gq[t * nseg + n]};
         ADD(mocap_problem_add_residual(P, mocap_term_hinge_eval, &e->hinge[jj], 2, 2, b2, NULL));
       }
-      if (!has_sensor[n]) {
+      /* Every joint with no sensor on one side (choice): a segment without a
+       * sensor is then held between both neighbours, not only its parent, and
+       * a chain of them shares the rotation evenly (the neck between t8 and
+       * the head; tied to t8 alone, the head's flexion all went to c1head, 6
+       * deg RMSE on the simulated full body). */
+      if (!has_sensor[n] || !has_sensor[m]) {
         int b2[2] = {b->gq[t * nseg + m], b->gq[t * nseg + n]};
         ADD(mocap_problem_add_residual(P, mocap_term_rel_ori_eval, &e->rel[n], 3, 2, b2, NULL));
       }
