@@ -11,7 +11,12 @@
 
 #include "core/util.h"
 #include "estimator/estimator_internal.h"
+#include "mocap/anatomy.h"
 #include "mocap/quat.h"
+
+/* The half-range of motion (deg) at which a joint's relative-orientation
+ * prior has the noise model's rel_ori: about the spine joints' (42.5). */
+#define REL_ORI_REF_HALF_RANGE_DEG 45.0
 
 /* S with S^T S = Sigma^{-1}: S = L^{-1}, Sigma = L L^T (n x n, row-major). */
 static int sqrt_info(const double *Sigma, int n, double *S) {
@@ -148,9 +153,27 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
     e->ma_dyn.sigma = e->opt.free_sensor.mean_acc_dyn * sqrt(e->T);
     for (int a = 0; a < 3; ++a) e->ma_prior.sigma[a] = e->opt.free_sensor.mean_acc / sqrt(e->T);
   }
+  /* rel[n] belongs to the joint whose child is segment n. Its sigma is
+   * rel_ori scaled by that joint's range of motion (anatomy.h: the mean
+   * half-range of its three angles over REL_ORI_REF_HALF_RANGE_DEG), so that
+   * where a chain of segments without a sensor lies between two sensors the
+   * rotation goes mostly to the joints that move most (the shoulder, not
+   * the clavicle, where the shoulders carry no sensor) (choice). */
   for (size_t j = 0; j < e->nseg; ++j) {
     mocap_quat_identity(e->rel[j].q_rel);
-    e->rel[j].sigma = mocap__est_per_step(e, nz->rel_ori);
+    double scale = 1.0;
+    const int pj = e->body->segments[j].parent_joint;
+    if (pj >= 0) {
+      double lo, hi, sum = 0;
+      int known = 0;
+      for (int d = 0; d < 3; ++d)
+        if (mocap_anatomy_range(e->body->joints[pj].name, d, &lo, &hi)) {
+          sum += 0.5 * (hi - lo);
+          ++known;
+        }
+      if (known == 3) scale = sum / 3.0 / REL_ORI_REF_HALF_RANGE_DEG;
+    }
+    e->rel[j].sigma = mocap__est_per_step(e, scale * nz->rel_ori);
   }
   return MOCAP_OK;
 }
