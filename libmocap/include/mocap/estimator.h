@@ -84,6 +84,10 @@ typedef enum mocap_init_kind {
  * the same (docs/model.md, "Noise defaults"). */
 #define MOCAP_ESTIMATOR_NOISE_REF_RATE_HZ 30.0
 #define MOCAP_ESTIMATOR_DR_S 10.0            /* s of dead reckoning of the root in the initial point */
+/* A never-still sensor's first heading from the magnetometer: its field
+ * direction averaged over this long a start (s), in the orientation filter's
+ * frame (docs/model.md, "The initial point"). */
+#define MOCAP_ESTIMATOR_MAG_START_S 0.5
 /* The heading of the root sensor at step 0 defines L's x axis: a gauge held
  * by a prior this tight (rad). */
 #define MOCAP_ESTIMATOR_GAUGE_HEADING 1e-3

@@ -61,6 +61,27 @@ static double heading_to(const double Ra[9], const double Rb[9]) {
   return atan2(s, c);
 }
 
+/* The filter's first orientation q (q^{ES}, a heading of its own) turned
+ * about the vertical so that L's x axis is magnetic north, as TRIAD makes it
+ * for a still sensor: the field seen over the first
+ * MOCAP_ESTIMATOR_MAG_START_S, rotated into E by the filter's orientations
+ * and averaged, has its horizontal part along x. */
+static void magnetic_heading(const mocap_estimator *e, const mocap_recording *rec, size_t s, double q[4]) {
+  const double *fq = e->filter_q[s];
+  size_t n = (size_t)ceil(MOCAP_ESTIMATOR_MAG_START_S * rec->rate_hz);
+  if (n < 1) n = 1;
+  if (n > rec->n_samples) n = rec->n_samples;
+  double mE[3] = {0, 0, 0}, m[3], qz[4], qn[4], axis[3] = {0, 0, 1};
+  for (size_t k = 0; k < n; ++k) {
+    mocap_quat_rotate(fq + 4 * k, MOCAP_REC_MAG(rec, s, k), m);
+    mocap_vec3_add(mE, m, mE);
+  }
+  if (hypot(mE[0], mE[1]) < 1e-9) return; /* a vertical field: no heading, keep the filter's */
+  mocap_quat_from_axis_angle(axis, -atan2(mE[1], mE[0]), qz);
+  mocap_quat_mul(qz, q, qn);
+  memcpy(q, qn, sizeof qn);
+}
+
 /* Biases, the pre-integration's linearisation point: the mean rate of the
  * sensor's first still phase (a constant bias is what the model says); for a
  * sensor never still, the orientation filter's mean bias estimate, and its
@@ -107,8 +128,12 @@ int mocap__est_first_orientations(mocap_estimator *e, const mocap_recording *rec
         memcpy(q, qt, sizeof q);
       }
     } else if (e->filter_q[s]) {
-      /* Never still: the orientation filter's first orientation. */
+      /* Never still: the orientation filter's first orientation, its
+       * heading from the magnetometer when there is one (the heading prior,
+       * motion_priors.c, is then init_heading wide around it); without one
+       * the turn onto the root's heading below. */
       memcpy(q, e->filter_q[s], sizeof q);
+      if (rec->mag) magnetic_heading(e, rec, s, q);
     } else {
       /* Neither: the first sample (the paper's way), as good as the motion
        * lets the accelerometer see gravity there. */
