@@ -245,8 +245,8 @@ START_TEST(test_options_and_unsupported) {
   mocap_error err;
   mocap_gn_options o = mocap_gn_options_default();
   ck_assert_int_eq(mocap_gn_options_validate(&o, &err), MOCAP_OK);
-  mocap_gn_options bad[12];
-  for (int i = 0; i < 12; ++i) bad[i] = o;
+  mocap_gn_options bad[13];
+  for (int i = 0; i < 13; ++i) bad[i] = o;
   bad[0].max_iterations = 0;
   bad[1].constraint_tol = -1;
   bad[2].step_tol = 0;
@@ -259,10 +259,12 @@ START_TEST(test_options_and_unsupported) {
   bad[9].damping_decrease = 0.0;
   bad[10].curvature_settled = -0.1;
   bad[11].curvature_weak = NAN;
-  const char *field[12] = {"max_iterations",   "constraint_tol", "step_tol",    "damping",
+  bad[12].correction_below = 1.5;
+  const char *field[13] = {"max_iterations",   "constraint_tol", "step_tol",    "damping",
                            "armijo",           "backtrack",      "damping_increase", "damping_floor",
-                           "max_damping",      "damping_decrease", "curvature_settled", "curvature_weak"};
-  for (int i = 0; i < 12; ++i) {
+                           "max_damping",      "damping_decrease", "curvature_settled", "curvature_weak",
+                           "correction_below"};
+  for (int i = 0; i < 13; ++i) {
     ck_assert_int_eq(mocap_gn_options_validate(&bad[i], &err), MOCAP_E_INVALID);
     ck_assert_msg(strstr(err.msg, field[i]), "'%s' lacks '%s'", err.msg, field[i]);
   }
@@ -367,18 +369,22 @@ static int rosen_cost(void *user, double **v, double *r, double **J) {
   return 1;
 }
 
-static void rosen_solve(int soc, mocap_loss_type loss, mocap_gn_summary *s, double xy[2]) {
+static void rosen_solve_from(int soc, double below, mocap_loss_type loss, mocap_gn_summary *s, double xy[2]) {
   mocap_problem *p = NULL;
   ck_assert_int_eq(mocap_problem_create(&p), MOCAP_OK);
-  xy[0] = -1.2, xy[1] = 1.0;
   int b = mocap_problem_add_block(p, xy, 2, MOCAP_BLOCK_EUCLIDEAN, MOCAP_STAGE_NONE);
   mocap_loss l = {loss, 1e6};
   ck_assert_int_ge(mocap_problem_add_residual(p, rosen_cost, NULL, 2, 1, &b, loss == MOCAP_LOSS_NONE ? NULL : &l), 0);
   mocap_gn_options o = mocap_gn_options_default();
   o.second_order_correction = soc;
+  o.correction_below = below;
   mocap_error err;
   ck_assert_int_eq(mocap_gn_solve(p, &o, s, &err), MOCAP_OK);
   mocap_problem_destroy(&p);
+}
+static void rosen_solve(int soc, mocap_loss_type loss, mocap_gn_summary *s, double xy[2]) {
+  xy[0] = -1.2, xy[1] = 1.0;
+  rosen_solve_from(soc, MOCAP_GN_DEFAULT_CORRECTION_BELOW, loss, s, xy);
 }
 
 START_TEST(test_second_order_correction) {
@@ -398,6 +404,24 @@ START_TEST(test_second_order_correction) {
   ck_assert_int_eq(s_off.second_order_corrections, 0);  /* off when asked */
   ck_assert_int_eq(s_loss.second_order_corrections, 0); /* off with a robust loss */
   ck_assert_int_le(s_on.iterations, s_off.iterations);
+  /* correction_below: from (0.92, 0.92^2) on the valley floor the full
+   * Gauss-Newton step is accepted with a gain ratio of 1 - 100 (1 - x)^2 =
+   * 0.36 (it lands 10 (1 - x)^2 off the floor); corrected, it is exact. With
+   * correction_below 0 only refused steps are corrected: two iterations. */
+  mocap_gn_summary s_refused, s_poor;
+  double d[2] = {0.92, 0.92 * 0.92}, e[2] = {0.92, 0.92 * 0.92};
+  rosen_solve_from(1, 0.0, MOCAP_LOSS_NONE, &s_refused, d);
+  rosen_solve_from(1, MOCAP_GN_DEFAULT_CORRECTION_BELOW, MOCAP_LOSS_NONE, &s_poor, e);
+  printf("rosenbrock from the valley floor: correction_below 0: %d iterations (%d corrected); %g: %d (%d)\n",
+         s_refused.iterations, s_refused.second_order_corrections, MOCAP_GN_DEFAULT_CORRECTION_BELOW, s_poor.iterations,
+         s_poor.second_order_corrections);
+  for (int i = 0; i < 2; ++i) {
+    ck_assert_double_eq_tol(d[i], 1.0, 1e-6);
+    ck_assert_double_eq_tol(e[i], 1.0, 1e-6);
+  }
+  ck_assert_int_eq(s_refused.second_order_corrections, 0);
+  ck_assert_int_eq(s_poor.second_order_corrections, 1);
+  ck_assert_int_lt(s_poor.iterations, s_refused.iterations);
 }
 END_TEST
 

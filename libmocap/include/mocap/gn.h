@@ -64,6 +64,7 @@ typedef enum mocap_gn_linear_solver {
 #define MOCAP_GN_DEFAULT_ARMIJO 0.01          /* the least gain ratio accepted, and alpha of the backtracking */
 #define MOCAP_GN_DEFAULT_BACKTRACK 0.5        /* beta of the backtracking */
 #define MOCAP_GN_DEFAULT_MAX_BACKTRACKS 30
+#define MOCAP_GN_DEFAULT_CORRECTION_BELOW 0.5 /* the gain ratio below which an accepted full step is also corrected */
 
 /* One line of the per-iteration log. */
 typedef struct mocap_gn_iteration {
@@ -141,6 +142,11 @@ typedef struct mocap_gn_options {
   /* Bytes of factors the Riccati back end keeps before it works in chunks
    * (MOCAP_GN_RICCATI_FACTOR_BUDGET). */
   size_t factor_budget;
+  /* A full step accepted with a gain ratio below this is also tried with
+   * its second-order correction (one more factorisation), and the corrected
+   * step is taken when its ratio is higher (0: only refused steps are
+   * corrected). Needs second_order_correction. */
+  double correction_below;
 } mocap_gn_options;
 
 MOCAP_API mocap_gn_options mocap_gn_options_default(void);

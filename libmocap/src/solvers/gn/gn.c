@@ -43,6 +43,7 @@ mocap_gn_options mocap_gn_options_default(void) {
   o.curvature_settled = MOCAP_GN_CURVATURE_SETTLED;
   o.curvature_weak = MOCAP_GN_DEFAULT_CURVATURE_WEAK;
   o.factor_budget = MOCAP_GN_RICCATI_FACTOR_BUDGET;
+  o.correction_below = MOCAP_GN_DEFAULT_CORRECTION_BELOW;
   o.linear_solver = MOCAP_GN_AUTO;
   return o;
 }
@@ -75,6 +76,8 @@ int mocap_gn_options_validate(const mocap_gn_options *o, mocap_error *err) {
     return GN_BAD("curvature_settled must be >= 0 (got %g)", o->curvature_settled);
   if (!(o->curvature_weak >= 0) || !isfinite(o->curvature_weak))
     return GN_BAD("curvature_weak must be >= 0 (got %g)", o->curvature_weak);
+  if (!(o->correction_below >= 0 && o->correction_below <= 1))
+    return GN_BAD("correction_below must be in [0, 1] (got %g)", o->correction_below);
   if (o->linear_solver < MOCAP_GN_AUTO || o->linear_solver > MOCAP_GN_CHOLMOD)
     return GN_BAD("unknown linear solver %d", (int)o->linear_solver);
   return MOCAP_OK;

@@ -261,7 +261,22 @@ void mocap__linesearch(mocap__gn_ws *w, mocap__policy *pol, mocap__backend *be, 
   memcpy(nu_try, nu_new, L->n_con * sizeof *nu_try);
   const int st = merit_eval(w, w->use_soc ? w->soc_e : NULL, &q);
   const double rho = st == MOCAP_OK ? gain(&mr, &q) : -INFINITY;
-  if (rho >= o->armijo) {
+  if (rho >= o->armijo && rho < o->correction_below && w->use_soc) {
+    /* Accepted, but the model was poor: the second-order correction too,
+     * taken when its ratio is better (docs/solver.md: along a curved,
+     * nearly flat valley the straight step leaves joint gaps of the order of
+     * its square, which only the correction closes). */
+    corrected_step(w, pol, be, dx, nu, nu_new, nu_try, &mr, factorisations, out);
+    if (out->accepted && out->rho > rho) {
+      (*corrections)++;
+    } else {
+      memset(out, 0, sizeof *out);
+      out->pred = mr.pred;
+      mocap__gn_retract(w, dx, 1.0);
+      memcpy(nu_try, nu_new, L->n_con * sizeof *nu_try);
+      take(out, &q, 1.0, rho);
+    }
+  } else if (rho >= o->armijo) {
     take(out, &q, 1.0, rho);
   } else if (w->use_soc && st == MOCAP_OK) {
     corrected_step(w, pol, be, dx, nu, nu_new, nu_try, &mr, factorisations, out);
