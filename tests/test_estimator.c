@@ -19,6 +19,10 @@
 #define TOL_JOINT_GAP_M 1e-6   /* joints connected (constraint 3) */
 #define TOL_KNEE_RMSE_DEG 2.0  /* knee flexion RMSE with MTw noise */
 #define TOL_COMPARE 1e-9       /* the comparison's own arithmetic (deg) */
+#define TOL_START_HEADING_DEG 30.0  /* a segment's start heading relative to the root, no still phase */
+#define TOL_NO_STILL_KNEE_DEG 1.5   /* knee flexion RMSE, no still phase */
+#define TOL_NO_STILL_ANGLE_DEG 3.0  /* every other joint angle, no still phase */
+#define MAX_NO_STILL_ITERATIONS 20
 
 /* ---- helpers -------------------------------------------------------------- */
 
@@ -485,6 +489,100 @@ START_TEST(test_magnetometer_term) {
 }
 END_TEST
 
+/* ---- (g) no still phase anywhere: the filter start ------------------------ */
+
+/* The rotation about L's z that best turns frame a onto frame b (both q^{LX}),
+ * over the horizontal parts of their axes. */
+static double heading_between(const double qa[4], const double qb[4]) {
+  double Ra[9], Rb[9], sn = 0.0, cs = 0.0;
+  mocap_quat_to_rotmat(qa, Ra);
+  mocap_quat_to_rotmat(qb, Rb);
+  for (int i = 0; i < 3; ++i) {
+    sn += Ra[i] * Rb[3 + i] - Ra[3 + i] * Rb[i];
+    cs += Ra[i] * Rb[i] + Ra[3 + i] * Rb[3 + i];
+  }
+  return atan2(sn, cs);
+}
+
+/* A walk cut mid-stride, never still: every sensor starts from the
+ * orientation filter. With MAGN channels its heading comes from the
+ * magnetometer (before, the filter's own heading was kept, 45-180 deg off,
+ * and the 10 deg heading prior was centred on it: a 60 s walk ended with the
+ * hips turned, 92 deg RMSE); without them each segment is turned to face the
+ * root. Either way the segments start facing the way the truth's do, and the
+ * solve converges to the right joint angles. */
+START_TEST(test_no_still_walk) {
+  mocap_body *body = load_lower_body();
+  mocap_sim_options so = mocap_sim_options_default();
+  so.motion = MOCAP_SIM_WALK;
+  so.duration_s = 12.0;
+  so.imu_rate_hz = 60.0;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = 3;
+  so.no_still_start = 1;
+  mocap_sim_result *res = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_ptr_nonnull(res->rec->mag);
+  mocap_table *truth = truth_angles(body, res);
+  mocap_recording *nomag = NULL;
+  ck_assert_int_eq(mocap_recording_create(res->rec->n_sensors, res->rec->n_samples, res->rec->rate_hz,
+                                          (const char *const *)res->rec->sensor_names, 0, &nomag),
+                   MOCAP_OK);
+  for (size_t s = 0; s < nomag->n_sensors; ++s) {
+    memcpy(MOCAP_REC_ACC(nomag, s, 0), MOCAP_REC_ACC(res->rec, s, 0), nomag->n_samples * 3 * sizeof(double));
+    memcpy(MOCAP_REC_GYR(nomag, s, 0), MOCAP_REC_GYR(res->rec, s, 0), nomag->n_samples * 3 * sizeof(double));
+  }
+  const mocap_recording *recs[2] = {res->rec, nomag};
+  for (int m = 0; m < 2; ++m) {
+    mocap_estimator_options eo = mocap_estimator_options_default();
+    eo.rate_hz = 30.0;
+    mocap_estimator *e = NULL;
+    ck_assert_msg(mocap_estimator_create(body, recs[m], &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
+    mocap_estimator_usage u;
+    mocap_estimator_usage_get(e, &u);
+    ck_assert_uint_eq(u.start_still_sensors, 0);
+    ck_assert_uint_eq(u.filter_init_sensors, body->n_sensors);
+    /* The start: each segment's heading relative to the root's at step 0,
+     * against the truth's (the magnetometer's 5 deg per-sensor error and
+     * the hips' own rotation allowed for). */
+    const size_t r = (size_t)body->root;
+    for (size_t j = 0; j < body->n_segments; ++j) {
+      const double est = heading_between(mocap_estimator_segment_quat(e, 0, j), mocap_estimator_segment_quat(e, 0, r));
+      const double tru = heading_between(res->seg_quat + 4 * j, res->seg_quat + 4 * r);
+      double d = remainder(est - tru, 360.0 * MOCAP_DEG2RAD);
+      ck_assert_msg(fabs(d) < TOL_START_HEADING_DEG * MOCAP_DEG2RAD, "%s: segment %s starts %.1f deg off",
+                    m ? "no MAGN" : "MAGN", body->segments[j].name, d / MOCAP_DEG2RAD);
+    }
+    mocap_gn_options go = mocap_gn_options_default();
+    mocap_gn_summary sum;
+    int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
+    ck_assert_msg(st == MOCAP_OK && sum.converged, "%s: gn %s after %d iterations", m ? "no MAGN" : "MAGN",
+                  mocap_status_string(st), sum.iterations);
+    ck_assert_int_le(sum.iterations, MAX_NO_STILL_ITERATIONS);
+    mocap_table *est = NULL;
+    ck_assert_int_eq(mocap_estimator_joint_angles(e, &est), MOCAP_OK);
+    mocap_compare_result *cr = NULL;
+    ck_assert_int_eq(mocap_compare_angles(est, truth, -INFINITY, INFINITY, &cr, &err), MOCAP_OK);
+    printf("no still phase (%s): %d iterations, worst joint-angle RMSE %.3f deg (%s.%s)\n", m ? "no MAGN" : "MAGN",
+           sum.iterations, cr->worst_rmse_deg, cr->joint[cr->worst_rmse_column], cr->angle[cr->worst_rmse_column]);
+    for (size_t i = 0; i < cr->n_columns; ++i) {
+      const double tol = strstr(cr->joint[i], "knee") && !strcmp(cr->angle[i], "flexion") ? TOL_NO_STILL_KNEE_DEG
+                                                                                             : TOL_NO_STILL_ANGLE_DEG;
+      ck_assert_msg(cr->rmse_deg[i] < tol, "%s: %s.%s RMSE %.3f deg", m ? "no MAGN" : "MAGN", cr->joint[i], cr->angle[i],
+                    cr->rmse_deg[i]);
+    }
+    mocap_compare_result_destroy(&cr);
+    mocap_table_destroy(&est);
+    mocap_estimator_destroy(&e);
+  }
+  mocap_recording_destroy(&nomag);
+  mocap_table_destroy(&truth);
+  mocap_sim_destroy(&res);
+  mocap_body_destroy(&body);
+}
+END_TEST
+
 /* ---- (c) bad inputs: a clear error, no crash -------------------------------- */
 
 START_TEST(test_bad_inputs) {
@@ -854,6 +952,7 @@ int main(void) {
   tcase_add_test(acc, test_noiseless_walk);
   tcase_add_test(acc, test_mtw_walk);
   tcase_add_test(acc, test_ablations);
+  tcase_add_test(acc, test_no_still_walk);
   suite_add_tcase(s, acc);
   TCase *cal = tcase_create("calibration");
   tcase_set_timeout(cal, 240);
