@@ -77,7 +77,9 @@ typedef struct mocap__ls_result {
  * x [+] dx, accepted when its gain ratio (actual over predicted decrease)
  * is at least opt.armijo; a refused full step is retried with its
  * second-order correction (then dx becomes the corrected step and step,
- * rstep its norms), then backtracked, s = beta, beta^2, ..., until
+ * rstep its norms), as is an accepted one whose ratio is below
+ * opt.correction_below (the corrected step kept when its ratio is higher);
+ * a refused step is then backtracked, s = beta, beta^2, ..., until
  * phi(x [+] s dx) <= phi(x) + armijo s D phi (the directional derivative).
  * Trial points are evaluated, never factorised (only the correction
  * factorises, at x). Leaves the accepted point in the blocks and its
