@@ -47,6 +47,8 @@
 #include <sys/stat.h>
 #include <time.h>
 
+#include "bench_util.h"
+
 /* BROAD's IMU rate, 2000 / 7 Hz; the default MAP rate is half of it. */
 #define BROAD_RATE_HZ (2000.0 / 7.0)
 #define DEFAULT_MAP_RATE_HZ (BROAD_RATE_HZ / 2.0)
@@ -79,19 +81,8 @@ static const char *g_dump;
 static char g_trial[96];
 static int g_verbose;
 
-static double cpu_s(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static int cmp_double(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return x < y ? -1 : x > y;
-}
-
 static double median(double *v, int n) {
-  qsort(v, (size_t)n, sizeof *v, cmp_double);
+  qsort(v, (size_t)n, sizeof *v, bench_cmp_double);
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
@@ -149,10 +140,10 @@ static int run_filter(const mocap_recording *rec, const mocap_eval_track *ref, i
   if (mocap_eval_track_create(rec->n_samples, 0, "imu", offline ? "offline" : "online", &est)) return 1;
   for (size_t k = 0; k < rec->n_samples; ++k) est->time[k] = (double)k / rec->rate_hz;
   for (int r = 0; r < repeat; ++r) {
-    double t0 = cpu_s();
+    double t0 = bench_cpu_s();
     int st = offline ? mocap_filter_smooth(&fo, rec->n_samples, rec->gyr, rec->acc, est->quat, NULL, NULL, &err)
                      : mocap_filter_run(&fo, rec->n_samples, rec->gyr, rec->acc, est->quat, NULL, NULL, &err);
-    t[r] = cpu_s() - t0;
+    t[r] = bench_cpu_s() - t0;
     if (st) {
       fprintf(stderr, "bench_broad: filter: %s\n", err.msg);
       mocap_eval_track_destroy(&est);
@@ -186,10 +177,10 @@ static int run_map(const mocap_body *body, const mocap_recording *rec, const moc
   for (int r = 0; r < repeat; ++r) {
     mocap_estimator_destroy(&e);
     mocap_gn_summary sum;
-    double t0 = cpu_s();
+    double t0 = bench_cpu_s();
     int st = mocap_estimator_create(body, rec, &eo, &e, &err);
     if (!st) st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
-    t[r] = cpu_s() - t0;
+    t[r] = bench_cpu_s() - t0;
     if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
       fprintf(stderr, "bench_broad: MAP: %s\n", err.msg);
       mocap_estimator_destroy(&e);

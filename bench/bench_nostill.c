@@ -23,19 +23,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_KINDS 32
+#include "bench_util.h"
 
-static mocap_body *load_model(const char *name) {
-  char path[4096];
-  snprintf(path, sizeof path, "%s/models/%s.json", MOCAP_SOURCE_DIR, name);
-  mocap_body *b = NULL;
-  mocap_error err;
-  if (mocap_body_load(path, &b, &err)) {
-    fprintf(stderr, "bench_nostill: %s\n", err.msg);
-    exit(1);
-  }
-  return b;
-}
+#define MAX_KINDS 32
 
 static const char *term_name(mocap_cost_fn f) {
   static const struct {
@@ -303,7 +293,7 @@ int main(int argc, char **argv) {
       return 2;
     }
   }
-  mocap_body *body = load_model("lower_body");
+  mocap_body *body = bench_load_model("bench_nostill", "lower_body");
   mocap_sim_result *sim = NULL;
   mocap_error err;
   if (mocap_sim_run(body, &so, &sim, &err)) {

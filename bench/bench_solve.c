@@ -36,21 +36,12 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "bench_util.h"
+
 static double now_s(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static double cpu_s(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static int cmp_d(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
 }
 
 typedef struct {
@@ -120,12 +111,12 @@ static int run_case(double duration, double rate, int reps, result *outs) {
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.rate_hz = rate;
     mocap_estimator *e = NULL;
-    double t0 = now_s(), c0 = cpu_s();
+    double t0 = now_s(), c0 = bench_cpu_s();
     if (mocap_estimator_create(body, sim->rec, &eo, &e, &err)) {
       fprintf(stderr, "bench: %s\n", err.msg);
       return 1;
     }
-    double t1 = now_s(), c1 = cpu_s();
+    double t1 = now_s(), c1 = bench_cpu_s();
     mocap_gn_options go = mocap_gn_options_default();
     go.linear_solver = g_ls;
     go.max_iterations = g_max_iter;
@@ -134,7 +125,7 @@ static int run_case(double duration, double rate, int reps, result *outs) {
     if (g_verbose) go.callback = print_iteration;
     mocap_gn_summary sum;
     int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
-    double t2 = now_s(), c2 = cpu_s();
+    double t2 = now_s(), c2 = bench_cpu_s();
     if (g_verbose)
       fprintf(stderr, "  %s after %d iterations, %d factorisations (%d corrected steps), final cost %.17g\n",
               sum.message, sum.iterations, sum.factorisations, sum.second_order_corrections, sum.final_cost);
@@ -163,14 +154,14 @@ static int run_case(double duration, double rate, int reps, result *outs) {
   for (int j = 0; j < g_n_threads; ++j) {
     const size_t o = (size_t)j * (size_t)reps, n = (size_t)reps;
     result *out = &outs[j];
-    qsort(ts + o, n, sizeof *ts, cmp_d);
-    qsort(tv + o, n, sizeof *tv, cmp_d);
-    qsort(ta + o, n, sizeof *ta, cmp_d);
-    qsort(tl + o, n, sizeof *tl, cmp_d);
-    qsort(tq + o, n, sizeof *tq, cmp_d);
-    qsort(tg + o, n, sizeof *tg, cmp_d);
-    qsort(cs + o, n, sizeof *cs, cmp_d);
-    qsort(cv + o, n, sizeof *cv, cmp_d);
+    qsort(ts + o, n, sizeof *ts, bench_cmp_double);
+    qsort(tv + o, n, sizeof *tv, bench_cmp_double);
+    qsort(ta + o, n, sizeof *ta, bench_cmp_double);
+    qsort(tl + o, n, sizeof *tl, bench_cmp_double);
+    qsort(tq + o, n, sizeof *tq, bench_cmp_double);
+    qsort(tg + o, n, sizeof *tg, bench_cmp_double);
+    qsort(cs + o, n, sizeof *cs, bench_cmp_double);
+    qsort(cv + o, n, sizeof *cv, bench_cmp_double);
     if (g_n_threads > 1) {
       printf("  threads %d, solve wall s of the repetitions, sorted:", out->threads);
       for (size_t i = 0; i < n; ++i) printf(" %.3f", tv[o + i]);

@@ -32,6 +32,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench_util.h"
+
 #define TARGET_ITER 20
 #define TARGET_KNEE_DEG 1.5
 #define TARGET_LOWER_ANGLE_DEG 3.0
@@ -39,29 +41,6 @@
 #define TARGET_CALIB_DEG 2.0
 #define TARGET_CPU_S 120.0
 #define MAX_SEEDS 8
-
-static double wall_s(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-static double cpu_s(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-static mocap_body *load_model(const char *name) {
-  char path[4096];
-  snprintf(path, sizeof path, "%s/models/%s.json", MOCAP_SOURCE_DIR, name);
-  mocap_body *b = NULL;
-  mocap_error err;
-  if (mocap_body_load(path, &b, &err)) {
-    fprintf(stderr, "bench_unseen: %s\n", err.msg);
-    exit(1);
-  }
-  return b;
-}
 
 /* Largest rotation (deg) between the two bodies' q^{BS}. */
 static double calib_error_deg(const mocap_body *a, const mocap_body *b) {
@@ -114,7 +93,7 @@ static int g_threads = 0;
 
 static void run_one(const scenario *sc, uint64_t seed, result *r) {
   memset(r, 0, sizeof *r);
-  mocap_body *tmpl = load_model(sc->model);
+  mocap_body *tmpl = bench_load_model("bench_unseen", sc->model);
   mocap_sim_options so = mocap_sim_options_default();
   so.motion = sc->motion;
   so.duration_s = sc->duration_s;
@@ -131,21 +110,21 @@ static void run_one(const scenario *sc, uint64_t seed, result *r) {
   mocap_table *est = NULL, *truth = NULL;
   mocap_compare_result *cmp = NULL;
   mocap_error err;
-  double t0 = wall_s();
+  double t0 = bench_wall_s();
   if (mocap_sim_run(tmpl, &so, &sim, &err)) {
     snprintf(r->msg, sizeof r->msg, "simulate: %s", err.msg);
     goto out;
   }
-  r->t_sim = wall_s() - t0;
+  r->t_sim = bench_wall_s() - t0;
   const mocap_body *solve_body = tmpl;
   if (sc->calibrate) {
-    t0 = wall_s();
+    t0 = bench_wall_s();
     mocap_calib_options co = mocap_calib_options_default();
     if (mocap_calib_run(tmpl, sim->rec, NULL, &co, &cal, &rep, &err)) {
       snprintf(r->msg, sizeof r->msg, "calibrate: %s", err.msg);
       goto out;
     }
-    r->t_calib = wall_s() - t0;
+    r->t_calib = bench_wall_s() - t0;
     r->calib_deg = calib_error_deg(sim->truth_body, cal);
     solve_body = cal;
   }
@@ -161,10 +140,10 @@ static void run_one(const scenario *sc, uint64_t seed, result *r) {
   mocap_gn_options go = mocap_gn_options_default();
   (void)g_threads;
   mocap_gn_summary sum;
-  const double c0 = cpu_s(), w0 = wall_s();
+  const double c0 = bench_cpu_s(), w0 = bench_wall_s();
   int st = mocap_gn_solve(mocap_estimator_problem(e), &go, &sum, &err);
-  r->cpu = cpu_s() - c0;
-  r->wall = wall_s() - w0;
+  r->cpu = bench_cpu_s() - c0;
+  r->wall = bench_wall_s() - w0;
   if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
     snprintf(r->msg, sizeof r->msg, "solve: %s", err.msg);
     goto out;

@@ -1,0 +1,43 @@
+/* bench_util.h: what every benchmark needs: the process's CPU clock, a
+ * monotonic wall clock, a comparison for qsort (medians), and a bundled body
+ * model by name (models/NAME.json of the source tree; exits with a message
+ * naming the benchmark when it cannot be read). Header-only: the benches are
+ * single files. */
+#ifndef MOCAP_BENCH_UTIL_H
+#define MOCAP_BENCH_UTIL_H
+
+#include <mocap/mocap.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+static inline double bench_cpu_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static inline double bench_wall_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static inline int bench_cmp_double(const void *a, const void *b) {
+  const double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+static inline mocap_body *bench_load_model(const char *bench, const char *name) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s/models/%s.json", MOCAP_SOURCE_DIR, name);
+  mocap_body *b = NULL;
+  mocap_error err;
+  if (mocap_body_load(path, &b, &err)) {
+    fprintf(stderr, "%s: %s\n", bench, err.msg);
+    exit(1);
+  }
+  return b;
+}
+
+#endif
