@@ -225,6 +225,9 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
   if (!e->x || !e->dyn || !e->ppos || !e->pori || !e->hinge || !e->joint || !e->oprior || !e->bprior || !e->rel)
     goto nomem;
   if (mocap__est_initialise(e) || mocap__est_calibration_data(e)) goto nomem;
+  /* The filter's orientations only start the solver: the initial point
+   * holds them now, at the steps. */
+  for (size_t s = 0; s < e->ns; ++s) mocap__free(e->filter_q[s]), e->filter_q[s] = NULL;
   if ((st = mocap__est_model_data(e, rec, err)) || (st = mocap__est_prior_data(e, rec, err))) goto fail;
   /* 4. The problem. */
   if ((st = build_problem(e))) {

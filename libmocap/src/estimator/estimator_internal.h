@@ -41,7 +41,7 @@ struct mocap_estimator {
   double *q0;                /* per sensor first orientation of the initial point [4] */
   double *bias0;             /* per sensor initial bias [3] */
   char *start_still;         /* per sensor: step 0 lies in a still phase */
-  double **filter_q;         /* per sensor: the orientation filter's q^{LS} at every sample [n][4], or NULL */
+  double **filter_q;         /* per sensor: the orientation filter's q^{LS} at every sample [n][4], or NULL; freed once the initial point is made */
   mocap_detection *det;      /* what the recording showed (detect.h) */
   mocap_estimator_usage usage;
   double cal_sigma_ori_default, cal_sigma_off_default;
