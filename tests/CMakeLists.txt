@@ -62,6 +62,13 @@ add_test(NAME real_s02 COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/real_s02_check.sh $<T
 set_tests_properties(real_s02 PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
                      ENVIRONMENT "DATA=${MOCAP_SHARED_DIR}/data/neura-sparse-s02-walk1")
 
+# The same trial cut to begin 12 s in, mid-walk (issue 11: a real recording
+# that does not start still).
+add_test(NAME real_s02_moving_start COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/real_s02_check.sh $<TARGET_FILE:mocap_app>
+         ${CMAKE_CURRENT_BINARY_DIR}/real_s02_moving_start 12)
+set_tests_properties(real_s02_moving_start PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                     ENVIRONMENT "DATA=${MOCAP_SHARED_DIR}/data/neura-sparse-s02-walk1")
+
 # The solver's size rules (issue 12): no file in src/solvers/gn/ over 700
 # lines, no function over 150.
 add_test(NAME gn_sizes COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_sizes.sh ${PROJECT_SOURCE_DIR}/libmocap/src/solvers/gn)
