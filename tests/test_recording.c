@@ -276,68 +276,31 @@ START_TEST(test_bad_name) {
 }
 END_TEST
 
-START_TEST(test_truncated_motion) {
-  char ch[4096];
-  one_sensor_channels(ch, sizeof ch);
-  char *dir = tu_mkdtemp();
-  /* The writer was cut off mid-row: no newline at the end, fewer columns. */
-  char *motion = make_rec(dir, "t", ch, JSON_100, "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\t6\n1\t2\t3\t4.");
-  expect_load_error(motion, NULL, "t_motion.tsv:3: 4 columns, expected 6 (channels.tsv lists 6)",
-                    "last line truncated");
-  free(motion);
-  rm_dir(dir);
-}
-END_TEST
+/* Bad rows of a one-sensor recording (6 columns, 100 Hz): each case is a
+ * motion.tsv body and the error it must give, naming file, line and field. */
+static const struct {
+  const char *stem, *rows, *want1, *want2;
+} BAD_ROWS[] = {
+    /* The writer was cut off mid-row: no newline at the end, fewer columns. */
+    {"t", "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\t6\n1\t2\t3\t4.",
+     "t_motion.tsv:3: 4 columns, expected 6 (channels.tsv lists 6)", "last line truncated"},
+    {"r", "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\t6\t7\n1\t2\t3\t4\t5\t6\n",
+     "r_motion.tsv:3: 7 columns, expected 6 (channels.tsv lists 6)", NULL},
+    {"n", "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\tabc\t6\n", "n_motion.tsv:2: column 5 (imu_GYRO_y): not a number 'abc'",
+     NULL},
+    {"e", "1\t2\t3\t4\t5\t6\n1\t\t3\t4\t5\t6\n", "e_motion.tsv:2: column 2 (imu_ACCEL_y): empty cell", NULL},
+    {"nan", "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\tNaN\n", "nan_motion.tsv:2: column 6 (imu_GYRO_z): NaN", NULL},
+    {"i", "1\t2\t-inf\t4\t5\t6\n", "i_motion.tsv:1: column 3 (imu_ACCEL_z): infinite", NULL},
+    {"a", "1\tn/a\t3\t4\t5\t6\n", "a_motion.tsv:1: column 2 (imu_ACCEL_y): missing value 'n/a'", NULL},
+    {"empty", "", "empty_motion.tsv: empty file, no samples", NULL},
+};
 
-START_TEST(test_ragged_row) {
+START_TEST(test_bad_rows) {
   char ch[4096];
   one_sensor_channels(ch, sizeof ch);
   char *dir = tu_mkdtemp();
-  char *motion = make_rec(dir, "r", ch, JSON_100,
-                          "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\t6\t7\n1\t2\t3\t4\t5\t6\n");
-  expect_load_error(motion, NULL, "r_motion.tsv:3: 7 columns, expected 6 (channels.tsv lists 6)", NULL);
-  free(motion);
-  rm_dir(dir);
-}
-END_TEST
-
-START_TEST(test_non_numeric_cell) {
-  char ch[4096];
-  one_sensor_channels(ch, sizeof ch);
-  char *dir = tu_mkdtemp();
-  char *motion = make_rec(dir, "n", ch, JSON_100, "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\tabc\t6\n");
-  expect_load_error(motion, NULL, "n_motion.tsv:2: column 5 (imu_GYRO_y): not a number 'abc'", NULL);
-  free(motion);
-  motion = make_rec(dir, "e", ch, JSON_100, "1\t2\t3\t4\t5\t6\n1\t\t3\t4\t5\t6\n");
-  expect_load_error(motion, NULL, "e_motion.tsv:2: column 2 (imu_ACCEL_y): empty cell", NULL);
-  free(motion);
-  rm_dir(dir);
-}
-END_TEST
-
-START_TEST(test_nan_cell) {
-  char ch[4096];
-  one_sensor_channels(ch, sizeof ch);
-  char *dir = tu_mkdtemp();
-  char *motion = make_rec(dir, "n", ch, JSON_100, "1\t2\t3\t4\t5\t6\n1\t2\t3\t4\t5\tNaN\n");
-  expect_load_error(motion, NULL, "n_motion.tsv:2: column 6 (imu_GYRO_z): NaN", NULL);
-  free(motion);
-  motion = make_rec(dir, "i", ch, JSON_100, "1\t2\t-inf\t4\t5\t6\n");
-  expect_load_error(motion, NULL, "i_motion.tsv:1: column 3 (imu_ACCEL_z): infinite", NULL);
-  free(motion);
-  motion = make_rec(dir, "a", ch, JSON_100, "1\tn/a\t3\t4\t5\t6\n");
-  expect_load_error(motion, NULL, "a_motion.tsv:1: column 2 (imu_ACCEL_y): missing value 'n/a'", NULL);
-  free(motion);
-  rm_dir(dir);
-}
-END_TEST
-
-START_TEST(test_empty_motion) {
-  char ch[4096];
-  one_sensor_channels(ch, sizeof ch);
-  char *dir = tu_mkdtemp();
-  char *motion = make_rec(dir, "e", ch, JSON_100, "");
-  expect_load_error(motion, NULL, "e_motion.tsv: empty file, no samples", NULL);
+  char *motion = make_rec(dir, BAD_ROWS[_i].stem, ch, JSON_100, BAD_ROWS[_i].rows);
+  expect_load_error(motion, NULL, BAD_ROWS[_i].want1, BAD_ROWS[_i].want2);
   free(motion);
   rm_dir(dir);
 }
@@ -645,11 +608,7 @@ static Suite *recording_suite(void) {
   tcase_add_test(tc, test_mag_normalised);
   tcase_add_test(tc, test_sidecars);
   tcase_add_test(tc, test_bad_name);
-  tcase_add_test(tc, test_truncated_motion);
-  tcase_add_test(tc, test_ragged_row);
-  tcase_add_test(tc, test_non_numeric_cell);
-  tcase_add_test(tc, test_nan_cell);
-  tcase_add_test(tc, test_empty_motion);
+  tcase_add_loop_test(tc, test_bad_rows, 0, (int)(sizeof BAD_ROWS / sizeof BAD_ROWS[0]));
   tcase_add_test(tc, test_channel_count_mismatch);
   tcase_add_test(tc, test_unknown_unit);
   tcase_add_test(tc, test_bad_channels_tsv);
