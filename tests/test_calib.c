@@ -166,6 +166,25 @@ START_TEST(test_recovery_walk) {
 }
 END_TEST
 
+/* A recording like the ones we have not seen (issue 11): the `mixed` motion
+ * with no still start, sensors mounted any way round, device-style output
+ * (600 Hz inside) and MTw noise, seed 1. */
+static mocap_sim_result *sim_unseen(const mocap_body *tmpl, double duration_s, double imu_rate_hz) {
+  mocap_sim_options so = mocap_sim_options_default();
+  so.motion = MOCAP_SIM_MIXED;
+  so.duration_s = duration_s;
+  so.imu_rate_hz = imu_rate_hz;
+  so.device_rate_hz = 600.0;
+  so.no_still_start = 1;
+  so.mounting = MOCAP_SIM_MOUNT_RANDOM;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = 1;
+  mocap_sim_result *r = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_sim_run(tmpl, &so, &r, &err) == MOCAP_OK, "%s", err.msg);
+  return r;
+}
+
 /* Sensors mounted any way round and a still phase with no forward walk after
  * it (`mixed`, no still start): the references that decide the axis signs
  * are missing, and the whole body came out facing backwards before the
@@ -175,18 +194,7 @@ END_TEST
  * fit is flagged (plausibility.c). */
 START_TEST(test_random_mountings_half_turn) {
   mocap_body *tmpl = load_model("models/lower_body.json");
-  mocap_sim_options so = mocap_sim_options_default();
-  so.motion = MOCAP_SIM_MIXED;
-  so.duration_s = 120.0;
-  so.imu_rate_hz = 40.0;
-  so.device_rate_hz = 600.0;
-  so.no_still_start = 1;
-  so.mounting = MOCAP_SIM_MOUNT_RANDOM;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = 1;
-  mocap_sim_result *r = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_sim_run(tmpl, &so, &r, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_sim_result *r = sim_unseen(tmpl, 120.0, 40.0);
   mocap_calib_options o = mocap_calib_options_default();
   mocap_body *cal = NULL;
   mocap_calib_report *rep = NULL;
@@ -229,18 +237,7 @@ END_TEST
  * trunk's through the joint (rigid.c). */
 START_TEST(test_full_body_half_turn) {
   mocap_body *tmpl = load_model("models/full_body.json");
-  mocap_sim_options so = mocap_sim_options_default();
-  so.motion = MOCAP_SIM_MIXED;
-  so.duration_s = 60.0;
-  so.imu_rate_hz = 60.0;
-  so.device_rate_hz = 600.0;
-  so.no_still_start = 1;
-  so.mounting = MOCAP_SIM_MOUNT_RANDOM;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = 1;
-  mocap_sim_result *r = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_sim_run(tmpl, &so, &r, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_sim_result *r = sim_unseen(tmpl, 60.0, 60.0);
   mocap_calib_options o = mocap_calib_options_default();
   mocap_body *cal = NULL;
   mocap_calib_report *rep = NULL;
