@@ -21,7 +21,9 @@ static void help(void) {
       "                         (calibration.json in the same folder)\n"
       "  --still T0:T1          the still phase, s from the first sample (default: detected,\n"
       "                         the longest >= %g s where every gyroscope norm < %g rad/s and\n"
-      "                         accelerometer variance < %g (m/s^2)^2 over %g s windows)\n"
+      "                         accelerometer variance < %g (m/s^2)^2 over %g s windows;\n"
+      "                         without one the quietest %g s stands in, with a warning)\n"
+      "  --require-still        no still phase is an error (exit 1) instead\n"
       "  --height M             body height: joint offsets scaled from the template's %g m\n"
       "  --joint-centres FILE   Motion-BIDS recording with POS channels of joint centres\n"
       "                         (r_hip, r_knee, r_ankle, ...): segment lengths from them\n"
@@ -29,7 +31,7 @@ static void help(void) {
       "  --no-functional        headings from the magnetometer, offsets from the template\n"
       "  -q, -v                 quiet, verbose\n",
       MOCAP_CALIB_DEFAULT_STILL_MIN_S, MOCAP_CALIB_DEFAULT_STILL_GYRO_MAX, MOCAP_CALIB_DEFAULT_STILL_ACC_VAR_MAX,
-      MOCAP_CALIB_DEFAULT_STILL_WINDOW_S, MOCAP_CALIB_DEFAULT_TEMPLATE_HEIGHT_M);
+      MOCAP_CALIB_DEFAULT_STILL_WINDOW_S, MOCAP_CALIB_DEFAULT_STILL_MIN_S, MOCAP_CALIB_DEFAULT_TEMPLATE_HEIGHT_M);
 }
 
 /* -v: the library's progress lines on stderr. */
@@ -61,6 +63,7 @@ int cmd_calibrate(int argc, char **argv) {
       {"out", required_argument, 0, 'o'},           {"still", required_argument, 0, 's'},
       {"height", required_argument, 0, 'H'},        {"joint-centres", required_argument, 0, 'j'},
       {"pose", required_argument, 0, 'p'},          {"no-functional", no_argument, 0, 'n'},
+      {"require-still", no_argument, 0, 'R'},
       APP_COMMON_LONGOPTS,                          {0, 0, 0, 0}};
   const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *jc_arg = NULL;
   mocap_calib_options opt = mocap_calib_options_default();
@@ -74,6 +77,7 @@ int cmd_calibrate(int argc, char **argv) {
       case 'o': out = optarg; break;
       case 'j': jc_arg = optarg; break;
       case 'n': opt.functional = 0; break;
+      case 'R': opt.require_still = 1; break;
       case 's':
         if (parse_range(optarg, &opt.still_t0, &opt.still_t1) || opt.still_t0 < 0 || opt.still_t1 <= opt.still_t0)
           return app_usage("calibrate", "--still: expected T0:T1 in seconds with 0 <= T0 < T1, got '%s'", optarg);
@@ -134,8 +138,15 @@ int cmd_calibrate(int argc, char **argv) {
   }
   for (size_t i = 0; i < rec->n_ignored; ++i)
     app_info("note: tracked point '%s' is not a sensor of the body; ignored\n", rec->ignored[i]);
+  if (rep->still_quiet)
+    fprintf(stderr,
+            "mocap: warning: %s: no still phase: the quietest %.2f s (%.2f-%.2f s, mean gyroscope norm up to %.2f "
+            "rad/s) stands in for the N-pose; the orientations are uncertain (%.0f deg), for the solve to estimate\n",
+            rec_arg, rep->still_t1 - rep->still_t0 + 1.0 / rec->rate_hz, rep->still_t0, rep->still_t1,
+            rep->still_quiet_gyro, MOCAP_CALIB_SIGMA_ORI_QUIET * MOCAP_RAD2DEG);
   app_info("still phase: %.2f-%.2f s (%s), %zu samples; motion used: %.1f s\n", rep->still_t0, rep->still_t1,
-           rep->still_detected ? "detected" : "given", rep->still_samples, rep->motion_s);
+           rep->still_quiet ? "none: the quietest window" : rep->still_detected ? "detected" : "given",
+           rep->still_samples, rep->motion_s);
   if (rep->length_scale != 1.0) app_info("joint offsets scaled by %.4f (height %.3f m)\n", rep->length_scale, opt.height_m);
   if (rep->lengths_from_joint_centres)
     app_info("%d joint lengths from the joint centres of %s\n", rep->lengths_from_joint_centres, jc_arg);

@@ -84,6 +84,7 @@ set(MOCAP_SOURCES
   src/calib/plausibility.c
   src/calib/signs.c
   src/calib/rigid.c
+  src/calib/quiet.c
   src/eval/allan.c
 )
 add_library(mocap ${MOCAP_SOURCES})

@@ -471,6 +471,57 @@ START_TEST(test_app_solve_with_calibrated_body) {
 }
 END_TEST
 
+/* A recording with no still phase anywhere (a 30 s walk begun mid-stride,
+ * device-style 40 Hz output): the quietest window stands in for the N-pose,
+ * with a warning; the calibration states its orientations uncertain, so the
+ * solve's AUTO self-calibration estimates them (all but the root's, held with
+ * the heading gauge) and converges; the knees come out as with the true body. */
+START_TEST(test_no_still_phase) {
+  char *dir = tu_mkdtemp(), *e = NULL;
+  ck_assert_int_eq(tu_run_app(&e, "simulate -q --body lower_body --motion walk --no-still-start --duration 30 "
+                                  "--imu-rate 40 --device-rate 600 --out %s/sim", dir), 0);
+  free(e);
+  const char *rec = "sim/sub-sim_task-walk_tracksys-imu_motion.tsv";
+  ck_assert_int_eq(tu_run_app(&e, "calibrate -q --body lower_body --recording %s/%s --out %s/cal/body.json", dir, rec, dir), 0);
+  ck_assert_msg(e && strstr(e, "no still phase: the quietest"), "stderr: %s", e ? e : "");
+  free(e);
+  char *rp = tu_path(dir, "cal/calibration.json"), *json = tu_read_file(rp);
+  ck_assert_ptr_nonnull(json);
+  ck_assert_ptr_nonnull(strstr(json, "\"quiet_window\": true"));
+  free(json), free(rp);
+  char *calp = tu_path(dir, "cal/body.json");
+  mocap_body *cal = NULL;
+  mocap_error err;
+  ck_assert_int_eq(mocap_body_load(calp, &cal, &err), MOCAP_OK);
+  for (size_t s = 0; s < cal->n_sensors; s++) ck_assert(cal->sensors[s].ori_sigma >= MOCAP_CALIB_SIGMA_ORI_QUIET);
+  mocap_body_destroy(&cal);
+  const char *bodies[2] = {"lower_body", calp}, *names[2] = {"true body", "quiet-window calibration"};
+  double rmse[2][2];
+  for (int b = 0; b < 2; b++) {
+    ck_assert_int_eq(tu_run_app(&e, "solve -q --body %s --recording %s/%s --rate 20 --out %s/solve%d", bodies[b], dir,
+                                rec, dir, b),
+                     0);
+    free(e);
+    char ep[4200], tt[4200];
+    snprintf(ep, sizeof ep, "%s/solve%d/joint_angles.tsv", dir, b);
+    snprintf(tt, sizeof tt, "%s/sim/truth_joint_angles.tsv", dir);
+    knee_rmse(ep, tt, rmse[b]);
+    printf("no still phase: knee flexion RMSE with the %s: right %.2f deg, left %.2f deg\n", names[b], rmse[b][0],
+           rmse[b][1]);
+  }
+  char *sp = tu_path(dir, "solve1/summary.json");
+  json = tu_read_file(sp);
+  ck_assert_ptr_nonnull(json);
+  ck_assert_ptr_nonnull(strstr(json, "\"self_calibration\": \"rotation+offset\""));
+  ck_assert_ptr_nonnull(strstr(json, "\"self_calibrated_rotations\": 6"));
+  free(json), free(sp), free(calp);
+  for (int k = 0; k < 2; k++)
+    ck_assert_msg(rmse[1][k] < rmse[0][k] + KNEE_RMSE_EXTRA_DEG, "quiet-window %.2f vs true %.2f", rmse[1][k],
+                  rmse[0][k]);
+  free(dir);
+}
+END_TEST
+
 START_TEST(test_app_errors) {
   char *dir = tu_mkdtemp();
   char *e = NULL;
@@ -548,8 +599,13 @@ START_TEST(test_app_errors) {
       MOCAP_REC_GYR(moving, s, k)[0] = 1.0 + 0.5 * sin(0.1 * (double)k);
     }
   ck_assert_int_eq(mocap_recording_write(moving, pd, "moving", &err), MOCAP_OK);
-  ck_assert_int_eq(tu_run_app(&e, "calibrate --body lower_body --recording %s/moving_motion.tsv --out %s/o/b.json", pd, dir), 1);
+  ck_assert_int_eq(tu_run_app(&e, "calibrate --require-still --body lower_body --recording %s/moving_motion.tsv --out %s/o/b.json", pd, dir), 1);
   tu_assert_one_line_error(e, "no still phase found");
+  free(e);
+  /* Without --require-still the quietest window stands in, with a warning
+   * (test_no_still_phase below checks what it gives). */
+  ck_assert_int_eq(tu_run_app(&e, "calibrate -q --body lower_body --recording %s/moving_motion.tsv --out %s/o/q.json", pd, dir), 0);
+  ck_assert_msg(strstr(e, "warning: ") && strstr(e, "no still phase: the quietest 1.00 s"), "stderr: %s", e);
   free(e);
   /* A given still range where the mean force is not gravity is refused. */
   for (size_t s = 0; s < 7; s++)
@@ -747,6 +803,7 @@ int main(void) {
   tcase_add_test(tc, test_lengths);
   tcase_add_test(tc, test_app_solve_with_calibrated_body);
   tcase_add_test(tc, test_app_errors);
+  tcase_add_test(tc, test_no_still_phase);
   suite_add_tcase(s, tc);
   TCase *tr = tcase_create("real");
   tcase_set_tags(tr, TU_SHARED_TAG);

@@ -297,7 +297,9 @@ static void calib_error(const mocap_body *a, const mocap_body *b, double *deg, d
  * long axes determine them); the offsets of every sensor do; the pelvis and
  * the feet keep most of their error: a foot hangs on a ball joint at its
  * origin, so its rotation about the direction to its sensor is seen by
- * nothing but the prior, and the pelvis turns little (docs/model.md). */
+ * nothing but the prior, and the pelvis turns little (docs/model.md). The
+ * root sensor's rotation is held under AUTO (self_calibration.c: it trades
+ * with the heading gauge), so 6 of the 7 rotations are estimated. */
 START_TEST(test_self_calibration) {
   mocap_body *truth = load_lower_body();
   mocap_sim_result *res = simulate(truth, 20.0, 60.0, MOCAP_SIM_NOISE_MTW, 11);
@@ -310,7 +312,7 @@ START_TEST(test_self_calibration) {
   mocap_estimator_usage u;
   mocap_estimator_usage_get(e, &u);
   ck_assert_int_eq(u.self_calibration, MOCAP_SELFCAL_ROTATION_OFFSET);
-  ck_assert_uint_eq(u.selfcal_rotations, given->n_sensors);
+  ck_assert_uint_eq(u.selfcal_rotations, given->n_sensors - 1);
   ck_assert_uint_eq(u.selfcal_offsets, given->n_sensors);
   mocap_body *est = NULL;
   ck_assert_int_eq(mocap_estimator_body(e, &est), MOCAP_OK);
@@ -327,9 +329,10 @@ START_TEST(test_self_calibration) {
   ck_assert_double_lt(m1, 0.5 * m0);
   ck_assert(est->sensors[0].ori_sigma == given->sensors[0].ori_sigma);
   mocap_calib_change c;
-  ck_assert_int_eq(mocap_estimator_calibration_change(e, 0, &c), MOCAP_OK);
+  for (int i = 0; i < 4; ++i) ck_assert(est->sensors[0].q_bs[i] == given->sensors[0].q_bs[i]); /* the root's, held */
+  ck_assert_int_eq(mocap_estimator_calibration_change(e, 1, &c), MOCAP_OK);
   ck_assert_double_gt(c.ori_rad, 0.0);
-  ck_assert_double_eq_tol(c.ori_sigmas, c.ori_rad / given->sensors[0].ori_sigma, 1e-12);
+  ck_assert_double_eq_tol(c.ori_sigmas, c.ori_rad / given->sensors[1].ori_sigma, 1e-12);
   /* Ceres on the same problem (the calibration blocks are plain global
    * blocks): the same calibration to a fraction of a degree. */
   mocap_estimator *ec = NULL;

@@ -92,6 +92,10 @@ MOCAP_BEGIN_DECLS
 #define MOCAP_CALIB_SIGMA_ORI_FUNCTIONAL (5.0 * 0.017453292519943295)
 #define MOCAP_CALIB_SIGMA_ORI_MAGNETOMETER (10.0 * 0.017453292519943295)
 #define MOCAP_CALIB_SIGMA_ORI_TEMPLATE (20.0 * 0.017453292519943295)
+/* Without a still phase (calib.c: the quietest window stands in for it) the
+ * verticals are the mean specific force of a sensor that moves, off by its
+ * mean tilt there (up to ~10 deg for a thigh in walking): at least this. */
+#define MOCAP_CALIB_SIGMA_ORI_QUIET (10.0 * 0.017453292519943295)
 #define MOCAP_CALIB_SIGMA_OFFSET_FUNCTIONAL 0.03 /* m */
 #define MOCAP_CALIB_SIGMA_OFFSET_TEMPLATE 0.05   /* m */
 
@@ -105,6 +109,7 @@ typedef enum mocap_calib_pose { MOCAP_CALIB_POSE_NPOSE = 0 } mocap_calib_pose;
 typedef struct mocap_calib_options {
   mocap_calib_pose pose;
   int still_given;          /* 1: use [still_t0, still_t1] (s from the first sample) */
+  int require_still;        /* 1: no still phase is an error; 0 (default): the quietest window stands in */
   double still_t0, still_t1;
   double still_window_s, still_min_s, still_gyro_max, still_acc_var_max;
   double height_m;          /* > 0: scale the joint offsets to this height; 0: keep */
@@ -156,6 +161,8 @@ typedef struct mocap_calib_sensor_report {
 
 typedef struct mocap_calib_report {
   int still_detected;         /* 1 detected, 0 given */
+  int still_quiet;            /* 1: no still phase; [still_t0, still_t1] is the quietest window instead */
+  double still_quiet_gyro;    /* rad/s: then the mean gyroscope norm of its busiest sensor */
   double still_t0, still_t1;  /* s from the first sample */
   size_t still_samples;
   double motion_s;            /* s of samples used by the functional fits */
@@ -174,7 +181,7 @@ typedef struct mocap_calib_report {
  * otherwise a Motion-BIDS recording whose POS channels (components x, y, z)
  * are tracked points named after the joints (r_hip, r_knee, r_ankle, and
  * r_toe for r_ballfoot or for the foot's length). Errors name the recording:
- * too short, no still phase, a bad still range. */
+ * too short, no still phase (with require_still), a bad still range. */
 MOCAP_API int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec,
                               const mocap_channels *joint_centres, const mocap_calib_options *opt,
                               mocap_body **out_body, mocap_calib_report **out_report, mocap_error *err);

@@ -27,6 +27,7 @@ mocap_calib_options mocap_calib_options_default(void) {
   memset(&o, 0, sizeof o);
   o.pose = MOCAP_CALIB_POSE_NPOSE;
   o.still_given = 0;
+  o.require_still = 0;
   o.still_window_s = MOCAP_CALIB_DEFAULT_STILL_WINDOW_S;
   o.still_min_s = MOCAP_CALIB_DEFAULT_STILL_MIN_S;
   o.still_gyro_max = MOCAP_CALIB_DEFAULT_STILL_GYRO_MAX;
@@ -419,9 +420,11 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
                            "recording too short: %.2f s, calibration needs at least %.2f s standing still", dur,
                            opt->still_min_s);
 
-  /* 1. The still phase. */
+  /* 1. The still phase; without one (and unless require_still), the
+   * quietest window stands in for it (quiet.c). */
   size_t k0, k1;
-  int detected = !opt->still_given;
+  int detected = !opt->still_given, quiet = 0;
+  double quiet_gyro = 0.0;
   if (opt->still_given) {
     if (opt->still_t1 > dur + 0.5 / rec->rate_hz)
       return mocap_error_set(err, MOCAP_E_PARSE, rp, 0, "still range %g:%g s: the recording ends at %.2f s",
@@ -436,6 +439,20 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     int nomem = 0;
     size_t len = detect_still(rec, opt, &k0, &k1, &nomem);
     if (nomem) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "calibration: out of memory");
+    if (len < min_still && !opt->require_still) {
+      size_t longest = len;
+      quiet = mocap__calib_quietest_window(rec, min_still, &k0, &k1, &quiet_gyro, &nomem) > 0;
+      if (nomem) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "calibration: out of memory");
+      if (quiet && opt->log)
+        opt->log(opt->log_user,
+                 "no still phase (no %.2f s where every gyroscope norm stays below %g rad/s; longest %.2f s): the "
+                 "quietest %.2f s, %.2f-%.2f s (mean gyroscope norm up to %.2f rad/s), stands in for the N-pose; "
+                 "the orientations are uncertain (%.0f deg), for the solve to estimate",
+                 opt->still_min_s, opt->still_gyro_max, (double)longest / rec->rate_hz,
+                 (double)(k1 - k0) / rec->rate_hz, (double)k0 / rec->rate_hz, (double)(k1 - 1) / rec->rate_hz,
+                 quiet_gyro, MOCAP_CALIB_SIGMA_ORI_QUIET * MOCAP_RAD2DEG);
+      if (quiet) len = k1 - k0;
+    }
     if (len < min_still)
       return mocap_error_set(err, MOCAP_E_PARSE, rp, 0,
                              "no still phase found: no %.2f s where every sensor's gyroscope norm stays below "
@@ -459,6 +476,8 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   }
   rep->n_sensors = ns;
   rep->still_detected = detected;
+  rep->still_quiet = quiet;
+  rep->still_quiet_gyro = quiet_gyro;
   rep->still_t0 = (double)k0 / rec->rate_hz;
   rep->still_t1 = (double)(k1 - 1) / rec->rate_hz;
   rep->still_samples = k1 - k0;
@@ -479,7 +498,14 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     sr->still_residual = sqrt(r2 / (double)(k1 - k0));
     sr->axis_rms = -1;
     sr->position_rms = -1;
-    if (!(sr->still_acc_norm > CALIB_G_MIN && sr->still_acc_norm < CALIB_G_MAX)) {
+    if (quiet && !(sr->still_acc_norm > CALIB_G_MIN && sr->still_acc_norm < CALIB_G_MAX) && sr->still_acc_norm > 0) {
+      /* A sensor that moves: its mean specific force is gravity plus its
+       * mean acceleration there; only the direction is taken. */
+      if (opt->log)
+        opt->log(opt->log_user, "%s: mean specific force %.3f m/s^2 over the quiet window is not gravity: its direction "
+                                "taken as the vertical",
+                 tmpl->sensors[s].name, sr->still_acc_norm);
+    } else if (!(sr->still_acc_norm > CALIB_G_MIN && sr->still_acc_norm < CALIB_G_MAX)) {
       rc = mocap_error_set(err, MOCAP_E_PARSE, rp, 0,
                            "%s: mean specific force %.3f m/s^2 over the still phase %.2f-%.2f s is not gravity "
                            "(expected %g-%g)",
@@ -501,7 +527,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
    * hardly rotates, so its axis fit is poorly conditioned; but it carries
    * the body forward. */
   int root_s = first_sensor_on(tmpl, tmpl->root), walk_ok = 0;
-  if (opt->functional && root_s >= 0) {
+  if (opt->functional && root_s >= 0 && !quiet) {
     double speed, yaw = walk_yaw(rec, root_s, k0, k1, b->sensors[root_s].q_bs, rep->sensors[root_s].still_acc_norm,
                                  opt->walk_window_s, &speed);
     rep->walk_speed = speed;
@@ -563,7 +589,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   }
   for (size_t s = 0; s < ns; s++) {
     memcpy(qref + 4 * s, mag_ok[s] ? qmag + 4 * s : b->sensors[s].q_bs, 4 * sizeof(double));
-    if (!opt->functional || (int)s == root_s) continue;
+    if (!opt->functional || (int)s == root_s || quiet) continue; /* walk_yaw integrates from rest */
     double speed, yaw = walk_yaw(rec, (int)s, k0, k1, b->sensors[s].q_bs, rep->sensors[s].still_acc_norm,
                                  opt->walk_window_s, &speed);
     if (speed < opt->walk_min_speed) continue;
@@ -805,6 +831,8 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   }
 
   mocap__calib_plausibility(tmpl, b, rep, opt);
+  if (quiet)
+    for (size_t s = 0; s < ns; s++) b->sensors[s].ori_sigma = fmax(b->sensors[s].ori_sigma, MOCAP_CALIB_SIGMA_ORI_QUIET);
   mocap__free(fits);
   mocap__free(up);
   mocap__free(ws);
@@ -848,8 +876,11 @@ int mocap_calib_report_write(const mocap_calib_report *rep, const mocap_body *bo
   int rc = mocap__atomic_open(&f, path, err);
   if (rc != MOCAP_OK) return rc;
   FILE *fp = f.fp;
-  fprintf(fp, "{\n  \"still_phase\": {\"detected\": %s, \"t0_s\": %.6g, \"t1_s\": %.6g, \"samples\": %zu},\n",
-          rep->still_detected ? "true" : "false", rep->still_t0, rep->still_t1, rep->still_samples);
+  fprintf(fp,
+          "{\n  \"still_phase\": {\"detected\": %s, \"quiet_window\": %s, \"quiet_gyro_rad_s\": %.6g, \"t0_s\": %.6g, "
+          "\"t1_s\": %.6g, \"samples\": %zu},\n",
+          rep->still_detected ? "true" : "false", rep->still_quiet ? "true" : "false", rep->still_quiet_gyro,
+          rep->still_t0, rep->still_t1, rep->still_samples);
   fprintf(fp, "  \"motion_s\": %.6g,\n  \"length_scale\": %.10g,\n  \"lengths_from_joint_centres\": %d,\n",
           rep->motion_s, rep->length_scale, rep->lengths_from_joint_centres);
   fprintf(fp, "  \"anatomical_fraction\": %.6g,\n", rep->anatomical_fraction);

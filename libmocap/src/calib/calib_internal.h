@@ -52,9 +52,18 @@ int mocap__calib_fit_position(const mocap__calib_pair *p, int max_iterations, do
 int mocap__calib_rigid_yaw(const mocap__calib_pair *p, const double q1[4], const double q2[4], double *yaw,
                            double *ratio);
 
+/* quiet.c: the window of len samples [*k0, *k1) whose busiest sensor turns
+ * least (the mean gyroscope norm, rad/s, in *score): the stand-in for the
+ * still phase of a recording that has none. Returns len, or 0 when the
+ * recording is shorter (or *nomem = 1 when out of memory). */
+size_t mocap__calib_quietest_window(const mocap_recording *rec, size_t len, size_t *k0, size_t *k1, double *score,
+                                    int *nomem);
+
 /* signs.c: turns by 180 deg about z the segments (the q^{BS} of their
  * sensors in b) whose replayed joint angles show them turned round, and the
- * whole body when it faces backwards; the still phase is [k0, k1). */
+ * whole body when it faces backwards; the still phase is [k0, k1) (the
+ * gyroscope biases are its means; none when rep->still_quiet: a quiet
+ * window that is not still says nothing of the biases). */
 int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, size_t k0, size_t k1,
                                   mocap_calib_report *rep, const mocap_calib_options *opt);
 

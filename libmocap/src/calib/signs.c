@@ -128,7 +128,7 @@ int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, siz
   const double dt = 1.0 / rec->rate_hz;
   for (size_t j = 0; j < nseg; ++j) first[j] = -1;
   for (size_t s = ns; s-- > 0;) first[b->sensors[s].segment] = (int)s;
-  for (size_t s = 0; s < ns; ++s) {
+  for (size_t s = 0; s < ns && !rep->still_quiet; ++s) {
     for (size_t k = k0; k < k1; ++k) mocap_vec3_add(bias + 3 * s, MOCAP_REC_GYR(rec, s, k), bias + 3 * s);
     mocap_vec3_scale(bias + 3 * s, 1.0 / (double)(k1 - k0), bias + 3 * s);
   }

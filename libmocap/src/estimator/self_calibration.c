@@ -59,8 +59,18 @@ static double sigma_off(const mocap_estimator *e, size_t s) {
  * shank offset refused by `mocap calibrate`, so the template's, 5 cm): with
  * every rotation estimated, the pelvis's wandered from 0.29 to 2.97 deg off
  * the truth; with the certain ones held, none moved. */
+/* The root sensor's rotation is held under AUTO too, whatever its stated
+ * deviation: its turn about the vertical trades with the heading of the
+ * whole body (the heading gauge is that sensor's, motion_priors.c), which no
+ * IMU sees, and is told apart only by the pelvis's small tilts. Estimated,
+ * it is a long curved valley: on the real S02 trial cut to 6 and 8 s of walk
+ * with no still phase (calibrated from the quietest window, every rotation
+ * 10 deg uncertain) the solve took 49 and more than 50 iterations; with the
+ * root's held, 10 and 9, and the same knee angles within 0.05 deg
+ * (docs/calibration.md, "Without a still phase"). */
 static int ori_held(const mocap_estimator *e, size_t s) {
-  return e->opt.self_calibration == MOCAP_SELFCAL_AUTO && sigma_ori(e, s) <= MOCAP_ESTIMATOR_CALIB_CERTAIN_ORI;
+  return e->opt.self_calibration == MOCAP_SELFCAL_AUTO &&
+         (sigma_ori(e, s) <= MOCAP_ESTIMATOR_CALIB_CERTAIN_ORI || (int)s == e->ma_sensor);
 }
 static int off_held(const mocap_estimator *e, size_t s) {
   (void)s;
