@@ -11,6 +11,9 @@
 #   START=12 scripts/real_s02.sh OUT  (issue 11: the recording cut to begin
 #       START s in, mid-walk, so that no sensor starts still; calibrated and
 #       solved from the cut alone, every estimate scored from START on)
+#   START=12 LENGTH=8 scripts/real_s02.sh OUT  (also cut after LENGTH s: a
+#       clip of walk with no still phase at all; `mocap calibrate` then
+#       calibrates from the quietest window, docs/calibration.md)
 #
 # Exit status 0 when every step worked, 1 otherwise, 77 when the data folder
 # is absent (a user's clone has no ../shared).
@@ -31,6 +34,7 @@ STEM=sub-S02_task-walk_run-1_tracksys-imu
 REC=$OUT/imu/${STEM}_motion.tsv
 RATE=${RATE:-25}
 START=${START:-0}
+LENGTH=${LENGTH:-0}
 mkdir -p "$OUT"
 
 # 1. import the paper's 7 sensors (IDs in models/mappings/neura_s02.tsv)
@@ -39,10 +43,12 @@ mkdir -p "$OUT"
 # 1b. START > 0: keep the samples from START s on (the rows of _motion.tsv,
 #     which has no time column: time is sample / rate); the recording's
 #     duration in _motion.json follows.
-if [ "$START" != 0 ]; then
+if [ "$START" != 0 ] || [ "$LENGTH" != 0 ]; then
   HZ=$(awk -F: '/"SamplingFrequency"/ { gsub(/[ \t,]/, "", $2); print $2 }' "$OUT/imu/${STEM}_motion.json")
   SKIP=$(awk -v s="$START" -v r="$HZ" 'BEGIN { printf "%d", s * r + 0.5 }')
-  tail -n +$((SKIP + 1)) "$REC" >"$REC.tmp" && mv "$REC.tmp" "$REC"
+  KEEP=$(awk -v l="$LENGTH" -v r="$HZ" 'BEGIN { printf "%d", (l > 0 ? l * r + 0.5 : 1e9) }')
+  awk -v a="$SKIP" -v n="$KEEP" 'NR > a && NR <= a + n' "$REC" >"$REC.tmp"
+  mv "$REC.tmp" "$REC"
   ROWS=$(wc -l <"$REC")
   awk -v d="$(awk -v n="$ROWS" -v r="$HZ" 'BEGIN { printf "%.6g", n / r }')" \
     '/"RecordingDuration"/ { sub(/:.*/, ":\t" d ","); } { print }' "$OUT/imu/${STEM}_motion.json" >"$OUT/imu/motion.json.tmp"
@@ -60,6 +66,7 @@ if [ "$START" != 0 ]; then
   EST=$OUT/segments_clock.tsv
 fi
 WIN=(--from "$START")
+[ "$LENGTH" != 0 ] && WIN+=(--to "$(awk -v s="$START" -v l="$LENGTH" 'BEGIN { print s + l }')")
 "$MOCAP" evaluate -q --body lower_body --estimate "$EST" --reference "$REF" "${WIN[@]}" --out "$OUT/eval_libmocap"
 "$MOCAP" evaluate -q --body lower_body --estimate "$DATA/xsens/S02-Trial-Walk-1.bvh" --reference "$REF" "${WIN[@]}" --out "$OUT/eval_mvn"
 "$MOCAP" evaluate -q --body lower_body --estimate "$OUT/device_orientation.tsv" --reference "$REF" "${WIN[@]}" --out "$OUT/eval_device"

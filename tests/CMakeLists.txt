@@ -68,6 +68,12 @@ add_test(NAME real_s02_moving_start COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/real_s02
          ${CMAKE_CURRENT_BINARY_DIR}/real_s02_moving_start 12)
 set_tests_properties(real_s02_moving_start PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
                      ENVIRONMENT "DATA=${MOCAP_SHARED_DIR}/data/neura-sparse-s02-walk1")
+# ... and also cut after 8 s: a clip of walk with no still phase at all
+# (calibrated from the quietest window, docs/calibration.md).
+add_test(NAME real_s02_no_still COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/real_s02_check.sh $<TARGET_FILE:mocap_app>
+         ${CMAKE_CURRENT_BINARY_DIR}/real_s02_no_still 12 8)
+set_tests_properties(real_s02_no_still PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
+                     ENVIRONMENT "DATA=${MOCAP_SHARED_DIR}/data/neura-sparse-s02-walk1")
 
 # The solver's size rules (issue 12): no file in src/solvers/gn/ over 700
 # lines, no function over 150.
