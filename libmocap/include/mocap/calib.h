@@ -94,8 +94,9 @@ MOCAP_BEGIN_DECLS
 #define MOCAP_CALIB_SIGMA_ORI_TEMPLATE (20.0 * 0.017453292519943295)
 /* Without a still phase (calib.c: the quietest window stands in for it) the
  * verticals are the mean specific force of a sensor that moves, off by its
- * mean tilt there (up to ~10 deg for a thigh in walking): at least this. */
-#define MOCAP_CALIB_SIGMA_ORI_QUIET (10.0 * 0.017453292519943295)
+ * mean tilt there (simulated walks: 10-14 deg for the thighs, 19-24 for the
+ * shanks and feet): at least this, the template's. */
+#define MOCAP_CALIB_SIGMA_ORI_QUIET (20.0 * 0.017453292519943295)
 #define MOCAP_CALIB_SIGMA_OFFSET_FUNCTIONAL 0.03 /* m */
 #define MOCAP_CALIB_SIGMA_OFFSET_TEMPLATE 0.05   /* m */
 

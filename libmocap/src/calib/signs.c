@@ -28,6 +28,7 @@
 #include "core/util.h"
 #include "mocap/anatomy.h"
 #include "mocap/angles.h"
+#include "mocap/filter.h"
 #include "mocap/quat.h"
 #include "mocap/vec3.h"
 
@@ -89,6 +90,46 @@ static void turn_segment(mocap_body *b, double *seg_q, size_t n_rows, int j) {
   }
 }
 
+/* The replay of a recording without a still phase (rep->still_quiet): the
+ * quiet window is no N-pose, so a gyroscope replay from it carries each
+ * joint's angle there as an offset, and the half-turned body's angles are
+ * then as plausible as the body's own (4.4 against 5.0 % outside their
+ * ranges on a simulated walk). The offline orientation filter (filter.h)
+ * gives each sensor's inclination at every sample from gravity instead;
+ * each sensor's filter heading is turned so that its segment faces L's x at
+ * the window's start (the segments face about one way then). Fills the rows
+ * of seg_q (segments with a sensor). */
+static int replay_filtered(const mocap_body *b, const mocap_recording *rec, size_t k0, const int *first,
+                           size_t stride, double *seg_q) {
+  const size_t n = rec->n_samples, nseg = b->n_segments;
+  double *fq = mocap__malloc(4 * n * sizeof *fq);
+  if (!fq) return MOCAP_E_NOMEM;
+  mocap_filter_options fo = mocap_filter_options_default(rec->rate_hz);
+  for (size_t j = 0; j < nseg; ++j) {
+    if (first[j] < 0) continue;
+    const mocap_sensor *S = &b->sensors[first[j]];
+    mocap_error err;
+    if (mocap_filter_smooth(&fo, n, MOCAP_REC_GYR(rec, first[j], 0), MOCAP_REC_ACC(rec, first[j], 0), fq, NULL, NULL,
+                            &err) != MOCAP_OK) {
+      mocap__free(fq);
+      return MOCAP_E_INVALID; /* a zero or non-finite sample: no replay, the check is skipped */
+    }
+    double qsb[4], qeb[4], x[3], ex[3] = {1, 0, 0}, qz[4];
+    mocap_quat_conj(S->q_bs, qsb);
+    mocap_quat_mul(fq + 4 * k0, qsb, qeb);
+    mocap_quat_rotate(qeb, ex, x);
+    const double psi = -atan2(x[1], x[0]);
+    qz[0] = cos(0.5 * psi), qz[1] = 0, qz[2] = 0, qz[3] = sin(0.5 * psi);
+    for (size_t k = 0; k < n; k += stride) {
+      double t[4];
+      mocap_quat_mul(qz, fq + 4 * k, t);
+      mocap_quat_mul(t, qsb, seg_q + ((k / stride) * nseg + j) * 4);
+    }
+  }
+  mocap__free(fq);
+  return MOCAP_OK;
+}
+
 /* Fraction of (flexion, abduction) values outside their anatomical ranges,
  * over every joint of a known kind with a sensor on both sides, as they are
  * (sign +1) or negated (-1); *n_joints is how many joints were counted. */
@@ -133,8 +174,20 @@ int mocap__calib_anatomical_signs(mocap_body *b, const mocap_recording *rec, siz
     mocap_vec3_scale(bias + 3 * s, 1.0 / (double)(k1 - k0), bias + 3 * s);
   }
   /* The replay: forwards from the still phase's start, then backwards. Each
-   * sensor starts at q^{LS} = q^{BS} (its segment upright and facing L's x). */
-  for (int dir = 1; dir >= -1; dir -= 2) {
+   * sensor starts at q^{LS} = q^{BS} (its segment upright and facing L's x).
+   * Without a still phase, the filtered replay above. */
+  int filtered = 0;
+  if (rep->still_quiet) {
+    for (size_t r = 0; r < n_rows; ++r)
+      for (size_t j = 0; j < nseg; ++j) mocap_quat_identity(seg_q + (r * nseg + j) * 4);
+    const int st = replay_filtered(b, rec, k0, first, stride, seg_q);
+    if (st == MOCAP_E_NOMEM) {
+      mocap__free(seg_q), mocap__free(q), mocap__free(bias), mocap__free(v), mocap__free(first);
+      return MOCAP_E_NOMEM;
+    }
+    filtered = st == MOCAP_OK;
+  }
+  for (int dir = 1; dir >= -1 && !filtered; dir -= 2) {
     for (size_t s = 0; s < ns; ++s) memcpy(q + 4 * s, b->sensors[s].q_bs, 4 * sizeof(double));
     for (size_t k = k0;;) {
       if (k % stride == 0)

@@ -65,7 +65,7 @@ static double sigma_off(const mocap_estimator *e, size_t s) {
  * IMU sees, and is told apart only by the pelvis's small tilts. Estimated,
  * it is a long curved valley: on the real S02 trial cut to 6 and 8 s of walk
  * with no still phase (calibrated from the quietest window, every rotation
- * 10 deg uncertain) the solve took 49 and more than 50 iterations; with the
+ * 10 deg uncertain, now 20) the solve took 49 and more than 50 iterations; with the
  * root's held, 10 and 9, and the same knee angles within 0.05 deg
  * (docs/calibration.md, "Without a still phase"). */
 static int ori_held(const mocap_estimator *e, size_t s) {
