@@ -47,6 +47,7 @@ set(MOCAP_SOURCES
   src/estimator/model_terms.c
   src/estimator/motion_priors.c
   src/estimator/self_calibration.c
+  src/estimator/blocks.c
   src/detect/detect.c
   src/detect/still.c
   src/detect/stance.c
@@ -101,7 +102,13 @@ target_include_directories(mocap
   PUBLIC  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src ${MOCAP_SUITESPARSE_INCLUDE})
-target_link_libraries(mocap PRIVATE Ceres::ceres cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${LAPACK_LIBRARIES} ${BLAS_LIBRARIES} ${MOCAP_LIBM})
+# The C++ runtime of the Ceres bridge (bridge.cc), named so that a pure C
+# consumer of the static library links it (its linker driver is the C one):
+# the C++ compiler's implicit libraries that the C compiler does not add.
+set(MOCAP_CXX_RUNTIME ${CMAKE_CXX_IMPLICIT_LINK_LIBRARIES})
+list(REMOVE_ITEM MOCAP_CXX_RUNTIME ${CMAKE_C_IMPLICIT_LINK_LIBRARIES} m)
+list(REMOVE_DUPLICATES MOCAP_CXX_RUNTIME)
+target_link_libraries(mocap PRIVATE Ceres::ceres cjson ${MOCAP_CHOLMOD} ${MOCAP_SUITESPARSECONFIG} ${LAPACK_LIBRARIES} ${BLAS_LIBRARIES} ${MOCAP_CXX_RUNTIME} ${MOCAP_LIBM})
 # The Riccati back end's two parts run in OpenMP threads (partition.c), so
 # that an OpenMP BLAS stays single-threaded inside them.
 find_package(OpenMP COMPONENTS C)
@@ -126,5 +133,4 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/mocapConfigVersion.
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/mocapConfig.cmake
               ${CMAKE_CURRENT_BINARY_DIR}/mocapConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mocap)
-configure_file(${PROJECT_SOURCE_DIR}/cmake/mocap.pc.in ${CMAKE_CURRENT_BINARY_DIR}/mocap.pc @ONLY)
-install(FILES ${CMAKE_CURRENT_BINARY_DIR}/mocap.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+include(MocapPkgConfig)

@@ -225,6 +225,50 @@ MOCAP_API const double *mocap_estimator_sensor_quat(const mocap_estimator *e, si
 MOCAP_API const double *mocap_estimator_sensor_pos(const mocap_estimator *e, size_t t, size_t sensor);
 MOCAP_API const double *mocap_estimator_gyro_bias(const mocap_estimator *e, size_t sensor);
 
+/* ---- For custom terms (docs/custom_terms.md) ---- */
+
+/* The kinds of variable blocks of the estimator's problem (the layout at the
+ * top of this header). Per-step kinds take a step t in 0..N-1; global kinds
+ * ignore t (pass 0). `item` is the sensor index (body order) for sensor
+ * kinds, biases and calibration, the segment index for segment kinds, and is
+ * ignored (pass 0) for the mean-acceleration state. */
+typedef enum mocap_block_kind {
+  MOCAP_BLOCK_SENSOR_POS = 0, /* p^L_{S,t} (3, m), stage t */
+  MOCAP_BLOCK_SENSOR_VEL,     /* v^L_{S,t} (3, m/s), stage t */
+  MOCAP_BLOCK_SENSOR_ORI,     /* q^{LS}_t (4, quaternion), stage t */
+  MOCAP_BLOCK_MEAN_ACC,       /* m_t (3, m/s^2), stage t; constant when use_mean_acc is 0 */
+  MOCAP_BLOCK_SEGMENT_POS,    /* p^L_{B,t} (3, m), stage t */
+  MOCAP_BLOCK_SEGMENT_ORI,    /* q^{LB}_t (4, quaternion), stage t */
+  MOCAP_BLOCK_GYRO_BIAS,      /* b_{omega,S} (3, rad/s), global */
+  MOCAP_BLOCK_CALIB_ORI,      /* q^{BS} (4, quaternion), global; only with self-calibration */
+  MOCAP_BLOCK_CALIB_OFFSET,   /* r^B_S (3, m), global; only when offsets are estimated */
+  MOCAP_BLOCK_MAG_FIELD,      /* the field sensor S sees (3, unit), global; only with use_magnetometer */
+  MOCAP_BLOCK_KIND_COUNT
+} mocap_block_kind;
+
+/* The problem's block index of one variable, in O(1): for
+ * mocap_problem_add_residual and mocap_problem_block_info. Returns a
+ * negative status: MOCAP_E_INVALID for a NULL estimator, an unknown kind, or
+ * t or item out of range; MOCAP_E_UNSUPPORTED for a block this estimator does not
+ * have (a calibration block with the calibration held fixed, the field
+ * without the magnetometer term). */
+MOCAP_API int mocap_estimator_block(const mocap_estimator *e, mocap_block_kind kind, size_t t, size_t item);
+
+/* Puts every variable back to the initial point that mocap_estimator_create
+ * made, so that a new solve starts where the first one did (terms a caller
+ * added stay in the problem). Returns MOCAP_OK, or MOCAP_E_INVALID for NULL. */
+MOCAP_API int mocap_estimator_reset(mocap_estimator *e);
+
+/* A plugin of custom terms (`mocap check-jacobians --plugin lib.so`): a
+ * shared object that defines one function of this type under the name
+ * MOCAP_TERM_PLUGIN_SYMBOL. It is called once with the estimator after
+ * mocap_estimator_create, adds its terms to mocap_estimator_problem(e)
+ * (finding blocks with mocap_estimator_block), keeps their user data alive
+ * until the estimator is destroyed, and returns MOCAP_OK or an error status
+ * with err filled. */
+typedef int (*mocap_term_plugin_fn)(mocap_estimator *e, mocap_error *err);
+#define MOCAP_TERM_PLUGIN_SYMBOL "mocap_term_plugin_register"
+
 /* What the estimator found in the recording (owned by the estimator) and
  * which priors and blocks it used because of it (docs/model.md). */
 typedef struct mocap_estimator_usage {

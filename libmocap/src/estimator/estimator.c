@@ -64,6 +64,8 @@ void mocap_estimator_destroy(mocap_estimator **ep) {
   if (!ep || !*ep) return;
   mocap_estimator *e = *ep;
   mocap_problem_destroy(&e->problem);
+  mocap__est_blocks_free(&e->blocks);
+  mocap__free(e->x0);
   if (e->pi)
     for (size_t s = 0; s < e->ns; ++s) mocap_preint_destroy(&e->pi[s]);
   mocap__free(e->pi);
@@ -109,7 +111,7 @@ static int check_sensor_data(const mocap_recording *rec, size_t s, mocap_error *
   return MOCAP_OK;
 }
 
-static void blocks_free(mocap__est_blocks *b) {
+void mocap__est_blocks_free(mocap__est_blocks *b) {
   mocap__free(b->bp), mocap__free(b->bv), mocap__free(b->bq), mocap__free(b->bm), mocap__free(b->gp), mocap__free(b->gq), mocap__free(b->bb), mocap__free(b->cq), mocap__free(b->cr);
   mocap__free(b->mf);
 }
@@ -151,7 +153,7 @@ static int build_problem(mocap_estimator *e) {
   }
   if (!st) st = mocap__est_add_priors(e, &b);
   if (!st) st = mocap__est_add_model_terms(e, &b);
-  blocks_free(&b);
+  e->blocks = b; /* kept for mocap_estimator_block; freed with the estimator */
   return st;
 }
 
@@ -234,6 +236,8 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
     mocap_error_set(err, st, NULL, 0, "estimator: building the problem failed: %s", mocap_status_string(st));
     goto fail;
   }
+  /* 5. The initial point, kept for mocap_estimator_reset (blocks.c). */
+  if (mocap__est_keep_initial_point(e)) goto nomem;
   *out = e;
   return MOCAP_OK;
 nomem:

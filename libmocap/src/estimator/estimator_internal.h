@@ -8,6 +8,7 @@
  *   motion_priors.c      the gauge priors and the priors the detected still and
  *                        stance phases support; the magnetometer term
  *   self_calibration.c   the calibration blocks, their priors, the estimated body
+ *   blocks.c             the block accessor and the reset, for custom terms
  * None of them is seen by the solvers; they fill a mocap_problem. */
 #ifndef MOCAP__ESTIMATOR_INTERNAL_H
 #define MOCAP__ESTIMATOR_INTERNAL_H
@@ -26,6 +27,16 @@
  * sensor sees (3 per sensor). */
 #define MOCAP__EST_SENSOR_DOF 10
 #define MOCAP__EST_SEGMENT_DOF 7
+
+/* Block indices of the problem, filled in order by the builders. */
+typedef struct mocap__est_blocks {
+  int *bp, *bv, *bq;  /* [N][ns] sensor p, v, q */
+  int *bm;            /* [N] mean-acceleration state */
+  int *gp, *gq;       /* [N][nseg] segment p, q */
+  int *bb;            /* [ns] biases */
+  int *cq, *cr;       /* [ns] calibration q^{BS}, offset (-1 when fixed) */
+  int *mf;            /* [ns] the magnetic field each sensor sees (NULL when off) */
+} mocap__est_blocks;
 
 struct mocap_estimator {
   mocap_body *body;          /* a copy; its calibration is the prior mean of the self-calibration */
@@ -46,6 +57,8 @@ struct mocap_estimator {
   mocap_estimator_usage usage;
   double cal_sigma_ori_default, cal_sigma_off_default;
   mocap_problem *problem;
+  mocap__est_blocks blocks;  /* the problem's block indices (mocap_estimator_block, blocks.c) */
+  double *x0;                /* the initial point, for mocap_estimator_reset */
   /* term user data, owned here */
   mocap_term_dynamics *dyn;       /* [N-1][ns] */
   mocap_term_placement_pos *ppos; /* [ns] */
@@ -66,15 +79,6 @@ struct mocap_estimator {
   mocap_term_acc_prior acc_prior; /* the optional per-step acceleration prior */
 };
 
-/* Block indices of the problem, filled in order by the builders. */
-typedef struct mocap__est_blocks {
-  int *bp, *bv, *bq;  /* [N][ns] sensor p, v, q */
-  int *bm;            /* [N] mean-acceleration state */
-  int *gp, *gq;       /* [N][nseg] segment p, q */
-  int *bb;            /* [ns] biases */
-  int *cq, *cr;       /* [ns] calibration q^{BS}, offset (-1 when fixed) */
-  int *mf;            /* [ns] the magnetic field each sensor sees (NULL when off) */
-} mocap__est_blocks;
 
 static inline double *mocap__est_sensor_p(const mocap_estimator *e, size_t t, size_t s) {
   return e->x + t * e->step_len + s * MOCAP__EST_SENSOR_DOF;
@@ -149,5 +153,9 @@ int mocap__est_add_priors(mocap_estimator *e, const mocap__est_blocks *b);
 mocap_selfcal mocap__est_selfcal_mode(const mocap_body *body, mocap_selfcal requested);
 int mocap__est_calibration_data(mocap_estimator *e);
 int mocap__est_add_calibration(mocap_estimator *e, mocap__est_blocks *b);
+
+/* blocks.c; blocks_free is in estimator.c, next to its allocation. */
+void mocap__est_blocks_free(mocap__est_blocks *b);
+int mocap__est_keep_initial_point(mocap_estimator *e);
 
 #endif
