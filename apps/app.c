@@ -24,6 +24,9 @@
 #ifndef MOCAP_INSTALL_MODELS_DIR
 #define MOCAP_INSTALL_MODELS_DIR ""
 #endif
+#ifndef MOCAP_RELATIVE_MODELS_DIR
+#define MOCAP_RELATIVE_MODELS_DIR "../share/mocap/models"
+#endif
 
 int app_verbosity = 1;
 
@@ -113,15 +116,35 @@ static int file_exists(const char *p) {
   return stat(p, &st) == 0 && S_ISREG(st.st_mode);
 }
 
+/* The installed models relative to the running executable
+ * (<bin>/MOCAP_RELATIVE_MODELS_DIR, i.e. <prefix>/share/mocap/models), so
+ * that an install copied or relocated with `cmake --install --prefix` finds
+ * its own models; "" when /proc/self/exe cannot be read. */
+static const char *exe_models_dir(char *buf, size_t n) {
+  char exe[4096];
+  ssize_t len = readlink("/proc/self/exe", exe, sizeof exe - 1);
+  if (len <= 0) return "";
+  exe[len] = '\0';
+  char *slash = strrchr(exe, '/');
+  if (!slash) return "";
+  *slash = '\0';
+  int len2 = snprintf(buf, n, "%s/%s", exe, MOCAP_RELATIVE_MODELS_DIR);
+  return len2 > 0 && (size_t)len2 < n ? buf : "";
+}
+
 const char *app_model_path(const char *name) {
   static char buf[4096];
+  char rel[4096];
   if (!name || file_exists(name) || strchr(name, '/')) return name;
-  const char *dirs[3] = {getenv("MOCAP_MODELS"), MOCAP_SOURCE_MODELS_DIR, MOCAP_INSTALL_MODELS_DIR};
+  /* $MOCAP_MODELS first, then the install this executable belongs to, then
+   * the paths compiled in (the source tree, the configured prefix). */
+  const char *dirs[4] = {getenv("MOCAP_MODELS"), exe_models_dir(rel, sizeof rel), MOCAP_SOURCE_MODELS_DIR,
+                         MOCAP_INSTALL_MODELS_DIR};
   const char *ext = strstr(name, ".json") ? "" : ".json";
-  for (int i = 0; i < 3; ++i) {
+  for (int i = 0; i < 4; ++i) {
     if (!dirs[i] || !*dirs[i]) continue;
-    snprintf(buf, sizeof buf, "%s/%s%s", dirs[i], name, ext);
-    if (file_exists(buf)) return buf;
+    int n = snprintf(buf, sizeof buf, "%s/%s%s", dirs[i], name, ext);
+    if (n > 0 && (size_t)n < sizeof buf && file_exists(buf)) return buf;
   }
   return name;
 }

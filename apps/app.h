@@ -47,8 +47,10 @@ void app_single_threaded_libraries(int argc, char **argv);
 int app_mkdir_p(const char *path, mocap_error *err);
 
 /* Resolves a body argument: an existing path is used as is; a bare name such
- * as "lower_body" is looked up in $MOCAP_MODELS, the source tree's models/ and
- * the installed share/mocap/models. Returns a static buffer. */
+ * as "lower_body" is looked up in $MOCAP_MODELS, then ../share/mocap/models
+ * next to the running executable (/proc/self/exe: a relocated install), the
+ * source tree's models/ and the configured prefix's share/mocap/models.
+ * Returns a static buffer. */
 const char *app_model_path(const char *name_or_path);
 
 /* Loads a body, printing the error; returns NULL on failure. */

@@ -1,7 +1,10 @@
 /* cmd_check_jacobians.c: `mocap check-jacobians`, every analytic Jacobian of
  * the estimator's problem against central differences, at the initial point
- * and at randomly perturbed points, summarised per term type. */
+ * and at randomly perturbed points, summarised per term type; with
+ * --plugin, also a user's terms from a shared object (estimator.h,
+ * mocap_term_plugin_fn; docs/custom_terms.md). */
 #define _GNU_SOURCE
+#include <dlfcn.h>
 #include <getopt.h>
 #include <math.h>
 #include <stdint.h>
@@ -18,9 +21,6 @@
 #define CJ_PERTURB_ROT 0.05
 #define CJ_PERTURB_VEC 0.01
 #define CJ_DEFAULT_POINTS 3
-/* Without --rel-step, every term is also checked at this multiple of the
- * default step, and the smaller error counts (check_point says why). */
-#define CJ_RETRY_FACTOR 10.0
 #define CJ_SIM_DURATION_S 4.0
 #define CJ_SIM_IMU_RATE_HZ 120.0
 
@@ -28,8 +28,8 @@ static void help(void) {
   printf(
       "usage: mocap check-jacobians [options]\n\n"
       "Checks every analytic Jacobian of the estimator's problem against central\n"
-      "differences (relative step %g), at the initial point and at N randomly\n"
-      "perturbed points, and prints the worst relative error per term type.\n\n"
+      "differences, at the initial point and at N randomly perturbed points, and\n"
+      "prints the worst relative error per term type.\n\n"
       "  --body FILE        body file or bundled model name (default lower_body)\n"
       "  --recording FILE   Motion-BIDS recording (_motion.tsv); default: a %g s\n"
       "                     simulated walk at %g Hz made in memory\n"
@@ -37,12 +37,16 @@ static void help(void) {
       "  --points N         perturbed points besides the initial one (default %d)\n"
       "  --seed S           seed of the simulation and the perturbations (default 1)\n"
       "  --rel-step H       relative finite-difference step, only this one; by default\n"
-      "                     every term is checked at %g and at %g times it, and the\n"
-      "                     smaller error counts (round-off in heavily weighted rows)\n"
+      "                     a term that misses the tolerance at %g is checked again\n"
+      "                     at %g times it and the smaller error counts, as\n"
+      "                     mocap_check_cost does (round-off in heavily weighted rows)\n"
+      "  --plugin LIB.so    also add and check the terms of a shared object that defines\n"
+      "                     int %s(mocap_estimator *, mocap_error *)\n"
+      "                     (docs/custom_terms.md)\n"
       "  -q, -v             quiet, verbose\n\n"
       "Exit status 0 if every relative error is <= %g, 1 otherwise.\n",
-      MOCAP_CHECK_REL_STEP, CJ_SIM_DURATION_S, CJ_SIM_IMU_RATE_HZ, MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, CJ_DEFAULT_POINTS,
-      MOCAP_CHECK_REL_STEP, CJ_RETRY_FACTOR, MOCAP_CHECK_TOL);
+      CJ_SIM_DURATION_S, CJ_SIM_IMU_RATE_HZ, MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, CJ_DEFAULT_POINTS, MOCAP_CHECK_REL_STEP,
+      MOCAP_CHECK_AUTO_FACTOR, MOCAP_TERM_PLUGIN_SYMBOL, MOCAP_CHECK_TOL);
 }
 
 /* Term types, recognised by their callback. */
@@ -68,13 +72,59 @@ static term_type types[] = {
     {.name = "rel_ori", .fn = mocap_term_rel_ori_eval, .constraint = 0, .worst = -1, .worst_term = -1},
     {.name = "joint (3), constraint", .fn = mocap_term_joint_eval, .constraint = 1, .worst = -1, .worst_term = -1},
     {.name = "other", .fn = NULL, .constraint = 0, .worst = -1, .worst_term = -1},
+    {.name = "plugin", .fn = NULL, .constraint = 0, .worst = -1, .worst_term = -1},
 };
 static const size_t n_types = sizeof types / sizeof types[0];
 
 static term_type *type_of(mocap_cost_fn fn, int constraint) {
-  for (size_t i = 0; i + 1 < n_types; ++i)
+  for (size_t i = 0; i + 2 < n_types; ++i)
     if (types[i].fn == fn && types[i].constraint == constraint) return &types[i];
-  return &types[n_types - 1];
+  return &types[n_types - 2];
+}
+
+/* The terms a plugin added: residual terms from plugin_res on and
+ * constraints from plugin_con on (-1: no plugin). */
+static int plugin_res = -1, plugin_con = -1;
+static term_type *type_of_term(const mocap_term_info *ti, int k, int nr) {
+  int is_con = k >= nr;
+  if (plugin_res >= 0 && (is_con ? k - nr >= plugin_con : k >= plugin_res)) return &types[n_types - 1];
+  return type_of(ti->fn, is_con);
+}
+
+/* Loads a plugin and lets it add its terms; *handle is the dlopen handle
+ * (the caller closes it after the estimator is destroyed, which may hold
+ * the plugin's terms). Returns 0, or -1 when reported. */
+static int load_plugin(const char *path, mocap_estimator *est, void **handle) {
+  /* A path without a slash would be searched in the library path; the user
+   * means the file. */
+  char buf[4096];
+  snprintf(buf, sizeof buf, "%s%s", strchr(path, '/') ? "" : "./", path);
+  void *h = dlopen(buf, RTLD_NOW | RTLD_LOCAL);
+  if (!h) {
+    const char *why = dlerror();
+    app_failf("%s: cannot load the plugin: %s", path, why ? why : "unknown error");
+    return -1;
+  }
+  *handle = h;
+  mocap_term_plugin_fn reg;
+  *(void **)&reg = dlsym(h, MOCAP_TERM_PLUGIN_SYMBOL); /* POSIX: a function pointer through void * */
+  if (!reg) {
+    app_failf("%s: the plugin does not define %s()", path, MOCAP_TERM_PLUGIN_SYMBOL);
+    return -1;
+  }
+  mocap_problem *p = mocap_estimator_problem(est);
+  plugin_res = mocap_problem_num_residual_blocks(p);
+  plugin_con = mocap_problem_num_constraint_blocks(p);
+  mocap_error err;
+  mocap_error_clear(&err);
+  int st = reg(est, &err);
+  if (st != MOCAP_OK) {
+    app_failf("%s: %s() failed: %s", path, MOCAP_TERM_PLUGIN_SYMBOL, err.msg[0] ? err.msg : mocap_status_string(st));
+    return -1;
+  }
+  if (mocap_problem_num_residual_blocks(p) == plugin_res && mocap_problem_num_constraint_blocks(p) == plugin_con)
+    app_info("note: %s added no terms\n", path);
+  return 0;
 }
 
 /* splitmix64 and Box-Muller: a reproducible stream for the perturbations. */
@@ -93,7 +143,7 @@ static double rng_normal(void) {
 
 /* Checks every term at the current values; updates the per-type worst.
  * Returns 0, or -1 if a callback failed (reported). */
-static int check_point(const mocap_problem *p, int point, double rel_step, int retry) {
+static int check_point(const mocap_problem *p, int point, double rel_step) {
   int nr = mocap_problem_num_residual_blocks(p), nc = mocap_problem_num_constraint_blocks(p);
   for (int k = 0; k < nr + nc; ++k) {
     mocap_term_info ti;
@@ -110,23 +160,13 @@ static int check_point(const mocap_problem *p, int point, double rel_step, int r
       sizes[b] = bi.size;
       btypes[b] = bi.type;
     }
-    mocap_check_result r, r2;
+    mocap_check_result r;
     if (mocap_check_cost(ti.fn, ti.user, ti.n_residuals, ti.n_blocks, sizes, btypes, params, rel_step, &r) != MOCAP_OK) {
-      app_failf("check-jacobians: term %d (%s) at point %d: the callback failed", k, type_of(ti.fn, is_con)->name,
+      app_failf("check-jacobians: term %d (%s) at point %d: the callback failed", k, type_of_term(&ti, k, nr)->name,
                 point);
       return -1;
     }
-    /* Round-off in a central difference grows like eps |r| / h: in rows
-     * weighted by a large square-root information (the dynamics, S ~ 1e4)
-     * a small entry next to large ones can miss the tolerance at the
-     * default step although the Jacobian is right. A wrong Jacobian misses
-     * it at every step, so the smaller error of the two steps counts. */
-    if (retry &&
-        mocap_check_cost(ti.fn, ti.user, ti.n_residuals, ti.n_blocks, sizes, btypes, params,
-                         CJ_RETRY_FACTOR * rel_step, &r2) == MOCAP_OK &&
-        r2.max_rel_error < r.max_rel_error)
-      r = r2;
-    term_type *tt = type_of(ti.fn, is_con);
+    term_type *tt = type_of_term(&ti, k, nr);
     if (point == 0) tt->count++;
     if (r.max_rel_error > tt->worst) {
       tt->worst = r.max_rel_error;
@@ -175,13 +215,13 @@ int cmd_check_jacobians(int argc, char **argv) {
                                            {"points", required_argument, 0, 'p'},
                                            {"seed", required_argument, 0, 's'},
                                            {"rel-step", required_argument, 0, 'H'},
+                                           {"plugin", required_argument, 0, 'P'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
-  const char *body_arg = "lower_body", *rec_arg = NULL;
+  const char *body_arg = "lower_body", *rec_arg = NULL, *plugin_arg = NULL;
   mocap_estimator_options eo = mocap_estimator_options_default();
   unsigned long long points = CJ_DEFAULT_POINTS, seed = 1;
-  double rel_step = MOCAP_CHECK_REL_STEP;
-  int retry = 1;
+  double rel_step = MOCAP_CHECK_STEP_AUTO;
   int c;
   optind = 1;
   opterr = 0;
@@ -203,8 +243,8 @@ int cmd_check_jacobians(int argc, char **argv) {
       case 'H':
         if (app_parse_double(optarg, &rel_step) || !(rel_step > 0) || rel_step > 0.1)
           return app_usage("check-jacobians", "--rel-step: expected a step in (0, 0.1], got '%s'", optarg);
-        retry = 0;
         break;
+      case 'P': plugin_arg = optarg; break;
       APP_COMMON_CASES("check-jacobians", help)
     }
   }
@@ -219,6 +259,7 @@ int cmd_check_jacobians(int argc, char **argv) {
   mocap_sim_result *sim = NULL;
   mocap_estimator *est = NULL;
   double *saved = NULL;
+  void *plugin = NULL;
   int rc = APP_EXIT_OK;
   const mocap_recording *use = NULL;
   if (rec_arg) {
@@ -244,6 +285,10 @@ int cmd_check_jacobians(int argc, char **argv) {
     rc = app_fail(&err);
     goto done;
   }
+  if (plugin_arg && load_plugin(plugin_arg, est, &plugin) != 0) {
+    rc = APP_EXIT_INPUT;
+    goto done;
+  }
   mocap_problem *p = mocap_estimator_problem(est);
   int nb = mocap_problem_num_blocks(p);
   size_t total = 0;
@@ -267,8 +312,9 @@ int cmd_check_jacobians(int argc, char **argv) {
       save_restore(p, saved, 0);
       perturb(p);
     }
-    /* The problem's own checker, at the one step; the verdict comes from
-     * the per-term checks below, which also give the per-type breakdown. */
+    /* The problem's own checker, with the same step rule; the verdict
+     * comes from the per-term checks below, which also give the per-type
+     * breakdown. */
     mocap_check_result all;
     int worst_term = -1;
     if (mocap_problem_check_jacobians(p, rel_step, &all, &worst_term) != MOCAP_OK) {
@@ -278,7 +324,7 @@ int cmd_check_jacobians(int argc, char **argv) {
     if (all.max_rel_error > single) single = all.max_rel_error;
     if (app_verbosity > 1)
       app_info("point %llu: worst relative error %.3e (term %d)\n", k, all.max_rel_error, worst_term);
-    if (check_point(p, (int)k, rel_step, retry) != 0) {
+    if (check_point(p, (int)k, rel_step) != 0) {
       rc = APP_EXIT_INPUT;
       goto done;
     }
@@ -294,7 +340,7 @@ int cmd_check_jacobians(int argc, char **argv) {
     if (!worst || t->worst > worst->worst) worst = t;
   }
   if (worst) overall = worst->worst;
-  if (app_verbosity > 1) app_info("worst at the single step %g (mocap_problem_check_jacobians): %.3e\n", rel_step, single);
+  if (app_verbosity > 1) app_info("worst by mocap_problem_check_jacobians: %.3e\n", single);
   if (overall > MOCAP_CHECK_TOL) {
     rc = app_failf("check-jacobians: %s term %d at point %d: relative error %.3e > %g (block %d, row %d, column %d: "
                    "analytic %.9g, numeric %.9g)",
@@ -309,6 +355,7 @@ int cmd_check_jacobians(int argc, char **argv) {
 done:
   free(saved);
   mocap_estimator_destroy(&est);
+  if (plugin) dlclose(plugin);
   mocap_sim_destroy(&sim);
   mocap_recording_destroy(&rec);
   mocap_body_destroy(&body);

@@ -138,6 +138,16 @@ MOCAP_API int mocap_problem_evaluate(const mocap_problem *p, double *cost, doubl
 /* Default relative step and tolerance of the checker. */
 #define MOCAP_CHECK_REL_STEP 1e-6
 #define MOCAP_CHECK_TOL 1e-6
+/* rel_step <= 0 (e.g. MOCAP_CHECK_STEP_AUTO) chooses the step per term: the
+ * term is checked at MOCAP_CHECK_REL_STEP and, when it misses
+ * MOCAP_CHECK_TOL there, again at MOCAP_CHECK_AUTO_FACTOR times that step;
+ * the smaller error counts. Round-off in a central difference grows like
+ * eps |r| / h, so a small entry next to large ones in a heavily weighted row
+ * can miss the tolerance at the small step although the Jacobian is right; a
+ * wrong Jacobian misses it at both. `mocap check-jacobians` uses the same
+ * rule (docs/custom_terms.md). */
+#define MOCAP_CHECK_STEP_AUTO 0.0
+#define MOCAP_CHECK_AUTO_FACTOR 10.0
 
 typedef struct mocap_check_result {
   double max_rel_error;    /* over all blocks and entries */
@@ -148,8 +158,8 @@ typedef struct mocap_check_result {
 
 /* Checks one cost callback at a point: the analytic Jacobian (mapped to the
  * tangent space for quaternion blocks) against central differences along the
- * tangent directions, step h = rel_step * max(1, |x_j|) (rel_step <= 0 means
- * MOCAP_CHECK_REL_STEP). The relative error of an entry is
+ * tangent directions, step h = rel_step * max(1, |x_j|) (rel_step <= 0: the
+ * automatic step above). The relative error of an entry is
  * |a - n| / max(1, |a|, |n|). sizes[i] and types[i] describe params[i].
  * Returns MOCAP_OK (compare result.max_rel_error with your tolerance), or
  * MOCAP_E_INVALID if the callback failed. */
@@ -158,8 +168,9 @@ MOCAP_API int mocap_check_cost(mocap_cost_fn fn, void *user, int n_residuals, in
                                mocap_check_result *result);
 
 /* Checks every residual and constraint block of a problem at its current
- * values; result holds the worst one and *worst_term its index (residual
- * terms first, then constraints numbered after them). */
+ * values, each with the step rule of mocap_check_cost; result holds the
+ * worst one and *worst_term its index (residual terms first, then
+ * constraints numbered after them). */
 MOCAP_API int mocap_problem_check_jacobians(const mocap_problem *p, double rel_step, mocap_check_result *result,
                                             int *worst_term);
 

@@ -9,12 +9,9 @@
 #include "mocap/quat.h"
 #include "problem/problem_internal.h"
 
-int mocap_check_cost(mocap_cost_fn fn, void *user, int n_res, int n_blocks, const int *sizes,
-                     const mocap_block_type *types, double **params, double rel_step, mocap_check_result *res) {
-  if (!fn || !params || !sizes || !types || !res || n_res <= 0 || n_res > MOCAP_PROBLEM_MAX_RESIDUALS ||
-      n_blocks <= 0 || n_blocks > MOCAP_PROBLEM_MAX_TERM_BLOCKS)
-    return MOCAP_E_INVALID;
-  if (rel_step <= 0) rel_step = MOCAP_CHECK_REL_STEP;
+/* One check at one relative step (> 0). */
+static int check_cost_at(mocap_cost_fn fn, void *user, int n_res, int n_blocks, const int *sizes,
+                         const mocap_block_type *types, double **params, double rel_step, mocap_check_result *res) {
   memset(res, 0, sizeof *res);
   res->worst_block = -1;
   size_t total = 0;
@@ -84,6 +81,27 @@ int mocap_check_cost(mocap_cost_fn fn, void *user, int n_res, int n_blocks, cons
 done:
   mocap__free(mem);
   return status;
+}
+
+int mocap_check_cost(mocap_cost_fn fn, void *user, int n_res, int n_blocks, const int *sizes,
+                     const mocap_block_type *types, double **params, double rel_step, mocap_check_result *res) {
+  if (!fn || !params || !sizes || !types || !res || n_res <= 0 || n_res > MOCAP_PROBLEM_MAX_RESIDUALS ||
+      n_blocks <= 0 || n_blocks > MOCAP_PROBLEM_MAX_TERM_BLOCKS)
+    return MOCAP_E_INVALID;
+  if (rel_step > 0) return check_cost_at(fn, user, n_res, n_blocks, sizes, types, params, rel_step, res);
+  /* The automatic step (problem.h): round-off in a central difference grows
+   * like eps |r| / h, so in rows weighted by a large square-root information
+   * (the dynamics, S ~ 1e4) a small entry next to large ones can miss the
+   * tolerance at the default step although the Jacobian is right, while the
+   * truncation error of a step ten times larger is still ~1e-10. A wrong
+   * Jacobian misses it at both steps, so the smaller error counts. */
+  int st = check_cost_at(fn, user, n_res, n_blocks, sizes, types, params, MOCAP_CHECK_REL_STEP, res);
+  if (st != MOCAP_OK || res->max_rel_error <= MOCAP_CHECK_TOL) return st;
+  mocap_check_result wide;
+  st = check_cost_at(fn, user, n_res, n_blocks, sizes, types, params, MOCAP_CHECK_AUTO_FACTOR * MOCAP_CHECK_REL_STEP,
+                     &wide);
+  if (st == MOCAP_OK && wide.max_rel_error < res->max_rel_error) *res = wide;
+  return st;
 }
 
 static int check_term(const mocap_problem *p, const mocap__term *t, double rel_step, mocap_check_result *r) {
