@@ -19,7 +19,7 @@ target_include_directories(mocap_testprob PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mocap_testprob PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
 target_compile_options(mocap_testprob PRIVATE ${MOCAP_WARNINGS})
 
-set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator detect custom_term ceres import evaluate calib batch allan plot deltas filter outputs hardening)
+set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator estimator_blocks detect custom_term ceres import evaluate calib batch allan plot deltas filter outputs hardening)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -48,6 +48,21 @@ foreach(t test_problem test_kkt test_riccati test_gn)
     target_link_libraries(${t} PRIVATE mocap_testprob)
   endif()
 endforeach()
+# The examples' plugin of custom terms (docs/custom_terms.md) and one without
+# the registration function, for `mocap check-jacobians --plugin`
+# (test_estimator_blocks.c). They do not link libmocap: mocap provides it.
+add_library(test_plugin_terms MODULE ${PROJECT_SOURCE_DIR}/docs/examples/plugin.c
+            ${PROJECT_SOURCE_DIR}/docs/examples/pelvis_height.c ${PROJECT_SOURCE_DIR}/docs/examples/foot_stance.c)
+add_library(test_plugin_nosym MODULE plugin_nosym.c)
+foreach(t test_plugin_terms test_plugin_nosym)
+  target_include_directories(${t} PRIVATE ${PROJECT_SOURCE_DIR}/libmocap/include)
+  target_compile_options(${t} PRIVATE ${MOCAP_WARNINGS})
+endforeach()
+if(TARGET test_estimator_blocks)
+  add_dependencies(test_estimator_blocks mocap_app test_plugin_terms test_plugin_nosym)
+  target_compile_definitions(test_estimator_blocks PRIVATE
+    PLUGIN_TERMS="$<TARGET_FILE:test_plugin_terms>" PLUGIN_NOSYM="$<TARGET_FILE:test_plugin_nosym>")
+endif()
 # Only the app smoke tests need the mocap executable built first.
 foreach(t test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)
   if(TARGET ${t})
@@ -73,11 +88,12 @@ if(MOCAP_PYTHON3)
   add_test(NAME alloc_sweep COMMAND sh -c "'${MOCAP_PYTHON3}' '${PROJECT_SOURCE_DIR}/scripts/alloc_sweep.py' --check && '${MOCAP_PYTHON3}' '${PROJECT_SOURCE_DIR}/scripts/alloc_sweep.py' --self-test")
 endif()
 
-# The install test: install into a scratch prefix and build a consumer against
-# it (not in a sanitizer build, whose static library needs the sanitizer runtime).
+# The install test (tests/install/run.cmake): install into a scratch prefix, move
+# it, and build the docs/examples consumer against it (not in a sanitizer
+# build, whose static library needs the sanitizer runtime).
 if(NOT MOCAP_SANITIZE)
 add_test(NAME install COMMAND ${CMAKE_COMMAND} -DBIN=${PROJECT_BINARY_DIR} -DSRC=${PROJECT_SOURCE_DIR}
-         -DWORK=${CMAKE_CURRENT_BINARY_DIR}/install-test -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
+         -DCC=${CMAKE_C_COMPILER} -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run.cmake)
 set_tests_properties(install PROPERTIES TIMEOUT 300)
 endif()
 
