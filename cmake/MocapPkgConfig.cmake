@@ -48,12 +48,17 @@ endif()
 get_target_property(MOCAP_PC_TYPE mocap TYPE)
 if(MOCAP_PC_TYPE STREQUAL "STATIC_LIBRARY")
   # Our choice: libmocap is a static library, so `pkg-config --libs mocap`
-  # without --static must link too; its dependencies go into Libs.
+  # without --static must link too; its dependencies go into Libs and
+  # Requires.
   set(MOCAP_PC_LIBS "${MOCAP_PC_DEPS}")
   set(MOCAP_PC_LIBS_PRIVATE "")
+  set(MOCAP_PC_REQUIRES "libcjson")
+  set(MOCAP_PC_REQUIRES_PRIVATE "")
 else()
   set(MOCAP_PC_LIBS "")
   set(MOCAP_PC_LIBS_PRIVATE "${MOCAP_PC_DEPS}")
+  set(MOCAP_PC_REQUIRES "")
+  set(MOCAP_PC_REQUIRES_PRIVATE "libcjson")
 endif()
 configure_file(${PROJECT_SOURCE_DIR}/cmake/mocap.pc.in ${CMAKE_CURRENT_BINARY_DIR}/mocap.pc @ONLY)
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/mocap.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)

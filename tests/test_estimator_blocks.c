@@ -20,26 +20,9 @@
 #define PERTURB_VEC 0.01
 
 static mocap_estimator *make(mocap_selfcal selfcal, double duration) {
-  char *path = tu_src("models/lower_body.json");
-  mocap_body *body = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
-  free(path);
-  mocap_sim_options so = mocap_sim_options_default();
-  so.motion = MOCAP_SIM_WALK;
-  so.duration_s = duration;
-  so.imu_rate_hz = 60.0;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = 3;
-  mocap_sim_result *res = NULL;
-  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
   mocap_estimator_options eo = mocap_estimator_options_default();
   eo.self_calibration = selfcal;
-  mocap_estimator *e = NULL;
-  ck_assert_msg(mocap_estimator_create(body, res->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
-  mocap_sim_destroy(&res);
-  mocap_body_destroy(&body);
-  return e;
+  return tu_sim_estimator_with("models/lower_body.json", duration, 60.0, &eo, 3);
 }
 
 /* The block's values must be the variable's memory, of the size and type

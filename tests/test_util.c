@@ -141,6 +141,13 @@ void tu_assert_one_line_error(const char *err, const char *needle) {
 }
 
 mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu_rate, double opt_rate, unsigned seed) {
+  mocap_estimator_options eo = mocap_estimator_options_default();
+  eo.rate_hz = opt_rate;
+  return tu_sim_estimator_with(model, duration, imu_rate, &eo, seed);
+}
+
+mocap_estimator *tu_sim_estimator_with(const char *model, double duration, double imu_rate,
+                                       const mocap_estimator_options *eo, unsigned seed) {
   char *path = tu_src(model);
   mocap_body *body = NULL;
   mocap_error err;
@@ -153,10 +160,8 @@ mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu
   so.seed = seed;
   mocap_sim_result *res = NULL;
   ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
-  mocap_estimator_options eo = mocap_estimator_options_default();
-  eo.rate_hz = opt_rate;
   mocap_estimator *e = NULL;
-  ck_assert_msg(mocap_estimator_create(body, res->rec, &eo, &e, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_msg(mocap_estimator_create(body, res->rec, eo, &e, &err) == MOCAP_OK, "%s", err.msg);
   mocap_sim_destroy(&res);
   mocap_body_destroy(&body);
   return e;

@@ -44,6 +44,9 @@ void tu_assert_one_line_error(const char *err, const char *needle);
  * "models/lower_body.json"): duration s, IMU rate and optimisation rate in Hz,
  * MTw noise with the given seed. Fails the test on any error. */
 mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu_rate, double opt_rate, unsigned seed);
+/* The same with the estimator's options given. */
+mocap_estimator *tu_sim_estimator_with(const char *model, double duration, double imu_rate,
+                                       const mocap_estimator_options *eo, unsigned seed);
 /* Runs a suite with CK_NORMAL output and returns the process exit status:
  * EXIT_SUCCESS, EXIT_FAILURE, or TU_SKIP when a test was skipped and none
  * failed. */

@@ -83,6 +83,14 @@ run("building the pkg-config consumer" ${CC} -std=c11 -O2 ${WORK}/consumer-src/s
 run("the pkg-config consumer" ${WORK}/pc-build/solve_both ${MODEL})
 message(STATUS "pkg-config: ${run_out}")
 
+# ... and without --static (our choice: the static library's dependencies
+# are in Libs and Requires, docs/install.md): it links as well.
+execute_process(COMMAND ${CMAKE_COMMAND} -E env PKG_CONFIG_PATH=${pcdir} pkg-config --cflags --libs mocap
+                OUTPUT_VARIABLE flags RESULT_VARIABLE r OUTPUT_STRIP_TRAILING_WHITESPACE)
+separate_arguments(flag_list UNIX_COMMAND "${flags}")
+run("building with pkg-config --libs (not --static)" ${CC} -std=c11 -O2 ${WORK}/consumer-src/solve_both.c
+    ${WORK}/consumer-src/pelvis_height.c ${WORK}/consumer-src/foot_stance.c ${flag_list} -o ${WORK}/pc-build/solve_both_libs)
+
 # 4. The moved install's mocap: bundled models found relative to the
 # executable. probe_moved exists only in the moved prefix, so only that
 # lookup can find it; $MOCAP_MODELS is unset.
