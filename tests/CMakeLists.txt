@@ -48,20 +48,22 @@ foreach(t test_problem test_kkt test_riccati test_gn)
     target_link_libraries(${t} PRIVATE mocap_testprob)
   endif()
 endforeach()
-# The examples' plugin of custom terms (docs/custom_terms.md) and one without
-# the registration function, for `mocap check-jacobians --plugin`
+# The examples' plugin of custom terms (docs/custom_terms.md), one without
+# the registration function and one whose registration fails, for `mocap check-jacobians --plugin`
 # (test_estimator_blocks.c). They do not link libmocap: mocap provides it.
 add_library(test_plugin_terms MODULE ${PROJECT_SOURCE_DIR}/docs/examples/plugin.c
             ${PROJECT_SOURCE_DIR}/docs/examples/pelvis_height.c ${PROJECT_SOURCE_DIR}/docs/examples/foot_stance.c)
-add_library(test_plugin_nosym MODULE plugin_nosym.c)
-foreach(t test_plugin_terms test_plugin_nosym)
+add_library(test_plugin_nosym MODULE plugin_bad.c)
+add_library(test_plugin_fails MODULE plugin_bad.c)
+target_compile_definitions(test_plugin_fails PRIVATE PLUGIN_FAILS)
+foreach(t test_plugin_terms test_plugin_nosym test_plugin_fails)
   target_include_directories(${t} PRIVATE ${PROJECT_SOURCE_DIR}/libmocap/include)
   target_compile_options(${t} PRIVATE ${MOCAP_WARNINGS})
 endforeach()
 if(TARGET test_estimator_blocks)
-  add_dependencies(test_estimator_blocks mocap_app test_plugin_terms test_plugin_nosym)
-  target_compile_definitions(test_estimator_blocks PRIVATE
-    PLUGIN_TERMS="$<TARGET_FILE:test_plugin_terms>" PLUGIN_NOSYM="$<TARGET_FILE:test_plugin_nosym>")
+  add_dependencies(test_estimator_blocks mocap_app test_plugin_terms test_plugin_nosym test_plugin_fails)
+  target_compile_definitions(test_estimator_blocks PRIVATE PLUGIN_TERMS="$<TARGET_FILE:test_plugin_terms>"
+    PLUGIN_NOSYM="$<TARGET_FILE:test_plugin_nosym>" PLUGIN_FAILS="$<TARGET_FILE:test_plugin_fails>")
 endif()
 # Only the app smoke tests need the mocap executable built first.
 foreach(t test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)

@@ -182,9 +182,12 @@ START_TEST(test_plugin_cli) {
   ck_assert_ptr_nonnull(text);
   ck_assert_msg(strstr(text, "plugin") != NULL, "no plugin terms in:\n%s", text);
   free(text), free(err), err = NULL;
-  /* No registration function, no such file: one line each, exit 1. */
+  /* No registration function, a failing one, no such file: one line each, exit 1. */
   ck_assert_int_eq(tu_run_app(&err, "check-jacobians -q --points 0 --plugin %s", PLUGIN_NOSYM), 1);
   tu_assert_one_line_error(err, MOCAP_TERM_PLUGIN_SYMBOL);
+  free(err), err = NULL;
+  ck_assert_int_eq(tu_run_app(&err, "check-jacobians -q --points 0 --plugin %s", PLUGIN_FAILS), 1);
+  tu_assert_one_line_error(err, "planted failure");
   free(err), err = NULL;
   ck_assert_int_eq(tu_run_app(&err, "check-jacobians -q --points 0 --plugin %s/none.so", dir), 1);
   tu_assert_one_line_error(err, "cannot load the plugin");
