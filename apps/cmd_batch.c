@@ -23,6 +23,7 @@
 #include "app.h"
 #include "batch.h"
 #include "solve_job.h"
+#include "solver_options.h"
 
 /* Memory of one solve (docs/batch.md): the peak RSS of `mocap solve` (gn,
  * Riccati back end) grows with the optimisation steps (samples at the solve
@@ -59,7 +60,8 @@ static void help(void) {
       "  --max-memory GB      start a solve only while the estimates of the running ones\n"
       "                       stay under GB (one larger than GB runs alone)\n"
       "  --solver S           gn (default) | ceres-al | ceres-penalty\n"
-      "  --rate HZ            optimisation rate (default %g)\n"
+      "  --rate HZ|auto       optimisation rate; auto (default): the divisor of the IMU rate\n"
+      "                       closest to %g Hz, the higher of two as close\n"
       "  --noise FILE         noise parameters (JSON) or mtw (default)\n"
       "  --max-iterations N   (default %d)\n"
       "  --no-fork            solve in the worker threads themselves, not in a child\n"
@@ -69,18 +71,22 @@ static void help(void) {
       "and DIR/batch_summary.tsv. Exit status 0 if every recording is ok (or skipped),\n"
       "1 if any failed or did not converge, 2 bad usage, 130 interrupted.\n"
       "Merge shard summaries with `mocap batch-merge DIR`.\n",
-      MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS);
+      APP_RATE_AUTO_TARGET_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS);
 }
 
 /* ---------------------------------------------------------------- state */
 
-typedef enum { ST_PENDING, ST_OK, ST_FAILED, ST_NOT_CONVERGED, ST_SKIPPED } item_status;
-static const char *const status_names[] = {"pending", "ok", "failed", "not_converged", "skipped"};
+/* interrupted: a SIGINT or SIGTERM stopped its solve, or came before it
+ * started (our choice: its own status, not a failure of the recording). */
+typedef enum { ST_PENDING, ST_OK, ST_FAILED, ST_NOT_CONVERGED, ST_SKIPPED, ST_INTERRUPTED } item_status;
+static const char *const status_names[] = {"pending", "ok", "failed", "not_converged", "skipped", "interrupted"};
 
 typedef struct item_result {
   item_status status;
   int iterations;
+  double rate_hz; /* the solve rate used; 0 when unknown */
   double final_cost, max_violation, wall_time_s;
+  char solver[32];
   char message[1024];
 } item_result;
 
@@ -206,7 +212,9 @@ static void clean_cell(char *dst, size_t cap, const char *s) {
 }
 
 static const char summary_header[] =
-    "recording\tstatus\titerations\tfinal_cost\tmax_constraint_violation\twall_time_s\toutput\tmessage\n";
+    "recording\tstatus\tsolver\trate_hz\tbody\titerations\tfinal_cost\tmax_constraint_violation\twall_time_s\t"
+    "output\tmessage\n";
+#define SUMMARY_COLUMNS 11
 
 /* Rewrites the summary atomically: every finished recording (all of them at
  * the end) in manifest order. Called under b->mu. */
@@ -218,12 +226,14 @@ static int write_batch_summary(batch *b, int final, mocap_error *err) {
     const item_result *r = &b->res[t];
     if (r->status == ST_PENDING && !final) continue;
     const batch_item *it = &b->list->items[b->todo[t]];
-    char rec[4096], msg[2048];
+    char rec[4096], msg[2048], body[4096];
     clean_cell(rec, sizeof rec, it->recording);
+    clean_cell(body, sizeof body, it->body);
     clean_cell(msg, sizeof msg, r->status == ST_PENDING ? "interrupted before it ran" : r->message);
     int has_out = r->status == ST_OK || r->status == ST_SKIPPED || r->status == ST_NOT_CONVERGED;
-    fprintf(f.fp, "%s\t%s\t%d\t%.17g\t%.17g\t%.6f\t%s\t%s\n", rec,
-            status_names[r->status == ST_PENDING ? ST_FAILED : r->status], r->iterations, r->final_cost,
+    fprintf(f.fp, "%s\t%s\t%s\t%.17g\t%s\t%d\t%.17g\t%.17g\t%.6f\t%s\t%s\n", rec,
+            status_names[r->status == ST_PENDING ? ST_INTERRUPTED : r->status],
+            r->solver[0] ? r->solver : b->base->solver, r->rate_hz, body, r->iterations, r->final_cost,
             r->max_violation, r->wall_time_s, has_out ? it->name : "", msg);
   }
   return app_file_commit(&f, err) ? -1 : 0;
@@ -241,7 +251,11 @@ static void progress(batch *b, size_t t) {
   const item_result *r = &b->res[t];
   const batch_item *it = &b->list->items[b->todo[t]];
   double el = app_now() - b->t_start;
+  const int bad = r->status == ST_FAILED || r->status == ST_NOT_CONVERGED;
   if (b->tty) {
+    /* A failure's reason on a line of its own above the bar, which is then
+     * drawn again below it (so it is never overwritten). */
+    if (bad) fprintf(stderr, "\r\033[Kbatch: %s %s: %s\n", status_names[r->status], it->name, r->message);
     char e[32], l[32];
     const int width = 20;
     int fill = b->n_todo ? (int)(width * b->done / b->n_todo) : width;
@@ -262,8 +276,8 @@ static void progress(batch *b, size_t t) {
   } else {
     fprintf(stderr, "batch: %zu/%zu %s %s", b->done, b->n_todo, status_names[r->status], it->name);
     if (r->status == ST_OK || r->status == ST_NOT_CONVERGED)
-      fprintf(stderr, " (%d iterations, %.2f s)", r->iterations, r->wall_time_s);
-    if (r->status == ST_FAILED || r->status == ST_NOT_CONVERGED) fprintf(stderr, ": %s", r->message);
+      fprintf(stderr, " (%s at %g Hz, %d iterations, %.2f s)", r->solver, r->rate_hz, r->iterations, r->wall_time_s);
+    if (bad) fprintf(stderr, ": %s", r->message);
     fputc('\n', stderr);
   }
   fflush(stderr);
@@ -319,7 +333,8 @@ static double estimate_bytes(const batch_item *it, const app_solve_settings *set
   double imu = 0;
   if (mocap_recording_sidecars(it->recording, NULL, js, sizeof js, &err) == MOCAP_OK) imu = json_rate(js);
   double rows = lines > 1 ? (double)(lines - 1) : 0;
-  double steps = imu > 0 ? rows * set->eo.rate_hz / imu + 1 : rows;
+  double rate = set->rate_auto ? app_rate_auto(imu, NULL) : set->eo.rate_hz;
+  double steps = imu > 0 ? rows * rate / imu + 1 : rows;
   double store = steps * (BATCH_STORE_PER_STEP_N * nodes + BATCH_STORE_PER_STEP_N2 * nodes * nodes);
   return BATCH_BYTES_BASE + steps * BATCH_BYTES_PER_STEP_N * nodes + fmin(store, (double)MOCAP_GN_RICCATI_FACTOR_BUDGET);
 }
@@ -337,7 +352,8 @@ static int run_isolated(const app_solve_job *job, const app_solve_settings *set,
   if (in_process) return app_solve_job_run(job, sr);
   /* Everything the child needs is built before the fork. */
   char rate[64], maxit[32], fdbuf[16];
-  snprintf(rate, sizeof rate, "%.17g", set->eo.rate_hz);
+  if (set->rate_auto) snprintf(rate, sizeof rate, "auto");
+  else snprintf(rate, sizeof rate, "%.17g", set->eo.rate_hz);
   snprintf(maxit, sizeof maxit, "%d", set->go.max_iterations);
   snprintf(fdbuf, sizeof fdbuf, "%d", BATCH_WORKER_FD);
   char *args[] = {"mocap", "batch", "--worker-fd", fdbuf, "--body", (char *)job->body_path, "--recording",
@@ -440,8 +456,9 @@ static void run_one(batch *b, size_t t) {
   r->final_cost = r->max_violation = NAN;
   app_solve_settings set = *b->base;
   if (it->solver) app_solve_settings_set_solver(&set, it->solver);
-  if (it->rate_hz > 0) set.eo.rate_hz = it->rate_hz;
+  if (it->rate_hz > 0) set.eo.rate_hz = it->rate_hz, set.rate_auto = 0;
   app_solve_settings_derive(&set);
+  snprintf(r->solver, sizeof r->solver, "%s", set.solver);
   const char *noise = it->noise ? it->noise : b->noise;
   char fp[4096], dst[4200], tmp[4300], p[4400];
   size_t lines = 0;
@@ -473,6 +490,7 @@ static void run_one(batch *b, size_t t) {
     r->final_cost = json_number(js, "final_cost");
     r->max_violation = json_number(js, "max_constraint_violation");
     r->wall_time_s = json_number(js, "wall_time_s");
+    r->rate_hz = json_number(js, "rate_hz");
     snprintf(r->message, sizeof r->message, "up to date");
     free(js);
     return;
@@ -517,6 +535,7 @@ static void run_one(batch *b, size_t t) {
   app_solve_result sr;
   int rc = run_isolated(&job, &set, &sr, b->in_process);
   r->iterations = sr.iterations;
+  r->rate_hz = sr.rate_hz;
   r->final_cost = sr.final_cost;
   r->max_violation = sr.max_violation;
   r->wall_time_s = rc == APP_EXIT_INPUT ? sr.total_s : sr.wall_time_s;
@@ -539,7 +558,7 @@ static void run_one(batch *b, size_t t) {
   }
   if (rc == APP_EXIT_INPUT || err.msg[0]) {
     batch_remove_tree(tmp);
-    r->status = ST_FAILED;
+    r->status = g_stop ? ST_INTERRUPTED : ST_FAILED;
     snprintf(r->message, sizeof r->message, "%s", rc == APP_EXIT_INPUT ? sr.message : err.msg);
     /* A folder from an earlier run does not belong to these inputs any more,
      * unless this run was only interrupted. */
@@ -680,7 +699,10 @@ int cmd_batch(int argc, char **argv) {
           return app_usage("batch", "--solver: unknown solver '%s' (gn, ceres-al, ceres-penalty)", optarg);
         break;
       case 'R':
-        if (app_parse_positive("batch", "--rate", "a rate in Hz", optarg, &set.eo.rate_hz)) return APP_EXIT_USAGE;
+        if (!strcmp(optarg, "auto")) set.rate_auto = 1;
+        else if (app_parse_double(optarg, &set.eo.rate_hz) || !(set.eo.rate_hz > 0))
+          return app_usage("batch", "--rate: expected a rate in Hz > 0 or auto, got '%s'", optarg);
+        else set.rate_auto = 0;
         break;
       case 'I':
         if (app_parse_u64(optarg, &u) || u < 1 || u > 100000)
@@ -694,6 +716,7 @@ int cmd_batch(int argc, char **argv) {
     if (!body_arg || !worker_rec || !out) return app_usage("batch", "--worker-fd needs --body, --recording and --out");
     return worker_main(worker_fd, body_arg, worker_rec, out, noise, &set);
   }
+  if (worker_rec) return app_usage("batch", "--recording: batch reads a manifest or a directory (one recording: mocap solve)");
   if (optind >= argc) return app_usage("batch", "a manifest or a directory is required");
   if (optind + 1 < argc) return app_usage("batch", "unexpected argument '%s'", argv[optind + 1]);
   const char *input = argv[optind];
@@ -776,7 +799,7 @@ int cmd_batch(int argc, char **argv) {
       case ST_SKIPPED: ++n_skipped; break;
       case ST_NOT_CONVERGED: ++n_nc; break;
       case ST_FAILED: ++n_failed; break;
-      default: ++n_pending; break;
+      default: ++n_pending; break; /* interrupted, or never started */
     }
   if (b.tty && app_verbosity >= 1 && b.done < b.n_todo) fputc('\n', stderr);
   app_info("batch: %zu ok, %zu skipped, %zu failed, %zu not converged%s in %.1f s; summary %s\n", n_ok, n_skipped,
@@ -894,8 +917,8 @@ int cmd_batch_merge(int argc, char **argv) {
       char *st = tab ? tab + 1 : NULL, *tab2 = st ? strchr(st, '\t') : NULL;
       int tabs = 0;
       for (const char *q = line; *q; ++q) tabs += *q == '\t';
-      if (!tab || !tab2 || tabs != 7) {
-        rc = app_failf("%s:%d: expected 8 tab-separated columns", path, lineno);
+      if (!tab || !tab2 || tabs != SUMMARY_COLUMNS - 1) {
+        rc = app_failf("%s:%d: expected %d tab-separated columns", path, lineno, SUMMARY_COLUMNS);
         break;
       }
       if (n_rows == cap) {

@@ -10,7 +10,7 @@
 
 static void help(void) {
   printf(
-      "usage: mocap inspect [--body FILE] [RECORDING_motion.tsv]\n\n"
+      "usage: mocap inspect [--body FILE] [--recording RECORDING_motion.tsv | RECORDING_motion.tsv]\n\n"
       "Prints the segments, joints and sensors of a body file, and the channels,\n"
       "sampling rate, duration and gaps of a Motion-BIDS recording. With both, also\n"
       "checks that the recording has every sensor of the body.\n");
@@ -83,19 +83,24 @@ static void print_channels(const mocap_channels *ch, const char *path) {
 }
 
 int cmd_inspect(int argc, char **argv) {
-  static const struct option longopts[] = {{"body", required_argument, 0, 'b'}, APP_COMMON_LONGOPTS, {0, 0, 0, 0}};
-  const char *body_arg = NULL;
+  static const struct option longopts[] = {
+      {"body", required_argument, 0, 'b'}, {"recording", required_argument, 0, 'r'}, APP_COMMON_LONGOPTS, {0, 0, 0, 0}};
+  const char *body_arg = NULL, *rec_opt = NULL;
   int c;
   optind = 1;
   opterr = 0;
   while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
     switch (c) {
       case 'b': body_arg = optarg; break;
+      case 'r': rec_opt = optarg; break;
       APP_COMMON_CASES("inspect", help)
     }
   }
-  if (argc - optind > 1) return app_usage("inspect", "expected at most one recording, got %d", argc - optind);
-  const char *rec_path = optind < argc ? argv[optind] : NULL;
+  /* The recording as --recording, as every command takes it, or (as before)
+   * as the one positional argument. */
+  if (argc - optind + (rec_opt != NULL) > 1)
+    return app_usage("inspect", "expected at most one recording, got %d", argc - optind + (rec_opt != NULL));
+  const char *rec_path = rec_opt ? rec_opt : optind < argc ? argv[optind] : NULL;
   if (!body_arg && !rec_path) return app_usage("inspect", "give --body FILE, a recording, or both");
 
   mocap_error err;

@@ -8,6 +8,7 @@
 
 #include "app.h"
 #include "solve_job.h"
+#include "solver_options.h"
 
 static void help(void) {
   printf(
@@ -15,26 +16,13 @@ static void help(void) {
       "Estimates the motion of the body from the recording (Kok, Hol & Schon 2014).\n\n"
       "  --body FILE          body file or bundled model name\n"
       "  --recording FILE     Motion-BIDS recording (_motion.tsv)\n"
-      "  --rate HZ            optimisation rate, must divide the IMU rate (default %g)\n"
       "  --solver S           gn (default) | ceres-al | ceres-penalty (docs/ceres.md)\n"
-      "  --threads N          threads: gn's factorisation (default: the cores; docs/solver.md)\n"
-      "                       and the Ceres solvers' (default 1)\n"
-      "  --linear-solver L    auto | riccati | cholmod (gn only; default auto)\n"
       "  --noise FILE         noise parameters (JSON; docs/model.md), default MTw-class\n"
       "  --no-hinge           drop the hinge term (eq. 5)\n"
       "  --no-mean-acc        drop the mean-acceleration model (section 4.2)\n"
       "  --init I             kinematic (default) | zero (the paper's)\n"
       "  --imu-input W        auto (default: the device increments DELTAQ/DELTAV when the\n"
       "                       recording has them) | increments | raw (acc/gyr)\n"
-      "  --max-iterations N   (default %d; ceres-*: 4 N per Ceres solve)\n"
-      "  --step-tol X         stop when the last step's largest component is below X (default %g)\n"
-      "  --cost-tol X         ... or the cost changed by less than X relative (default %g)\n"
-      "  --function-tol X     ... or a full step's decrease and the estimated rest are below X\n"
-      "                       relative (default %g; 0 switches it off)\n"
-      "  --constraint-tol X   and the joint gaps are below X m (default %g)\n"
-      "  --damping MU         Levenberg damping of the Gauss-Newton matrix (default %g)\n"
-      "  --no-curvature       plain Gauss-Newton: leave out the joint constraints' curvature\n"
-      "                       (gn with the Riccati back end; docs/solver.md)\n"
       "  --no-still           no zero-velocity and zero-rate priors in the detected still phases\n"
       "  --no-stance          no zero-velocity priors on the feet in their detected stance phases\n"
       "  --magnetometer       the magnetometer term at every step, with a robust loss (needs MAGN)\n"
@@ -42,44 +30,38 @@ static void help(void) {
       "                       `mocap calibrate` writes it) | fixed | rotation | rotation+offset\n"
       "  --fix-calibration    the same as --self-calibration fixed\n"
       "  --out DIR            output folder (created)\n"
-      "  -q, -v               quiet, verbose\n\n"
+      "  -q, -v               quiet, verbose\n"
+      "Solver options:\n");
+  app_solver_options_help();
+  printf(
+      "\n"
       "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json (with what was\n"
       "detected in the recording and which priors it supports), and DIR/body.json with the\n"
       "estimated calibration when self-calibration is on.\n"
-      "Exit status 3 when the solver does not converge (outputs are still written).\n",
-      MOCAP_ESTIMATOR_DEFAULT_RATE_HZ, MOCAP_GN_DEFAULT_MAX_ITERATIONS, MOCAP_GN_DEFAULT_STEP_TOL,
-      MOCAP_GN_DEFAULT_REL_COST_TOL, MOCAP_GN_DEFAULT_FUNCTION_TOL, MOCAP_GN_DEFAULT_CONSTRAINT_TOL, MOCAP_GN_DEFAULT_DAMPING);
+      "Exit status 3 when the solver does not converge (outputs are still written).\n");
 }
 
 int cmd_solve(int argc, char **argv) {
   static const struct option longopts[] = {{"body", required_argument, 0, 'b'},
                                            {"recording", required_argument, 0, 'r'},
-                                           {"rate", required_argument, 0, 'R'},
                                            {"solver", required_argument, 0, 's'},
-                                           {"linear-solver", required_argument, 0, 'l'},
                                            {"noise", required_argument, 0, 'n'},
                                            {"no-hinge", no_argument, 0, 'H'},
                                            {"no-mean-acc", no_argument, 0, 'M'},
                                            {"init", required_argument, 0, 'i'},
                                            {"imu-input", required_argument, 0, 'W'},
-                                           {"max-iterations", required_argument, 0, 'I'},
-                                           {"step-tol", required_argument, 0, 'T'},
-                                           {"cost-tol", required_argument, 0, 'C'},
-                                           {"function-tol", required_argument, 0, 'F'},
-                                           {"constraint-tol", required_argument, 0, 'K'},
-                                           {"damping", required_argument, 0, 'D'},
-                                           {"no-curvature", no_argument, 0, 'V'},
                                            {"no-still", no_argument, 0, 'S'},
                                            {"no-stance", no_argument, 0, 'P'},
                                            {"magnetometer", no_argument, 0, 'G'},
                                            {"self-calibration", required_argument, 0, 'A'},
                                            {"fix-calibration", no_argument, 0, 'X'},
                                            {"out", required_argument, 0, 'o'},
-                                           {"threads", required_argument, 0, 'j'},
+                                           APP_SOLVER_LONGOPTS,
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *noise_arg = NULL;
   app_solve_settings set = app_solve_settings_default();
+  app_solver_flags flags = {0};
   int c;
   optind = 1;
   opterr = 0;
@@ -87,32 +69,19 @@ int cmd_solve(int argc, char **argv) {
    * CHOLMOD run single-threaded under them (docs/solver.md, "Threads"). */
   app_single_threaded_libraries(argc, argv);
   while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
-    unsigned long long u;
+    int src = app_solver_option("solve", c, optarg, &set, &flags);
+    if (src > 0) return src;
+    if (src == 0) continue;
     switch (c) {
       case 'b': body_arg = optarg; break;
       case 'r': rec_arg = optarg; break;
       case 'o': out = optarg; break;
       case 'n': noise_arg = optarg; break;
-      case 'R':
-        if (app_parse_positive("solve", "--rate", "a rate in Hz", optarg, &set.eo.rate_hz)) return APP_EXIT_USAGE;
-        break;
       case 's':
         if (app_solve_settings_set_solver(&set, optarg))
           return app_usage("solve", "--solver: unknown solver '%s' (gn, ceres-al, ceres-penalty)", optarg);
         break;
-      case 'j':
-        if (app_parse_u64(optarg, &u) || u < 1 || u > 1024)
-          return app_usage("solve", "--threads: expected a whole number >= 1, got '%s'", optarg);
-        set.co.threads = set.go.threads = (int)u;
-        break;
-      case 'l':
-        if (!strcmp(optarg, "auto")) set.go.linear_solver = MOCAP_GN_AUTO;
-        else if (!strcmp(optarg, "riccati")) set.go.linear_solver = MOCAP_GN_RICCATI;
-        else if (!strcmp(optarg, "cholmod")) set.go.linear_solver = MOCAP_GN_CHOLMOD;
-        else return app_usage("solve", "--linear-solver: unknown '%s' (auto, riccati, cholmod)", optarg);
-        break;
       case 'H': set.eo.use_hinge = 0; break;
-      case 'V': set.go.constraint_curvature = 0; break;
       case 'M': set.eo.use_mean_acc = 0; break;
       case 'S': set.eo.use_still = 0; break;
       case 'P': set.eo.use_stance = 0; break;
@@ -130,34 +99,11 @@ int cmd_solve(int argc, char **argv) {
         else if (!strcmp(optarg, "zero")) set.eo.init = MOCAP_INIT_ZERO;
         else return app_usage("solve", "--init: unknown '%s' (kinematic, zero)", optarg);
         break;
-      case 'I':
-        if (app_parse_u64(optarg, &u) || u < 1 || u > 100000)
-          return app_usage("solve", "--max-iterations: expected a whole number >= 1, got '%s'", optarg);
-        set.go.max_iterations = (int)u;
-        break;
-      case 'T':
-        if (app_parse_positive("solve", "--step-tol", "a number", optarg, &set.go.step_tol)) return APP_EXIT_USAGE;
-        break;
-      case 'C':
-        if (app_parse_double(optarg, &set.go.rel_cost_tol) || set.go.rel_cost_tol < 0)
-          return app_usage("solve", "--cost-tol: expected a number >= 0, got '%s'", optarg);
-        break;
-      case 'F':
-        if (app_parse_double(optarg, &set.go.function_tol) || set.go.function_tol < 0)
-          return app_usage("solve", "--function-tol: expected a number >= 0, got '%s'", optarg);
-        break;
-      case 'K':
-        if (app_parse_positive("solve", "--constraint-tol", "a number", optarg, &set.go.constraint_tol)) return APP_EXIT_USAGE;
-        break;
       case 'W':
         if (strcmp(optarg, "auto") == 0) set.eo.imu_input = MOCAP_IMU_INPUT_AUTO;
         else if (strcmp(optarg, "increments") == 0) set.eo.imu_input = MOCAP_IMU_INPUT_INCREMENTS;
         else if (strcmp(optarg, "raw") == 0) set.eo.imu_input = MOCAP_IMU_INPUT_RAW;
         else return app_usage("solve", "--imu-input: unknown '%s' (auto, increments, raw)", optarg);
-        break;
-      case 'D':
-        if (app_parse_double(optarg, &set.go.damping) || set.go.damping < 0)
-          return app_usage("solve", "--damping: expected a number >= 0, got '%s'", optarg);
         break;
       APP_COMMON_CASES("solve", help)
     }
@@ -166,6 +112,8 @@ int cmd_solve(int argc, char **argv) {
   if (!body_arg) return app_usage("solve", "--body is required");
   if (!rec_arg) return app_usage("solve", "--recording is required");
   if (!out) return app_usage("solve", "--out is required");
+  int frc = app_solver_flags_check("solve", &flags, app_solver_mask(set.solver));
+  if (frc) return frc;
 
   mocap_error err;
   mocap_error_clear(&err);

@@ -3,8 +3,10 @@
  * the "history" array of `mocap solve`'s summary.json:
  *   "history": [{"iteration": 0, "cost": .., "max_constraint_violation": ..,
  *                "step_norm": .., "step_size": .., "time_s": ..}, ...]
- * iteration, cost and max_constraint_violation are required in every entry;
- * the others are not used. */
+ * iteration and cost are required in every entry; max_constraint_violation
+ * may be null (a summary written before the Ceres histories had it), and
+ * such entries are left out of the violation panel. The last entry of a
+ * current summary is the returned point ("final": true), drawn as a ring. */
 #define _GNU_SOURCE
 #include <cjson/cJSON.h>
 #include <getopt.h>
@@ -53,7 +55,29 @@ static char *read_all(const char *path) {
   return buf;
 }
 
-static void panel(const double *it, const double *v, size_t n, const char *ylabel, const char *title, int colour) {
+/* Draws the entries with a finite value only (a copy without the others). */
+static void panel(const double *it_all, const double *v_all, size_t n_all, int last_final, const char *ylabel,
+                  const char *title, int colour) {
+  double *it = malloc((n_all ? n_all : 1) * sizeof *it), *v = malloc((n_all ? n_all : 1) * sizeof *v);
+  size_t n = 0;
+  int final_kept = 0;
+  for (size_t k = 0; it && v && k < n_all; ++k)
+    if (isfinite(v_all[k])) {
+      it[n] = it_all[k], v[n++] = v_all[k];
+      final_kept = last_final && k == n_all - 1;
+    }
+  if (!it || !v || n == 0) {
+    free(it);
+    free(v);
+    pladv(0);
+    plvpor(0.10, 0.96, 0.16, 0.88);
+    plwind(0, 1, 0, 1);
+    plcol0(PLOT_FG);
+    plbox("bc", 0, 0, "bc", 0, 0);
+    pllab("iteration", ylabel, title);
+    plptex(0.5, 0.5, 1, 0, 0.5, "(not in this summary)");
+    return;
+  }
   double lo = 0, hi = 0;
   size_t pos = plot_range(v, n, 1, 1, &lo, &hi);
   if (!pos) lo = 1e-12, hi = 1.0;
@@ -83,9 +107,11 @@ static void panel(const double *it, const double *v, size_t n, const char *ylabe
   plot_line(it, 1, y, 1, n, 0, 1);
   for (size_t k = 0; k < n; ++k) {
     PLFLT px = it[k], py = log10(y[k]);
-    plpoin(1, &px, &py, v[k] > 0 ? 17 : 4);
+    plpoin(1, &px, &py, final_kept && k == n - 1 ? 4 : v[k] > 0 ? 17 : 4);
   }
   free(y);
+  free(it);
+  free(v);
 }
 
 int plot_convergence_main(int argc, char **argv) {
@@ -137,12 +163,17 @@ int plot_convergence_main(int argc, char **argv) {
     goto done;
   }
   size_t k = 0;
+  int last_final = 0;
   const cJSON *e;
   cJSON_ArrayForEach(e, hist) {
     static const char *const field[3] = {"iteration", "cost", "max_constraint_violation"};
     double *dst[3] = {it + k, cost + k, viol + k};
     for (int f = 0; f < 3; ++f) {
       const cJSON *v = cJSON_IsObject(e) ? cJSON_GetObjectItemCaseSensitive(e, field[f]) : NULL;
+      if (f == 2 && cJSON_IsNull(v)) {
+        *dst[f] = NAN;
+        continue;
+      }
       if (!cJSON_IsNumber(v) || !isfinite(v->valuedouble)) {
         rc = app_failf("%s: history[%zu]: missing or non-numeric '%s'", summary, k, field[f]);
         goto done;
@@ -153,6 +184,7 @@ int plot_convergence_main(int argc, char **argv) {
       rc = app_failf("%s: history[%zu]: iteration %g does not follow %g", summary, k, it[k], it[k - 1]);
       goto done;
     }
+    last_final = cJSON_IsTrue(cJSON_GetObjectItemCaseSensitive(e, "final"));
     ++k;
   }
   mocap_error err;
@@ -164,15 +196,17 @@ int plot_convergence_main(int argc, char **argv) {
   }
   const cJSON *solver = cJSON_GetObjectItemCaseSensitive(root, "solver");
   char title[300];
+  const cJSON *iters = cJSON_GetObjectItemCaseSensitive(root, "iterations");
+  size_t n_it = cJSON_IsNumber(iters) ? (size_t)iters->valuedouble : n - 1;
   snprintf(title, sizeof title, "cost%s%s (%zu iterations)", cJSON_IsString(solver) ? ", " : "",
-           cJSON_IsString(solver) ? solver->valuestring : "", n - 1);
-  panel(it, cost, n, "cost", title, PLOT_BLUE);
-  panel(it, viol, n, "max |constraint|", "max constraint violation", PLOT_RED);
+           cJSON_IsString(solver) ? solver->valuestring : "", n_it);
+  panel(it, cost, n, last_final, "cost", title, PLOT_BLUE);
+  panel(it, viol, n, last_final, "max |constraint|", "max constraint violation", PLOT_RED);
   if (plot_end(&o, &err) != MOCAP_OK) {
     rc = app_fail(&err);
     goto done;
   }
-  app_info("wrote %s (%zu iterations)\n", out, n);
+  app_info("wrote %s (%zu history entries%s)\n", out, n, last_final ? ", the last the returned point" : "");
 done:
   free(it);
   free(cost);

@@ -5,6 +5,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "solve_job.h"
 #include "solve_report.h"
+#include "solver_options.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -15,6 +16,7 @@ app_solve_settings app_solve_settings_default(void) {
   app_solve_settings s;
   memset(&s, 0, sizeof s);
   s.solver = "gn";
+  s.rate_auto = 1;
   s.eo = mocap_estimator_options_default();
   s.go = mocap_gn_options_default();
   s.co = mocap_ceres_options_default();
@@ -43,8 +45,11 @@ void app_solve_settings_text(const app_solve_settings *s, char *buf, size_t cap)
   do {                                                                    \
     if (k < cap) k += (size_t)snprintf(buf + k, cap - k, __VA_ARGS__);    \
   } while (0)
-  ST_ADD("solver=%s rate=%.17g hinge=%d mean_acc=%d init=%d still=%d stance=%d mag=%d selfcal=%d imu_input=%d", s->solver,
-         e->rate_hz, e->use_hinge, e->use_mean_acc, (int)e->init, e->use_still, e->use_stance, e->use_magnetometer,
+  char rate[32];
+  if (s->rate_auto) snprintf(rate, sizeof rate, "auto");
+  else snprintf(rate, sizeof rate, "%.17g", e->rate_hz);
+  ST_ADD("solver=%s rate=%s hinge=%d mean_acc=%d init=%d still=%d stance=%d mag=%d selfcal=%d imu_input=%d", s->solver,
+         rate, e->use_hinge, e->use_mean_acc, (int)e->init, e->use_still, e->use_stance, e->use_magnetometer,
          (int)e->self_calibration, (int)e->imu_input);
   /* The noise parameters are hashed as bytes by the caller (the file); the
    * solver's own settings follow. */
@@ -65,8 +70,12 @@ void app_solve_settings_text(const app_solve_settings *s, char *buf, size_t cap)
 
 /* ---------------------------------------------------------------- history */
 
-/* One record of summary.json's "history". The Ceres solvers have no
- * per-iteration constraint violation or line-search step (NAN: null). */
+/* One record of summary.json's "history" (docs/cli.md, "summary.json"):
+ * cost is the problem's own cost f at the iterate, for every solver the
+ * same quantity as final_cost (Ceres's cost, which includes the constraint
+ * residuals' penalty or augmented-Lagrangian terms, is ceres_cost); the last
+ * record, "final": true, is the point the solver returned. The Ceres
+ * solvers have no line-search step (NAN: null). */
 typedef struct hist_row {
   int iteration;           /* gn: its iteration number; Ceres: all solves counted together */
   int outer, inner;        /* Ceres: outer and Ceres iteration; gn: -1 */
@@ -75,6 +84,8 @@ typedef struct hist_row {
   double damping;          /* gn: the step's Levenberg damping */
   int factorisations;      /* gn: factorisations so far */
   int curvature;           /* gn: the step had the constraint curvature */
+  double ceres_cost;       /* Ceres: its cost with the constraint residuals; NAN for gn */
+  int final;               /* the returned point, after the last iteration */
 } hist_row;
 
 typedef struct job_ctx {
@@ -110,7 +121,7 @@ static int gn_cb(void *user, const mocap_gn_iteration *it) {
   hist_row *r = hist_push(c);
   if (r)
     *r = (hist_row){it->iteration, -1, -1, it->cost, it->max_violation, it->step_norm, it->step_size, NAN, it->time_s, 1,
-                    it->damping, it->factorisations, it->curvature};
+                    it->damping, it->factorisations, it->curvature, NAN, 0};
   return cancelled(c);
 }
 
@@ -122,8 +133,8 @@ static int ceres_cb(void *user, const mocap_ceres_iteration *it) {
             it->time_s);
   hist_row *r = hist_push(c);
   if (r)
-    *r = (hist_row){(int)c->n - 1, it->outer_iteration, it->iteration, it->cost, NAN, it->step_norm, NAN, it->gradient_max_norm,
-                    app_now() - c->t0, it->step_is_successful, NAN, -1, 0};
+    *r = (hist_row){(int)c->n - 1, it->outer_iteration, it->iteration, it->objective, it->max_violation, it->step_norm, NAN,
+                    it->gradient_max_norm, app_now() - c->t0, it->step_is_successful, NAN, -1, 0, it->cost, 0};
   return cancelled(c);
 }
 
@@ -138,9 +149,23 @@ static void write_history(FILE *f, const job_ctx *c) {
   for (size_t i = 0; i < c->n; ++i) {
     const hist_row *r = &c->rows[i];
     fprintf(f, "%s\n    {\"iteration\": %d", i ? "," : "", r->iteration);
+    if (r->final) {
+      fputs(", \"final\": true, \"cost\": ", f);
+      json_num(f, r->cost);
+      fputs(", \"max_constraint_violation\": ", f);
+      json_num(f, r->max_violation);
+      fputs(", \"time_s\": ", f);
+      json_num(f, r->time_s);
+      fputc('}', f);
+      continue;
+    }
     if (r->outer >= 0) fprintf(f, ", \"outer_iteration\": %d, \"ceres_iteration\": %d", r->outer, r->inner);
     fputs(", \"cost\": ", f);
     json_num(f, r->cost);
+    if (r->outer >= 0) {
+      fputs(", \"ceres_cost\": ", f);
+      json_num(f, r->ceres_cost);
+    }
     fputs(", \"max_constraint_violation\": ", f);
     json_num(f, r->max_violation);
     fputs(", \"step_norm\": ", f);
@@ -266,9 +291,14 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
   if (use_ceres && mocap_ceres_options_validate(&co, &err) != MOCAP_OK) goto fail;
   if (mocap_body_load(job->body_path, &body, &err) != MOCAP_OK) goto fail;
   double t0 = app_now();
-  if (mocap_recording_load(job->recording, body, &rec, &err) != MOCAP_OK ||
-      mocap_estimator_create(body, rec, &eo, &est, &err) != MOCAP_OK)
-    goto fail;
+  if (mocap_recording_load(job->recording, body, &rec, &err) != MOCAP_OK) goto fail;
+  if (set->rate_auto) {
+    int k = 0;
+    eo.rate_hz = app_rate_auto(rec->rate_hz, &k);
+    if (job->print_info) app_info("rate: auto, %g Hz (the IMU's %g Hz / %d)\n", eo.rate_hz, rec->rate_hz, k);
+  }
+  res->rate_hz = eo.rate_hz;
+  if (mocap_estimator_create(body, rec, &eo, &est, &err) != MOCAP_OK) goto fail;
   if (job->print_info)
     for (size_t i = 0; i < rec->n_ignored; ++i)
       app_info("note: tracked point '%s' is not a sensor of the body; ignored\n", rec->ignored[i]);
@@ -292,8 +322,17 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     sum.max_violation = csum.max_violation;
     sum.wall_time_s = csum.wall_time_s;
   }
+  {
+    /* The returned point closes the history (the callbacks see each
+     * iterate before its step). */
+    hist_row *r = hist_push(&ctx);
+    if (r)
+      *r = (hist_row){ctx.n > 1 ? ctx.rows[ctx.n - 2].iteration + 1 : 0, -1, -1, sum.final_cost, sum.max_violation, NAN,
+                      NAN, NAN, app_now() - ctx.t0, 1, NAN, -1, 0, NAN, 1};
+  }
   res->converged = sum.converged;
   res->iterations = sum.iterations;
+  res->outer_iterations = use_ceres ? csum.outer_iterations : 1;
   res->final_cost = sum.final_cost;
   res->max_violation = sum.max_violation;
   res->wall_time_s = sum.wall_time_s;

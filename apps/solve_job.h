@@ -13,15 +13,18 @@
 #include "app.h"
 
 /* Everything a solve depends on besides its input files. The solver is
- * "gn", "ceres-al" or "ceres-penalty"; eo.rate_hz is the solve rate. */
+ * "gn", "ceres-al" or "ceres-penalty"; eo.rate_hz is the solve rate, unless
+ * rate_auto is set: then the job takes app_rate_auto of the recording's IMU
+ * rate (solver_options.h) and eo.rate_hz is ignored. */
 typedef struct app_solve_settings {
   const char *solver;
+  int rate_auto;
   mocap_estimator_options eo;
   mocap_gn_options go;   /* callback fields are ignored (the job sets them) */
   mocap_ceres_options co;
 } app_solve_settings;
 
-/* The settings of `mocap solve` without options. */
+/* The settings of `mocap solve` without options (rate auto). */
 app_solve_settings app_solve_settings_default(void);
 /* Sets the solver by name (co.constraints follows); -1 if unknown. */
 int app_solve_settings_set_solver(app_solve_settings *s, const char *name);
@@ -50,11 +53,13 @@ typedef struct app_solve_result {
   int exit_code;             /* APP_EXIT_OK, APP_EXIT_INPUT (message says why), APP_EXIT_NOT_CONVERGED */
   int converged;
   int iterations;
+  int outer_iterations;      /* Ceres solves (AL outer iterations); 1 for gn */
   double final_cost, max_violation;
   double wall_time_s;        /* the solver's */
   double setup_s;            /* loading and building the problem */
   double total_s;            /* the whole job */
   size_t steps;              /* optimisation steps (samples at the solve rate) */
+  double rate_hz;            /* the solve rate used (0: the recording was not read) */
   char solver_message[256];  /* why the solver stopped */
   char message[1024];        /* the error, without the "mocap: " prefix; empty when ok */
 } app_solve_result;

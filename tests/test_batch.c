@@ -81,24 +81,26 @@ static void truncate_rec(const char *dir, int i) {
 
 /* The rows of a batch summary. */
 typedef struct row {
-  char rec[4096], status[32], output[512], message[2048];
+  char rec[4096], status[32], solver[32], body[4096], output[512], message[2048];
   int iterations;
-  double cost, violation, wall;
+  double rate, cost, violation, wall;
 } row;
+#define SUMMARY_COLUMNS 11
 
 static int read_summary(const char *path, row *rows, int cap) {
   char *txt = tu_read_file(path);
   ck_assert_msg(txt != NULL, "no %s", path);
   char *save = NULL, *line = strtok_r(txt, "\n", &save);
-  ck_assert_str_eq(line, "recording\tstatus\titerations\tfinal_cost\tmax_constraint_violation\twall_time_s\toutput\tmessage");
+  ck_assert_str_eq(line, "recording\tstatus\tsolver\trate_hz\tbody\titerations\tfinal_cost\tmax_constraint_violation\t"
+                         "wall_time_s\toutput\tmessage");
   int n = 0;
   while ((line = strtok_r(NULL, "\n", &save))) {
     ck_assert_int_lt(n, cap);
     row *r = &rows[n++];
     memset(r, 0, sizeof *r);
-    char *cells[8];
+    char *cells[SUMMARY_COLUMNS];
     int k = 0;
-    for (char *c = line; k < 8; ++k) {
+    for (char *c = line; k < SUMMARY_COLUMNS; ++k) {
       cells[k] = c;
       char *t = strchr(c, '\t');
       if (!t) {
@@ -108,15 +110,18 @@ static int read_summary(const char *path, row *rows, int cap) {
       *t = '\0';
       c = t + 1;
     }
-    ck_assert_msg(k == 8, "summary row %d has %d columns", n, k);
+    ck_assert_msg(k == SUMMARY_COLUMNS, "summary row %d has %d columns", n, k);
     snprintf(r->rec, sizeof r->rec, "%s", cells[0]);
     snprintf(r->status, sizeof r->status, "%s", cells[1]);
-    r->iterations = atoi(cells[2]);
-    r->cost = strtod(cells[3], NULL);
-    r->violation = strtod(cells[4], NULL);
-    r->wall = strtod(cells[5], NULL);
-    snprintf(r->output, sizeof r->output, "%s", cells[6]);
-    snprintf(r->message, sizeof r->message, "%s", cells[7]);
+    snprintf(r->solver, sizeof r->solver, "%s", cells[2]);
+    r->rate = strtod(cells[3], NULL);
+    snprintf(r->body, sizeof r->body, "%s", cells[4]);
+    r->iterations = atoi(cells[5]);
+    r->cost = strtod(cells[6], NULL);
+    r->violation = strtod(cells[7], NULL);
+    r->wall = strtod(cells[8], NULL);
+    snprintf(r->output, sizeof r->output, "%s", cells[9]);
+    snprintf(r->message, sizeof r->message, "%s", cells[10]);
   }
   free(txt);
   return n;
@@ -185,6 +190,10 @@ START_TEST(test_batch_failures_resume_force) {
     } else {
       ck_assert_str_eq(r->status, "ok");
       ck_assert_str_eq(r->output, name);
+      /* The solver, body and (auto: 60 Hz / 2) rate columns. */
+      ck_assert_str_eq(r->solver, "gn");
+      ck_assert_double_eq_tol(r->rate, 30.0, 1e-12);
+      ck_assert_ptr_nonnull(strstr(r->body, "lower_body"));
       ck_assert_int_ge(r->iterations, 1);
       ck_assert(isfinite(r->cost) && r->cost > 0);
       ck_assert(r->violation < 1e-6);
@@ -214,11 +223,12 @@ START_TEST(test_batch_failures_resume_force) {
   ck_assert_ptr_nonnull(a);
   ck_assert_ptr_nonnull(b);
   ck_assert_int_eq(strncmp(a, b, (size_t)(strchr(a, '\n') - a)), 0);
-  /* The solve history: one record per gn iteration. */
+  /* The solve history: one record per gn iteration, and the returned point. */
   const char *it = strstr(jb, "\"iterations\": ");
   int iters = atoi(it + strlen("\"iterations\": ")), recs = 0;
   for (const char *q = strstr(jb, "\"history\": ["); q && (q = strstr(q + 1, "{\"iteration\": ")); ) ++recs;
-  ck_assert_int_eq(recs, iters);
+  ck_assert_int_eq(recs, iters + 1);
+  ck_assert_ptr_nonnull(strstr(jb, "\"final\": true"));
   ck_assert_ptr_nonnull(strstr(jb, "\"step_size\": "));
   free(js);
   free(jb);
@@ -340,7 +350,7 @@ START_TEST(test_batch_killed) {
   ck_assert_int_eq(count_tmp(out), 0);
 
   /* SIGINT: no new solves, the running one abandoned, the summary written
-   * with the rest failed as interrupted, exit 130. */
+   * with the rest as interrupted (a status of its own, not failed), exit 130. */
   char *out2 = tu_path(dir, "out2");
   pid = start_batch(man, out2);
   ck_assert_msg(wait_first(pid, out2, n), "the batch ended before it could be interrupted");
@@ -353,9 +363,10 @@ START_TEST(test_batch_killed) {
   int ok = count_status(rows, n, "ok");
   ck_assert_int_ge(ok, 1);
   ck_assert_int_lt(ok, n);
-  ck_assert_int_eq(count_status(rows, n, "failed"), n - ok);
+  ck_assert_int_eq(count_status(rows, n, "interrupted"), n - ok);
+  ck_assert_int_eq(count_status(rows, n, "failed"), 0);
   for (int i = 0; i < n; ++i)
-    if (!strcmp(rows[i].status, "failed")) ck_assert_ptr_nonnull(strstr(rows[i].message, "interrupted"));
+    if (!strcmp(rows[i].status, "interrupted")) ck_assert_ptr_nonnull(strstr(rows[i].message, "interrupted"));
   ck_assert_int_eq(n_fingerprints(out2, n), ok);
   ck_assert_int_eq(count_tmp(out2), 0);
   free(sum2);

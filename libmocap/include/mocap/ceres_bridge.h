@@ -107,6 +107,13 @@ typedef struct mocap_ceres_iteration {
   double trust_region_radius;
   int step_is_successful;
   double time_s;              /* since this Ceres solve started */
+  /* At the iterate (the accepted point; Ceres's update_state_every_iteration
+   * is on while a callback is set): the problem's own cost f = 1/2 sum
+   * rho(|r|^2) of its terms only, as mocap_ceres_summary.final_cost, and the
+   * largest |c|. One extra evaluation of the residuals per iteration; NAN
+   * when the point cannot be evaluated. */
+  double objective;
+  double max_violation;
 } mocap_ceres_iteration;
 
 /* Called after every Ceres iteration; return non-zero to stop the solve

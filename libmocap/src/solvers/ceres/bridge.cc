@@ -110,7 +110,8 @@ class TermCost final : public ceres::CostFunction {
 
 class Progress final : public ceres::IterationCallback {
  public:
-  Progress(mocap_ceres_callback fn, void *user, int outer) : fn_(fn), user_(user), outer_(outer) {}
+  Progress(mocap_ceres_callback fn, void *user, int outer, const mocap_problem *p)
+      : fn_(fn), user_(user), outer_(outer), p_(p) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary &s) override {
     mocap_ceres_iteration it;
     it.outer_iteration = outer_;
@@ -122,6 +123,11 @@ class Progress final : public ceres::IterationCallback {
     it.trust_region_radius = s.trust_region_radius;
     it.step_is_successful = s.step_is_successful ? 1 : 0;
     it.time_s = s.cumulative_time_in_seconds;
+    // The problem's own cost and violation at the iterate (the blocks hold
+    // it: update_state_every_iteration), so that a history compares with
+    // final_cost; NAN when they cannot be evaluated.
+    it.objective = it.max_violation = NAN;
+    if (mocap_problem_evaluate(p_, &it.objective, &it.max_violation) != MOCAP_OK) it.objective = it.max_violation = NAN;
     if (fn_(user_, &it)) {
       stopped = true;
       // Keeps the current iterate (SOLVER_ABORT would report a failure).
@@ -135,6 +141,7 @@ class Progress final : public ceres::IterationCallback {
   mocap_ceres_callback fn_;
   void *user_;
   int outer_;
+  const mocap_problem *p_;
 };
 
 std::once_flag glog_once;
@@ -504,8 +511,9 @@ int mocap__ceres_run(mocap__ceres_ctx *ctx, int outer, mocap_ceres_summary *acc,
     ceres::Solver::Options so = solver_options(ctx->opt);
     std::unique_ptr<Progress> progress;
     if (ctx->opt.callback) {
-      progress.reset(new Progress(ctx->opt.callback, ctx->opt.callback_user, outer));
+      progress.reset(new Progress(ctx->opt.callback, ctx->opt.callback_user, outer, ctx->p));
       so.callbacks.push_back(progress.get());
+      so.update_state_every_iteration = true;
     }
     std::string why;
     if (!so.IsValid(&why))
