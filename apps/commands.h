@@ -12,7 +12,7 @@
   X("calibrate", cmd_calibrate, "calibrate sensor orientations, offsets and segment lengths")        \
   X("inspect", cmd_inspect, "print what a body file and a recording contain")                        \
   X("solve", cmd_solve, "estimate the motion from a recording (joint angles, poses)")                \
-  X("compare", cmd_compare, "solve with gn, ceres-al and ceres-penalty and compare the estimates")   \
+  X("compare", cmd_compare, "solve with several solvers (--solvers) and compare the estimates")       \
   X("evaluate", cmd_evaluate, "score joint angles against a reference (alignment, lag, RMSE)")       \
   X("plot", cmd_plot, "figures: joint angles, stick figures, solver convergence (PNG, SVG, PDF)")    \
   X("export", cmd_export, "write an estimated motion as BVH (--format bvh)")                         \
