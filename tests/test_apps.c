@@ -170,6 +170,128 @@ START_TEST(test_demo) {
 }
 END_TEST
 
+/* The first thing a user does: simulate with the defaults (100 Hz), then
+ * solve with the defaults (--rate auto: 100 / 3 Hz, printed). */
+START_TEST(test_simulate_then_solve_defaults) {
+  char *dir = tu_mkdtemp(), *err = NULL;
+  ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --out %s/sim", dir), 0);
+  free(err);
+  ck_assert_int_eq(tu_run_app(&err, "solve --body lower_body --recording %s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv "
+                                    "--out %s/est > %s/solve.txt", dir, dir, dir),
+                   0);
+  free(err);
+  char *p = tu_path(dir, "solve.txt"), *txt = tu_read_file(p);
+  ck_assert_ptr_nonnull(txt);
+  ck_assert_msg(strstr(txt, "rate: auto, 33.3333 Hz (the IMU's 100 Hz / 3)"), "%s", txt);
+  ck_assert_ptr_nonnull(strstr(txt, "gn: converged"));
+  free(txt);
+  free(p);
+  p = tu_path(dir, "est/summary.json");
+  txt = tu_read_file(p);
+  ck_assert_ptr_nonnull(txt);
+  ck_assert_ptr_nonnull(strstr(txt, "\"rate_hz\": 33.33333333333333"));
+  free(txt);
+  free(p);
+  /* -q: not printed. */
+  ck_assert_int_eq(tu_run_app(&err, "solve -q --body lower_body --recording %s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv "
+                                    "--out %s/est > %s/solve.txt", dir, dir, dir),
+                   0);
+  free(err);
+  p = tu_path(dir, "solve.txt");
+  txt = tu_read_file(p);
+  ck_assert_str_eq(txt, "");
+  free(txt);
+  free(p);
+  free(dir);
+}
+END_TEST
+
+/* --rate auto: the divisor of the IMU rate closest to 30 Hz; of two as
+ * close (40 Hz: 40 and 20), the higher. */
+START_TEST(test_rate_auto_rule) {
+  static const double imu[] = {40, 45, 20, 120, 50};
+  static const char *const want[] = {"\"rate_hz\": 40,", "\"rate_hz\": 22.5,", "\"rate_hz\": 20,", "\"rate_hz\": 30,",
+                                     "\"rate_hz\": 25,"};
+  char *dir = tu_mkdtemp(), *err = NULL;
+  for (size_t i = 0; i < sizeof imu / sizeof imu[0]; ++i) {
+    ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --duration 3 --imu-rate %g --out %s/s%zu", imu[i], dir, i), 0);
+    free(err);
+    ck_assert_int_eq(tu_run_app(&err, "solve -q --body lower_body --recording %s/s%zu/sub-sim_task-walk_tracksys-imu_motion.tsv "
+                                      "--rate auto --out %s/e%zu", dir, i, dir, i),
+                     0);
+    free(err);
+    char name[64];
+    snprintf(name, sizeof name, "e%zu/summary.json", i);
+    char *p = tu_path(dir, name), *txt = tu_read_file(p);
+    ck_assert_msg(txt && strstr(txt, want[i]), "IMU %g Hz: expected %s", imu[i], want[i]);
+    free(txt);
+    free(p);
+  }
+  free(dir);
+}
+END_TEST
+
+/* The number after "key": at or after p. */
+static double number_after(const char *p, const char *key) {
+  char pat[96];
+  snprintf(pat, sizeof pat, "\"%s\": ", key);
+  const char *q = p ? strstr(p, pat) : NULL;
+  ck_assert_msg(q != NULL, "no %s", key);
+  return strtod(q + strlen(pat), NULL);
+}
+
+/* Every solver's history: "cost" is the problem's own cost (Ceres's, with
+ * the penalty terms, is "ceres_cost"), the violation is a number, and the
+ * last entry is the returned point with final_cost; plot convergence draws
+ * each. */
+START_TEST(test_history_every_solver) {
+  char *dir = tu_mkdtemp(), *err = NULL;
+  ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --duration 3 --imu-rate 60 --out %s/sim", dir), 0);
+  free(err);
+  static const char *const solvers[] = {"gn", "ceres-al", "ceres-penalty"};
+  for (int i = 0; i < 3; ++i) {
+    ck_assert_int_eq(tu_run_app(&err, "solve -q --solver %s --body lower_body --rate 10 --recording "
+                                      "%s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv --out %s/%s",
+                                solvers[i], dir, dir, solvers[i]),
+                     0);
+    free(err);
+    char name[64];
+    snprintf(name, sizeof name, "%s/summary.json", solvers[i]);
+    char *p = tu_path(dir, name), *js = tu_read_file(p);
+    ck_assert_ptr_nonnull(js);
+    ck_assert_msg(!strstr(js, "\"max_constraint_violation\": null"), "%s: a null violation", solvers[i]);
+    const double final_cost = number_after(js, "final_cost");
+    const char *last = strstr(js, "\"final\": true");
+    ck_assert_msg(last != NULL, "%s: no final entry", solvers[i]);
+    ck_assert_double_eq(number_after(last, "cost"), final_cost);
+    ck_assert_double_eq(number_after(last, "max_constraint_violation"), number_after(js, "max_constraint_violation"));
+    if (i > 0) {
+      /* Each Ceres entry: its cost without the constraint residuals is at
+       * most Ceres's own. */
+      int rows = 0;
+      for (const char *q = strstr(js, "\"ceres_cost\": "); q; q = strstr(q + 1, "\"ceres_cost\": ")) {
+        const char *c = q;
+        while (c > js && strncmp(c, "\"cost\": ", 8)) --c;
+        ck_assert_double_le(strtod(c + 8, NULL), strtod(q + 14, NULL) * (1 + 1e-12));
+        ++rows;
+      }
+      ck_assert_int_gt(rows, 1);
+    }
+    free(js);
+    ck_assert_int_eq(tu_run_app(&err, "plot convergence -q --summary %s/%s/summary.json --out %s/%s.svg", dir,
+                                solvers[i], dir, solvers[i]),
+                     0);
+    free(err);
+    snprintf(name, sizeof name, "%s.svg", solvers[i]);
+    free(p);
+    p = tu_path(dir, name);
+    ck_assert(tu_exists(p));
+    free(p);
+  }
+  free(dir);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("apps");
   TCase *tc = tcase_create("apps");
@@ -179,6 +301,9 @@ int main(void) {
   tcase_add_test(tc, test_simulate_options);
   tcase_add_test(tc, test_bad_inputs);
   tcase_add_test(tc, test_demo);
+  tcase_add_test(tc, test_simulate_then_solve_defaults);
+  tcase_add_test(tc, test_rate_auto_rule);
+  tcase_add_test(tc, test_history_every_solver);
   suite_add_tcase(s, tc);
   return tu_run_suite(s);
 }

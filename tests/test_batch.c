@@ -579,6 +579,46 @@ START_TEST(test_shards_directory_memory) {
 }
 END_TEST
 
+/* On a terminal (script(1) gives the batch a pseudo-terminal): a failure's
+ * reason is printed on a line of its own above the progress bar, and the
+ * bar is drawn again below it, so the reason is never overwritten. */
+START_TEST(test_failures_above_the_bar) {
+  if (tu_run("command -v script >/dev/null 2>&1", NULL) != 0) {
+    tu_skip("script(1) is not installed (util-linux): no pseudo-terminal for the progress bar");
+    return;
+  }
+  char *dir = tu_mkdtemp();
+  simulate(dir, 3);
+  corrupt(dir, 2);
+  char *man = write_manifest(dir, 3), *out = tu_path(dir, "out"), *log = tu_path(dir, "tty.txt");
+  char cmd[16384];
+  snprintf(cmd, sizeof cmd, "script -qec \"%s batch %s --out %s --jobs 1\" /dev/null > %s 2>&1", MOCAP_APP, man, out, log);
+  ck_assert_int_eq(tu_run(cmd, NULL), 1);
+  char *txt = tu_read_file(log);
+  ck_assert_ptr_nonnull(txt);
+  char name[64];
+  snprintf(name, sizeof name, "batch: failed " REC_FMT ": ", 2);
+  const char *f = strstr(txt, name);
+  ck_assert_msg(f != NULL, "no failure line '%s' in:\n%s", name, txt);
+  /* Its line: cleared before, the reason in full, ended by a newline with
+   * no bar drawn over it. */
+  ck_assert_msg(f - txt >= 4 && !strncmp(f - 4, "\r\033[K", 4), "the failure line does not start a cleared line");
+  const char *nl = strchr(f, '\n');
+  ck_assert_ptr_nonnull(nl);
+  char line[4096];
+  snprintf(line, sizeof line, "%.*s", (int)(nl - f), f);
+  ck_assert_msg(strstr(line, ":10:") && strstr(line, "not a number"), "reason: %s", line);
+  ck_assert_msg(!strchr(line, '[') && !strstr(line, "\033"), "the bar is drawn over the reason: %s", line);
+  /* The bar goes on below it, to the end. */
+  ck_assert_msg(strstr(nl, "] 3/3 done, 1 failed"), "no bar after the failure:\n%s", nl);
+  free(txt);
+  free(log);
+  free(out);
+  free(man);
+  free(dir);
+}
+END_TEST
+
 static Suite *suite(void) {
   Suite *s = suite_create("batch");
   TCase *tc = tcase_create("batch");
@@ -587,6 +627,7 @@ static Suite *suite(void) {
   tcase_add_test(tc, test_batch_killed);
   tcase_add_test(tc, test_manifest_errors);
   tcase_add_test(tc, test_shards_directory_memory);
+  tcase_add_test(tc, test_failures_above_the_bar);
   suite_add_tcase(s, tc);
   return s;
 }
