@@ -93,9 +93,9 @@ static const flag_case cases[] = {
     {"solve", "--no-curvature", PEN "--no-curvature --out o/x", 2, "--no-curvature does not apply", 0, 0, 0, 0, 0},
     {"solve", "--ceres-function-tol", PEN "--ceres-function-tol 1e-2 --out o/cf", 0, NULL, "o/cf/summary.json", 0, 0, "o/pen/summary.json", "iterations"},
     {"solve", "--ceres-function-tol", SOLVE "--ceres-function-tol 1e-2 --out o/x", 2, "--ceres-function-tol does not apply to gn", 0, 0, 0, 0, 0},
-    {"solve", "--ceres-gradient-tol", PEN "--ceres-gradient-tol 1e3 --out o/cg", 0, NULL, "o/cg/summary.json", 0, 0, "o/pen/summary.json", "iterations"},
+    {"solve", "--ceres-gradient-tol", PEN "--ceres-gradient-tol 1e3 --out o/cg", 0, NULL, "o/cg/summary.json", "Gradient tolerance reached", 0, 0, 0},
     {"solve", "--ceres-gradient-tol", SOLVE "--ceres-gradient-tol 1 --out o/x", 2, "--ceres-gradient-tol does not apply to gn", 0, 0, 0, 0, 0},
-    {"solve", "--ceres-parameter-tol", PEN "--ceres-parameter-tol 1e-2 --out o/cp", 0, NULL, "o/cp/summary.json", 0, 0, "o/pen/summary.json", "iterations"},
+    {"solve", "--ceres-parameter-tol", PEN "--ceres-parameter-tol 1e-2 --out o/cp", 0, NULL, "o/cp/summary.json", "Parameter tolerance reached", 0, 0, 0},
     {"solve", "--ceres-parameter-tol", SOLVE "--ceres-parameter-tol 1 --out o/x", 2, "--ceres-parameter-tol does not apply to gn", 0, 0, 0, 0, 0},
     {"solve", "--quiet", "solve --quiet --body lower_body --recording $R --rate 10 --out o/q", 0, NULL, "o/case.out", 0, "converged", 0, 0},
     {"solve", "--verbose", "solve --verbose --body lower_body --recording $R --rate 10 --out o/v", 0, "iter   0", 0, 0, 0, 0, 0},
@@ -122,8 +122,8 @@ static const flag_case cases[] = {
     {"compare", "--no-curvature", CMP "--solvers gn --no-curvature --out o/c12", 0, NULL, "o/c12/gn/summary.json", 0, "\"curvature\": true", 0, 0},
     {"compare", "--ceres-function-tol", CMP "--solvers ceres-penalty --ceres-function-tol 1e-2 --out o/c13", 0, NULL, "o/c13/ceres-penalty/summary.json", 0, 0, "o/pen/summary.json", "iterations"},
     {"compare", "--ceres-function-tol", CMP "--solvers gn --ceres-function-tol 1e-2", 2, "--ceres-function-tol does not apply to gn", 0, 0, 0, 0, 0},
-    {"compare", "--ceres-gradient-tol", CMP "--solvers ceres-penalty --ceres-gradient-tol 1e3 --out o/c14", 0, NULL, "o/c14/ceres-penalty/summary.json", 0, 0, "o/pen/summary.json", "iterations"},
-    {"compare", "--ceres-parameter-tol", CMP "--solvers ceres-penalty --ceres-parameter-tol 1e-2 --out o/c15", 0, NULL, "o/c15/ceres-penalty/summary.json", 0, 0, "o/pen/summary.json", "iterations"},
+    {"compare", "--ceres-gradient-tol", CMP "--solvers ceres-penalty --ceres-gradient-tol 1e3 --out o/c14", 0, NULL, "o/c14/ceres-penalty/summary.json", "Gradient tolerance reached", 0, 0, 0},
+    {"compare", "--ceres-parameter-tol", CMP "--solvers ceres-penalty --ceres-parameter-tol 1e-2 --out o/c15", 0, NULL, "o/c15/ceres-penalty/summary.json", "Parameter tolerance reached", 0, 0, 0},
 
     /* batch (m.tsv lists $R with lower_body) */
     {"batch", "--out", "batch -q m.tsv --out o/b1", 0, NULL, "o/b1/batch_summary.tsv", "\tok\tgn\t30\t", 0, 0, 0},
