@@ -288,6 +288,19 @@ START_TEST(test_history_every_solver) {
     ck_assert(tu_exists(p));
     free(p);
   }
+  /* A summary written before the Ceres histories had the violation (null)
+   * still plots: those entries are left out of its panel. */
+  char *old = tu_path(dir, "old.json");
+  ck_assert_int_eq(tu_write_file(old, "{\"solver\": \"ceres-al\", \"history\": ["
+                                      "{\"iteration\": 0, \"cost\": 10, \"max_constraint_violation\": null},"
+                                      "{\"iteration\": 1, \"cost\": 2, \"max_constraint_violation\": null}]}\n"),
+                   0);
+  ck_assert_int_eq(tu_run_app(&err, "plot convergence -q --summary %s --out %s/old.svg", old, dir), 0);
+  free(err);
+  free(old);
+  old = tu_path(dir, "old.svg");
+  ck_assert(tu_exists(old));
+  free(old);
   free(dir);
 }
 END_TEST
