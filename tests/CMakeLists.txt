@@ -48,6 +48,8 @@ foreach(t test_problem test_kkt test_riccati test_gn)
     target_link_libraries(${t} PRIVATE mocap_testprob)
   endif()
 endforeach()
+# cli_flags runs ~170 short mocap processes: 1 min, 3.5 min under ASan.
+set_tests_properties(cli_flags PROPERTIES TIMEOUT 600)
 # Only the app smoke tests need the mocap executable built first.
 foreach(t test_cli_flags test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)
   if(TARGET ${t})

@@ -13,7 +13,9 @@
  * calibrate's functional fit), a 12 s static recording ($Q, for allan) and
  * a manifest (m.tsv), with its expected exit status and what must (or must not) appear
  * in its output or in a file, or a file or JSON number that must differ from
- * a baseline run's. */
+ * a baseline run's. CLI_FLAGS_TIMES=1 prints each case's wall time.
+ * Each case is a process or two (well under a second; the suite takes about
+ * a minute, three and a half under ASan on the shared machine). */
 #define _POSIX_C_SOURCE 200809L
 #include <ctype.h>
 #include <dirent.h>
@@ -21,6 +23,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "test_util.h"
 
@@ -410,7 +413,11 @@ static void run_case(const flag_case *c, size_t k) {
            "W=walk8/walk8_motion.tsv && "
            "($M %s) > o/case.out 2>&1)",
            g_dir, MOCAP_APP, c->args);
+  struct timespec t0, t1;
+  clock_gettime(CLOCK_MONOTONIC, &t0);
   int rc = tu_run(cmd, NULL);
+  clock_gettime(CLOCK_MONOTONIC, &t1);
+  if (getenv("CLI_FLAGS_TIMES")) fprintf(stderr, "%6.2f s  case %zu mocap %s %s\n", (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec), k, c->cmd, c->flag);
   snprintf(path, sizeof path, "%s/o/case.out", g_dir);
   char *out = tu_read_file(path);
   ck_assert_msg(rc == c->exit, "case %zu (mocap %s %s): exit %d, expected %d: mocap %s\n%s", k, c->cmd, c->flag, rc,
