@@ -81,24 +81,26 @@ static void truncate_rec(const char *dir, int i) {
 
 /* The rows of a batch summary. */
 typedef struct row {
-  char rec[4096], status[32], output[512], message[2048];
+  char rec[4096], status[32], solver[32], body[4096], output[512], message[2048];
   int iterations;
-  double cost, violation, wall;
+  double rate, cost, violation, wall;
 } row;
+#define SUMMARY_COLUMNS 11
 
 static int read_summary(const char *path, row *rows, int cap) {
   char *txt = tu_read_file(path);
   ck_assert_msg(txt != NULL, "no %s", path);
   char *save = NULL, *line = strtok_r(txt, "\n", &save);
-  ck_assert_str_eq(line, "recording\tstatus\titerations\tfinal_cost\tmax_constraint_violation\twall_time_s\toutput\tmessage");
+  ck_assert_str_eq(line, "recording\tstatus\tsolver\trate_hz\tbody\titerations\tfinal_cost\tmax_constraint_violation\t"
+                         "wall_time_s\toutput\tmessage");
   int n = 0;
   while ((line = strtok_r(NULL, "\n", &save))) {
     ck_assert_int_lt(n, cap);
     row *r = &rows[n++];
     memset(r, 0, sizeof *r);
-    char *cells[8];
+    char *cells[SUMMARY_COLUMNS];
     int k = 0;
-    for (char *c = line; k < 8; ++k) {
+    for (char *c = line; k < SUMMARY_COLUMNS; ++k) {
       cells[k] = c;
       char *t = strchr(c, '\t');
       if (!t) {
@@ -108,15 +110,18 @@ static int read_summary(const char *path, row *rows, int cap) {
       *t = '\0';
       c = t + 1;
     }
-    ck_assert_msg(k == 8, "summary row %d has %d columns", n, k);
+    ck_assert_msg(k == SUMMARY_COLUMNS, "summary row %d has %d columns", n, k);
     snprintf(r->rec, sizeof r->rec, "%s", cells[0]);
     snprintf(r->status, sizeof r->status, "%s", cells[1]);
-    r->iterations = atoi(cells[2]);
-    r->cost = strtod(cells[3], NULL);
-    r->violation = strtod(cells[4], NULL);
-    r->wall = strtod(cells[5], NULL);
-    snprintf(r->output, sizeof r->output, "%s", cells[6]);
-    snprintf(r->message, sizeof r->message, "%s", cells[7]);
+    snprintf(r->solver, sizeof r->solver, "%s", cells[2]);
+    r->rate = strtod(cells[3], NULL);
+    snprintf(r->body, sizeof r->body, "%s", cells[4]);
+    r->iterations = atoi(cells[5]);
+    r->cost = strtod(cells[6], NULL);
+    r->violation = strtod(cells[7], NULL);
+    r->wall = strtod(cells[8], NULL);
+    snprintf(r->output, sizeof r->output, "%s", cells[9]);
+    snprintf(r->message, sizeof r->message, "%s", cells[10]);
   }
   free(txt);
   return n;
@@ -185,6 +190,10 @@ START_TEST(test_batch_failures_resume_force) {
     } else {
       ck_assert_str_eq(r->status, "ok");
       ck_assert_str_eq(r->output, name);
+      /* The solver, body and (auto: 60 Hz / 2) rate columns. */
+      ck_assert_str_eq(r->solver, "gn");
+      ck_assert_double_eq_tol(r->rate, 30.0, 1e-12);
+      ck_assert_ptr_nonnull(strstr(r->body, "lower_body"));
       ck_assert_int_ge(r->iterations, 1);
       ck_assert(isfinite(r->cost) && r->cost > 0);
       ck_assert(r->violation < 1e-6);
@@ -214,11 +223,12 @@ START_TEST(test_batch_failures_resume_force) {
   ck_assert_ptr_nonnull(a);
   ck_assert_ptr_nonnull(b);
   ck_assert_int_eq(strncmp(a, b, (size_t)(strchr(a, '\n') - a)), 0);
-  /* The solve history: one record per gn iteration. */
+  /* The solve history: one record per gn iteration, and the returned point. */
   const char *it = strstr(jb, "\"iterations\": ");
   int iters = atoi(it + strlen("\"iterations\": ")), recs = 0;
   for (const char *q = strstr(jb, "\"history\": ["); q && (q = strstr(q + 1, "{\"iteration\": ")); ) ++recs;
-  ck_assert_int_eq(recs, iters);
+  ck_assert_int_eq(recs, iters + 1);
+  ck_assert_ptr_nonnull(strstr(jb, "\"final\": true"));
   ck_assert_ptr_nonnull(strstr(jb, "\"step_size\": "));
   free(js);
   free(jb);
@@ -340,7 +350,7 @@ START_TEST(test_batch_killed) {
   ck_assert_int_eq(count_tmp(out), 0);
 
   /* SIGINT: no new solves, the running one abandoned, the summary written
-   * with the rest failed as interrupted, exit 130. */
+   * with the rest as interrupted (a status of its own, not failed), exit 130. */
   char *out2 = tu_path(dir, "out2");
   pid = start_batch(man, out2);
   ck_assert_msg(wait_first(pid, out2, n), "the batch ended before it could be interrupted");
@@ -353,9 +363,10 @@ START_TEST(test_batch_killed) {
   int ok = count_status(rows, n, "ok");
   ck_assert_int_ge(ok, 1);
   ck_assert_int_lt(ok, n);
-  ck_assert_int_eq(count_status(rows, n, "failed"), n - ok);
+  ck_assert_int_eq(count_status(rows, n, "interrupted"), n - ok);
+  ck_assert_int_eq(count_status(rows, n, "failed"), 0);
   for (int i = 0; i < n; ++i)
-    if (!strcmp(rows[i].status, "failed")) ck_assert_ptr_nonnull(strstr(rows[i].message, "interrupted"));
+    if (!strcmp(rows[i].status, "interrupted")) ck_assert_ptr_nonnull(strstr(rows[i].message, "interrupted"));
   ck_assert_int_eq(n_fingerprints(out2, n), ok);
   ck_assert_int_eq(count_tmp(out2), 0);
   free(sum2);
@@ -568,6 +579,46 @@ START_TEST(test_shards_directory_memory) {
 }
 END_TEST
 
+/* On a terminal (script(1) gives the batch a pseudo-terminal): a failure's
+ * reason is printed on a line of its own above the progress bar, and the
+ * bar is drawn again below it, so the reason is never overwritten. */
+START_TEST(test_failures_above_the_bar) {
+  if (tu_run("command -v script >/dev/null 2>&1", NULL) != 0) {
+    tu_skip("script(1) is not installed (util-linux): no pseudo-terminal for the progress bar");
+    return;
+  }
+  char *dir = tu_mkdtemp();
+  simulate(dir, 3);
+  corrupt(dir, 2);
+  char *man = write_manifest(dir, 3), *out = tu_path(dir, "out"), *log = tu_path(dir, "tty.txt");
+  char cmd[16384];
+  snprintf(cmd, sizeof cmd, "script -qec \"%s batch %s --out %s --jobs 1\" /dev/null > %s 2>&1", MOCAP_APP, man, out, log);
+  ck_assert_int_eq(tu_run(cmd, NULL), 1);
+  char *txt = tu_read_file(log);
+  ck_assert_ptr_nonnull(txt);
+  char name[64];
+  snprintf(name, sizeof name, "batch: failed " REC_FMT ": ", 2);
+  const char *f = strstr(txt, name);
+  ck_assert_msg(f != NULL, "no failure line '%s' in:\n%s", name, txt);
+  /* Its line: cleared before, the reason in full, ended by a newline with
+   * no bar drawn over it. */
+  ck_assert_msg(f - txt >= 4 && !strncmp(f - 4, "\r\033[K", 4), "the failure line does not start a cleared line");
+  const char *nl = strchr(f, '\n');
+  ck_assert_ptr_nonnull(nl);
+  char line[4096];
+  snprintf(line, sizeof line, "%.*s", (int)(nl - f), f);
+  ck_assert_msg(strstr(line, ":10:") && strstr(line, "not a number"), "reason: %s", line);
+  ck_assert_msg(!strchr(line, '[') && !strstr(line, "\033"), "the bar is drawn over the reason: %s", line);
+  /* The bar goes on below it, to the end. */
+  ck_assert_msg(strstr(nl, "] 3/3 done, 1 failed"), "no bar after the failure:\n%s", nl);
+  free(txt);
+  free(log);
+  free(out);
+  free(man);
+  free(dir);
+}
+END_TEST
+
 static Suite *suite(void) {
   Suite *s = suite_create("batch");
   TCase *tc = tcase_create("batch");
@@ -576,6 +627,7 @@ static Suite *suite(void) {
   tcase_add_test(tc, test_batch_killed);
   tcase_add_test(tc, test_manifest_errors);
   tcase_add_test(tc, test_shards_directory_memory);
+  tcase_add_test(tc, test_failures_above_the_bar);
   suite_add_tcase(s, tc);
   return s;
 }
