@@ -45,6 +45,8 @@ typedef struct flag_case {
 #define CMP "compare -q --body lower_body --recording $R --rate 10 "
 #define SIM "simulate -q --body lower_body --duration 3 --imu-rate 60 "
 #define CAL "calibrate -q --body lower_body --recording $W "
+#define CAL_NS3 "calibrate -q --body lower_body --recording o/ns3/sub-sim_task-walk_tracksys-imu_motion.tsv "
+#define CAL_NS3B "calibrate -q --body lower_body --recording o/ns3b/sub-sim_task-walk_tracksys-imu_motion.tsv "
 #define EVAL "evaluate -q --body lower_body --estimate sol/joint_angles.tsv --reference sim/truth_joint_angles.tsv "
 #define ALLAN "allan -q --recording $Q --body lower_body "
 #define EXPORT "export -q --format bvh --body lower_body --segments sol/segments.tsv "
@@ -180,6 +182,11 @@ static const flag_case cases[] = {
     {"calibrate", "--height", CAL "--height 1.9 --out o/cal_h.json", 0, NULL, "o/cal_h.json", 0, 0, "o/cal.json", 0},
     {"calibrate", "--joint-centres", CAL "--joint-centres nofile_motion.tsv --out o/x.json", 1, "nofile_motion.tsv", 0, 0, 0, 0, 0},
     {"calibrate", "--pose", CAL "--pose tpose --out o/x.json", 2, "--pose", 0, 0, 0, 0, 0},
+    {"calibrate", "--require-still",
+     "simulate -q --body lower_body --duration 3 --imu-rate 60 --no-still-start --out o/ns3 && $M " CAL_NS3 "--require-still --out o/x.json",
+     1, "no still phase found", 0, 0, 0, 0, 0},
+    {"calibrate", "--require-still", "simulate -q --body lower_body --duration 3 --imu-rate 60 --no-still-start --out o/ns3b && $M " CAL_NS3B "--out o/cal_q.json",
+     0, "no still phase: the quietest", "o/calibration.json", 0, 0, 0, 0},
     {"calibrate", "--no-functional", CAL "--no-functional --out o/cal_n.json", 0, NULL, "o/calibration.json", 0, "\"heading\": \"functional\"", 0, 0},
 
     /* evaluate */
@@ -247,6 +254,7 @@ static const flag_case cases[] = {
     {"check-jacobians", "--body", "check-jacobians -q --body nobody.json --points 1", 1, "nobody.json", 0, 0, 0, 0, 0},
     {"check-jacobians", "--rate", "check-jacobians -q --recording $R --rate 25 --points 1", 1, "does not divide", 0, 0, 0, 0, 0},
     {"check-jacobians", "--points", "check-jacobians -q --recording $R --rate 10 --points x", 2, "--points", 0, 0, 0, 0, 0},
+    {"check-jacobians", "--plugin", "check-jacobians -q --recording $R --rate 10 --points 1 --plugin ./nofile.so", 1, "nofile.so", 0, 0, 0, 0, 0},
     {"check-jacobians", "--seed", "check-jacobians -q --recording $R --rate 10 --points 1 --seed x", 2, "--seed", 0, 0, 0, 0, 0},
     {"check-jacobians", "--rel-step", "check-jacobians -q --recording $R --rate 10 --points 1 --rel-step -1", 2, "--rel-step", 0, 0, 0, 0, 0},
 };
