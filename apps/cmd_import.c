@@ -16,7 +16,8 @@
 
 static void help(void) {
   printf(
-      "usage: mocap import --body FILE --mapping FILE --out DIR [options] FILES|DIRS...\n\n"
+      "usage: mocap import --body FILE --mapping FILE --out DIR [options] FILES|DIRS...\n"
+      "       mocap import --format sto --out TABLE.tsv [--axes z-up|y-up] X_orientations.sto\n\n"
       "Reads vendor IMU exports, aligns the sensors by packet counter and writes a\n"
       "Motion-BIDS recording. A folder argument stands for its *.txt and *.csv files;\n"
       "files found that way whose ID is not in the mapping are skipped (a file named\n"
@@ -24,7 +25,10 @@ static void help(void) {
       "  --body FILE        body file, or a bundled model name (lower_body, full_body)\n"
       "  --mapping FILE     device ID -> body sensor: 'ID<TAB>sensor' / 'ID=sensor'\n"
       "                     lines, or OpenSense's IMUMappings.xml\n"
-      "  --format F         mtmanager | dot | auto (default auto: per file, from its header)\n"
+      "  --format F         mtmanager | dot | auto (default auto: per file, from its header),\n"
+      "                     or sto: an OpenSense orientations file into a pose table\n"
+      "                     (time, <segment>.qw .qx .qy .qz) for `mocap evaluate --reference`\n"
+      "  --axes A           sto: the file's world frame, z-up (default) or y-up (docs/opensim.md)\n"
       "  --out DIR          output folder (created)\n"
       "  --stem NAME        BIDS stem (default " DEFAULT_STEM ")\n"
       "  --device-orientation FILE\n"
@@ -132,46 +136,82 @@ static const char *base_name(const char *p) {
   return s ? s + 1 : p;
 }
 
+/* --format sto: an OpenSense orientations file as a pose table. */
+static int import_sto(const char *path, const char *out, mocap_opensim_axes axes) {
+  mocap_error err;
+  mocap_error_clear(&err);
+  mocap_table *t = NULL;
+  int rc = APP_EXIT_OK;
+  if (mocap_opensim_sto_read(path, axes, &t, &err) != MOCAP_OK || mocap_table_write(t, out, 0, &err) != MOCAP_OK)
+    rc = app_fail(&err);
+  else
+    app_info("imported %zu orientations, %zu rows (%.3f-%.3f s): %s\n", (t->n_cols - 1) / 4, t->n_rows, t->data[0],
+             t->data[(t->n_rows - 1) * t->n_cols], out);
+  mocap_table_destroy(&t);
+  return rc;
+}
+
 int cmd_import(int argc, char **argv) {
   static const struct option longopts[] = {
       {"body", required_argument, 0, 'b'},    {"mapping", required_argument, 0, 'm'},
       {"format", required_argument, 0, 'f'},  {"out", required_argument, 0, 'o'},
       {"stem", required_argument, 0, 't'},    {"device-orientation", required_argument, 0, 'D'},
       {"max-gap", required_argument, 0, 'g'}, {"rate", required_argument, 0, 'r'},
-      {"allow-missing", no_argument, 0, 'a'}, APP_COMMON_LONGOPTS,
+      {"allow-missing", no_argument, 0, 'a'}, {"axes", required_argument, 0, 'x'},
+      APP_COMMON_LONGOPTS,
       {0, 0, 0, 0}};
   const char *body_arg = NULL, *map_arg = NULL, *out = NULL, *stem = DEFAULT_STEM, *ori = NULL;
   mocap_import_options opt = mocap_import_options_default();
-  int c;
+  int c, sto = 0, axes = MOCAP_OPENSIM_Z_UP, vendor_opt = 0;
+  const char *axes_arg = NULL;
   optind = 1;
   opterr = 0;
   while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
     unsigned long long u;
     switch (c) {
       case 'b': body_arg = optarg; break;
-      case 'm': map_arg = optarg; break;
+      case 'm': vendor_opt = 1, map_arg = optarg; break;
       case 'o': out = optarg; break;
-      case 't': stem = optarg; break;
-      case 'D': ori = optarg; break;
-      case 'a': opt.allow_missing = 1; break;
+      case 't': vendor_opt = 1, stem = optarg; break;
+      case 'D': vendor_opt = 1, ori = optarg; break;
+      case 'a': vendor_opt = 1, opt.allow_missing = 1; break;
+      case 'x':
+        axes_arg = optarg;
+        if ((axes = mocap_opensim_axes_parse(optarg)) < 0)
+          return app_usage("import", "--axes: expected z-up or y-up, got '%s'", optarg);
+        break;
       case 'f': {
+        if (!strcmp(optarg, "sto")) {
+          sto = 1;
+          break;
+        }
         int f = mocap_import_format_parse(optarg);
         if (f < 0) return app_usage("import", "--format: unknown format '%s' (mtmanager, dot, auto)", optarg);
         opt.format = (mocap_import_format)f;
         break;
       }
       case 'g':
+        vendor_opt = 1;
         if (app_parse_u64(optarg, &u) || u >= MOCAP_IMPORT_COUNTER_MODULUS / 2)
           return app_usage("import", "--max-gap: expected a whole number of samples below %d, got '%s'",
                            MOCAP_IMPORT_COUNTER_MODULUS / 2, optarg);
         opt.max_gap = (size_t)u;
         break;
       case 'r':
+        vendor_opt = 1;
         if (app_parse_positive("import", "--rate", "a rate in Hz", optarg, &opt.rate_hz)) return APP_EXIT_USAGE;
         break;
       APP_COMMON_CASES("import", help)
     }
   }
+  if (sto) {
+    if (vendor_opt || body_arg)
+      return app_usage("import", "--format sto takes --out, --axes and one file (no --body, --mapping or vendor options)");
+    if (!out) return app_usage("import", "--out is required (the table to write)");
+    if (optind != argc - 1) return app_usage("import", "--format sto: expected one .sto file");
+    return import_sto(argv[optind], out, (mocap_opensim_axes)axes);
+  }
+  if (axes_arg) return app_usage("import", "--axes applies to --format sto only");
   if (!body_arg) return app_usage("import", "--body is required");
   if (!map_arg) return app_usage("import", "--mapping is required");
   if (!out) return app_usage("import", "--out is required");

@@ -17,6 +17,8 @@ set(MOCAP_SOURCES
   src/io/import_mapping.c
   src/io/import_align.c
   src/io/bvh.c
+  src/io/opensim_sto.c
+  src/io/opensim_mot.c
   src/preint/preint.c
   src/preint/chain.c
   src/preint/deltas.c

@@ -24,6 +24,7 @@
 #include "mocap/compare.h"
 #include "mocap/import.h"
 #include "mocap/bvh.h"
+#include "mocap/opensim.h"
 #include "mocap/evaluate.h"
 #include "mocap/calib.h"
 #include "mocap/allan.h"
