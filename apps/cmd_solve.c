@@ -42,8 +42,11 @@ static void help(void) {
       "                       `mocap calibrate` writes it) | fixed | rotation | rotation+offset\n"
       "  --fix-calibration    the same as --self-calibration fixed\n"
       "  --out DIR            output folder (created)\n"
+      "  --frame F            frame of the poses: root (default), first-pose, reference-aligned\n"
+      "  --reference FILE     pose table (z up) that --frame reference-aligned fits to (docs/outputs.md)\n"
       "  -q, -v               quiet, verbose\n\n"
-      "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv and summary.json (with what was\n"
+      "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv (with velocities), biases.tsv\n"
+      "and summary.json (with what was\n"
       "detected in the recording and which priors it supports), and DIR/body.json with the\n"
       "estimated calibration when self-calibration is on.\n"
       "Exit status 3 when the solver does not converge (outputs are still written).\n",
@@ -76,6 +79,7 @@ int cmd_solve(int argc, char **argv) {
                                            {"fix-calibration", no_argument, 0, 'X'},
                                            {"out", required_argument, 0, 'o'},
                                            {"threads", required_argument, 0, 'j'},
+                                           APP_SOLVE_OUTPUTS_LONGOPTS,
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *noise_arg = NULL;
@@ -86,7 +90,13 @@ int cmd_solve(int argc, char **argv) {
   /* The Gauss-Newton's threads are its own (--threads); OpenBLAS and
    * CHOLMOD run single-threaded under them (docs/solver.md, "Threads"). */
   app_single_threaded_libraries(argc, argv);
+  app_solve_outputs outs = {APP_FRAME_ROOT, NULL};
   while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
+    int oc = app_solve_outputs_option(&outs, c, optarg);
+    if (oc) {
+      if (oc < 0) return APP_EXIT_USAGE;
+      continue;
+    }
     unsigned long long u;
     switch (c) {
       case 'b': body_arg = optarg; break;
@@ -166,6 +176,7 @@ int cmd_solve(int argc, char **argv) {
   if (!body_arg) return app_usage("solve", "--body is required");
   if (!rec_arg) return app_usage("solve", "--recording is required");
   if (!out) return app_usage("solve", "--out is required");
+  if (app_solve_outputs_check(&outs)) return APP_EXIT_USAGE;
 
   mocap_error err;
   mocap_error_clear(&err);
@@ -188,6 +199,7 @@ int cmd_solve(int argc, char **argv) {
   job.recording = rec_arg;
   job.settings = &set;
   job.out = o.tmp;
+  job.outputs = &outs;
   job.print_progress = (app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1;
   job.print_info = 1;
   app_solve_result res;
@@ -197,11 +209,12 @@ int cmd_solve(int argc, char **argv) {
     fprintf(stderr, "mocap: %s\n", res.message);
     return rc;
   }
-  static const char *const owned[5] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json", "body.json"};
-  if (app_output_commit(&o, owned, 5, &err)) return app_fail(&err);
+  static const char *const owned[6] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json", "body.json",
+                                       "biases.tsv"};
+  if (app_output_commit(&o, owned, 6, &err)) return app_fail(&err);
   app_info("%s: %s after %d iterations (%s), cost %.6g, max joint gap %.2e m, %.3f s (+%.3f s setup)\n", set.solver,
            res.converged ? "converged" : "NOT converged", res.iterations, res.solver_message, res.final_cost,
            res.max_violation, res.wall_time_s, res.setup_s);
-  app_info("outputs: %s/{joint_angles,segments,sensors}.tsv, %s/summary.json\n", out, out);
+  app_info("outputs: %s/{joint_angles,segments,sensors,biases}.tsv, %s/summary.json\n", out, out);
   return rc;
 }

@@ -318,6 +318,15 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     goto done;
   }
   app_solve_report_anatomy(body, ja, job->print_info);
+  /* The biases, the frame of the poses and the velocities (solve_outputs.c). */
+  double fq[4], ft[3];
+  if (app_solve_outputs_biases(est, sen, job->out, &err) ||
+      app_solve_outputs_frame(job->outputs, est, body, seg, &sen, fq, ft, &err))
+    goto fail;
+  if (job->print_info && job->outputs && job->outputs->frame != APP_FRAME_ROOT)
+    app_info("frame %s: turned by %.3f deg about z, moved by (%.4f, %.4f, %.4f) m\n",
+             job->outputs->frame == APP_FRAME_FIRST_POSE ? "first-pose" : "reference-aligned",
+             2 * atan2(fq[3], fq[0]) / MOCAP_DEG2RAD, ft[0], ft[1], ft[2]);
   const struct { const char *name; mocap_table *t; } outs[3] = {
       {"joint_angles.tsv", ja}, {"segments.tsv", seg}, {"sensors.tsv", sen}};
   for (int i = 0; i < 3; ++i) {

@@ -1,7 +1,7 @@
 /* solve_job.h: one `mocap solve` as an in-process job, so that `mocap solve`
  * and `mocap batch` run exactly the same code: load the body and the
  * recording, build the estimator, solve, write joint_angles.tsv,
- * segments.tsv, sensors.tsv and summary.json (with the per-iteration
+ * segments.tsv, sensors.tsv (with velocities), biases.tsv and summary.json (with the per-iteration
  * history) into an output folder. A job prints nothing unless asked and
  * keeps no state between calls, so several may run at once in threads. */
 #ifndef MOCAP_APP_SOLVE_JOB_H
@@ -11,6 +11,7 @@
 #include <stddef.h>
 
 #include "app.h"
+#include "solve_outputs.h"
 
 /* Everything a solve depends on besides its input files. The solver is
  * "gn", "ceres-al" or "ceres-penalty"; eo.rate_hz is the solve rate. */
@@ -39,6 +40,7 @@ typedef struct app_solve_job {
   const char *noise_path;    /* NULL: s->eo.noise as it is; "mtw": the defaults; else a noise file */
   const app_solve_settings *settings;
   const char *out;           /* output folder (created) */
+  const app_solve_outputs *outputs; /* frame of the poses (NULL: the root frame), solve_outputs.h */
   int print_progress;        /* per-iteration lines on stderr */
   int print_info;            /* notes (ignored tracked points) via app_info */
   /* When non-NULL and set during the solve, the solve stops at its next

@@ -223,6 +223,8 @@ MOCAP_API const double *mocap_estimator_segment_quat(const mocap_estimator *e, s
 MOCAP_API const double *mocap_estimator_segment_pos(const mocap_estimator *e, size_t t, size_t segment);
 MOCAP_API const double *mocap_estimator_sensor_quat(const mocap_estimator *e, size_t t, size_t sensor);
 MOCAP_API const double *mocap_estimator_sensor_pos(const mocap_estimator *e, size_t t, size_t sensor);
+/* Sensor velocity v^L_{S_i,t} (m/s, [3]). */
+MOCAP_API const double *mocap_estimator_sensor_vel(const mocap_estimator *e, size_t t, size_t sensor);
 MOCAP_API const double *mocap_estimator_gyro_bias(const mocap_estimator *e, size_t sensor);
 
 /* What the estimator found in the recording (owned by the estimator) and

@@ -260,6 +260,7 @@ const double *mocap_estimator_segment_quat(const mocap_estimator *e, size_t t, s
 const double *mocap_estimator_segment_pos(const mocap_estimator *e, size_t t, size_t j) { return mocap__est_seg_p(e, t, j); }
 const double *mocap_estimator_sensor_quat(const mocap_estimator *e, size_t t, size_t s) { return mocap__est_sensor_q(e, t, s); }
 const double *mocap_estimator_sensor_pos(const mocap_estimator *e, size_t t, size_t s) { return mocap__est_sensor_p(e, t, s); }
+const double *mocap_estimator_sensor_vel(const mocap_estimator *e, size_t t, size_t s) { return mocap__est_sensor_v(e, t, s); }
 const double *mocap_estimator_gyro_bias(const mocap_estimator *e, size_t s) { return mocap__est_bias(e, s); }
 
 /* Gathers [t][item][n] arrays of one kind of variable. */
