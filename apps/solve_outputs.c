@@ -76,7 +76,7 @@ static int reference_aligned(const char *path, const mocap_body *body, const moc
   double sa[3] = {0}, sb[3] = {0};
   size_t n = 0, n_seg = 0;
   /* Two passes: the means, then the cross terms about them. */
-  double sxx = 0, sxy = 0, spread = 0;
+  double sxx = 0, sxy = 0, spread = 0, spread_b = 0;
   for (int pass = 0; pass < 2 && st == MOCAP_OK; ++pass) {
     double ma[3], mb[3];
     for (int k = 0; k < 3; ++k) ma[k] = n ? sa[k] / (double)n : 0, mb[k] = n ? sb[k] / (double)n : 0;
@@ -112,6 +112,7 @@ static int reference_aligned(const char *path, const mocap_body *body, const moc
           sxx += ax * bx + ay * by;
           sxy += ax * by - ay * bx;
           spread += ax * ax + ay * ay;
+          spread_b += bx * bx + by * by;
         }
       }
     }
@@ -122,7 +123,7 @@ static int reference_aligned(const char *path, const mocap_body *body, const moc
       st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "%zu position%s at the estimate's times (time ranges do not overlap)",
                            n, n == 1 ? "" : "s");
   }
-  if (st == MOCAP_OK && spread < FRAME_MIN_SPREAD)
+  if (st == MOCAP_OK && (spread < FRAME_MIN_SPREAD || spread_b < FRAME_MIN_SPREAD))
     st = mocap_error_set(err, MOCAP_E_PARSE, path, 0, "the positions do not move horizontally: no heading to align");
   if (st == MOCAP_OK) {
     yaw_quat(atan2(sxy, sxx), q);
@@ -173,26 +174,32 @@ static void item_name(const mocap_table *sen, size_t s, char *out, size_t cap) {
   snprintf(out, cap, "%.*s", (int)(strlen(nm) > 3 ? strlen(nm) - 3 : 0), nm);
 }
 
-/* sen with <sensor>.vx .vy .vz appended (in L), as a new table. */
+/* sen with each sensor's .vx .vy .vz after its .qz (in L; the layout of the
+ * simulator's truth_sensors.tsv), as a new table. */
 static int with_velocities(const mocap_estimator *e, const mocap_table *sen, mocap_table **out) {
-  size_t ns = n_items(sen), nc = sen->n_cols + 3 * ns;
+  size_t ns = n_items(sen), nc = 1 + 10 * ns;
   char **names = calloc(nc, sizeof *names);
-  int st = names ? MOCAP_OK : MOCAP_E_NOMEM;
-  for (size_t c = 0; c < sen->n_cols && st == MOCAP_OK; ++c)
-    if (!(names[c] = strdup(sen->names[c]))) st = MOCAP_E_NOMEM;
+  int st = names && (names[0] = strdup("time")) ? MOCAP_OK : MOCAP_E_NOMEM;
   for (size_t s = 0; s < ns && st == MOCAP_OK; ++s)
-    for (int k = 0; k < 3 && st == MOCAP_OK; ++k) {
+    for (int k = 0; k < 10 && st == MOCAP_OK; ++k) {
       char nm[1024], it[1000];
       item_name(sen, s, it, sizeof it);
-      snprintf(nm, sizeof nm, "%s.v%c", it, "xyz"[k]);
-      if (!(names[sen->n_cols + 3 * s + (size_t)k] = strdup(nm))) st = MOCAP_E_NOMEM;
+      if (k < 7)
+        snprintf(nm, sizeof nm, "%s", sen->names[1 + 7 * s + (size_t)k]);
+      else
+        snprintf(nm, sizeof nm, "%s.v%c", it, "xyz"[k - 7]);
+      if (!(names[1 + 10 * s + (size_t)k] = strdup(nm))) st = MOCAP_E_NOMEM;
     }
   if (st == MOCAP_OK) st = mocap_table_create(sen->n_rows, nc, (const char *const *)names, out);
   if (st == MOCAP_OK)
     for (size_t r = 0; r < sen->n_rows; ++r) {
       double *row = (*out)->data + r * nc;
-      memcpy(row, sen->data + r * sen->n_cols, sen->n_cols * sizeof *row);
-      for (size_t s = 0; s < ns; ++s) memcpy(row + sen->n_cols + 3 * s, mocap_estimator_sensor_vel(e, r, s), 3 * sizeof *row);
+      const double *in = sen->data + r * sen->n_cols;
+      row[0] = in[0];
+      for (size_t s = 0; s < ns; ++s) {
+        memcpy(row + 1 + 10 * s, in + 1 + 7 * s, 7 * sizeof *row);
+        memcpy(row + 8 + 10 * s, mocap_estimator_sensor_vel(e, r, s), 3 * sizeof *row);
+      }
     }
   for (size_t c = 0; names && c < nc; ++c) free(names[c]);
   free(names);

@@ -31,8 +31,9 @@ int app_solve_outputs_option(app_solve_outputs *o, int c, const char *arg);
 int app_solve_outputs_check(const app_solve_outputs *o);
 
 /* Turns the segment and sensor pose tables into the chosen frame (o NULL:
- * the root frame, unchanged) and appends the sensors' velocities
- * (<sensor>.vx .vy .vz, the same frame) to *sen (replaced). The transform
+ * the root frame, unchanged) and gives *sen (replaced) each sensor's
+ * velocity, .vx .vy .vz after its .qz (the same frame; the layout of the
+ * simulator's truth_sensors.tsv). The transform
  * applied, p' = R(q) p + t and q' = q (x) q_item, is returned in q, t
  * (may be NULL). Errors (a reference without common segments or times)
  * fill err. */
