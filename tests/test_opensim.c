@@ -242,6 +242,11 @@ START_TEST(test_export_errors) {
   char *p = dir_file("t.tsv"), *out = dir_file("t.sto"), *seg = dir_file("sim/truth_segments.tsv");
   ck_assert_int_eq(tu_write_file(p, "time\tpelvis.qw\tpelvis.qx\tpelvis.qy\n0\t1\t0\t0\n"), 0);
   app_expect(1, "t.tsv:1: column 'pelvis.qw' has no 'pelvis.qz'", "export --format sto --segments %s --out %s", p, out);
+  ck_assert_int_eq(tu_write_file(p, "time\tr_upper_leg.qw\tr_upper_leg.qx\tr_upper_leg.qy\tr_upper_leg.qz\tfemur_r.qw\t"
+                                   "femur_r.qx\tfemur_r.qy\tfemur_r.qz\n0\t1\t0\t0\t0\t1\t0\t0\t0\n"),
+                   0);
+  app_expect(1, "t.tsv:1: items 'r_upper_leg' and 'femur_r' would both be written as 'femur_r_imu'",
+             "export --format sto --segments %s --out %s", p, out);
   ck_assert_int_eq(tu_write_file(p, "time\tx\n0\t1\n"), 0);
   app_expect(1, "t.tsv:1: no orientation columns", "export --format sto --segments %s --out %s", p, out);
   app_expect(1, "t.tsv:1: no OpenSim coordinate can be computed", "export --format mot --segments %s --out %s", p, out);

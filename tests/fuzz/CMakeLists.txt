@@ -3,7 +3,7 @@
 # harness is registered as the CTest test fuzz_<name>: a short run of
 # MOCAP_FUZZ_SMOKE_RUNS executions on its seeds and regression inputs.
 # scripts/fuzz.sh NAME SECONDS runs one for longer.
-set(MOCAP_FUZZ_HARNESSES body recording recording_body table noise mapping bvh mtmanager dot manifest)
+set(MOCAP_FUZZ_HARNESSES body recording recording_body table noise mapping bvh mtmanager dot manifest sto)
 set(MOCAP_FUZZ_SMOKE_RUNS 20000 CACHE STRING "Executions of each harness in the fuzz_* CTest tests")
 
 add_library(mocap_fuzzutil STATIC fuzz_util.c fuzz_recording_common.c fuzz_import_common.c)

@@ -99,6 +99,10 @@ bvh)
     done
   fi
   ;;
+sto)
+  printf 'DataRate=100\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.5\nendheader\ntime\tpelvis_imu\tfemur_r_imu\n0\t1,0,0,0\t0.5,0.5,0.5,0.5\n0.01\t0.70710678118654757,0,0,0.70710678118654757\t1,0,0,0\n' | seed
+  printf '\nDataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.2\nendheader\ntime\ttorso_imu\ttibia_r_imu\n417\t1,0,0,0\t0,1,0,0\r\n417.01\t1,0,0,0\t0,0,1,0\n\n' | seed
+  ;;
 mtmanager)
   printf '// Update Rate: 100.0Hz\n// DeviceId: AAAA\nPacketCounter\tSampleTimeFine\tAcc_X\tAcc_Y\tAcc_Z\tGyr_X\tGyr_Y\tGyr_Z\tdq_W\tdq_X\tdq_Y\tdq_Z\tdv[1]\tdv[2]\tdv[3]\n65534\t\t0\t0\t9.8\t0\t0\t0\t1\t0\t0\t0\t0\t0\t0.098\n65535\t\t0\t0\t9.8\t0\t0\t0\t1\t0\t0\t0\t0\t0\t0.098\n1\t\t0\t0\t9.8\t0\t0\t0\t1\t0\t0\t0\t0\t0\t0.098\n' | seed
   # Two devices that start on different sides of a wrap.

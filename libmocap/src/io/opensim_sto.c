@@ -13,6 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/names.h"
 #include "core/util.h"
 #include "io/atomic.h"
 #include "io/reader.h"
@@ -111,6 +112,33 @@ static int find_items(const mocap_table *t, const char *tn, int **qcol, size_t *
   return MOCAP_OK;
 }
 
+/* Two items must not get one label (r_upper_leg and femur_r, or a and
+ * a_imu): OpenSim and our reader would refuse the file. */
+static int check_labels(const mocap_table *t, const char *tn, const int *qcol, size_t ni, mocap_error *err) {
+  mocap__names m;
+  char **lab = mocap__calloc(ni + 1, sizeof *lab);
+  int st = lab && mocap__names_init(&m, ni, 0) == 0 ? MOCAP_OK : MOCAP_E_NOMEM;
+  for (size_t i = 0; i < ni && st == MOCAP_OK; ++i) {
+    const char *nm = t->names[qcol[4 * i]];
+    char item[1024], label[1100];
+    snprintf(item, sizeof item, "%.*s", (int)(strlen(nm) - 3), nm);
+    item_label(item, label, sizeof label);
+    long d = (lab[i] = mocap__strdup(label)) ? mocap__names_add(&m, lab[i], i) : -2;
+    if (d == -2) st = MOCAP_E_NOMEM;
+    if (d >= 0) {
+      const char *other = t->names[qcol[4 * (size_t)d]];
+      st = mocap_error_set(err, MOCAP_E_PARSE, tn, 1, "items '%.*s' and '%s' would both be written as '%s'",
+                           (int)(strlen(other) - 3), other, item, label);
+    }
+  }
+  if (st == MOCAP_E_NOMEM) mocap_error_set(err, st, tn, 0, "out of memory");
+  if (lab) {
+    mocap__names_free(&m);
+    mocap__free_strings(lab, ni);
+  }
+  return st;
+}
+
 int mocap_opensim_sto_write(const mocap_table *poses, const char *poses_name, mocap_opensim_axes axes,
                             const char *path, mocap_error *err) {
   const char *tn = poses_name ? poses_name : "poses";
@@ -138,6 +166,7 @@ int mocap_opensim_sto_write(const mocap_table *poses, const char *poses_name, mo
   int *qcol = NULL;
   size_t ni = 0;
   int st = find_items(poses, tn, &qcol, &ni, err);
+  if (st == MOCAP_OK) st = check_labels(poses, tn, qcol, ni, err);
   mocap__atomic_file af;
   if (st == MOCAP_OK) st = mocap__atomic_open(&af, path, err);
   if (st != MOCAP_OK) {
@@ -322,7 +351,10 @@ int mocap_opensim_sto_read(const char *path, mocap_opensim_axes axes, mocap_tabl
   char **labels = mocap__calloc(nl + 1, sizeof *labels);
   sto_rows rows = {NULL, 0, 0, 1 + 4 * (nl - 1)};
   long label_line = rd.lineno;
-  if (!field || !names || !labels) {
+  mocap__names seen, items;
+  int idx_ok = mocap__names_init(&seen, nl, 0) == 0;
+  idx_ok &= mocap__names_init(&items, nl, 0) == 0;
+  if (!field || !names || !labels || !idx_ok) {
     st = mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
     goto done2;
   }
@@ -343,14 +375,17 @@ int mocap_opensim_sto_read(const char *path, mocap_opensim_axes axes, mocap_tabl
       st = mocap_error_set(err, MOCAP_E_PARSE, path, label_line, "column %zu: empty label", c + 1);
       break;
     }
-    for (size_t d = 1; d < c; ++d)
-      if (!strcmp(trim(field[d]), l)) {
-        st = mocap_error_set(err, MOCAP_E_PARSE, path, label_line, "column '%s' appears twice", l);
-        break;
-      }
-    if (st != MOCAP_OK) break;
     if (!(labels[c] = mocap__strdup(l))) {
       st = MOCAP_E_NOMEM;
+      break;
+    }
+    long prev = mocap__names_add(&seen, labels[c], c);
+    if (prev == -2) {
+      st = MOCAP_E_NOMEM;
+      break;
+    }
+    if (prev >= 0) {
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, label_line, "column '%s' appears twice", l);
       break;
     }
     char item[1024];
@@ -363,13 +398,13 @@ int mocap_opensim_sto_read(const char *path, mocap_opensim_axes axes, mocap_tabl
     }
   }
   /* Two labels may map to one item name (femur_r_imu and r_upper_leg_imu). */
-  for (size_t c = 1; c < nl && st == MOCAP_OK; ++c)
-    for (size_t d = 1; d < c; ++d)
-      if (!strcmp(names[1 + 4 * (c - 1)], names[1 + 4 * (d - 1)])) {
-        st = mocap_error_set(err, MOCAP_E_PARSE, path, label_line, "columns '%s' and '%s' both stand for '%.*s'",
-                             labels[d], labels[c], (int)(strlen(names[1 + 4 * (c - 1)]) - 3), names[1 + 4 * (c - 1)]);
-        break;
-      }
+  for (size_t c = 1; c < nl && st == MOCAP_OK; ++c) {
+    long d = mocap__names_add(&items, names[1 + 4 * (c - 1)], c);
+    if (d == -2) st = MOCAP_E_NOMEM;
+    if (d >= 0)
+      st = mocap_error_set(err, MOCAP_E_PARSE, path, label_line, "columns '%s' and '%s' both stand for '%.*s'",
+                           labels[d], labels[c], (int)(strlen(names[1 + 4 * (c - 1)]) - 3), names[1 + 4 * (c - 1)]);
+  }
   if (st == MOCAP_E_NOMEM) mocap_error_set(err, MOCAP_E_NOMEM, path, 0, "out of memory");
   if (st != MOCAP_OK) goto done2;
   /* Rows. */
@@ -427,6 +462,8 @@ int mocap_opensim_sto_read(const char *path, mocap_opensim_axes axes, mocap_tabl
       mocap_error_set(err, st, path, 0, "out of memory");
   }
 done2:
+  mocap__names_free(&seen);
+  mocap__names_free(&items);
   mocap__free(rows.v);
   if (names) mocap__free_strings(names, 4 * nl + 1);
   if (labels) mocap__free_strings(labels, nl + 1);
