@@ -149,11 +149,12 @@ END_TEST
 
 /* A file laid out as OpenSim writes one (opensim-core's
  * Applications/IK/test/quaternions_4_ik.sto: an empty name line, 16-digit
- * numbers, a time that does not start at 0, a torso IMU). */
+ * numbers, a time that does not start at 0, a torso IMU), with a blank line
+ * before the labels (which OpenSim's reader skips) and CRLF. */
 START_TEST(test_sto_opensim_layout) {
   char *p = dir_file("os_orientations.sto");
   const char *text =
-      "\nDataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.2\nendheader\n"
+      "\nDataRate=100.000000\nDataType=Quaternion\nversion=3\nOpenSimVersion=4.2\nendheader\n\n"
       "time\ttorso_imu\tpelvis_imu\ttibia_r_imu\tcalcn_l_imu\n"
       "417\t1,0,0,0\t0.7071067811865476,0,0,0.7071067811865476\t0.5,0.5,0.5,0.5\t0,1,0,0\r\n"
       "417.01\t1,0,0,0\t0.7071067811865476,0,0,0.7071067811865476\t0.5,0.5,0.5,0.5\t0,0,1,0\n\n";

@@ -332,8 +332,9 @@ int mocap_opensim_sto_read(const char *path, mocap_opensim_axes axes, mocap_tabl
     st = mocap_error_set(err, MOCAP_E_PARSE, path, rd.lineno, "no DataType=Quaternion in the header");
     goto done;
   }
-  /* Column labels. */
-  got = mocap__reader_line(&rd, &line, &len, &eol, err);
+  /* Column labels: the first line that is not blank (as OpenSim reads). */
+  while ((got = mocap__reader_line(&rd, &line, &len, &eol, err)) > 0 && !*trim(line)) {
+  }
   if (got <= 0) {
     st = got < 0 ? got : mocap_error_set(err, MOCAP_E_PARSE, path, rd.lineno + 1, "no column labels after 'endheader'");
     goto done;
