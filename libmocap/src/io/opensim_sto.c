@@ -174,9 +174,10 @@ int mocap_opensim_sto_write(const mocap_table *poses, const char *poses_name, mo
     return st;
   }
   FILE *f = af.fp;
-  /* A single row has no step: its rate is written as 0, as OpenSim does for
-   * a one-frame calibration file. */
-  fprintf(f, "DataRate=%.17g\nDataType=Quaternion\nversion=3\nOpenSimVersion=%s\nendheader\ntime",
+  /* A single row has no step: its rate is written as 0 (our choice). 12
+   * digits, so that the mean step's rounding (29.999999999999996 for 30 Hz)
+   * does not show: the rate is metadata, the times carry 17 digits. */
+  fprintf(f, "DataRate=%.12g\nDataType=Quaternion\nversion=3\nOpenSimVersion=%s\nendheader\ntime",
           dt > 0 ? 1.0 / dt : 0.0, MOCAP_OPENSIM_VERSION);
   for (size_t i = 0; i < ni; ++i) {
     const char *nm = poses->names[qcol[4 * i]];
