@@ -25,7 +25,7 @@ enum { APP_FOR_GN = 1, APP_FOR_CERES_AL = 2, APP_FOR_CERES_PENALTY = 4 };
 
 /* The getopt_long values of the shared options (above the characters). */
 enum {
-  APP_OPT_RATE = 0x100,
+  APP_OPT_RATE = 0x100, /* up to 0x17f; solve_outputs.h uses 0x180 on */
   APP_OPT_THREADS,
   APP_OPT_MAX_ITERATIONS,
   APP_OPT_CONSTRAINT_TOL,

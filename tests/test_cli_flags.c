@@ -3,7 +3,7 @@
  * command table names the commands of `mocap help`, in its order.
  *
  * The options are read from the getopt_long tables in the apps sources (and the
- * shared APP_SOLVER_LONGOPTS of apps/solver_options.h), so an option added
+ * shared tables of MACROS: APP_SOLVER_LONGOPTS, APP_SOLVE_OUTPUTS_LONGOPTS), so an option added
  * without a case here fails test_every_flag_has_a_case. --help is checked
  * for every command; -q and -v are the one shared APP_COMMON_CASES code and
  * are checked on solve.
@@ -80,6 +80,9 @@ static const flag_case cases[] = {
     {"solve", "--rate", "solve --body lower_body --recording $R --out o/ra", 0, "rate: auto, 30 Hz (the IMU's 60 Hz / 2)", "o/ra/summary.json", "\"rate_hz\": 30,", 0, 0, 0},
     {"solve", "--rate", SOLVE "--rate 25 --out o/x", 1, "does not divide", 0, 0, 0, 0, 0},
     {"solve", "--threads", SOLVE "--threads 1 --out o/t1", 0, NULL, "o/t1/summary.json", "\"threads\": 1,", 0, 0, 0},
+    {"solve", "--frame", SOLVE "--frame first-pose --out o/fp", 0, NULL, "o/fp/segments.tsv", 0, 0, "o/base/segments.tsv", 0},
+    {"solve", "--frame", SOLVE "--frame reference-aligned --out o/x", 2, "--reference", 0, 0, 0, 0, 0},
+    {"solve", "--reference", SOLVE "--frame reference-aligned --reference sim/truth_segments.tsv --out o/ref", 0, NULL, "o/ref/segments.tsv", 0, 0, "o/base/segments.tsv", 0},
     {"solve", "--max-iterations", SOLVE "--max-iterations 1 --out o/mi", 3, NULL, "o/mi/summary.json", "\"iterations\": 1,", 0, 0, 0},
     {"solve", "--constraint-tol", SOLVE "--constraint-tol 1e-3 --out o/ct", 0, NULL, "o/ct/summary.json", 0, 0, "o/base/summary.json", "max_constraint_violation"},
     {"solve", "--constraint-tol", PEN "--constraint-tol 1e-3 --out o/x", 2, "--constraint-tol does not apply to ceres-penalty", 0, 0, 0, 0, 0},
@@ -229,6 +232,9 @@ static const flag_case cases[] = {
     /* export */
     {"export", "--out", EXPORT "--out o/x0.bvh", 0, NULL, "o/x0.bvh", "HIERARCHY", 0, 0, 0},
     {"export", "--format", EXPORT "--format fbx --out o/x.bvh", 2, "fbx", 0, 0, 0, 0, 0},
+    {"export", "--format", "export -q --format sto --segments sol/segments.tsv --out o/z.sto", 0, NULL, "o/z.sto", "DataType=Quaternion", 0, 0, 0},
+    {"export", "--axes", "export -q --format sto --segments sol/segments.tsv --axes y-up --out o/y.sto", 0, NULL, "o/y.sto", 0, 0, "o/z.sto", 0},
+    {"export", "--axes", "export -q --format sto --segments sol/segments.tsv --axes x-up --out o/x.sto", 2, "--axes", 0, 0, 0, 0, 0},
     {"export", "--body", "export -q --format bvh --body nobody.json --segments sol/segments.tsv --out o/x.bvh", 1, "nobody.json", 0, 0, 0, 0, 0},
     {"export", "--segments", "export -q --format bvh --body lower_body --segments nofile.tsv --out o/x.bvh", 1, "nofile.tsv", 0, 0, 0, 0, 0},
     {"export", "--units", EXPORT "--units mm --out o/x1.bvh", 0, NULL, "o/x1.bvh", 0, 0, "o/x0.bvh", 0},
@@ -240,6 +246,8 @@ static const flag_case cases[] = {
     {"import", "--body", "import -q --body nobody.json --mapping map.tsv --out o/x dev_DEV1.txt", 1, "nobody.json", 0, 0, 0, 0, 0},
     {"import", "--mapping", "import -q --body lower_body --mapping nomap.tsv --out o/x dev_DEV1.txt", 1, "nomap.tsv", 0, 0, 0, 0, 0},
     {"import", "--format", IMP "--format bogus --out o/x dev_DEV1.txt", 2, "--format", 0, 0, 0, 0, 0},
+    {"import", "--format", "import -q --format sto --out o/iz.tsv o/y.sto", 0, NULL, "o/iz.tsv", "pelvis.qw", 0, 0, 0},
+    {"import", "--axes", "import -q --format sto --axes y-up --out o/iy.tsv o/y.sto", 0, NULL, "o/iy.tsv", 0, 0, "o/iz.tsv", 0},
     {"import", "--format", IMP "--format mtmanager --rate 60 --allow-missing --out o/i4 dev_DEV1.txt", 0, NULL, "o/i4/sub-01_task-trial_tracksys-imu_motion.tsv", 0, 0, 0, 0},
     {"import", "--stem", IMP "--rate 60 --allow-missing --stem foo --out o/i1 dev_DEV1.txt", 0, NULL, "o/i1/foo_motion.tsv", 0, 0, 0, 0},
     {"import", "--device-orientation", IMP "--rate 60 --allow-missing --device-orientation o/x.tsv --out o/x dev_DEV1.txt", 1, "orientation", 0, 0, 0, 0, 0},
@@ -312,13 +320,31 @@ static int owner(const char *src, const char *at, char *cmd, size_t cap) {
   return 1;
 }
 
+/* The shared option tables of the apps' headers: their #define (to the
+ * first line that does not end in a backslash). */
+static const char *const MACROS[][2] = {{"APP_SOLVER_LONGOPTS", "apps/solver_options.h"},
+                                        {"APP_SOLVE_OUTPUTS_LONGOPTS", "apps/solve_outputs.h"}};
+#define N_MACROS (sizeof MACROS / sizeof MACROS[0])
+
 static void read_options(void) {
   if (g_opts.n) return;
   char *apps = tu_src("apps");
-  char *hdr_path = tu_src("apps/solver_options.h"), *hdr = tu_read_file(hdr_path);
-  ck_assert_ptr_nonnull(hdr);
-  const char *macro = strstr(hdr, "#define APP_SOLVER_LONGOPTS"), *macro_end = macro ? strstr(macro, "\n\n") : NULL;
-  ck_assert_ptr_nonnull(macro_end);
+  char *hdr[N_MACROS];
+  const char *macro[N_MACROS], *macro_end[N_MACROS];
+  for (size_t i = 0; i < N_MACROS; ++i) {
+    char *hp = tu_src(MACROS[i][1]);
+    hdr[i] = tu_read_file(hp);
+    free(hp);
+    ck_assert_ptr_nonnull(hdr[i]);
+    char def[64];
+    snprintf(def, sizeof def, "#define %s", MACROS[i][0]);
+    macro[i] = strstr(hdr[i], def);
+    ck_assert_msg(macro[i] != NULL, "%s: no %s", MACROS[i][1], def);
+    const char *q = macro[i];
+    while ((q = strchr(q, '\n')) && q[-1] == '\\') ++q;
+    ck_assert_ptr_nonnull(q);
+    macro_end[i] = q;
+  }
   DIR *d = opendir(apps);
   ck_assert_ptr_nonnull(d);
   struct dirent *e;
@@ -335,16 +361,17 @@ static void read_options(void) {
       char cmd[40];
       ck_assert_msg(owner(src, p, cmd, sizeof cmd), "%s: an option table outside a command", e->d_name);
       scan_names(cmd, p, end);
-      const char *m = strstr(p, "APP_SOLVER_LONGOPTS");
-      if (m && m < end) scan_names(cmd, macro, macro_end);
-      m = strstr(p, "APP_COMMON_LONGOPTS");
+      for (size_t i = 0; i < N_MACROS; ++i) {
+        const char *m = strstr(p, MACROS[i][0]);
+        if (m && m < end) scan_names(cmd, macro[i], macro_end[i]);
+      }
+      const char *m = strstr(p, "APP_COMMON_LONGOPTS");
       if (m && m < end) add_opt(cmd, "help"), add_opt(cmd, "quiet"), add_opt(cmd, "verbose");
     }
     free(src);
   }
   closedir(d);
-  free(hdr);
-  free(hdr_path);
+  for (size_t i = 0; i < N_MACROS; ++i) free(hdr[i]);
   free(apps);
 }
 
