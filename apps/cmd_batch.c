@@ -200,7 +200,7 @@ static double json_number(const char *txt, const char *key) {
   return end == p ? NAN : v;
 }
 
-static const char *const outputs[] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json"};
+static const char *const outputs[] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "biases.tsv", "summary.json"};
 #define N_OUTPUTS (sizeof outputs / sizeof outputs[0])
 
 /* ---------------------------------------------------------------- summary */
