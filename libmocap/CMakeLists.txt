@@ -38,10 +38,13 @@ set(MOCAP_SOURCES
   src/solvers/gn/riccati/local_kkt.c
   src/solvers/gn/riccati/recursion.c
   src/solvers/gn/riccati/partition.c
+  src/solvers/gn/riccati/marginals.c
+  src/solvers/gn/marginals.c
   src/solvers/ceres/bridge.cc
   src/solvers/ceres/constrained.c
   src/estimator/noise.c
   src/estimator/estimator.c
+  src/estimator/angle_std.c
   src/estimator/initial_point.c
   src/estimator/filter_start.c
   src/estimator/model_terms.c

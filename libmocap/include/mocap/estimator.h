@@ -217,6 +217,17 @@ MOCAP_API double mocap_estimator_step(const mocap_estimator *e);
 MOCAP_API int mocap_estimator_segments(const mocap_estimator *e, mocap_table **out);
 MOCAP_API int mocap_estimator_sensors(const mocap_estimator *e, mocap_table **out);
 MOCAP_API int mocap_estimator_joint_angles(const mocap_estimator *e, mocap_table **out);
+/* Posterior uncertainty (docs/solver.md, "Posterior uncertainty"; the
+ * covariances from mocap_gn_marginals, which the estimator does not call).
+ * The problem's blocks of the segments' orientations, blocks[t n_segments +
+ * j] (N n_segments of them): one group per step t, the step's n_segments
+ * blocks, is what joint_angle_std reads. */
+MOCAP_API int mocap_estimator_segment_quat_blocks(const mocap_estimator *e, int *blocks);
+/* The standard deviation (degrees) of every joint angle at every step, by
+ * the delta method, from seg_cov: per step the (3 n_segments)^2 covariance
+ * of the step's segment-orientation tangents in segment order (the groups
+ * above). The layout of mocap_estimator_joint_angles. */
+MOCAP_API int mocap_estimator_joint_angle_std(const mocap_estimator *e, const double *seg_cov, mocap_table **out);
 /* Segment orientations q^{LB} of step t ([n_segments][4]), sensor state,
  * and the estimated gyroscope biases ([n_sensors][3], rad/s). */
 MOCAP_API const double *mocap_estimator_segment_quat(const mocap_estimator *e, size_t t, size_t segment);

@@ -188,6 +188,25 @@ typedef struct mocap_gn_summary {
 MOCAP_API int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt, mocap_gn_summary *summary,
                              mocap_error *err);
 
+/* Posterior uncertainty (docs/solver.md, "Posterior uncertainty"): the
+ * marginal covariances, at the problem's current values (a solution of
+ * mocap_gn_solve), of groups of blocks in their tangent coordinates. The
+ * covariance is the primal block of the inverse of the KKT matrix
+ * [J^T J + damping I, A^T; A, 0] (Gauss-Newton, no constraint curvature):
+ * the inverse of the information matrix restricted to the constraints' null
+ * space. It is computed by one factorisation of the Riccati back end (one
+ * thread, every factor kept: within opt->factor_budget) and a selected
+ * inversion of its factors, O(stages), never the dense inverse. Group g is
+ * blocks[group_start[g] .. group_start[g+1]), all local blocks of one stage
+ * (e.g. one step's segment orientations), all coupled blocks of one stage,
+ * or all global blocks; its d x d covariance (d the sum of the tangent sizes,
+ * in the given order) goes to cov at the sum of the earlier groups' d^2.
+ * MOCAP_E_UNSUPPORTED for a problem without the stage structure, the CHOLMOD
+ * back end, a group that mixes stages or kinds, or factors over the budget.
+ * Allocates its own workspace. */
+MOCAP_API int mocap_gn_marginals(const mocap_problem *p, const mocap_gn_options *opt, size_t n_groups,
+                                 const size_t *group_start, const int *blocks, double *cov, mocap_error *err);
+
 /* "riccati", "cholmod", "auto" */
 MOCAP_API const char *mocap_gn_linear_solver_name(mocap_gn_linear_solver s);
 

@@ -1,0 +1,352 @@
+/* marginals.c: selected inversion of the Riccati factors (marginals.h,
+ * docs/solver.md "Posterior uncertainty").
+ *
+ * The reduced system in z = (x_0 ... x_{S-1}, b) that the recursion
+ * factorises is S = L L^T, L block lower bidiagonal with diagonal blocks
+ * L_t, subdiagonal blocks U_t^T = (L_t^-1 C_t)^T and border rows E_t^T.
+ * Its inverse Sigma = S^-1 is the covariance of z, and Sigma = L^-T L^-1
+ * gives, backwards from the border (Takahashi's equations; the same
+ * recursion as the Rauch-Tung-Striebel smoother's), with s = (x_{t+1}, b)
+ * the stage's successors in the elimination order and G_t = [U_t | E_t]:
+ *   Y_t = L_t^-T G_t,   Sigma_{t,s} = -Y_t Sigma_{s,s},
+ *   Sigma_{t,t} = D_t^-1 - Sigma_{t,s} Y_t^T,
+ * so each stage needs only the joint covariance of (x_{t+1}, b), which the
+ * step before made: O(S) work, no dense inverse.
+ *
+ * A stage's local variables l_t (and multipliers) are eliminated from the
+ * local KKT block K_t = [H_ll + reg I, A^T; A, 0] given z_t = (x_t's
+ * compressed coordinates, b), l_t = K_t^-1 (r - B_t z_t) with B_t = [H_lx,
+ * H_lb; 0, 0], so
+ *   Cov(l_t) = [K_t^-1]_ll + X_t Sigma_{z_t} X_t^T,   X_t = [K_t^-1 B_t]_l
+ * (the Schur-complement form of the inverse). K_t is rebuilt here by
+ * assembling the stage again (the variants' stores are not meant for it; the
+ * augmented-Lagrangian rho A^T A the factorisation adds changes neither
+ * term). This pass allocates its own workspace once, outside any solver
+ * iteration. */
+#include <string.h>
+
+#include "core/util.h"
+#include "solvers/gn/dense.h"
+#include "solvers/gn/marginals.h"
+#include "solvers/gn/riccati/internal.h"
+
+void dpotri_(const char *uplo, const int *n, double *a, const int *lda, int *info);
+void dsytrf_(const char *uplo, const int *n, double *a, const int *lda, int *ipiv, double *work, const int *lwork,
+             int *info);
+void dsytrs_(const char *uplo, const int *n, const int *nrhs, const double *a, const int *lda, const int *ipiv,
+             double *b, const int *ldb, int *info);
+
+/* C (m x n) = alpha op(A) op(B) + beta C, column-major, k the inner size. */
+static void gemm(const char *ta, const char *tb, int m, int n, int k, double alpha, const double *A, int lda,
+                 const double *B, int ldb, double beta, double *C, int ldc) {
+  if (m <= 0 || n <= 0) return;
+  if (k <= 0) {
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < m; ++i) C[(size_t)j * (size_t)ldc + (size_t)i] *= beta;
+    return;
+  }
+  dgemm_(ta, tb, &m, &n, &k, &alpha, A, &lda, B, &ldb, &beta, C, &ldc);
+}
+
+/* The lower triangle of a (n x n) into its upper one. */
+static void mirror_lower(int n, double *a) {
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) a[(size_t)i * (size_t)n + (size_t)j] = a[(size_t)j * (size_t)n + (size_t)i];
+}
+
+/* (a + a^T) / 2 in place. */
+static void symmetrise(int n, double *a) {
+  for (int j = 0; j < n; ++j)
+    for (int i = j + 1; i < n; ++i) {
+      double *u = a + (size_t)j * (size_t)n + (size_t)i, *v = a + (size_t)i * (size_t)n + (size_t)j;
+      *u = *v = 0.5 * (*u + *v);
+    }
+}
+
+typedef struct mg_t {
+  ric_t *k;
+  size_t n_groups;
+  const size_t *start, *off;
+  const int *blocks;
+  double *cov;
+  int *gkind, *gstage, *gdim; /* per group */
+  int *sg_start, *sg;         /* groups by stage (stage S: the border's) */
+  int nxmax, nb, nkmax, nselmax, nlxmax;
+  /* the recursion's buffers */
+  double *Pn, *Pw, *Lf, *G, *Y, *X, *Stt, *Stb;
+  /* the local ones */
+  double *K, *R, *Gs, *T1, *Sz, *C, *work;
+  int *ipiv, *sel, lwork;
+} mg_t;
+
+static void mg_free(mg_t *m) {
+  void *bufs[] = {m->gkind, m->gstage, m->gdim, m->sg_start, m->sg, m->Pn, m->Pw, m->Lf, m->G, m->Y, m->X,
+                  m->Stt, m->Stb, m->K, m->R, m->Gs, m->T1, m->Sz, m->C, m->work, m->ipiv, m->sel};
+  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
+}
+
+static double *dalloc(size_t n) { return mocap__malloc((n ? n : 1) * sizeof(double)); }
+
+/* Each group's kind, stage and size, the groups by stage and the buffers. */
+static int mg_setup(mg_t *m) {
+  ric_t *k = m->k;
+  const int S = k->n_stages, nb = k->nb;
+  const size_t ng = m->n_groups;
+  m->gkind = mocap__calloc(ng + 1, sizeof(int));
+  m->gstage = mocap__calloc(ng + 1, sizeof(int));
+  m->gdim = mocap__calloc(ng + 1, sizeof(int));
+  m->sg_start = mocap__calloc((size_t)S + 3, sizeof(int));
+  m->sg = mocap__calloc(ng + 1, sizeof(int));
+  if (!m->gkind || !m->gstage || !m->gdim || !m->sg_start || !m->sg) return MOCAP_E_NOMEM;
+  for (size_t g = 0; g < ng; ++g) {
+    int kind = -1, stage = -1, d = 0;
+    for (size_t i = m->start[g]; i < m->start[g + 1]; ++i) {
+      if (m->blocks[i] < 0 || (size_t)m->blocks[i] >= k->p->n_blocks) return MOCAP_E_INVALID;
+      const ric_slot *sl = &k->slot[m->blocks[i]];
+      const int st = sl->kind == RIC_B ? S : sl->stage;
+      if (sl->kind == RIC_CONST || (kind >= 0 && (sl->kind != kind || st != stage))) return MOCAP_E_UNSUPPORTED;
+      kind = sl->kind, stage = st, d += sl->size;
+    }
+    if (kind < 0) kind = RIC_B, stage = S; /* an empty group */
+    m->gkind[g] = kind, m->gstage[g] = stage, m->gdim[g] = d;
+    m->sg_start[stage + 1]++;
+  }
+  for (int t = 0; t <= S; ++t) m->sg_start[t + 1] += m->sg_start[t];
+  /* Counted into sg_start[stage + 1], filled advancing sg_start[stage], shifted back. */
+  for (size_t g = 0; g < ng; ++g) m->sg[m->sg_start[m->gstage[g]]++] = (int)g;
+  for (int t = S; t > 0; --t) m->sg_start[t] = m->sg_start[t - 1];
+  m->sg_start[0] = 0;
+  m->nb = nb;
+  for (int t = 0; t < S; ++t) {
+    const ric_stage *s = &k->stage[t];
+    int nsel = 0;
+    for (int i = m->sg_start[t]; i < m->sg_start[t + 1]; ++i)
+      if (m->gkind[m->sg[i]] == RIC_L) nsel += m->gdim[m->sg[i]];
+    if (s->nx > m->nxmax) m->nxmax = s->nx;
+    if (nsel > m->nselmax) m->nselmax = nsel;
+    if (nsel > 0 && s->nl + s->nc > m->nkmax) m->nkmax = s->nl + s->nc;
+    if (nsel > 0 && s->nlx > m->nlxmax) m->nlxmax = s->nlx;
+  }
+  const size_t nx = (size_t)m->nxmax, n2 = nx + (size_t)nb, nk = (size_t)m->nkmax, ns = (size_t)m->nselmax;
+  const size_t nz = (size_t)m->nlxmax + (size_t)nb, nr = nz + ns;
+  m->Pn = dalloc(n2 * n2), m->Pw = dalloc(n2 * n2), m->Lf = dalloc(nx * nx);
+  m->G = dalloc(nx * n2), m->Y = dalloc(nx * n2), m->X = dalloc(nx * n2);
+  m->Stt = dalloc(nx * nx), m->Stb = dalloc(nx * (size_t)nb);
+  m->K = dalloc(nk * nk), m->R = dalloc(nk * nr), m->Gs = dalloc(ns * nz), m->T1 = dalloc(ns * nz);
+  m->Sz = dalloc(nz * nz), m->C = dalloc(ns * ns);
+  m->lwork = 64 * (m->nkmax > 1 ? m->nkmax : 1);
+  m->work = dalloc((size_t)m->lwork);
+  m->ipiv = mocap__calloc(nk + 1, sizeof(int)), m->sel = mocap__calloc(ns + 1, sizeof(int));
+  if (!m->Pn || !m->Pw || !m->Lf || !m->G || !m->Y || !m->X || !m->Stt || !m->Stb || !m->K || !m->R || !m->Gs ||
+      !m->T1 || !m->Sz || !m->C || !m->work || !m->ipiv || !m->sel)
+    return MOCAP_E_NOMEM;
+  return MOCAP_OK;
+}
+
+/* The d x d covariance of group g from the n x n matrix Sig: at the
+ * offsets of its blocks' slots (base < 0), or at the rows base, base + 1,
+ * ... in the group's order. */
+static void put_group(const mg_t *m, size_t g, const double *Sig, int n, int base) {
+  double *out = m->cov + m->off[g];
+  const int d = m->gdim[g];
+  int ci = 0;
+  for (size_t bj = m->start[g]; bj < m->start[g + 1]; ++bj) {
+    const ric_slot *sj = &m->k->slot[m->blocks[bj]];
+    for (int b = 0; b < sj->size; ++b, ++ci) {
+      const int cj = base >= 0 ? base + ci : sj->off + b;
+      int ri = 0;
+      for (size_t bi = m->start[g]; bi < m->start[g + 1]; ++bi) {
+        const ric_slot *si = &m->k->slot[m->blocks[bi]];
+        for (int a = 0; a < si->size; ++a, ++ri) {
+          const int rj = base >= 0 ? base + ri : si->off + a;
+          out[(size_t)ci * (size_t)d + (size_t)ri] = Sig[(size_t)cj * (size_t)n + (size_t)rj];
+        }
+      }
+    }
+  }
+}
+
+/* Stage t's local KKT block assembled again at the factorised point (its
+ * residual group and constraints, without the border's accumulators or
+ * the curvature: k->recompute with a gate that added none repeats none). */
+static int assemble_local(ric_t *k, int t) {
+  const int S = k->n_stages;
+  double dummy = 0.0, viol = 0.0;
+  mocap__ric_bind_stage(k, t);
+  mocap__ric_zero_stage(k, t);
+  if (t + 1 < S) {
+    mocap__ric_bind_stage(k, t + 1);
+    mocap__ric_zero_stage(k, t + 1);
+  }
+  const int save = k->recompute;
+  k->recompute = 1;
+  int st = MOCAP_OK;
+  for (int n = k->res_start[t]; n < k->res_start[t + 1] && !st; ++n)
+    st = mocap__ric_acc_residual(k, (size_t)k->res_order[n], &dummy);
+  for (int n = k->con_start[t]; n < k->con_start[t + 1] && !st; ++n)
+    st = mocap__ric_acc_constraint(k, (size_t)k->con_order[n], &viol);
+  k->recompute = save;
+  return st;
+}
+
+/* The local groups of stage t, from Sigma_tt (Stt) and Sigma_tb (Stb). */
+static int local_groups(mg_t *m, int t) {
+  ric_t *k = m->k;
+  const int nb = m->nb;
+  int nsel = 0;
+  for (int i = m->sg_start[t]; i < m->sg_start[t + 1]; ++i) {
+    const int g = m->sg[i];
+    if (m->gkind[g] != RIC_L) continue;
+    for (size_t b = m->start[g]; b < m->start[g + 1]; ++b) {
+      const ric_slot *sl = &k->slot[m->blocks[b]];
+      for (int a = 0; a < sl->size; ++a) m->sel[nsel++] = sl->off + a;
+    }
+  }
+  if (nsel == 0) return MOCAP_OK;
+  int st = assemble_local(k, t);
+  if (st) return st;
+  const ric_stage *s = &k->stage[t];
+  const int nl = s->nl, nc = s->nc, nK = nl + nc, nlx = s->nlx, nbl = s->has_lb ? nb : 0, nz = nlx + nbl;
+  const size_t ldk = (size_t)nK;
+  double *K = m->K;
+  memset(K, 0, ldk * ldk * sizeof *K);
+  for (int j = 0; j < nl; ++j) {
+    for (int i = j; i < nl; ++i) K[(size_t)j * ldk + (size_t)i] = s->Hll[(size_t)j * (size_t)nl + (size_t)i];
+    K[(size_t)j * ldk + (size_t)j] += k->reg;
+    for (int r = 0; r < nc; ++r) K[(size_t)j * ldk + (size_t)(nl + r)] = s->A[(size_t)j * (size_t)nc + (size_t)r];
+  }
+  mirror_lower(nK, K);
+  /* The right-hand sides [B | e_sel]. */
+  const int nr = nz + nsel;
+  double *R = m->R;
+  memset(R, 0, ldk * (size_t)nr * sizeof *R);
+  for (int c = 0; c < nlx; ++c) memcpy(R + (size_t)c * ldk, s->Hlx + (size_t)c * (size_t)nl, (size_t)nl * sizeof *R);
+  for (int c = 0; c < nbl; ++c)
+    memcpy(R + (size_t)(nlx + c) * ldk, s->Hlb + (size_t)c * (size_t)nl, (size_t)nl * sizeof *R);
+  for (int q = 0; q < nsel; ++q) R[(size_t)(nz + q) * ldk + (size_t)m->sel[q]] = 1.0;
+  int info = 0;
+  dsytrf_("L", &nK, K, &nK, m->ipiv, m->work, &m->lwork, &info);
+  if (info) return mocap__ric_fail(k, t, MOCAP__PIVOT_LOCAL);
+  dsytrs_("L", &nK, &nr, K, &nK, m->ipiv, R, &nK, &info);
+  if (info) return MOCAP_E_INTERNAL;
+  /* Gs = rows sel of K^-1 B, C = rows sel of K^-1 e_sel. */
+  for (int c = 0; c < nz; ++c)
+    for (int q = 0; q < nsel; ++q) m->Gs[(size_t)c * (size_t)nsel + (size_t)q] = R[(size_t)c * ldk + (size_t)m->sel[q]];
+  for (int c = 0; c < nsel; ++c)
+    for (int q = 0; q < nsel; ++q)
+      m->C[(size_t)c * (size_t)nsel + (size_t)q] = R[(size_t)(nz + c) * ldk + (size_t)m->sel[q]];
+  /* Sigma of z_t = (x_t's compressed coordinates, b). */
+  const size_t nx = (size_t)s->nx;
+  for (int c = 0; c < nz; ++c)
+    for (int a = 0; a < nz; ++a) {
+      double v;
+      if (a < nlx && c < nlx) v = m->Stt[(size_t)s->lxmap[c] * nx + (size_t)s->lxmap[a]];
+      else if (a < nlx) v = m->Stb[(size_t)(c - nlx) * nx + (size_t)s->lxmap[a]];
+      else if (c < nlx) v = m->Stb[(size_t)(a - nlx) * nx + (size_t)s->lxmap[c]];
+      else v = m->Pw[(size_t)(c - nlx) * (size_t)nb + (size_t)(a - nlx)]; /* Sigma_bb */
+      m->Sz[(size_t)c * (size_t)nz + (size_t)a] = v;
+    }
+  gemm("N", "N", nsel, nz, nz, 1.0, m->Gs, nsel, m->Sz, nz, 0.0, m->T1, nsel);
+  gemm("N", "T", nsel, nsel, nz, 1.0, m->T1, nsel, m->Gs, nsel, 1.0, m->C, nsel);
+  symmetrise(nsel, m->C);
+  /* Each local group's block: its coordinates are consecutive in sel. */
+  int base = 0;
+  for (int i = m->sg_start[t]; i < m->sg_start[t + 1]; ++i) {
+    const int g = m->sg[i];
+    if (m->gkind[g] != RIC_L) continue;
+    put_group(m, (size_t)g, m->C, nsel, base);
+    base += m->gdim[g];
+  }
+  return MOCAP_OK;
+}
+
+int mocap__ric_marginals(mocap__kkt_riccati *k, size_t n_groups, const size_t *start, const int *blocks,
+                         const size_t *off, double *cov) {
+  if (!k || !k->factored || k->n_parts != 1 || k->chunked) return MOCAP_E_UNSUPPORTED;
+  mg_t m = {.k = k, .n_groups = n_groups, .start = start, .off = off, .blocks = blocks, .cov = cov};
+  int st = mg_setup(&m);
+  const int S = k->n_stages, nb = k->nb;
+  /* Sigma_bb = (L_b L_b^T)^-1, kept in Pw for the local groups; the
+   * successors' covariance of the last stage is Sigma_bb alone. */
+  if (!st && nb > 0) {
+    int info = 0;
+    memcpy(m.Pw, k->Hbb, (size_t)nb * (size_t)nb * sizeof *m.Pw);
+    dpotri_("L", &nb, m.Pw, &nb, &info);
+    if (info) st = mocap__ric_fail(k, -1, MOCAP__PIVOT_BORDER);
+    mirror_lower(nb, m.Pw);
+    memcpy(m.Pn, m.Pw, (size_t)nb * (size_t)nb * sizeof *m.Pn);
+    for (int i = m.sg_start[S]; !st && i < m.sg_start[S + 1]; ++i) put_group(&m, (size_t)m.sg[i], m.Pw, nb, -1);
+  }
+  int nsucc = 0; /* x coordinates of the successor in Pn */
+  for (int t = S - 1; t >= 0 && !st; --t) {
+    const ric_stage *s = &k->stage[t];
+    const ric_store o = mocap__ric_store_of(k, t);
+    const int nx = s->nx, n2 = nsucc + nb;
+    if (t < S - 1 && s->nxn != nsucc) {
+      st = MOCAP_E_INTERNAL;
+      break;
+    }
+    /* L_t unpacked. */
+    {
+      const double *lp = o.Lx;
+      memset(m.Lf, 0, (size_t)nx * (size_t)nx * sizeof *m.Lf);
+      for (int j = 0; j < nx; ++j) {
+        memcpy(m.Lf + (size_t)j * (size_t)nx + j, lp, (size_t)(nx - j) * sizeof *lp);
+        lp += nx - j;
+      }
+    }
+    /* G = [U_t | E_t], U_t = L_t^-1 C_t from C_t's column ranges. */
+    memset(m.G, 0, (size_t)nx * (size_t)n2 * sizeof *m.G);
+    {
+      const double *cc = o.Cc;
+      for (int j = 0; j < nsucc; ++j) {
+        const int r0 = s->clo[j], n = s->chi[j] - r0;
+        memcpy(m.G + (size_t)j * (size_t)nx + (size_t)r0, cc, (size_t)n * sizeof *cc);
+        cc += n;
+      }
+      mocap__trsm_lln(nx, nsucc, m.Lf, m.G);
+      memcpy(m.G + (size_t)nsucc * (size_t)nx, o.E, (size_t)nx * (size_t)nb * sizeof *m.G);
+    }
+    /* Y = L^-T G, Sigma_{t,s} = -Y P, Sigma_tt = D^-1 - Sigma_{t,s} Y^T. */
+    memcpy(m.Y, m.G, (size_t)nx * (size_t)n2 * sizeof *m.Y);
+    if (nx > 0 && n2 > 0) {
+      const double one = 1.0;
+      dtrsm_("L", "L", "T", "N", &nx, &n2, &one, m.Lf, &nx, m.Y, &nx);
+    }
+    gemm("N", "N", nx, n2, n2, -1.0, m.Y, nx, m.Pn, n2, 0.0, m.X, nx);
+    memcpy(m.Stt, m.Lf, (size_t)nx * (size_t)nx * sizeof *m.Stt);
+    if (nx > 0) {
+      int info = 0;
+      dpotri_("L", &nx, m.Stt, &nx, &info);
+      if (info) {
+        st = mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
+        break;
+      }
+    }
+    mirror_lower(nx, m.Stt);
+    gemm("N", "T", nx, nx, n2, -1.0, m.X, nx, m.Y, nx, 1.0, m.Stt, nx);
+    symmetrise(nx, m.Stt);
+    memcpy(m.Stb, m.X + (size_t)nsucc * (size_t)nx, (size_t)nx * (size_t)nb * sizeof *m.Stb);
+    for (int i = m.sg_start[t]; i < m.sg_start[t + 1]; ++i)
+      if (m.gkind[m.sg[i]] == RIC_X) put_group(&m, (size_t)m.sg[i], m.Stt, nx, -1);
+    if ((st = local_groups(&m, t))) break;
+    /* The successors' covariance of stage t-1: (x_t, b). */
+    {
+      const int n3 = nx + nb;
+      double *P = m.Pn; /* Sigma_bb is its trailing block and stays there */
+      double *bb = m.Pw;
+      for (int j = 0; j < n3; ++j)
+        for (int i = 0; i < n3; ++i) {
+          double v;
+          if (i < nx && j < nx) v = m.Stt[(size_t)j * (size_t)nx + (size_t)i];
+          else if (i < nx) v = m.Stb[(size_t)(j - nx) * (size_t)nx + (size_t)i];
+          else if (j < nx) v = m.Stb[(size_t)(i - nx) * (size_t)nx + (size_t)j];
+          else v = bb[(size_t)(j - nx) * (size_t)nb + (size_t)(i - nx)];
+          P[(size_t)j * (size_t)n3 + (size_t)i] = v;
+        }
+      nsucc = nx;
+    }
+  }
+  mg_free(&m);
+  return st;
+}
