@@ -11,7 +11,7 @@ static void help(void) {
   printf(
       "usage: mocap plot <kind> [options] --out FILE.png|svg|pdf\n\n"
       "  angles       joint angles over time, one panel per joint, a reference over them\n"
-      "               --angles joint_angles.tsv [--reference ref.tsv] [--joints a,b,..]\n"
+      "               --angles joint_angles.tsv [--reference ref.tsv] [--std std.tsv] [--joints a,b,..]\n"
       "  stick        stick figures of the body seen from the side, spread along the walk\n"
       "               --body FILE --segments segments.tsv [--times t1,t2,..|--every S]\n"
       "  convergence  cost and max constraint violation against iteration (log scale)\n"

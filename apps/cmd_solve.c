@@ -34,6 +34,8 @@ static void help(void) {
       "  --constraint-tol X   and the joint gaps are below X m (default %g)\n"
       "  --damping MU         Levenberg damping of the Gauss-Newton matrix (default %g)\n"
       "  --no-curvature       plain Gauss-Newton: leave out the joint constraints' curvature\n"
+      "  --uncertainty        also DIR/joint_angles_std.tsv, each angle's posterior standard deviation\n"
+      "                       (deg; gn only; docs/solver.md)\n"
       "                       (gn with the Riccati back end; docs/solver.md)\n"
       "  --no-still           no zero-velocity and zero-rate priors in the detected still phases\n"
       "  --no-stance          no zero-velocity priors on the feet in their detected stance phases\n"
@@ -76,9 +78,11 @@ int cmd_solve(int argc, char **argv) {
                                            {"fix-calibration", no_argument, 0, 'X'},
                                            {"out", required_argument, 0, 'o'},
                                            {"threads", required_argument, 0, 'j'},
+                                           {"uncertainty", no_argument, 0, 'U'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *noise_arg = NULL;
+  int uncertainty = 0;
   app_solve_settings set = app_solve_settings_default();
   int c;
   optind = 1;
@@ -92,6 +96,7 @@ int cmd_solve(int argc, char **argv) {
       case 'b': body_arg = optarg; break;
       case 'r': rec_arg = optarg; break;
       case 'o': out = optarg; break;
+      case 'U': uncertainty = 1; break;
       case 'n': noise_arg = optarg; break;
       case 'R':
         if (app_parse_positive("solve", "--rate", "a rate in Hz", optarg, &set.eo.rate_hz)) return APP_EXIT_USAGE;
@@ -172,6 +177,7 @@ int cmd_solve(int argc, char **argv) {
   int orc = app_estimator_options(&set.eo, noise_arg, "solve");
   if (orc) return orc;
   const int use_ceres = strcmp(set.solver, "gn") != 0;
+  if (uncertainty && use_ceres) return app_usage("solve", "--uncertainty: needs --solver gn (got %s)", set.solver);
   app_solve_settings_derive(&set);
   /* Ceres warnings with -v. */
   set.co.verbosity = app_verbosity > 1 ? 1 : 0;
@@ -190,6 +196,7 @@ int cmd_solve(int argc, char **argv) {
   job.out = o.tmp;
   job.print_progress = (app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1;
   job.print_info = 1;
+  job.uncertainty = uncertainty;
   app_solve_result res;
   int rc = app_solve_job_run(&job, &res);
   if (rc == APP_EXIT_INPUT) {
@@ -197,8 +204,9 @@ int cmd_solve(int argc, char **argv) {
     fprintf(stderr, "mocap: %s\n", res.message);
     return rc;
   }
-  static const char *const owned[5] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json", "body.json"};
-  if (app_output_commit(&o, owned, 5, &err)) return app_fail(&err);
+  static const char *const owned[6] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv",
+                                       "summary.json",     "body.json",    "joint_angles_std.tsv"};
+  if (app_output_commit(&o, owned, 6, &err)) return app_fail(&err);
   app_info("%s: %s after %d iterations (%s), cost %.6g, max joint gap %.2e m, %.3f s (+%.3f s setup)\n", set.solver,
            res.converged ? "converged" : "NOT converged", res.iterations, res.solver_message, res.final_cost,
            res.max_violation, res.wall_time_s, res.setup_s);

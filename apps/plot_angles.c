@@ -1,7 +1,8 @@
 /* plot_angles.c: `mocap plot angles`, the paper's Fig. 5: one panel per
  * joint with its flexion, abduction and rotation (degrees) against time (s),
  * and a reference (e.g. the simulator's truth or an optical system) drawn
- * over them dashed in black. Tables: `time` then <joint>.flexion /
+ * over them dashed in black, and with --std each angle's +-2 sigma band
+ * (mocap solve --uncertainty's joint_angles_std.tsv) shaded. Tables: `time` then <joint>.flexion /
  * .abduction / .rotation (docs/formats.md). */
 #define _GNU_SOURCE
 #include <getopt.h>
@@ -25,6 +26,8 @@ static void help(void) {
       "rotation (deg), the reference dashed in black over them.\n\n"
       "  --angles FILE     joint-angle table (mocap solve's joint_angles.tsv)\n"
       "  --reference FILE  a second joint-angle table drawn over it (truth, optical)\n"
+      "  --std FILE        standard deviations (mocap solve --uncertainty's joint_angles_std.tsv,\n"
+      "                    the rows of --angles): each angle's +-2 sigma band shaded\n"
       "  --joints A,B,..   joints to draw, in this order (default: all in --angles)\n"
       "  --out FILE        .png, .svg or .pdf\n");
 }
@@ -62,11 +65,12 @@ static int table_joints(const mocap_table *t, char ***out) {
 int plot_angles_main(int argc, char **argv) {
   static const struct option longopts[] = {{"angles", required_argument, 0, 'a'},
                                            {"reference", required_argument, 0, 'r'},
+                                           {"std", required_argument, 0, 's'},
                                            {"joints", required_argument, 0, 'j'},
                                            {"out", required_argument, 0, 'o'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
-  const char *angles = NULL, *reference = NULL, *joints_arg = NULL, *out = NULL;
+  const char *angles = NULL, *reference = NULL, *joints_arg = NULL, *out = NULL, *std_path = NULL;
   int c;
   optind = 1;
   opterr = 0;
@@ -74,6 +78,7 @@ int plot_angles_main(int argc, char **argv) {
     switch (c) {
       case 'a': angles = optarg; break;
       case 'r': reference = optarg; break;
+      case 's': std_path = optarg; break;
       case 'j': joints_arg = optarg; break;
       case 'o': out = optarg; break;
       APP_COMMON_CASES(CMD, help)
@@ -86,11 +91,13 @@ int plot_angles_main(int argc, char **argv) {
 
   mocap_error err;
   mocap_error_clear(&err);
-  mocap_table *est = NULL, *ref = NULL;
+  mocap_table *est = NULL, *ref = NULL, *sd = NULL;
   char **joints = NULL;
   int nj = 0, rc = APP_EXIT_OK;
-  int *cols = NULL, *rcols = NULL;
-  if (mocap_table_read(angles, &est, &err) != MOCAP_OK || (reference && mocap_table_read(reference, &ref, &err) != MOCAP_OK)) {
+  int *cols = NULL, *rcols = NULL, *scols = NULL;
+  PLFLT *bx = NULL, *by = NULL;
+  if (mocap_table_read(angles, &est, &err) != MOCAP_OK || (reference && mocap_table_read(reference, &ref, &err) != MOCAP_OK) ||
+      (std_path && mocap_table_read(std_path, &sd, &err) != MOCAP_OK)) {
     rc = app_fail(&err);
     goto done;
   }
@@ -111,15 +118,24 @@ int plot_angles_main(int argc, char **argv) {
       goto done;
     }
   }
+  if (sd && sd->n_rows != est->n_rows) {
+    rc = app_failf("%s: %zu rows, but %s has %zu (--std must be the same solve's)", std_path, sd->n_rows, angles,
+                   est->n_rows);
+    goto done;
+  }
   cols = calloc((size_t)nj * 3, sizeof *cols);
   rcols = calloc((size_t)nj * 3, sizeof *rcols);
-  if (!cols || !rcols) {
+  scols = calloc((size_t)nj * 3, sizeof *scols);
+  bx = calloc(2 * est->n_rows + 1, sizeof *bx);
+  by = calloc(2 * est->n_rows + 1, sizeof *by);
+  if (!cols || !rcols || !scols || !bx || !by) {
     rc = app_failf("out of memory");
     goto done;
   }
   for (int j = 0; j < nj; ++j) {
     if (find_joint(est, angles, joints[j], cols + 3 * j, &err) != MOCAP_OK ||
-        (ref && find_joint(ref, reference, joints[j], rcols + 3 * j, &err) != MOCAP_OK)) {
+        (ref && find_joint(ref, reference, joints[j], rcols + 3 * j, &err) != MOCAP_OK) ||
+        (sd && find_joint(sd, std_path, joints[j], scols + 3 * j, &err) != MOCAP_OK)) {
       rc = app_fail(&err);
       goto done;
     }
@@ -150,6 +166,13 @@ int plot_angles_main(int argc, char **argv) {
         cnt += got;
       }
     }
+    for (int a = 0; sd && a < 3; ++a) /* the bands inside the panel */
+      for (size_t r = 0; r < est->n_rows; ++r) {
+        const double v = est->data[r * est->n_cols + (size_t)cols[3 * j + a]], w = sd->data[r * sd->n_cols + (size_t)scols[3 * j + a]];
+        if (!isfinite(v) || !isfinite(w) || !cnt) continue;
+        if (v - 2.0 * w < ylo) ylo = v - 2.0 * w;
+        if (v + 2.0 * w > yhi) yhi = v + 2.0 * w;
+      }
     if (!cnt) ylo = -1, yhi = 1;
     double pad = 0.06 * (yhi - ylo);
     if (pad < 1.0) pad = 1.0;
@@ -164,6 +187,26 @@ int plot_angles_main(int argc, char **argv) {
     plwidth(1.0);
     plbox("bcnst", 0.0, 0, "bcnstv", 0.0, 0);
     pllab("time (s)", "angle (deg)", joints[j]);
+    for (int a = 0; sd && a < 3; ++a) {
+      /* angle +- 2 sigma, forward along the upper edge and back along the
+       * lower, in the angle's colour at a quarter opacity */
+      PLINT n = 0, cr, cg, cb;
+      PLFLT alpha;
+      for (size_t r = 0; r < est->n_rows; ++r) {
+        const double v = est->data[r * est->n_cols + (size_t)cols[3 * j + a]], w = sd->data[r * sd->n_cols + (size_t)scols[3 * j + a]];
+        if (isfinite(v) && isfinite(w)) bx[n] = est->data[r * est->n_cols + (size_t)ti], by[n++] = v + 2.0 * w;
+      }
+      for (size_t r = est->n_rows; r-- > 0;) {
+        const double v = est->data[r * est->n_cols + (size_t)cols[3 * j + a]], w = sd->data[r * sd->n_cols + (size_t)scols[3 * j + a]];
+        if (isfinite(v) && isfinite(w)) bx[n] = est->data[r * est->n_cols + (size_t)ti], by[n++] = v - 2.0 * w;
+      }
+      if (n < 4) continue;
+      plgcol0a(ANGLE_COLOUR[a], &cr, &cg, &cb, &alpha);
+      plscol0a(ANGLE_COLOUR[a], cr, cg, cb, 0.25);
+      plcol0(ANGLE_COLOUR[a]);
+      plfill(n, bx, by);
+      plscol0a(ANGLE_COLOUR[a], cr, cg, cb, alpha);
+    }
     plwidth(2.2);
     for (int a = 0; a < 3; ++a) {
       plcol0(ANGLE_COLOUR[a]);
@@ -192,10 +235,15 @@ int plot_angles_main(int argc, char **argv) {
     rc = app_fail(&err);
     goto done;
   }
-  app_info("wrote %s (%d joint%s%s)\n", out, nj, nj == 1 ? "" : "s", ref ? ", with reference" : "");
+  app_info("wrote %s (%d joint%s%s%s)\n", out, nj, nj == 1 ? "" : "s", ref ? ", with reference" : "",
+           sd ? ", +-2 sigma bands" : "");
 done:
   free(cols);
   free(rcols);
+  free(scols);
+  free(bx);
+  free(by);
+  mocap_table_destroy(&sd);
   plot_free_list(joints, nj);
   mocap_table_destroy(&est);
   mocap_table_destroy(&ref);

@@ -4,6 +4,7 @@
  * instead of being printed. */
 #define _POSIX_C_SOURCE 200809L
 #include "solve_job.h"
+#include "solve_uncertainty.h"
 #include "solve_report.h"
 
 #include <math.h>
@@ -324,6 +325,7 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     snprintf(path, sizeof path, "%s/%s", job->out, outs[i].name);
     if (mocap_table_write(outs[i].t, path, 0, &err)) goto fail;
   }
+  if (job->uncertainty && !use_ceres && app_write_joint_angle_std(est, &go, job->out, &err)) goto fail;
   /* The estimated calibration, as a body file a later solve can reuse. */
   mocap_estimator_usage usage;
   mocap_estimator_usage_get(est, &usage);

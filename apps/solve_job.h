@@ -44,6 +44,7 @@ typedef struct app_solve_job {
   /* When non-NULL and set during the solve, the solve stops at its next
    * iteration and the job fails with "interrupted" without writing outputs. */
   volatile sig_atomic_t *cancel;
+  int uncertainty;           /* also joint_angles_std.tsv (gn only; solve_uncertainty.h) */
 } app_solve_job;
 
 typedef struct app_solve_result {

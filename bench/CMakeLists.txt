@@ -35,3 +35,10 @@ add_executable(bench_nostill bench_nostill.c)
 target_link_libraries(bench_nostill PRIVATE mocap ${MOCAP_LIBM})
 target_compile_options(bench_nostill PRIVATE ${MOCAP_WARNINGS})
 target_compile_definitions(bench_nostill PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The posterior uncertainty's calibration and cost (it reuses the app's
+# writer, apps/solve_uncertainty.c).
+add_executable(bench_uncertainty bench_uncertainty.c ${PROJECT_SOURCE_DIR}/apps/solve_uncertainty.c)
+target_include_directories(bench_uncertainty PRIVATE ${PROJECT_SOURCE_DIR}/apps)
+target_link_libraries(bench_uncertainty PRIVATE mocap ${MOCAP_LIBM})
+target_compile_options(bench_uncertainty PRIVATE ${MOCAP_WARNINGS})
+target_compile_definitions(bench_uncertainty PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -49,7 +49,7 @@ foreach(t test_problem test_kkt test_riccati test_gn test_marginals)
   endif()
 endforeach()
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening)
+foreach(t test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening test_marginals)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()

@@ -319,6 +319,54 @@ START_TEST(test_marginals_refused) {
 }
 END_TEST
 
+/* mocap solve --uncertainty writes joint_angles_std.tsv with the joint
+ * angles' columns and rows (without the flag it does not), is refused for
+ * Ceres, and mocap plot angles --std draws it, refusing a table of other
+ * rows. */
+START_TEST(test_marginals_cli) {
+  char *dir = tu_mkdtemp(), *err = NULL;
+  ck_assert_int_eq(tu_run_app(&err, "simulate -q --body lower_body --duration 4 --imu-rate 60 --seed 2 --out %s/sim", dir), 0);
+  free(err);
+  ck_assert_int_eq(tu_run_app(&err, "solve -q --body lower_body --recording %s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv "
+                                    "--rate 30 --out %s/a", dir, dir), 0);
+  free(err);
+  char *p = tu_path(dir, "a/joint_angles_std.tsv");
+  ck_assert(!tu_exists(p));
+  free(p);
+  ck_assert_int_eq(tu_run_app(&err, "solve -q --body lower_body --recording %s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv "
+                                    "--rate 30 --uncertainty --out %s/b", dir, dir), 0);
+  free(err);
+  char *ps = tu_path(dir, "b/joint_angles_std.tsv"), *pa = tu_path(dir, "b/joint_angles.tsv");
+  mocap_table *sd = NULL, *ang = NULL;
+  mocap_error e;
+  ck_assert_int_eq(mocap_table_read(ps, &sd, &e), MOCAP_OK);
+  ck_assert_int_eq(mocap_table_read(pa, &ang, &e), MOCAP_OK);
+  ck_assert_uint_eq(sd->n_rows, ang->n_rows);
+  ck_assert_uint_eq(sd->n_cols, ang->n_cols);
+  for (size_t c = 0; c < sd->n_cols; ++c) ck_assert_str_eq(sd->names[c], ang->names[c]);
+  for (size_t r = 0; r < sd->n_rows; ++r) {
+    ck_assert_double_eq(sd->data[r * sd->n_cols], ang->data[r * ang->n_cols]);
+    for (size_t c = 1; c < sd->n_cols; ++c) ck_assert(sd->data[r * sd->n_cols + c] > 0.0);
+  }
+  mocap_table_destroy(&sd), mocap_table_destroy(&ang);
+  ck_assert_int_eq(tu_run_app(&err, "solve --body lower_body --recording %s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv "
+                                    "--solver ceres-al --uncertainty --out %s/c", dir, dir), 2);
+  tu_assert_one_line_error(err, "--uncertainty: needs --solver gn");
+  free(err);
+  ck_assert_int_eq(tu_run_app(&err, "plot angles -q --angles %s --std %s --out %s/band.png", pa, ps, dir), 0);
+  free(err);
+  char *fig = tu_path(dir, "band.png");
+  ck_assert(tu_exists(fig));
+  free(fig);
+  /* --std of another solve (other rows): refused, one line. */
+  ck_assert_int_eq(tu_run_app(&err, "plot angles -q --angles %s/sim/truth_joint_angles.tsv --std %s --out %s/bad.png", dir, ps,
+                              dir), 1);
+  tu_assert_one_line_error(err, "--std must be the same solve's");
+  free(err);
+  free(ps), free(pa), free(dir);
+}
+END_TEST
+
 int main(void) {
   Suite *s = suite_create("marginals");
   TCase *tc = tcase_create("marginals");
@@ -326,6 +374,7 @@ int main(void) {
   tcase_add_test(tc, test_marginals_exact_small);
   tcase_add_test(tc, test_marginals_match_dense);
   tcase_add_test(tc, test_marginals_refused);
+  tcase_add_test(tc, test_marginals_cli);
   suite_add_tcase(s, tc);
   return tu_run_suite(s);
 }

@@ -31,9 +31,8 @@
 #include "solvers/gn/riccati/internal.h"
 
 void dpotri_(const char *uplo, const int *n, double *a, const int *lda, int *info);
-void dsytrf_(const char *uplo, const int *n, double *a, const int *lda, int *ipiv, double *work, const int *lwork,
-             int *info);
-void dsytrs_(const char *uplo, const int *n, const int *nrhs, const double *a, const int *lda, const int *ipiv,
+void dgetrf_(const int *m, const int *n, double *a, const int *lda, int *ipiv, int *info);
+void dgetrs_(const char *tr, const int *n, const int *nrhs, const double *a, const int *lda, const int *ipiv,
              double *b, const int *ldb, int *info);
 
 /* C (m x n) = alpha op(A) op(B) + beta C, column-major, k the inner size. */
@@ -75,13 +74,13 @@ typedef struct mg_t {
   /* the recursion's buffers */
   double *Pn, *Pw, *Lf, *G, *Y, *X, *Stt, *Stb;
   /* the local ones */
-  double *K, *R, *Gs, *T1, *Sz, *C, *work;
-  int *ipiv, *sel, lwork;
+  double *K, *R, *Gs, *T1, *Sz, *C;
+  int *ipiv, *sel;
 } mg_t;
 
 static void mg_free(mg_t *m) {
   void *bufs[] = {m->gkind, m->gstage, m->gdim, m->sg_start, m->sg, m->Pn, m->Pw, m->Lf, m->G, m->Y, m->X,
-                  m->Stt, m->Stb, m->K, m->R, m->Gs, m->T1, m->Sz, m->C, m->work, m->ipiv, m->sel};
+                  m->Stt, m->Stb, m->K, m->R, m->Gs, m->T1, m->Sz, m->C, m->ipiv, m->sel};
   for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
 }
 
@@ -128,17 +127,15 @@ static int mg_setup(mg_t *m) {
     if (nsel > 0 && s->nlx > m->nlxmax) m->nlxmax = s->nlx;
   }
   const size_t nx = (size_t)m->nxmax, n2 = nx + (size_t)nb, nk = (size_t)m->nkmax, ns = (size_t)m->nselmax;
-  const size_t nz = (size_t)m->nlxmax + (size_t)nb, nr = nz + ns;
+  const size_t nz = (size_t)m->nlxmax + (size_t)nb;
   m->Pn = dalloc(n2 * n2), m->Pw = dalloc(n2 * n2), m->Lf = dalloc(nx * nx);
   m->G = dalloc(nx * n2), m->Y = dalloc(nx * n2), m->X = dalloc(nx * n2);
   m->Stt = dalloc(nx * nx), m->Stb = dalloc(nx * (size_t)nb);
-  m->K = dalloc(nk * nk), m->R = dalloc(nk * nr), m->Gs = dalloc(ns * nz), m->T1 = dalloc(ns * nz);
+  m->K = dalloc(nk * nk), m->R = dalloc(nk * ns), m->Gs = dalloc(ns * nz), m->T1 = dalloc(ns * nz);
   m->Sz = dalloc(nz * nz), m->C = dalloc(ns * ns);
-  m->lwork = 64 * (m->nkmax > 1 ? m->nkmax : 1);
-  m->work = dalloc((size_t)m->lwork);
   m->ipiv = mocap__calloc(nk + 1, sizeof(int)), m->sel = mocap__calloc(ns + 1, sizeof(int));
   if (!m->Pn || !m->Pw || !m->Lf || !m->G || !m->Y || !m->X || !m->Stt || !m->Stb || !m->K || !m->R || !m->Gs ||
-      !m->T1 || !m->Sz || !m->C || !m->work || !m->ipiv || !m->sel)
+      !m->T1 || !m->Sz || !m->C || !m->ipiv || !m->sel)
     return MOCAP_E_NOMEM;
   return MOCAP_OK;
 }
@@ -181,8 +178,15 @@ static int assemble_local(ric_t *k, int t) {
   const int save = k->recompute;
   k->recompute = 1;
   int st = MOCAP_OK;
-  for (int n = k->res_start[t]; n < k->res_start[t + 1] && !st; ++n)
-    st = mocap__ric_acc_residual(k, (size_t)k->res_order[n], &dummy);
+  /* Only the residuals that reach a local block: the others (the dynamics,
+   * the costly ones) add nothing to H_ll, H_lx or H_lb. */
+  for (int n = k->res_start[t]; n < k->res_start[t + 1] && !st; ++n) {
+    const mocap__term *term = &k->p->res[k->res_order[n]];
+    const int *bl = mocap__term_blocks(k->p, term);
+    int local = 0;
+    for (int i = 0; i < term->n_blocks && !local; ++i) local = k->slot[bl[i]].kind == RIC_L;
+    if (local) st = mocap__ric_acc_residual(k, (size_t)k->res_order[n], &dummy);
+  }
   for (int n = k->con_start[t]; n < k->con_start[t + 1] && !st; ++n)
     st = mocap__ric_acc_constraint(k, (size_t)k->con_order[n], &viol);
   k->recompute = save;
@@ -216,25 +220,20 @@ static int local_groups(mg_t *m, int t) {
     for (int r = 0; r < nc; ++r) K[(size_t)j * ldk + (size_t)(nl + r)] = s->A[(size_t)j * (size_t)nc + (size_t)r];
   }
   mirror_lower(nK, K);
-  /* The right-hand sides [B | e_sel]. */
-  const int nr = nz + nsel;
+  /* Q = K^-1 e_sel; by the symmetry of K^-1 its rows sel times B are the
+   * rows sel of K^-1 B, so only nsel right-hand sides are solved. */
   double *R = m->R;
-  memset(R, 0, ldk * (size_t)nr * sizeof *R);
-  for (int c = 0; c < nlx; ++c) memcpy(R + (size_t)c * ldk, s->Hlx + (size_t)c * (size_t)nl, (size_t)nl * sizeof *R);
-  for (int c = 0; c < nbl; ++c)
-    memcpy(R + (size_t)(nlx + c) * ldk, s->Hlb + (size_t)c * (size_t)nl, (size_t)nl * sizeof *R);
-  for (int q = 0; q < nsel; ++q) R[(size_t)(nz + q) * ldk + (size_t)m->sel[q]] = 1.0;
+  memset(R, 0, ldk * (size_t)nsel * sizeof *R);
+  for (int q = 0; q < nsel; ++q) R[(size_t)q * ldk + (size_t)m->sel[q]] = 1.0;
   int info = 0;
-  dsytrf_("L", &nK, K, &nK, m->ipiv, m->work, &m->lwork, &info);
+  dgetrf_(&nK, &nK, K, &nK, m->ipiv, &info);
   if (info) return mocap__ric_fail(k, t, MOCAP__PIVOT_LOCAL);
-  dsytrs_("L", &nK, &nr, K, &nK, m->ipiv, R, &nK, &info);
+  dgetrs_("N", &nK, &nsel, K, &nK, m->ipiv, R, &nK, &info);
   if (info) return MOCAP_E_INTERNAL;
-  /* Gs = rows sel of K^-1 B, C = rows sel of K^-1 e_sel. */
-  for (int c = 0; c < nz; ++c)
-    for (int q = 0; q < nsel; ++q) m->Gs[(size_t)c * (size_t)nsel + (size_t)q] = R[(size_t)c * ldk + (size_t)m->sel[q]];
+  /* Gs = Q_l^T [H_lx | H_lb] (adjacent in the stage buffer), C = rows sel of Q. */
+  gemm("T", "N", nsel, nz, nl, 1.0, R, nK, s->Hlx, nl, 0.0, m->Gs, nsel);
   for (int c = 0; c < nsel; ++c)
-    for (int q = 0; q < nsel; ++q)
-      m->C[(size_t)c * (size_t)nsel + (size_t)q] = R[(size_t)(nz + c) * ldk + (size_t)m->sel[q]];
+    for (int q = 0; q < nsel; ++q) m->C[(size_t)c * (size_t)nsel + (size_t)q] = R[(size_t)c * ldk + (size_t)m->sel[q]];
   /* Sigma of z_t = (x_t's compressed coordinates, b). */
   const size_t nx = (size_t)s->nx;
   for (int c = 0; c < nz; ++c)
@@ -304,7 +303,7 @@ int mocap__ric_marginals(mocap__kkt_riccati *k, size_t n_groups, const size_t *s
         memcpy(m.G + (size_t)j * (size_t)nx + (size_t)r0, cc, (size_t)n * sizeof *cc);
         cc += n;
       }
-      mocap__trsm_lln(nx, nsucc, m.Lf, m.G);
+      mocap__trsm_runs(nx, m.Lf, 0, nsucc, s->clo, m.G); /* C_t's zero rows stay zero */
       memcpy(m.G + (size_t)nsucc * (size_t)nx, o.E, (size_t)nx * (size_t)nb * sizeof *m.G);
     }
     /* Y = L^-T G, Sigma_{t,s} = -Y P, Sigma_tt = D^-1 - Sigma_{t,s} Y^T. */
