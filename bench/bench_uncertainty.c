@@ -2,7 +2,7 @@
  * (mocap_gn_marginals + mocap_estimator_joint_angle_std; docs/solver.md,
  * "Posterior uncertainty") on simulated walks: their calibration and cost.
  *
- *   bench_uncertainty [--seeds N] [--duration S]
+ *   bench_uncertainty [--seeds N] [--duration S] [--placement-ori DEG] [--placement-pos M]
  *
  * Seeds 1..N (default 5) of the lower body's walk (default 37 s, IMU 120 Hz,
  * optimisation 30 Hz, MTw noise, as bench_accuracy's walk37), each solved
@@ -12,7 +12,11 @@
  *  - per joint angle, pooled over the seeds: the fraction of steps whose
  *    truth lies within +-2 sigma of the estimate (the target 90-98 %), the
  *    median sigma, the RMSE, and RMSE / RMS sigma (1 when calibrated).
- * Everything is the CPU time of this process (one thread each). */
+ * Everything is the CPU time of this process (one thread each).
+ * --placement-ori / --placement-pos replace the model's soft-tissue
+ * standard deviations (noise.placement_ori, _pos; defaults 2 deg, 0.01 m),
+ * to show what the coverage is when the model's noise matches the
+ * simulator's wobble (docs/accuracy.md); the defaults are the headline. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <mocap/mocap.h>
@@ -46,17 +50,20 @@ static mocap_table *truth_angles(const mocap_body *body, const mocap_sim_result 
 
 int main(int argc, char **argv) {
   int n_seeds = 5;
-  double duration = 37.0;
+  double duration = 37.0, pl_ori = NAN, pl_pos = NAN;
   for (int i = 1; i < argc; ++i) {
     if (!strcmp(argv[i], "--seeds") && i + 1 < argc) n_seeds = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--duration") && i + 1 < argc) duration = atof(argv[++i]);
+    else if (!strcmp(argv[i], "--placement-ori") && i + 1 < argc) pl_ori = atof(argv[++i]) * MOCAP_DEG2RAD;
+    else if (!strcmp(argv[i], "--placement-pos") && i + 1 < argc) pl_pos = atof(argv[++i]);
     else {
-      fprintf(stderr, "usage: bench_uncertainty [--seeds N] [--duration S]\n");
+      fprintf(stderr, "usage: bench_uncertainty [--seeds N] [--duration S] [--placement-ori DEG] [--placement-pos M]\n");
       return 2;
     }
   }
-  if (n_seeds < 1 || n_seeds > MAX_SEEDS || !(duration >= 5.0)) {
-    fprintf(stderr, "bench_uncertainty: --seeds 1..%d, --duration >= 5\n", MAX_SEEDS);
+  if (n_seeds < 1 || n_seeds > MAX_SEEDS || !(duration >= 5.0) || !(isnan(pl_ori) || pl_ori > 0) ||
+      !(isnan(pl_pos) || pl_pos > 0)) {
+    fprintf(stderr, "bench_uncertainty: --seeds 1..%d, --duration >= 5, --placement-* > 0\n", MAX_SEEDS);
     return 2;
   }
   mocap_body *body = bench_load_model("bench_uncertainty", "lower_body");
@@ -70,6 +77,10 @@ int main(int argc, char **argv) {
   printf("### Posterior uncertainty: lower body, %.0f s walk, IMU %.0f Hz, optimisation %.0f Hz, MTw noise, seeds "
          "1-%d\n\n",
          duration, IMU_RATE_HZ, OPT_RATE_HZ, n_seeds);
+  if (!isnan(pl_ori) || !isnan(pl_pos))
+    printf("The model's soft-tissue noise replaced (not the default): placement_ori %s deg, placement_pos %s m\n\n",
+           isnan(pl_ori) ? "default" : (snprintf(names[0], sizeof names[0], "%.3g", pl_ori * MOCAP_RAD2DEG), names[0]),
+           isnan(pl_pos) ? "default" : (snprintf(names[1], sizeof names[1], "%.3g", pl_pos), names[1]));
   printf("| seed | steps | converged | iterations | solve CPU s | uncertainty CPU s | ratio |\n|---|---|---|---|---|---|---|\n");
   for (int si = 0; si < n_seeds; ++si) {
     mocap_sim_options so = mocap_sim_options_default();
@@ -84,6 +95,8 @@ int main(int argc, char **argv) {
     mocap_error err;
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.rate_hz = OPT_RATE_HZ;
+    if (!isnan(pl_ori)) eo.noise.placement_ori = pl_ori;
+    if (!isnan(pl_pos)) eo.noise.placement_pos = pl_pos;
     mocap_gn_options go = mocap_gn_options_default();
     go.threads = 1;
     mocap_gn_summary sum;
