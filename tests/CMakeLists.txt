@@ -87,7 +87,7 @@ set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 
 # Every allocation failed in turn (docs/hardening.md). It runs the solve job
 # of the apps too (one batch row), so it compiles their shared sources.
-add_executable(test_oom test_oom.c ${PROJECT_SOURCE_DIR}/apps/app.c ${PROJECT_SOURCE_DIR}/apps/solve_job.c
+add_executable(test_oom test_oom.c ${PROJECT_SOURCE_DIR}/apps/app.c ${PROJECT_SOURCE_DIR}/apps/solve_job.c ${PROJECT_SOURCE_DIR}/apps/solve_uncertainty.c
                ${PROJECT_SOURCE_DIR}/apps/solve_report.c ${PROJECT_SOURCE_DIR}/apps/batch_input.c)
 target_include_directories(test_oom PRIVATE ${PROJECT_SOURCE_DIR}/apps)
 target_link_libraries(test_oom PRIVATE mocap_testutil)
