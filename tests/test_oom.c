@@ -390,6 +390,33 @@ static int sc_gn(uint64_t *d, char *msg, size_t cap) {
   return st ? fail_msg(&e, msg, cap, st) : 0;
 }
 
+/* The posterior uncertainty at the prepared point (mocap_gn_marginals and
+ * the joint angles' standard deviations). */
+static int sc_marginals(uint64_t *d, char *msg, size_t cap) {
+  mocap_error e = {0, ""};
+  mocap_body *b = NULL;
+  int st = mocap_estimator_body(g_prep.est, &b);
+  if (st) return fail_msg(&e, msg, cap, mocap_error_set(&e, st, NULL, 0, "mocap_estimator_body: %s", mocap_status_string(st)));
+  const size_t N = mocap_estimator_num_steps(g_prep.est), ns = b->n_segments, dd = 9 * ns * ns;
+  mocap_body_destroy(&b);
+  int *blocks = malloc(N * ns * sizeof *blocks);
+  size_t *start = malloc((N + 1) * sizeof *start);
+  double *cov = malloc(N * dd * sizeof *cov);
+  ck_assert(blocks && start && cov);
+  for (size_t t = 0; t <= N; ++t) start[t] = t * ns;
+  mocap_table *sd = NULL;
+  mocap_gn_options go = mocap_gn_options_default();
+  if ((st = mocap_estimator_segment_quat_blocks(g_prep.est, blocks)))
+    mocap_error_set(&e, st, NULL, 0, "segment_quat_blocks: %s", mocap_status_string(st));
+  if (!st) st = mocap_gn_marginals(mocap_estimator_problem(g_prep.est), &go, N, start, blocks, cov, &e);
+  if (!st && (st = mocap_estimator_joint_angle_std(g_prep.est, cov, &sd)))
+    mocap_error_set(&e, st, NULL, 0, "joint_angle_std: %s", mocap_status_string(st));
+  if (!st) *d = digest_table(FNV0, sd);
+  mocap_table_destroy(&sd);
+  free(blocks), free(start), free(cov);
+  return st ? fail_msg(&e, msg, cap, st) : 0;
+}
+
 static int sc_ceres(uint64_t *d, char *msg, size_t cap) {
   mocap_error e = {0, ""};
   mocap_ceres_options co = mocap_ceres_options_default();
@@ -773,6 +800,9 @@ START_TEST(oom_gn) { sweep_from("gn", sc_gn, 1); }
 END_TEST
 START_TEST(oom_ceres) { sweep_from("ceres", sc_ceres, 1); }
 END_TEST
+
+START_TEST(oom_marginals) { sweep_from("marginals", sc_marginals, 1); }
+END_TEST
 START_TEST(oom_batch) { sweep("batch", sc_batch); }
 END_TEST
 START_TEST(oom_detect) {
@@ -832,7 +862,7 @@ int main(int argc, char **argv) {
   } cases[] = {{"allocator", allocator_contract}, {"body", oom_body}, {"recording", oom_recording},
                {"d2", oom_d2},                    {"import", oom_import}, {"d1", oom_d1},
                {"gn", oom_gn},                    {"ceres", oom_ceres}, {"batch", oom_batch},
-               {"detect", oom_detect}};
+               {"detect", oom_detect},            {"marginals", oom_marginals}};
   for (size_t i = 0; i < sizeof cases / sizeof cases[0]; ++i) {
     TCase *tc = tcase_create(cases[i].name);
     tcase_add_checked_fixture(tc, setup, teardown);
