@@ -164,7 +164,8 @@ static double *compare_dense(const mocap_problem *p, const mocap_gn_options *o, 
 /* A small staged problem of test terms, well conditioned: per stage a
  * coupled x_t (3; a prior, a term with x_{t+1}), local blocks l_t (3) and
  * q_t (a quaternion) with a term each with x_t, a rotation term between
- * them and two constraint rows on them, and a global border b (2) in terms
+ * them and two constraint rows on them (stages 4 and 5 without a term
+ * between them), and a global border b (2) in terms
  * with every x_t and with l_t at every other stage (H_lb). The selected
  * inversion equals the dense inverse of its KKT matrix to 1e-12. */
 START_TEST(test_marginals_exact_small) {
@@ -182,7 +183,7 @@ START_TEST(test_marginals_exact_small) {
   for (int t = 0; t < S; ++t) {
     int xb[2] = {x[t], b}, lx[2] = {l[t], x[t]}, lb[2] = {l[t], b}, lq[2] = {l[t], q[t]};
     tp_lin(tp, &seed, 0, 3, 1, &x[t]);
-    if (t + 1 < S) {
+    if (t + 1 < S && t != 4) { /* stages 4 and 5 not coupled: C_4 = 0 */
       int xx[2] = {x[t], x[t + 1]};
       tp_lin(tp, &seed, 0, 3, 2, xx);
     }

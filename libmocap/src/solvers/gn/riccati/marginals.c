@@ -280,6 +280,11 @@ int mocap__ric_marginals(mocap__kkt_riccati *k, size_t n_groups, const size_t *s
   for (int t = S - 1; t >= 0 && !st; --t) {
     const ric_stage *s = &k->stage[t];
     const ric_store o = mocap__ric_store_of(k, t);
+    if (t < S - 1 && s->nxn == 0 && nsucc > 0) {
+      /* No coupling to x_{t+1}: the successors are the border alone. */
+      nsucc = 0;
+      memcpy(m.Pn, m.Pw, (size_t)nb * (size_t)nb * sizeof *m.Pn);
+    }
     const int nx = s->nx, n2 = nsucc + nb;
     if (t < S - 1 && s->nxn != nsucc) {
       st = MOCAP_E_INTERNAL;
