@@ -30,6 +30,8 @@ static void help(void) {
       "                       `mocap calibrate` writes it) | fixed | rotation | rotation+offset\n"
       "  --fix-calibration    the same as --self-calibration fixed\n"
       "  --out DIR            output folder (created)\n"
+      "  --uncertainty        also DIR/joint_angles_std.tsv, each angle's posterior standard deviation\n"
+      "                       (deg; gn only; docs/solver.md)\n"
       "  --frame F            frame of the poses: root (default), first-pose, reference-aligned\n"
       "  --reference FILE     pose table (z up) that --frame reference-aligned fits to (docs/outputs.md)\n"
       "  -q, -v               quiet, verbose\n"
@@ -61,9 +63,11 @@ int cmd_solve(int argc, char **argv) {
                                            {"out", required_argument, 0, 'o'},
                                            APP_SOLVER_LONGOPTS,
                                            APP_SOLVE_OUTPUTS_LONGOPTS,
+                                           {"uncertainty", no_argument, 0, 'U'},
                                            APP_COMMON_LONGOPTS,
                                            {0, 0, 0, 0}};
   const char *body_arg = NULL, *rec_arg = NULL, *out = NULL, *noise_arg = NULL;
+  int uncertainty = 0;
   app_solve_settings set = app_solve_settings_default();
   app_solver_flags flags = {0};
   int c;
@@ -86,6 +90,7 @@ int cmd_solve(int argc, char **argv) {
       case 'b': body_arg = optarg; break;
       case 'r': rec_arg = optarg; break;
       case 'o': out = optarg; break;
+      case 'U': uncertainty = 1; break;
       case 'n': noise_arg = optarg; break;
       case 's':
         if (app_solve_settings_set_solver(&set, optarg))
@@ -131,6 +136,7 @@ int cmd_solve(int argc, char **argv) {
   int orc = app_estimator_options(&set.eo, noise_arg, "solve");
   if (orc) return orc;
   const int use_ceres = strcmp(set.solver, "gn") != 0;
+  if (uncertainty && use_ceres) return app_usage("solve", "--uncertainty: needs --solver gn (got %s)", set.solver);
   app_solve_settings_derive(&set);
   /* Ceres warnings with -v. */
   set.co.verbosity = app_verbosity > 1 ? 1 : 0;
@@ -150,6 +156,7 @@ int cmd_solve(int argc, char **argv) {
   job.outputs = &outs;
   job.print_progress = (app_verbosity > 0 && isatty(STDERR_FILENO)) || app_verbosity > 1;
   job.print_info = 1;
+  job.uncertainty = uncertainty;
   app_solve_result res;
   int rc = app_solve_job_run(&job, &res);
   if (rc == APP_EXIT_INPUT) {
@@ -157,9 +164,9 @@ int cmd_solve(int argc, char **argv) {
     fprintf(stderr, "mocap: %s\n", res.message);
     return rc;
   }
-  static const char *const owned[6] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json", "body.json",
-                                       "biases.tsv"};
-  if (app_output_commit(&o, owned, 6, &err)) return app_fail(&err);
+  static const char *const owned[7] = {"joint_angles.tsv", "segments.tsv", "sensors.tsv", "summary.json", "body.json",
+                                       "biases.tsv", "joint_angles_std.tsv"};
+  if (app_output_commit(&o, owned, 7, &err)) return app_fail(&err);
   app_info("%s: %s after %d iterations (%s), cost %.6g, max joint gap %.2e m, %.3f s (+%.3f s setup)\n", set.solver,
            res.converged ? "converged" : "NOT converged", res.iterations, res.solver_message, res.final_cost,
            res.max_violation, res.wall_time_s, res.setup_s);

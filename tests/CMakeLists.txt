@@ -19,7 +19,7 @@ target_include_directories(mocap_testprob PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mocap_testprob PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
 target_compile_options(mocap_testprob PRIVATE ${MOCAP_WARNINGS})
 
-set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator estimator_blocks detect custom_term ceres import evaluate calib batch allan plot deltas filter outputs hardening cli_flags opensim solve_outputs)
+set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator estimator_blocks detect custom_term ceres import evaluate calib batch allan plot deltas filter outputs hardening cli_flags opensim solve_outputs marginals)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -43,7 +43,7 @@ foreach(m calib evaluate import recording)
   set_tests_properties(${m}_shared PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77
                        ENVIRONMENT "CK_DEFAULT_TIMEOUT=240;CK_INCLUDE_TAGS=shared")
 endforeach()
-foreach(t test_problem test_kkt test_riccati test_gn)
+foreach(t test_problem test_kkt test_riccati test_gn test_marginals)
   if(TARGET ${t})
     target_link_libraries(${t} PRIVATE mocap_testprob)
   endif()
@@ -68,7 +68,7 @@ endif()
 # cli_flags runs ~170 short mocap processes: 1 min, 3.5 min under ASan.
 set_tests_properties(cli_flags PROPERTIES TIMEOUT 600)
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_cli_flags test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening test_opensim test_solve_outputs)
+foreach(t test_cli_flags test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_batch test_allan test_plot test_deltas test_outputs test_hardening test_opensim test_solve_outputs test_marginals)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()
@@ -121,7 +121,7 @@ set_tests_properties(batch_shards PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
 # Every allocation failed in turn (docs/hardening.md). It runs the solve job
 # of the apps too (one batch row), so it compiles their shared sources.
 add_executable(test_oom test_oom.c ${PROJECT_SOURCE_DIR}/apps/app.c ${PROJECT_SOURCE_DIR}/apps/solve_job.c ${PROJECT_SOURCE_DIR}/apps/solver_options.c
-               ${PROJECT_SOURCE_DIR}/apps/solve_report.c ${PROJECT_SOURCE_DIR}/apps/solve_outputs.c ${PROJECT_SOURCE_DIR}/apps/batch_input.c)
+               ${PROJECT_SOURCE_DIR}/apps/solve_report.c ${PROJECT_SOURCE_DIR}/apps/solve_outputs.c ${PROJECT_SOURCE_DIR}/apps/solve_uncertainty.c ${PROJECT_SOURCE_DIR}/apps/batch_input.c)
 target_include_directories(test_oom PRIVATE ${PROJECT_SOURCE_DIR}/apps)
 target_link_libraries(test_oom PRIVATE mocap_testutil)
 target_compile_options(test_oom PRIVATE ${MOCAP_WARNINGS})
