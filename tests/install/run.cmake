@@ -6,7 +6,8 @@
 # find_package(mocap) and through `pkg-config --static`. Each build runs a
 # small solve with Gauss-Newton and with Ceres and checks they agree; the
 # moved install's own `mocap` finds its bundled models relative to itself
-# and checks the examples' plugin.
+# and checks the examples' plugin; then all of it again with the source and
+# build trees hidden (step 5).
 # -DBIN=<build dir> -DSRC=<source dir> -DCC=<C compiler> [-DTMP=<scratch parent>]
 if(NOT TMP)
   set(TMP "$ENV{TMPDIR}")
@@ -111,4 +112,35 @@ if(at LESS 0)
   message(FATAL_ERROR "check-jacobians did not report the plugin's terms:\n${run_out}")
 endif()
 message(STATUS "${run_out}")
+
+# 5. The same with the source and build trees out of reach: in a private
+# mount namespace (`unshare -rm`, no root needed where user namespaces are
+# allowed) they are covered by empty tmpfs mounts, the consumer is
+# configured, built and run again from the moved prefix alone, through
+# find_package and through pkg-config --static, and the moved mocap finds
+# lower_body by name. Where no such namespace can be made, the step says so
+# and is left out (the checks above still stand).
+execute_process(COMMAND unshare -rm true RESULT_VARIABLE no_ns OUTPUT_QUIET ERROR_QUIET)
+if(no_ns)
+  message(STATUS "hidden trees: no private mount namespace here (unshare -rm failed); step 5 left out")
+else()
+  set(hide "mount -t tmpfs none '${SRC}'")
+  string(FIND "${BIN}/" "${SRC}/" bin_in_src)
+  if(NOT bin_in_src EQUAL 0)
+    string(APPEND hide " && mount -t tmpfs none '${BIN}'")
+  endif()
+  file(WRITE ${WORK}/hidden.sh "set -e
+${hide}
+test ! -e '${SRC}/CMakeLists.txt'
+cmake -S '${WORK}/consumer-src' -B '${WORK}/hidden-build' -DCMAKE_PREFIX_PATH='${PREFIX}' -DCMAKE_C_COMPILER='${CC}' -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build '${WORK}/hidden-build' >/dev/null
+'${WORK}/hidden-build/solve_both' '${MODEL}'
+'${CC}' -std=c11 -O2 '${WORK}/consumer-src/solve_both.c' '${WORK}/consumer-src/pelvis_height.c' '${WORK}/consumer-src/foot_stance.c' $(PKG_CONFIG_PATH='${pcdir}' pkg-config --static --cflags --libs mocap) -o '${WORK}/hidden-pc'
+'${WORK}/hidden-pc' '${MODEL}'
+env -u MOCAP_MODELS '${MOCAP}' check-jacobians --body lower_body --points 0 -q
+echo 'hidden trees: built and solved from the moved prefix alone; lower_body found'
+")
+  run("the consumer with the source and build trees hidden" unshare -rm sh ${WORK}/hidden.sh)
+  message(STATUS "${run_out}")
+endif()
 file(REMOVE_RECURSE ${WORK})
