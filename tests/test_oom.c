@@ -58,13 +58,20 @@ static long g_fail_at;  /* the one that fails (0: none) */
 static long g_live;     /* blocks not freed */
 static int g_failed;    /* the failure happened */
 static int g_stack_fd = -1; /* where the child writes the failed allocation's stack */
-/* LeakSanitizer costs ~25 ms a check: it runs after every k of the solver
- * scenarios (CHOLMOD, Ceres and BLAS allocate behind the allocator) and
- * after every OOM_LSAN_STRIDE-th k of the others, whose every allocation the
- * test's allocator counts and whose files the descriptor count checks.
- * OOM_LSAN_EVERY=1 runs it after every k of every scenario. */
-#define OOM_LSAN_STRIDE 16
-static long g_lsan_stride = OOM_LSAN_STRIDE;
+/* LeakSanitizer runs in the child after every k of every scenario (in the
+ * sanitizer build). The test's allocator counts only the library's own
+ * blocks: CHOLMOD, Ceres and BLAS (the solver scenarios), the apps' code (the
+ * batch row) and the C library allocate behind it, so only LeakSanitizer
+ * sees their leaks. A check scans every global and every heap block of the
+ * process: about 50 ms of CPU in a freshly forked child, which takes a page
+ * fault on each page of the sanitizer runtimes' large zeroed globals, and
+ * about 25 ms when the parent has run one check before forking (sweep_from),
+ * so that the children inherit those pages mapped. OOM_LSAN_STRIDE=N checks
+ * after every N-th k only (by hand, to go faster). */
+static long g_lsan_stride = 1;
+/* Where each scenario's sweep (a process of Check's) adds its totals, read
+ * by main for the line of totals: "<k tried> <broke the contract>\n". */
+static int g_totals_fd = -1;
 
 static int fail_now(void) {
   if (++g_count != g_fail_at) return 0;
@@ -604,16 +611,28 @@ static void sweep_from(const char *name, scenario_fn fn, int prepared) {
   ck_assert_int_eq(pipe2(mfd, O_NONBLOCK), 0);
   sweep_stats stats;
   memset(&stats, 0, sizeof stats);
-  const long lsan_stride = prepared ? 1 : g_lsan_stride;
-  for (long k = 1; k <= n; ++k) run_k(fn, k, want, sfd, mfd, lsan_stride, &stats);
+  /* One check in the parent: the state every child starts from has no
+   * leak, and the children inherit the pages it touched (see
+   * g_lsan_stride). */
+  if (__lsan_do_recoverable_leak_check)
+    ck_assert_msg(__lsan_do_recoverable_leak_check() == 0, "%s: LeakSanitizer finds a leak before the sweep", name);
+  for (long k = 1; k <= n; ++k) run_k(fn, k, want, sfd, mfd, g_lsan_stride, &stats);
   close(sfd[0]);
   close(sfd[1]);
   close(mfd[0]);
   close(mfd[1]);
   if (prepared) release();
-  printf("oom: %-10s %5ld allocations, k = 1..%ld tried, %ld broke the contract", name, n, n, stats.bad);
-  printf("\n");
+  printf("oom: %-10s %5ld allocations, k = 1..%ld tried, %ld broke the contract (LeakSanitizer after %s)\n", name,
+         n, n, stats.bad,
+         !__lsan_do_recoverable_leak_check ? "no k: not linked in"
+         : g_lsan_stride == 1              ? "every k"
+                                           : "every OOM_LSAN_STRIDE-th k");
   fflush(stdout);
+  if (g_totals_fd >= 0) {
+    char line[64];
+    int len = snprintf(line, sizeof line, "%ld %ld\n", n, stats.bad);
+    ck_assert_int_eq(write(g_totals_fd, line, (size_t)len), len);
+  }
   ck_assert_msg(stats.bad == 0, "%s: %ld of %ld injected allocation failures broke the contract (above)", name,
                 stats.bad, n);
 }
@@ -823,7 +842,9 @@ int main(int argc, char **argv) {
     setenv("OPENBLAS_NUM_THREADS", "1", 1);
     execv("/proc/self/exe", argv);
   }
-  if (getenv("OOM_LSAN_EVERY") && atoi(getenv("OOM_LSAN_EVERY")) > 0) g_lsan_stride = 1;
+  if (getenv("OOM_LSAN_STRIDE") && atol(getenv("OOM_LSAN_STRIDE")) > 0) g_lsan_stride = atol(getenv("OOM_LSAN_STRIDE"));
+  int totals[2];
+  if (pipe(totals) == 0) g_totals_fd = totals[1];
   Suite *s = suite_create("oom");
   /* One case per scenario, so that one can be run alone (CK_RUN_CASE=gn). */
   const struct {
@@ -840,5 +861,20 @@ int main(int argc, char **argv) {
     tcase_add_test(tc, cases[i].test);
     suite_add_tcase(s, tc);
   }
-  return tu_run_suite(s);
+  int rc = tu_run_suite(s);
+  /* The totals of the scenarios that ran (each wrote one line, well within
+   * a pipe's buffer). */
+  if (g_totals_fd >= 0) {
+    close(g_totals_fd);
+    char buf[4096];
+    ssize_t got = read(totals[0], buf, sizeof buf - 1);
+    buf[got > 0 ? got : 0] = '\0';
+    long tried = 0, bad = 0, scenarios = 0, a, b;
+    for (char *p = buf; sscanf(p, "%ld %ld", &a, &b) == 2; p = strchr(p, '\n') + 1, ++scenarios) {
+      tried += a;
+      bad += b;
+    }
+    printf("oom: total      %5ld k tried in %ld scenarios, %ld broke the contract\n", tried, scenarios, bad);
+  }
+  return rc;
 }
