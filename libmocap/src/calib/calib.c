@@ -20,7 +20,6 @@
 #define CALIB_G_MAX 12.5
 /* The dominant flexion axis of a ball joint, in both segment frames. */
 static const double BALL_FLEXION_AXIS[3] = {0.0, 1.0, 0.0};
-static const double E_Z[3] = {0.0, 0.0, 1.0};
 
 mocap_calib_options mocap_calib_options_default(void) {
   mocap_calib_options o;
@@ -153,98 +152,6 @@ static size_t detect_still(const mocap_recording *rec, const mocap_calib_options
   return best;
 }
 
-/* ---- rotations ------------------------------------------------------------ */
-
-/* The smallest rotation q with R(q) a = b (a, b unit). */
-static void quat_between(const double a[3], const double b[3], double q[4]) {
-  double c[3];
-  mocap_vec3_cross(a, b, c);
-  double d = mocap_vec3_dot(a, b);
-  if (d < -1 + 1e-12) {
-    /* Opposite: half a turn about any axis orthogonal to a. */
-    double e[3] = {1, 0, 0};
-    if (fabs(a[0]) > 0.9) e[0] = 0, e[1] = 1;
-    mocap_vec3_cross(a, e, c);
-    mocap_vec3_scale(c, 1.0 / mocap_vec3_norm(c), c);
-    q[0] = 0, q[1] = c[0], q[2] = c[1], q[3] = c[2];
-    return;
-  }
-  q[0] = 1 + d, q[1] = c[0], q[2] = c[1], q[3] = c[2];
-  mocap_quat_normalize(q);
-}
-
-/* Rotation by psi about e_z. */
-static void quat_yaw(double psi, double q[4]) {
-  q[0] = cos(0.5 * psi), q[1] = 0, q[2] = 0, q[3] = sin(0.5 * psi);
-}
-
-/* The template's q^{BS} tilted by the least rotation that maps the measured
- * up direction u^S to the segment's e_z. */
-static void tilt_corrected(const double q_tmpl[4], const double u[3], double q[4]) {
-  double ub[3], qc[4];
-  mocap_quat_rotate(q_tmpl, u, ub);
-  quat_between(ub, E_Z, qc);
-  mocap_quat_mul(qc, q_tmpl, q);
-  mocap_quat_normalize(q);
-}
-
-/* TRIAD at rest: q^{L'S} with L' z up (along u) and x along the horizontal
- * part of the field m. Returns -1 if m is (nearly) vertical. */
-static int triad(const double u[3], const double m[3], double q[4]) {
-  double x[3], y[3];
-  mocap_vec3_axpy(m, -mocap_vec3_dot(m, u), u, x);
-  double nx = mocap_vec3_norm(x);
-  if (!(nx > 1e-3)) return -1;
-  mocap_vec3_scale(x, 1.0 / nx, x);
-  mocap_vec3_cross(u, x, y);
-  /* Rows of R^{L'S} are the L' axes in S. */
-  double R[9] = {x[0], x[1], x[2], y[0], y[1], y[2], u[0], u[1], u[2]};
-  mocap_quat_from_rotmat(R, q);
-  mocap_quat_normalize(q);
-  return 0;
-}
-
-/* The walking direction seen by sensor s: integrated from rest at the end
- * of the still phase [k0, k1) (gyroscope bias = its still-phase mean,
- * gravity = the still-phase |f|), starting from the segment frame that q_bs
- * (tilt corrected) implies, its mean horizontal velocity over the next
- * window_s is the body's forward direction, the segment's x in the N-pose.
- * Returns the rotation about z that takes that velocity onto x, and its
- * speed (m/s) in *speed (0 if the recording ends first). */
-static double walk_yaw(const mocap_recording *rec, int s, size_t k0, size_t k1, const double q_bs[4], double gnorm,
-                       double window_s, double *speed) {
-  double bias[3] = {0, 0, 0}, q[4], v[3] = {0, 0, 0}, vm[3] = {0, 0, 0}, dt = 1.0 / rec->rate_hz;
-  *speed = 0;
-  if (k1 + 2 >= rec->n_samples) return 0;
-  for (size_t k = k0; k < k1; k++) mocap_vec3_add(bias, MOCAP_REC_GYR(rec, s, k), bias);
-  mocap_vec3_scale(bias, 1.0 / (double)(k1 - k0), bias);
-  memcpy(q, q_bs, sizeof q);
-  size_t kend = k1 + (size_t)(window_s * rec->rate_hz);
-  if (kend > rec->n_samples) kend = rec->n_samples;
-  size_t m = 0;
-  for (size_t k = k1 - 1; k + 1 < kend; k++) {
-    double w[3], dq[4], qn[4], f[3], fa[3];
-    /* Midpoint rule for the rotation and the specific force. */
-    for (int i = 0; i < 3; i++) w[i] = 0.5 * (MOCAP_REC_GYR(rec, s, k)[i] + MOCAP_REC_GYR(rec, s, k + 1)[i]) - bias[i];
-    mocap_vec3_scale(w, dt, w);
-    mocap_quat_rotate(q, MOCAP_REC_ACC(rec, s, k), f);
-    mocap_quat_exp(w, dq);
-    mocap_quat_mul(q, dq, qn);
-    mocap_quat_normalize(qn);
-    memcpy(q, qn, sizeof q);
-    mocap_quat_rotate(q, MOCAP_REC_ACC(rec, s, k + 1), fa);
-    for (int i = 0; i < 3; i++) f[i] = 0.5 * (f[i] + fa[i]);
-    f[2] -= gnorm;
-    mocap_vec3_axpy(v, dt, f, v);
-    mocap_vec3_add(vm, v, vm);
-    m++;
-  }
-  if (m == 0) return 0;
-  mocap_vec3_scale(vm, 1.0 / (double)m, vm);
-  *speed = hypot(vm[0], vm[1]);
-  return -atan2(vm[1], vm[0]);
-}
-
 /* ---- the driver ------------------------------------------------------------ */
 
 /* What one joint's functional fits found (joints with a sensor on both sides). */
@@ -262,22 +169,6 @@ typedef struct joint_fit {
   double op[3], oc[3];   /* joint centre from each sensor, sensor frames */
   double pos_rms;
 } joint_fit;
-
-static int first_sensor_on(const mocap_body *b, int seg) {
-  for (size_t s = 0; s < b->n_sensors; s++)
-    if (b->sensors[s].segment == seg) return (int)s;
-  return -1;
-}
-
-/* The first sensor on the nearest segment above seg that has one, or -1. */
-static int sensor_above(const mocap_body *b, int seg) {
-  for (int s = first_sensor_on(b, seg); seg >= 0; s = first_sensor_on(b, seg)) {
-    if (s >= 0) return s;
-    const int pj = b->segments[seg].parent_joint;
-    seg = pj >= 0 ? b->joints[pj].parent : -1;
-  }
-  return -1;
-}
 
 static void append_name(char *buf, size_t cap, const char *name) {
   size_t len = strlen(buf);
@@ -489,7 +380,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
     }
     mocap_vec3_scale(m, 1.0 / sr->still_acc_norm, up + 3 * s);
     /* Default: the template, tilted onto the measured vertical. */
-    tilt_corrected(tmpl->sensors[s].q_bs, up + 3 * s, b->sensors[s].q_bs);
+    mocap__calib_tilt_corrected(tmpl->sensors[s].q_bs, up + 3 * s, b->sensors[s].q_bs);
     sr->heading = MOCAP_CALIB_HEADING_TEMPLATE;
   }
 
@@ -500,15 +391,15 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   /* 3b. The root's heading from the walking direction (walk_yaw). The root
    * hardly rotates, so its axis fit is poorly conditioned; but it carries
    * the body forward. */
-  int root_s = first_sensor_on(tmpl, tmpl->root), walk_ok = 0;
+  int root_s = mocap__calib_first_sensor_on(tmpl, tmpl->root), walk_ok = 0;
   if (opt->functional && root_s >= 0) {
-    double speed, yaw = walk_yaw(rec, root_s, k0, k1, b->sensors[root_s].q_bs, rep->sensors[root_s].still_acc_norm,
+    double speed, yaw = mocap__calib_walk_yaw(rec, root_s, k0, k1, b->sensors[root_s].q_bs, rep->sensors[root_s].still_acc_norm,
                                  opt->walk_window_s, &speed);
     rep->walk_speed = speed;
     if (speed >= opt->walk_min_speed) {
       walk_ok = 1;
       double qz[4], qn[4];
-      quat_yaw(yaw, qz);
+      mocap__calib_quat_yaw(yaw, qz);
       mocap_quat_mul(qz, b->sensors[root_s].q_bs, qn);
       mocap_quat_normalize(qn);
       memcpy(b->sensors[root_s].q_bs, qn, sizeof qn);
@@ -542,19 +433,19 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   if (rec->mag && root_s >= 0) {
     double mr[3] = {0, 0, 0}, qls[4];
     for (size_t k = k0; k < k1; k++) mocap_vec3_add(mr, MOCAP_REC_MAG(rec, root_s, k), mr);
-    if (triad(up + 3 * root_s, mr, qls) == 0) {
+    if (mocap__calib_triad(up + 3 * root_s, mr, qls) == 0) {
       /* q^{L'B} of the root segment: a rotation about z (both map up to e_z). */
       double qsb[4], qlb[4], xb[3] = {1, 0, 0}, xl[3];
       mocap_quat_conj(b->sensors[root_s].q_bs, qsb);
       mocap_quat_mul(qls, qsb, qlb);
       mocap_quat_rotate(qlb, xb, xl);
       double qbl[4];
-      quat_yaw(-atan2(xl[1], xl[0]), qbl);
+      mocap__calib_quat_yaw(-atan2(xl[1], xl[0]), qbl);
       for (size_t s = 0; s < ns; s++) {
         if ((int)s == root_s) continue; /* the reference itself */
         double m[3] = {0, 0, 0}, q[4];
         for (size_t k = k0; k < k1; k++) mocap_vec3_add(m, MOCAP_REC_MAG(rec, s, k), m);
-        if (triad(up + 3 * s, m, q) != 0) continue;
+        if (mocap__calib_triad(up + 3 * s, m, q) != 0) continue;
         mocap_quat_mul(qbl, q, qmag + 4 * s);
         mocap_quat_normalize(qmag + 4 * s);
         mag_ok[s] = 1;
@@ -564,11 +455,11 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   for (size_t s = 0; s < ns; s++) {
     memcpy(qref + 4 * s, mag_ok[s] ? qmag + 4 * s : b->sensors[s].q_bs, 4 * sizeof(double));
     if (!opt->functional || (int)s == root_s) continue;
-    double speed, yaw = walk_yaw(rec, (int)s, k0, k1, b->sensors[s].q_bs, rep->sensors[s].still_acc_norm,
+    double speed, yaw = mocap__calib_walk_yaw(rec, (int)s, k0, k1, b->sensors[s].q_bs, rep->sensors[s].still_acc_norm,
                                  opt->walk_window_s, &speed);
     if (speed < opt->walk_min_speed) continue;
     double qz[4];
-    quat_yaw(yaw, qz);
+    mocap__calib_quat_yaw(yaw, qz);
     mocap_quat_mul(qz, b->sensors[s].q_bs, qref + 4 * s);
     mocap_quat_normalize(qref + 4 * s);
     if (opt->log && mag_ok[s])
@@ -587,9 +478,9 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   for (size_t j = 0; j < nj; j++) {
     joint_fit *f = &fits[j];
     const mocap_joint *J = &tmpl->joints[j];
-    f->sp = first_sensor_on(tmpl, J->parent);
-    f->sc = first_sensor_on(tmpl, J->child);
-    if (f->sp < 0 && f->sc >= 0) f->across = (f->sp = sensor_above(tmpl, J->parent)) >= 0;
+    f->sp = mocap__calib_first_sensor_on(tmpl, J->parent);
+    f->sc = mocap__calib_first_sensor_on(tmpl, J->child);
+    if (f->sp < 0 && f->sc >= 0) f->across = (f->sp = mocap__calib_sensor_above(tmpl, J->parent)) >= 0;
     if (!opt->functional || f->sp < 0 || f->sc < 0) continue;
     mocap__calib_pair pr;
     size_t count = gather_pair(rec, opt, k0, k1, f->sp, f->sc, ws, cap, &pr);
@@ -656,7 +547,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
    * tilt-corrected axes onto the segment's axes. */
   for (size_t s = 0; s < ns && opt->functional; s++) {
     int seg = tmpl->sensors[s].segment;
-    if (first_sensor_on(tmpl, seg) != (int)s) continue;
+    if (mocap__calib_first_sensor_on(tmpl, seg) != (int)s) continue;
     mocap_calib_sensor_report *sr = &rep->sensors[s];
     if ((int)s == root_s && walk_ok) continue;
     int best_across = -1;
@@ -695,7 +586,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
         break;
       }
       double qz[4], q[4];
-      quat_yaw(atan2(sy, sx), qz);
+      mocap__calib_quat_yaw(atan2(sy, sx), qz);
       mocap_quat_mul(qz, b->sensors[s].q_bs, q);
       mocap_quat_normalize(q);
       memcpy(b->sensors[s].q_bs, q, sizeof q);
@@ -721,11 +612,11 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   for (size_t i = 0; i < nj && opt->functional; i++) {
     const size_t j = (size_t)tmpl->joint_order[i];
     const joint_fit *f = &fits[j];
-    if (!f->rigid || first_sensor_on(tmpl, tmpl->joints[j].child) != f->sc) continue;
+    if (!f->rigid || mocap__calib_first_sensor_on(tmpl, tmpl->joints[j].child) != f->sc) continue;
     double d[4], qc[4], qz[4], q[4];
     mocap_quat_conj(qtilt + 4 * f->sp, qc);
     mocap_quat_mul(b->sensors[f->sp].q_bs, qc, d); /* the parent's heading since the tilt: a rotation about z */
-    quat_yaw(2.0 * atan2(d[3], d[0]) + f->rigid_yaw, qz);
+    mocap__calib_quat_yaw(2.0 * atan2(d[3], d[0]) + f->rigid_yaw, qz);
     mocap_quat_mul(qz, qtilt + 4 * f->sc, q);
     mocap_quat_normalize(q);
     memcpy(b->sensors[f->sc].q_bs, q, sizeof q);
@@ -766,7 +657,7 @@ int mocap_calib_run(const mocap_body *tmpl, const mocap_recording *rec, const mo
   for (size_t s = 0; s < ns; s++) {
     int seg = tmpl->sensors[s].segment;
     mocap_calib_sensor_report *sr = &rep->sensors[s];
-    if (opt->functional && first_sensor_on(tmpl, seg) == (int)s) {
+    if (opt->functional && mocap__calib_first_sensor_on(tmpl, seg) == (int)s) {
       /* The proximal joint, or for the root the mean over its child joints. */
       double sum[3] = {0, 0, 0}, rms2 = 0;
       int used = 0;

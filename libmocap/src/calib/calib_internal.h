@@ -52,6 +52,29 @@ int mocap__calib_fit_position(const mocap__calib_pair *p, int max_iterations, do
 int mocap__calib_rigid_yaw(const mocap__calib_pair *p, const double q1[4], const double q2[4], double *yaw,
                            double *ratio);
 
+/* headings.c: the rotations of the vertical and heading steps.
+ * mocap__calib_quat_yaw: the rotation by psi (rad) about e_z.
+ * mocap__calib_tilt_corrected: the template's q^{BS} (q_tmpl) tilted by the
+ * least rotation that maps the measured up direction u^S to the segment's
+ * e_z. mocap__calib_triad: TRIAD at rest, q^{L'S} with L' z up (along u) and
+ * x along the horizontal part of the field m; -1 if m is (nearly) vertical.
+ * mocap__calib_walk_yaw: the walking direction seen by sensor s, integrated
+ * from rest at the end of the still phase [k0, k1) (gyroscope bias its
+ * still-phase mean, gravity gnorm) from the segment frame q_bs implies; its
+ * mean horizontal velocity over the next window_s s is the body's forward
+ * direction (the segment's x in the N-pose). Returns the rotation about z
+ * that takes that velocity onto x, its speed (m/s) in *speed (0 if the
+ * recording ends first). */
+void mocap__calib_quat_yaw(double psi, double q[4]);
+void mocap__calib_tilt_corrected(const double q_tmpl[4], const double u[3], double q[4]);
+int mocap__calib_triad(const double u[3], const double m[3], double q[4]);
+double mocap__calib_walk_yaw(const mocap_recording *rec, int s, size_t k0, size_t k1, const double q_bs[4],
+                             double gnorm, double window_s, double *speed);
+/* The first sensor of b on segment seg, or -1; the first sensor on the
+ * nearest segment at or above seg that has one, or -1 (sensor_above). */
+int mocap__calib_first_sensor_on(const mocap_body *b, int seg);
+int mocap__calib_sensor_above(const mocap_body *b, int seg);
+
 /* signs.c: turns by 180 deg about z the segments (the q^{BS} of their
  * sensors in b) whose replayed joint angles show them turned round, and the
  * whole body when it faces backwards; the still phase is [k0, k1). */
