@@ -11,6 +11,7 @@ set(MOCAP_SOURCES
   src/io/reader.c
   src/io/json.c
   src/io/body.c
+  src/io/body_save.c
   src/io/table.c
   src/io/recording.c
   src/io/import_xsens.c
@@ -81,6 +82,7 @@ set(MOCAP_SOURCES
   src/filter/smoother.c
   src/calib/seel.c
   src/calib/calib.c
+  src/calib/headings.c
   src/calib/plausibility.c
   src/calib/signs.c
   src/calib/rigid.c
