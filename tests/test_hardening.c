@@ -4,7 +4,8 @@
  *  D3  a DOT rate that is not round survives import -> recording load;
  *  D4  packet counters far apart do not hang, above 2^62 are refused;
  *  D5  a hinge axis [0, 1, 1e308] is a direction, and save -> load is exact;
- *  D9  a noise "file" that is a folder is refused as such;
+ *  D9  a noise "file" that is a folder is refused as such; a pipe whose read
+ *      a signal interrupts is read on (found by fuzz_noise's pipe mode);
  *  D10 a BVH that claims more frames than its bytes hold is refused first;
  *  D11 a long numeric cell cannot overflow a counter; a line is at most
  *      64 MiB;
@@ -12,11 +13,14 @@
  *  names the writers could not write back. */
 #define _GNU_SOURCE
 #include <math.h>
+#include <pthread.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <mocap/mocap.h>
 
@@ -124,6 +128,54 @@ START_TEST(d9_noise_folder) {
                    1);
   tu_assert_one_line_error(err, "Is a directory");
   free(err);
+}
+END_TEST
+
+/* A noise file through a pipe whose writer stops half-way, interrupts the
+ * reader, blocked in read(), with a signal whose handler was installed
+ * without SA_RESTART (as libFuzzer's timer is), then writes the rest. */
+static volatile sig_atomic_t g_signalled;
+static void on_signal(int sig) { (void)sig, g_signalled = 1; }
+
+typedef struct slow_writer {
+  int fd;
+  pthread_t reader;
+  const char *text;
+} slow_writer;
+
+static void *write_slowly(void *arg) {
+  slow_writer *w = arg;
+  size_t n = strlen(w->text), half = n / 2;
+  ck_assert_int_eq(write(w->fd, w->text, half), (ssize_t)half);
+  usleep(100000); /* the reader is blocked in read() by now */
+  pthread_kill(w->reader, SIGUSR1);
+  usleep(50000);
+  ck_assert_int_eq(write(w->fd, w->text + half, n - half), (ssize_t)(n - half));
+  close(w->fd);
+  return NULL;
+}
+
+START_TEST(d9_pipe_read_interrupted) {
+  struct sigaction sa;
+  memset(&sa, 0, sizeof sa);
+  sa.sa_handler = on_signal; /* no SA_RESTART: read() fails with EINTR */
+  ck_assert_int_eq(sigaction(SIGUSR1, &sa, NULL), 0);
+  int fd[2];
+  ck_assert_int_eq(pipe(fd), 0);
+  slow_writer w = {fd[1], pthread_self(), "{\"gyro_density\": 1e-4, \"acc_density\": 2e-3}\n"};
+  pthread_t th;
+  ck_assert_int_eq(pthread_create(&th, NULL, write_slowly, &w), 0);
+  char path[64];
+  snprintf(path, sizeof path, "/dev/fd/%d", fd[0]);
+  mocap_noise n;
+  mocap_error e;
+  mocap_error_clear(&e);
+  int st = mocap_noise_load(path, &n, &e);
+  pthread_join(th, NULL);
+  close(fd[0]);
+  ck_assert_msg(g_signalled, "the signal did not arrive");
+  ck_assert_msg(st == MOCAP_OK, "%s", e.msg);
+  ck_assert(n.gyro_density == 1e-4 && n.acc_density == 2e-3);
 }
 END_TEST
 
@@ -280,6 +332,7 @@ int main(void) {
   tcase_add_test(tc, implausible_body_values);
   tcase_add_test(tc, sensor_limit);
   tcase_add_test(tc, d9_noise_folder);
+  tcase_add_test(tc, d9_pipe_read_interrupted);
   tcase_add_test(tc, d10_bvh_claimed_frames);
   tcase_add_test(tc, d11_long_cells_and_lines);
   tcase_add_test(tc, d4_counters);

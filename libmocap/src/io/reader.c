@@ -8,6 +8,20 @@
 
 #include "core/util.h"
 
+/* fread that goes on after a read a signal interrupted: a handler installed
+ * without SA_RESTART (libFuzzer's timer is one) makes a blocking read of a
+ * pipe, a FIFO or a terminal fail with EINTR, which is no read error. Returns
+ * the bytes read; 0 at the end of the file or on an error (ferror tells). */
+static size_t read_some(FILE *fp, char *buf, size_t n) {
+  for (;;) {
+    errno = 0;
+    size_t got = fread(buf, 1, n, fp);
+    if (!ferror(fp) || errno != EINTR) return got;
+    clearerr(fp);
+    if (got) return got;
+  }
+}
+
 /* First buffer of the line reader; it doubles up to the longest line. */
 #define READER_CHUNK ((size_t)64 << 10)
 
@@ -90,7 +104,7 @@ int mocap__reader_line(mocap__reader *r, char **line, size_t *len, int *had_eol,
       r->buf = b;
       r->cap = cap;
     }
-    size_t got = fread(r->buf + r->len, 1, r->cap - r->len, r->fp);
+    size_t got = read_some(r->fp, r->buf + r->len, r->cap - r->len);
     r->len += got;
     if (got == 0) {
       if (ferror(r->fp))
@@ -128,7 +142,7 @@ int mocap__read_file(const char *path, const char *verb, size_t max_bytes, int t
       buf = b;
       cap = nc;
     }
-    size_t got = fread(buf + n, 1, cap - n - 1, fp);
+    size_t got = read_some(fp, buf + n, cap - n - 1);
     n += got;
     if (got == 0) {
       if (ferror(fp)) st = mocap_error_set(err, MOCAP_E_IO, path, 0, "read error: %s", strerror(errno));
