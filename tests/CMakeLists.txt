@@ -92,11 +92,13 @@ add_executable(test_oom test_oom.c ${PROJECT_SOURCE_DIR}/apps/app.c ${PROJECT_SO
 target_include_directories(test_oom PRIVATE ${PROJECT_SOURCE_DIR}/apps)
 target_link_libraries(test_oom PRIVATE mocap_testutil)
 target_compile_options(test_oom PRIVATE ${MOCAP_WARNINGS})
-# Registered in the sanitizer build (LeakSanitizer checks each injected
-# failure there); in a normal build run build/tests/test_oom by hand.
+# Registered in the sanitizer build (LeakSanitizer checks after every
+# injected failure there); in a normal build run build/tests/test_oom by
+# hand. About 3 min of CPU (169 s measured); the timeout leaves room for a loaded machine
+# (824 s wall at a load average of 7 to 14 on 2 cores, docs/hardening.md).
 if(MOCAP_SANITIZE)
   add_test(NAME oom COMMAND test_oom)
-  set_tests_properties(oom PROPERTIES TIMEOUT 1200 ENVIRONMENT "CK_DEFAULT_TIMEOUT=900;OMP_NUM_THREADS=1")
+  set_tests_properties(oom PROPERTIES TIMEOUT 1800 ENVIRONMENT "CK_DEFAULT_TIMEOUT=900;OMP_NUM_THREADS=1")
 endif()
 
 # The single-sensor target on the real BROAD trials (issue 11, item 5; the
