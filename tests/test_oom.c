@@ -65,7 +65,7 @@ static int g_stack_fd = -1; /* where the child writes the failed allocation's st
  * sees their leaks. A check scans every global and every heap block of the
  * process: about 50 ms of CPU in a freshly forked child, which takes a page
  * fault on each page of the sanitizer runtimes' large zeroed globals, and
- * about 25 ms when the parent has run one check before forking (sweep_from),
+ * about 30 ms when the parent has run one check before forking (sweep_from),
  * so that the children inherit those pages mapped. OOM_LSAN_STRIDE=N checks
  * after every N-th k only (by hand, to go faster). */
 static long g_lsan_stride = 1;
