@@ -32,22 +32,6 @@
 #define MAX_SEEDS 16
 #define MAX_COLS 64
 
-/* The truth's joint angles at the optimisation steps. */
-static mocap_table *truth_angles(const mocap_body *body, const mocap_sim_result *sim, size_t N, size_t k) {
-  double *times = malloc(N * sizeof *times), *quat = malloc(N * sim->n_segments * 4 * sizeof *quat);
-  mocap_table *t = NULL;
-  if (times && quat) {
-    for (size_t i = 0; i < N; ++i) {
-      times[i] = sim->time[i * k];
-      memcpy(quat + i * sim->n_segments * 4, sim->seg_quat + i * k * sim->n_segments * 4,
-             sim->n_segments * 4 * sizeof *quat);
-    }
-    if (mocap_angles_table(body, N, times, quat, &t)) t = NULL;
-  }
-  free(times), free(quat);
-  return t;
-}
-
 int main(int argc, char **argv) {
   int n_seeds = 5;
   double duration = 37.0, pl_ori = NAN, pl_pos = NAN;
@@ -113,7 +97,7 @@ int main(int argc, char **argv) {
     t2 = bench_cpu_s();
     if (!st) st = mocap_estimator_joint_angles(e, &est);
     const size_t N = e ? mocap_estimator_num_steps(e) : 0, k = (size_t)lround(IMU_RATE_HZ / OPT_RATE_HZ);
-    if (!st && !(truth = truth_angles(body, sim, N, k))) st = MOCAP_E_NOMEM;
+    if (!st && !(truth = bench_truth_angles(body, sim, N, k))) st = MOCAP_E_NOMEM;
     if (st) {
       printf("| %d | | **failed**: %s | | | | |\n", si + 1, err.msg);
       rc = 1;

@@ -49,22 +49,6 @@ static double calib_error_deg(const mocap_body *a, const mocap_body *b) {
   return worst / MOCAP_DEG2RAD;
 }
 
-/* The truth's joint angles at the estimator's steps (sample t k). */
-static mocap_table *truth_at_steps(const mocap_body *body, const mocap_sim_result *sim, size_t N, size_t k) {
-  double *times = malloc(N * sizeof *times), *quat = malloc(N * sim->n_segments * 4 * sizeof *quat);
-  mocap_table *t = NULL;
-  if (times && quat && (N - 1) * k < sim->n_samples) {
-    for (size_t i = 0; i < N; ++i) {
-      times[i] = sim->time[i * k];
-      memcpy(quat + i * sim->n_segments * 4, sim->seg_quat + i * k * sim->n_segments * 4,
-             sim->n_segments * 4 * sizeof *quat);
-    }
-    if (mocap_angles_table(body, N, times, quat, &t)) t = NULL;
-  }
-  free(times), free(quat);
-  return t;
-}
-
 typedef struct result {
   int ok, iterations, converged;
   double cpu, wall, t_calib, t_sim;
@@ -152,7 +136,7 @@ static void run_one(const scenario *sc, uint64_t seed, result *r) {
   r->converged = sum.converged;
   if (mocap_estimator_body(e, &fin) == MOCAP_OK) r->final_deg = calib_error_deg(sim->truth_body, fin);
   const size_t N = mocap_estimator_num_steps(e), k = (size_t)lround(sc->imu_rate / sc->opt_rate);
-  if (mocap_estimator_joint_angles(e, &est) || !(truth = truth_at_steps(tmpl, sim, N, k)) ||
+  if (mocap_estimator_joint_angles(e, &est) || !(truth = bench_truth_angles(tmpl, sim, N, k)) ||
       mocap_compare_angles(est, truth, -INFINITY, INFINITY, &cmp, &err)) {
     snprintf(r->msg, sizeof r->msg, "compare failed");
     goto out;

@@ -9,6 +9,7 @@
 #include <mocap/mocap.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 
 static inline double bench_cpu_s(void) {
@@ -38,6 +39,24 @@ static inline mocap_body *bench_load_model(const char *bench, const char *name) 
     exit(1);
   }
   return b;
+}
+
+/* The simulation's true joint angles at the estimator's N steps (sample
+ * i k of the simulation at step i), as a joint-angle table; NULL when out of
+ * memory or when the simulation is shorter. */
+static inline mocap_table *bench_truth_angles(const mocap_body *body, const mocap_sim_result *sim, size_t N, size_t k) {
+  double *times = malloc(N * sizeof *times), *quat = malloc(N * sim->n_segments * 4 * sizeof *quat);
+  mocap_table *t = NULL;
+  if (times && quat && N > 0 && (N - 1) * k < sim->n_samples) {
+    for (size_t i = 0; i < N; ++i) {
+      times[i] = sim->time[i * k];
+      memcpy(quat + i * sim->n_segments * 4, sim->seg_quat + i * k * sim->n_segments * 4,
+             sim->n_segments * 4 * sizeof *quat);
+    }
+    if (mocap_angles_table(body, N, times, quat, &t)) t = NULL;
+  }
+  free(times), free(quat);
+  return t;
 }
 
 #endif

@@ -44,22 +44,6 @@ static char *sim_file(const char *name) {
   return strdup(buf);
 }
 
-/* Runs the mocap app with the arguments fmt, which must exit with rc_want;
- * with a needle, stderr must be one error line containing it. */
-static void app_expect(int rc_want, const char *needle, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void app_expect(int rc_want, const char *needle, const char *fmt, ...) {
-  char args[8000];
-  va_list ap;
-  va_start(ap, fmt);
-  vsnprintf(args, sizeof args, fmt, ap);
-  va_end(ap);
-  char *err_s = NULL;
-  int rc = tu_run_app(&err_s, "%s", args);
-  ck_assert_msg(rc == rc_want, "exit %d, expected %d: %s", rc, rc_want, err_s ? err_s : "");
-  if (needle) tu_assert_one_line_error(err_s, needle);
-  free(err_s);
-}
-
 static mocap_body *load_lower_body(void) {
   char *p = tu_src("models/lower_body.json");
   mocap_body *b = NULL;
@@ -295,15 +279,15 @@ START_TEST(test_export_errors) {
   char cmd[9000];
   snprintf(cmd, sizeof cmd, "cut -f1-22 %s > %s", seg, bad);
   ck_assert_int_eq(tu_run(cmd, NULL), 0);
-  app_expect(1, "bad_segments.tsv:1: no column 'r_foot.qw'",
+  tu_app_expect(1, "bad_segments.tsv:1: no column 'r_foot.qw'",
              "export --format bvh --body lower_body --segments %s --out %s", bad, out);
   ck_assert(!tu_exists(out));
   /* Uneven times: row 5 moved. */
   snprintf(cmd, sizeof cmd, "awk 'NR==6{$1=$1+0.003}1' OFS='\\t' %s > %s", seg, bad);
   ck_assert_int_eq(tu_run(cmd, NULL), 0);
-  app_expect(1, "bad_segments.tsv:6: time:", "export --format bvh --body lower_body --segments %s --out %s", bad, out);
+  tu_app_expect(1, "bad_segments.tsv:6: time:", "export --format bvh --body lower_body --segments %s --out %s", bad, out);
   ck_assert(!tu_exists(out));
-  app_expect(2, NULL, "export --format fbx --body lower_body --segments %s --out %s", seg, out);
+  tu_app_expect(2, NULL, "export --format fbx --body lower_body --segments %s --out %s", seg, out);
   free(seg);
 }
 END_TEST
@@ -583,7 +567,7 @@ START_TEST(test_app_evaluate) {
   char out[4200];
   snprintf(out, sizeof out, "%s/sim/ev", g_dir);
   ck_assert_int_eq(tu_run_app(NULL, "export --format bvh --body lower_body --segments %s --out %s -q", seg, bvh), 0);
-  app_expect(0, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s -q", bvh, ang, out);
+  tu_app_expect(0, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s -q", bvh, ang, out);
   static const char *const files[4] = {"evaluation.tsv", "alignment.tsv", "estimate_joint_angles.tsv",
                                        "reference_joint_angles.tsv"};
   for (int i = 0; i < 4; ++i) {
@@ -618,26 +602,26 @@ START_TEST(test_app_evaluate) {
   char map[4300];
   snprintf(map, sizeof map, "%s/sim/map.tsv", g_dir);
   ck_assert_int_eq(tu_write_file(map, "# bvh segment\nr_upper_leg r_upper_leg\nr_lower_leg r_lower_leg\n"), 0);
-  app_expect(0, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_knee --map %s -q",
+  tu_app_expect(0, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_knee --map %s -q",
              bvh, seg, out, map);
   /* Errors: one line, exit 1 (input) or 2 (usage). */
   ck_assert_int_eq(tu_write_file(map, "RightKnee\n"), 0);
-  app_expect(1, "map.tsv:1: expected two names",
+  tu_app_expect(1, "map.tsv:1: expected two names",
              "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
   ck_assert_int_eq(tu_write_file(map, "NoSuchJoint r_foot\n"), 0);
-  app_expect(1, "map: no BVH joint 'NoSuchJoint'",
+  tu_app_expect(1, "map: no BVH joint 'NoSuchJoint'",
              "evaluate --body lower_body --estimate %s --reference %s --out %s --map %s", bvh, ang, out, map);
   char badbvh[4300];
   snprintf(badbvh, sizeof badbvh, "%s/sim/bad.bvh", g_dir);
   ck_assert_int_eq(tu_write_file(badbvh, "HIERARCHY\nROOT pelvis\n{\n OFFSET 0 0 zero\n}\n"), 0);
-  app_expect(1, "bad.bvh:4: JOINT 'pelvis': expected a finite number, got 'zero'",
+  tu_app_expect(1, "bad.bvh:4: JOINT 'pelvis': expected a finite number, got 'zero'",
              "evaluate --body lower_body --estimate %s --reference %s --out %s", badbvh, ang, out);
-  app_expect(2, "no joint 'r_elbow'",
+  tu_app_expect(2, "no joint 'r_elbow'",
              "evaluate --body lower_body --estimate %s --reference %s --out %s --joints r_elbow", bvh, ang, out);
-  app_expect(2, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s --align best", bvh, ang, out);
-  app_expect(1, "do not overlap enough",
+  tu_app_expect(2, NULL, "evaluate --body lower_body --estimate %s --reference %s --out %s --align best", bvh, ang, out);
+  tu_app_expect(1, "do not overlap enough",
              "evaluate --body lower_body --estimate %s --reference %s --out %s --from 100 --to 200", bvh, ang, out);
-  app_expect(1, "neither segment orientations",
+  tu_app_expect(1, "neither segment orientations",
              "evaluate --body lower_body --estimate %s/sim/truth_bias.tsv --reference %s --out %s", g_dir, ang, out);
   free(seg);
   free(ang);
@@ -673,7 +657,7 @@ START_TEST(test_app_motion_bids_reference) {
                    0);
   char out[4300];
   snprintf(out, sizeof out, "%s/ev", dir);
-  app_expect(0, NULL,
+  tu_app_expect(0, NULL,
              "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
              "--out %s --joints r_hip -q",
              seg, dir, out);
@@ -690,7 +674,7 @@ START_TEST(test_app_motion_bids_reference) {
     line = strchr(line + 1, '\n');
   }
   free(text);
-  app_expect(1, "sub-x_tracksys-omc_motion.tsv: no ORNT channels of segment 'r_lower_leg' (joint r_knee)",
+  tu_app_expect(1, "sub-x_tracksys-omc_motion.tsv: no ORNT channels of segment 'r_lower_leg' (joint r_knee)",
              "evaluate --body lower_body --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv "
              "--out %s --joints r_hip,r_knee",
              seg, dir, out);
@@ -1085,7 +1069,7 @@ START_TEST(test_app_inclination) {
                                        "movement\tn/a\tMISC\tn/a\tn/a\n"),
                    0);
   snprintf(out, sizeof out, "%s/ev", dir);
-  app_expect(0, NULL, "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s -q",
+  tu_app_expect(0, NULL, "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s -q",
              sen, dir, out);
   char p[4400];
   snprintf(p, sizeof p, "%s/inclination.tsv", out);
@@ -1097,7 +1081,7 @@ START_TEST(test_app_inclination) {
   snprintf(p, sizeof p, "%s/inclination_error.tsv", out);
   ck_assert(tu_exists(p));
   /* --mask none scores the first 50 rows too; --max-lag searches. */
-  app_expect(0, NULL,
+  tu_app_expect(0, NULL,
              "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s "
              "--mask none --max-lag 0.02 --sensor pelvis_imu -q",
              sen, dir, out);
@@ -1106,21 +1090,21 @@ START_TEST(test_app_inclination) {
   ck_assert_uint_eq(n_masked, 0);
   ck_assert_double_lt(fabs(lag), 1e-3);
   /* Errors. */
-  app_expect(1, "tracked point 'nosuch': no ORNT channel",
+  tu_app_expect(1, "tracked point 'nosuch': no ORNT channel",
              "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s --sensor nosuch",
              sen, dir, out);
-  app_expect(1, "more than one orientation ('pelvis_imu', 'r_upper_leg_imu')",
+  tu_app_expect(1, "more than one orientation ('pelvis_imu', 'r_upper_leg_imu')",
              "evaluate --inclination --estimate %s --reference %s --out %s", sen, sen, out);
-  app_expect(1, "no channel 'moving' (the mask)",
+  tu_app_expect(1, "no channel 'moving' (the mask)",
              "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s "
              "--sensor pelvis_imu --mask moving",
              sen, dir, out);
-  app_expect(2, "--joints and --map do not apply to --inclination",
+  tu_app_expect(2, "--joints and --map do not apply to --inclination",
              "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s --joints r_knee",
              sen, dir, out);
-  app_expect(2, "--sensor and --mask need --inclination",
+  tu_app_expect(2, "--sensor and --mask need --inclination",
              "evaluate --body lower_body --estimate %s --reference %s --out %s --sensor pelvis_imu", sen, sen, out);
-  app_expect(2, "--reference is required", "evaluate --inclination --estimate %s --out %s", sen, out);
+  tu_app_expect(2, "--reference is required", "evaluate --inclination --estimate %s --out %s", sen, out);
   /* All or nothing (docs/hardening.md): the failed runs left the last
    * result as it was and no temporary folder; an --out that cannot be made
    * fails before the work. */
@@ -1128,7 +1112,7 @@ START_TEST(test_app_inclination) {
   ck_assert_uint_eq(n_masked, 0);
   snprintf(cmd, sizeof cmd, "ls -a %s %s | grep -q 'tmp-'", dir, out);
   ck_assert_int_ne(tu_run(cmd, NULL), 0);
-  app_expect(1, "not a directory",
+  tu_app_expect(1, "not a directory",
              "evaluate --inclination --estimate %s --reference %s/sub-x_tracksys-omc_motion.tsv --out %s/inclination.tsv/x",
              sen, dir, out);
   free(sen);

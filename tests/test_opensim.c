@@ -71,27 +71,14 @@ static double quat_diff(const mocap_table *a, const mocap_table *b) {
   return worst;
 }
 
-static void app_expect(int rc_want, const char *needle, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void app_expect(int rc_want, const char *needle, const char *fmt, ...) {
-  char args[8000];
-  va_list ap;
-  va_start(ap, fmt);
-  vsnprintf(args, sizeof args, fmt, ap);
-  va_end(ap);
-  char *err_s = NULL;
-  int rc = tu_run_app(&err_s, "%s", args);
-  ck_assert_msg(rc == rc_want, "exit %d, expected %d: %s", rc, rc_want, err_s ? err_s : "");
-  if (needle) tu_assert_one_line_error(err_s, needle);
-  free(err_s);
-}
 
 START_TEST(test_sto_roundtrip) {
   char *seg = dir_file("sim/truth_segments.tsv"), *sto = dir_file("a_orientations.sto"), *back = dir_file("a.tsv");
   static const char *const axes[2] = {"z-up", "y-up"};
   mocap_table *ref = read_table(seg);
   for (int a = 0; a < 2; ++a) {
-    app_expect(0, NULL, "export --format sto --axes %s --segments %s --out %s -q", axes[a], seg, sto);
-    app_expect(0, NULL, "import --format sto --axes %s --out %s %s -q", axes[a], back, sto);
+    tu_app_expect(0, NULL, "export --format sto --axes %s --segments %s --out %s -q", axes[a], seg, sto);
+    tu_app_expect(0, NULL, "import --format sto --axes %s --out %s %s -q", axes[a], back, sto);
     mocap_table *t = read_table(back);
     ck_assert_uint_eq(t->n_cols, 1 + 4 * 23); /* every full_body segment, under its own name */
     double d = quat_diff(ref, t);
@@ -100,14 +87,14 @@ START_TEST(test_sto_roundtrip) {
     mocap_table_destroy(&t);
   }
   /* Read with the other frame than written: a different, still valid table. */
-  app_expect(0, NULL, "import --format sto --axes z-up --out %s %s -q", back, sto);
+  tu_app_expect(0, NULL, "import --format sto --axes z-up --out %s %s -q", back, sto);
   mocap_table *t = read_table(back);
   ck_assert(quat_diff(ref, t) > 0.1);
   mocap_table_destroy(&t);
   /* Estimate vs the imported reference: mocap evaluate reads it. */
   char *ev = dir_file("ev");
-  app_expect(0, NULL, "import --format sto --axes y-up --out %s %s -q", back, sto);
-  app_expect(0, NULL, "evaluate --body full_body --estimate %s --reference %s --out %s -q", seg, back, ev);
+  tu_app_expect(0, NULL, "import --format sto --axes y-up --out %s %s -q", back, sto);
+  tu_app_expect(0, NULL, "evaluate --body full_body --estimate %s --reference %s --out %s -q", seg, back, ev);
   mocap_table_destroy(&ref);
   free(seg), free(sto), free(back), free(ev);
 }
@@ -116,7 +103,7 @@ END_TEST
 /* The header and cells as opensim-core's DelimFileAdapter writes them. */
 START_TEST(test_sto_layout) {
   char *seg = dir_file("sim/truth_sensors.tsv"), *sto = dir_file("s_orientations.sto");
-  app_expect(0, NULL, "export --format sto --segments %s --out %s -q", seg, sto);
+  tu_app_expect(0, NULL, "export --format sto --segments %s --out %s -q", seg, sto);
   char *text = tu_read_file(sto);
   ck_assert_ptr_nonnull(text);
   ck_assert_msg(!strncmp(text, "DataRate=100\nDataType=Quaternion\nversion=3\nOpenSimVersion=" MOCAP_OPENSIM_VERSION
@@ -227,14 +214,14 @@ START_TEST(test_sto_errors) {
       snprintf(text, sizeof text, "%s%s", H, tails[n_tail++]);
     ck_assert_int_eq(tu_write_file(p, text), 0);
     remove(out);
-    app_expect(1, cases[i].needle, "import --format sto --out %s %s", out, p);
+    tu_app_expect(1, cases[i].needle, "import --format sto --out %s %s", out, p);
     ck_assert_msg(!tu_exists(out), "case %zu left an output", i);
   }
   ck_assert_uint_eq(n_tail, sizeof tails / sizeof tails[0]);
   /* Usage errors: exit 2. */
-  app_expect(2, "--axes: expected z-up or y-up", "import --format sto --axes up --out %s %s", out, p);
-  app_expect(2, "--format sto takes", "import --format sto --body lower_body --out %s %s", out, p);
-  app_expect(2, "--axes applies to --format sto only", "import --axes z-up --body lower_body --mapping m --out d x");
+  tu_app_expect(2, "--axes: expected z-up or y-up", "import --format sto --axes up --out %s %s", out, p);
+  tu_app_expect(2, "--format sto takes", "import --format sto --body lower_body --out %s %s", out, p);
+  tu_app_expect(2, "--axes applies to --format sto only", "import --axes z-up --body lower_body --mapping m --out d x");
   free(p), free(out);
 }
 END_TEST
@@ -242,26 +229,26 @@ END_TEST
 START_TEST(test_export_errors) {
   char *p = dir_file("t.tsv"), *out = dir_file("t.sto"), *seg = dir_file("sim/truth_segments.tsv");
   ck_assert_int_eq(tu_write_file(p, "time\tpelvis.qw\tpelvis.qx\tpelvis.qy\n0\t1\t0\t0\n"), 0);
-  app_expect(1, "t.tsv:1: column 'pelvis.qw' has no 'pelvis.qz'", "export --format sto --segments %s --out %s", p, out);
+  tu_app_expect(1, "t.tsv:1: column 'pelvis.qw' has no 'pelvis.qz'", "export --format sto --segments %s --out %s", p, out);
   ck_assert_int_eq(tu_write_file(p, "time\tr_upper_leg.qw\tr_upper_leg.qx\tr_upper_leg.qy\tr_upper_leg.qz\tfemur_r.qw\t"
                                    "femur_r.qx\tfemur_r.qy\tfemur_r.qz\n0\t1\t0\t0\t0\t1\t0\t0\t0\n"),
                    0);
-  app_expect(1, "t.tsv:1: items 'r_upper_leg' and 'femur_r' would both be written as 'femur_r_imu'",
+  tu_app_expect(1, "t.tsv:1: items 'r_upper_leg' and 'femur_r' would both be written as 'femur_r_imu'",
              "export --format sto --segments %s --out %s", p, out);
   ck_assert_int_eq(tu_write_file(p, "time\tx\n0\t1\n"), 0);
-  app_expect(1, "t.tsv:1: no orientation columns", "export --format sto --segments %s --out %s", p, out);
-  app_expect(1, "t.tsv:1: no OpenSim coordinate can be computed", "export --format mot --segments %s --out %s", p, out);
+  tu_app_expect(1, "t.tsv:1: no orientation columns", "export --format sto --segments %s --out %s", p, out);
+  tu_app_expect(1, "t.tsv:1: no OpenSim coordinate can be computed", "export --format mot --segments %s --out %s", p, out);
   ck_assert_int_eq(tu_write_file(p, "time\ta.qw\ta.qx\ta.qy\ta.qz\n0\t1\t0\t0\t0\n0.1\t1\t0\t0\t0\n0.3\t1\t0\t0\t0\n"), 0);
-  app_expect(1, "t.tsv:3: time: 0.1 s after the row before, the mean step is 0.15 s", "export --format sto --segments %s --out %s", p, out);
+  tu_app_expect(1, "t.tsv:3: time: 0.1 s after the row before, the mean step is 0.15 s", "export --format sto --segments %s --out %s", p, out);
   ck_assert_int_eq(tu_write_file(p, "time\tpelvis.qw\tpelvis.qx\tpelvis.qy\tpelvis.qz\tpelvis.px\n0\t1\t0\t0\t0\t0\n"), 0);
-  app_expect(1, "segment 'pelvis': some of its .px .py .pz columns are missing", "export --format mot --segments %s --out %s",
+  tu_app_expect(1, "segment 'pelvis': some of its .px .py .pz columns are missing", "export --format mot --segments %s --out %s",
              p, out);
   ck_assert(!tu_exists(out));
-  app_expect(2, "--units applies to --format bvh only", "export --format sto --units m --segments %s --out %s", seg, out);
-  app_expect(2, "--axes applies to --format sto only", "export --format mot --axes y-up --segments %s --out %s", seg, out);
-  app_expect(2, "--body applies to --format bvh only", "export --format mot --body full_body --segments %s --out %s", seg,
+  tu_app_expect(2, "--units applies to --format bvh only", "export --format sto --units m --segments %s --out %s", seg, out);
+  tu_app_expect(2, "--axes applies to --format sto only", "export --format mot --axes y-up --segments %s --out %s", seg, out);
+  tu_app_expect(2, "--body applies to --format bvh only", "export --format mot --body full_body --segments %s --out %s", seg,
              out);
-  app_expect(2, "unknown format 'c3d'", "export --format c3d --segments %s --out %s", seg, out);
+  tu_app_expect(2, "unknown format 'c3d'", "export --format c3d --segments %s --out %s", seg, out);
   free(p), free(out), free(seg);
 }
 END_TEST
@@ -338,7 +325,7 @@ static void rel_angles(const mocap_table *seg, size_t r, const char *parent, con
 
 START_TEST(test_mot_coordinates) {
   char *seg = dir_file("sim/truth_segments.tsv"), *ang = dir_file("sim/truth_joint_angles.tsv"), *out = dir_file("a.mot");
-  app_expect(0, NULL, "export --format mot --segments %s --out %s -q", seg, out);
+  tu_app_expect(0, NULL, "export --format mot --segments %s --out %s -q", seg, out);
   mocap_table *ts = read_table(seg), *ta = read_table(ang);
   mot m = read_mot(out, ts->n_rows);
   ck_assert_uint_eq(m.n_cols, 1 + 29);

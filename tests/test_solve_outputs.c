@@ -173,39 +173,26 @@ START_TEST(test_velocities_and_biases) {
 }
 END_TEST
 
-static void app_expect(int rc_want, const char *needle, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void app_expect(int rc_want, const char *needle, const char *fmt, ...) {
-  char args[8000];
-  va_list ap;
-  va_start(ap, fmt);
-  vsnprintf(args, sizeof args, fmt, ap);
-  va_end(ap);
-  char *err_s = NULL;
-  int rc = tu_run_app(&err_s, "%s", args);
-  ck_assert_msg(rc == rc_want, "exit %d, expected %d: %s", rc, rc_want, err_s ? err_s : "");
-  if (needle) tu_assert_one_line_error(err_s, needle);
-  free(err_s);
-}
 
 START_TEST(test_frame_errors) {
   char rec[4400], bad[4400];
   snprintf(rec, sizeof rec, "%s/sim/sub-sim_task-walk_tracksys-imu_motion.tsv", g_dir);
   snprintf(bad, sizeof bad, "%s/ref.tsv", g_dir);
-  app_expect(2, "--frame reference-aligned needs --reference", "solve --body lower_body --recording %s --out %s/x "
+  tu_app_expect(2, "--frame reference-aligned needs --reference", "solve --body lower_body --recording %s --out %s/x "
              "--frame reference-aligned -q", rec, g_dir);
-  app_expect(2, "--reference applies to --frame reference-aligned only", "solve --body lower_body --recording %s "
+  tu_app_expect(2, "--reference applies to --frame reference-aligned only", "solve --body lower_body --recording %s "
              "--out %s/x --reference %s -q", rec, g_dir, rec);
-  app_expect(2, "--frame: expected root, first-pose or reference-aligned, got 'world'", "solve --body lower_body "
+  tu_app_expect(2, "--frame: expected root, first-pose or reference-aligned, got 'world'", "solve --body lower_body "
              "--recording %s --out %s/x --frame world -q", rec, g_dir);
   ck_assert_int_eq(tu_write_file(bad, "time\tpelvis.qw\n0\t1\n"), 0);
-  app_expect(1, "ref.tsv:1: no segment positions in common with the estimate", "solve --body lower_body --rate 25 "
+  tu_app_expect(1, "ref.tsv:1: no segment positions in common with the estimate", "solve --body lower_body --rate 25 "
              "--recording %s --out %s/x --frame reference-aligned --reference %s -q", rec, g_dir, bad);
   ck_assert_int_eq(tu_write_file(bad, "time\tpelvis.px\tpelvis.py\tpelvis.pz\n100\t0\t0\t0\n101\t1\t0\t0\n"), 0);
-  app_expect(1, "ref.tsv: 0 positions at the estimate's times (time ranges do not overlap)",
+  tu_app_expect(1, "ref.tsv: 0 positions at the estimate's times (time ranges do not overlap)",
              "solve --body lower_body --rate 25 --recording %s --out %s/x --frame reference-aligned --reference %s -q", rec,
              g_dir, bad);
   ck_assert_int_eq(tu_write_file(bad, "time\tpelvis.px\tpelvis.py\tpelvis.pz\n0\t0\t0\t1\n9\t0\t0\t1\n"), 0);
-  app_expect(1, "ref.tsv: the positions do not move horizontally", "solve --body lower_body --rate 25 --recording %s "
+  tu_app_expect(1, "ref.tsv: the positions do not move horizontally", "solve --body lower_body --rate 25 --recording %s "
              "--out %s/x --frame reference-aligned --reference %s -q", rec, g_dir, bad);
   char x[4400];
   snprintf(x, sizeof x, "%s/x", g_dir);

@@ -235,3 +235,16 @@ mocap_preint_options tu_preint_options(double f_imu, double f_opt) {
   o.opt_rate_hz = f_opt;
   return o;
 }
+
+void tu_app_expect(int rc_want, const char *needle, const char *fmt, ...) {
+  char args[8000];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(args, sizeof args, fmt, ap);
+  va_end(ap);
+  char *err_s = NULL;
+  int rc = tu_run_app(&err_s, "%s", args);
+  ck_assert_msg(rc == rc_want, "exit %d, expected %d: %s", rc, rc_want, err_s ? err_s : "");
+  if (needle) tu_assert_one_line_error(err_s, needle);
+  free(err_s);
+}

@@ -40,6 +40,9 @@ int tu_run_app(char **err_out, const char *fmt, ...) __attribute__((format(print
 /* The error contract of the apps: exactly one line on stderr, starting
  * "mocap", containing needle (if non-NULL). */
 void tu_assert_one_line_error(const char *err, const char *needle);
+/* Runs the mocap app with the arguments fmt, which must exit with rc_want;
+ * with a needle, stderr must be one error line containing it. */
+void tu_app_expect(int rc_want, const char *needle, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 /* An estimator on a simulated walk of the source tree's model (e.g.
  * "models/lower_body.json"): duration s, IMU rate and optimisation rate in Hz,
  * MTw noise with the given seed. Fails the test on any error. */
