@@ -22,19 +22,8 @@
 static char *g_dir;
 
 /* A full-body walk: every coordinate of the .mot has its segments. */
-static void sim_setup(void) {
-  g_dir = tu_mkdtemp();
-  ck_assert_ptr_nonnull(g_dir);
-  int rc = tu_run_app(NULL, "simulate --body full_body --duration 3 --seed 2 --out %s/sim -q", g_dir);
-  ck_assert_int_eq(rc, 0);
-}
-
-static void sim_teardown(void) {
-  char cmd[4200];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", g_dir);
-  tu_run(cmd, NULL);
-  free(g_dir);
-}
+static void sim_setup(void) { g_dir = tu_sim_dir("--body full_body --duration 3 --seed 2"); }
+static void sim_teardown(void) { tu_rm_tree(g_dir); }
 
 static char *dir_file(const char *name) {
   char buf[4200];

@@ -248,3 +248,18 @@ void tu_app_expect(int rc_want, const char *needle, const char *fmt, ...) {
   if (needle) tu_assert_one_line_error(err_s, needle);
   free(err_s);
 }
+
+char *tu_sim_dir(const char *simulate_args) {
+  char *dir = tu_mkdtemp();
+  ck_assert_ptr_nonnull(dir);
+  ck_assert_int_eq(tu_run_app(NULL, "simulate %s --out %s/sim -q", simulate_args, dir), 0);
+  return dir;
+}
+
+void tu_rm_tree(char *dir) {
+  if (!dir) return;
+  char cmd[4200];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  tu_run(cmd, NULL);
+  free(dir);
+}

@@ -43,6 +43,10 @@ void tu_assert_one_line_error(const char *err, const char *needle);
 /* Runs the mocap app with the arguments fmt, which must exit with rc_want;
  * with a needle, stderr must be one error line containing it. */
 void tu_app_expect(int rc_want, const char *needle, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+/* A new scratch folder holding `mocap simulate ARGS --out DIR/sim -q`
+ * (which must succeed); tu_rm_tree removes such a folder and frees its name. */
+char *tu_sim_dir(const char *simulate_args);
+void tu_rm_tree(char *dir);
 /* An estimator on a simulated walk of the source tree's model (e.g.
  * "models/lower_body.json"): duration s, IMU rate and optimisation rate in Hz,
  * MTw noise with the given seed. Fails the test on any error. */
