@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # fuzz.sh NAME SECONDS [libFuzzer options...]: fuzzes one parser for a while
 # (docs/hardening.md). NAME is a harness of tests/fuzz (body, recording,
-# recording_body, table, noise, mapping, bvh, mtmanager, dot, manifest) or
+# recording_body, table, noise, mapping, bvh, mtmanager, dot, manifest, sto) or
 # "all" (SECONDS each, one after the other); "fuzz.sh list" lists them.
 #
 # Builds build-fuzz/ with clang (scripts/setup.sh installs it), keeps a
@@ -12,7 +12,7 @@
 # scripts/fuzz.sh ...`. JOBS=N runs N processes (libFuzzer -fork=N).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-HARNESSES=(body recording recording_body table noise mapping bvh mtmanager dot manifest)
+HARNESSES=(body recording recording_body table noise mapping bvh mtmanager dot manifest sto)
 if [ $# -lt 1 ] || [ "$1" = "list" ] || [ "$1" = "-h" ] || [ "$1" = "--help" ]; then
   echo "usage: scripts/fuzz.sh NAME|all SECONDS [libFuzzer options...]"
   echo "harnesses: ${HARNESSES[*]}"
