@@ -34,15 +34,15 @@ static void help(void) {
       "                       (deg; gn only; docs/solver.md)\n"
       "  --frame F            frame of the poses: root (default), first-pose, reference-aligned\n"
       "  --reference FILE     pose table (z up) that --frame reference-aligned fits to (docs/outputs.md)\n"
-      "  -q, -v               quiet, verbose\n"
+      "  -q, -v               quiet, verbose\n\n"
       "Solver options:\n");
   app_solver_options_help();
   printf(
       "\n"
-      "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv (with velocities), biases.tsv\n"
-      "and summary.json (with what was\n"
-      "detected in the recording and which priors it supports), and DIR/body.json with the\n"
-      "estimated calibration when self-calibration is on.\n"
+      "Writes DIR/joint_angles.tsv, segments.tsv, sensors.tsv (with velocities), biases.tsv and\n"
+      "summary.json (with what was detected in the recording and which priors it supports),\n"
+      "DIR/body.json with the estimated calibration when self-calibration is on, and\n"
+      "DIR/joint_angles_std.tsv with --uncertainty.\n"
       "Exit status 3 when the solver does not converge (outputs are still written).\n");
 }
 
