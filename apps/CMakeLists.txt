@@ -7,7 +7,7 @@ add_executable(mocap_app
   cmd_inspect.c
   cmd_demo.c
   cmd_solve.c
-  solve_job.c solve_report.c solver_options.c solve_outputs.c solve_uncertainty.c cmd_batch.c batch_input.c
+  solve_job.c solve_report.c solver_options.c solve_outputs.c solve_uncertainty.c cmd_batch.c cmd_batch_merge.c batch_input.c
   cmd_check_jacobians.c
   cmd_import.c
   cmd_evaluate.c

@@ -45,6 +45,9 @@ void app_single_threaded_libraries(int argc, char **argv);
 
 /* mkdir -p; fills err on failure. */
 int app_mkdir_p(const char *path, mocap_error *err);
+/* The whole file, NUL-terminated (its length in *len when not NULL); NULL if
+ * it cannot be opened or read, or out of memory. */
+char *app_read_all(const char *path, size_t *len);
 
 /* Resolves a body argument: an existing path is used as is; a bare name such
  * as "lower_body" is looked up in $MOCAP_MODELS, then ../share/mocap/models

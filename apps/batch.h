@@ -54,4 +54,10 @@ static inline uint64_t batch_fnv(uint64_t h, const void *data, size_t n) {
 /* rm -rf; 0 if the path is gone afterwards. */
 int batch_remove_tree(const char *path);
 
+/* The header of batch_summary.tsv (cmd_batch.c writes it, cmd_batch_merge.c
+ * checks and copies it) and its number of columns. */
+#define BATCH_SUMMARY_HEADER \
+  "recording\tstatus\tsolver\trate_hz\tbody\titerations\tfinal_cost\tmax_constraint_violation\twall_time_s\toutput\tmessage\n"
+#define BATCH_SUMMARY_COLUMNS 11
+
 #endif

@@ -1,7 +1,7 @@
 /* cmd_batch.c: `mocap batch`, `mocap solve` over many recordings (a manifest
  * or a directory) with worker threads, a memory cap, resumable outputs
- * (fingerprints), shards for clusters, and `mocap batch-merge`, which joins
- * the shards' summaries. docs/batch.md is the user's description. */
+ * (fingerprints) and shards for clusters (`mocap batch-merge`, which joins
+ * the shards' summaries, is cmd_batch_merge.c). docs/batch.md is the user's description. */
 #define _GNU_SOURCE
 #include <dirent.h>
 #include <errno.h>
@@ -122,40 +122,12 @@ static void on_signal(int sig) {
 
 /* ---------------------------------------------------------------- files */
 
-static char *read_all(const char *path, size_t *len) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  size_t cap = 1 << 16, n = 0;
-  char *buf = malloc(cap + 1);
-  while (buf) {
-    size_t k = fread(buf + n, 1, cap - n, f);
-    n += k;
-    if (n < cap) break;
-    char *b = realloc(buf, 2 * cap + 1);
-    if (!b) {
-      free(buf);
-      buf = NULL;
-      break;
-    }
-    buf = b;
-    cap *= 2;
-  }
-  if (buf && ferror(f)) {
-    free(buf);
-    buf = NULL;
-  }
-  fclose(f);
-  if (buf) buf[n] = '\0';
-  if (len) *len = n;
-  return buf;
-}
-
 /* Hashes a labelled file (its contents, or a marker when it is missing), so
  * that moving bytes between files changes the hash. Counts its lines. */
 static uint64_t hash_file(uint64_t h, const char *label, const char *path, size_t *lines) {
   h = batch_fnv(h, label, strlen(label) + 1);
   size_t n = 0;
-  char *buf = path ? read_all(path, &n) : NULL;
+  char *buf = path ? app_read_all(path, &n) : NULL;
   if (!buf) return batch_fnv(h, "\377missing", 9);
   uint64_t len = n;
   h = batch_fnv(h, &len, sizeof len);
@@ -177,7 +149,7 @@ static int is_file(const char *p) {
 /* The IMU rate of a recording from its motion.json (SamplingFrequency), 0
  * when unknown. Only for the memory estimate. */
 static double json_rate(const char *json) {
-  char *t = read_all(json, NULL);
+  char *t = app_read_all(json, NULL);
   double r = 0;
   const char *p = t ? strstr(t, "\"SamplingFrequency\"") : NULL;
   if (p && (p = strchr(p, ':'))) r = strtod(p + 1, NULL);
@@ -211,17 +183,13 @@ static void clean_cell(char *dst, size_t cap, const char *s) {
   dst[k] = '\0';
 }
 
-static const char summary_header[] =
-    "recording\tstatus\tsolver\trate_hz\tbody\titerations\tfinal_cost\tmax_constraint_violation\twall_time_s\t"
-    "output\tmessage\n";
-#define SUMMARY_COLUMNS 11
 
 /* Rewrites the summary atomically: every finished recording (all of them at
  * the end) in manifest order. Called under b->mu. */
 static int write_batch_summary(batch *b, int final, mocap_error *err) {
   app_file f;
   if (app_file_open(&f, b->summary_path, err)) return -1;
-  fputs(summary_header, f.fp);
+  fputs(BATCH_SUMMARY_HEADER, f.fp);
   for (size_t t = 0; t < b->n_todo; ++t) {
     const item_result *r = &b->res[t];
     if (r->status == ST_PENDING && !final) continue;
@@ -316,7 +284,7 @@ static int up_to_date(const char *dir, const char *fp) {
     if (!is_file(p)) return 0;
   }
   snprintf(p, sizeof p, "%s/fingerprint", dir);
-  char *old = read_all(p, NULL);
+  char *old = app_read_all(p, NULL);
   int same = old && !strcmp(old, fp);
   free(old);
   return same;
@@ -484,7 +452,7 @@ static void run_one(batch *b, size_t t) {
   snprintf(dst, sizeof dst, "%s/%s", b->out, it->name);
   if (!b->force && up_to_date(dst, fp)) {
     snprintf(p, sizeof p, "%s/summary.json", dst);
-    char *js = read_all(p, NULL);
+    char *js = app_read_all(p, NULL);
     r->status = ST_SKIPPED;
     r->iterations = (int)json_number(js, "iterations");
     r->final_cost = json_number(js, "final_cost");
@@ -815,177 +783,5 @@ int cmd_batch(int argc, char **argv) {
   free(b.todo);
   free(b.res);
   batch_list_free(&list);
-  return rc;
-}
-
-/* ---------------------------------------------------------------- merge */
-
-typedef struct merge_row {
-  char *line;     /* the row as written (without its newline) */
-  char *rec;      /* its recording cell (points into a copy) */
-  size_t key;     /* manifest index: row j of shard i is j N + i - 1 */
-  int shard, lineno;
-  int bad;        /* failed or not_converged */
-} merge_row;
-
-static int cmp_rows(const void *a, const void *b) {
-  const merge_row *x = a, *y = b;
-  return x->key < y->key ? -1 : x->key > y->key;
-}
-
-static int cmp_rec(const void *a, const void *b) {
-  const merge_row *x = *(merge_row *const *)a, *y = *(merge_row *const *)b;
-  return strcmp(x->rec, y->rec);
-}
-
-static void merge_help(void) {
-  printf(
-      "usage: mocap batch-merge DIR\n\n"
-      "Merges DIR/batch_summary.shard-I-of-N.tsv (I = 1..N, from `mocap batch --shard`)\n"
-      "into DIR/batch_summary.tsv, in manifest order. Fails if a shard is missing, the\n"
-      "shards disagree on N, or a recording appears twice.\n"
-      "Exit status 0 if every recording is ok or skipped, 1 otherwise.\n");
-}
-
-int cmd_batch_merge(int argc, char **argv) {
-  static const struct option longopts[] = {APP_COMMON_LONGOPTS, {0, 0, 0, 0}};
-  int c;
-  optind = 1;
-  opterr = 0;
-  while ((c = getopt_long(argc, argv, ":hqv", longopts, NULL)) != -1) {
-    switch (c) { APP_COMMON_CASES("batch-merge", merge_help) }
-  }
-  if (optind >= argc) return app_usage("batch-merge", "a directory is required");
-  if (optind + 1 < argc) return app_usage("batch-merge", "unexpected argument '%s'", argv[optind + 1]);
-  const char *dir = argv[optind];
-  DIR *d = opendir(dir);
-  if (!d) return app_failf("%s: cannot read the directory: %s", dir, strerror(errno));
-  /* The shards present: file names, N and I. */
-  unsigned n_shards = 0;
-  char *seen = NULL;
-  char first[512] = "";
-  int rc = APP_EXIT_OK;
-  struct dirent *e;
-  while (rc == APP_EXIT_OK && (e = readdir(d))) {
-    unsigned i, n;
-    int used = 0;
-    if (sscanf(e->d_name, "batch_summary.shard-%u-of-%u.tsv%n", &i, &n, &used) != 2 ||
-        used != (int)strlen(e->d_name))
-      continue;
-    if (n < 1 || i < 1 || i > n || n > 1000000) {
-      rc = app_failf("%s/%s: not a shard name I-of-N with 1 <= I <= N", dir, e->d_name);
-    } else if (!n_shards) {
-      n_shards = n;
-      snprintf(first, sizeof first, "%s", e->d_name);
-      seen = calloc(n + 1, 1);
-      if (!seen) rc = app_failf("%s: out of memory", dir);
-    } else if (n != n_shards) {
-      rc = app_failf("%s/%s: shard of %u, but %s is a shard of %u", dir, e->d_name, n, first, n_shards);
-    }
-    if (rc == APP_EXIT_OK) seen[i] = 1;
-  }
-  closedir(d);
-  if (rc == APP_EXIT_OK && !n_shards) rc = app_failf("%s: no batch_summary.shard-I-of-N.tsv to merge", dir);
-  for (unsigned i = 1; rc == APP_EXIT_OK && i <= n_shards; ++i)
-    if (!seen[i])
-      rc = app_failf("%s/batch_summary.shard-%u-of-%u.tsv: missing (the shard set is incomplete)", dir, i, n_shards);
-  free(seen);
-  if (rc) return rc;
-
-  merge_row *rows = NULL;
-  size_t n_rows = 0, cap = 0;
-  char path[4200];
-  for (unsigned i = 1; rc == APP_EXIT_OK && i <= n_shards; ++i) {
-    snprintf(path, sizeof path, "%s/batch_summary.shard-%u-of-%u.tsv", dir, i, n_shards);
-    char *txt = read_all(path, NULL);
-    if (!txt) {
-      rc = app_failf("%s: cannot read: %s", path, strerror(errno));
-      break;
-    }
-    char *save = NULL, *line = strtok_r(txt, "\n", &save);
-    if (!line || strncmp(line, summary_header, strlen(summary_header) - 1) || line[strlen(summary_header) - 1]) {
-      rc = app_failf("%s:1: not a batch summary (expected the header '%.*s')", path,
-                     (int)strlen(summary_header) - 1, summary_header);
-      free(txt);
-      break;
-    }
-    int lineno = 1;
-    size_t j = 0;
-    while ((line = strtok_r(NULL, "\n", &save))) {
-      ++lineno;
-      char *tab = strchr(line, '\t');
-      char *st = tab ? tab + 1 : NULL, *tab2 = st ? strchr(st, '\t') : NULL;
-      int tabs = 0;
-      for (const char *q = line; *q; ++q) tabs += *q == '\t';
-      if (!tab || !tab2 || tabs != SUMMARY_COLUMNS - 1) {
-        rc = app_failf("%s:%d: expected %d tab-separated columns", path, lineno, SUMMARY_COLUMNS);
-        break;
-      }
-      if (n_rows == cap) {
-        cap = cap ? 2 * cap : 64;
-        merge_row *nr = realloc(rows, cap * sizeof *nr);
-        if (!nr) {
-          rc = app_failf("%s: out of memory", path);
-          break;
-        }
-        rows = nr;
-      }
-      merge_row *r = &rows[n_rows++];
-      r->line = strdup(line);
-      r->rec = strndup(line, (size_t)(tab - line));
-      r->key = j++ * n_shards + (i - 1);
-      r->shard = (int)i;
-      r->lineno = lineno;
-      r->bad = strncmp(st, "ok\t", 3) && strncmp(st, "skipped\t", 8);
-      if (!r->line || !r->rec) {
-        rc = app_failf("%s: out of memory", path);
-        break;
-      }
-    }
-    free(txt);
-  }
-  /* A recording twice: sort pointers by recording and compare neighbours. */
-  if (rc == APP_EXIT_OK && n_rows) {
-    merge_row **by = malloc(n_rows * sizeof *by);
-    if (!by) rc = app_failf("%s: out of memory", dir);
-    for (size_t k = 0; by && k < n_rows; ++k) by[k] = &rows[k];
-    if (by) qsort(by, n_rows, sizeof *by, cmp_rec);
-    for (size_t k = 1; by && k < n_rows; ++k)
-      if (!strcmp(by[k - 1]->rec, by[k]->rec)) {
-        const merge_row *x = by[k - 1]->key < by[k]->key ? by[k - 1] : by[k], *y = x == by[k] ? by[k - 1] : by[k];
-        rc = app_failf("%s/batch_summary.shard-%d-of-%u.tsv:%d: recording '%s' is also in shard %d (line %d)", dir,
-                       y->shard, n_shards, y->lineno, y->rec, x->shard, x->lineno);
-        break;
-      }
-    free(by);
-  }
-  size_t n_bad = 0;
-  if (rc == APP_EXIT_OK) {
-    qsort(rows, n_rows, sizeof *rows, cmp_rows);
-    snprintf(path, sizeof path, "%s/batch_summary.tsv", dir);
-    app_file f;
-    mocap_error err;
-    mocap_error_clear(&err);
-    if (app_file_open(&f, path, &err)) {
-      rc = app_fail(&err);
-    } else {
-      fputs(summary_header, f.fp);
-      for (size_t k = 0; k < n_rows; ++k) {
-        fprintf(f.fp, "%s\n", rows[k].line);
-        n_bad += rows[k].bad != 0;
-      }
-      if (app_file_commit(&f, &err)) rc = app_fail(&err);
-    }
-    if (rc == APP_EXIT_OK) {
-      app_info("merged %zu recordings from %u shards into %s: %zu failed or not converged\n", n_rows, n_shards, path,
-               n_bad);
-      if (n_bad) rc = APP_EXIT_INPUT;
-    }
-  }
-  for (size_t k = 0; k < n_rows; ++k) {
-    free(rows[k].line);
-    free(rows[k].rec);
-  }
-  free(rows);
   return rc;
 }

@@ -32,29 +32,6 @@ static void help(void) {
       "  --out FILE        .png, .svg or .pdf\n");
 }
 
-static char *read_all(const char *path) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  size_t cap = 1 << 16, n = 0;
-  char *buf = malloc(cap);
-  while (buf) {
-    size_t got = fread(buf + n, 1, cap - n - 1, f);
-    n += got;
-    if (n + 1 < cap) break;
-    char *nb = realloc(buf, cap * 2);
-    if (!nb) {
-      free(buf);
-      buf = NULL;
-      break;
-    }
-    buf = nb;
-    cap *= 2;
-  }
-  if (buf) buf[n] = '\0';
-  fclose(f);
-  return buf;
-}
-
 /* Draws the entries with a finite value only (a copy without the others). */
 static void panel(const double *it_all, const double *v_all, size_t n_all, int last_final, const char *ylabel,
                   const char *title, int colour) {
@@ -133,7 +110,7 @@ int plot_convergence_main(int argc, char **argv) {
   if (!out) return app_usage(CMD, "--out is required");
   if (!plot_device(out)) return app_usage(CMD, "--out: unknown figure type '%s' (use .png, .svg or .pdf)", out);
 
-  char *text = read_all(summary);
+  char *text = app_read_all(summary, NULL);
   if (!text) return app_failf("%s: cannot read", summary);
   cJSON *root = cJSON_Parse(text);
   int rc = APP_EXIT_OK;
