@@ -9,6 +9,8 @@
  * pose, only where the body is and which way it faces. */
 #define _POSIX_C_SOURCE 200809L
 #include "solve_outputs.h"
+#include "solve_job.h"
+#include "solver_options.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -20,14 +22,14 @@
 #define FRAME_MIN_SPREAD 1e-8
 
 int app_solve_outputs_option(app_solve_outputs *o, int c, const char *arg) {
-  if (c == 0x180) {
+  if (c == APP_OPT_FRAME) {
     if (!strcmp(arg, "root")) o->frame = APP_FRAME_ROOT;
     else if (!strcmp(arg, "first-pose")) o->frame = APP_FRAME_FIRST_POSE;
     else if (!strcmp(arg, "reference-aligned")) o->frame = APP_FRAME_REFERENCE;
     else return app_usage("solve", "--frame: expected root, first-pose or reference-aligned, got '%s'", arg), -1;
     return 1;
   }
-  if (c == 0x181) {
+  if (c == APP_OPT_REFERENCE) {
     o->reference = arg;
     return 1;
   }

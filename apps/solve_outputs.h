@@ -22,8 +22,9 @@ typedef struct app_solve_outputs {
 
 /* The long options of the outputs, for cmd_solve.c's table. */
 #define APP_SOLVE_OUTPUTS_LONGOPTS \
-  {"frame", required_argument, 0, 0x180}, {"reference", required_argument, 0, 0x181}
-/* Handles option c (0x180, 0x181) of APP_SOLVE_OUTPUTS_LONGOPTS: 1 if it
+  {"frame", required_argument, 0, APP_OPT_FRAME}, {"reference", required_argument, 0, APP_OPT_REFERENCE}
+/* The codes are in solver_options.h's enum (one table of codes for every
+ * option above the characters). Handles option c (APP_OPT_FRAME, APP_OPT_REFERENCE) of APP_SOLVE_OUTPUTS_LONGOPTS: 1 if it
  * was one, 0 if not, -1 on a usage error (printed). */
 int app_solve_outputs_option(app_solve_outputs *o, int c, const char *arg);
 /* After parsing: reference-aligned needs --reference, and --reference

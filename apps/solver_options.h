@@ -25,7 +25,7 @@ enum { APP_FOR_GN = 1, APP_FOR_CERES_AL = 2, APP_FOR_CERES_PENALTY = 4 };
 
 /* The getopt_long values of the shared options (above the characters). */
 enum {
-  APP_OPT_RATE = 0x100, /* up to 0x17f; solve_outputs.h uses 0x180 on */
+  APP_OPT_RATE = 0x100,
   APP_OPT_THREADS,
   APP_OPT_MAX_ITERATIONS,
   APP_OPT_CONSTRAINT_TOL,
@@ -38,7 +38,11 @@ enum {
   APP_OPT_CERES_FUNCTION_TOL,
   APP_OPT_CERES_GRADIENT_TOL,
   APP_OPT_CERES_PARAMETER_TOL,
-  APP_OPT_END
+  APP_OPT_END, /* the shared solver options end here (the bits of app_solver_flags) */
+  /* solve's output options (solve_outputs.h), after them so that no code is
+   * used twice */
+  APP_OPT_FRAME = APP_OPT_END,
+  APP_OPT_REFERENCE
 };
 
 /* The getopt_long entries of the shared options (not --solver, whose form
