@@ -1,6 +1,7 @@
 /* test_util.c: helpers shared by the Check suites. */
 #define _POSIX_C_SOURCE 200809L
 #include "test_util.h"
+#include "two_body.h"
 
 #include <mocap/mocap.h>
 
@@ -167,14 +168,7 @@ mocap_estimator *tu_sim_estimator_with(const char *model, double duration, doubl
   return e;
 }
 
-const char *const tu_two_body_json =
-    "{\"name\": \"two\", \"segments\": [{\"name\": \"pelvis\"}, {\"name\": \"r_upper_leg\"}],\n"
-    " \"joints\": [{\"name\": \"r_hip\", \"parent\": \"pelvis\", \"child\": \"r_upper_leg\",\n"
-    "   \"parent_offset\": [0, -0.08, 0], \"child_offset\": [0, 0, 0], \"type\": \"ball\"}],\n"
-    " \"sensors\": [{\"name\": \"pelvis_imu\", \"segment\": \"pelvis\", \"offset\": [0, 0, 0],\n"
-    "   \"orientation\": [1, 0, 0, 0]},\n"
-    "  {\"name\": \"r_upper_leg_imu\", \"segment\": \"r_upper_leg\", \"offset\": [0, 0, -0.2],\n"
-    "   \"orientation\": [1, 0, 0, 0]}]}\n";
+const char *const tu_two_body_json = TU_TWO_BODY_JSON;
 
 /* ---- the analytic IMU trajectory ---------------------------------------- */
 

@@ -6,15 +6,9 @@
 
 #include "fuzz_recording_common.h"
 #include "fuzz_util.h"
+#include "../two_body.h"
 
-static const char *const TWO_BODY =
-    "{\"name\": \"two\", \"segments\": [{\"name\": \"pelvis\"}, {\"name\": \"r_upper_leg\"}],\n"
-    " \"joints\": [{\"name\": \"r_hip\", \"parent\": \"pelvis\", \"child\": \"r_upper_leg\",\n"
-    "   \"parent_offset\": [0, -0.08, 0], \"child_offset\": [0, 0, 0], \"type\": \"ball\"}],\n"
-    " \"sensors\": [{\"name\": \"pelvis_imu\", \"segment\": \"pelvis\", \"offset\": [0, 0, 0],\n"
-    "   \"orientation\": [1, 0, 0, 0]},\n"
-    "  {\"name\": \"r_upper_leg_imu\", \"segment\": \"r_upper_leg\", \"offset\": [0, 0, -0.2],\n"
-    "   \"orientation\": [1, 0, 0, 0]}]}\n";
+static const char *const TWO_BODY = TU_TWO_BODY_JSON;
 
 static mocap_body *g_body;
 static mocap_import_mapping *g_map;
