@@ -283,6 +283,8 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
   mocap_recording *rec = NULL;
   mocap_estimator *est = NULL;
   mocap_table *ja = NULL, *seg = NULL, *sen = NULL;
+  app_uncertainty unc;
+  memset(&unc, 0, sizeof unc);
   if (job->noise_path && strcmp(job->noise_path, "mtw")) {
     if (mocap_noise_load(job->noise_path, &eo.noise, &err) != MOCAP_OK) goto fail;
   } else if (job->noise_path) {
@@ -312,6 +314,7 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
   mocap_ceres_summary csum;
   memset(&sum, 0, sizeof sum);
   memset(&csum, 0, sizeof csum);
+  if (job->uncertainty && !use_ceres && app_uncertainty_request(est, &unc, &go, &err)) goto fail;
   ctx.t0 = app_now();
   int st = use_ceres ? mocap_ceres_solve(mocap_estimator_problem(est), &co, &csum, &err)
                      : mocap_gn_solve(mocap_estimator_problem(est), &go, &sum, &err);
@@ -373,7 +376,7 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     snprintf(path, sizeof path, "%s/%s", job->out, outs[i].name);
     if (mocap_table_write(outs[i].t, path, 0, &err)) goto fail;
   }
-  if (job->uncertainty && !use_ceres && app_write_joint_angle_std(est, &go, job->out, &err)) goto fail;
+  if (job->uncertainty && !use_ceres && app_uncertainty_write(est, &unc, job->out, &err)) goto fail;
   /* The estimated calibration, as a body file a later solve can reuse. */
   mocap_estimator_usage usage;
   mocap_estimator_usage_get(est, &usage);
@@ -402,6 +405,7 @@ fail:
 done:
   res->total_s = app_now() - tjob;
   free(ctx.rows);
+  app_uncertainty_free(&unc);
   mocap_table_destroy(&ja);
   mocap_table_destroy(&seg);
   mocap_table_destroy(&sen);

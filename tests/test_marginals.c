@@ -206,10 +206,16 @@ START_TEST(test_marginals_exact_small) {
   start[g] = nbk;
   const size_t kinds[4] = {0, (size_t)S, 2 * (size_t)S, ng};
   const char *const what[3] = {"test problem, local (q_t, l_t)", "test problem, coupled x_t", "test problem, border b"};
-  mocap_gn_options o = mocap_gn_options_default();
-  free(compare_dense(p, &o, ng, start, blocks, 3, kinds, what, 1e-12));
-  o.damping = 1e-3;
-  free(compare_dense(p, &o, ng, start, blocks, 3, kinds, what, 1e-12));
+  /* One part, then the two halves of the horizon (stages 4 and 5, the
+   * uncoupled pair, fall in part 0; the join is stage 4). */
+  for (int threads = 1; threads <= 2; ++threads) {
+    mocap_gn_options o = mocap_gn_options_default();
+    o.threads = threads;
+    printf("threads %d:\n", threads);
+    free(compare_dense(p, &o, ng, start, blocks, 3, kinds, what, 1e-12));
+    o.damping = 1e-3;
+    free(compare_dense(p, &o, ng, start, blocks, 3, kinds, what, 1e-12));
+  }
   free(start), free(blocks), free(x), free(l), free(q);
   mocap_problem_destroy(&p);
   tp_free(tp);
@@ -289,6 +295,76 @@ START_TEST(test_marginals_match_dense) {
   free(cov), free(start), free(blocks), free(seg);
   mocap_body_destroy(&body);
   mocap_estimator_destroy(&e);
+}
+END_TEST
+
+/* The covariances of a solve's own last factorisation
+ * (mocap_gn_options.marginals): filled, with threads 1 and 2 alike to
+ * 1e-8 of the largest entry (the factors' round-off band of
+ * test_marginals_match_dense; measured 1.4e-9), and within 1e-4 of
+ * mocap_gn_marginals' at the final point (a factorisation that may be one
+ * small step earlier, with its damping and constraint curvature; here the
+ * solve stopped at a factorised point, and they are equal). The
+ * CHOLMOD back end refuses it without failing the solve. */
+START_TEST(test_marginals_from_solve) {
+  double *cov[3] = {NULL, NULL, NULL};
+  size_t total = 0;
+  for (int run = 0; run < 3; ++run) {
+    mocap_estimator *e = tu_sim_estimator("models/lower_body.json", 3.0, 60.0, 6.0, 3);
+    ck_assert_ptr_nonnull(e);
+    mocap_problem *p = mocap_estimator_problem(e);
+    const size_t N = mocap_estimator_num_steps(e);
+    mocap_body *body = NULL;
+    ck_assert_int_eq(mocap_estimator_body(e, &body), MOCAP_OK);
+    const size_t nseg = body->n_segments, d = 3 * nseg;
+    mocap_body_destroy(&body);
+    int *seg = calloc(N * nseg, sizeof *seg);
+    size_t *start = calloc(N + 1, sizeof *start);
+    ck_assert_int_eq(mocap_estimator_segment_quat_blocks(e, seg), MOCAP_OK);
+    for (size_t t = 0; t <= N; ++t) start[t] = t * nseg;
+    total = N * d * d;
+    cov[run] = calloc(total, sizeof *cov[run]);
+    mocap_gn_marginals_request rq = {N, start, seg, cov[run], -1, {0}, 0.0, 0.0};
+    mocap_gn_options o = mocap_gn_options_default();
+    o.threads = run == 0 ? 1 : 2;
+    o.marginals = &rq;
+    mocap_gn_summary sum;
+    mocap_error err = {0};
+    ck_assert_int_eq(mocap_gn_solve(p, &o, &sum, &err), MOCAP_OK);
+    ck_assert_msg(rq.status == MOCAP_OK, "%s", rq.error.msg);
+    ck_assert_int_eq(sum.threads, o.threads);
+    if (run == 2) {
+      /* At the final point, by a factorisation of its own. */
+      double *ref = calloc(total, sizeof *ref);
+      o.marginals = NULL;
+      ck_assert_msg(mocap_gn_marginals(p, &o, N, start, seg, ref, &err) == MOCAP_OK, "%s", err.msg);
+      double dmax = 0.0, bmax = 0.0, vrel = 0.0;
+      for (size_t g = 0; g < N; ++g) group_diff(cov[run] + g * d * d, ref + g * d * d, (int)d, &dmax, &bmax, &vrel);
+      printf("marginals of the solve's last factorisation vs a factorisation at the final point: max |diff| %.3e of "
+             "%.3e (relative %.3e); variances %.3e\n", dmax, bmax, dmax / bmax, vrel);
+      fflush(stdout);
+      ck_assert_double_le(dmax, 1e-4 * bmax);
+      free(ref);
+      /* CHOLMOD: refused, the solve unaffected. */
+      o.linear_solver = MOCAP_GN_CHOLMOD;
+      o.marginals = &rq;
+      ck_assert_int_eq(mocap_gn_solve(p, &o, &sum, &err), MOCAP_OK);
+      ck_assert_int_eq(rq.status, MOCAP_E_UNSUPPORTED);
+      ck_assert_ptr_nonnull(strstr(rq.error.msg, "Riccati"));
+    }
+    free(seg), free(start);
+    mocap_estimator_destroy(&e);
+  }
+  double dmax = 0.0, bmax = 0.0;
+  for (size_t i = 0; i < total; ++i) {
+    if (fabs(cov[0][i] - cov[1][i]) > dmax) dmax = fabs(cov[0][i] - cov[1][i]);
+    if (fabs(cov[0][i]) > bmax) bmax = fabs(cov[0][i]);
+  }
+  printf("marginals of the solve, threads 1 vs 2: max |diff| %.3e of %.3e\n", dmax, bmax);
+  fflush(stdout);
+  ck_assert_double_gt(bmax, 0.0);
+  ck_assert_double_le(dmax, 1e-8 * bmax);
+  for (int run = 0; run < 3; ++run) free(cov[run]);
 }
 END_TEST
 
@@ -374,6 +450,7 @@ int main(void) {
   tcase_set_timeout(tc, 240);
   tcase_add_test(tc, test_marginals_exact_small);
   tcase_add_test(tc, test_marginals_match_dense);
+  tcase_add_test(tc, test_marginals_from_solve);
   tcase_add_test(tc, test_marginals_refused);
   tcase_add_test(tc, test_marginals_cli);
   suite_add_tcase(s, tc);

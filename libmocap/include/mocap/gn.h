@@ -86,6 +86,29 @@ typedef struct mocap_gn_iteration {
 /* Called after every iteration; return non-zero to stop the solve. */
 typedef int (*mocap_gn_callback)(void *user, const mocap_gn_iteration *it);
 
+/* Posterior marginal covariances from a solve's own last factorisation
+ * (mocap_gn_options.marginals; docs/solver.md, "Posterior uncertainty"):
+ * the groups as for mocap_gn_marginals below, and cov, caller-owned, of
+ * the sum of the groups' d^2 doubles. When the solve ends with the
+ * Riccati back end holding its factors (converged or not, every factor
+ * kept within factor_budget), the selected inversion runs on them before
+ * the solver returns: no factorisation of its own, in the solve's threads.
+ * The matrix is the one of that factorisation: at the last point the
+ * solver factorised (the final iterate less its last step, which the
+ * stopping tests found small), with the damping and the constraint
+ * curvature it had. status (and error) say whether cov was filled; the
+ * solve's own status is unaffected by it. */
+typedef struct mocap_gn_marginals_request {
+  size_t n_groups;
+  const size_t *group_start;
+  const int *blocks;
+  double *cov;
+  int status;        /* out: MOCAP_OK when cov holds the covariances */
+  mocap_error error; /* out: why not, otherwise */
+  double time_s;     /* out: wall seconds of the pass */
+  double cpu_s;      /* out: the process's CPU seconds during it (every thread's) */
+} mocap_gn_marginals_request;
+
 typedef struct mocap_gn_options {
   int max_iterations;
   double constraint_tol;
@@ -154,6 +177,10 @@ typedef struct mocap_gn_options {
    * step is taken when its ratio is higher (0: only refused steps are
    * corrected). Needs second_order_correction. */
   double correction_below;
+  /* NULL (default), or the posterior covariances to make from the solve's
+   * last factorisation (mocap_gn_marginals_request above). Riccati only:
+   * with CHOLMOD its status is MOCAP_E_UNSUPPORTED. */
+  mocap_gn_marginals_request *marginals;
 } mocap_gn_options;
 
 MOCAP_API mocap_gn_options mocap_gn_options_default(void);
@@ -194,9 +221,12 @@ MOCAP_API int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt, moca
  * covariance is the primal block of the inverse of the KKT matrix
  * [J^T J + damping I, A^T; A, 0] (Gauss-Newton, no constraint curvature):
  * the inverse of the information matrix restricted to the constraints' null
- * space. It is computed by one factorisation of the Riccati back end (one
- * thread, every factor kept: within opt->factor_budget) and a selected
- * inversion of its factors, O(stages), never the dense inverse. Group g is
+ * space. It is computed by one factorisation of the Riccati back end (in
+ * opt->threads, every factor kept: within opt->factor_budget) and a
+ * selected inversion of its factors, O(stages), never the dense inverse;
+ * the two halves of the horizon run in two threads as the factorisation's
+ * do. (To reuse a solve's own factorisation instead, at no extra
+ * factorisation: mocap_gn_options.marginals.) Group g is
  * blocks[group_start[g] .. group_start[g+1]), all local blocks of one stage
  * (e.g. one step's segment orientations), all coupled blocks of one stage,
  * or all global blocks; its d x d covariance (d the sum of the tangent sizes,

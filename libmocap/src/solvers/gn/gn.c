@@ -16,6 +16,7 @@
 #include "solvers/gn/backend.h"
 #include "solvers/gn/layout.h"
 #include "solvers/gn/linesearch.h"
+#include "solvers/gn/marginals.h"
 #include "solvers/gn/policy.h"
 
 /* The damping's largest share of the model's curvature along a step that
@@ -97,6 +98,12 @@ const char *mocap_gn_linear_solver_name(mocap_gn_linear_solver s) {
 static double now_s(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static double cpu_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
@@ -304,6 +311,22 @@ static int gn_start(gn_t *g, mocap_error *err) {
   return MOCAP_OK;
 }
 
+/* The covariances a solve was asked for (mocap_gn_options.marginals), from
+ * its last factorisation, after a solve that ended with st. */
+static void gn_marginals(gn_t *g, int st) {
+  mocap_gn_marginals_request *rq = g->opt.marginals;
+  const double t0 = now_s(), c0 = cpu_s();
+  memset(&rq->error, 0, sizeof rq->error);
+  if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED)
+    rq->status = mocap_error_set(&rq->error, MOCAP_E_INVALID, NULL, 0,
+                                 "gn: marginals: the solve failed (%s), so no factorisation is kept",
+                                 mocap_status_string(st));
+  else
+    rq->status = mocap__gn_marginals_of(g->be, g->p, rq->n_groups, rq->group_start, rq->blocks, rq->cov, &rq->error);
+  rq->time_s = now_s() - t0;
+  rq->cpu_s = cpu_s() - c0;
+}
+
 int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_summary *sum, mocap_error *err) {
   mocap_gn_summary local;
   if (!sum) sum = &local;
@@ -347,6 +370,7 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   }
   sum->wall_time_s = now_s() - g.t0;
   if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) sum->status = st;
+  if (g.opt.marginals) gn_marginals(&g, st);
   mocap__backend_destroy(&g.be);
   mocap__policy_free(&g.pol);
   mocap__gn_ws_free(&g.w);

@@ -169,6 +169,7 @@ struct mocap__kkt_riccati {
   int curv;                    /* add the constraint curvature to H_ll */
   size_t bytes;
   int factored;
+  int kept;                    /* the store holds the last successful factorisation's factors (step keeps them) */
   double t_asm, t_lin;
 };
 typedef struct mocap__kkt_riccati ric_t;
@@ -266,6 +267,22 @@ void mocap__ric_partition_destroy(ric_t *k);
 int mocap__ric_partition_factor(ric_t *k, double *c_sum, double *v_max, double *t_fact);
 /* The step pass of both parts, after the border's solution. */
 int mocap__ric_partition_step(ric_t *k);
+/* Runs body(0) and body(1), one per part, in two threads when the back end
+ * has them (k->threads > 1), else one after the other. */
+#ifdef _OPENMP
+#define MOCAP__RIC_RUN_PARTS(k, body)                                \
+  do {                                                               \
+    if ((k)->threads > 1) {                                          \
+      _Pragma("omp parallel for num_threads(2) schedule(static, 1)") \
+      for (int p_ = 0; p_ < 2; ++p_) body(p_);                       \
+    } else {                                                         \
+      for (int p_ = 0; p_ < 2; ++p_) body(p_);                       \
+    }                                                                \
+  } while (0)
+#else
+#define MOCAP__RIC_RUN_PARTS(k, body) \
+  for (int p_ = 0; p_ < 2; ++p_) body(p_)
+#endif
 /* Whether the BLAS in the process may be called from several threads at
  * once (partition.c; Debian's serial OpenBLAS may not). */
 int mocap__ric_blas_thread_safe(void);

@@ -31,9 +31,6 @@
 #include "solvers/gn/riccati/internal.h"
 
 void dpotri_(const char *uplo, const int *n, double *a, const int *lda, int *info);
-void dgetrf_(const int *m, const int *n, double *a, const int *lda, int *ipiv, int *info);
-void dgetrs_(const char *tr, const int *n, const int *nrhs, const double *a, const int *lda, const int *ipiv,
-             double *b, const int *ldb, int *info);
 
 /* C (m x n) = alpha op(A) op(B) + beta C, column-major, k the inner size. */
 static void gemm(const char *ta, const char *tb, int m, int n, int k, double alpha, const double *A, int lda,
@@ -62,33 +59,47 @@ static void symmetrise(int n, double *a) {
     }
 }
 
-typedef struct mg_t {
-  ric_t *k;
+/* The groups, shared by the parts' passes (read-only once made). */
+typedef struct mg_groups {
   size_t n_groups;
   const size_t *start, *off;
   const int *blocks;
   double *cov;
   int *gkind, *gstage, *gdim; /* per group */
   int *sg_start, *sg;         /* groups by stage (stage S: the border's) */
-  int nxmax, nb, nkmax, nselmax, nlxmax;
+  int nxmax, nb, nlmax, ncmax, nselmax, nlxmax;
+} mg_groups;
+
+/* One pass over the stages of one part (q), backwards in its processing
+ * order, with its own buffers. */
+typedef struct mg_t {
+  const mg_groups *g;
+  ric_t *q;   /* the part whose stages, store and stage buffers it reads */
+  int nsucc;  /* x coordinates of the successor in Pn */
+  int st;
   /* the recursion's buffers */
   double *Pn, *Pw, *Lf, *G, *Y, *X, *Stt, *Stb;
   /* the local ones */
-  double *K, *R, *Gs, *T1, *Sz, *C;
-  int *ipiv, *sel;
+  double *K, *R, *Gs, *T1, *Sz, *C, *V, *Sm, *U, *Q;
+  int *sel;
 } mg_t;
 
 static void mg_free(mg_t *m) {
-  void *bufs[] = {m->gkind, m->gstage, m->gdim, m->sg_start, m->sg, m->Pn, m->Pw, m->Lf, m->G, m->Y, m->X,
-                  m->Stt, m->Stb, m->K, m->R, m->Gs, m->T1, m->Sz, m->C, m->ipiv, m->sel};
+  void *bufs[] = {m->Pn, m->Pw, m->Lf, m->G, m->Y, m->X,  m->Stt, m->Stb, m->K,
+                  m->R,  m->Gs, m->T1, m->Sz, m->C, m->V, m->Sm,  m->U,   m->Q, m->sel};
+  for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
+}
+
+static void groups_free(mg_groups *g) {
+  void *bufs[] = {g->gkind, g->gstage, g->gdim, g->sg_start, g->sg};
   for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i) mocap__free(bufs[i]);
 }
 
 static double *dalloc(size_t n) { return mocap__malloc((n ? n : 1) * sizeof(double)); }
 
-/* Each group's kind, stage and size, the groups by stage and the buffers. */
-static int mg_setup(mg_t *m) {
-  ric_t *k = m->k;
+/* Each group's kind, stage and size, the groups by stage, and the largest
+ * sizes the passes' buffers need. */
+static int groups_setup(mg_groups *m, const ric_t *k) {
   const int S = k->n_stages, nb = k->nb;
   const size_t ng = m->n_groups;
   m->gkind = mocap__calloc(ng + 1, sizeof(int));
@@ -123,19 +134,28 @@ static int mg_setup(mg_t *m) {
       if (m->gkind[m->sg[i]] == RIC_L) nsel += m->gdim[m->sg[i]];
     if (s->nx > m->nxmax) m->nxmax = s->nx;
     if (nsel > m->nselmax) m->nselmax = nsel;
-    if (nsel > 0 && s->nl + s->nc > m->nkmax) m->nkmax = s->nl + s->nc;
+    if (nsel > 0 && s->nl > m->nlmax) m->nlmax = s->nl;
+    if (nsel > 0 && s->nc > m->ncmax) m->ncmax = s->nc;
     if (nsel > 0 && s->nlx > m->nlxmax) m->nlxmax = s->nlx;
   }
-  const size_t nx = (size_t)m->nxmax, n2 = nx + (size_t)nb, nk = (size_t)m->nkmax, ns = (size_t)m->nselmax;
-  const size_t nz = (size_t)m->nlxmax + (size_t)nb;
+  return MOCAP_OK;
+}
+
+/* A pass's buffers, for the largest stage. */
+static int mg_setup(mg_t *m, const mg_groups *g, ric_t *q) {
+  m->g = g, m->q = q, m->nsucc = 0, m->st = MOCAP_OK;
+  const size_t nb = (size_t)g->nb;
+  const size_t nx = (size_t)g->nxmax, n2 = nx + nb, nl = (size_t)g->nlmax, nc = (size_t)g->ncmax;
+  const size_t ns = (size_t)g->nselmax, nz = (size_t)g->nlxmax + nb;
   m->Pn = dalloc(n2 * n2), m->Pw = dalloc(n2 * n2), m->Lf = dalloc(nx * nx);
   m->G = dalloc(nx * n2), m->Y = dalloc(nx * n2), m->X = dalloc(nx * n2);
-  m->Stt = dalloc(nx * nx), m->Stb = dalloc(nx * (size_t)nb);
-  m->K = dalloc(nk * nk), m->R = dalloc(nk * ns), m->Gs = dalloc(ns * nz), m->T1 = dalloc(ns * nz);
-  m->Sz = dalloc(nz * nz), m->C = dalloc(ns * ns);
-  m->ipiv = mocap__calloc(nk + 1, sizeof(int)), m->sel = mocap__calloc(ns + 1, sizeof(int));
+  m->Stt = dalloc(nx * nx), m->Stb = dalloc(nx * nb);
+  m->K = dalloc(nl * nl), m->R = dalloc(nl * ns), m->Gs = dalloc(ns * nz), m->T1 = dalloc(ns * nz);
+  m->Sz = dalloc(nz * nz), m->C = dalloc(ns * ns), m->V = dalloc(nl * nc), m->Sm = dalloc(nc * nc);
+  m->U = dalloc(nc * ns), m->Q = dalloc(nl * ns);
+  m->sel = mocap__calloc(ns + 1, sizeof(int));
   if (!m->Pn || !m->Pw || !m->Lf || !m->G || !m->Y || !m->X || !m->Stt || !m->Stb || !m->K || !m->R || !m->Gs ||
-      !m->T1 || !m->Sz || !m->C || !m->ipiv || !m->sel)
+      !m->T1 || !m->Sz || !m->C || !m->V || !m->Sm || !m->U || !m->Q || !m->sel)
     return MOCAP_E_NOMEM;
   return MOCAP_OK;
 }
@@ -143,17 +163,17 @@ static int mg_setup(mg_t *m) {
 /* The d x d covariance of group g from the n x n matrix Sig: at the
  * offsets of its blocks' slots (base < 0), or at the rows base, base + 1,
  * ... in the group's order. */
-static void put_group(const mg_t *m, size_t g, const double *Sig, int n, int base) {
+static void put_group(const mg_groups *m, const ric_t *k, size_t g, const double *Sig, int n, int base) {
   double *out = m->cov + m->off[g];
   const int d = m->gdim[g];
   int ci = 0;
   for (size_t bj = m->start[g]; bj < m->start[g + 1]; ++bj) {
-    const ric_slot *sj = &m->k->slot[m->blocks[bj]];
+    const ric_slot *sj = &k->slot[m->blocks[bj]];
     for (int b = 0; b < sj->size; ++b, ++ci) {
       const int cj = base >= 0 ? base + ci : sj->off + b;
       int ri = 0;
       for (size_t bi = m->start[g]; bi < m->start[g + 1]; ++bi) {
-        const ric_slot *si = &m->k->slot[m->blocks[bi]];
+        const ric_slot *si = &k->slot[m->blocks[bi]];
         for (int a = 0; a < si->size; ++a, ++ri) {
           const int rj = base >= 0 ? base + ri : si->off + a;
           out[(size_t)ci * (size_t)d + (size_t)ri] = Sig[(size_t)cj * (size_t)n + (size_t)rj];
@@ -163,9 +183,10 @@ static void put_group(const mg_t *m, size_t g, const double *Sig, int n, int bas
   }
 }
 
-/* Stage t's local KKT block assembled again at the factorised point (its
- * residual group and constraints, without the border's accumulators or
- * the curvature: k->recompute with a gate that added none repeats none). */
+/* Stage t's local KKT block assembled again at the problem's current values
+ * (its residual group and constraints, without the border's accumulators;
+ * k->recompute repeats the curvature gate's decisions of the factorisation,
+ * none when it had no multipliers). */
 static int assemble_local(ric_t *k, int t) {
   const int S = k->n_stages;
   double dummy = 0.0, viol = 0.0;
@@ -195,14 +216,15 @@ static int assemble_local(ric_t *k, int t) {
 
 /* The local groups of stage t, from Sigma_tt (Stt) and Sigma_tb (Stb). */
 static int local_groups(mg_t *m, int t) {
-  ric_t *k = m->k;
-  const int nb = m->nb;
+  const mg_groups *g = m->g;
+  ric_t *k = m->q;
+  const int nb = g->nb;
   int nsel = 0;
-  for (int i = m->sg_start[t]; i < m->sg_start[t + 1]; ++i) {
-    const int g = m->sg[i];
-    if (m->gkind[g] != RIC_L) continue;
-    for (size_t b = m->start[g]; b < m->start[g + 1]; ++b) {
-      const ric_slot *sl = &k->slot[m->blocks[b]];
+  for (int i = g->sg_start[t]; i < g->sg_start[t + 1]; ++i) {
+    const int gi = g->sg[i];
+    if (g->gkind[gi] != RIC_L) continue;
+    for (size_t b = g->start[gi]; b < g->start[gi + 1]; ++b) {
+      const ric_slot *sl = &k->slot[g->blocks[b]];
       for (int a = 0; a < sl->size; ++a) m->sel[nsel++] = sl->off + a;
     }
   }
@@ -210,30 +232,61 @@ static int local_groups(mg_t *m, int t) {
   int st = assemble_local(k, t);
   if (st) return st;
   const ric_stage *s = &k->stage[t];
-  const int nl = s->nl, nc = s->nc, nK = nl + nc, nlx = s->nlx, nbl = s->has_lb ? nb : 0, nz = nlx + nbl;
-  const size_t ldk = (size_t)nK;
-  double *K = m->K;
-  memset(K, 0, ldk * ldk * sizeof *K);
+  const int nl = s->nl, nc = s->nc, nlx = s->nlx, nbl = s->has_lb ? nb : 0, nz = nlx + nbl;
+  const size_t ln = (size_t)nl;
+  /* [K^-1]_l of K = [H + reg I, A^T; A, 0] by the range space of
+   * M = H + reg I + rho A^T A (the same for any rho > 0: A u = 0 in K's
+   * solutions; rho scales A^T A to H's largest diagonal entry), with
+   * M = L L^T, V = L^-1 A^T, S = V^T V = L_S L_S^T and E the unit columns
+   * sel: T = L^-1 E, u = L_S^-1 V^T T, and
+   *   [K^-1]_{sel,sel} = T^T T - u^T u,
+   *   [K^-1]_{l,sel} = Q = L^-T (T - V L_S^-T u). */
+  double *M = m->K, *V = m->V, *Sm = m->Sm, *T = m->R, *u = m->U, *Q = m->Q;
+  double hmax = 0.0, amax = 0.0;
   for (int j = 0; j < nl; ++j) {
-    for (int i = j; i < nl; ++i) K[(size_t)j * ldk + (size_t)i] = s->Hll[(size_t)j * (size_t)nl + (size_t)i];
-    K[(size_t)j * ldk + (size_t)j] += k->reg;
-    for (int r = 0; r < nc; ++r) K[(size_t)j * ldk + (size_t)(nl + r)] = s->A[(size_t)j * (size_t)nc + (size_t)r];
+    for (int i = j; i < nl; ++i) M[(size_t)j * ln + (size_t)i] = s->Hll[(size_t)j * ln + (size_t)i];
+    M[(size_t)j * ln + (size_t)j] += k->reg;
+    if (M[(size_t)j * ln + (size_t)j] > hmax) hmax = M[(size_t)j * ln + (size_t)j];
+    double aa = 0.0;
+    for (int r = 0; r < nc; ++r) {
+      const double v = s->A[(size_t)j * (size_t)nc + (size_t)r];
+      V[(size_t)r * ln + (size_t)j] = v; /* A^T */
+      aa += v * v;
+    }
+    if (aa > amax) amax = aa;
   }
-  mirror_lower(nK, K);
-  /* Q = K^-1 e_sel; by the symmetry of K^-1 its rows sel times B are the
-   * rows sel of K^-1 B, so only nsel right-hand sides are solved. */
-  double *R = m->R;
-  memset(R, 0, ldk * (size_t)nsel * sizeof *R);
-  for (int q = 0; q < nsel; ++q) R[(size_t)q * ldk + (size_t)m->sel[q]] = 1.0;
-  int info = 0;
-  dgetrf_(&nK, &nK, K, &nK, m->ipiv, &info);
-  if (info) return mocap__ric_fail(k, t, MOCAP__PIVOT_LOCAL);
-  dgetrs_("N", &nK, &nsel, K, &nK, m->ipiv, R, &nK, &info);
-  if (info) return MOCAP_E_INTERNAL;
-  /* Gs = Q_l^T [H_lx | H_lb] (adjacent in the stage buffer), C = rows sel of Q. */
-  gemm("T", "N", nsel, nz, nl, 1.0, R, nK, s->Hlx, nl, 0.0, m->Gs, nsel);
-  for (int c = 0; c < nsel; ++c)
-    for (int q = 0; q < nsel; ++q) m->C[(size_t)c * (size_t)nsel + (size_t)q] = R[(size_t)c * ldk + (size_t)m->sel[q]];
+  if (nc > 0 && amax > 0.0) {
+    const double rho = MOCAP__RICCATI_AL_SCALE * (hmax > 0.0 ? hmax : 1.0) / amax;
+    const double one = 1.0;
+    dsyrk_("L", "N", &nl, &nc, &rho, V, &nl, &one, M, &nl);
+  }
+  if (mocap__chol(nl, M)) return mocap__ric_fail(k, t, MOCAP__PIVOT_LOCAL);
+  memset(T, 0, ln * (size_t)nsel * sizeof *T);
+  for (int q = 0; q < nsel; ++q) T[(size_t)q * ln + (size_t)m->sel[q]] = 1.0;
+  mocap__trsm_lln(nl, nsel, M, T);
+  memset(m->C, 0, (size_t)nsel * (size_t)nsel * sizeof *m->C);
+  mocap__syrk_t(nsel, nl, 1.0, T, m->C); /* T^T T */
+  memcpy(Q, T, ln * (size_t)nsel * sizeof *Q);
+  if (nc > 0) {
+    mocap__trsm_lln(nl, nc, M, V);
+    memset(Sm, 0, (size_t)nc * (size_t)nc * sizeof *Sm);
+    mocap__syrk_t(nc, nl, 1.0, V, Sm);
+    if (mocap__chol(nc, Sm)) return mocap__ric_fail(k, t, MOCAP__PIVOT_CONSTRAINTS);
+    memset(u, 0, (size_t)nc * (size_t)nsel * sizeof *u);
+    mocap__gemm_tn(nc, nsel, nl, 1.0, V, T, u);
+    mocap__trsm_lln(nc, nsel, Sm, u);
+    mocap__syrk_t(nsel, nc, -1.0, u, m->C);
+    const double one = 1.0, mone = -1.0;
+    dtrsm_("L", "L", "T", "N", &nc, &nsel, &one, Sm, &nc, u, &nc);
+    dgemm_("N", "N", &nl, &nsel, &nc, &mone, V, &nl, u, &nc, &one, Q, &nl);
+  }
+  mirror_lower(nsel, m->C);
+  {
+    const double one = 1.0;
+    if (nl > 0 && nsel > 0) dtrsm_("L", "L", "T", "N", &nl, &nsel, &one, M, &nl, Q, &nl);
+  }
+  /* Gs = Q^T [H_lx | H_lb] (adjacent in the stage buffer). */
+  gemm("T", "N", nsel, nz, nl, 1.0, Q, nl, s->Hlx, nl, 0.0, m->Gs, nsel);
   /* Sigma of z_t = (x_t's compressed coordinates, b). */
   const size_t nx = (size_t)s->nx;
   for (int c = 0; c < nz; ++c)
@@ -250,107 +303,155 @@ static int local_groups(mg_t *m, int t) {
   symmetrise(nsel, m->C);
   /* Each local group's block: its coordinates are consecutive in sel. */
   int base = 0;
-  for (int i = m->sg_start[t]; i < m->sg_start[t + 1]; ++i) {
-    const int g = m->sg[i];
-    if (m->gkind[g] != RIC_L) continue;
-    put_group(m, (size_t)g, m->C, nsel, base);
-    base += m->gdim[g];
+  for (int i = g->sg_start[t]; i < g->sg_start[t + 1]; ++i) {
+    const int gi = g->sg[i];
+    if (g->gkind[gi] != RIC_L) continue;
+    put_group(g, k, (size_t)gi, m->C, nsel, base);
+    base += g->gdim[gi];
   }
   return MOCAP_OK;
 }
 
+/* Stage t of the pass's part (its successors in the elimination order are
+ * the part's next stage, nsucc coordinates of it in Pn, and the border; a
+ * stage factorised with no successor, the join, is given last = 1): its
+ * Sigma_tt and Sigma_tb, its groups, and the successors' covariance of the
+ * stage before it, (x_t, b). */
+static int mg_stage(mg_t *m, int t, int last) {
+  const mg_groups *g = m->g;
+  ric_t *k = m->q;
+  const int nb = g->nb;
+  const ric_stage *s = &k->stage[t];
+  const ric_store o = mocap__ric_store_of(k, t);
+  const int c = last ? 0 : mocap__ric_nsucc(k, s);
+  if (c == 0 && m->nsucc > 0) {
+    /* No coupling to the successor: the successors are the border alone. */
+    m->nsucc = 0;
+    memcpy(m->Pn, m->Pw, (size_t)nb * (size_t)nb * sizeof *m->Pn);
+  }
+  if (c != m->nsucc) return MOCAP_E_INTERNAL;
+  const int nx = s->nx, nsucc = m->nsucc, n2 = nsucc + nb;
+  /* L_t unpacked. */
+  {
+    const double *lp = o.Lx;
+    memset(m->Lf, 0, (size_t)nx * (size_t)nx * sizeof *m->Lf);
+    for (int j = 0; j < nx; ++j) {
+      memcpy(m->Lf + (size_t)j * (size_t)nx + j, lp, (size_t)(nx - j) * sizeof *lp);
+      lp += nx - j;
+    }
+  }
+  /* G = [U_t | E_t], U_t = L_t^-1 C_t from C_t's column ranges (C_{t-1}^T's
+   * in a part that runs backwards in time). */
+  memset(m->G, 0, (size_t)nx * (size_t)n2 * sizeof *m->G);
+  {
+    const int *lo = mocap__ric_succ_lo(k->dir, s), *hi = mocap__ric_succ_hi(k->dir, s);
+    const double *cc = o.Cc;
+    for (int j = 0; j < nsucc; ++j) {
+      const int r0 = lo[j], n = hi[j] - r0;
+      memcpy(m->G + (size_t)j * (size_t)nx + (size_t)r0, cc, (size_t)n * sizeof *cc);
+      cc += n;
+    }
+    mocap__trsm_runs(nx, m->Lf, 0, nsucc, lo, m->G); /* C_t's zero rows stay zero */
+    memcpy(m->G + (size_t)nsucc * (size_t)nx, o.E, (size_t)nx * (size_t)nb * sizeof *m->G);
+  }
+  /* Y = L^-T G, Sigma_{t,s} = -Y P, Sigma_tt = D^-1 - Sigma_{t,s} Y^T. */
+  memcpy(m->Y, m->G, (size_t)nx * (size_t)n2 * sizeof *m->Y);
+  if (nx > 0 && n2 > 0) {
+    const double one = 1.0;
+    dtrsm_("L", "L", "T", "N", &nx, &n2, &one, m->Lf, &nx, m->Y, &nx);
+  }
+  gemm("N", "N", nx, n2, n2, -1.0, m->Y, nx, m->Pn, n2, 0.0, m->X, nx);
+  memcpy(m->Stt, m->Lf, (size_t)nx * (size_t)nx * sizeof *m->Stt);
+  if (nx > 0) {
+    int info = 0;
+    dpotri_("L", &nx, m->Stt, &nx, &info);
+    if (info) return mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
+  }
+  mirror_lower(nx, m->Stt);
+  gemm("N", "T", nx, nx, n2, -1.0, m->X, nx, m->Y, nx, 1.0, m->Stt, nx);
+  symmetrise(nx, m->Stt);
+  memcpy(m->Stb, m->X + (size_t)nsucc * (size_t)nx, (size_t)nx * (size_t)nb * sizeof *m->Stb);
+  for (int i = g->sg_start[t]; i < g->sg_start[t + 1]; ++i)
+    if (g->gkind[g->sg[i]] == RIC_X) put_group(g, k, (size_t)g->sg[i], m->Stt, nx, -1);
+  int st = local_groups(m, t);
+  if (st) return st;
+  /* The successors' covariance of the stage before: (x_t, b). */
+  const int n3 = nx + nb;
+  double *P = m->Pn; /* Sigma_bb is its trailing block and stays there */
+  const double *bb = m->Pw;
+  for (int j = 0; j < n3; ++j)
+    for (int i = 0; i < n3; ++i) {
+      double v;
+      if (i < nx && j < nx) v = m->Stt[(size_t)j * (size_t)nx + (size_t)i];
+      else if (i < nx) v = m->Stb[(size_t)(j - nx) * (size_t)nx + (size_t)i];
+      else if (j < nx) v = m->Stb[(size_t)(i - nx) * (size_t)nx + (size_t)j];
+      else v = bb[(size_t)(j - nx) * (size_t)nb + (size_t)(i - nx)];
+      P[(size_t)j * (size_t)n3 + (size_t)i] = v;
+    }
+  m->nsucc = nx;
+  return MOCAP_OK;
+}
+
+/* The pass over the part's processing indices i1 - 1 down to 0. */
+static void mg_part(mg_t *m, int i1) {
+  for (int i = i1 - 1; i >= 0 && !m->st; --i) m->st = mg_stage(m, mocap__ric_stage_at(m->q, i), 0);
+}
+
+static int factors_kept(const ric_t *k) {
+  if (!k->kept) return 0;
+  for (int p = 0; p < k->n_parts && k->n_parts > 1; ++p)
+    if (!k->parts[p] || k->parts[p]->chunked) return 0;
+  return k->n_parts > 1 || !k->chunked;
+}
+
 int mocap__ric_marginals(mocap__kkt_riccati *k, size_t n_groups, const size_t *start, const int *blocks,
                          const size_t *off, double *cov) {
-  if (!k || !k->factored || k->n_parts != 1 || k->chunked) return MOCAP_E_UNSUPPORTED;
-  mg_t m = {.k = k, .n_groups = n_groups, .start = start, .off = off, .blocks = blocks, .cov = cov};
-  int st = mg_setup(&m);
+  if (!k || !factors_kept(k)) return MOCAP_E_UNSUPPORTED;
+  mg_groups g = {.n_groups = n_groups, .start = start, .off = off, .blocks = blocks, .cov = cov};
+  mg_t m[2];
+  memset(m, 0, sizeof m);
+  const int two = k->n_parts > 1;
+  ric_t *q0 = two ? k->parts[0] : k, *q1 = two ? k->parts[1] : NULL;
+  int st = groups_setup(&g, k);
+  if (!st) st = mg_setup(&m[0], &g, q0);
+  if (!st && two) st = mg_setup(&m[1], &g, q1);
   const int S = k->n_stages, nb = k->nb;
   /* Sigma_bb = (L_b L_b^T)^-1, kept in Pw for the local groups; the
    * successors' covariance of the last stage is Sigma_bb alone. */
   if (!st && nb > 0) {
     int info = 0;
-    memcpy(m.Pw, k->Hbb, (size_t)nb * (size_t)nb * sizeof *m.Pw);
-    dpotri_("L", &nb, m.Pw, &nb, &info);
+    memcpy(m[0].Pw, k->Hbb, (size_t)nb * (size_t)nb * sizeof *m[0].Pw);
+    dpotri_("L", &nb, m[0].Pw, &nb, &info);
     if (info) st = mocap__ric_fail(k, -1, MOCAP__PIVOT_BORDER);
-    mirror_lower(nb, m.Pw);
-    memcpy(m.Pn, m.Pw, (size_t)nb * (size_t)nb * sizeof *m.Pn);
-    for (int i = m.sg_start[S]; !st && i < m.sg_start[S + 1]; ++i) put_group(&m, (size_t)m.sg[i], m.Pw, nb, -1);
+    mirror_lower(nb, m[0].Pw);
+    memcpy(m[0].Pn, m[0].Pw, (size_t)nb * (size_t)nb * sizeof *m[0].Pn);
+    for (int i = g.sg_start[S]; !st && i < g.sg_start[S + 1]; ++i) put_group(&g, k, (size_t)g.sg[i], m[0].Pw, nb, -1);
   }
-  int nsucc = 0; /* x coordinates of the successor in Pn */
-  for (int t = S - 1; t >= 0 && !st; --t) {
-    const ric_stage *s = &k->stage[t];
-    const ric_store o = mocap__ric_store_of(k, t);
-    if (t < S - 1 && s->nxn == 0 && nsucc > 0) {
-      /* No coupling to x_{t+1}: the successors are the border alone. */
-      nsucc = 0;
-      memcpy(m.Pn, m.Pw, (size_t)nb * (size_t)nb * sizeof *m.Pn);
-    }
-    const int nx = s->nx, n2 = nsucc + nb;
-    if (t < S - 1 && s->nxn != nsucc) {
-      st = MOCAP_E_INTERNAL;
-      break;
-    }
-    /* L_t unpacked. */
-    {
-      const double *lp = o.Lx;
-      memset(m.Lf, 0, (size_t)nx * (size_t)nx * sizeof *m.Lf);
-      for (int j = 0; j < nx; ++j) {
-        memcpy(m.Lf + (size_t)j * (size_t)nx + j, lp, (size_t)(nx - j) * sizeof *lp);
-        lp += nx - j;
-      }
-    }
-    /* G = [U_t | E_t], U_t = L_t^-1 C_t from C_t's column ranges. */
-    memset(m.G, 0, (size_t)nx * (size_t)n2 * sizeof *m.G);
-    {
-      const double *cc = o.Cc;
-      for (int j = 0; j < nsucc; ++j) {
-        const int r0 = s->clo[j], n = s->chi[j] - r0;
-        memcpy(m.G + (size_t)j * (size_t)nx + (size_t)r0, cc, (size_t)n * sizeof *cc);
-        cc += n;
-      }
-      mocap__trsm_runs(nx, m.Lf, 0, nsucc, s->clo, m.G); /* C_t's zero rows stay zero */
-      memcpy(m.G + (size_t)nsucc * (size_t)nx, o.E, (size_t)nx * (size_t)nb * sizeof *m.G);
-    }
-    /* Y = L^-T G, Sigma_{t,s} = -Y P, Sigma_tt = D^-1 - Sigma_{t,s} Y^T. */
-    memcpy(m.Y, m.G, (size_t)nx * (size_t)n2 * sizeof *m.Y);
-    if (nx > 0 && n2 > 0) {
-      const double one = 1.0;
-      dtrsm_("L", "L", "T", "N", &nx, &n2, &one, m.Lf, &nx, m.Y, &nx);
-    }
-    gemm("N", "N", nx, n2, n2, -1.0, m.Y, nx, m.Pn, n2, 0.0, m.X, nx);
-    memcpy(m.Stt, m.Lf, (size_t)nx * (size_t)nx * sizeof *m.Stt);
-    if (nx > 0) {
-      int info = 0;
-      dpotri_("L", &nx, m.Stt, &nx, &info);
-      if (info) {
-        st = mocap__ric_fail(k, t, MOCAP__PIVOT_COUPLED);
-        break;
-      }
-    }
-    mirror_lower(nx, m.Stt);
-    gemm("N", "T", nx, nx, n2, -1.0, m.X, nx, m.Y, nx, 1.0, m.Stt, nx);
-    symmetrise(nx, m.Stt);
-    memcpy(m.Stb, m.X + (size_t)nsucc * (size_t)nx, (size_t)nx * (size_t)nb * sizeof *m.Stb);
-    for (int i = m.sg_start[t]; i < m.sg_start[t + 1]; ++i)
-      if (m.gkind[m.sg[i]] == RIC_X) put_group(&m, (size_t)m.sg[i], m.Stt, nx, -1);
-    if ((st = local_groups(&m, t))) break;
-    /* The successors' covariance of stage t-1: (x_t, b). */
-    {
-      const int n3 = nx + nb;
-      double *P = m.Pn; /* Sigma_bb is its trailing block and stays there */
-      double *bb = m.Pw;
-      for (int j = 0; j < n3; ++j)
-        for (int i = 0; i < n3; ++i) {
-          double v;
-          if (i < nx && j < nx) v = m.Stt[(size_t)j * (size_t)nx + (size_t)i];
-          else if (i < nx) v = m.Stb[(size_t)(j - nx) * (size_t)nx + (size_t)i];
-          else if (j < nx) v = m.Stb[(size_t)(i - nx) * (size_t)nx + (size_t)j];
-          else v = bb[(size_t)(j - nx) * (size_t)nb + (size_t)(i - nx)];
-          P[(size_t)j * (size_t)n3 + (size_t)i] = v;
-        }
-      nsucc = nx;
+  if (!st && !two) {
+    mg_part(&m[0], S);
+    st = m[0].st;
+  } else if (!st) {
+    /* The join stage m, factorised last (in part 1's store): then both parts
+     * outwards from it, part 0 down to stage 0 and part 1 up to S-1, each
+     * from the covariance of (x_m, b), in their threads when allowed. */
+    const int jm = q1->join;
+    m[0].q = q1;
+    st = mg_stage(&m[0], jm, 1);
+    m[0].q = q0;
+    if (!st) {
+      const size_t n3 = (size_t)(m[0].nsucc + nb);
+      memcpy(m[1].Pn, m[0].Pn, n3 * n3 * sizeof *m[1].Pn);
+      memcpy(m[1].Pw, m[0].Pw, (size_t)nb * (size_t)nb * sizeof *m[1].Pw);
+      m[1].nsucc = m[0].nsucc;
+      const int i1[2] = {q0->pt1 - q0->pt0, q1->pt1 - q1->pt0 - 1}; /* part 1's last index is the join */
+#define MG_PART(p) mg_part(&m[p], i1[p])
+      MOCAP__RIC_RUN_PARTS(k, MG_PART);
+#undef MG_PART
+      st = m[0].st ? m[0].st : m[1].st;
     }
   }
-  mg_free(&m);
+  mg_free(&m[0]);
+  mg_free(&m[1]);
+  groups_free(&g);
   return st;
 }

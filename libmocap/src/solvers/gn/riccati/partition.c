@@ -200,29 +200,13 @@ static int join(ric_t *q0, ric_t *q1) {
   return MOCAP_OK;
 }
 
-/* Runs f on both parts, in two threads when allowed. */
-#ifdef _OPENMP
-#define RUN_PARTS(k, body)                                           \
-  do {                                                               \
-    if ((k)->threads > 1) {                                          \
-      _Pragma("omp parallel for num_threads(2) schedule(static, 1)") \
-      for (int p_ = 0; p_ < 2; ++p_) body(p_);                       \
-    } else {                                                         \
-      for (int p_ = 0; p_ < 2; ++p_) body(p_);                       \
-    }                                                                \
-  } while (0)
-#else
-#define RUN_PARTS(k, body) \
-  for (int p_ = 0; p_ < 2; ++p_) body(p_)
-#endif
-
 int mocap__ric_partition_factor(ric_t *k, double *c_sum, double *v_max, double *t_fact) {
   ric_t *q0 = k->parts[0], *q1 = k->parts[1];
   part_result r[2];
   part_begin(k, q0);
   part_begin(k, q1);
 #define FACTOR_PART(p) part_factor(k->parts[p], &r[p])
-  RUN_PARTS(k, FACTOR_PART);
+  MOCAP__RIC_RUN_PARTS(k, FACTOR_PART);
 #undef FACTOR_PART
   for (int p = 0; p < 2; ++p)
     if (r[p].st) {
@@ -269,7 +253,7 @@ int mocap__ric_partition_step(ric_t *k) {
   }
   int st[2];
 #define STEP_PART(p) st[p] = mocap__ric_part_step(k->parts[p])
-  RUN_PARTS(k, STEP_PART);
+  MOCAP__RIC_RUN_PARTS(k, STEP_PART);
 #undef STEP_PART
   return st[0] ? st[0] : st[1];
 }

@@ -420,6 +420,7 @@ static int factor_sweep(ric_t *k, double reg, double *c_sum, double *v_max, doub
   int st = MOCAP_OK;
   *c_sum = 0.0, *v_max = 0.0;
   k->factored = 0;
+  k->kept = 0;
   k->recompute = 0;
   k->reg = reg;
   k->pd_sq = 0.0;
@@ -444,7 +445,7 @@ static int factor_sweep(ric_t *k, double reg, double *c_sum, double *v_max, doub
   for (int i = 0; i < k->nb; ++i) k->pd_sq += k->gb[i] * k->gb[i];
   for (int i = 0; i < k->nb; ++i) k->Hbb[(size_t)i * (size_t)k->nb + (size_t)i] += reg;
   if (k->nb > 0 && mocap__chol(k->nb, k->Hbb)) st = mocap__ric_fail(k, -1, MOCAP__PIVOT_BORDER);
-  if (st == MOCAP_OK) k->factored = 1;
+  if (st == MOCAP_OK) k->factored = k->kept = 1;
   *t_fact += now_s() - tf;
   return st;
 }
