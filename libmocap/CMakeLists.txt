@@ -14,6 +14,7 @@ set(MOCAP_SOURCES
   src/io/body_save.c
   src/io/table.c
   src/io/recording.c
+  src/io/recording_write.c
   src/io/import_xsens.c
   src/io/import_mapping.c
   src/io/import_align.c
