@@ -298,6 +298,21 @@ START_TEST(test_marginals_match_dense) {
 }
 END_TEST
 
+/* A solved-or-not 3 s lower-body walk at 6 Hz (seed), its steps, segments
+ * and each step's segment orientation blocks (*seg, the caller frees). */
+static mocap_estimator *walk_segments(unsigned seed, size_t *N, size_t *nseg, int **seg) {
+  mocap_estimator *e = tu_sim_estimator("models/lower_body.json", 3.0, 60.0, 6.0, seed);
+  ck_assert_ptr_nonnull(e);
+  *N = mocap_estimator_num_steps(e);
+  mocap_body *body = NULL;
+  ck_assert_int_eq(mocap_estimator_body(e, &body), MOCAP_OK);
+  *nseg = body->n_segments;
+  mocap_body_destroy(&body);
+  *seg = calloc(*N * *nseg, sizeof **seg);
+  ck_assert_int_eq(mocap_estimator_segment_quat_blocks(e, *seg), MOCAP_OK);
+  return e;
+}
+
 /* The covariances of a solve's own last factorisation
  * (mocap_gn_options.marginals): filled, with threads 1 and 2 alike to
  * 1e-8 of the largest entry (the factors' round-off band of
@@ -310,17 +325,12 @@ START_TEST(test_marginals_from_solve) {
   double *cov[3] = {NULL, NULL, NULL};
   size_t total = 0;
   for (int run = 0; run < 3; ++run) {
-    mocap_estimator *e = tu_sim_estimator("models/lower_body.json", 3.0, 60.0, 6.0, 3);
-    ck_assert_ptr_nonnull(e);
+    size_t N = 0, nseg = 0;
+    int *seg = NULL;
+    mocap_estimator *e = walk_segments(3, &N, &nseg, &seg);
     mocap_problem *p = mocap_estimator_problem(e);
-    const size_t N = mocap_estimator_num_steps(e);
-    mocap_body *body = NULL;
-    ck_assert_int_eq(mocap_estimator_body(e, &body), MOCAP_OK);
-    const size_t nseg = body->n_segments, d = 3 * nseg;
-    mocap_body_destroy(&body);
-    int *seg = calloc(N * nseg, sizeof *seg);
+    const size_t d = 3 * nseg;
     size_t *start = calloc(N + 1, sizeof *start);
-    ck_assert_int_eq(mocap_estimator_segment_quat_blocks(e, seg), MOCAP_OK);
     for (size_t t = 0; t <= N; ++t) start[t] = t * nseg;
     total = N * d * d;
     cov[run] = calloc(total, sizeof *cov[run]);
@@ -370,15 +380,10 @@ END_TEST
 
 /* What it refuses, with a message: CHOLMOD, a group across two stages. */
 START_TEST(test_marginals_refused) {
-  mocap_estimator *e = tu_sim_estimator("models/lower_body.json", 3.0, 60.0, 6.0, 4);
-  ck_assert_ptr_nonnull(e);
+  size_t N = 0, nseg = 0;
+  int *seg = NULL;
+  mocap_estimator *e = walk_segments(4, &N, &nseg, &seg);
   mocap_problem *p = mocap_estimator_problem(e);
-  const size_t N = mocap_estimator_num_steps(e);
-  mocap_body *body = NULL;
-  ck_assert_int_eq(mocap_estimator_body(e, &body), MOCAP_OK);
-  const size_t nseg = body->n_segments;
-  int *seg = calloc(N * nseg, sizeof *seg);
-  ck_assert_int_eq(mocap_estimator_segment_quat_blocks(e, seg), MOCAP_OK);
   int two[2] = {seg[0], seg[nseg]};
   size_t start[2] = {0, 2};
   double cov[36];
@@ -391,7 +396,6 @@ START_TEST(test_marginals_refused) {
   ck_assert_int_eq(mocap_gn_marginals(p, &o, 1, s1, two, cov, &err), MOCAP_E_UNSUPPORTED);
   ck_assert_ptr_nonnull(strstr(err.msg, "Riccati"));
   free(seg);
-  mocap_body_destroy(&body);
   mocap_estimator_destroy(&e);
 }
 END_TEST
