@@ -14,6 +14,8 @@
 #   START=12 LENGTH=8 scripts/real_s02.sh OUT  (also cut after LENGTH s: a
 #       clip of walk with no still phase at all; `mocap calibrate` then
 #       calibrates from the quietest window, docs/calibration.md)
+#   NOISE=FILE scripts/real_s02.sh OUT  (the solve's noise parameters,
+#       `mocap solve --noise FILE`; default the built-in ones)
 #
 # Exit status 0 when every step worked, 1 otherwise, 77 when the data folder
 # is absent (a user's clone has no ../shared).
@@ -57,7 +59,9 @@ fi
 # 2. calibrate sensor orientations and offsets from the still phase and the walk
 "$MOCAP" calibrate -q --body lower_body --recording "$REC" --out "$OUT/body.json"
 # 3. solve (magnetometer-free apart from the first orientation prior)
-"$MOCAP" solve -q --body "$OUT/body.json" --recording "$REC" --rate "$RATE" --out "$OUT/solve"
+NOISE_ARGS=()
+[ -n "${NOISE:-}" ] && NOISE_ARGS=(--noise "$NOISE")
+"$MOCAP" solve -q --body "$OUT/body.json" --recording "$REC" --rate "$RATE" "${NOISE_ARGS[@]}" --out "$OUT/solve"
 # 4. score the three estimates with the same evaluation (from START on; the
 #    cut estimate's times are put back on the recording's clock first)
 EST=$OUT/solve/segments.tsv

@@ -732,6 +732,12 @@ START_TEST(test_noise_files) {
   ck_assert_double_eq(n.dyn_v, 0.004);
   ck_assert_double_eq(n.placement_pos, def.placement_pos); /* the rest stays default */
   ck_assert_double_eq(n.gyro_density, def.gyro_density);
+  ck_assert_double_eq(n.hinge_axial, 0.0); /* the default: as hinge */
+  free(p);
+  /* hinge_axial alone may be 0 ("as hinge"), or any positive value. */
+  p = write_tmp(dir, "axial_ok.json", "{\"hinge_axial\": 0.3, \"hinge\": 0.02}");
+  ck_assert_msg(mocap_noise_load(p, &n, &err) == MOCAP_OK, "%s", err.msg);
+  ck_assert_double_eq(n.hinge_axial, 0.3);
   free(p);
 
   static const struct {
@@ -741,6 +747,7 @@ START_TEST(test_noise_files) {
       {"string.json", "{\"hinge\": \"0.05\"}", "hinge"},
       {"negative.json", "{\"placement_pos\": -0.01}", "placement_pos"},
       {"zero.json", "{\"mean_acc_tau\": 0}", "mean_acc_tau"},
+      {"axial.json", "{\"hinge_axial\": -0.1}", "hinge_axial"},
       {"array.json", "[1, 2]", "object"},
   };
   for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i) {
@@ -771,6 +778,7 @@ START_TEST(test_noise_files) {
   m.hinge = 0.0123456789012345;
   m.acc_density = 1.0 / 3.0;
   m.mean_acc_tau = 2.5;
+  m.hinge_axial = 0.2;
   p = tu_path(dir, "saved.json");
   ck_assert_msg(mocap_noise_save(&m, p, &err) == MOCAP_OK, "%s", err.msg);
   ck_assert_msg(mocap_noise_load(p, &n, &err) == MOCAP_OK, "%s", err.msg);

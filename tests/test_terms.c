@@ -285,7 +285,13 @@ static void gen_hinge(rng *r, int i, tcase *c) {
   } else {
     nvec(r, 1.0, axis, 3);
   }
-  mocap_term_hinge_init(&c->u.hinge, axis, urange(r, 0.05, 0.5));
+  if (i % 3 == 1) { /* the anisotropic hinge: a random long axis, its own sigma */
+    double la[3];
+    nvec(r, 1.0, la, 3);
+    mocap_term_hinge_init_axial(&c->u.hinge, axis, la, urange(r, 0.05, 0.5), urange(r, 0.05, 1.0));
+  } else {
+    mocap_term_hinge_init(&c->u.hinge, axis, urange(r, 0.05, 0.5));
+  }
   double *qm = c->vals[0], *qn = c->vals[1], phi[3], e[4];
   rand_quat(r, i, qm);
   if (i % 4 == 3) {
@@ -708,6 +714,50 @@ START_TEST(test_hinge_values) {
 }
 END_TEST
 
+/* The anisotropic hinge (mocap_term_hinge_init_axial): its basis in the
+ * child frame (n3 the long axis without its n2 part, n1 = n2 x n3), and its
+ * residuals for a child turned from the parent by the joint coordinate
+ * system's rotations, flexion th about n2, ab- / adduction ph about the
+ * floating axis, axial rotation ps about the child's long axis (R = Exp(th
+ * n2) Exp(ph n1) Exp(ps n3)): e = [cos ph sin ps / sigma_axial, -sin ph /
+ * sigma] at any flexion. */
+START_TEST(test_hinge_axial_values) {
+  rng r = {909};
+  for (int i = 0; i < 50; ++i) {
+    mocap_term_hinge t;
+    double axis[3], la[3], qm[4], qn[4], e1[4], e2[4], e3[4], t1[4], t2[4], res[2];
+    nvec(&r, 1.0, axis, 3);
+    nvec(&r, 1.0, la, 3);
+    const double sg = urange(&r, 0.02, 0.2), sa = urange(&r, 0.05, 1.0);
+    mocap_term_hinge_init_axial(&t, axis, la, sg, sa);
+    ck_assert_double_eq(t.sigma_axial, sa);
+    double z[3], c[3];
+    mocap_vec3_axpy(la, -mocap_vec3_dot(la, t.n2), t.n2, z);
+    mocap_vec3_scale(z, 1.0 / mocap_vec3_norm(z), z);
+    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(t.n3[k], z[k], 1e-14);
+    mocap_vec3_cross(t.n1, t.n2, c); /* right-handed as the isotropic basis */
+    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(c[k], t.n3[k], 1e-14);
+    const double th = urange(&r, -2.0, 2.0), ph = urange(&r, -0.3, 0.3), ps = urange(&r, -0.5, 0.5);
+    rand_quat(&r, i, qm);
+    mocap_quat_from_axis_angle(t.n2, th, e1);
+    mocap_quat_from_axis_angle(t.n1, ph, e2);
+    mocap_quat_from_axis_angle(t.n3, ps, e3);
+    mocap_quat_mul(qm, e1, t1);
+    mocap_quat_mul(t1, e2, t2);
+    mocap_quat_mul(t2, e3, qn);
+    double *pp[2] = {qm, qn};
+    ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res, NULL), 1);
+    ck_assert_double_eq_tol(res[0], cos(ph) * sin(ps) / sa, TOL_VALUE);
+    ck_assert_double_eq_tol(res[1], -sin(ph) / sg, TOL_VALUE);
+  }
+  /* A long axis along the hinge axis keeps the isotropic term. */
+  mocap_term_hinge t;
+  const double y[3] = {0, 1, 0};
+  mocap_term_hinge_init_axial(&t, y, y, 0.1, 0.5);
+  ck_assert_double_eq(t.sigma_axial, 0.0);
+}
+END_TEST
+
 START_TEST(test_hinge_init) {
   rng r = {31337};
   for (int i = 0; i < 50; ++i) {
@@ -965,6 +1015,7 @@ static Suite *terms_suite(void) {
   tcase_add_test(tc, test_placement_values);
   tcase_add_test(tc, test_hinge_values);
   tcase_add_test(tc, test_hinge_init);
+  tcase_add_test(tc, test_hinge_axial_values);
   tcase_add_test(tc, test_joint_fk);
   tcase_add_test(tc, test_prior_values);
   tcase_add_test(tc, test_problem_check);

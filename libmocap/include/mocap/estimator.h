@@ -63,6 +63,12 @@ typedef struct mocap_noise {
   double mean_acc_dyn;      /* m/s^2, the low-pass defining the mean acceleration */
   double mean_acc_tau;      /* s, its time constant */
   double rel_ori;           /* rad, segments without a sensor stay near their parent's orientation */
+  /* (after the fields above) the hinge's axial component (a sine): the
+   * child's rotation about its long axis, the knee's internal / external
+   * rotation; the hinge field above then weighs the ab- / adduction alone
+   * (mocap_term_hinge_init_axial). 0 (the default): as the rest, the
+   * isotropic eq. 5 (docs/model.md, "The hinge prior"). */
+  double hinge_axial;
 } mocap_noise;
 
 /* MTw-class defaults (Xsens MTw data sheet and the simulator's MTW model). */

@@ -108,6 +108,14 @@ typedef struct mocap_sim_options {
   double acc_range, gyro_range; /* m/s^2, rad/s: the rails of SATURATE faults */
   size_t n_faults;
   mocap_sim_fault faults[MOCAP_SIM_MAX_FAULTS];
+  /* (Added after the fields above.) The knee's secondary motion, a real
+   * knee's departure from a hinge (docs/simulator.md, "The knee"): the
+   * tibia's internal rotation about its long axis coupled to the knee
+   * flexion theta, r = knee_axial_rotation (1 - exp(-theta / 15 deg)) (the
+   * screw-home mechanism run backwards: the tibia rotates externally as the
+   * knee extends), rad, in [0, 0.5]. 0 (the default): a pure hinge. The
+   * planted-foot motions only (walk, squat, sit-to-stand, mixed). */
+  double knee_axial_rotation;
 } mocap_sim_options;
 
 MOCAP_API mocap_sim_options mocap_sim_options_default(void);

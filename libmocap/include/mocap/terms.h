@@ -68,12 +68,27 @@ MOCAP_API int mocap_term_placement_ori_cal_eval(void *user, double **params, dou
  * Blocks: q_m(4) (parent) q_n(4) (child); 2 residuals
  *   e = [n1^T; n3^T] R^{B_m L} R^{L B_n} n2 / sigma
  * n2 the hinge axis, n1, n3 completing a right-handed orthonormal basis
- * (mocap_term_hinge_init computes them). */
+ * (mocap_term_hinge_init computes them).
+ * With sigma_axial > 0 (mocap_term_hinge_init_axial) the two components are
+ * weighed apart, in the child's frame, where they separate into the joint
+ * coordinate system's (Grood & Suntay) rotations for any flexion: with
+ * y_c = R^{B_n L} R^{L B_m} n2 (the parent's axis seen by the child), n3 the
+ * child's long axis made orthogonal to n2 and n1 = n2 x n3,
+ *   e = [n1^T y_c / sigma_axial; n3^T y_c / sigma],
+ * the first the sine of the child's rotation about its long axis (the
+ * knee's internal / external rotation, times the cosine of the second), the
+ * second that of the rotation about the floating axis (ab- / adduction). */
 typedef struct mocap_term_hinge {
   double n1[3], n2[3], n3[3];
   double sigma;
+  double sigma_axial; /* 0 (mocap_term_hinge_init): the isotropic term above */
 } mocap_term_hinge;
 MOCAP_API void mocap_term_hinge_init(mocap_term_hinge *t, const double axis[3], double sigma);
+/* The anisotropic hinge: long_axis is the child's long axis in its frame
+ * (not parallel to axis, else the isotropic basis is kept and the two
+ * components weighed as above all the same). */
+MOCAP_API void mocap_term_hinge_init_axial(mocap_term_hinge *t, const double axis[3], const double long_axis[3],
+                                           double sigma, double sigma_axial);
 MOCAP_API int mocap_term_hinge_eval(void *user, double **params, double *residuals, double **jacobians);
 
 /* ---- Orientation prior, section 4.1 -----------------------------------------

@@ -141,7 +141,15 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
     const mocap_joint *J = &B->joints[j];
     memcpy(e->joint[j].r_m, J->parent_offset, sizeof e->joint[j].r_m);
     memcpy(e->joint[j].r_n, J->child_offset, sizeof e->joint[j].r_n);
-    if (J->type == MOCAP_JOINT_HINGE) mocap_term_hinge_init(&e->hinge[j], J->axis, mocap__est_per_step(e, nz->hinge));
+    if (J->type == MOCAP_JOINT_HINGE && nz->hinge_axial == 0.0) {
+      mocap_term_hinge_init(&e->hinge[j], J->axis, mocap__est_per_step(e, nz->hinge));
+    } else if (J->type == MOCAP_JOINT_HINGE) {
+      /* (choice) The child's long axis is its z: every segment of the
+       * shipped models runs along -z from its proximal joint. */
+      static const double long_axis[3] = {0.0, 0.0, 1.0};
+      mocap_term_hinge_init_axial(&e->hinge[j], J->axis, long_axis, mocap__est_per_step(e, nz->hinge),
+                                  mocap__est_per_step(e, nz->hinge_axial));
+    }
   }
   e->ma_prior.n = 3;
   for (int a = 0; a < 3; ++a) e->ma_prior.sigma[a] = mocap__est_per_step(e, nz->mean_acc);

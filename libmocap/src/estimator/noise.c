@@ -67,6 +67,9 @@ mocap_noise mocap_noise_default(void) {
   n.mean_acc_dyn = 0.05;
   n.mean_acc_tau = 2.0;
   n.rel_ori = 20.0 * MOCAP_DEG2RAD;
+  /* 0: the hinge's axial component weighs as the rest (the isotropic eq. 5;
+   * docs/model.md, "The hinge prior"). */
+  n.hinge_axial = 0.0;
   return n;
 }
 
@@ -93,13 +96,15 @@ mocap_noise mocap_noise_default(void) {
   X(mean_acc)            \
   X(mean_acc_dyn)        \
   X(mean_acc_tau)        \
-  X(rel_ori)
+  X(rel_ori)             \
+  X(hinge_axial)
 
 int mocap_noise_validate(const mocap_noise *n, mocap_error *err) {
-#define CHECK(f)                                                                                  \
-  if (!(n->f > 0) || !isfinite(n->f))                                                             \
-    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "noise: %s must be a positive number (got %g)", #f, \
-                           n->f);
+  /* hinge_axial alone may be 0 ("as hinge"). */
+#define CHECK(f)                                                                                               \
+  if (strcmp(#f, "hinge_axial") ? !(n->f > 0) || !isfinite(n->f) : !(n->f >= 0) || !isfinite(n->f))           \
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "noise: %s must be a %s number (got %g)", #f,            \
+                           strcmp(#f, "hinge_axial") ? "positive" : "non-negative", n->f);
   NOISE_FIELDS(CHECK)
 #undef CHECK
   return MOCAP_OK;

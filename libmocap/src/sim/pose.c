@@ -57,6 +57,10 @@
 /* Ball of the foot in the foot frame when the body has no toe joint: the
  * shipped full body's ballfoot joint centre. */
 static const double DEFAULT_BALL[3] = {0.14098, 0.0, -0.05075};
+/* The knee's axial rotation (mocap_sim_options.knee_axial_rotation) reaches
+ * 1 - 1/e of its amplitude at this flexion (choice: most of the screw-home
+ * rotation happens in the last 20 degrees of extension). */
+#define KNEE_AXIAL_FLEX (15.0 * PI / 180.0)
 /* Walking arm swing and elbow flexion (as the former kinematic walk). */
 #define ARM_SWING 15.0
 #define ARM_ABD 5.0
@@ -158,6 +162,7 @@ int mocap__pose_init(mocap__pose_model *m, const mocap_body *body, const mocap_s
                      mocap_error *err) {
   memset(m, 0, sizeof *m);
   m->body = body;
+  m->knee_axial = opt->knee_axial_rotation;
   m->nseg = body->n_segments;
   m->nj = body->n_joints;
   size_t nj1 = m->nj ? m->nj : 1;
@@ -242,9 +247,11 @@ static void axis_quat(int axis, double angle, double q[4]) {
 }
 
 /* One leg: thigh and shank orientations for hip centre H, ankle centre A, the
- * foot's lateral axis yF and knee flexion theta (rad). */
+ * foot's lateral axis yF, knee flexion theta (rad) and the shank's rotation
+ * about its own long axis z after the flexion, axial (rad; it moves neither
+ * the knee nor the ankle centre, which lie on that axis). */
 static void leg_ik(double a, double b, const double H[3], const double A[3], const double yF[3],
-                   double theta, double qT[4], double qS[4]) {
+                   double theta, double axial, double qT[4], double qS[4]) {
   double u[3], e[3], n[3], y[3], mvec[3], R[9];
   mocap_vec3_sub(A, H, u);
   mocap_vec3_scale(u, 1.0 / mocap_vec3_norm(u), e);
@@ -260,8 +267,10 @@ static void leg_ik(double a, double b, const double H[3], const double A[3], con
     R[3 * k + 2] = c * n[k] - s * mvec[k];
   }
   mocap_quat_from_rotmat(R, qT);
-  double qk[4];
-  axis_quat(1, theta, qk);
+  double qk[4], qf[4], qa[4];
+  axis_quat(1, theta, qf);
+  axis_quat(2, axial, qa);
+  mocap_quat_mul(qf, qa, qk);
   mocap_quat_mul(qT, qk, qS);
 }
 
@@ -568,7 +577,10 @@ static void legs_pose(const mocap__pose_model *m, const mocap__act_state *s, dou
     }
     mocap_quat_rotate(fs->q, ey, yF);
     int thigh = hip->child, shank = b->joints[m->leg[f][1]].child, foot = b->joints[m->leg[f][2]].child;
-    leg_ik(a, bb, H, A, yF, theta, seg_q + 4 * thigh, seg_q + 4 * shank);
+    /* Internal rotation: the toes of the right leg (f = 0) turn towards +y
+     * (medially), a rotation about +z; the left leg's about -z. */
+    const double axial = (f == 0 ? 1.0 : -1.0) * m->knee_axial * (1.0 - exp(-theta / KNEE_AXIAL_FLEX));
+    leg_ik(a, bb, H, A, yF, theta, axial, seg_q + 4 * thigh, seg_q + 4 * shank);
     memcpy(seg_q + 4 * foot, fs->q, 4 * sizeof(double));
     memcpy(seg_p + 3 * thigh, H, 3 * sizeof(double));
     double kn[3];

@@ -42,6 +42,7 @@ typedef struct mocap__pose_model {
   int leg[2][3];      /* hip, knee, ankle joint of each leg (right, left) */
   int toe[2];         /* ballfoot joint or -1 */
   double thigh[2], shank[2]; /* lengths, m */
+  double knee_axial;  /* rad: the tibia's internal rotation at deep flexion (mocap_sim_options) */
 } mocap__pose_model;
 
 /* Builds the model for a body and the options (motion, durations,

@@ -136,6 +136,8 @@ int mocap_sim_options_validate(const mocap_sim_options *opt, mocap_error *err) {
     return INVALID("sim option mounting: unknown value %d", (int)opt->mounting);
   if (!isfinite(opt->mount_tilt) || opt->mount_tilt < 0.0 || opt->mount_tilt >= 0.5 * MOCAP__PI)
     return INVALID("sim option mount_tilt: must be in [0, pi/2) rad (got %g)", opt->mount_tilt);
+  if (!isfinite(opt->knee_axial_rotation) || opt->knee_axial_rotation < 0.0 || opt->knee_axial_rotation > 0.5)
+    return INVALID("sim option knee_axial_rotation: must be in [0, 0.5] rad (got %g)", opt->knee_axial_rotation);
   if (!isfinite(opt->acc_range) || opt->acc_range <= 0.0 || !isfinite(opt->gyro_range) ||
       opt->gyro_range <= 0.0)
     return INVALID("sim option acc_range, gyro_range: must be > 0 and finite (got %g, %g)",

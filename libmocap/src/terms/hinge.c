@@ -37,6 +37,59 @@ void mocap_term_hinge_init(mocap_term_hinge *t, const double axis[3], double sig
   t->sigma = sigma;
 }
 
+/* The child-frame basis: n3 the long axis without its n2 part, n1 = n2 x n3
+ * (so n3 = n1 x n2 as in the isotropic basis). */
+void mocap_term_hinge_init_axial(mocap_term_hinge *t, const double axis[3], const double long_axis[3],
+                                 double sigma, double sigma_axial) {
+  mocap_term_hinge_init(t, axis, sigma);
+  if (!t || !(t->sigma > 0.0) || !long_axis || !all_finite(long_axis, 3)) return;
+  double z[3];
+  mocap_vec3_axpy(long_axis, -mocap_vec3_dot(long_axis, t->n2), t->n2, z);
+  const double nz = mocap_vec3_norm(z), nl = mocap_vec3_norm(long_axis);
+  if (!(nz > 1e-6 * nl)) return; /* parallel to the axis: the isotropic basis */
+  mocap_vec3_scale(z, 1.0 / nz, t->n3);
+  mocap_vec3_cross(t->n2, t->n3, t->n1);
+  t->sigma_axial = sigma_axial;
+}
+
+/* The anisotropic hinge (terms.h), in the child's frame: y_c = A^T n2 with
+ * A = R^{B_m B_n};
+ *   q_n: [y_c]x               (Exp(-d) y_c ~ y_c + [y_c]x d)
+ *   q_m: -A^T [n2]x           (R_m Exp(d) n2 ~ R_m n2 - R_m [n2]x d)
+ * each row r times its weight. */
+static int hinge_axial_eval(const mocap_term_hinge *t, const double *qm, const double *qn, double *residuals,
+                            double **jacobians) {
+  if (!(t->sigma_axial > 0.0) || !isfinite(t->sigma_axial)) return 0;
+  const double w[2] = {1.0 / t->sigma_axial, 1.0 / t->sigma};
+  double Rm[9], Rn[9], At[9], y[3];
+  mocap_quat_to_rotmat(qm, Rm);
+  mocap_quat_to_rotmat(qn, Rn);
+  mocap_mat3_tmul(Rn, Rm, At); /* R^{B_n B_m} = A^T */
+  mocap_mat3_mulv(At, t->n2, y);
+  residuals[0] = mocap_vec3_dot(t->n1, y) * w[0];
+  residuals[1] = mocap_vec3_dot(t->n3, y) * w[1];
+  if (!all_finite(residuals, 2)) return 0;
+  if (!jacobians) return 1;
+  const double *N[2] = {t->n1, t->n3};
+  if (jacobians[1]) {
+    double K[9], J[6];
+    mocap_mat3_skew(y, K);
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 3; ++c) J[3 * r + c] = w[r] * (N[r][0] * K[c] + N[r][1] * K[3 + c] + N[r][2] * K[6 + c]);
+    mocap_quat_lift_jacobian(qn, J, 2, jacobians[1]);
+  }
+  if (jacobians[0]) {
+    double K[9], M[9], J[6];
+    mocap_mat3_skew(t->n2, K);
+    mocap_mat3_mul(At, K, M);
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 3; ++c)
+        J[3 * r + c] = -w[r] * (N[r][0] * M[c] + N[r][1] * M[3 + c] + N[r][2] * M[6 + c]);
+    mocap_quat_lift_jacobian(qm, J, 2, jacobians[0]);
+  }
+  return 1;
+}
+
 /* Hinge joint, eq. (5), between parent B_m and child B_n.
  *
  * Blocks: 0 q_m = q^{L B_m} (4)   1 q_n = q^{L B_n} (4)
@@ -59,6 +112,7 @@ int mocap_term_hinge_eval(void *user, double **params, double *residuals, double
   if (!all_finite(t->n1, 3) || !all_finite(t->n2, 3) || !all_finite(t->n3, 3)) return 0;
   if (!all_finite(params[0], 4) || !all_finite(params[1], 4)) return 0;
   const double *qm = params[0], *qn = params[1];
+  if (t->sigma_axial != 0.0) return hinge_axial_eval(t, qm, qn, residuals, jacobians);
   const double w = 1.0 / t->sigma;
   double Rm[9], Rn[9], A[9], y[3];
   mocap_quat_to_rotmat(qm, Rm);
