@@ -1,48 +1,24 @@
 # Benchmarks: print tables; never run as tests (docs/benchmarks.md).
-add_executable(bench_solve bench_solve.c)
-target_link_libraries(bench_solve PRIVATE mocap)
-target_compile_options(bench_solve PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_solve PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_executable(bench_accuracy bench_accuracy.c)
-target_link_libraries(bench_accuracy PRIVATE mocap)
-target_compile_options(bench_accuracy PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_accuracy PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_executable(bench_ceres bench_ceres.c)
-target_link_libraries(bench_ceres PRIVATE mocap ${MOCAP_LIBM})
-target_compile_options(bench_ceres PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_ceres PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_executable(bench_leakage bench_leakage.c)
-target_link_libraries(bench_leakage PRIVATE mocap)
-target_compile_options(bench_leakage PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_leakage PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_executable(bench_parsers bench_parsers.c)
-target_link_libraries(bench_parsers PRIVATE mocap)
-target_compile_options(bench_parsers PRIVATE ${MOCAP_WARNINGS})
+
+# One benchmark: its sources, the library, the warnings, and the source tree
+# (MOCAP_SOURCE_DIR) where it finds the bundled models and data.
+function(mocap_bench name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE mocap ${MOCAP_LIBM})
+  target_compile_options(${name} PRIVATE ${MOCAP_WARNINGS})
+  target_compile_definitions(${name} PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endfunction()
+
+foreach(b bench_solve bench_accuracy bench_ceres bench_leakage bench_parsers bench_unseen bench_broad
+          bench_nostill bench_knee)
+  mocap_bench(${b} ${b}.c)
+endforeach()
+# The posterior uncertainty's calibration and cost (it reuses the app's
+# request and writer, apps/solve_uncertainty.c).
+mocap_bench(bench_uncertainty bench_uncertainty.c ${PROJECT_SOURCE_DIR}/apps/solve_uncertainty.c)
+target_include_directories(bench_uncertainty PRIVATE ${PROJECT_SOURCE_DIR}/apps)
 
 # The figure of docs/scale.md from the measured table bench/scaling.tsv.
 add_executable(plot_scaling plot_scaling.c)
 target_link_libraries(plot_scaling PRIVATE PkgConfig::PLPLOT ${MOCAP_LIBM})
 target_compile_options(plot_scaling PRIVATE ${MOCAP_WARNINGS})
-add_executable(bench_unseen bench_unseen.c)
-target_link_libraries(bench_unseen PRIVATE mocap ${MOCAP_LIBM})
-target_compile_options(bench_unseen PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_unseen PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_executable(bench_broad bench_broad.c)
-target_link_libraries(bench_broad PRIVATE mocap ${MOCAP_LIBM})
-target_compile_options(bench_broad PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_broad PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_executable(bench_nostill bench_nostill.c)
-target_link_libraries(bench_nostill PRIVATE mocap ${MOCAP_LIBM})
-target_compile_options(bench_nostill PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_nostill PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-# The posterior uncertainty's calibration and cost (it reuses the app's
-# writer, apps/solve_uncertainty.c).
-add_executable(bench_uncertainty bench_uncertainty.c ${PROJECT_SOURCE_DIR}/apps/solve_uncertainty.c)
-target_include_directories(bench_uncertainty PRIVATE ${PROJECT_SOURCE_DIR}/apps)
-target_link_libraries(bench_uncertainty PRIVATE mocap ${MOCAP_LIBM})
-target_compile_options(bench_uncertainty PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_uncertainty PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_executable(bench_knee bench_knee.c)
-target_link_libraries(bench_knee PRIVATE mocap ${MOCAP_LIBM})
-target_compile_options(bench_knee PRIVATE ${MOCAP_WARNINGS})
-target_compile_definitions(bench_knee PRIVATE MOCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
