@@ -301,6 +301,7 @@ int app_solve_job_run(const app_solve_job *job, app_solve_result *res) {
     if (job->print_info) app_info("rate: auto, %g Hz (the IMU's %g Hz / %d)\n", eo.rate_hz, rec->rate_hz, k);
   }
   res->rate_hz = eo.rate_hz;
+  eo.keep_initial_point = 0; /* a solve job never resets the estimator */
   if (mocap_estimator_create(body, rec, &eo, &est, &err) != MOCAP_OK) goto fail;
   if (job->print_info)
     for (size_t i = 0; i < rec->n_ignored; ++i)

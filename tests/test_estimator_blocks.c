@@ -126,6 +126,24 @@ START_TEST(test_reset) {
 }
 END_TEST
 
+/* keep_initial_point 0: no copy, and reset says so; anything but 0 or 1 is
+ * refused. */
+START_TEST(test_reset_not_kept) {
+  mocap_estimator_options eo = mocap_estimator_options_default();
+  mocap_error err;
+  ck_assert_int_eq(eo.keep_initial_point, 1);
+  eo.keep_initial_point = 2;
+  ck_assert_int_eq(mocap_estimator_options_validate(&eo, &err), MOCAP_E_INVALID);
+  ck_assert_ptr_nonnull(strstr(err.msg, "keep_initial_point"));
+  eo.keep_initial_point = 0;
+  mocap_estimator *e = tu_sim_estimator_with("models/lower_body.json", 3.0, 60.0, &eo, 3);
+  ck_assert_ptr_nonnull(e);
+  ck_assert_ptr_null(e->x0);
+  ck_assert_int_eq(mocap_estimator_reset(e), MOCAP_E_UNSUPPORTED);
+  mocap_estimator_destroy(&e);
+}
+END_TEST
+
 /* A term with a Jacobian wrong by 0.1 %: r = 3 x, J = 3.003. */
 static int wrong_cost(void *user, double **params, double *res, double **jac) {
   (void)user;
@@ -202,6 +220,7 @@ int main(void) {
   tcase_set_timeout(tc, 240);
   tcase_add_test(tc, test_block_accessor);
   tcase_add_test(tc, test_reset);
+  tcase_add_test(tc, test_reset_not_kept);
   tcase_add_test(tc, test_auto_step);
   tcase_add_test(tc, test_plugin_cli);
   suite_add_tcase(s, tc);

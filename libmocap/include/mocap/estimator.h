@@ -197,6 +197,11 @@ typedef struct mocap_estimator_options {
    * in m/s^2 (0: off, the default) and its loss (NULL type NONE). */
   double acc_prior_sigma;
   mocap_loss acc_prior_loss;
+  /* 1 (default): keep a copy of the initial point for mocap_estimator_reset
+   * (8 bytes per variable: 85 MB for 10 minutes of the full body at 60 Hz);
+   * 0: keep none, and reset returns MOCAP_E_UNSUPPORTED (what `mocap solve`
+   * uses: it never resets). */
+  int keep_initial_point;
 } mocap_estimator_options;
 
 MOCAP_API mocap_estimator_options mocap_estimator_options_default(void);
@@ -275,7 +280,9 @@ MOCAP_API int mocap_estimator_block(const mocap_estimator *e, mocap_block_kind k
 
 /* Puts every variable back to the initial point that mocap_estimator_create
  * made, so that a new solve starts where the first one did (terms a caller
- * added stay in the problem). Returns MOCAP_OK, or MOCAP_E_INVALID for NULL. */
+ * added stay in the problem). Returns MOCAP_OK, MOCAP_E_INVALID for NULL, or
+ * MOCAP_E_UNSUPPORTED when the options kept no initial point
+ * (keep_initial_point 0). */
 MOCAP_API int mocap_estimator_reset(mocap_estimator *e);
 
 /* A plugin of custom terms (`mocap check-jacobians --plugin lib.so`): a

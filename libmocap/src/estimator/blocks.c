@@ -43,7 +43,8 @@ int mocap__est_keep_initial_point(mocap_estimator *e) {
 }
 
 int mocap_estimator_reset(mocap_estimator *e) {
-  if (!e || !e->x0) return MOCAP_E_INVALID;
+  if (!e) return MOCAP_E_INVALID;
+  if (!e->x0) return MOCAP_E_UNSUPPORTED; /* keep_initial_point 0 */
   memcpy(e->x, e->x0, mocap__est_x_len(e) * sizeof *e->x);
   return MOCAP_OK;
 }

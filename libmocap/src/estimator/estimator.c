@@ -31,6 +31,7 @@ mocap_estimator_options mocap_estimator_options_default(void) {
   o.free_sensor.mean_acc_tau = MOCAP_ESTIMATOR_FREE_MEAN_ACC_TAU;
   o.free_sensor.mean_acc = MOCAP_ESTIMATOR_FREE_MEAN_ACC;
   o.free_sensor.mean_acc_dyn = MOCAP_ESTIMATOR_FREE_MEAN_ACC_DYN;
+  o.keep_initial_point = 1;
   return o;
 }
 
@@ -55,6 +56,9 @@ int mocap_estimator_options_validate(const mocap_estimator_options *o, mocap_err
   if (!(o->acc_prior_sigma >= 0) || !isfinite(o->acc_prior_sigma))
     return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "acc_prior_sigma must be >= 0 m/s^2 (got %g)",
                            o->acc_prior_sigma);
+  if (o->keep_initial_point != 0 && o->keep_initial_point != 1)
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "keep_initial_point must be 0 or 1 (got %d)",
+                           o->keep_initial_point);
   int st = mocap_detect_options_validate(&o->detect, err);
   if (st) return st;
   return mocap_noise_validate(&o->noise, err);
@@ -237,7 +241,7 @@ int mocap_estimator_create(const mocap_body *body, const mocap_recording *rec, c
     goto fail;
   }
   /* 5. The initial point, kept for mocap_estimator_reset (blocks.c). */
-  if (mocap__est_keep_initial_point(e)) goto nomem;
+  if (opt.keep_initial_point && mocap__est_keep_initial_point(e)) goto nomem;
   *out = e;
   return MOCAP_OK;
 nomem:
