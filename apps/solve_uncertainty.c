@@ -31,7 +31,7 @@ int app_uncertainty_request(mocap_estimator *e, app_uncertainty *u, mocap_gn_opt
   u->rq.blocks = u->blocks;
   u->rq.cov = u->cov;
   u->rq.status = MOCAP_E_INVALID; /* until the solve says otherwise */
-  snprintf(u->rq.error.msg, sizeof u->rq.error.msg, "uncertainty: the solve made no covariances");
+  snprintf(u->rq.error.msg, sizeof u->rq.error.msg, "the solve made no covariances");
   go->marginals = &u->rq;
   return MOCAP_OK;
 }

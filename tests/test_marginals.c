@@ -361,6 +361,12 @@ START_TEST(test_marginals_from_solve) {
       ck_assert_int_eq(mocap_gn_solve(p, &o, &sum, &err), MOCAP_OK);
       ck_assert_int_eq(rq.status, MOCAP_E_UNSUPPORTED);
       ck_assert_ptr_nonnull(strstr(rq.error.msg, "Riccati"));
+      /* A solve that does not run says so in the request too. */
+      rq.status = MOCAP_OK;
+      o.max_iterations = 0;
+      ck_assert_int_eq(mocap_gn_solve(p, &o, &sum, &err), MOCAP_E_INVALID);
+      ck_assert_int_eq(rq.status, MOCAP_E_INVALID);
+      ck_assert_ptr_nonnull(strstr(rq.error.msg, "did not run"));
     }
     free(seg), free(start);
     mocap_estimator_destroy(&e);
@@ -375,6 +381,51 @@ START_TEST(test_marginals_from_solve) {
   ck_assert_double_gt(bmax, 0.0);
   ck_assert_double_le(dmax, 1e-8 * bmax);
   for (int run = 0; run < 3; ++run) free(cov[run]);
+}
+END_TEST
+
+/* A solve stopped right after a step (max_iterations 1: the factors are of
+ * the initial point, the blocks one step further): the request's
+ * covariances are those of the factorised point, equal to
+ * mocap_gn_marginals' there to 1e-12, and the solve still leaves the
+ * blocks at its final iterate, bit for bit as without the request. */
+START_TEST(test_marginals_after_a_step) {
+  size_t N = 0, nseg = 0;
+  int *seg = NULL, *seg2 = NULL, *seg3 = NULL;
+  mocap_estimator *e = walk_segments(5, &N, &nseg, &seg), *e0 = walk_segments(5, &N, &nseg, &seg2),
+                  *e1 = walk_segments(5, &N, &nseg, &seg3);
+  const size_t d = 3 * nseg, total = N * d * d;
+  size_t *start = calloc(N + 1, sizeof *start);
+  for (size_t t = 0; t <= N; ++t) start[t] = t * nseg;
+  double *cov = calloc(total, sizeof *cov), *ref = calloc(total, sizeof *ref);
+  mocap_gn_marginals_request rq = {N, start, seg, cov, -1, {0}, 0.0, 0.0};
+  mocap_gn_options o = mocap_gn_options_default();
+  o.threads = 1;
+  o.max_iterations = 1;
+  o.marginals = &rq;
+  mocap_gn_summary sum;
+  mocap_error err = {0};
+  ck_assert_int_eq(mocap_gn_solve(mocap_estimator_problem(e), &o, &sum, &err), MOCAP_NOT_CONVERGED);
+  ck_assert_msg(rq.status == MOCAP_OK, "%s", rq.error.msg);
+  o.marginals = NULL;
+  ck_assert_msg(mocap_gn_marginals(mocap_estimator_problem(e0), &o, N, start, seg2, ref, &err) == MOCAP_OK, "%s",
+                err.msg);
+  double dmax = 0.0, bmax = 0.0, vrel = 0.0;
+  for (size_t g = 0; g < N; ++g) group_diff(cov + g * d * d, ref + g * d * d, (int)d, &dmax, &bmax, &vrel);
+  printf("marginals after one step vs at the factorised (initial) point: max |diff| %.3e of %.3e\n", dmax, bmax);
+  fflush(stdout);
+  ck_assert_double_le(dmax, 1e-12 * bmax);
+  /* The final iterate, as a solve without the request leaves it. */
+  ck_assert_int_eq(mocap_gn_solve(mocap_estimator_problem(e1), &o, &sum, &err), MOCAP_NOT_CONVERGED);
+  mocap_problem *p = mocap_estimator_problem(e), *p1 = mocap_estimator_problem(e1);
+  for (int b = 0; b < mocap_problem_num_blocks(p); ++b) {
+    mocap_block_info bi, b1;
+    mocap_problem_block_info(p, b, &bi);
+    mocap_problem_block_info(p1, b, &b1);
+    ck_assert_mem_eq(bi.values, b1.values, (size_t)bi.size * sizeof(double));
+  }
+  free(cov), free(ref), free(start), free(seg), free(seg2), free(seg3);
+  mocap_estimator_destroy(&e), mocap_estimator_destroy(&e0), mocap_estimator_destroy(&e1);
 }
 END_TEST
 
@@ -455,6 +506,7 @@ int main(void) {
   tcase_add_test(tc, test_marginals_exact_small);
   tcase_add_test(tc, test_marginals_match_dense);
   tcase_add_test(tc, test_marginals_from_solve);
+  tcase_add_test(tc, test_marginals_after_a_step);
   tcase_add_test(tc, test_marginals_refused);
   tcase_add_test(tc, test_marginals_cli);
   suite_add_tcase(s, tc);

@@ -119,6 +119,8 @@ typedef struct {
   double *dx, *nu, *nu_new, *nu_try;
   double cost, con_sq, viol, prev_cost, prev_dec, t0;
   int have_factor; /* the back end holds a factorisation at the current point */
+  int moved;       /* a line search ran since the last factorisation (whose point w.save holds) */
+  double *final_x; /* with opt.marginals: the final values while the pass runs at the factorised point */
   int st;          /* the solve's outcome (MOCAP_OK while it runs) */
 } gn_t;
 
@@ -162,7 +164,8 @@ static int gn_setup(gn_t *g, mocap_error *err) {
   g->nu = mocap__calloc(g->L.n_con + 1, sizeof *g->nu);
   g->nu_new = mocap__calloc(g->L.n_con + 1, sizeof *g->nu_new);
   g->nu_try = mocap__calloc(g->L.n_con + 1, sizeof *g->nu_try);
-  if (st || !g->dx || !g->nu || !g->nu_new || !g->nu_try)
+  if (g->opt.marginals) g->final_x = mocap__malloc((g->w.n_amb + 1) * sizeof *g->final_x);
+  if (st || !g->dx || !g->nu || !g->nu_new || !g->nu_try || (g->opt.marginals && !g->final_x))
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "gn: out of memory");
   mocap__backend_stats bs;
   mocap__backend_stats_of(g->be, &bs);
@@ -212,6 +215,7 @@ static int factor_and_step(gn_t *g, double *pd, mocap__ls_model *m) {
     g->sum->factorisations++;
   }
   g->have_factor = 0;
+  g->moved = 0;
   mocap__backend_stats bs;
   mocap__backend_stats_of(g->be, &bs);
   g->con_sq = bs.con_sq;
@@ -263,6 +267,7 @@ static int gn_iteration(gn_t *g, int it, mocap_error *err) {
   mocap__ls_result ls;
   mocap__linesearch(&g->w, &g->pol, g->be, g->dx, &step, &rstep, g->nu, g->nu_new, g->nu_try, &m,
                     &sum->factorisations, &sum->second_order_corrections, &ls);
+  g->moved = 1;
   sum->iterations = it + 1;
   if (ls.full) {
     mocap__policy_gain(&g->pol, ls.rho);
@@ -311,18 +316,34 @@ static int gn_start(gn_t *g, mocap_error *err) {
   return MOCAP_OK;
 }
 
-/* The covariances a solve was asked for (mocap_gn_options.marginals), from
- * its last factorisation, after a solve that ended with st. */
+/* The covariances a solve was asked for (mocap_gn_options.marginals), after
+ * a solve that ended with st: from its last factorisation, at that
+ * factorisation's point (the blocks are put back to it for the pass, and
+ * to the final values after); when none is kept (its factors were chunked,
+ * or a second-order correction's factorisation failed last), by a
+ * factorisation of their own at the final point (mocap_gn_marginals). */
 static void gn_marginals(gn_t *g, int st) {
   mocap_gn_marginals_request *rq = g->opt.marginals;
   const double t0 = now_s(), c0 = cpu_s();
   memset(&rq->error, 0, sizeof rq->error);
-  if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED)
-    rq->status = mocap_error_set(&rq->error, MOCAP_E_INVALID, NULL, 0,
-                                 "gn: marginals: the solve failed (%s), so no factorisation is kept",
+  mocap__kkt_riccati *k = mocap__riccati_of(g->be);
+  if (st != MOCAP_OK && st != MOCAP_NOT_CONVERGED) {
+    rq->status = mocap_error_set(&rq->error, st, NULL, 0, "gn: marginals: the solve failed (%s)",
                                  mocap_status_string(st));
-  else
+  } else if (k && mocap__riccati_factors_kept(k)) {
+    if (g->moved) {
+      mocap__gn_values(&g->w, g->final_x, 0);
+      mocap__gn_values(&g->w, g->w.save, 1);
+    }
     rq->status = mocap__gn_marginals_of(g->be, g->p, rq->n_groups, rq->group_start, rq->blocks, rq->cov, &rq->error);
+    if (g->moved) mocap__gn_values(&g->w, g->final_x, 1);
+  } else if (k) {
+    mocap_gn_options o = g->opt;
+    o.marginals = NULL, o.callback = NULL;
+    rq->status = mocap_gn_marginals(g->p, &o, rq->n_groups, rq->group_start, rq->blocks, rq->cov, &rq->error);
+  } else {
+    rq->status = mocap__gn_marginals_of(g->be, g->p, rq->n_groups, rq->group_start, rq->blocks, rq->cov, &rq->error);
+  }
   rq->time_s = now_s() - t0;
   rq->cpu_s = cpu_s() - c0;
 }
@@ -334,6 +355,10 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   sum->status = MOCAP_E_INVALID;
   sum->estimated_remaining_decrease = INFINITY;
   sum->message = "invalid arguments";
+  if (opt_in && opt_in->marginals) {
+    opt_in->marginals->status = MOCAP_E_INVALID;
+    mocap_error_set(&opt_in->marginals->error, MOCAP_E_INVALID, NULL, 0, "gn: marginals: the solve did not run");
+  }
   if (!p) return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "gn: no problem");
   gn_t g;
   memset(&g, 0, sizeof g);
@@ -379,5 +404,6 @@ int mocap_gn_solve(mocap_problem *p, const mocap_gn_options *opt_in, mocap_gn_su
   mocap__free(g.nu);
   mocap__free(g.nu_new);
   mocap__free(g.nu_try);
+  mocap__free(g.final_x);
   return sum->status;
 }

@@ -63,6 +63,14 @@ void mocap__gn_save(mocap__gn_ws *w) {
     memcpy(w->save + w->save_off[i], p->blocks[i].values, (size_t)p->blocks[i].size * sizeof(double));
 }
 
+void mocap__gn_values(mocap__gn_ws *w, double *buf, int from) {
+  const mocap_problem *p = w->p;
+  for (size_t i = 0; i < p->n_blocks; ++i) {
+    double *b = buf + w->save_off[i], *v = p->blocks[i].values;
+    memcpy(from ? v : b, from ? b : v, (size_t)p->blocks[i].size * sizeof(double));
+  }
+}
+
 void mocap__gn_retract(mocap__gn_ws *w, const double *dx, double s) {
   const mocap_problem *p = w->p;
   for (size_t i = 0; i < p->n_blocks; ++i) {

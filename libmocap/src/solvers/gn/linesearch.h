@@ -41,6 +41,9 @@ size_t mocap__gn_ws_bytes(const mocap__gn_ws *w);
 
 /* Saves every block's values (the start of a step). */
 void mocap__gn_save(mocap__gn_ws *w);
+/* Every block's values into buf (n_amb doubles, the layout of save), or from
+ * it (from = 1), exactly. */
+void mocap__gn_values(mocap__gn_ws *w, double *buf, int from);
 /* x = x_saved [+] s dx on every free block. */
 void mocap__gn_retract(mocap__gn_ws *w, const double *dx, double s);
 /* The largest component of a step, and the largest rotation of a free

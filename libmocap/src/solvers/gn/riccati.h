@@ -15,6 +15,10 @@ typedef struct mocap__kkt_riccati mocap__kkt_riccati;
 mocap__kkt_riccati *mocap__riccati_of(const mocap__backend *be);
 /* Stages per chunk: the number of stages when every factor is kept. */
 int mocap__kkt_riccati_chunk(const mocap__kkt_riccati *k);
+/* Whether the store holds every factor of the last successful factorisation
+ * (no chunks, and no factorisation failed since): what the selected
+ * inversion (riccati/marginals.c) needs. */
+int mocap__riccati_factors_kept(const mocap__kkt_riccati *k);
 /* Stages whose local block is eliminated along its tree; *kkt (if not NULL)
  * gets those of them that eliminate the constraints node by node too. */
 int mocap__kkt_riccati_tree_stages(const mocap__kkt_riccati *k, int *kkt);

@@ -30,6 +30,11 @@
 #include "solvers/gn/marginals.h"
 #include "solvers/gn/riccati/internal.h"
 
+/* The local block's range-space inversion tries rho this many times, each
+ * this factor larger than the last, before it calls M singular. */
+#define MOCAP__MARG_RHO_TRIES 3
+#define MOCAP__MARG_RHO_RAISE 1e3
+
 void dpotri_(const char *uplo, const int *n, double *a, const int *lda, int *info);
 
 /* C (m x n) = alpha op(A) op(B) + beta C, column-major, k the inner size. */
@@ -255,12 +260,24 @@ static int local_groups(mg_t *m, int t) {
     }
     if (aa > amax) amax = aa;
   }
-  if (nc > 0 && amax > 0.0) {
-    const double rho = MOCAP__RICCATI_AL_SCALE * (hmax > 0.0 ? hmax : 1.0) / amax;
-    const double one = 1.0;
-    dsyrk_("L", "N", &nl, &nc, &rho, V, &nl, &one, M, &nl);
+  /* rho: the factorisation's own where it formed M (so M is the matrix it
+   * factorised), else scaled as it would be; raised where M is not positive
+   * definite at it (the constraint curvature can make H_ll indefinite off
+   * A's null space, which a larger rho covers). */
+  double rho = s->rho > 0.0 ? s->rho : MOCAP__RICCATI_AL_SCALE * (hmax > 0.0 ? hmax : 1.0) / (amax > 0.0 ? amax : 1.0);
+  int bad = 1;
+  for (int attempt = 0; attempt < MOCAP__MARG_RHO_TRIES && bad; ++attempt, rho *= MOCAP__MARG_RHO_RAISE) {
+    for (int j = 0; j < nl; ++j) {
+      for (int i = j; i < nl; ++i) M[(size_t)j * ln + (size_t)i] = s->Hll[(size_t)j * ln + (size_t)i];
+      M[(size_t)j * ln + (size_t)j] += k->reg;
+    }
+    if (nc > 0 && amax > 0.0) {
+      const double one = 1.0;
+      dsyrk_("L", "N", &nl, &nc, &rho, V, &nl, &one, M, &nl);
+    }
+    bad = mocap__chol(nl, M);
   }
-  if (mocap__chol(nl, M)) return mocap__ric_fail(k, t, MOCAP__PIVOT_LOCAL);
+  if (bad) return mocap__ric_fail(k, t, MOCAP__PIVOT_LOCAL);
   memset(T, 0, ln * (size_t)nsel * sizeof *T);
   for (int q = 0; q < nsel; ++q) T[(size_t)q * ln + (size_t)m->sel[q]] = 1.0;
   mocap__trsm_lln(nl, nsel, M, T);
@@ -397,8 +414,8 @@ static void mg_part(mg_t *m, int i1) {
   for (int i = i1 - 1; i >= 0 && !m->st; --i) m->st = mg_stage(m, mocap__ric_stage_at(m->q, i), 0);
 }
 
-static int factors_kept(const ric_t *k) {
-  if (!k->kept) return 0;
+int mocap__riccati_factors_kept(const mocap__kkt_riccati *k) {
+  if (!k || !k->kept) return 0;
   for (int p = 0; p < k->n_parts && k->n_parts > 1; ++p)
     if (!k->parts[p] || k->parts[p]->chunked) return 0;
   return k->n_parts > 1 || !k->chunked;
@@ -406,7 +423,7 @@ static int factors_kept(const ric_t *k) {
 
 int mocap__ric_marginals(mocap__kkt_riccati *k, size_t n_groups, const size_t *start, const int *blocks,
                          const size_t *off, double *cov) {
-  if (!k || !factors_kept(k)) return MOCAP_E_UNSUPPORTED;
+  if (!k || !mocap__riccati_factors_kept(k)) return MOCAP_E_UNSUPPORTED;
   mg_groups g = {.n_groups = n_groups, .start = start, .off = off, .blocks = blocks, .cov = cov};
   mg_t m[2];
   memset(m, 0, sizeof m);
