@@ -32,6 +32,8 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench_util.h"
+
 #define IMU_RATE_HZ 120.0
 #define OPT_RATE_HZ 30.0
 #define WALK_S 37.0
@@ -76,12 +78,7 @@ static void run_free(run *r) {
 }
 
 static int simulate(double duration, unsigned seed, mocap_sim_result **sim, double *t_sim) {
-  mocap_sim_options so = mocap_sim_options_default();
-  so.motion = MOCAP_SIM_WALK;
-  so.duration_s = duration;
-  so.imu_rate_hz = IMU_RATE_HZ;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = seed;
+  mocap_sim_options so = bench_walk_options(duration, IMU_RATE_HZ, seed);
   mocap_error err;
   double t0 = now_s();
   if (mocap_sim_run(g_body, &so, sim, &err)) {

@@ -78,12 +78,7 @@ int main(int argc, char **argv) {
     mocap_table *truth[MAX_SEEDS] = {0};
     const size_t k = (size_t)lround(IMU_RATE_HZ / OPT_RATE_HZ);
     for (int si = 0; si < n_seeds; ++si) {
-      mocap_sim_options so = mocap_sim_options_default();
-      so.motion = MOCAP_SIM_WALK;
-      so.duration_s = DURATION_S;
-      so.imu_rate_hz = IMU_RATE_HZ;
-      so.noise = MOCAP_SIM_NOISE_MTW;
-      so.seed = (unsigned)(si + 1);
+      mocap_sim_options so = bench_walk_options(DURATION_S, IMU_RATE_HZ, (unsigned)(si + 1));
       so.knee_axial_rotation = rot[ir] * MOCAP_DEG2RAD;
       mocap_error err;
       if (mocap_sim_run(body, &so, &sims[si], &err)) {

@@ -90,12 +90,7 @@ int main(int argc, char **argv) {
   printf("| seed | steps | converged | iterations | solve CPU s | uncertainty CPU s | ratio | own-factorisation pass CPU s "
          "| max sigma difference deg |\n|---|---|---|---|---|---|---|---|---|\n");
   for (int si = 0; si < n_seeds; ++si) {
-    mocap_sim_options so = mocap_sim_options_default();
-    so.motion = MOCAP_SIM_WALK;
-    so.duration_s = duration;
-    so.imu_rate_hz = IMU_RATE_HZ;
-    so.noise = MOCAP_SIM_NOISE_MTW;
-    so.seed = (unsigned)(si + 1);
+    mocap_sim_options so = bench_walk_options(duration, IMU_RATE_HZ, (unsigned)(si + 1));
     if (!isnan(wb_ori)) so.wobble_angle = wb_ori;
     if (!isnan(wb_pos)) so.wobble_pos = wb_pos;
     mocap_sim_result *sim = NULL;

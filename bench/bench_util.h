@@ -41,6 +41,18 @@ static inline mocap_body *bench_load_model(const char *bench, const char *name) 
   return b;
 }
 
+/* The simulated walk of the accuracy benchmarks (bench_accuracy's walk37
+ * and those built on it): MTw-class noise, template mountings. */
+static inline mocap_sim_options bench_walk_options(double duration_s, double imu_rate_hz, unsigned seed) {
+  mocap_sim_options so = mocap_sim_options_default();
+  so.motion = MOCAP_SIM_WALK;
+  so.duration_s = duration_s;
+  so.imu_rate_hz = imu_rate_hz;
+  so.noise = MOCAP_SIM_NOISE_MTW;
+  so.seed = seed;
+  return so;
+}
+
 /* The simulation's true joint angles at the estimator's N steps (sample
  * i k of the simulation at step i), as a joint-angle table; NULL when out of
  * memory or when the simulation is shorter. */
