@@ -110,6 +110,7 @@ static int run_case(double duration, double rate, int reps, result *outs) {
     result *out = &outs[j];
     mocap_estimator_options eo = mocap_estimator_options_default();
     eo.rate_hz = rate;
+    eo.keep_initial_point = 0; /* as mocap solve: nothing here resets */
     mocap_estimator *e = NULL;
     double t0 = now_s(), c0 = bench_cpu_s();
     if (mocap_estimator_create(body, sim->rec, &eo, &e, &err)) {

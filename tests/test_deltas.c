@@ -169,8 +169,8 @@ START_TEST(test_against_rk4) {
     ev = fmax(ev, vdiff(rk->iv[i].dv, dl->iv[i].dv, 3));
     ep = fmax(ep, vdiff(rk->iv[i].dp, dl->iv[i].dp, 3));
     for (int e = 0; e < 81; ++e) {
-      cn = fmax(cn, fabs(rk->iv[i].cov[e] - dl->iv[i].cov[e]));
-      cd = fmax(cd, fabs(rk->iv[i].cov[e]));
+      cn = fmax(cn, fabs(rk->cov[81 * i + e] - dl->cov[81 * i + e]));
+      cd = fmax(cd, fabs(rk->cov[81 * i + e]));
     }
   }
   double jq = jac_rel(dl, rk, 0), jv = jac_rel(dl, rk, 1), jp = jac_rel(dl, rk, 2);

@@ -279,6 +279,7 @@ START_TEST(test_static) {
   double worst = 0.0, worst_cov = 0.0;
   for (size_t i = 0; i < pre->n_intervals; ++i) {
     const mocap_preint_interval *iv = &pre->iv[i];
+    const double *cov = pre->cov + 81 * i;
     double T = iv->dt;
     ck_assert_double_eq_tol(T, 0.1, 1e-15);
     worst = fmax(worst, fabs(iv->dq[0] - 1.0));
@@ -290,11 +291,11 @@ START_TEST(test_static) {
     for (int r = 0; r < 3; ++r)
       for (int c = 0; c < 3; ++c) {
         double want = r == c ? sg * sg * T : 0.0;
-        worst_cov = fmax(worst_cov, fabs(iv->cov[9 * r + c] - want) / (sg * sg * T));
+        worst_cov = fmax(worst_cov, fabs(cov[9 * r + c] - want) / (sg * sg * T));
       }
     for (int r = 0; r < 9; ++r) {
-      ck_assert_double_gt(iv->cov[9 * r + r], 0.0);
-      for (int c = 0; c < 9; ++c) ck_assert_double_eq(iv->cov[9 * r + c], iv->cov[9 * c + r]);
+      ck_assert_double_gt(cov[9 * r + r], 0.0);
+      for (int c = 0; c < 9; ++c) ck_assert_double_eq(cov[9 * r + c], cov[9 * c + r]);
     }
     /* Static: J_q = -T I, J_v = [f]x T^2/2, J_p = [f]x T^3/6 (the bias
      * error rotates the constant f linearly in time). */
@@ -315,7 +316,13 @@ START_TEST(test_static) {
   /* Without noise densities the covariance is all zeros. */
   o.gyro_noise_density = 0.0;
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &pre, NULL), MOCAP_OK);
-  for (int e = 0; e < 81; ++e) ck_assert_double_eq(pre->iv[0].cov[e], 0.0);
+  for (int e = 0; e < 81; ++e) ck_assert_double_eq(pre->cov[e], 0.0);
+  /* Dropped: the intervals stay, the covariances go. */
+  mocap_preint_drop_covariances(pre);
+  ck_assert_ptr_null(pre->cov);
+  ck_assert_ptr_nonnull(pre->iv);
+  mocap_preint_drop_covariances(pre); /* twice is a no-op */
+  mocap_preint_drop_covariances(NULL);
   mocap_preint_destroy(&pre);
   mocap_preint_destroy(&pre); /* NULL is a no-op */
   mocap_preint_destroy(NULL);
@@ -388,6 +395,7 @@ START_TEST(test_covariance_monte_carlo) {
   mocap_preint *p0 = NULL, *pn = NULL;
   ck_assert_int_eq(mocap_preint_compute(&o, gyr, acc, n, &p0, NULL), MOCAP_OK);
   const mocap_preint_interval *iv = &p0->iv[0];
+  const double *cov0 = p0->cov;
   double S[81] = {0}, c0[4];
   mocap_quat_conj(iv->dq, c0);
   unsigned long long st = 0x9E3779B97F4A7C15ULL;
@@ -409,11 +417,11 @@ START_TEST(test_covariance_monte_carlo) {
   }
   double worst_var = 0.0, worst_corr = 0.0;
   for (int i = 0; i < 9; ++i) {
-    ck_assert_double_gt(iv->cov[10 * i], 0.0);
-    worst_var = fmax(worst_var, fabs(S[10 * i] / iv->cov[10 * i] - 1.0));
+    ck_assert_double_gt(cov0[10 * i], 0.0);
+    worst_var = fmax(worst_var, fabs(S[10 * i] / cov0[10 * i] - 1.0));
     for (int j = 0; j < i; ++j) {
       double ce = S[9 * i + j] / sqrt(S[10 * i] * S[10 * j]);
-      double cp = iv->cov[9 * i + j] / sqrt(iv->cov[10 * i] * iv->cov[10 * j]);
+      double cp = cov0[9 * i + j] / sqrt(cov0[10 * i] * cov0[10 * j]);
       worst_corr = fmax(worst_corr, fabs(ce - cp));
     }
   }

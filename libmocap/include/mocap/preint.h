@@ -58,15 +58,20 @@ typedef struct mocap_preint_interval {
   double J_q[9];      /* d(rotation vector of dq) / d(bias) */
   double J_v[9];      /* d dv / d bias */
   double J_p[9];      /* d dp / d bias */
-  double cov[81];     /* covariance of [dtheta, dv, dp] (9x9, row-major) from the
-                         noise densities; zeros when they are 0 */
 } mocap_preint_interval;
 
+/* The covariances are kept apart from the intervals (the dynamics terms
+ * need only the intervals once their square-root information is built:
+ * mocap_preint_drop_covariances frees them; 648 bytes per interval). */
 typedef struct mocap_preint {
   size_t k;                  /* IMU samples per interval */
   size_t n_intervals;        /* (n_samples - 1) / k; steps are n_intervals + 1 */
   double bias_lin[3];        /* the bias the increments were computed at */
   mocap_preint_interval *iv; /* n_intervals */
+  /* [n_intervals][81]: interval i's covariance of [dtheta, dv, dp] (9x9,
+   * row-major) from the noise densities, at cov + 81 i; zeros when they are
+   * 0; NULL after mocap_preint_drop_covariances. */
+  double *cov;
 } mocap_preint;
 
 /* Pre-integrates one sensor: gyr and acc are [n_samples][3] (rad/s, m/s^2).
@@ -103,6 +108,8 @@ MOCAP_API void mocap_preint_correct(const mocap_preint_interval *iv, const doubl
                                     double dq[4], double dv[3], double dp[3]);
 
 MOCAP_API void mocap_preint_destroy(mocap_preint **p);
+/* Frees the covariances (p->cov = NULL); the intervals stay. */
+MOCAP_API void mocap_preint_drop_covariances(mocap_preint *p);
 
 /* Dead reckoning: chains the increments from an initial state (p0, v0, q0 in
  * L, q0 = q^{LS}) with the dynamics above, g^L = [0, 0, -MOCAP_PREINT_GRAVITY].

@@ -125,7 +125,7 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
                    sv = hypot(mocap__est_per_interval(e, nz->dyn_v), ev),
                    sp = hypot(mocap__est_per_interval(e, nz->dyn_p), ev * e->T);
       double Sig[81];
-      memcpy(Sig, dt->iv->cov, sizeof Sig);
+      memcpy(Sig, e->pi[s]->cov + 81 * t, sizeof Sig);
       for (int a = 0; a < 3; ++a) {
         Sig[10 * a] += sq * sq + free_q2;
         Sig[10 * (a + 3)] += sv * sv;
@@ -136,6 +136,8 @@ int mocap__est_model_data(mocap_estimator *e, const mocap_recording *rec, mocap_
                                "sensor '%s': dynamics covariance of interval %zu is not positive definite",
                                rec->sensor_names[s], t);
     }
+    /* The square-root information holds all the terms need of them. */
+    mocap_preint_drop_covariances(e->pi[s]);
   }
   for (size_t j = 0; j < e->nj; ++j) {
     const mocap_joint *J = &B->joints[j];

@@ -60,7 +60,7 @@ static int check_deltas(const double *dq, const double *dv, size_t n, mocap_erro
 
 /* Rows i0+1 .. i0+k into one interval. */
 static void deltas_interval(const mocap_preint_options *opt, const double *dqs, const double *dvs, size_t i0,
-                            size_t k, int with_cov, mocap_preint_interval *iv) {
+                            size_t k, int with_cov, mocap_preint_interval *iv, double *cov) {
   const double h = 1.0 / opt->imu_rate_hz, *b = opt->gyro_bias;
   const double sg2 = opt->gyro_noise_density * opt->gyro_noise_density;
   const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
@@ -111,7 +111,7 @@ static void deltas_interval(const mocap_preint_options *opt, const double *dqs, 
     mocap_quat_normalize(Dq);
   }
 
-  mocap__preint_interval_finish(iv, k, h, Dq, Dv, Dp, Jq, Jv, Jp, with_cov ? P : NULL);
+  mocap__preint_interval_finish(iv, cov, k, h, Dq, Dv, Dp, Jq, Jv, Jp, with_cov ? P : NULL);
 }
 
 int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *dq, const double *dv,
@@ -127,7 +127,8 @@ int mocap_preint_compute_deltas(const mocap_preint_options *opt, const double *d
   mocap_preint *p;
   if ((st = mocap__preint_new(opt, k, n_samples, &p, err)) != MOCAP_OK) return st;
   int with_cov = mocap__preint_with_cov(opt);
-  for (size_t i = 0; i < p->n_intervals; ++i) deltas_interval(opt, dq, dv, i * k, k, with_cov, &p->iv[i]);
+  for (size_t i = 0; i < p->n_intervals; ++i)
+    deltas_interval(opt, dq, dv, i * k, k, with_cov, &p->iv[i], p->cov + 81 * i);
   *out = p;
   return MOCAP_OK;
 }

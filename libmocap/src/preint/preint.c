@@ -321,7 +321,10 @@ int mocap__preint_new(const mocap_preint_options *opt, size_t k, size_t n_sample
   mocap_preint *p = mocap__calloc(1, sizeof *p);
   if (!p) return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory");
   p->iv = mocap__calloc(n_iv, sizeof *p->iv);
-  if (!p->iv) {
+  p->cov = mocap__calloc(81 * n_iv, sizeof *p->cov);
+  if (!p->iv || !p->cov) {
+    mocap__free(p->iv);
+    mocap__free(p->cov);
     mocap__free(p);
     return mocap_error_set(err, MOCAP_E_NOMEM, NULL, 0, "pre-integration: out of memory for %zu intervals", n_iv);
   }
@@ -336,7 +339,7 @@ int mocap__preint_with_cov(const mocap_preint_options *opt) {
   return opt->gyro_noise_density > 0.0 && opt->acc_noise_density > 0.0;
 }
 
-void mocap__preint_interval_finish(mocap_preint_interval *iv, size_t k, double h, const double q[4],
+void mocap__preint_interval_finish(mocap_preint_interval *iv, double *cov, size_t k, double h, const double q[4],
                                    const double v[3], const double p[3], const double Jq[9], const double Jv[9],
                                    const double Jp[9], const double P[81]) {
   iv->dt = (double)k * h;
@@ -350,14 +353,14 @@ void mocap__preint_interval_finish(mocap_preint_interval *iv, size_t k, double h
   memcpy(iv->J_p, Jp, sizeof iv->J_p);
   if (P)
     for (int i = 0; i < 9; ++i)
-      for (int j = 0; j < 9; ++j) iv->cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
+      for (int j = 0; j < 9; ++j) cov[9 * i + j] = 0.5 * (P[9 * i + j] + P[9 * j + i]);
 }
 
 /* Integrates samples [i0, i0+k] (global indices into gyr/acc of n samples)
  * into one interval. */
 static void integrate_interval(const mocap_preint_options *opt, const double *gyr,
                                const double *acc, size_t n, size_t i0, size_t k, int with_cov,
-                               mocap_preint_interval *iv) {
+                               mocap_preint_interval *iv, double *cov) {
   const double h = 1.0 / opt->imu_rate_hz, *b = opt->gyro_bias;
   const double sg2 = opt->gyro_noise_density * opt->gyro_noise_density;
   const double sa2 = opt->acc_noise_density * opt->acc_noise_density;
@@ -390,7 +393,7 @@ static void integrate_interval(const mocap_preint_options *opt, const double *gy
     strap_rk4(&y, h, w0, f0, wm, fm, w1, f1);
   }
 
-  mocap__preint_interval_finish(iv, k, h, y.q, y.v, y.p, Jq, Jv, Jp, with_cov ? P : NULL);
+  mocap__preint_interval_finish(iv, cov, k, h, y.q, y.v, y.p, Jq, Jv, Jp, with_cov ? P : NULL);
 }
 
 int mocap_preint_compute(const mocap_preint_options *opt, const double *gyr,
@@ -408,7 +411,7 @@ int mocap_preint_compute(const mocap_preint_options *opt, const double *gyr,
   if ((st = mocap__preint_new(opt, k, n_samples, &p, err)) != MOCAP_OK) return st;
   int with_cov = mocap__preint_with_cov(opt);
   for (size_t i = 0; i < p->n_intervals; ++i)
-    integrate_interval(opt, gyr, acc, n_samples, i * k, k, with_cov, &p->iv[i]);
+    integrate_interval(opt, gyr, acc, n_samples, i * k, k, with_cov, &p->iv[i], p->cov + 81 * i);
   *out = p;
   return MOCAP_OK;
 }
@@ -426,8 +429,15 @@ void mocap_preint_correct(const mocap_preint_interval *iv, const double db[3], d
   mocap_vec3_add(iv->dp, t, dp);
 }
 
+void mocap_preint_drop_covariances(mocap_preint *p) {
+  if (!p) return;
+  mocap__free(p->cov);
+  p->cov = NULL;
+}
+
 void mocap_preint_destroy(mocap_preint **p) {
   if (!p || !*p) return;
+  mocap__free((*p)->cov);
   mocap__free((*p)->iv);
   mocap__free(*p);
   *p = NULL;

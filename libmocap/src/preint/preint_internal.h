@@ -24,8 +24,9 @@ int mocap__preint_with_cov(const mocap_preint_options *opt);
 
 /* Stores one interval of k steps of length h: the increments q (sign chosen
  * so that w >= 0), v, p, the bias Jacobians, and the covariance P
- * symmetrised, or none (cov left as it is) when P is NULL. */
-void mocap__preint_interval_finish(mocap_preint_interval *iv, size_t k, double h, const double q[4],
+ * symmetrised into cov (81, the interval's slot of mocap_preint.cov), or
+ * none (cov left as it is) when P is NULL. */
+void mocap__preint_interval_finish(mocap_preint_interval *iv, double *cov, size_t k, double h, const double q[4],
                                    const double v[3], const double p[3], const double Jq[9], const double Jv[9],
                                    const double Jp[9], const double P[81]);
 
