@@ -7,7 +7,8 @@
  * calibrated body gives knee angles close to those with the true body. It
  * checks the fall-backs (magnetometer, too little motion), the segment
  * lengths (height, joint centres), the error cases, and runs on the real
- * trial when /work/shared is present. */
+ * trial when /work/shared is present. The recordings like ones we have not
+ * seen (no still phase, sensors mounted any way) are test_calib_unseen.c. */
 #include <check.h>
 #include <math.h>
 #include <stdio.h>
@@ -15,11 +16,11 @@
 #include <string.h>
 
 #include "mocap/mocap.h"
+#include "calib_util.h"
 #include "test_util.h"
 
 /* Accuracy asserted on the 12 s simulated walk (MTw noise with soft-tissue
  * wobble; measured values in docs/calibration.md). */
-#define ORI_TOL_DEG 3.0          /* every sensor's orientation error */
 #define OFFSET_TOL_M 0.075       /* every sensor's offset error (soft-tissue wobble limits it) */
 #define OFFSET_MEAN_TOL_M 0.030  /* mean over the sensors */
 #define NOISEFREE_ORI_TOL_DEG 2.0
@@ -28,7 +29,6 @@
  * which at 67 deg inclination moves the horizontal part by up to
  * 5 / cos 67 = 13 deg; relative to the root's, up to twice that. */
 #define MAG_ORI_TOL_DEG 27.0
-#define KNEE_RMSE_EXTRA_DEG 2.0  /* calibrated-body solve vs true-body solve */
 /* Real trial: knee flexion of `mocap solve` with the calibrated body against
  * the Vicon segment frames, no frame alignment (measured 3.5 / 4.4 deg). */
 #define REAL_KNEE_RMSE_TOL_DEG 6.0
@@ -42,14 +42,6 @@ static double rnd(unsigned long long *s) {
   return (double)(*s >> 11) / 9007199254740992.0;
 }
 
-static mocap_body *load_model(const char *name) {
-  char *p = tu_src(name);
-  mocap_body *b = NULL;
-  mocap_error err;
-  ck_assert_int_eq(mocap_body_load(p, &b, &err), MOCAP_OK);
-  free(p);
-  return b;
-}
 
 /* Rotates every sensor by a random 10-30 deg rotation and moves it by up to
  * 5 cm per axis. */
@@ -80,32 +72,6 @@ static mocap_sim_result *simulate(const mocap_body *b, mocap_sim_motion m, mocap
   mocap_error err;
   ck_assert_msg(mocap_sim_run(b, &o, &r, &err) == MOCAP_OK, "%s", err.msg);
   return r;
-}
-
-/* Largest and mean orientation (deg) and offset (m) errors of cal against truth. */
-/* mocap_calib_run, which must succeed (the error message otherwise). */
-static void calibrate_ok(const mocap_body *tmpl, const mocap_recording *rec, const mocap_channels *jc,
-                         const mocap_calib_options *o, mocap_body **cal, mocap_calib_report **rep) {
-  mocap_error err;
-  ck_assert_msg(mocap_calib_run(tmpl, rec, jc, o, cal, rep, &err) == MOCAP_OK, "%s", err.msg);
-}
-
-static void errors(const mocap_body *truth, const mocap_body *cal, const char *label, double *ori_max,
-                   double *off_max, double *off_mean) {
-  *ori_max = *off_max = *off_mean = 0;
-  printf("%s\n  %-16s %9s %9s\n", label, "sensor", "ori deg", "offset mm");
-  for (size_t s = 0; s < truth->n_sensors; s++) {
-    double a = mocap_quat_angle_between(truth->sensors[s].q_bs, cal->sensors[s].q_bs) * MOCAP_RAD2DEG, d[3];
-    mocap_vec3_sub(truth->sensors[s].offset, cal->sensors[s].offset, d);
-    double e = mocap_vec3_norm(d);
-    printf("  %-16s %9.2f %9.1f\n", truth->sensors[s].name, a, 1000 * e);
-    ck_assert(isfinite(a) && isfinite(e));
-    if (a > *ori_max) *ori_max = a;
-    if (e > *off_max) *off_max = e;
-    *off_mean += e / (double)truth->n_sensors;
-  }
-  printf("  max %.2f deg, max %.1f mm, mean %.1f mm\n", *ori_max, 1000 * *off_max, 1000 * *off_mean);
-  fflush(stdout);
 }
 
 START_TEST(test_recovery_walk) {
@@ -166,102 +132,6 @@ START_TEST(test_recovery_walk) {
 }
 END_TEST
 
-/* A recording like the ones we have not seen (issue 11): the `mixed` motion
- * with no still start, sensors mounted any way round, device-style output
- * (600 Hz inside) and MTw noise, seed 1. */
-static mocap_sim_result *sim_unseen(const mocap_body *tmpl, double duration_s, double imu_rate_hz) {
-  mocap_sim_options so = mocap_sim_options_default();
-  so.motion = MOCAP_SIM_MIXED;
-  so.duration_s = duration_s;
-  so.imu_rate_hz = imu_rate_hz;
-  so.device_rate_hz = 600.0;
-  so.no_still_start = 1;
-  so.mounting = MOCAP_SIM_MOUNT_RANDOM;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = 1;
-  mocap_sim_result *r = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_sim_run(tmpl, &so, &r, &err) == MOCAP_OK, "%s", err.msg);
-  return r;
-}
-
-/* Sensors mounted any way round and a still phase with no forward walk after
- * it (`mixed`, no still start): the references that decide the axis signs
- * are missing, and the whole body came out facing backwards before the
- * half-turn check (signs.c). With it every rotation is back within a few
- * degrees; the report says which sensors were turned. The sensors' stated
- * standard deviations follow how each was found, and a poor or implausible
- * fit is flagged (plausibility.c). */
-START_TEST(test_random_mountings_half_turn) {
-  mocap_body *tmpl = load_model("models/lower_body.json");
-  mocap_sim_result *r = sim_unseen(tmpl, 120.0, 40.0);
-  mocap_calib_options o = mocap_calib_options_default();
-  mocap_body *cal = NULL;
-  mocap_calib_report *rep = NULL;
-  calibrate_ok(tmpl, r->rec, NULL, &o, &cal, &rep);
-  double ori, off, mean;
-  errors(r->truth_body, cal, "random mountings, mixed, no still start", &ori, &off, &mean);
-  ck_assert_msg(ori < ORI_TOL_DEG, "orientation error %.2f deg", ori);
-  int turned = 0;
-  for (size_t s = 0; s < cal->n_sensors; s++) {
-    turned += rep->sensors[s].half_turned;
-    ck_assert(cal->sensors[s].ori_sigma > 0 && cal->sensors[s].offset_sigma > 0);
-    const double expect = rep->sensors[s].heading == MOCAP_CALIB_HEADING_FUNCTIONAL ? MOCAP_CALIB_SIGMA_ORI_FUNCTIONAL
-                          : rep->sensors[s].heading == MOCAP_CALIB_HEADING_MAGNETOMETER
-                              ? MOCAP_CALIB_SIGMA_ORI_MAGNETOMETER
-                              : MOCAP_CALIB_SIGMA_ORI_TEMPLATE;
-    ck_assert_double_eq_tol(cal->sensors[s].ori_sigma, expect * (rep->sensors[s].poor_fit ? 2 : 1), 1e-15);
-    if (rep->sensors[s].offset_refused) {
-      ck_assert(!rep->sensors[s].offset_functional);
-      ck_assert_double_gt(rep->sensors[s].offset_axis_distance, rep->sensors[s].offset_limit);
-    }
-  }
-  printf("half-turned sensors: %d, anatomical fraction %.2f\n", turned, rep->anatomical_fraction);
-  ck_assert_int_gt(turned, 0);
-  ck_assert_double_gt(rep->anatomical_fraction, 0.9);
-  mocap_calib_report_destroy(&rep);
-  mocap_body_destroy(&cal);
-  mocap_sim_destroy(&r);
-  mocap_body_destroy(&tmpl);
-}
-END_TEST
-
-/* The same on the full body (a 60 s cut at 60 Hz): the spine, neck and toes
- * have no sensor and replay as zero angles, in range either way, so the
- * check once counted them and the body stayed facing backwards (every sensor
- * 178-180 deg off). Only joints with a sensor on both sides count now. Also
- * here: the head, with no sensor on the neck, takes its heading from the fit
- * across the neck (it was the magnetometer's, 37 deg off), and the hands and
- * shoulders, whose joints do not move in the simulation (an axis fit says
- * nothing there: a hand came out 127 deg off), take the forearm's and the
- * trunk's through the joint (rigid.c). */
-START_TEST(test_full_body_half_turn) {
-  mocap_body *tmpl = load_model("models/full_body.json");
-  mocap_sim_result *r = sim_unseen(tmpl, 60.0, 60.0);
-  mocap_calib_options o = mocap_calib_options_default();
-  mocap_body *cal = NULL;
-  mocap_calib_report *rep = NULL;
-  calibrate_ok(tmpl, r->rec, NULL, &o, &cal, &rep);
-  double ori, off, mean;
-  errors(r->truth_body, cal, "full body, random mountings, mixed, no still start, 60 s", &ori, &off, &mean);
-  int turned = 0;
-  for (size_t s = 0; s < cal->n_sensors; s++) {
-    const char *seg = cal->segments[cal->sensors[s].segment].name;
-    turned += rep->sensors[s].half_turned;
-    ck_assert_int_eq(rep->sensors[s].heading, MOCAP_CALIB_HEADING_FUNCTIONAL);
-    if (!strcmp(seg, "r_hand") || !strcmp(seg, "r_shoulder")) ck_assert(strstr(rep->sensors[s].heading_joints, "(rigid)"));
-    const double a = mocap_quat_angle_between(r->truth_body->sensors[s].q_bs, cal->sensors[s].q_bs) * MOCAP_RAD2DEG;
-    ck_assert_msg(a < ORI_TOL_DEG, "%s: orientation error %.2f deg", cal->sensors[s].name, a);
-  }
-  printf("half-turned sensors: %d of %zu, anatomical fraction %.3f\n", turned, cal->n_sensors, rep->anatomical_fraction);
-  ck_assert_int_ge(turned, (int)cal->n_sensors - 3);
-  ck_assert_double_gt(rep->anatomical_fraction, 0.95);
-  mocap_calib_report_destroy(&rep);
-  mocap_body_destroy(&cal);
-  mocap_sim_destroy(&r);
-  mocap_body_destroy(&tmpl);
-}
-END_TEST
 
 START_TEST(test_recovery_noise_free) {
   mocap_body *truth = load_model("models/lower_body.json");
@@ -401,25 +271,6 @@ START_TEST(test_lengths) {
 }
 END_TEST
 
-/* RMSE of r_knee.flexion and l_knee.flexion of a solve against the truth. */
-static void knee_rmse(const char *est_path, const char *truth_path, double rmse[2]) {
-  mocap_table *est = NULL, *ref = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_table_read(est_path, &est, &err) == MOCAP_OK, "%s", err.msg);
-  ck_assert_msg(mocap_table_read(truth_path, &ref, &err) == MOCAP_OK, "%s", err.msg);
-  mocap_compare_result *c = NULL;
-  ck_assert_msg(mocap_compare_angles(est, ref, -INFINITY, INFINITY, &c, &err) == MOCAP_OK, "%s", err.msg);
-  rmse[0] = rmse[1] = NAN;
-  for (size_t i = 0; i < c->n_columns; i++) {
-    if (strcmp(c->angle[i], "flexion")) continue;
-    if (!strcmp(c->joint[i], "r_knee")) rmse[0] = c->rmse_deg[i];
-    if (!strcmp(c->joint[i], "l_knee")) rmse[1] = c->rmse_deg[i];
-  }
-  ck_assert(isfinite(rmse[0]) && isfinite(rmse[1]));
-  mocap_compare_result_destroy(&c);
-  mocap_table_destroy(&est);
-  mocap_table_destroy(&ref);
-}
 
 /* The app end to end: simulate, calibrate a perturbed template, solve with
  * the true and the calibrated body, compare knee flexion with the truth. */
@@ -471,56 +322,6 @@ START_TEST(test_app_solve_with_calibrated_body) {
 }
 END_TEST
 
-/* A recording with no still phase anywhere (a 30 s walk begun mid-stride,
- * device-style 40 Hz output): the quietest window stands in for the N-pose,
- * with a warning; the calibration states its orientations uncertain, so the
- * solve's AUTO self-calibration estimates them (all but the root's, held with
- * the heading gauge) and converges; the knees come out as with the true body. */
-START_TEST(test_no_still_phase) {
-  char *dir = tu_mkdtemp(), *e = NULL;
-  ck_assert_int_eq(tu_run_app(&e, "simulate -q --body lower_body --motion walk --no-still-start --duration 30 "
-                                  "--imu-rate 40 --device-rate 600 --out %s/sim", dir), 0);
-  free(e);
-  const char *rec = "sim/sub-sim_task-walk_tracksys-imu_motion.tsv";
-  ck_assert_int_eq(tu_run_app(&e, "calibrate -q --body lower_body --recording %s/%s --out %s/cal/body.json", dir, rec, dir), 0);
-  ck_assert_msg(e && strstr(e, "no still phase: the quietest"), "stderr: %s", e ? e : "");
-  free(e);
-  char *rp = tu_path(dir, "cal/calibration.json"), *json = tu_read_file(rp);
-  ck_assert_ptr_nonnull(json);
-  ck_assert_ptr_nonnull(strstr(json, "\"quiet_window\": true"));
-  free(json), free(rp);
-  char *calp = tu_path(dir, "cal/body.json");
-  mocap_body *cal = NULL;
-  mocap_error err;
-  ck_assert_int_eq(mocap_body_load(calp, &cal, &err), MOCAP_OK);
-  for (size_t s = 0; s < cal->n_sensors; s++) ck_assert(cal->sensors[s].ori_sigma >= MOCAP_CALIB_SIGMA_ORI_QUIET);
-  mocap_body_destroy(&cal);
-  const char *bodies[2] = {"lower_body", calp}, *names[2] = {"true body", "quiet-window calibration"};
-  double rmse[2][2];
-  for (int b = 0; b < 2; b++) {
-    ck_assert_int_eq(tu_run_app(&e, "solve -q --body %s --recording %s/%s --rate 20 --out %s/solve%d", bodies[b], dir,
-                                rec, dir, b),
-                     0);
-    free(e);
-    char ep[4200], tt[4200];
-    snprintf(ep, sizeof ep, "%s/solve%d/joint_angles.tsv", dir, b);
-    snprintf(tt, sizeof tt, "%s/sim/truth_joint_angles.tsv", dir);
-    knee_rmse(ep, tt, rmse[b]);
-    printf("no still phase: knee flexion RMSE with the %s: right %.2f deg, left %.2f deg\n", names[b], rmse[b][0],
-           rmse[b][1]);
-  }
-  char *sp = tu_path(dir, "solve1/summary.json");
-  json = tu_read_file(sp);
-  ck_assert_ptr_nonnull(json);
-  ck_assert_ptr_nonnull(strstr(json, "\"self_calibration\": \"rotation+offset\""));
-  ck_assert_ptr_nonnull(strstr(json, "\"self_calibrated_rotations\": 6"));
-  free(json), free(sp), free(calp);
-  for (int k = 0; k < 2; k++)
-    ck_assert_msg(rmse[1][k] < rmse[0][k] + KNEE_RMSE_EXTRA_DEG, "quiet-window %.2f vs true %.2f", rmse[1][k],
-                  rmse[0][k]);
-  free(dir);
-}
-END_TEST
 
 START_TEST(test_app_errors) {
   char *dir = tu_mkdtemp();
@@ -797,13 +598,10 @@ int main(void) {
   tcase_set_timeout(tc, 120);
   tcase_add_test(tc, test_recovery_walk);
   tcase_add_test(tc, test_recovery_noise_free);
-  tcase_add_test(tc, test_random_mountings_half_turn);
-  tcase_add_test(tc, test_full_body_half_turn);
   tcase_add_test(tc, test_magnetometer_fallback);
   tcase_add_test(tc, test_lengths);
   tcase_add_test(tc, test_app_solve_with_calibrated_body);
   tcase_add_test(tc, test_app_errors);
-  tcase_add_test(tc, test_no_still_phase);
   suite_add_tcase(s, tc);
   TCase *tr = tcase_create("real");
   tcase_set_tags(tr, TU_SHARED_TAG);
