@@ -19,7 +19,7 @@ target_include_directories(mocap_testprob PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mocap_testprob PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
 target_compile_options(mocap_testprob PRIVATE ${MOCAP_WARNINGS})
 
-set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator estimator_blocks detect custom_term ceres import evaluate calib calib_unseen batch allan plot deltas filter outputs hardening cli_flags opensim solve_outputs marginals)
+set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn estimator estimator_calibration estimator_blocks detect custom_term ceres import evaluate calib calib_unseen batch allan plot deltas filter outputs hardening cli_flags opensim solve_outputs marginals)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)
@@ -68,7 +68,7 @@ endif()
 # cli_flags runs ~170 short mocap processes: 1 min, 3.5 min under ASan.
 set_tests_properties(cli_flags PROPERTIES TIMEOUT 600)
 # Only the app smoke tests need the mocap executable built first.
-foreach(t test_cli_flags test_apps test_gn test_estimator test_detect test_ceres test_import test_evaluate test_calib test_calib_unseen test_batch test_allan test_plot test_deltas test_outputs test_hardening test_opensim test_solve_outputs test_marginals)
+foreach(t test_cli_flags test_apps test_gn test_estimator test_estimator_calibration test_detect test_ceres test_import test_evaluate test_calib test_calib_unseen test_batch test_allan test_plot test_deltas test_outputs test_hardening test_opensim test_solve_outputs test_marginals)
   if(TARGET ${t})
     add_dependencies(${t} mocap_app)
   endif()
