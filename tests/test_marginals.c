@@ -361,6 +361,16 @@ START_TEST(test_marginals_from_solve) {
       ck_assert_int_eq(mocap_gn_solve(p, &o, &sum, &err), MOCAP_OK);
       ck_assert_int_eq(rq.status, MOCAP_E_UNSUPPORTED);
       ck_assert_ptr_nonnull(strstr(rq.error.msg, "Riccati"));
+      /* Factors over the budget (chunks): none kept, so the request falls
+       * back to a factorisation of its own, which chunks the same way and
+       * refuses, naming the budget; the solve itself is unaffected. */
+      o.linear_solver = MOCAP_GN_RICCATI;
+      o.factor_budget = 1 << 16;
+      rq.status = MOCAP_OK;
+      ck_assert_int_eq(mocap_gn_solve(p, &o, &sum, &err), MOCAP_OK);
+      ck_assert_int_eq(rq.status, MOCAP_E_UNSUPPORTED);
+      ck_assert_ptr_nonnull(strstr(rq.error.msg, "factor_budget"));
+      o.factor_budget = mocap_gn_options_default().factor_budget;
       /* A solve that does not run says so in the request too. */
       rq.status = MOCAP_OK;
       o.max_iterations = 0;
