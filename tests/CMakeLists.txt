@@ -19,7 +19,7 @@ target_include_directories(mocap_testprob PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mocap_testprob PUBLIC mocap PkgConfig::CHECK ${MOCAP_LIBM})
 target_compile_options(mocap_testprob PRIVATE ${MOCAP_WARNINGS})
 
-set(MOCAP_TEST_MODULES core body table recording preint sim sim_device angles terms problem kkt riccati apps gn gn_policy estimator estimator_calibration estimator_blocks detect custom_term ceres import evaluate calib calib_unseen batch allan plot deltas filter outputs hardening cli_flags opensim solve_outputs marginals)
+set(MOCAP_TEST_MODULES core body table recording preint sim sim_device sim_knee angles terms hinge problem kkt riccati apps gn gn_policy estimator estimator_calibration estimator_blocks detect custom_term ceres import evaluate calib calib_unseen batch allan plot deltas filter outputs hardening cli_flags opensim solve_outputs marginals)
 foreach(m IN LISTS MOCAP_TEST_MODULES)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_${m}.c)
     add_executable(test_${m} test_${m}.c)

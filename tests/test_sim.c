@@ -459,57 +459,6 @@ static void joint_range(const mocap_body *b, const mocap_sim_result *r, const ch
   }
 }
 
-/* The knee's secondary motion (mocap_sim_options.knee_axial_rotation): the
- * shank turns about its own long axis by A (1 - exp(-flexion / 15 deg)),
- * internal on both legs (opposite signs about z), with the knee's
- * ab-/adduction still zero and the joint centres where they were (the
- * ankle and knee lie on the turning axis: the leg's positions are those of
- * the pure hinge); out-of-range amplitudes are refused. */
-START_TEST(test_knee_axial_rotation) {
-  mocap_body *b = load_body("lower_body");
-  mocap_sim_options o = mocap_sim_options_default();
-  o.motion = MOCAP_SIM_WALK;
-  o.duration_s = 8.0;
-  o.imu_rate_hz = 100.0;
-  o.noise = MOCAP_SIM_NOISE_NONE;
-  mocap_error err;
-  mocap_sim_result *h = NULL, *r = NULL;
-  ck_assert_int_eq(mocap_sim_run(b, &o, &h, &err), MOCAP_OK);
-  const double A = 8.0 * PI / 180.0;
-  o.knee_axial_rotation = A;
-  ck_assert_msg(mocap_sim_run(b, &o, &r, &err) == MOCAP_OK, "%s", err.msg);
-  const size_t ns = r->n_segments;
-  double worst = 0.0, rmax[2] = {0.0, 0.0}, pdiff = 0.0;
-  for (int side = 0; side < 2; ++side) {
-    const int j = mocap_body_find_joint(b, side ? "l_knee" : "r_knee");
-    ck_assert_int_ge(j, 0);
-    for (size_t k = 0; k < r->n_samples; ++k) {
-      double d[3];
-      mocap_angles_joint(r->seg_quat + (k * ns + (size_t)b->joints[j].parent) * 4,
-                         r->seg_quat + (k * ns + (size_t)b->joints[j].child) * 4, d);
-      const double want = (A * 180.0 / PI) * (1.0 - exp(-fabs(d[0]) / 15.0));
-      worst = fmax(worst, fabs(fabs(d[2]) - want));
-      ck_assert_double_le(fabs(d[1]), TOL_HINGE_DEG);
-      rmax[side] = fmax(rmax[side], fabs(d[2]));
-    }
-  }
-  for (size_t i = 0; i < r->n_samples * ns * 3; ++i) pdiff = fmax(pdiff, fabs(r->seg_pos[i] - h->seg_pos[i]));
-  printf("sim knee axial rotation 8 deg: max |rotation| %.2f / %.2f deg, off the law by %.1e deg; segment "
-         "positions moved by %.1e m\n", rmax[0], rmax[1], worst, pdiff);
-  ck_assert_double_le(worst, 1e-6);
-  for (int side = 0; side < 2; ++side) ck_assert_double_gt(rmax[side], 7.0);
-  ck_assert_double_le(pdiff, 1e-12);
-  mocap_sim_destroy(&r);
-  mocap_sim_destroy(&h);
-  o.knee_axial_rotation = -0.1;
-  ck_assert_int_eq(mocap_sim_options_validate(&o, &err), MOCAP_E_INVALID);
-  ck_assert_ptr_nonnull(strstr(err.msg, "knee_axial_rotation"));
-  o.knee_axial_rotation = 0.6;
-  ck_assert_int_eq(mocap_sim_options_validate(&o, &err), MOCAP_E_INVALID);
-  mocap_body_destroy(&b);
-}
-END_TEST
-
 START_TEST(test_joint_truth) {
   mocap_body *b = load_body("lower_body");
   mocap_sim_result *r = run(b, MOCAP_SIM_WALK, 10.0, 100.0, MOCAP_SIM_NOISE_NONE, 1);
@@ -1118,7 +1067,6 @@ int main(void) {
   tcase_add_test(tc, test_no_still_start);
   tcase_add_test(tc, test_mixed_still_phases);
   tcase_add_test(tc, test_joint_ranges);
-  tcase_add_test(tc, test_knee_axial_rotation);
   tcase_add_test(tc, test_options_new);
   tcase_add_test(tc, test_legs_in_reach);
   tcase_add_test(tc, test_reproducible_options);

@@ -1,8 +1,9 @@
 /* test_terms.c: Check suite of the cost terms (mocap/terms.h): every analytic
  * Jacobian against central differences (the public mocap_check_cost) at many
  * random points, residuals at hand-built consistent points, NULL Jacobian
- * handling, non-finite input, the hinge's invariance about its axis, and a
- * small problem checked with mocap_problem_check_jacobians.
+ * handling, non-finite input, and a small problem checked with
+ * mocap_problem_check_jacobians. The hinge's values, basis and invariance
+ * about its axis: test_hinge.c.
  *
  * Random points: unit quaternions uniform on SO(3), near the identity and
  * near a rotation by pi (and with w < 0), positions of a few metres,
@@ -21,6 +22,7 @@
 #include "mocap/quat.h"
 #include "mocap/terms.h"
 #include "mocap/vec3.h"
+#include "terms_util.h"
 #include "test_util.h"
 
 /* Random points per term for the finite-difference check (the brief asks for
@@ -29,94 +31,8 @@
 /* Analytic against central-difference Jacobians: the library's named
  * tolerance (problem.h), relative error |a - n| / max(1, |a|, |n|). */
 #define TOL_JAC MOCAP_CHECK_TOL
-/* Residuals at a consistent point: round-off of a few rotations and sums of
- * O(10) numbers, times a weight of up to ~100. */
-#define TOL_ZERO 1e-9
-/* Residual values against a closed form (same round-off budget). */
-#define TOL_VALUE 1e-9
-/* Step of the hinge invariance check along n2 (rad). */
-#define HINGE_SPIN 0.7
 
 #define G_Z (-MOCAP_PREINT_GRAVITY)
-
-/* ---- a small reproducible random stream (xorshift64*) -------------------- */
-
-typedef struct rng {
-  uint64_t s;
-} rng;
-
-static double urand(rng *r) {
-  r->s ^= r->s >> 12;
-  r->s ^= r->s << 25;
-  r->s ^= r->s >> 27;
-  return (double)((r->s * 2685821657736338717ULL) >> 11) * (1.0 / 9007199254740992.0);
-}
-
-static double urange(rng *r, double a, double b) { return a + (b - a) * urand(r); }
-
-static double nrand(rng *r) {
-  double u = urand(r), v = urand(r);
-  if (u < 1e-300) u = 1e-300;
-  return sqrt(-2.0 * log(u)) * cos(2.0 * MOCAP_PI * v);
-}
-
-static void nvec(rng *r, double s, double *x, int n) {
-  for (int i = 0; i < n; ++i) x[i] = s * nrand(r);
-}
-
-static void unit_vec(rng *r, double u[3]) {
-  double n;
-  do {
-    nvec(r, 1.0, u, 3);
-    n = mocap_vec3_norm(u);
-  } while (n < 1e-3);
-  mocap_vec3_scale(u, 1.0 / n, u);
-}
-
-/* A rotation vector of random direction and angle in [0, max] (exactly zero
- * for kind 0, to exercise Log at the identity). */
-static void rand_rotvec(rng *r, int kind, double max, double phi[3]) {
-  unit_vec(r, phi);
-  double a = kind == 0 ? 0.0 : urange(r, 0.0, max);
-  mocap_vec3_scale(phi, a, phi);
-}
-
-/* Unit quaternion; kind selects near identity, near pi, or uniform; some
- * come with w < 0 (the same rotation). */
-static void rand_quat(rng *r, int kind, double q[4]) {
-  double u[3];
-  switch (kind % 5) {
-    case 0:
-      unit_vec(r, u);
-      mocap_quat_from_axis_angle(u, urange(r, 0.0, 1e-3), q);
-      break;
-    case 1:
-      unit_vec(r, u);
-      mocap_quat_from_axis_angle(u, MOCAP_PI - urange(r, 0.0, 1e-3), q);
-      break;
-    default:
-      nvec(r, 1.0, q, 4);
-      if (mocap_quat_normalize(q) == 0.0) mocap_quat_identity(q);
-      break;
-  }
-  if (kind % 7 == 3)
-    for (int i = 0; i < 4; ++i) q[i] = -q[i];
-}
-
-/* q (x) Exp(phi) */
-static void quat_perturb(const double q[4], const double phi[3], double out[4]) { mocap_quat_plus(q, phi, out); }
-
-/* A random SPD n x n matrix (row-major), eigenvalues roughly in [scale, 3 scale]. */
-static void rand_spd(rng *r, int n, double scale, double *S) {
-  double B[81];
-  nvec(r, 1.0, B, n * n);
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) {
-      double s = 0.0;
-      for (int k = 0; k < n; ++k) s += B[n * i + k] * B[n * j + k];
-      S[n * i + j] = scale * (s / (2.0 * n) + (i == j ? 1.0 : 0.0));
-    }
-}
 
 /* ---- pre-integrated intervals from a smooth random signal ----------------- */
 
@@ -435,11 +351,6 @@ static void gen_term(int term, rng *r, int i, const mocap_preint *pool, tcase *c
   }
 }
 
-static double max_abs(const double *x, int n) {
-  double m = 0.0;
-  for (int i = 0; i < n; ++i) m = fmax(m, fabs(x[i]));
-  return m;
-}
 
 /* ---- Jacobians against finite differences --------------------------------- */
 
@@ -655,141 +566,6 @@ START_TEST(test_placement_values) {
 }
 END_TEST
 
-/* The tangent Jacobian (m x 3) of one quaternion block at a point, from the
- * ambient one the term returns. */
-static void tangent_jacobian(const double *Ja, const double q[4], int m, double *Jt) {
-  double P[12];
-  mocap_quat_plus_jacobian(q, P);
-  for (int i = 0; i < m; ++i)
-    for (int j = 0; j < 3; ++j) {
-      double s = 0.0;
-      for (int k = 0; k < 4; ++k) s += Ja[4 * i + k] * P[3 * k + j];
-      Jt[3 * i + j] = s;
-    }
-}
-
-START_TEST(test_hinge_values) {
-  rng r = {808};
-  for (int i = 0; i < 50; ++i) {
-    mocap_term_hinge t;
-    double axis[3], qm[4], qn[4], e[4], res[2], res2[2];
-    nvec(&r, 1.0, axis, 3);
-    mocap_term_hinge_init(&t, axis, 0.1);
-    rand_quat(&r, i, qm);
-    double *pp[2] = {qm, qn};
-    /* Pure rotation about the axis: e = 0. */
-    mocap_quat_from_axis_angle(axis, urange(&r, -MOCAP_PI, MOCAP_PI), e);
-    mocap_quat_mul(qm, e, qn);
-    ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res, NULL), 1);
-    ck_assert_double_le(max_abs(res, 2), TOL_ZERO);
-    /* Rotation by th about n1: y = cos th n2 + sin th n3, e = [0, sin th] / sigma. */
-    double th = urange(&r, 0.05, 1.5);
-    mocap_quat_from_axis_angle(t.n1, th, e);
-    mocap_quat_mul(qm, e, qn);
-    ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res, NULL), 1);
-    ck_assert_double_le(fabs(res[0]), TOL_VALUE);
-    ck_assert_double_eq_tol(res[1], sin(th) / t.sigma, TOL_VALUE);
-    ck_assert_double_gt(fabs(res[1]), 0.1);
-    /* About n3: y = cos th n2 - sin th n1, e = [-sin th, 0] / sigma. */
-    mocap_quat_from_axis_angle(t.n3, th, e);
-    mocap_quat_mul(qm, e, qn);
-    ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res, NULL), 1);
-    ck_assert_double_eq_tol(res[0], -sin(th) / t.sigma, TOL_VALUE);
-    ck_assert_double_le(fabs(res[1]), TOL_VALUE);
-    /* Insensitive to rotation about n2, at any relative pose: the value
-     * does not change and the Jacobian of q_n has no n2 component. */
-    rand_quat(&r, i + 1, qn);
-    double Ja[8], Jt[6];
-    double *jac[2] = {NULL, Ja};
-    ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res, jac), 1);
-    tangent_jacobian(Ja, qn, 2, Jt);
-    for (int row = 0; row < 2; ++row)
-      ck_assert_double_le(fabs(mocap_vec3_dot(&Jt[3 * row], t.n2)), TOL_VALUE);
-    mocap_quat_from_axis_angle(t.n2, HINGE_SPIN, e);
-    mocap_quat_mul(qn, e, qn);
-    ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res2, NULL), 1);
-    ck_assert_double_eq_tol(res2[0], res[0], TOL_VALUE);
-    ck_assert_double_eq_tol(res2[1], res[1], TOL_VALUE);
-  }
-}
-END_TEST
-
-/* The anisotropic hinge (mocap_term_hinge_init_axial): its basis in the
- * child frame (n3 the long axis without its n2 part, n1 = n2 x n3), and its
- * residuals for a child turned from the parent by the joint coordinate
- * system's rotations, flexion th about n2, ab- / adduction ph about the
- * floating axis, axial rotation ps about the child's long axis (R = Exp(th
- * n2) Exp(ph n1) Exp(ps n3)): e = [cos ph sin ps / sigma_axial, -sin ph /
- * sigma] at any flexion. */
-START_TEST(test_hinge_axial_values) {
-  rng r = {909};
-  for (int i = 0; i < 50; ++i) {
-    mocap_term_hinge t;
-    double axis[3], la[3], qm[4], qn[4], e1[4], e2[4], e3[4], t1[4], t2[4], res[2];
-    nvec(&r, 1.0, axis, 3);
-    nvec(&r, 1.0, la, 3);
-    const double sg = urange(&r, 0.02, 0.2), sa = urange(&r, 0.05, 1.0);
-    mocap_term_hinge_init_axial(&t, axis, la, sg, sa);
-    ck_assert_double_eq(t.sigma_axial, sa);
-    double z[3], c[3];
-    mocap_vec3_axpy(la, -mocap_vec3_dot(la, t.n2), t.n2, z);
-    mocap_vec3_scale(z, 1.0 / mocap_vec3_norm(z), z);
-    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(t.n3[k], z[k], 1e-14);
-    mocap_vec3_cross(t.n1, t.n2, c); /* right-handed as the isotropic basis */
-    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(c[k], t.n3[k], 1e-14);
-    const double th = urange(&r, -2.0, 2.0), ph = urange(&r, -0.3, 0.3), ps = urange(&r, -0.5, 0.5);
-    rand_quat(&r, i, qm);
-    mocap_quat_from_axis_angle(t.n2, th, e1);
-    mocap_quat_from_axis_angle(t.n1, ph, e2);
-    mocap_quat_from_axis_angle(t.n3, ps, e3);
-    mocap_quat_mul(qm, e1, t1);
-    mocap_quat_mul(t1, e2, t2);
-    mocap_quat_mul(t2, e3, qn);
-    double *pp[2] = {qm, qn};
-    ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res, NULL), 1);
-    ck_assert_double_eq_tol(res[0], cos(ph) * sin(ps) / sa, TOL_VALUE);
-    ck_assert_double_eq_tol(res[1], -sin(ph) / sg, TOL_VALUE);
-  }
-  /* A long axis along the hinge axis keeps the isotropic term. */
-  mocap_term_hinge t;
-  const double y[3] = {0, 1, 0};
-  mocap_term_hinge_init_axial(&t, y, y, 0.1, 0.5);
-  ck_assert_double_eq(t.sigma_axial, 0.0);
-}
-END_TEST
-
-START_TEST(test_hinge_init) {
-  rng r = {31337};
-  for (int i = 0; i < 50; ++i) {
-    double axis[3], c[3];
-    nvec(&r, 2.0, axis, 3);
-    if (i < 3) { /* coordinate axes, the tie-breaking cases */
-      axis[0] = axis[1] = axis[2] = 0.0;
-      axis[i] = 3.0;
-    }
-    mocap_term_hinge t, t2;
-    mocap_term_hinge_init(&t, axis, 0.2);
-    mocap_term_hinge_init(&t2, axis, 0.2);
-    ck_assert_mem_eq(&t, &t2, sizeof t); /* deterministic */
-    ck_assert_double_eq(t.sigma, 0.2);
-    double n = mocap_vec3_norm(axis);
-    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(t.n2[k], axis[k] / n, 1e-15);
-    ck_assert_double_eq_tol(mocap_vec3_norm(t.n1), 1.0, 1e-15);
-    ck_assert_double_eq_tol(mocap_vec3_norm(t.n3), 1.0, 1e-15);
-    ck_assert_double_le(fabs(mocap_vec3_dot(t.n1, t.n2)), 1e-15);
-    ck_assert_double_le(fabs(mocap_vec3_dot(t.n1, t.n3)), 1e-15);
-    ck_assert_double_le(fabs(mocap_vec3_dot(t.n2, t.n3)), 1e-15);
-    mocap_vec3_cross(t.n1, t.n2, c); /* right-handed */
-    for (int k = 0; k < 3; ++k) ck_assert_double_eq_tol(c[k], t.n3[k], 1e-15);
-  }
-  /* A zero axis cannot define a hinge: the term refuses to evaluate. */
-  mocap_term_hinge t;
-  double zero[3] = {0, 0, 0}, q[4] = {1, 0, 0, 0}, res[2];
-  double *pp[2] = {q, q};
-  mocap_term_hinge_init(&t, zero, 0.1);
-  ck_assert_int_eq(mocap_term_hinge_eval(&t, pp, res, NULL), 0);
-}
-END_TEST
 
 START_TEST(test_joint_fk) {
   rng r = {4711};
@@ -1013,9 +789,6 @@ static Suite *terms_suite(void) {
   tcase_add_loop_test(tc, test_nonfinite, 0, N_TERMS);
   tcase_add_test(tc, test_dynamics_consistent);
   tcase_add_test(tc, test_placement_values);
-  tcase_add_test(tc, test_hinge_values);
-  tcase_add_test(tc, test_hinge_init);
-  tcase_add_test(tc, test_hinge_axial_values);
   tcase_add_test(tc, test_joint_fk);
   tcase_add_test(tc, test_prior_values);
   tcase_add_test(tc, test_problem_check);
