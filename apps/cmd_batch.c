@@ -667,16 +667,14 @@ int cmd_batch(int argc, char **argv) {
           return app_usage("batch", "--solver: unknown solver '%s' (gn, ceres-al, ceres-penalty)", optarg);
         break;
       case 'R':
-        if (!strcmp(optarg, "auto")) set.rate_auto = 1;
-        else if (app_parse_double(optarg, &set.eo.rate_hz) || !(set.eo.rate_hz > 0))
-          return app_usage("batch", "--rate: expected a rate in Hz > 0 or auto, got '%s'", optarg);
-        else set.rate_auto = 0;
+      case 'I': {
+        /* The shared solver options' parsing (solver_options.c); batch
+         * takes these two for every solver, so their flags are not checked. */
+        app_solver_flags seen = {0};
+        const int st = app_solver_option("batch", c == 'R' ? APP_OPT_RATE : APP_OPT_MAX_ITERATIONS, optarg, &set, &seen);
+        if (st) return st;
         break;
-      case 'I':
-        if (app_parse_u64(optarg, &u) || u < 1 || u > 100000)
-          return app_usage("batch", "--max-iterations: expected a whole number >= 1, got '%s'", optarg);
-        set.go.max_iterations = (int)u;
-        break;
+      }
       APP_COMMON_CASES("batch", help)
     }
   }

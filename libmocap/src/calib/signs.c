@@ -119,7 +119,7 @@ static int replay_filtered(const mocap_body *b, const mocap_recording *rec, size
     mocap_quat_mul(fq + 4 * k0, qsb, qeb);
     mocap_quat_rotate(qeb, ex, x);
     const double psi = -atan2(x[1], x[0]);
-    qz[0] = cos(0.5 * psi), qz[1] = 0, qz[2] = 0, qz[3] = sin(0.5 * psi);
+    mocap__calib_quat_yaw(psi, qz);
     for (size_t k = 0; k < n; k += stride) {
       double t[4];
       mocap_quat_mul(qz, fq + 4 * k, t);

@@ -24,19 +24,12 @@
 
 int mocap_estimator_segment_quat_blocks(const mocap_estimator *e, int *blocks) {
   if (!e || !blocks) return MOCAP_E_INVALID;
-  const size_t n = e->N * e->nseg;
-  for (size_t i = 0; i < n; ++i) blocks[i] = -1;
-  const int nb = mocap_problem_num_blocks(e->problem);
-  for (int b = 0; b < nb; ++b) {
-    mocap_block_info bi;
-    if (mocap_problem_block_info(e->problem, b, &bi) || bi.type != MOCAP_BLOCK_QUATERNION) continue;
-    if (bi.stage < 0 || (size_t)bi.stage >= e->N) continue;
-    const size_t t = (size_t)bi.stage; /* matched by where its values live */
-    for (size_t j = 0; j < e->nseg; ++j)
-      if (bi.values == mocap__est_seg_q(e, t, j)) blocks[t * e->nseg + j] = b;
-  }
-  for (size_t i = 0; i < n; ++i)
-    if (blocks[i] < 0) return MOCAP_E_INTERNAL;
+  for (size_t t = 0; t < e->N; ++t)
+    for (size_t j = 0; j < e->nseg; ++j) {
+      const int b = mocap_estimator_block(e, MOCAP_BLOCK_SEGMENT_ORI, t, j);
+      if (b < 0) return MOCAP_E_INTERNAL;
+      blocks[t * e->nseg + j] = b;
+    }
   return MOCAP_OK;
 }
 

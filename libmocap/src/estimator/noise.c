@@ -73,7 +73,7 @@ mocap_noise mocap_noise_default(void) {
   return n;
 }
 
-#define NOISE_FIELDS(X)  \
+#define NOISE_POSITIVE(X) \
   X(gyro_density)        \
   X(acc_density)         \
   X(dyn_q)               \
@@ -96,16 +96,23 @@ mocap_noise mocap_noise_default(void) {
   X(mean_acc)            \
   X(mean_acc_dyn)        \
   X(mean_acc_tau)        \
-  X(rel_ori)             \
-  X(hinge_axial)
+  X(rel_ori)
+/* The fields that may be 0: hinge_axial ("as hinge"). */
+#define NOISE_NONNEGATIVE(X) X(hinge_axial)
+#define NOISE_FIELDS(X) NOISE_POSITIVE(X) NOISE_NONNEGATIVE(X)
 
 int mocap_noise_validate(const mocap_noise *n, mocap_error *err) {
-  /* hinge_axial alone may be 0 ("as hinge"). */
-#define CHECK(f)                                                                                               \
-  if (strcmp(#f, "hinge_axial") ? !(n->f > 0) || !isfinite(n->f) : !(n->f >= 0) || !isfinite(n->f))           \
-    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "noise: %s must be a %s number (got %g)", #f,            \
-                           strcmp(#f, "hinge_axial") ? "positive" : "non-negative", n->f);
-  NOISE_FIELDS(CHECK)
+#define CHECK(f)                                                                                  \
+  if (!(n->f > 0) || !isfinite(n->f))                                                             \
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "noise: %s must be a positive number (got %g)", #f, \
+                           n->f);
+#define CHECK0(f)                                                                                 \
+  if (!(n->f >= 0) || !isfinite(n->f))                                                            \
+    return mocap_error_set(err, MOCAP_E_INVALID, NULL, 0, "noise: %s must be a non-negative number (got %g)", \
+                           #f, n->f);
+  NOISE_POSITIVE(CHECK)
+  NOISE_NONNEGATIVE(CHECK0)
+#undef CHECK0
 #undef CHECK
   return MOCAP_OK;
 }

@@ -52,40 +52,41 @@ void mocap_term_hinge_init_axial(mocap_term_hinge *t, const double axis[3], cons
   t->sigma_axial = sigma_axial;
 }
 
-/* The anisotropic hinge (terms.h), in the child's frame: y_c = A^T n2 with
- * A = R^{B_m B_n};
- *   q_n: [y_c]x               (Exp(-d) y_c ~ y_c + [y_c]x d)
- *   q_m: -A^T [n2]x           (R_m Exp(d) n2 ~ R_m n2 - R_m [n2]x d)
- * each row r times its weight. */
-static int hinge_axial_eval(const mocap_term_hinge *t, const double *qm, const double *qn, double *residuals,
-                            double **jacobians) {
-  if (!(t->sigma_axial > 0.0) || !isfinite(t->sigma_axial)) return 0;
-  const double w[2] = {1.0 / t->sigma_axial, 1.0 / t->sigma};
-  double Rm[9], Rn[9], At[9], y[3];
-  mocap_quat_to_rotmat(qm, Rm);
-  mocap_quat_to_rotmat(qn, Rn);
-  mocap_mat3_tmul(Rn, Rm, At); /* R^{B_n B_m} = A^T */
-  mocap_mat3_mulv(At, t->n2, y);
+/* Both forms of the hinge, seen from segment a (b the other one): with
+ * B = R^{B_a L} R^{L B_b} and y = B n2 (b's axis seen by a),
+ *   e = [w0 n1^T y; w1 n3^T y],
+ *   q_b: -w N B [n2]x   (R_b Exp(d) n2 ~ R_b n2 - R_b [n2]x d)
+ *   q_a:  w N [y]x      (Exp(-d) y ~ y + [y]x d),
+ * row r times w_r. The isotropic eq. (5) is a = the parent (w0 = w1); the
+ * anisotropic one (terms.h) a = the child, w0 its axial weight. Jb / Ja the
+ * blocks' Jacobians (either may be NULL). */
+static int hinge_core(const mocap_term_hinge *t, const double *qa, const double *qb, const double w[2],
+                      double *residuals, int with_jac, double *Ja, double *Jb) {
+  double Ra[9], Rb[9], B[9], y[3];
+  mocap_quat_to_rotmat(qa, Ra);
+  mocap_quat_to_rotmat(qb, Rb);
+  mocap_mat3_tmul(Ra, Rb, B);
+  mocap_mat3_mulv(B, t->n2, y);
   residuals[0] = mocap_vec3_dot(t->n1, y) * w[0];
   residuals[1] = mocap_vec3_dot(t->n3, y) * w[1];
   if (!all_finite(residuals, 2)) return 0;
-  if (!jacobians) return 1;
+  if (!with_jac) return 1;
   const double *N[2] = {t->n1, t->n3};
-  if (jacobians[1]) {
+  if (Jb) {
+    double K[9], M[9], J[6];
+    mocap_mat3_skew(t->n2, K);
+    mocap_mat3_mul(B, K, M);
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 3; ++c)
+        J[3 * r + c] = -w[r] * (N[r][0] * M[c] + N[r][1] * M[3 + c] + N[r][2] * M[6 + c]);
+    mocap_quat_lift_jacobian(qb, J, 2, Jb);
+  }
+  if (Ja) {
     double K[9], J[6];
     mocap_mat3_skew(y, K);
     for (int r = 0; r < 2; ++r)
       for (int c = 0; c < 3; ++c) J[3 * r + c] = w[r] * (N[r][0] * K[c] + N[r][1] * K[3 + c] + N[r][2] * K[6 + c]);
-    mocap_quat_lift_jacobian(qn, J, 2, jacobians[1]);
-  }
-  if (jacobians[0]) {
-    double K[9], M[9], J[6];
-    mocap_mat3_skew(t->n2, K);
-    mocap_mat3_mul(At, K, M);
-    for (int r = 0; r < 2; ++r)
-      for (int c = 0; c < 3; ++c)
-        J[3 * r + c] = -w[r] * (N[r][0] * M[c] + N[r][1] * M[3 + c] + N[r][2] * M[6 + c]);
-    mocap_quat_lift_jacobian(qm, J, 2, jacobians[0]);
+    mocap_quat_lift_jacobian(qa, J, 2, Ja);
   }
   return 1;
 }
@@ -112,34 +113,12 @@ int mocap_term_hinge_eval(void *user, double **params, double *residuals, double
   if (!all_finite(t->n1, 3) || !all_finite(t->n2, 3) || !all_finite(t->n3, 3)) return 0;
   if (!all_finite(params[0], 4) || !all_finite(params[1], 4)) return 0;
   const double *qm = params[0], *qn = params[1];
-  if (t->sigma_axial != 0.0) return hinge_axial_eval(t, qm, qn, residuals, jacobians);
-  const double w = 1.0 / t->sigma;
-  double Rm[9], Rn[9], A[9], y[3];
-  mocap_quat_to_rotmat(qm, Rm);
-  mocap_quat_to_rotmat(qn, Rn);
-  mocap_mat3_tmul(Rm, Rn, A); /* R^{B_m B_n} */
-  mocap_mat3_mulv(A, t->n2, y);
-  residuals[0] = mocap_vec3_dot(t->n1, y) * w;
-  residuals[1] = mocap_vec3_dot(t->n3, y) * w;
-  if (!all_finite(residuals, 2)) return 0;
-  if (!jacobians) return 1;
-  const double *N[2] = {t->n1, t->n3};
-  if (jacobians[1]) {
-    double K[9], M[9], J[6];
-    mocap_mat3_skew(t->n2, K);
-    mocap_mat3_mul(A, K, M);
-    for (int r = 0; r < 2; ++r)
-      for (int c = 0; c < 3; ++c)
-        J[3 * r + c] = -w * (N[r][0] * M[c] + N[r][1] * M[3 + c] + N[r][2] * M[6 + c]);
-    mocap_quat_lift_jacobian(qn, J, 2, jacobians[1]);
+  double *J0 = jacobians ? jacobians[0] : NULL, *J1 = jacobians ? jacobians[1] : NULL;
+  if (t->sigma_axial != 0.0) { /* the anisotropic hinge, from the child */
+    if (!(t->sigma_axial > 0.0) || !isfinite(t->sigma_axial)) return 0;
+    const double w[2] = {1.0 / t->sigma_axial, 1.0 / t->sigma};
+    return hinge_core(t, qn, qm, w, residuals, jacobians != NULL, J1, J0);
   }
-  if (jacobians[0]) {
-    double K[9], J[6];
-    mocap_mat3_skew(y, K);
-    for (int r = 0; r < 2; ++r)
-      for (int c = 0; c < 3; ++c)
-        J[3 * r + c] = w * (N[r][0] * K[c] + N[r][1] * K[3 + c] + N[r][2] * K[6 + c]);
-    mocap_quat_lift_jacobian(qm, J, 2, jacobians[0]);
-  }
-  return 1;
+  const double w[2] = {1.0 / t->sigma, 1.0 / t->sigma};
+  return hinge_core(t, qm, qn, w, residuals, jacobians != NULL, J0, J1);
 }

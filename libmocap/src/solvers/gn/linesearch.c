@@ -57,12 +57,6 @@ size_t mocap__gn_ws_bytes(const mocap__gn_ws *w) {
          (w->use_soc ? (L->n_res_rows + 2 * L->n_con + 2 * L->n_var) * sizeof(double) : 0);
 }
 
-void mocap__gn_save(mocap__gn_ws *w) {
-  const mocap_problem *p = w->p;
-  for (size_t i = 0; i < p->n_blocks; ++i)
-    memcpy(w->save + w->save_off[i], p->blocks[i].values, (size_t)p->blocks[i].size * sizeof(double));
-}
-
 void mocap__gn_values(mocap__gn_ws *w, double *buf, int from) {
   const mocap_problem *p = w->p;
   for (size_t i = 0; i < p->n_blocks; ++i) {
@@ -70,6 +64,9 @@ void mocap__gn_values(mocap__gn_ws *w, double *buf, int from) {
     memcpy(from ? v : b, from ? b : v, (size_t)p->blocks[i].size * sizeof(double));
   }
 }
+
+void mocap__gn_save(mocap__gn_ws *w) { mocap__gn_values(w, w->save, 0); }
+
 
 void mocap__gn_retract(mocap__gn_ws *w, const double *dx, double s) {
   const mocap_problem *p = w->p;

@@ -249,9 +249,8 @@ static int local_groups(mg_t *m, int t) {
   double *M = m->K, *V = m->V, *Sm = m->Sm, *T = m->R, *u = m->U, *Q = m->Q;
   double hmax = 0.0, amax = 0.0;
   for (int j = 0; j < nl; ++j) {
-    for (int i = j; i < nl; ++i) M[(size_t)j * ln + (size_t)i] = s->Hll[(size_t)j * ln + (size_t)i];
-    M[(size_t)j * ln + (size_t)j] += k->reg;
-    if (M[(size_t)j * ln + (size_t)j] > hmax) hmax = M[(size_t)j * ln + (size_t)j];
+    const double hjj = s->Hll[(size_t)j * ln + (size_t)j] + k->reg;
+    if (hjj > hmax) hmax = hjj;
     double aa = 0.0;
     for (int r = 0; r < nc; ++r) {
       const double v = s->A[(size_t)j * (size_t)nc + (size_t)r];
