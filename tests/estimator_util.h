@@ -24,17 +24,8 @@ static inline mocap_body *load_lower_body(void) {
 }
 
 static inline mocap_sim_result *simulate(const mocap_body *body, double duration, double imu_rate, mocap_sim_noise noise,
-                                  uint64_t seed) {
-  mocap_sim_options so = mocap_sim_options_default();
-  so.motion = MOCAP_SIM_WALK;
-  so.duration_s = duration;
-  so.imu_rate_hz = imu_rate;
-  so.noise = noise;
-  so.seed = seed;
-  mocap_sim_result *res = NULL;
-  mocap_error err;
-  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
-  return res;
+                                         uint64_t seed) {
+  return tu_sim_run(body, MOCAP_SIM_WALK, duration, imu_rate, noise, seed);
 }
 
 static inline mocap_estimator *estimate(const mocap_body *body, const mocap_recording *rec,

@@ -74,18 +74,7 @@ static mocap_body *load_body(const char *name) {
 
 static mocap_sim_result *run(const mocap_body *b, mocap_sim_motion m, double dur, double rate,
                              mocap_sim_noise noise, uint64_t seed) {
-  mocap_sim_options o = mocap_sim_options_default();
-  o.motion = m;
-  o.duration_s = dur;
-  o.imu_rate_hz = rate;
-  o.noise = noise;
-  o.seed = seed;
-  mocap_sim_result *r = NULL;
-  mocap_error err;
-  int st = mocap_sim_run(b, &o, &r, &err);
-  ck_assert_msg(st == MOCAP_OK, "sim: %s", err.msg);
-  ck_assert_ptr_nonnull(r);
-  return r;
+  return tu_sim_run(b, m, dur, rate, noise, seed);
 }
 
 /* ---- random stream and motion model ------------------------------------ */

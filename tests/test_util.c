@@ -147,6 +147,21 @@ mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu
   return tu_sim_estimator_with(model, duration, imu_rate, &eo, seed);
 }
 
+mocap_sim_result *tu_sim_run(const mocap_body *body, mocap_sim_motion motion, double duration, double imu_rate,
+                             mocap_sim_noise noise, uint64_t seed) {
+  mocap_sim_options so = mocap_sim_options_default();
+  so.motion = motion;
+  so.duration_s = duration;
+  so.imu_rate_hz = imu_rate;
+  so.noise = noise;
+  so.seed = seed;
+  mocap_sim_result *res = NULL;
+  mocap_error err;
+  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "sim: %s", err.msg);
+  ck_assert_ptr_nonnull(res);
+  return res;
+}
+
 mocap_estimator *tu_sim_estimator_with(const char *model, double duration, double imu_rate,
                                        const mocap_estimator_options *eo, unsigned seed) {
   char *path = tu_src(model);
@@ -154,13 +169,7 @@ mocap_estimator *tu_sim_estimator_with(const char *model, double duration, doubl
   mocap_error err;
   ck_assert_msg(mocap_body_load(path, &body, &err) == MOCAP_OK, "%s", err.msg);
   free(path);
-  mocap_sim_options so = mocap_sim_options_default();
-  so.duration_s = duration;
-  so.imu_rate_hz = imu_rate;
-  so.noise = MOCAP_SIM_NOISE_MTW;
-  so.seed = seed;
-  mocap_sim_result *res = NULL;
-  ck_assert_msg(mocap_sim_run(body, &so, &res, &err) == MOCAP_OK, "%s", err.msg);
+  mocap_sim_result *res = tu_sim_run(body, mocap_sim_options_default().motion, duration, imu_rate, MOCAP_SIM_NOISE_MTW, seed);
   mocap_estimator *e = NULL;
   ck_assert_msg(mocap_estimator_create(body, res->rec, eo, &e, &err) == MOCAP_OK, "%s", err.msg);
   mocap_sim_destroy(&res);

@@ -5,6 +5,8 @@
 #include <check.h>
 #include <stddef.h>
 #include <mocap/estimator.h>
+#include <mocap/sim.h>
+#include <stdint.h>
 
 #include "mocap/preint.h"
 
@@ -50,6 +52,10 @@ void tu_rm_tree(char *dir);
 /* An estimator on a simulated walk of the source tree's model (e.g.
  * "models/lower_body.json"): duration s, IMU rate and optimisation rate in Hz,
  * MTw noise with the given seed. Fails the test on any error. */
+/* The simulator on body: motion, duration (s), IMU rate (Hz), noise and seed,
+ * the rest the defaults; must succeed. */
+mocap_sim_result *tu_sim_run(const mocap_body *body, mocap_sim_motion motion, double duration, double imu_rate,
+                             mocap_sim_noise noise, uint64_t seed);
 mocap_estimator *tu_sim_estimator(const char *model, double duration, double imu_rate, double opt_rate, unsigned seed);
 /* The same with the estimator's options given. */
 mocap_estimator *tu_sim_estimator_with(const char *model, double duration, double imu_rate,
